@@ -1,0 +1,195 @@
+"""The camera of the paper scenario: a VTK-rendered RGB camera sampled at capture times, with noise.
+
+``add_camera`` adds to a DiagramBuilder::
+
+    SceneGraph query ─► RgbdSensor (colour only is evaluated) ─► ImageNoise ─► ZeroOrderHold ─► color_image
+
+The hold samples every ``period`` seconds (at ``offset + k * period``), so a
+frame is rendered, and its noise drawn, only at capture times; between
+captures the held (noisy) frame is what every consumer reads. The depth and
+label ports of the sensor are left unconnected and never rendered.
+
+``make_tracker`` builds the :class:`systems.vision.BoxEdgeTracker` whose camera
+model (intrinsics, X_WC) is exactly the rendering camera's.
+"""
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import (
+    ClippingRange,
+    ColorRenderCamera,
+    DepthRange,
+    DepthRenderCamera,
+    MakeRenderEngineVtk,
+    RenderCameraCore,
+    RenderEngineVtkParams,
+)
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.primitives import ZeroOrderHold
+from pydrake.systems.sensors import CameraInfo, ImageRgba8U, RgbdSensor
+
+from systems.vision import BoxEdgeTracker, ImageNoise
+
+
+@dataclass
+class CameraConfig:
+    """The camera: image size, field of view, pose, sampling and image noise.
+
+    The camera sits at ``distance`` from ``target`` in the direction given by
+    ``azimuth`` (from the world +x axis, about +z) and ``elevation`` (above
+    the horizontal plane), looking at ``target`` with the image's "up" along
+    world +z. The default sees the top face and two side faces of the box at
+    [1, 0, 0.2] and the region above it where the tool works, from the
+    (+x, -y) side of the arm's x-z plane.
+    """
+
+    width: int = 640
+    height: int = 480
+    # Vertical field of view (rad); fx = fy = height / 2 / tan(fov_y / 2).
+    fov_y: float = float(np.deg2rad(45.0))
+    target: list = field(default_factory=lambda: [1.0, 0.0, 0.3])
+    distance: float = 1.5
+    azimuth: float = float(np.deg2rad(-60.0))
+    elevation: float = float(np.deg2rad(35.0))
+    # Capture period and time of the first capture (s).
+    period: float = 0.04
+    offset: float = 0.0
+    # Standard deviation of the Gaussian pixel noise, in grey levels (0-255).
+    noise_sigma: float = 8.0
+    seed: int = 1
+    near: float = 0.05
+    far: float = 20.0
+    renderer_name: str = "camera_vtk"
+
+    def validate(self):
+        """Raises ValueError naming the first invalid field."""
+        if int(self.width) != self.width or self.width < 16:
+            raise ValueError("width must be an integer >= 16")
+        if int(self.height) != self.height or self.height < 16:
+            raise ValueError("height must be an integer >= 16")
+        if not 0.0 < self.fov_y < np.pi:
+            raise ValueError("fov_y must be in (0, pi)")
+        if np.asarray(self.target, dtype=float).shape != (3,):
+            raise ValueError("target must be a 3-vector")
+        if not self.distance > 0.0:
+            raise ValueError("distance must be positive")
+        if not abs(self.elevation) < 0.5 * np.pi - 1e-3:
+            raise ValueError("elevation must be in (-pi/2, pi/2)")
+        if not self.period > 0.0:
+            raise ValueError("period must be positive")
+        if not self.offset >= 0.0:
+            raise ValueError("offset must be >= 0")
+        if not self.noise_sigma >= 0.0:
+            raise ValueError("noise_sigma must be >= 0")
+        if not 0.0 < self.near < self.far:
+            raise ValueError("near must be positive and less than far")
+        return self
+
+    def position(self):
+        """World position of the camera (m)."""
+        direction = np.array([
+            np.cos(self.elevation) * np.cos(self.azimuth),
+            np.cos(self.elevation) * np.sin(self.azimuth),
+            np.sin(self.elevation)])
+        return np.asarray(self.target, dtype=float) + self.distance * direction
+
+    def X_WC(self):
+        """Pose of the camera frame in the world (Drake convention: +z forward,
+        +x right, +y down in the image)."""
+        return look_at(self.position(), self.target)
+
+    def camera_info(self):
+        """Intrinsics (pixel centres at integer coordinates)."""
+        return CameraInfo(int(self.width), int(self.height), float(self.fov_y))
+
+    def replace(self, **changes):
+        return dataclasses.replace(self, **changes)
+
+
+def look_at(position, target, up=(0.0, 0.0, 1.0)):
+    """Camera pose X_WC at ``position`` looking at ``target`` with image-up
+    along ``up`` (Drake camera frame: +z forward, +y down)."""
+    position = np.asarray(position, dtype=float)
+    z_axis = np.asarray(target, dtype=float) - position
+    z_axis /= np.linalg.norm(z_axis)
+    up = np.asarray(up, dtype=float)
+    y_axis = -(up - np.dot(up, z_axis) * z_axis)
+    norm = np.linalg.norm(y_axis)
+    if norm < 1e-9:
+        raise ValueError("up must not be parallel to the viewing direction")
+    y_axis /= norm
+    x_axis = np.cross(y_axis, z_axis)
+    R_WC = RotationMatrix(np.column_stack([x_axis, y_axis, z_axis]))
+    return RigidTransform(R_WC, position)
+
+
+@dataclass
+class Camera:
+    """What ``add_camera`` returns: the systems it added and the camera model."""
+
+    config: CameraConfig
+    sensor: RgbdSensor
+    noise: ImageNoise
+    hold: ZeroOrderHold
+    X_WC: RigidTransform
+    camera_info: CameraInfo
+
+    def get_color_image_output_port(self):
+        """The noisy colour image, held between captures (ImageRgba8U)."""
+        return self.hold.get_output_port()
+
+    def get_clean_color_image_output_port(self):
+        """The noise-free render; evaluating it renders a frame."""
+        return self.sensor.color_image_output_port()
+
+
+def add_camera(builder, scene_graph, config=None, name="camera"):
+    """Adds the VTK renderer (if absent), the sensor, the image noise and the
+    capture hold to ``builder``; returns a :class:`Camera`.
+
+    The sensor is fixed in the world. Its image is rendered only when the
+    hold samples it at ``config.offset + k * config.period``.
+    """
+    config = (config or CameraConfig()).validate()
+    if not scene_graph.HasRenderer(config.renderer_name):
+        scene_graph.AddRenderer(config.renderer_name,
+                                MakeRenderEngineVtk(RenderEngineVtkParams()))
+    info = config.camera_info()
+    core = RenderCameraCore(config.renderer_name, info,
+                            ClippingRange(config.near, config.far), RigidTransform())
+    color_camera = ColorRenderCamera(core, False)
+    depth_camera = DepthRenderCamera(core, DepthRange(config.near * 1.01, config.far * 0.99))
+    X_WC = config.X_WC()
+    sensor = builder.AddNamedSystem(
+        f"{name}_sensor",
+        RgbdSensor(scene_graph.world_frame_id(), X_WC, color_camera, depth_camera))
+    builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+    noise = builder.AddNamedSystem(
+        f"{name}_noise", ImageNoise(config.noise_sigma, config.seed))
+    builder.Connect(sensor.color_image_output_port(), noise.get_color_image_input_port())
+    hold = builder.AddNamedSystem(
+        f"{name}_hold",
+        ZeroOrderHold(config.period,
+                      AbstractValue.Make(ImageRgba8U(int(config.width), int(config.height))),
+                      config.offset))
+    builder.Connect(noise.get_color_image_output_port(), hold.get_input_port())
+    return Camera(config=config, sensor=sensor, noise=noise, hold=hold, X_WC=X_WC,
+                  camera_info=info)
+
+
+def make_tracker(config=None, box_size=0.4, R_WB=None, **tracker_options):
+    """The BoxEdgeTracker for images of this camera (same intrinsics and X_WC)."""
+    config = (config or CameraConfig()).validate()
+    info = config.camera_info()
+    return BoxEdgeTracker(
+        width=info.width(), height=info.height(),
+        fx=info.focal_x(), fy=info.focal_y(),
+        cx=info.center_x(), cy=info.center_y(),
+        X_WC=config.X_WC().GetAsMatrix4(),
+        box_size=box_size,
+        R_WB=None if R_WB is None else np.asarray(
+            R_WB.matrix() if isinstance(R_WB, RotationMatrix) else R_WB, dtype=float),
+        **tracker_options)

@@ -1,0 +1,76 @@
+"""Figures of a contact transition (matplotlib, headless), in the style of the paper's Figs. 3 and 4."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from diagrams.results import SimulationResult, write_atomically  # noqa: E402
+
+
+def _mark_start(axis, result: SimulationResult):
+    if np.isfinite(result.damping_start_time) and result.damping_start_time > result.time[0]:
+        axis.axvline(result.damping_start_time, color="0.6", linewidth=0.8, linestyle=":")
+
+
+def _save(figure, path):
+    write_atomically(path, lambda p: figure.savefig(p, dpi=120, format="png"))
+    plt.close(figure)
+
+
+def plot_positions(result: SimulationResult, path, show_estimate=False):
+    """Fig. 3: environment position z1 (dashed) and tool tip position z3 (solid), mm."""
+    figure, axis = plt.subplots(figsize=(7, 3.6))
+    axis.plot(result.time, 1e3 * result.z3, "k-", linewidth=1.2, label="tool tip $z_3$")
+    axis.plot(result.time, 1e3 * result.z1, "k--", linewidth=1.2, label="environment $z_1$")
+    if show_estimate:
+        axis.plot(result.time, 1e3 * result.z1_estimate, color="tab:blue", linewidth=0.8,
+                  alpha=0.8, label=r"estimate $\hat z_1$")
+    _mark_start(axis, result)
+    axis.set_xlabel("time (s)")
+    axis.set_ylabel("position along the contact normal (mm)")
+    axis.set_title("Environment and tool positions")
+    axis.grid(True, alpha=0.3)
+    axis.legend(loc="lower right", fontsize=8)
+    figure.tight_layout()
+    _save(figure, path)
+
+
+def plot_force(result: SimulationResult, path, max_force=None, stationary_force=None):
+    """Fig. 4: the contact force f_c, N."""
+    figure, axis = plt.subplots(figsize=(7, 3.2))
+    axis.plot(result.time, result.contact_force, "k-", linewidth=1.0, label="contact force $f_c$")
+    if not np.allclose(result.measured_force, result.contact_force):
+        axis.step(result.time, result.measured_force, where="post", color="tab:orange",
+                  linewidth=0.6, alpha=0.8, label="measured force")
+    if max_force:
+        axis.axhline(max_force, color="tab:red", linewidth=0.8, linestyle="--",
+                     label=f"max force {max_force:g} N")
+    if stationary_force:
+        axis.axhline(stationary_force, color="tab:green", linewidth=0.8, linestyle="--",
+                     label=f"stationary force {stationary_force:g} N")
+    _mark_start(axis, result)
+    axis.set_xlabel("time (s)")
+    axis.set_ylabel("force (N)")
+    axis.set_title("Contact force")
+    axis.grid(True, alpha=0.3)
+    axis.legend(loc="upper right", fontsize=8)
+    figure.tight_layout()
+    _save(figure, path)
+
+
+def plot_lyapunov(result: SimulationResult, path):
+    """V3(t) along the trajectory (Eq. 28), log scale."""
+    values = result.extra["lyapunov"]
+    figure, axis = plt.subplots(figsize=(7, 3.2))
+    axis.semilogy(result.time, np.maximum(values, 1e-12), "k-", linewidth=1.0)
+    _mark_start(axis, result)
+    axis.set_xlabel("time (s)")
+    axis.set_ylabel("$V_3$ (J)")
+    axis.set_title("Lyapunov function along the trajectory")
+    axis.grid(True, which="both", alpha=0.3)
+    figure.tight_layout()
+    _save(figure, path)

@@ -1,0 +1,97 @@
+"""The logged outcome of one simulated contact transition."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from diagrams import metrics as m
+
+SIGNALS = ("time", "z1", "z2", "z3", "z4", "contact_force", "measured_force", "z1_estimate",
+           "z2_estimate")
+
+
+def write_atomically(path, write):
+    """Calls ``write(temporary_path)`` and renames the result to ``path``: whole or not at all."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix,
+                                         dir=path.parent)
+    os.close(handle)
+    try:
+        write(temporary)
+        os.replace(temporary, path)
+    except BaseException:
+        if os.path.exists(temporary):
+            os.unlink(temporary)
+        raise
+
+
+@dataclass
+class SimulationResult:
+    """Signals sampled every ``log_period``; z in m and m/s, forces in N, along contact_normal.
+
+    ``extra`` holds further named signals of the same length (``lyapunov`` for the full-state
+    controller, the observer's workpiece estimate, ...); ``info`` holds scalars (wall-clock time,
+    counts) that are not metrics of the transition itself.
+    """
+
+    time: np.ndarray
+    z1: np.ndarray
+    z2: np.ndarray
+    z3: np.ndarray
+    z4: np.ndarray
+    contact_force: np.ndarray
+    measured_force: np.ndarray
+    z1_estimate: np.ndarray
+    z2_estimate: np.ndarray
+    damping_start_time: float
+    stationary_force: float = 0.0
+    scenario_name: str = ""
+    extra: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+
+    def metrics(self) -> dict:
+        t, f = self.time, self.contact_force
+        first = m.first_contact_time(t, f)
+        settle = m.settling_time(t, self.z1)
+        result = {
+            "peak_force": m.peak_force(t, f),
+            "first_contact_time": first,
+            "contact_losses": m.contact_losses(t, f),
+            "settling_time": settle,
+            "settling_after_contact": (None if settle is None or first is None
+                                       else max(0.0, settle - first)),
+            "residual_amplitude": m.residual_amplitude(t, self.z1, window=1.0),
+            "mean_final_force": m.stationary_force_error(t, f, 0.0, window=0.5),
+            "stationary_force_error": m.stationary_force_error(t, f, self.stationary_force, 0.5),
+            "estimation_rms": m.estimation_rms(t, self.z1_estimate, self.z1, start=0.5),
+        }
+        result.update(self.info)
+        return result
+
+    def save(self, directory) -> dict:
+        """Writes ``log.csv`` (every signal), ``log.npz`` and ``metrics.json``; returns the paths."""
+        directory = Path(directory)
+        names = list(SIGNALS) + sorted(self.extra)
+        columns = np.column_stack([getattr(self, n) if n in SIGNALS else self.extra[n]
+                                   for n in names])
+        paths = {"log_csv": directory / "log.csv", "log_npz": directory / "log.npz",
+                 "metrics": directory / "metrics.json"}
+        write_atomically(paths["log_csv"], lambda p: np.savetxt(
+            p, columns, delimiter=",", header=",".join(names), comments="", fmt="%.9g"))
+        arrays = {n: (getattr(self, n) if n in SIGNALS else self.extra[n]) for n in names}
+
+        def write_npz(p):
+            with open(p, "wb") as stream:
+                np.savez_compressed(stream, damping_start_time=self.damping_start_time, **arrays)
+
+        write_atomically(paths["log_npz"], write_npz)
+        text = json.dumps({"scenario": self.scenario_name, **self.metrics()}, indent=2)
+        write_atomically(paths["metrics"], lambda p: Path(p).write_text(text + "\n"))
+        return paths

@@ -1,0 +1,337 @@
+"""Scenarios: everything that differs between runs, as a dataclass tree loaded from YAML.
+
+The YAML goes through ``pydrake.common.yaml.yaml_load_typed``. Before that, the raw document is walked
+against the schema so that an unknown key or a value of the wrong type is reported with its dotted
+path; after it, :func:`validate` checks the values (signs, timings, gains) and raises
+:class:`ScenarioError` with a one-line message naming the field.
+
+The simulated plant (``environment``, ``contact``) and what the controller and observer believe
+(``model``) are separate fields, so model errors are explicit.
+"""
+
+
+import dataclasses
+import math
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pydrake.common.yaml import yaml_dump, yaml_load_data, yaml_load_file, yaml_load_typed
+
+SCENARIO_DIRECTORY = Path(__file__).resolve().parent / "scenarios"
+
+
+class ScenarioError(ValueError):
+    """An invalid scenario; the message names the offending field."""
+
+
+@dataclass
+class EnvironmentConfig:
+    """The simulated environment: a chain of masses, the contact acting on the first."""
+
+    masses: list[float] = field(default_factory=lambda: [10.0])
+    stiffnesses: list[float] = field(default_factory=lambda: [2000.0])
+    dampings: list[float] = field(default_factory=lambda: [3.0])
+    # [z1, z2], or the whole chain state [x1, v1, x2, v2, ...].
+    initial_state: list[float] = field(default_factory=lambda: [0.02, 0.0])
+    # World position of the workpiece centre at rest (the box centre), m.
+    nominal_position: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.2])
+    box_size: float = 0.4
+
+
+@dataclass
+class ContactConfig:
+    """A contact law: ``linear`` (stiffness), ``smooth_linear`` (stiffness, transition) or ``hertz``
+    (coefficient, exponent)."""
+
+    model: str = "linear"
+    stiffness: float = 10000.0
+    transition: float = 0.0005
+    coefficient: float = 1.0e6
+    exponent: float = 1.5
+
+
+@dataclass
+class ModelConfig:
+    """What the controller and the observer believe about the environment and the contact."""
+
+    mass: float = 10.0
+    stiffness: float = 2000.0
+    damping: float = 6.0
+    contact: ContactConfig = field(default_factory=lambda: ContactConfig(
+        model="smooth_linear", stiffness=20000.0, transition=0.0005))
+
+
+@dataclass
+class DampingConfig:
+    """The damping function h (Eqs. 14-16); its contact stiffness is the model's."""
+
+    active_damping: float = 200.0
+    max_force: float = 35.0
+    smoothing_velocity: float = 0.005
+    saturation_blend: float = 0.05
+    two_sided: bool = False
+
+
+@dataclass
+class ControllerConfig:
+    """``full_state`` (Eq. 30, continuous time), ``switched`` (Eqs. 55-56, sampled) or ``none``."""
+
+    kind: str = "switched"
+    k3: float = 20.0
+    k4: float = 20.0
+    p3: float = 40000.0
+    p4: typing.Optional[float] = None
+    # The damping law is active from start_time; before it the tool hovers at hover_z3.
+    start_time: float = 2.0
+    hover_z3: float = -0.05
+    hover_stiffness: float = 400.0
+    hover_damping: float = 40.0
+    stationary_force: float = 15.0
+    control_period: float = 0.004
+
+
+@dataclass
+class ToolConfig:
+    """``ideal`` (double integrator) or ``arm`` (the three-link arm, feedback-linearised)."""
+
+    robot: str = "ideal"
+    initial_z3: float = -0.05
+    initial_z4: float = 0.0
+
+
+@dataclass
+class SimulationConfig:
+    duration: float = 6.0
+    log_period: float = 0.001
+    integrator: str = "runge_kutta3"
+    accuracy: float = 1.0e-6
+    max_step: float = 0.004
+
+
+@dataclass
+class Scenario:
+    name: str = "paper"
+    description: str = ""
+    seed: int = 0
+    # Unit vector from the tool into the environment, world frame.
+    contact_normal: list[float] = field(default_factory=lambda: [0.0, 0.0, -1.0])
+    environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
+    contact: ContactConfig = field(default_factory=ContactConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    damping: DampingConfig = field(default_factory=DampingConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    tool: ToolConfig = field(default_factory=ToolConfig)
+    simulation: SimulationConfig = field(default_factory=SimulationConfig)
+
+
+CONTACT_MODELS = ("linear", "smooth_linear", "hertz")
+CONTROLLER_KINDS = ("full_state", "switched", "none")
+ROBOTS = ("ideal",)
+INTEGRATORS = ("runge_kutta3", "runge_kutta5", "radau3")
+
+
+def _scalar_types(annotation):
+    if typing.get_origin(annotation) is typing.Union:
+        return tuple(a for a in typing.get_args(annotation) if a is not type(None))
+    return (annotation,)
+
+
+def _check_raw(schema, data, path):
+    """Walks the raw YAML against the schema: unknown keys and wrong types, with dotted paths."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{path or 'scenario'}: expected a mapping, got {data!r}")
+    fields = {f.name: f for f in dataclasses.fields(schema)}
+    hints = typing.get_type_hints(schema)
+    for key, value in data.items():
+        where = f"{path}.{key}" if path else str(key)
+        if key not in fields:
+            raise ScenarioError(f"{where}: unknown field (known: {', '.join(fields)})")
+        annotation = hints[key]
+        if dataclasses.is_dataclass(annotation):
+            _check_raw(annotation, value, where)
+            continue
+        if typing.get_origin(annotation) is list:
+            (item_type,) = typing.get_args(annotation)
+            if not isinstance(value, list):
+                raise ScenarioError(f"{where}: expected a list, got {value!r}")
+            for index, item in enumerate(value):
+                _check_scalar(item_type, item, f"{where}[{index}]")
+            continue
+        if value is None and type(None) in typing.get_args(annotation):
+            continue
+        (scalar_type,) = _scalar_types(annotation)
+        _check_scalar(scalar_type, value, where)
+
+
+def _check_scalar(scalar_type, value, where):
+    if scalar_type is float:
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    elif scalar_type is int:
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif scalar_type is bool:
+        ok = isinstance(value, bool)
+    elif scalar_type is str:
+        ok = isinstance(value, str)
+    else:
+        ok = True
+    if not ok:
+        raise ScenarioError(f"{where}: expected {scalar_type.__name__}, got {value!r}")
+
+
+def _apply_override(data, dotted, value):
+    keys = dotted.split(".")
+    if not all(keys):
+        raise ScenarioError(f"{dotted}: not a dotted field name")
+    node = data
+    for key in keys[:-1]:
+        child = node.get(key)
+        if child is None:
+            child = node[key] = {}
+        if not isinstance(child, dict):
+            raise ScenarioError(f"{dotted}: {key} is not a group of fields")
+        node = child
+    if isinstance(value, str):
+        try:
+            value = yaml_load_data(f"value: {value}")["value"]
+        except Exception:  # a string that is not YAML stays a string
+            pass
+    node[keys[-1]] = value
+
+
+def scenario_path(name_or_path) -> Path:
+    """A bare name such as ``paper`` means ``diagrams/scenarios/paper.yaml``."""
+    candidate = Path(name_or_path)
+    if candidate.suffix in (".yaml", ".yml") or candidate.exists():
+        path = candidate
+    else:
+        path = SCENARIO_DIRECTORY / f"{name_or_path}.yaml"
+    if not path.is_file():
+        known = ", ".join(sorted(p.stem for p in SCENARIO_DIRECTORY.glob("*.yaml")))
+        raise ScenarioError(f"scenario: no scenario named {str(name_or_path)!r} (known: {known})")
+    return path
+
+
+def load_scenario(name_or_path="paper", overrides=None) -> Scenario:
+    """Loads and validates a scenario; ``overrides`` maps dotted field names to values."""
+    path = scenario_path(name_or_path)
+    try:
+        data = yaml_load_file(str(path)) or {}
+    except Exception as error:
+        raise ScenarioError(f"{path.name}: not valid YAML ({error})") from None
+    return scenario_from_data(data, overrides, default_name=path.stem)
+
+
+def scenario_from_data(data, overrides=None, default_name="scenario") -> Scenario:
+    data = dict(data)
+    data.setdefault("name", default_name)
+    for dotted, value in (overrides or {}).items():
+        _apply_override(data, dotted, value)
+    _check_raw(Scenario, data, "")
+    try:
+        scenario = yaml_load_typed(schema=Scenario, data=yaml_dump(data), defaults=Scenario())
+    except (RuntimeError, ValueError, TypeError) as error:
+        raise ScenarioError(f"scenario: {error}") from None
+    validate(scenario)
+    return scenario
+
+
+def _positive(where, value):
+    if not (math.isfinite(value) and value > 0):
+        raise ScenarioError(f"{where}: must be positive, got {value}")
+
+
+def _non_negative(where, value):
+    if not (math.isfinite(value) and value >= 0):
+        raise ScenarioError(f"{where}: must be non-negative, got {value}")
+
+
+def _choice(where, value, choices):
+    if value not in choices:
+        raise ScenarioError(f"{where}: must be one of {', '.join(choices)}, got {value!r}")
+
+
+def _is_multiple(value, period):
+    ratio = value / period
+    return abs(ratio - round(ratio)) < 1e-9 * max(1.0, ratio)
+
+
+def _validate_contact(where, contact: ContactConfig):
+    _choice(f"{where}.model", contact.model, CONTACT_MODELS)
+    if contact.model in ("linear", "smooth_linear"):
+        _positive(f"{where}.stiffness", contact.stiffness)
+    if contact.model == "smooth_linear":
+        _positive(f"{where}.transition", contact.transition)
+    if contact.model == "hertz":
+        _positive(f"{where}.coefficient", contact.coefficient)
+        if not contact.exponent >= 1.0:
+            raise ScenarioError(f"{where}.exponent: must be >= 1, got {contact.exponent}")
+
+
+def contact_stiffness_scale(contact: ContactConfig) -> float:
+    """The stiffness that converts a force into a penetration for the damping function, N/m."""
+    if contact.model == "hertz":
+        # Secant stiffness of the Hertz law at 1 mm of penetration.
+        return contact.coefficient * 1e-3 ** (contact.exponent - 1.0)
+    return contact.stiffness
+
+
+def validate(s: Scenario) -> None:
+    """Checks values and their consistency; raises ScenarioError naming the field."""
+    if len(s.contact_normal) != 3:
+        raise ScenarioError("contact_normal: must have 3 entries")
+    norm = math.sqrt(sum(c * c for c in s.contact_normal))
+    if abs(norm - 1.0) > 1e-6:
+        raise ScenarioError(f"contact_normal: must be a unit vector, its norm is {norm:.6g}")
+    e = s.environment
+    n = len(e.masses)
+    if n == 0:
+        raise ScenarioError("environment.masses: must not be empty")
+    for name in ("stiffnesses", "dampings"):
+        if len(getattr(e, name)) != n:
+            raise ScenarioError(
+                f"environment.{name}: must have one entry per mass ({n}), got {len(getattr(e, name))}")
+    for i in range(n):
+        _positive(f"environment.masses[{i}]", e.masses[i])
+        _positive(f"environment.stiffnesses[{i}]", e.stiffnesses[i])
+        _non_negative(f"environment.dampings[{i}]", e.dampings[i])
+    if len(e.initial_state) not in (2, 2 * n):
+        raise ScenarioError(
+            f"environment.initial_state: must have 2 or {2 * n} entries, got {len(e.initial_state)}")
+    if len(e.nominal_position) != 3:
+        raise ScenarioError("environment.nominal_position: must have 3 entries")
+    _positive("environment.box_size", e.box_size)
+    _validate_contact("contact", s.contact)
+    m = s.model
+    _positive("model.mass", m.mass)
+    _positive("model.stiffness", m.stiffness)
+    _non_negative("model.damping", m.damping)
+    _validate_contact("model.contact", m.contact)
+    d = s.damping
+    for name in ("active_damping", "max_force", "smoothing_velocity", "saturation_blend"):
+        _positive(f"damping.{name}", getattr(d, name))
+    c = s.controller
+    _choice("controller.kind", c.kind, CONTROLLER_KINDS)
+    for name in ("k3", "k4", "p3", "control_period", "hover_stiffness", "hover_damping"):
+        _positive(f"controller.{name}", getattr(c, name))
+    if c.p4 is not None:
+        smallest = c.p3 / (4.0 * c.k3 * c.k4)
+        if not (math.isfinite(c.p4) and c.p4 >= smallest * (1 - 1e-12)):
+            raise ScenarioError(
+                f"controller.p4: must be >= p3 / (4 k3 k4) = {smallest:.6g}, got {c.p4}")
+    _non_negative("controller.start_time", c.start_time)
+    _non_negative("controller.stationary_force", c.stationary_force)
+    if c.stationary_force >= d.max_force:
+        raise ScenarioError(
+            f"controller.stationary_force: must be below damping.max_force ({d.max_force}), "
+            f"got {c.stationary_force}")
+    _choice("tool.robot", s.tool.robot, ROBOTS)
+    sim = s.simulation
+    _positive("simulation.duration", sim.duration)
+    _positive("simulation.log_period", sim.log_period)
+    _positive("simulation.accuracy", sim.accuracy)
+    _positive("simulation.max_step", sim.max_step)
+    _choice("simulation.integrator", sim.integrator, INTEGRATORS)
+    if sim.log_period > sim.duration:
+        raise ScenarioError(
+            f"simulation.log_period: must not exceed simulation.duration ({sim.duration})")

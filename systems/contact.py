@@ -1,0 +1,197 @@
+"""Contact models f_c = Psi(delta) = K(delta) delta (paper Eqs. 6-11) and the ContactForce system.
+
+``delta = z3 - z1`` is the penetration of the tool into the environment along ``contact_normal``. Every
+model satisfies properties (8)-(11): K >= 0, K = 0 for delta < 0, K bounded (Hertz: on any bounded
+range of delta), and a force that increases with delta in contact, so Psi has an inverse there.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+
+def _require_positive(name, value):
+    value = float(value)
+    if not np.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be positive, got {value}")
+    return value
+
+
+class ContactModel:
+    """Interface of a scalar contact law. ``delta`` may be a float or a numpy array."""
+
+    def stiffness(self, delta):
+        """K(delta), in N/m."""
+        raise NotImplementedError
+
+    def stiffness_derivative(self, delta):
+        """K'(delta), in N/m^2."""
+        raise NotImplementedError
+
+    def force(self, delta):
+        """Psi(delta) = K(delta) delta, in N (zero out of contact)."""
+        return self.stiffness(delta) * np.asarray(delta, dtype=float)
+
+    def force_derivative(self, delta):
+        """dPsi/ddelta = K'(delta) delta + K(delta), positive in contact by property (11)."""
+        delta = np.asarray(delta, dtype=float)
+        return self.stiffness_derivative(delta) * delta + self.stiffness(delta)
+
+    def inverse(self, force):
+        """Psi^-1(force): the penetration that produces ``force``; 0 for force <= 0."""
+        raise NotImplementedError
+
+
+class LinearContact(ContactModel):
+    """K(delta) = stiffness for delta > 0, else 0: the paper's true contact of Section V."""
+
+    def __init__(self, stiffness):
+        self.stiffness_value = _require_positive("stiffness", stiffness)
+
+    def stiffness(self, delta):
+        return np.where(np.asarray(delta) > 0, self.stiffness_value, 0.0) * 1.0
+
+    def stiffness_derivative(self, delta):
+        return np.zeros_like(np.asarray(delta, dtype=float))
+
+    def inverse(self, force):
+        return np.maximum(np.asarray(force, dtype=float), 0.0) / self.stiffness_value
+
+    def __repr__(self):
+        return f"LinearContact(stiffness={self.stiffness_value})"
+
+
+def _smootherstep(x):
+    """6x^5 - 15x^4 + 10x^3 on [0, 1], clamped outside; C2 at both ends."""
+    x = np.clip(x, 0.0, 1.0)
+    return x**3 * (x * (6.0 * x - 15.0) + 10.0)
+
+
+def _smootherstep_derivative(x):
+    inside = (x > 0.0) & (x < 1.0)
+    x = np.clip(x, 0.0, 1.0)
+    return np.where(inside, 30.0 * x**2 * (x - 1.0) ** 2, 0.0)
+
+
+class SmoothLinearContact(ContactModel):
+    """A linear spring whose stiffness rises smoothly from 0 to ``stiffness`` over ``transition``.
+
+    K(delta) = stiffness * s(delta / transition) with the quintic smootherstep s, so K is twice
+    continuously differentiable and K' >= 0: properties (8)-(11) hold with K-bar = stiffness.
+    """
+
+    def __init__(self, stiffness, transition):
+        self.stiffness_value = _require_positive("stiffness", stiffness)
+        self.transition = _require_positive("transition", transition)
+
+    def stiffness(self, delta):
+        return self.stiffness_value * _smootherstep(np.asarray(delta, dtype=float) / self.transition)
+
+    def stiffness_derivative(self, delta):
+        x = np.asarray(delta, dtype=float) / self.transition
+        return self.stiffness_value / self.transition * _smootherstep_derivative(x)
+
+    def inverse(self, force):
+        force = np.asarray(force, dtype=float)
+        scalar = force.ndim == 0
+        force = np.atleast_1d(force)
+        result = np.maximum(force, 0.0) / self.stiffness_value
+        inside = (force > 0) & (force < self.stiffness_value * self.transition)
+        if np.any(inside):
+            target = force[inside]
+            # Psi is strictly increasing on (0, transition): bracketed Newton iterations.
+            low = np.zeros_like(target)
+            high = np.full_like(target, self.transition)
+            delta = np.full_like(target, 0.5 * self.transition)
+            for _ in range(60):
+                residual = self.force(delta) - target
+                low = np.where(residual < 0, delta, low)
+                high = np.where(residual >= 0, delta, high)
+                slope = self.force_derivative(delta)
+                step = np.where(slope > 0, delta - residual / np.where(slope > 0, slope, 1.0), -1.0)
+                bisect = 0.5 * (low + high)
+                converged = np.abs(residual) <= 1e-13 * target
+                if np.all(converged):
+                    break
+                newton_ok = (step >= low) & (step <= high)
+                delta = np.where(converged, delta, np.where(newton_ok, step, bisect))
+            result[inside] = delta
+        return float(result[0]) if scalar else result
+
+    def __repr__(self):
+        return f"SmoothLinearContact(stiffness={self.stiffness_value}, transition={self.transition})"
+
+
+class HertzContact(ContactModel):
+    """f_c = coefficient * delta^exponent for delta > 0 (elastic contact, exponent >= 1).
+
+    K(delta) = coefficient * delta^(exponent - 1) is bounded on any bounded range of delta, which is
+    the local sense in which the paper uses this model (Section II).
+    """
+
+    def __init__(self, coefficient, exponent):
+        self.coefficient = _require_positive("coefficient", coefficient)
+        exponent = float(exponent)
+        if not np.isfinite(exponent) or exponent < 1.0:
+            raise ValueError(f"exponent must be >= 1 (property 11), got {exponent}")
+        self.exponent = exponent
+
+    def stiffness(self, delta):
+        delta = np.asarray(delta, dtype=float)
+        positive = np.maximum(delta, 0.0)
+        return np.where(delta > 0, self.coefficient * positive ** (self.exponent - 1.0), 0.0)
+
+    def stiffness_derivative(self, delta):
+        delta = np.asarray(delta, dtype=float)
+        if self.exponent == 1.0:
+            return np.zeros_like(delta)
+        positive = np.where(delta > 0, delta, 1.0)
+        value = self.coefficient * (self.exponent - 1.0) * positive ** (self.exponent - 2.0)
+        return np.where(delta > 0, value, 0.0)
+
+    def inverse(self, force):
+        force = np.maximum(np.asarray(force, dtype=float), 0.0)
+        return (force / self.coefficient) ** (1.0 / self.exponent)
+
+    def __repr__(self):
+        return f"HertzContact(coefficient={self.coefficient}, exponent={self.exponent})"
+
+
+class ContactForce(LeafSystem):
+    """The scalar contact force f_c = Psi(z3 - z1) between the tool and the environment (Eq. 6).
+
+    .. pydrake_system::
+
+        name: ContactForce
+        input_ports:
+        - environment_state
+        - tool_state
+        output_ports:
+        - contact_force
+
+    ``environment_state`` is [z1, z2], ``tool_state`` is [z3, z4]; ``contact_force`` (N) pushes the
+    environment along +contact_normal and the tool along -contact_normal.
+    """
+
+    def __init__(self, contact_model: ContactModel):
+        super().__init__()
+        self.contact_model = contact_model
+        self._environment_state = self.DeclareVectorInputPort("environment_state", 2)
+        self._tool_state = self.DeclareVectorInputPort("tool_state", 2)
+        self._contact_force = self.DeclareVectorOutputPort(
+            "contact_force", 1, self._calc_contact_force)
+
+    def get_environment_state_input_port(self):
+        return self._environment_state
+
+    def get_tool_state_input_port(self):
+        return self._tool_state
+
+    def get_contact_force_output_port(self):
+        return self._contact_force
+
+    def _calc_contact_force(self, context, output: BasicVector):
+        z1 = self._environment_state.Eval(context)[0]
+        z3 = self._tool_state.Eval(context)[0]
+        output.SetAtIndex(0, float(self.contact_model.force(z3 - z1)))

@@ -1,0 +1,199 @@
+"""Backstepping damping controllers of Section III (full state) and Section IV-B (switched, observer-based).
+
+Physical units throughout: the environment obeys ``m dz2/dt = -k z1 - d z2 + Psi(delta)`` and the
+energy-based Lyapunov function is ``V1 = k z1^2 / 2 + m z2^2 / 2``. The time derivatives below are
+derived from the definitions of alpha1, eps3 and eps4, not transcribed from the paper (whose Eq. 27
+multiplies ``K'(delta) delta + K(delta)`` by f3 where ``d delta / dt = z4 - z2`` belongs).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from systems.contact import ContactModel
+from systems.damping import DampingFunction
+
+
+def _require_positive(name, value):
+    value = float(value)
+    if not np.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be positive, got {value}")
+    return value
+
+
+@dataclass(frozen=True)
+class BacksteppingTerms:
+    """The intermediate signals of the backstepping design at one state."""
+
+    delta: float
+    K: float
+    K_prime: float
+    f2: float          # dz2/dt from the model, Eq. (20)
+    h: float
+    h_prime: float
+    h_second: float
+    alpha1: float      # Eq. (13)
+    alpha1_dot: float
+    eps3: float        # Eq. (19)
+    eps3_dot: float    # f3 of Eq. (25)
+    eps4: float        # Eq. (24)
+
+
+class BacksteppingLaw:
+    """The full-state backstepping law u(z) of Eq. (30) and its Lyapunov function V3 (Eq. 28).
+
+    ``u`` is chosen so that d eps4/dt = -k4 eps4 exactly, which gives
+    dV3/dt = -W - k3 p3 eps3^2 - k4 p4 eps4^2 + p3 eps3 eps4 <= 0 for p4 >= p3 / (4 k3 k4) (Eq. 31).
+    """
+
+    def __init__(self, mass, stiffness, damping, contact_model: ContactModel,
+                 damping_function: DampingFunction, k3=20.0, k4=20.0, p3=40000.0, p4=None):
+        self.mass = _require_positive("mass", mass)
+        self.stiffness = _require_positive("stiffness", stiffness)
+        damping = float(damping)
+        if not np.isfinite(damping) or damping < 0:
+            raise ValueError(f"damping must be non-negative, got {damping}")
+        self.damping = damping
+        self.contact_model = contact_model
+        self.damping_function = damping_function
+        self.k3 = _require_positive("k3", k3)
+        self.k4 = _require_positive("k4", k4)
+        self.p3 = _require_positive("p3", p3)
+        smallest_p4 = self.p3 / (4.0 * self.k3 * self.k4)
+        if p4 is None:
+            p4 = smallest_p4
+        p4 = _require_positive("p4", p4)
+        if p4 < smallest_p4 * (1.0 - 1e-12):
+            raise ValueError(
+                f"p4 must be >= p3 / (4 k3 k4) = {smallest_p4:.6g} for dV3/dt <= 0, got {p4:.6g}")
+        self.p4 = p4
+
+    def environment_acceleration(self, z1, z2, delta):
+        """dz2/dt of the model: (-k z1 - d z2 + Psi(delta)) / m."""
+        force = float(self.contact_model.force(delta))
+        return (-self.stiffness * z1 - self.damping * z2 + force) / self.mass
+
+    def terms(self, z) -> BacksteppingTerms:
+        z1, z2, z3, z4 = (float(value) for value in z)
+        delta = z3 - z1
+        K = float(self.contact_model.stiffness(delta))
+        K_prime = float(self.contact_model.stiffness_derivative(delta))
+        f2 = self.environment_acceleration(z1, z2, delta)
+        h = self.damping_function.value(z2)
+        h_prime = self.damping_function.derivative(z2)
+        h_second = self.damping_function.second_derivative(z2)
+        alpha1 = z1 + h
+        alpha1_dot = z2 + h_prime * f2
+        eps3 = z3 - alpha1
+        eps3_dot = z4 - alpha1_dot
+        eps4 = eps3_dot + self.k3 * eps3 + K * z2 / self.p3
+        return BacksteppingTerms(delta, K, K_prime, f2, h, h_prime, h_second, alpha1, alpha1_dot,
+                                 eps3, eps3_dot, eps4)
+
+    def delta_rate(self, z, t: BacksteppingTerms):
+        """d delta / dt = z4 - z2, the factor of Psi'(delta) in the time derivative of f2."""
+        return z[3] - z[1]
+
+    def alpha1_second_derivative(self, z, t: BacksteppingTerms):
+        """d^2 alpha1 / dt^2 = f2 + h'' f2^2 + h' df2/dt (the corrected Eq. 27), without the u term
+        (alpha1 does not depend on z4, so its second derivative does not contain u)."""
+        contact_slope = t.K_prime * t.delta + t.K
+        f2_dot = (-self.stiffness * z[1] - self.damping * t.f2
+                  + contact_slope * self.delta_rate(z, t)) / self.mass
+        return t.f2 + t.h_second * t.f2**2 + t.h_prime * f2_dot
+
+    def control(self, z):
+        """u of Eq. (30): d eps4/dt = u - alpha1'' + k3 eps3' + d(K z2)/dt / p3 = -k4 eps4."""
+        z = np.asarray(z, dtype=float)
+        t = self.terms(z)
+        stiffness_rate = t.K_prime * self.delta_rate(z, t)
+        force_term_rate = (stiffness_rate * z[1] + t.K * t.f2) / self.p3
+        return (-self.k4 * t.eps4 + self.alpha1_second_derivative(z, t)
+                - self.k3 * t.eps3_dot - force_term_rate)
+
+    def lyapunov(self, z):
+        """V3 = k z1^2/2 + m z2^2/2 + p3 eps3^2/2 + p4 eps4^2/2, in J."""
+        t = self.terms(z)
+        return (0.5 * self.stiffness * z[0] ** 2 + 0.5 * self.mass * z[1] ** 2
+                + 0.5 * self.p3 * t.eps3**2 + 0.5 * self.p4 * t.eps4**2)
+
+    def lyapunov_rate_bound(self, z):
+        """The right-hand side of Eq. (31): -W - k3 p3 eps3^2 - k4 p4 eps4^2 + p3 eps3 eps4."""
+        t = self.terms(z)
+        W = self.damping * z[1] ** 2 - z[1] * t.K * t.h
+        return (-W - self.k3 * self.p3 * t.eps3**2 - self.k4 * self.p4 * t.eps4**2
+                + self.p3 * t.eps3 * t.eps4)
+
+
+class HoverLaw:
+    """The approach law used before the damping controller starts: a PD hold of the tool at
+    ``position`` (a z3 value), u = -stiffness (z3 - position) - damping z4 (per unit mass)."""
+
+    def __init__(self, position=-0.05, stiffness=400.0, damping=40.0):
+        self.position = float(position)
+        self.stiffness = _require_positive("hover stiffness", stiffness)
+        self.damping = _require_positive("hover damping", damping)
+
+    def control(self, z3, z4):
+        return -self.stiffness * (z3 - self.position) - self.damping * z4
+
+
+class FullStateBacksteppingController(LeafSystem):
+    """The full-state backstepping damping controller of Section III-A (Eq. 30), continuous time.
+
+    .. pydrake_system::
+
+        name: FullStateBacksteppingController
+        input_ports:
+        - environment_state
+        - tool_state
+        output_ports:
+        - tool_acceleration
+
+    ``environment_state`` is [z1, z2], ``tool_state`` is [z3, z4]; ``tool_acceleration`` is u (m/s^2),
+    with direct feedthrough. ``mass``, ``stiffness``, ``damping`` and ``contact_model`` are the
+    controller's model of the environment, which may differ from the simulated one. Before
+    ``start_time`` the output is the ``hover`` law (a :class:`HoverLaw`), from it on Eq. (30).
+    """
+
+    def __init__(self, mass, stiffness, damping, contact_model, damping_function,
+                 k3=20.0, k4=20.0, p3=40000.0, p4=None, start_time=0.0, hover=None):
+        super().__init__()
+        self.law = BacksteppingLaw(mass, stiffness, damping, contact_model, damping_function,
+                                   k3=k3, k4=k4, p3=p3, p4=p4)
+        if not np.isfinite(start_time) or start_time < 0:
+            raise ValueError(f"start_time must be non-negative, got {start_time}")
+        self.start_time = float(start_time)
+        self.hover = hover if hover is not None else HoverLaw()
+        self._environment_state = self.DeclareVectorInputPort("environment_state", 2)
+        self._tool_state = self.DeclareVectorInputPort("tool_state", 2)
+        self._tool_acceleration = self.DeclareVectorOutputPort(
+            "tool_acceleration", 1, self._calc_tool_acceleration)
+
+    def get_environment_state_input_port(self):
+        return self._environment_state
+
+    def get_tool_state_input_port(self):
+        return self._tool_state
+
+    def get_tool_acceleration_output_port(self):
+        return self._tool_acceleration
+
+    @property
+    def p4(self):
+        return self.law.p4
+
+    def lyapunov(self, z):
+        """V3 at z = [z1, z2, z3, z4]."""
+        return self.law.lyapunov(np.asarray(z, dtype=float))
+
+    def _calc_tool_acceleration(self, context, output: BasicVector):
+        tool = self._tool_state.Eval(context)
+        if context.get_time() < self.start_time:
+            output.SetAtIndex(0, self.hover.control(tool[0], tool[1]))
+            return
+        z = np.concatenate([self._environment_state.Eval(context), tool])
+        output.SetAtIndex(0, self.law.control(z))
