@@ -180,14 +180,31 @@ def add_camera(builder, scene_graph, config=None, name="camera"):
                   camera_info=info)
 
 
-def make_tracker(config=None, box_size=0.4, R_WB=None, **tracker_options):
-    """The BoxEdgeTracker for images of this camera (same intrinsics and X_WC)."""
+# Where Drake 1.51's RenderEngineVtk actually puts the principal point, in
+# pixel-centre coordinates, relative to CameraInfo's (center_x, center_y):
+# half a pixel up and to the left (measured: tracking clean renders with the
+# CameraInfo values is biased by ~1.5 mm at 1.5 m, with this offset by
+# < 0.1 mm; tests/test_camera.py checks it).
+RENDER_PRINCIPAL_POINT_OFFSET = (-0.5, -0.5)
+
+
+def tracker_intrinsics(config=None):
+    """(fx, fy, cx, cy) of the rendered images, pixel centres at integers."""
     config = (config or CameraConfig()).validate()
     info = config.camera_info()
+    return (info.focal_x(), info.focal_y(),
+            info.center_x() + RENDER_PRINCIPAL_POINT_OFFSET[0],
+            info.center_y() + RENDER_PRINCIPAL_POINT_OFFSET[1])
+
+
+def make_tracker(config=None, box_size=0.4, R_WB=None, **tracker_options):
+    """The BoxEdgeTracker for images of this camera (same intrinsics, as
+    rendered, and X_WC)."""
+    config = (config or CameraConfig()).validate()
+    fx, fy, cx, cy = tracker_intrinsics(config)
     return BoxEdgeTracker(
-        width=info.width(), height=info.height(),
-        fx=info.focal_x(), fy=info.focal_y(),
-        cx=info.center_x(), cy=info.center_y(),
+        width=int(config.width), height=int(config.height),
+        fx=fx, fy=fy, cx=cx, cy=cy,
         X_WC=config.X_WC().GetAsMatrix4(),
         box_size=box_size,
         R_WB=None if R_WB is None else np.asarray(

@@ -31,6 +31,8 @@ class ContactModel:
 
     def force(self, delta):
         """Psi(delta) = K(delta) delta, in N (zero out of contact)."""
+        if np.ndim(delta) == 0:
+            return self.stiffness(delta) * float(delta)
         return self.stiffness(delta) * np.asarray(delta, dtype=float)
 
     def force_derivative(self, delta):
@@ -50,9 +52,13 @@ class LinearContact(ContactModel):
         self.stiffness_value = _require_positive("stiffness", stiffness)
 
     def stiffness(self, delta):
+        if np.ndim(delta) == 0:
+            return self.stiffness_value if delta > 0 else 0.0
         return np.where(np.asarray(delta) > 0, self.stiffness_value, 0.0) * 1.0
 
     def stiffness_derivative(self, delta):
+        if np.ndim(delta) == 0:
+            return 0.0
         return np.zeros_like(np.asarray(delta, dtype=float))
 
     def inverse(self, force):
@@ -86,9 +92,17 @@ class SmoothLinearContact(ContactModel):
         self.transition = _require_positive("transition", transition)
 
     def stiffness(self, delta):
+        if np.ndim(delta) == 0:
+            x = min(max(float(delta) / self.transition, 0.0), 1.0)
+            return self.stiffness_value * x**3 * (x * (6.0 * x - 15.0) + 10.0)
         return self.stiffness_value * _smootherstep(np.asarray(delta, dtype=float) / self.transition)
 
     def stiffness_derivative(self, delta):
+        if np.ndim(delta) == 0:
+            x = float(delta) / self.transition
+            if x <= 0.0 or x >= 1.0:
+                return 0.0
+            return self.stiffness_value / self.transition * 30.0 * x**2 * (x - 1.0) ** 2
         x = np.asarray(delta, dtype=float) / self.transition
         return self.stiffness_value / self.transition * _smootherstep_derivative(x)
 

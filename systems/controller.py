@@ -164,8 +164,8 @@ class FullStateBacksteppingController(LeafSystem):
         super().__init__()
         self.law = BacksteppingLaw(mass, stiffness, damping, contact_model, damping_function,
                                    k3=k3, k4=k4, p3=p3, p4=p4)
-        if not np.isfinite(start_time) or start_time < 0:
-            raise ValueError(f"start_time must be non-negative, got {start_time}")
+        if np.isnan(start_time) or start_time < 0:
+            raise ValueError(f"start_time must be non-negative (inf: never), got {start_time}")
         self.start_time = float(start_time)
         self.hover = hover if hover is not None else HoverLaw()
         self._environment_state = self.DeclareVectorInputPort("environment_state", 2)

@@ -59,6 +59,8 @@ class DampingFunction:
             [a * (w1 - w0 / 2), a, -a / (2 * self.saturation_blend)],
             [self.saturation, 0.0, 0.0],
         ])
+        self._scalar_coefficients = [tuple(map(float, row)) for row in self._coefficients]
+        self._scalar_joints = [float(j) for j in self.joints]
 
     def _pieces(self, w):
         index = np.clip(np.searchsorted(self.joints, w, side="right") - 1, 0, 3)
@@ -75,7 +77,28 @@ class DampingFunction:
             return c[..., 1] + 2 * s * c[..., 2]
         return 2 * c[..., 2]
 
+    def _evaluate_scalar(self, v, order):
+        w = abs(v)
+        if v > 0 and not self.two_sided:
+            return 0.0
+        index = 0
+        while index < 3 and w >= self.joints[index + 1]:
+            index += 1
+        c0, c1, c2 = self._scalar_coefficients[index]
+        s = w - self._scalar_joints[index]
+        if order == 0:
+            value = c0 + s * (c1 + s * c2)
+        elif order == 1:
+            value = c1 + 2.0 * s * c2
+        else:
+            value = 2.0 * c2
+        if v > 0:
+            return -value
+        return -value if order == 1 else value
+
     def _evaluate(self, v, order):
+        if np.ndim(v) == 0:
+            return self._evaluate_scalar(float(v), order)
         v = np.asarray(v, dtype=float)
         w = np.abs(v)
         value = self._one_sided(w, order)

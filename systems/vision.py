@@ -225,6 +225,10 @@ class BoxEdgeTracker:
 
         self._corners_B = 0.5 * size[None, :] * _CORNER_SIGNS
         self._half = 0.5 * size
+        self._R_CB = self.R_CW @ self.R_WB
+        self._corners_C_at_origin = self._corners_B @ self._R_CB.T
+        self._p_BC_at_origin = self.R_WB.T @ self.p_WC
+        self._layouts = {}
         # Offsets of the parallel profile lines along the edge (pixels).
         self._line_offsets = (np.arange(self.profile_lines, dtype=float)
                               - 0.5 * (self.profile_lines - 1))
@@ -236,7 +240,7 @@ class BoxEdgeTracker:
     # ----------------------------------------------------------------- model
     def project(self, points_W):
         """Full-resolution pixel coordinates (Nx2) and depths (N) of world points."""
-        points_C = points_W @ self.R_CW.T + self.t_CW
+        points_C = np.asarray(points_W, dtype=float) @ self.R_CW.T + self.t_CW
         z = points_C[:, 2]
         safe_z = np.where(z > 1e-9, z, np.nan)
         u = self.fx * points_C[:, 0] / safe_z + self.cx
@@ -244,9 +248,10 @@ class BoxEdgeTracker:
         return np.column_stack([u, v]), z
 
     def visible_edges(self, position):
-        """Indices (into the 12 box edges) of the visible edges at ``position``,
-        and for each whether it is a silhouette edge."""
-        p_BC = self.R_WB.T @ (self.p_WC - np.asarray(position, dtype=float))
+        """Indices (into the 12 box edges) of the edges visible at ``position``,
+        and for each whether it is a silhouette edge (one adjacent face
+        visible) rather than an interior one (two)."""
+        p_BC = self._p_BC_at_origin - self.R_WB.T @ np.asarray(position, dtype=float)
         face_visible = _FACE_SIGN * p_BC[_FACE_AXIS] > self._half[_FACE_AXIS]
         a = face_visible[_EDGES[:, 2]]
         b = face_visible[_EDGES[:, 3]]
@@ -263,73 +268,103 @@ class BoxEdgeTracker:
         in_front = (z[_EDGES[edges, 0]] > 0) & (z[_EDGES[edges, 1]] > 0)
         return segments[in_front]
 
+    def _sample_layout(self, edges, counts):
+        """Box-frame sample points and their owning edge (index into
+        ``edges``), evenly spread over the part of each edge away from its
+        corners; cached, since the layout repeats from frame to frame."""
+        key = (edges.tobytes(), counts.tobytes())
+        layout = self._layouts.get(key)
+        if layout is None:
+            owner = np.repeat(np.arange(edges.size), counts)
+            first = np.cumsum(counts) - counts
+            rank = np.arange(owner.size) - first[owner]
+            t = self.corner_margin + (1.0 - 2.0 * self.corner_margin) * (
+                (rank + 0.5) / counts[owner])
+            start = self._corners_B[_EDGES[edges, 0]][owner]
+            end = self._corners_B[_EDGES[edges, 1]][owner]
+            layout = (start + (end - start) * t[:, None], owner)
+            if len(self._layouts) > 512:
+                self._layouts.clear()
+            self._layouts[key] = layout
+        return layout
+
     def _samples(self, position, level):
-        """Edge samples at ``position`` for pyramid ``level``: world points,
-        full-res pixels, unit normals, edge directions and edge indices."""
-        scale = 0.5 ** level
+        """Edge samples at ``position`` for pyramid ``level``: full-resolution
+        pixels (Nx2), Jacobian rows n^T du/dp (Nx3, pixels per metre), unit
+        edge tangents and normals (Nx2) and box-edge indices (N); None if no
+        edge is usable."""
         edges, _ = self.visible_edges(position)
-        corners_W = position + self._corners_B @ self.R_WB.T
-        uv, z = self.project(corners_W)
-        start, end = _EDGES[edges, 0], _EDGES[edges, 1]
-        if edges.size == 0 or np.any(z[start] <= 0) or np.any(z[end] <= 0):
-            return None
-        direction = uv[end] - uv[start]
-        length = np.hypot(direction[:, 0], direction[:, 1])
-        keep = length * scale > 2.0
-        edges, start, end, direction, length = (
-            edges[keep], start[keep], end[keep], direction[keep], length[keep])
         if edges.size == 0:
             return None
+        c_C = self.R_CW @ position + self.t_CW
+        corners_C = self._corners_C_at_origin + c_C
+        z = corners_C[:, 2]
+        if np.any(z <= 1e-3):
+            return None
+        u = self.fx * corners_C[:, 0] / z + self.cx
+        v = self.fy * corners_C[:, 1] / z + self.cy
+        start, end = _EDGES[edges, 0], _EDGES[edges, 1]
+        du = u[end] - u[start]
+        dv = v[end] - v[start]
+        length = np.hypot(du, dv)
+        scale = 0.5 ** level
         usable = length * scale * (1.0 - 2.0 * self.corner_margin)
         counts = np.clip((usable / self.sample_spacing).astype(int) + 1,
                          2, self.max_samples_per_edge)
-        edge_of_sample = np.repeat(np.arange(edges.size), counts)
-        # Parameter t of each sample, evenly spread over the usable part.
-        first = np.cumsum(counts) - counts
-        rank = np.arange(edge_of_sample.size) - first[edge_of_sample]
-        t = self.corner_margin + (1.0 - 2.0 * self.corner_margin) * (
-            (rank + 0.5) / counts[edge_of_sample])
-        points_W = (corners_W[start][edge_of_sample] * (1.0 - t)[:, None]
-                    + corners_W[end][edge_of_sample] * t[:, None])
-        tangent = direction / length[:, None]
-        tangent = tangent[edge_of_sample]
-        normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
-        return points_W, tangent, normal, edges[edge_of_sample]
-
-    def _jacobian(self, points_W, normal):
-        """Rows n^T du/dp (full-resolution pixels per metre), one per sample."""
-        points_C = points_W @ self.R_CW.T + self.t_CW
+        keep = length * scale > 4.0
+        if not np.any(keep):
+            return None
+        edges, counts, du, dv, length = (
+            edges[keep], counts[keep], du[keep], dv[keep], length[keep])
+        points_B, owner = self._sample_layout(edges, counts)
+        points_C = points_B @ self._R_CB.T + c_C
         x, y, z = points_C[:, 0], points_C[:, 1], points_C[:, 2]
         inv_z = 1.0 / z
-        # d(u, v)/d(point_C) projected on the normal, then rotated to world.
-        row_C = np.column_stack([
-            normal[:, 0] * self.fx * inv_z,
-            normal[:, 1] * self.fy * inv_z,
-            -(normal[:, 0] * self.fx * x + normal[:, 1] * self.fy * y) * inv_z * inv_z])
-        return row_C @ self.R_CW, np.column_stack(
-            [self.fx * x * inv_z + self.cx, self.fy * y * inv_z + self.cy])
+        uv = np.empty((owner.size, 2))
+        uv[:, 0] = self.fx * x * inv_z + self.cx
+        uv[:, 1] = self.fy * y * inv_z + self.cy
+        tangent = np.empty((edges.size, 2))
+        tangent[:, 0] = du / length
+        tangent[:, 1] = dv / length
+        tangent = tangent[owner]
+        nu, nv = -tangent[:, 1], tangent[:, 0]
+        normal = np.column_stack([nu, nv])
+        # n^T d(u, v)/d(point_C), then rotated to the world frame.
+        row_C = np.empty((owner.size, 3))
+        row_C[:, 0] = nu * self.fx * inv_z
+        row_C[:, 1] = nv * self.fy * inv_z
+        row_C[:, 2] = -(nu * self.fx * x + nv * self.fy * y) * inv_z * inv_z
+        return uv, row_C @ self.R_CW, tangent, normal, edges[owner]
 
     # ----------------------------------------------------------- measurement
     def _search(self, image, uv_level, tangent, normal):
-        """Signed sub-pixel distance (level pixels) along ``normal`` from each
-        sample to the strongest intensity step, NaN where there is none."""
-        h, w = image.shape
-        steps = self._profile_steps
-        # Points: sample x line x step.
-        px = (uv_level[:, 0, None, None] + self._line_offsets[None, :, None] * tangent[:, 0, None, None]
-              + steps[None, None, :] * normal[:, 0, None, None])
-        py = (uv_level[:, 1, None, None] + self._line_offsets[None, :, None] * tangent[:, 1, None, None]
-              + steps[None, None, :] * normal[:, 1, None, None])
-        x0 = np.floor(px)
-        y0 = np.floor(py)
+        """Signed sub-pixel distance (pixels of the level) along ``normal``
+        from each sample to the strongest intensity step in the profile, NaN
+        where no step reaches ``min_gradient``.
+
+        The profile is the mean of ``profile_lines`` parallel lines, each
+        sampled bilinearly at unit steps; the gradient is the central
+        difference, and its peak is refined by a parabola through the peak
+        and its two neighbours.
+        """
+        w = image.shape[1]
+        lines = self._line_offsets[None, :, None]
+        steps = self._profile_steps[None, None, :]
+        px = (uv_level[:, 0, None, None] + lines * tangent[:, 0, None, None]
+              + steps * normal[:, 0, None, None])
+        py = (uv_level[:, 1, None, None] + lines * tangent[:, 1, None, None]
+              + steps * normal[:, 1, None, None])
+        # Coordinates are >= 0 inside the margins, so truncation is floor.
+        x0 = px.astype(np.intp)
+        y0 = py.astype(np.intp)
         ax = (px - x0).astype(np.float32)
         ay = (py - y0).astype(np.float32)
-        index = y0.astype(np.intp) * w + x0.astype(np.intp)
+        index = y0 * w + x0
         flat = image.reshape(-1)
         v00 = flat[index]
         v01 = flat[index + 1]
         v10 = flat[index + w]
-        v11 = flat[index + w + 1]
+        v11 = flat[index + (w + 1)]
         top = v00 + ax * (v01 - v00)
         bottom = v10 + ax * (v11 - v10)
         profile = (top + ay * (bottom - top)).mean(axis=1)
@@ -345,30 +380,38 @@ class BoxEdgeTracker:
         a = gradient[rows, best]
         b = gradient[rows, best + 1]
         c = gradient[rows, best + 2]
-        curvature = a - 2.0 * b + c
-        offset = np.where(curvature < 0.0, 0.5 * (a - c) / np.where(curvature < 0.0, curvature, -1.0), 0.0)
-        distance = (best + 1 - self.search_half_width) + np.clip(offset, -0.5, 0.5)
+        curvature = np.minimum(a - 2.0 * b + c, -1e-6)
+        offset = np.clip(0.5 * (a - c) / curvature, -0.5, 0.5)
+        distance = (best + (1 - self.search_half_width)) + offset
         return np.where(found, distance, np.nan)
 
     def _solve(self, J, d, level):
-        """Tukey IRLS for dp in d = J dp; returns dp, weights, residuals, scale."""
+        """Tukey IRLS for dp in d = J dp; returns dp, weights, residuals, scale.
+
+        The residual scale is re-estimated on every iteration as 1.4826 times
+        the median absolute residual (floored at ``min_scale``, doubled per
+        pyramid level), so the first iterations, whose residuals still hold
+        the prediction error, weight nearly everything and later ones reject
+        outliers.
+        """
         floor = self.min_scale * 2.0 ** level
+        middle = d.size // 2
         dp = np.zeros(3)
         residual = d
-        weights = np.ones_like(d)
         scale = floor
         for _ in range(self.iterations):
-            scale = max(1.4826 * np.median(np.abs(residual)), floor)
+            magnitude = np.abs(residual)
+            scale = max(1.4826 * np.partition(magnitude, middle)[middle], floor)
             weights = _tukey_weights(residual, self.tukey_c * scale)
             Jw = J * weights[:, None]
-            H = Jw.T @ J
-            if np.linalg.cond(H) > 1e12:
+            try:
+                new_dp = np.linalg.solve(Jw.T @ J, Jw.T @ d)
+            except np.linalg.LinAlgError:
                 break
-            new_dp = np.linalg.solve(H, Jw.T @ d)
             residual = d - J @ new_dp
-            converged = np.max(np.abs(new_dp - dp)) < 1e-7
+            step = np.max(np.abs(new_dp - dp))
             dp = new_dp
-            if converged:
+            if step < 1e-6:
                 break
         weights = _tukey_weights(residual, self.tukey_c * scale)
         return dp, weights, residual, scale
@@ -404,33 +447,35 @@ class BoxEdgeTracker:
             return self._invalid(prediction, "box not in front of the camera")
 
         position = prediction.copy()
-        rounds = [level for level in range(self.scales - 1, 0, -1)] + [0] * self.final_rounds
+        rounds = list(range(self.scales - 1, 0, -1)) + [0] * self.final_rounds
+        margin = (self.search_half_width + 2 + self.border_margin
+                  + 0.5 * (self.profile_lines - 1))
         last = None
         for level in rounds:
             samples = self._samples(position, level)
             if samples is None:
                 return self._invalid(position, "no visible box edge in the image")
-            points_W, tangent, normal, edge_index = samples
-            J, uv = self._jacobian(points_W, normal)
+            uv, J, tangent, normal, edge_index = samples
             scale = 0.5 ** level
             uv_level = uv * scale
             h, w = pyramid[level].shape
-            margin = (self.search_half_width + 1 + self.border_margin
-                      + 0.5 * (self.profile_lines - 1) + 1.0)
             inside = ((uv_level[:, 0] >= margin) & (uv_level[:, 0] <= w - 1 - margin)
                       & (uv_level[:, 1] >= margin) & (uv_level[:, 1] <= h - 1 - margin))
-            if np.count_nonzero(inside) < self.min_edges:
+            count = int(np.count_nonzero(inside))
+            if count < self.min_edges:
                 return self._invalid(
                     position, f"too few edge points inside the image "
-                    f"({np.count_nonzero(inside)} < {self.min_edges})")
-            J, uv, tangent, normal, edge_index = (
-                J[inside], uv[inside], tangent[inside], normal[inside], edge_index[inside])
-            distance = self._search(pyramid[level], uv_level[inside], tangent, normal)
+                    f"({count} < {self.min_edges})")
+            if count < inside.size:
+                uv, J, tangent, normal, edge_index, uv_level = (
+                    uv[inside], J[inside], tangent[inside], normal[inside],
+                    edge_index[inside], uv_level[inside])
+            distance = self._search(pyramid[level], uv_level, tangent, normal)
             found = np.isfinite(distance)
-            if np.count_nonzero(found) < self.min_edges:
+            count = int(np.count_nonzero(found))
+            if count < self.min_edges:
                 return self._invalid(
-                    position, f"too few image edges found "
-                    f"({np.count_nonzero(found)} < {self.min_edges})")
+                    position, f"too few image edges found ({count} < {self.min_edges})")
             d = distance[found] / scale
             dp, weights, residual, robust_scale = self._solve(J[found], d, level)
             position = position + dp

@@ -12,6 +12,7 @@ from pydrake.geometry import (
     GeometryInstance,
     IllustrationProperties,
     PerceptionProperties,
+    RenderLabel,
     Rgba,
 )
 from pydrake.math import RigidTransform, RotationMatrix
@@ -96,7 +97,7 @@ class WorkpieceGeometry(LeafSystem):
         perception = PerceptionProperties()
         perception.AddProperty("phong", "diffuse", Rgba(1.0, 1.0, 1.0, 1.0))
         perception.AddProperty("phong", "diffuse_map", str(texture_path))
-        perception.AddProperty("label", "id", 1)
+        perception.AddProperty("label", "id", RenderLabel(1))
         box.set_perception_properties(perception)
         self._geometry_id = scene_graph.RegisterGeometry(
             self._source_id, self._frame_id, box)

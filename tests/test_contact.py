@@ -1,0 +1,72 @@
+import numpy as np
+import pytest
+
+from systems.contact import ContactForce, HertzContact, LinearContact, SmoothLinearContact
+
+MODELS = [LinearContact(10000.0), SmoothLinearContact(20000.0, 0.0005),
+          SmoothLinearContact(5000.0, 0.003), HertzContact(2.0e6, 1.5), HertzContact(1.0e4, 1.0)]
+DELTA = np.linspace(-0.01, 0.01, 4001)
+
+
+@pytest.mark.parametrize("model", MODELS, ids=repr)
+def test_properties_8_to_11(model):
+    K = model.stiffness(DELTA)
+    assert np.all(K >= 0)                                      # (8)
+    assert np.all(K[DELTA < 0] == 0)                           # (9)
+    assert np.all(np.isfinite(K)) and K.max() < np.inf         # (10) on the range
+    slope = model.force_derivative(DELTA[DELTA > 0])
+    assert np.all(slope > 0)                                   # (11)
+    force = model.force(DELTA)
+    assert np.all(np.diff(force[DELTA > 0]) > 0)
+
+
+@pytest.mark.parametrize("model", MODELS, ids=repr)
+def test_inverse_undoes_force(model):
+    delta = DELTA[DELTA > 1e-7]
+    np.testing.assert_allclose(model.inverse(model.force(delta)), delta, rtol=1e-9, atol=1e-15)
+    assert model.inverse(0.0) == 0.0
+    assert model.inverse(-3.0) == 0.0
+
+
+@pytest.mark.parametrize("model", MODELS[1:], ids=repr)
+def test_stiffness_derivative_matches_finite_differences(model):
+    delta = np.linspace(1e-5, 0.008, 500)
+    step = 1e-8
+    numeric = (model.stiffness(delta + step) - model.stiffness(delta - step)) / (2 * step)
+    np.testing.assert_allclose(model.stiffness_derivative(delta), numeric, rtol=1e-5,
+                               atol=1e-3 * model.stiffness(0.008))
+
+
+def test_hand_computed_values():
+    assert LinearContact(10000.0).force(0.002) == pytest.approx(20.0)
+    smooth = SmoothLinearContact(20000.0, 0.001)
+    assert smooth.stiffness(0.0005) == pytest.approx(10000.0)   # smootherstep(1/2) = 1/2
+    assert smooth.force(0.002) == pytest.approx(40.0)
+    assert smooth.stiffness_derivative(0.0005) == pytest.approx(20000.0 / 0.001 * 30 / 16)
+    hertz = HertzContact(1.0e6, 1.5)
+    assert hertz.force(1e-4) == pytest.approx(1.0e6 * 1e-6)
+    assert hertz.stiffness_derivative(1e-4) == pytest.approx(0.5e6 / 1e-2)
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: LinearContact(-1.0), "stiffness"),
+    (lambda: LinearContact(0.0), "stiffness"),
+    (lambda: SmoothLinearContact(1000.0, 0.0), "transition"),
+    (lambda: HertzContact(-5.0, 1.5), "coefficient"),
+    (lambda: HertzContact(1.0e6, 0.5), "exponent"),
+])
+def test_constructors_reject_parameters_that_break_the_properties(make, message):
+    with pytest.raises(ValueError, match=message):
+        make()
+
+
+def test_contact_force_system():
+    system = ContactForce(LinearContact(10000.0))
+    context = system.CreateDefaultContext()
+    system.get_environment_state_input_port().FixValue(context, [0.001, 0.3])
+    system.get_tool_state_input_port().FixValue(context, [0.0035, -0.1])
+    assert system.get_contact_force_output_port().Eval(context)[0] == pytest.approx(25.0)
+    system.get_tool_state_input_port().FixValue(context, [0.0005, -0.1])
+    assert system.get_contact_force_output_port().Eval(context)[0] == 0.0
+    assert system.GetInputPort("environment_state").size() == 2
+    assert system.GetOutputPort("contact_force").size() == 1

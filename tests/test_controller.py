@@ -1,0 +1,106 @@
+import numpy as np
+import pytest
+
+from systems.contact import HertzContact, LinearContact, SmoothLinearContact
+from systems.controller import BacksteppingLaw, FullStateBacksteppingController, HoverLaw
+from systems.damping import DampingFunction
+
+
+def make_law(contact=None, damping_function=None, **gains):
+    contact = contact or SmoothLinearContact(10000.0, 0.0005)
+    damping_function = damping_function or DampingFunction(10000.0)
+    return BacksteppingLaw(10.0, 2000.0, 3.0, contact, damping_function, **gains)
+
+
+def closed_loop_rate(law, z):
+    u = law.control(z)
+    return np.array([z[1], law.environment_acceleration(z[0], z[1], z[2] - z[0]), z[3], u])
+
+
+def random_states(rng, count):
+    z1 = rng.uniform(-0.02, 0.02, count)
+    return np.column_stack([z1, rng.uniform(-0.3, 0.3, count),
+                            z1 + rng.uniform(-0.01, 0.004, count), rng.uniform(-0.3, 0.3, count)])
+
+
+@pytest.mark.parametrize("contact", [SmoothLinearContact(10000.0, 0.0005), HertzContact(3e6, 1.5),
+                                     SmoothLinearContact(20000.0, 0.002)], ids=repr)
+@pytest.mark.parametrize("gains", [dict(), dict(k3=10.0, k4=30.0, p3=20000.0, p4=50.0),
+                                   dict(k3=40.0, k4=5.0, p3=80000.0)])
+def test_control_makes_eps4_decay_at_rate_k4(contact, gains):
+    """The defining property of Eq. (30): d eps4/dt = -k4 eps4 along the closed loop, checked by
+    differentiating eps4 numerically along the closed-loop vector field."""
+    law = make_law(contact, **gains)
+    rng = np.random.default_rng(7)
+    step = 1e-7
+    for z in random_states(rng, 200):
+        zdot = closed_loop_rate(law, z)
+        numeric = (law.terms(z + step * zdot).eps4 - law.terms(z - step * zdot).eps4) / (2 * step)
+        expected = -law.k4 * law.terms(z).eps4
+        assert numeric == pytest.approx(expected, rel=1e-5, abs=1e-5)
+
+
+def test_lyapunov_rate_is_equation_31_and_non_positive():
+    law = make_law()
+    rng = np.random.default_rng(3)
+    step = 1e-7
+    for z in random_states(rng, 300):
+        zdot = closed_loop_rate(law, z)
+        numeric = (law.lyapunov(z + step * zdot) - law.lyapunov(z - step * zdot)) / (2 * step)
+        bound = law.lyapunov_rate_bound(z)
+        assert numeric == pytest.approx(bound, rel=1e-5, abs=1e-6)
+        assert bound <= 1e-9
+
+
+def test_terms_by_hand():
+    law = make_law(LinearContact(10000.0), DampingFunction(10000.0))
+    z = np.array([0.01, 0.1, 0.013, 0.0])   # moving away: h = 0
+    t = law.terms(z)
+    assert t.delta == pytest.approx(0.003)
+    assert t.f2 == pytest.approx((-2000 * 0.01 - 3 * 0.1 + 30.0) / 10.0)
+    assert t.h == 0.0 and t.alpha1 == pytest.approx(0.01)
+    assert t.eps3 == pytest.approx(0.003)
+    assert t.eps4 == pytest.approx(-0.1 + 20 * 0.003 + 10000 * 0.1 / 40000)
+    V = 0.5 * 2000 * 0.01**2 + 0.5 * 10 * 0.1**2 + 0.5 * 40000 * 0.003**2 + 0.5 * 25 * t.eps4**2
+    assert law.lyapunov(z) == pytest.approx(V)
+
+
+def test_p4_defaults_to_smallest_admissible_and_smaller_is_rejected():
+    law = make_law(k3=20.0, k4=20.0, p3=40000.0)
+    assert law.p4 == pytest.approx(25.0)
+    with pytest.raises(ValueError, match="p4 must be >= p3 / \\(4 k3 k4\\)"):
+        make_law(p4=24.0)
+    for name in ("k3", "k4", "p3"):
+        with pytest.raises(ValueError, match=name):
+            make_law(**{name: 0.0})
+    with pytest.raises(ValueError, match="mass"):
+        BacksteppingLaw(-1.0, 2000.0, 3.0, LinearContact(1e4), DampingFunction(1e4))
+
+
+def test_leaf_system_ports_and_output():
+    contact = SmoothLinearContact(10000.0, 0.0005)
+    h = DampingFunction(10000.0)
+    controller = FullStateBacksteppingController(10.0, 2000.0, 3.0, contact, h)
+    context = controller.CreateDefaultContext()
+    z = np.array([0.005, -0.1, 0.006, -0.05])
+    controller.get_environment_state_input_port().FixValue(context, z[:2])
+    controller.get_tool_state_input_port().FixValue(context, z[2:])
+    u = controller.get_tool_acceleration_output_port().Eval(context)[0]
+    assert u == pytest.approx(controller.law.control(z))
+    assert controller.lyapunov(z) == pytest.approx(controller.law.lyapunov(z))
+    assert controller.HasDirectFeedthrough(0, 0)
+
+
+def test_hover_law_before_start_time():
+    hover = HoverLaw(position=-0.05, stiffness=400.0, damping=40.0)
+    controller = FullStateBacksteppingController(
+        10.0, 2000.0, 3.0, LinearContact(1e4), DampingFunction(1e4), start_time=2.0, hover=hover)
+    context = controller.CreateDefaultContext()
+    controller.get_environment_state_input_port().FixValue(context, [0.01, 0.0])
+    controller.get_tool_state_input_port().FixValue(context, [-0.04, 0.1])
+    context.SetTime(1.0)
+    assert controller.get_tool_acceleration_output_port().Eval(context)[0] == pytest.approx(
+        -400.0 * 0.01 - 40.0 * 0.1)
+    context.SetTime(2.0)
+    assert controller.get_tool_acceleration_output_port().Eval(context)[0] == pytest.approx(
+        controller.law.control([0.01, 0.0, -0.04, 0.1]))
