@@ -120,8 +120,14 @@ class ArmHandles:
         """Joint positions with the tip at :meth:`tool_position_for` and the tool pitch ``pitch``
         (default ``config.tool_pitch``)."""
         pitch = self.config.tool_pitch if pitch is None else pitch
-        return self.task().configuration_for(
+        q = self.task().configuration_for(
             self.tool_position_for(z3, tangential_offset), pitch, self.config.initial_joint_guess)
+        lower = self.plant.GetPositionLowerLimits()
+        upper = self.plant.GetPositionUpperLimits()
+        if np.any(q < lower) or np.any(q > upper):
+            raise ValueError(f"z3={z3} (tangential_offset={tangential_offset}, pitch={pitch}) is "
+                             f"outside the arm's reach within its joint limits: q={q}")
+        return q
 
 
 def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_graph=None):

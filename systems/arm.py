@@ -14,6 +14,9 @@ The maths lives in :class:`PlanarToolTask`, which evaluates positions, Jacobians
 accelerations with the MultibodyPlant's own functions; the LeafSystems are thin adapters around it.
 """
 
+import dataclasses
+import math
+
 import numpy as np
 
 from pydrake.common.value import AbstractValue
@@ -64,11 +67,16 @@ def wrap_angle(angle):
     return (angle + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def pitch_from_rotation(R_WT):
-    """The angle theta of R_WT = Ry(theta); exact for rotations about y, and the projection of any
-    other rotation onto the x-z plane."""
-    R = np.asarray(R_WT)
-    return float(np.arctan2(R[0, 2], R[0, 0]))
+@dataclasses.dataclass
+class TaskKinematics:
+    """The tool tip's kinematics at one arm state (world frame; task order [n, t, pitch])."""
+
+    tool_position: np.ndarray
+    tool_velocity: np.ndarray
+    task_position: np.ndarray
+    task_velocity: np.ndarray
+    spatial_jacobian: np.ndarray
+    task_jacobian: np.ndarray
 
 
 class PlanarToolTask:
@@ -104,8 +112,12 @@ class PlanarToolTask:
         self._selection[0, 3:] = self.normal
         self._selection[1, 3:] = self.tangent
         self._selection[2, :3] = _WORLD_Y
+        self._nx, self._nz = float(self.normal[0]), float(self.normal[2])
+        self._tx, self._tz = float(self.tangent[0]), float(self.tangent[2])
+        self._origin = np.zeros(3)
         B = plant.MakeActuationMatrix()
-        self._actuation_from_generalized = np.linalg.inv(B)
+        # None when actuators are in joint order with unit gains (the SDF's case).
+        self._actuation_from_generalized = None if np.array_equal(B, np.eye(3)) else np.linalg.inv(B)
 
     def tool_pose(self, context):
         """X_WT, the pose of the tool frame in the world."""
@@ -117,7 +129,7 @@ class PlanarToolTask:
     def spatial_jacobian(self, context):
         """J (6 x 3) with [w_WT; v_WT] = J v, for the tool tip, expressed in the world."""
         return self.plant.CalcJacobianSpatialVelocity(
-            context, JacobianWrtVariable.kV, self.tool_frame, np.zeros(3),
+            context, JacobianWrtVariable.kV, self.tool_frame, self._origin,
             self.world_frame, self.world_frame)
 
     def translational_jacobian(self, context):
@@ -125,14 +137,36 @@ class PlanarToolTask:
         return self.spatial_jacobian(context)[3:, :]
 
     def tool_velocity(self, context):
-        return self.translational_jacobian(context) @ self.plant.GetVelocities(context)
+        return self.tool_frame.CalcSpatialVelocityInWorld(context).translational()
+
+    def normal_state(self, context, surface_origin):
+        """(z3, z4) = (n . (p_WT - surface_origin), n . v_WT), without Jacobians."""
+        p = self.tool_frame.CalcPoseInWorld(context).translation()
+        v = self.tool_frame.CalcSpatialVelocityInWorld(context).translational()
+        nx, nz = self._nx, self._nz
+        return (nx * (p[0] - surface_origin[0]) + nz * (p[2] - surface_origin[2]),
+                nx * v[0] + nz * v[2])
+
+    def _task_position(self, X_WT):
+        p = X_WT.translation()
+        # R_WT = Ry(theta) = [[c, 0, s], [0, 1, 0], [-s, 0, c]].
+        R = X_WT.rotation().matrix()
+        return np.array([self._nx * p[0] + self._nz * p[2], self._tx * p[0] + self._tz * p[2],
+                         math.atan2(R[0, 2], R[0, 0])])
+
+    def kinematics(self, context):
+        """All of :class:`TaskKinematics` from one pose and one Jacobian evaluation."""
+        X_WT = self.tool_frame.CalcPoseInWorld(context)
+        J = self.spatial_jacobian(context)
+        v = self.plant.GetVelocities(context)
+        J_task = self._selection @ J
+        return TaskKinematics(tool_position=X_WT.translation(), tool_velocity=J[3:, :] @ v,
+                              task_position=self._task_position(X_WT), task_velocity=J_task @ v,
+                              spatial_jacobian=J, task_jacobian=J_task)
 
     def task_position(self, context):
         """[n . p_WT, t . p_WT, theta]."""
-        X_WT = self.tool_pose(context)
-        p = X_WT.translation()
-        return np.array([self.normal @ p, self.tangent @ p,
-                         pitch_from_rotation(X_WT.rotation().matrix())])
+        return self._task_position(self.tool_frame.CalcPoseInWorld(context))
 
     def task_jacobian(self, context):
         """J_task (3 x 3): task velocity = J_task v."""
@@ -141,9 +175,11 @@ class PlanarToolTask:
     def task_bias(self, context):
         """Jdot_task v: the task acceleration at zero generalized acceleration."""
         A = self.plant.CalcBiasSpatialAcceleration(
-            context, JacobianWrtVariable.kV, self.tool_frame, np.zeros(3),
+            context, JacobianWrtVariable.kV, self.tool_frame, self._origin,
             self.world_frame, self.world_frame)
-        return self._selection @ np.concatenate([A.rotational(), A.translational()])
+        a = A.translational()
+        return np.array([self._nx * a[0] + self._nz * a[2], self._tx * a[0] + self._tz * a[2],
+                         A.rotational()[1]])
 
     def task_acceleration(self, context, vdot):
         """Task acceleration for generalized acceleration vdot."""
@@ -163,23 +199,27 @@ class PlanarToolTask:
         held = float(np.linalg.inv(J @ M_inv @ J.T)[0, 0])
         return free, held
 
-    def computed_torque(self, context, task_acceleration_desired, contact_force):
+    def computed_torque(self, context, task_acceleration_desired, contact_force, kinematics=None):
         """Joint torques (in actuator order) that give the task acceleration
         ``task_acceleration_desired`` while the environment pushes the tip with ``contact_force``
-        (3-vector, world frame).
+        (3-vector, world frame). ``kinematics`` may pass :meth:`kinematics` of the same context.
 
         M vdot + C(q, v) v = tau_g(q) + tau + Jv^T F (MultibodyPlant's equations of motion), with
         vdot = J_task^-1 (a_des - Jdot_task v), gives
         tau = M vdot + C v - tau_g - Jv^T F.
         """
         plant = self.plant
-        J_full = self.spatial_jacobian(context)
-        J = self._selection @ J_full
+        if kinematics is None:
+            kinematics = self.kinematics(context)
+        J_full = kinematics.spatial_jacobian
+        J = kinematics.task_jacobian
         vdot = np.linalg.solve(J, np.asarray(task_acceleration_desired) - self.task_bias(context))
         M = plant.CalcMassMatrix(context)
         tau = (M @ vdot + plant.CalcBiasTerm(context)
                - plant.CalcGravityGeneralizedForces(context)
                - J_full[3:, :].T @ np.asarray(contact_force))
+        if self._actuation_from_generalized is None:
+            return tau
         return self._actuation_from_generalized @ tau
 
     def configuration_for(self, tool_position, pitch, q_guess, tolerance=1e-12, max_iterations=100):
@@ -237,6 +277,7 @@ class ToolKinematics(LeafSystem):
         self._task = PlanarToolTask(plant, contact_normal, tool_frame_name)
         self._surface_origin = _vector3(surface_origin, "surface_origin")
         self._plant_context = plant.CreateDefaultContext()
+        self._last_state = None
         nx = plant.num_multibody_states()
         self._arm_state = self.DeclareVectorInputPort("arm_state", nx)
         self._tool_state = self.DeclareVectorOutputPort("tool_state", 2, self._calc_tool_state)
@@ -263,15 +304,17 @@ class ToolKinematics(LeafSystem):
         return self._task
 
     def _update_plant(self, context):
-        self._task.plant.SetPositionsAndVelocities(self._plant_context, self._arm_state.Eval(context))
+        # Outputs are usually evaluated together at one arm state; setting the same state again
+        # would throw away the plant context's kinematics cache.
+        state = self._arm_state.Eval(context)
+        key = state.tobytes()
+        if key != self._last_state:
+            self._task.plant.SetPositionsAndVelocities(self._plant_context, state)
+            self._last_state = key
         return self._plant_context
 
     def _calc_tool_state(self, context, output):
-        plant_context = self._update_plant(context)
-        n = self._task.normal
-        z3 = n @ (self._task.tool_position(plant_context) - self._surface_origin)
-        z4 = n @ self._task.tool_velocity(plant_context)
-        output.SetFromVector([z3, z4])
+        output.SetFromVector(self._task.normal_state(self._update_plant(context), self._surface_origin))
 
     def _calc_tool_position(self, context, output):
         output.SetFromVector(self._task.tool_position(self._update_plant(context)))
@@ -280,8 +323,7 @@ class ToolKinematics(LeafSystem):
         output.SetFromVector(self._task.tool_velocity(self._update_plant(context)))
 
     def _calc_tool_pitch(self, context, output):
-        X_WT = self._task.tool_pose(self._update_plant(context))
-        output.SetFromVector([pitch_from_rotation(X_WT.rotation().matrix())])
+        output.SetFromVector([self._task.task_position(self._update_plant(context))[2]])
 
 
 class TaskSpaceFeedbackLinearization(LeafSystem):
@@ -389,11 +431,12 @@ class TaskSpaceFeedbackLinearization(LeafSystem):
     def task(self):
         return self._task
 
-    def desired_task_acceleration(self, plant_context, u, surface_target, orientation_target):
-        """a_des = [u, a_t, a_theta] for the arm state held in ``plant_context``."""
+    def desired_task_acceleration(self, kinematics, u, surface_target, orientation_target):
+        """a_des = [u, a_t, a_theta] for the tool kinematics ``kinematics`` (a
+        :class:`TaskKinematics`)."""
         task = self._task
-        x = task.task_position(plant_context)
-        xdot = task.task_jacobian(plant_context) @ task.plant.GetVelocities(plant_context)
+        x = kinematics.task_position
+        xdot = kinematics.task_velocity
         a_t = self._kp_t * (task.tangent @ np.asarray(surface_target) - x[1]) - self._kd_t * xdot[1]
         a_r = self._kp_r * wrap_angle(orientation_target - x[2]) - self._kd_r * xdot[2]
         return np.array([u, a_t, a_r])
@@ -405,11 +448,12 @@ class TaskSpaceFeedbackLinearization(LeafSystem):
             theta_ref = self._orientation_target.Eval(context)[0]
         else:
             theta_ref = self._default_orientation_target
+        kinematics = task.kinematics(self._plant_context)
         a_des = self.desired_task_acceleration(
-            self._plant_context, self._tool_acceleration.Eval(context)[0],
+            kinematics, self._tool_acceleration.Eval(context)[0],
             self._surface_target.Eval(context), theta_ref)
         contact_force = -task.normal * self._measured_force.Eval(context)[0]
-        return task.computed_torque(self._plant_context, a_des, contact_force)
+        return task.computed_torque(self._plant_context, a_des, contact_force, kinematics)
 
     def _calc_actuation(self, context, output):
         output.SetFromVector(self._torque(context))
@@ -448,8 +492,10 @@ class ToolContactSpatialForce(LeafSystem):
             raise ValueError(f"contact_normal must be a finite nonzero 3-vector, got {contact_normal!r}")
         self._normal = n / np.linalg.norm(n)
         frame = plant.GetFrameByName(tool_frame_name)
-        self._body_index = frame.body().index()
-        self._p_BoTo_B = frame.GetFixedPoseInBodyFrame().translation().copy()
+        self._force = ExternallyAppliedSpatialForce()
+        self._force.body_index = frame.body().index()
+        self._force.p_BoBq_B = frame.GetFixedPoseInBodyFrame().translation().copy()
+        self._torque_free = np.zeros(3)
         self._contact_force = self.DeclareVectorInputPort("contact_force", 1)
         self._spatial_forces = self.DeclareAbstractOutputPort(
             "spatial_forces", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
@@ -463,8 +509,5 @@ class ToolContactSpatialForce(LeafSystem):
 
     def _calc_spatial_forces(self, context, output):
         f_c = self._contact_force.Eval(context)[0]
-        force = ExternallyAppliedSpatialForce()
-        force.body_index = self._body_index
-        force.p_BoBq_B = self._p_BoTo_B
-        force.F_Bq_W = SpatialForce(np.zeros(3), -self._normal * f_c)
-        output.set_value([force])
+        self._force.F_Bq_W = SpatialForce(self._torque_free, -self._normal * f_c)
+        output.set_value([self._force])

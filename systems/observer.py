@@ -447,6 +447,7 @@ class MultiRateKalmanObserver(LeafSystem):
         - workpiece_position
         - estimated_state
         - measurement_counts
+        - capture_position_prediction
 
     Timing (one periodic discrete update every ``prediction_period``, at t_k = k * prediction_period):
 
@@ -467,6 +468,10 @@ class MultiRateKalmanObserver(LeafSystem):
       the instant) sees the estimate for its own instant. ``environment_state`` is the estimated
       ``[z1, z2]``, ``workpiece_position`` is ``x_s + contact_normal * z1``, ``estimated_state`` the
       whole mean ``[x_s, x1, v1, ...]`` and ``measurement_counts`` ``[accepted, rejected, missing]``.
+    - ``capture_position_prediction`` is the predicted workpiece centre at ``t_{k+1} -
+      measurement_delay``, given every frame captured before that instant: at a measurement instant
+      it is the prior for the frame being read (the capture instant), the right search prior for an
+      edge tracker whose image is ``measurement_delay`` old.
 
     A camera that is sampled and held every ``measurement_period`` (a ZeroOrderHold, RgbdSensorDiscrete)
     and read by this observer at the same instants is seen one measurement period after its capture,
@@ -484,7 +489,9 @@ class MultiRateKalmanObserver(LeafSystem):
         contact_normal: unit vector from the tool into the environment (normalised here).
         prediction_period, measurement_period, measurement_delay: s; the measurement period and the
             delay must be integer multiples of the prediction period (the delay may be zero).
-        force_noise_density: spectral density of the unmodelled force on the contact mass (N^2 s).
+        force_noise_density: spectral density of the unmodelled force on the contact mass (N^2 s);
+            the default 0.03 minimises the z1 error of the paper's oscillation with d 100% too high
+            and 0.2 mm camera noise (a force-sensor noise sigma_f sampled every h adds sigma_f^2 h).
         position_random_walk_density: spectral density of the drift of ``x_s`` (m^2/s per axis).
         initial_environment_state: prior mean of the environment state ([z1, z2] or the chain's full
             state; default at rest).
@@ -572,6 +579,9 @@ class MultiRateKalmanObserver(LeafSystem):
             "estimated_state", n, self._calc_estimated_state, prerequisites_of_calc=state_only)
         self._measurement_counts = self.DeclareVectorOutputPort(
             "measurement_counts", 3, self._calc_measurement_counts, prerequisites_of_calc=state_only)
+        self._capture_position_prediction = self.DeclareVectorOutputPort(
+            "capture_position_prediction", 3, self._calc_capture_position_prediction,
+            prerequisites_of_calc=state_only)
 
     # Ports.
     def get_measured_force_input_port(self):
@@ -597,6 +607,9 @@ class MultiRateKalmanObserver(LeafSystem):
 
     def get_measurement_counts_output_port(self):
         return self._measurement_counts
+
+    def get_capture_position_prediction_output_port(self):
+        return self._capture_position_prediction
 
     # Plain-Python pieces and context accessors.
     @property
@@ -665,3 +678,8 @@ class MultiRateKalmanObserver(LeafSystem):
     def _calc_measurement_counts(self, context, output: BasicVector):
         vector = context.get_discrete_state(self._state_index).get_value()
         output.SetFromVector(vector[-3:])
+
+    def _calc_capture_position_prediction(self, context, output: BasicVector):
+        vector = context.get_discrete_state(self._state_index).get_value()
+        n = self._filter.num_states
+        output.SetFromVector(self.model.workpiece_position(vector[:n]))

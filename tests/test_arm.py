@@ -1,0 +1,421 @@
+"""Tests of the three-link arm (models/arm.sdf, systems/arm.py, diagrams/arm.py).
+
+Tolerances, all measured in simulations of the continuous MultibodyPlant by Drake's Simulator:
+- continuous inner loop: the tip's acceleration along n equals u to 1e-7 m/s^2 at every sample
+  (free motion and in contact), z3(t) equals the double integral of u to 1e-6 m;
+- sampled inner loop (4 ms, zero-order hold): the mean acceleration over each period equals u at
+  the start of that period to 2e-3 m/s^2 (u of amplitude 1 m/s^2);
+- unconstrained directions: tangent position and pitch follow the critically damped response of
+  their PD laws to 1e-6 (m, rad).
+"""
+
+import numpy as np
+import pytest
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.multibody.tree import RevoluteJoint
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Sine
+
+from diagrams.arm import ArmConfig, add_arm, set_arm_initial_state
+from systems.arm import (
+    PlanarToolTask,
+    TaskSpaceFeedbackLinearization,
+    ToolContactSpatialForce,
+    ToolKinematics,
+    wrap_angle,
+)
+
+NORMAL = np.array([0.0, 0.0, -1.0])
+ORIGIN = np.array([1.0, 0.0, 0.4])
+ENVIRONMENT_MASS = 10.0
+CONTACT_STIFFNESS = 10000.0
+
+# models/arm.sdf: shoulder height above the base frame and the three link lengths.
+SHOULDER_HEIGHT = 0.8
+LINK_LENGTHS = np.array([0.7, 0.6, 0.25])
+
+
+class SpringWall(LeafSystem):
+    """f_c = k max(z3 - wall, 0): a rigid wall behind a contact spring, for tests."""
+
+    def __init__(self, stiffness, wall):
+        super().__init__()
+        self._k = stiffness
+        self._wall = wall
+        self._tool_state = self.DeclareVectorInputPort("tool_state", 2)
+        self.DeclareVectorOutputPort("contact_force", 1, self._calc)
+
+    def _calc(self, context, output):
+        z3 = self._tool_state.Eval(context)[0]
+        output.SetFromVector([self._k * max(z3 - self._wall, 0.0)])
+
+
+def hand_forward_kinematics(q, v, base_position=np.zeros(3)):
+    """Tip position, velocity and pitch of models/arm.sdf from its link lengths: joint angles add
+    up (parallel axes), a link at angle phi points along (cos phi, 0, -sin phi)."""
+    phi = np.cumsum(q)
+    phidot = np.cumsum(v)
+    p = base_position + np.array([0.0, 0.0, SHOULDER_HEIGHT])
+    p = p + np.array([np.sum(LINK_LENGTHS * np.cos(phi)), 0.0, -np.sum(LINK_LENGTHS * np.sin(phi))])
+    pdot = np.array([-np.sum(LINK_LENGTHS * np.sin(phi) * phidot), 0.0,
+                     -np.sum(LINK_LENGTHS * np.cos(phi) * phidot)])
+    return p, pdot, wrap_angle(phi[-1] - np.pi / 2)
+
+
+def tip_acceleration(plant, plant_context, vdot, tool_frame_name="tool"):
+    """World acceleration of the tool-frame origin from vdot via body spatial accelerations
+    (independent of the Jacobian and bias functions the controller uses)."""
+    frame = plant.GetFrameByName(tool_frame_name)
+    body = frame.body()
+    accelerations = plant.CalcSpatialAccelerationsFromVdot(plant_context, vdot)
+    A_WB = accelerations[int(body.index())]
+    R_WB = body.EvalPoseInWorld(plant_context).rotation()
+    w_WB = body.EvalSpatialVelocityInWorld(plant_context).rotational()
+    p_BoTo_W = R_WB.multiply(frame.GetFixedPoseInBodyFrame().translation())
+    return A_WB.Shift(p_BoTo_W, w_WB).translational()
+
+
+def build_arm_diagram(config, z3_0, acceleration_amplitude, omega, wall=None, feed_force=True,
+                      surface_target=ORIGIN, orientation_target=None, z4_0=0.0,
+                      tangential_offset=0.0, log_period=0.001):
+    """Arm with u = A cos(omega t); optionally a spring wall (true force = measured force)."""
+    builder = DiagramBuilder()
+    arm = add_arm(builder, config, NORMAL, ORIGIN, z3_0)
+    u = builder.AddSystem(Sine(acceleration_amplitude, omega, np.pi / 2, 1))
+    builder.Connect(u.get_output_port(0), arm.tool_acceleration)
+    if wall is None:
+        force = builder.AddSystem(ConstantVectorSource([0.0]))
+        force_port = force.get_output_port()
+    else:
+        force = builder.AddSystem(SpringWall(CONTACT_STIFFNESS, wall))
+        builder.Connect(arm.tool_state, force.get_input_port())
+        force_port = force.get_output_port()
+    builder.Connect(force_port, arm.contact_force)
+    if feed_force:
+        builder.Connect(force_port, arm.measured_force)
+    else:
+        zero = builder.AddSystem(ConstantVectorSource([0.0]))
+        builder.Connect(zero.get_output_port(), arm.measured_force)
+    target = builder.AddSystem(ConstantVectorSource(np.asarray(surface_target, dtype=float)))
+    builder.Connect(target.get_output_port(), arm.surface_target)
+    if orientation_target is not None:
+        pitch = builder.AddSystem(ConstantVectorSource([orientation_target]))
+        builder.Connect(pitch.get_output_port(), arm.orientation_target)
+    logs = {
+        "tool_state": LogVectorOutput(arm.tool_state, builder, log_period),
+        "tool_position": LogVectorOutput(arm.tool_position, builder, log_period),
+        "tool_pitch": LogVectorOutput(arm.kinematics.get_tool_pitch_output_port(), builder, log_period),
+        "arm_state": LogVectorOutput(arm.arm_state, builder, log_period),
+        "u": LogVectorOutput(u.get_output_port(0), builder, log_period),
+        "force": LogVectorOutput(force_port, builder, log_period),
+    }
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    set_arm_initial_state(arm, context, z3_0, z4_0, tangential_offset=tangential_offset)
+    return diagram, context, arm, logs
+
+
+def run(diagram, context, logs, duration):
+    simulator = Simulator(diagram, context)
+    simulator.AdvanceTo(duration)
+    out = {name: log.FindLog(context).data() for name, log in logs.items()}
+    out["time"] = logs["u"].FindLog(context).sample_times()
+    return out
+
+
+def instantaneous_normal_acceleration(arm, diagram, context, result):
+    """n . a_tip at each logged sample, from the plant's forward dynamics with the diagram's inputs
+    at that state. Applies only to the continuous inner loop (feedthrough torques)."""
+    plant = arm.plant
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    values = []
+    for k, t in enumerate(result["time"]):
+        context.SetTime(t)
+        plant.SetPositionsAndVelocities(plant_context, result["arm_state"][:, k])
+        vdot = plant.get_generalized_acceleration_output_port().Eval(plant_context)
+        values.append(NORMAL @ tip_acceleration(plant, plant_context, vdot))
+    return np.array(values)
+
+
+def joint_limits(plant):
+    joints = [plant.get_joint(i) for i in plant.GetJointIndices()]
+    joints = [j for j in joints if isinstance(j, RevoluteJoint)]
+    return (np.array([j.position_lower_limits()[0] for j in joints]),
+            np.array([j.position_upper_limits()[0] for j in joints]))
+
+
+def make_arm():
+    builder = DiagramBuilder()
+    arm = add_arm(builder, ArmConfig(), NORMAL, ORIGIN, -0.05)
+    return builder, arm
+
+
+# ---------------------------------------------------------------------------- model
+
+
+def test_model_has_three_limited_joints_about_y_and_a_heavy_tip():
+    _, arm = make_arm()
+    plant = arm.plant
+    joints = [plant.get_joint(i) for i in plant.GetJointIndices()]
+    revolute = [j for j in joints if isinstance(j, RevoluteJoint)]
+    assert len(revolute) == 3
+    for joint in revolute:
+        np.testing.assert_allclose(joint.revolute_axis(), [0, 1, 0])
+        assert np.isfinite(joint.position_lower_limits()[0])
+        assert joint.position_lower_limits()[0] < joint.position_upper_limits()[0]
+    assert plant.time_step() == 0.0
+    assert plant.HasFrameNamed("tool")
+
+    # Effective mass along n at the tool over the working range, vs the 10 kg environment.
+    context = plant.CreateDefaultContext()
+    for z3 in (-0.10, 0.0, 0.05):
+        plant.SetPositions(context, arm.configuration_for(z3))
+        free, held = arm.task().effective_inertia_along_normal(context)
+        assert free > 4.0 * ENVIRONMENT_MASS
+        assert held > 5.0 * ENVIRONMENT_MASS
+
+
+def test_workspace_is_far_from_limits_and_singularities():
+    _, arm = make_arm()
+    plant = arm.plant
+    lower, upper = joint_limits(plant)
+    context = plant.CreateDefaultContext()
+    for z3 in np.linspace(-0.10, 0.05, 7):
+        for offset in (-0.05, 0.0, 0.05):
+            q = arm.configuration_for(z3, tangential_offset=offset)
+            assert np.all(q > lower + 0.3) and np.all(q < upper - 0.3), q
+            plant.SetPositions(context, q)
+            np.testing.assert_allclose(arm.task().tool_position(context),
+                                       arm.tool_position_for(z3, offset), atol=1e-10)
+            # Elbow well bent (q2 far from 0 and pi) and a well-conditioned task Jacobian.
+            assert 0.5 < q[1] < np.pi - 0.5
+            assert np.linalg.cond(arm.task().task_jacobian(context)) < 20.0
+
+
+# ---------------------------------------------------------------------------- kinematics
+
+
+def test_tool_kinematics_matches_hand_forward_kinematics():
+    base_position = np.array([0.1, 0.0, 0.05])
+    builder = DiagramBuilder()
+    arm = add_arm(builder, ArmConfig(base_position=base_position.tolist()), NORMAL, ORIGIN, -0.05)
+    kinematics = ToolKinematics(arm.plant, NORMAL, ORIGIN)
+    context = kinematics.CreateDefaultContext()
+    rng = np.random.default_rng(3)
+    lower, upper = joint_limits(arm.plant)
+    for _ in range(10):
+        q = rng.uniform(lower, upper)
+        v = rng.uniform(-1.0, 1.0, 3)
+        kinematics.get_arm_state_input_port().FixValue(context, np.concatenate([q, v]))
+        p, pdot, pitch = hand_forward_kinematics(q, v, base_position)
+        z3, z4 = kinematics.get_tool_state_output_port().Eval(context)
+        np.testing.assert_allclose(kinematics.get_tool_position_output_port().Eval(context), p, atol=1e-12)
+        np.testing.assert_allclose(kinematics.get_tool_velocity_output_port().Eval(context), pdot, atol=1e-12)
+        np.testing.assert_allclose(z3, NORMAL @ (p - ORIGIN), atol=1e-12)
+        np.testing.assert_allclose(z4, NORMAL @ pdot, atol=1e-12)
+        assert abs(wrap_angle(kinematics.get_tool_pitch_output_port().Eval(context)[0] - pitch)) < 1e-12
+
+
+def test_inverse_kinematics_reaches_the_target_pointing_down():
+    _, arm = make_arm()
+    plant = arm.plant
+    q = arm.configuration_for(-0.08, pitch=0.1, tangential_offset=0.03)
+    p, _, pitch = hand_forward_kinematics(q, np.zeros(3))
+    np.testing.assert_allclose(p, ORIGIN + NORMAL * -0.08 + np.array([0.03, 0, 0]), atol=1e-10)
+    assert abs(pitch - 0.1) < 1e-10
+    np.testing.assert_allclose(plant.GetDefaultPositions(), arm.configuration_for(-0.05), atol=1e-12)
+
+
+def test_constructors_reject_bad_parameters():
+    _, arm = make_arm()
+    plant = arm.plant
+    with pytest.raises(ValueError, match="contact_normal"):
+        ToolKinematics(plant, [0.0, 1.0, 0.0], ORIGIN)
+    with pytest.raises(ValueError, match="contact_normal"):
+        TaskSpaceFeedbackLinearization(plant, [0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="tool_frame_name"):
+        TaskSpaceFeedbackLinearization(plant, NORMAL, tool_frame_name="nope")
+    with pytest.raises(ValueError, match="period"):
+        TaskSpaceFeedbackLinearization(plant, NORMAL, period=0.0)
+    with pytest.raises(ValueError, match="tangent_damping"):
+        TaskSpaceFeedbackLinearization(plant, NORMAL, tangent_damping=-1.0)
+    with pytest.raises(ValueError, match="surface_origin"):
+        ToolKinematics(plant, NORMAL, [1.0, 0.0])
+    with pytest.raises(ValueError, match="control_period"):
+        add_arm(DiagramBuilder(), ArmConfig(control_period=-0.004), NORMAL, ORIGIN, 0.0)
+    with pytest.raises(ValueError, match="model"):
+        add_arm(DiagramBuilder(), ArmConfig(model="models/missing.sdf"), NORMAL, ORIGIN, 0.0)
+
+
+def test_arm_config_loads_from_yaml():
+    config = yaml_load_typed(schema=ArmConfig, data="control_period: 0.004\ntangent_stiffness: 100.0\n")
+    assert config.control_period == 0.004
+    assert config.tangent_stiffness == 100.0
+    assert yaml_load_typed(schema=ArmConfig, data="{}").control_period is None
+
+
+# ---------------------------------------------------------------------------- dynamics
+
+
+def test_spatial_force_adapter_applies_minus_n_f_at_the_tip():
+    _, arm = make_arm()
+    adapter = ToolContactSpatialForce(arm.plant, NORMAL)
+    context = adapter.CreateDefaultContext()
+    adapter.get_contact_force_input_port().FixValue(context, [12.5])
+    (force,) = adapter.get_spatial_forces_output_port().Eval(context)
+    tool = arm.plant.GetFrameByName("tool")
+    assert force.body_index == tool.body().index()
+    np.testing.assert_allclose(force.p_BoBq_B, tool.GetFixedPoseInBodyFrame().translation())
+    np.testing.assert_allclose(force.F_Bq_W.translational(), [0.0, 0.0, 12.5])
+    np.testing.assert_allclose(force.F_Bq_W.rotational(), np.zeros(3))
+
+
+@pytest.mark.parametrize("force", [0.0, 40.0])
+def test_computed_torque_gives_the_commanded_task_acceleration(force):
+    """Forward dynamics of the plant under the computed torque and the contact force reproduce
+    a_des = [u, a_t, a_theta] exactly, at several states with nonzero velocity."""
+    builder, arm = make_arm()
+    u = builder.AddSystem(ConstantVectorSource([0.7]))
+    builder.Connect(u.get_output_port(), arm.tool_acceleration)
+    f = builder.AddSystem(ConstantVectorSource([force]))
+    builder.Connect(f.get_output_port(), arm.measured_force)
+    builder.Connect(f.get_output_port(), arm.contact_force)
+    target = builder.AddSystem(ConstantVectorSource(ORIGIN + [0.02, 0.0, 0.0]))
+    builder.Connect(target.get_output_port(), arm.surface_target)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant = arm.plant
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    rng = np.random.default_rng(7)
+    for z3 in (-0.10, -0.02, 0.05):
+        set_arm_initial_state(arm, context, z3, pitch=0.03)
+        plant.SetVelocities(plant_context, rng.uniform(-0.5, 0.5, 3))
+        vdot = plant.get_generalized_acceleration_output_port().Eval(plant_context)
+        a_tip = tip_acceleration(plant, plant_context, vdot)
+        p = arm.task().tool_position(plant_context)
+        v_tip = arm.task().tool_velocity(plant_context)
+        w_y = (arm.task().spatial_jacobian(plant_context) @ plant.GetVelocities(plant_context))[1]
+        assert abs(NORMAL @ a_tip - 0.7) < 1e-9
+        a_t_expected = 400.0 * (ORIGIN[0] + 0.02 - p[0]) - 40.0 * v_tip[0]
+        assert abs(a_tip[0] - a_t_expected) < 1e-9
+        pitch = arm.task().task_position(plant_context)[2]
+        alpha_y = (arm.task().task_jacobian(plant_context) @ vdot + arm.task().task_bias(plant_context))[2]
+        # orientation_target is unconnected: the constructor's target (0) is used.
+        assert abs(alpha_y - (400.0 * (0.0 - pitch) - 40.0 * w_y)) < 1e-9
+
+
+WORKSPACE = [(-0.10, -0.05), (-0.05, 0.0), (0.0, 0.05)]
+
+
+@pytest.mark.parametrize("z3_0, tangential_offset", WORKSPACE)
+def test_free_motion_tip_is_a_double_integrator(z3_0, tangential_offset):
+    """u = a w^2 cos(w t): z3 = z3_0 + a (1 - cos w t), a 5 cm stroke down and back in 1 s."""
+    a, omega = 0.025, 2 * np.pi
+    target = ORIGIN + np.array([tangential_offset, 0.0, 0.0])
+    diagram, context, arm, logs = build_arm_diagram(
+        ArmConfig(), z3_0, a * omega**2, omega, surface_target=target,
+        tangential_offset=tangential_offset)
+    result = run(diagram, context, logs, 1.0)
+    t = result["time"]
+    z3, z4 = result["tool_state"]
+    np.testing.assert_allclose(z3, z3_0 + a * (1 - np.cos(omega * t)), atol=1e-6)
+    np.testing.assert_allclose(z4, a * omega * np.sin(omega * t), atol=1e-6)
+    # Tip acceleration along n, from forward dynamics at the logged states and from z4.
+    a_n = instantaneous_normal_acceleration(arm, diagram, context, result)
+    assert np.max(np.abs(a_n - result["u"][0])) < 1e-7
+    dt = np.diff(t)[0]
+    finite_difference = (z4[2:] - z4[:-2]) / (2 * dt)
+    assert np.max(np.abs(finite_difference - result["u"][0, 1:-1])) < 1e-3
+    # Unconstrained directions stay on target; joints stay inside their limits.
+    assert np.max(np.abs(result["tool_position"][0] - target[0])) < 1e-6
+    assert np.max(np.abs(result["tool_pitch"][0])) < 1e-6
+    lower, upper = joint_limits(arm.plant)
+    q = result["arm_state"][:3]
+    assert np.all(q.min(axis=1) > lower + 0.3) and np.all(q.max(axis=1) < upper - 0.3)
+
+
+def test_unconstrained_directions_follow_their_pd_response():
+    """Start 2 cm off the tangential target and 0.05 rad off the pitch target; with kp = 400,
+    kd = 40 each error follows e(t) = e0 (1 + 20 t) exp(-20 t) while z3 moves."""
+    a, omega = 0.02, 2 * np.pi
+    diagram, context, arm, logs = build_arm_diagram(
+        ArmConfig(), -0.06, a * omega**2, omega, orientation_target=0.05,
+        surface_target=ORIGIN + np.array([0.02, 0.0, 0.0]))
+    result = run(diagram, context, logs, 0.5)
+    t = result["time"]
+    response = (1 + 20 * t) * np.exp(-20 * t)
+    tangential_error = result["tool_position"][0] - (ORIGIN[0] + 0.02)
+    pitch_error = result["tool_pitch"][0] - 0.05
+    np.testing.assert_allclose(tangential_error, -0.02 * response, atol=1e-6)
+    np.testing.assert_allclose(pitch_error, -0.05 * response, atol=1e-6)
+    assert abs(tangential_error[-1]) < 2e-5 and abs(pitch_error[-1]) < 5e-5
+    np.testing.assert_allclose(result["tool_state"][0], -0.06 + a * (1 - np.cos(omega * t)), atol=1e-6)
+
+
+def test_in_contact_tip_is_a_double_integrator_with_force_feed_forward():
+    """The tip moves 1 cm past a spring wall (10000 N/m) at z3 = 0.04: up to about 100 N of contact
+    force, and z3'' = u throughout. Without the force feed-forward the tip deviates by f/m_eff."""
+    a, omega, z3_0, wall = 0.025, 2 * np.pi, 0.0, 0.04
+    diagram, context, arm, logs = build_arm_diagram(ArmConfig(), z3_0, a * omega**2, omega, wall=wall)
+    result = run(diagram, context, logs, 1.0)
+    t = result["time"]
+    assert result["force"][0].max() > 90.0
+    np.testing.assert_allclose(result["tool_state"][0], z3_0 + a * (1 - np.cos(omega * t)), atol=1e-6)
+    a_n = instantaneous_normal_acceleration(arm, diagram, context, result)
+    assert np.max(np.abs(a_n - result["u"][0])) < 1e-7
+
+    diagram, context, arm, logs = build_arm_diagram(
+        ArmConfig(), z3_0, a * omega**2, omega, wall=wall, feed_force=False)
+    result = run(diagram, context, logs, 1.0)
+    a_n = instantaneous_normal_acceleration(arm, diagram, context, result)
+    deviation = np.abs(a_n - result["u"][0])
+    in_contact = result["force"][0] > 10.0
+    # Without feed-forward the contact force decelerates a tip of roughly 50-60 kg effective mass.
+    assert np.all(deviation[in_contact] > result["force"][0, in_contact] / 100.0)
+
+
+def sampled_double_integrator(z3_0, z4_0, u, period):
+    """z3 at t_k of a double integrator driven by u held over each period."""
+    z3 = np.empty(len(u))
+    z3[0], z4 = z3_0, z4_0
+    for k in range(len(u) - 1):
+        z3[k + 1] = z3[k] + period * z4 + 0.5 * period**2 * u[k]
+        z4 += period * u[k]
+    return z3
+
+
+@pytest.mark.parametrize("wall", [None, -0.01])
+def test_sampled_inner_loop_tracks_within_the_zero_order_hold_error(wall):
+    """Torques computed every 4 ms and held (measured force sampled with them). Over each period
+    the mean tip acceleration equals u(t_k) to 1e-3 m/s^2 in free motion; in contact it is off by
+    the force change within the period over the effective mass (<= |df| / 40 kg), since the
+    feed-forward holds f_c(t_k). The torque output depends on the state only."""
+    period, a, omega = 0.004, 0.025, 2 * np.pi
+    diagram, context, arm, logs = build_arm_diagram(
+        ArmConfig(control_period=period), -0.05, a * omega**2, omega, wall=wall, log_period=period)
+    feedback = arm.feedback_linearization
+    assert feedback.period() == period
+    assert not feedback.HasDirectFeedthrough(
+        feedback.get_tool_acceleration_input_port().get_index(),
+        feedback.get_actuation_output_port().get_index())
+    result = run(diagram, context, logs, 1.0)
+    z3, z4 = result["tool_state"]
+    u = result["u"][0]
+    force = result["force"][0]
+    error = np.diff(z4) / period - u[:-1]
+    if wall is None:
+        assert np.max(np.abs(error)) < 1e-3
+        assert np.max(np.abs(z3 - sampled_double_integrator(-0.05, 0.0, u, period))) < 1e-4
+    else:
+        assert force.max() > 90.0
+        assert np.all(np.abs(error) <= np.abs(np.diff(force)) / 40.0 + 1e-3)
+        assert np.max(np.abs(z3 - sampled_double_integrator(-0.05, 0.0, u, period))) < 2e-3
+    assert np.max(np.abs(result["tool_position"][0] - ORIGIN[0])) < 1e-4
+    assert np.max(np.abs(result["tool_pitch"][0])) < 1e-4
+
+
+def test_unreachable_initial_position_is_rejected():
+    _, arm = make_arm()
+    with pytest.raises((ValueError, RuntimeError)):
+        arm.configuration_for(-1.2)

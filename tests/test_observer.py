@@ -1,0 +1,543 @@
+"""Tests of the multi-rate Kalman observer (systems/observer.py): the maths without Drake, then the
+LeafSystem alone and inside a diagram with the environment and a synthetic delayed camera."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import DiscreteTimeApproximation, Simulator
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, LogVectorOutput
+
+from systems.environment import LumpedMassEnvironment, LumpedMassModel, MassSpringDamperEnvironment
+from systems.observer import (
+    DelayedKalmanFilter, ExtendedEnvironmentModel, FilterState, Measurement, MultiRateKalmanObserver,
+    chi_square_cdf, chi_square_quantile, discretize, expm, kalman_predict)
+
+PREDICTION_PERIOD = 0.004
+MEASUREMENT_STEPS = 10          # 40 ms camera period
+DELAY_STEPS = 10                # 40 ms camera delay
+NOMINAL_POSITION = np.array([1.0, 0.0, 0.2])
+# Camera noise: 1 mm along the viewing depth (world x here), 0.2 mm across it (y and vertical z).
+CAMERA_COVARIANCE = np.diag([1e-3, 2e-4, 2e-4]) ** 2
+PRIOR_COVARIANCE = np.diag([1e-2, 1e-2, 1e-2, 3e-2, 3e-1]) ** 2
+
+
+def make_filter(damping=3.0, delay_steps=DELAY_STEPS, gate_probability=0.999, **model_options):
+    model = ExtendedEnvironmentModel(10.0, 2000.0, damping, **model_options)
+    threshold = None if gate_probability is None else chi_square_quantile(gate_probability, 3)
+    return DelayedKalmanFilter(model, PREDICTION_PERIOD, delay_steps, threshold)
+
+
+def simulate_truth(num_steps, x0, forces, damping=3.0, process_noise_rng=None, reference=None):
+    """Exactly sampled trajectory of the extended linear model, optionally with the filter's own
+    discrete process noise; returns states at steps 0..num_steps."""
+    truth = ExtendedEnvironmentModel(10.0, 2000.0, damping) if reference is None else reference.model
+    Phi, Gamma, Qd = discretize(truth.F, truth.G, truth.Qc, PREDICTION_PERIOD)
+    if reference is not None:
+        Phi, Gamma, Qd = reference.Phi, reference.Gamma, reference.Qd
+    eigenvalues, eigenvectors = np.linalg.eigh(Qd)
+    noise_root = eigenvectors * np.sqrt(np.clip(eigenvalues, 0.0, None))
+    states = [np.asarray(x0, dtype=float)]
+    for k in range(num_steps):
+        x = Phi @ states[-1] + Gamma[:, 0] * forces[k]
+        if process_noise_rng is not None:
+            x = x + noise_root @ process_noise_rng.standard_normal(x.size)
+        states.append(x)
+    return np.array(states)
+
+
+def camera_samples(truth, H, rng, num_steps, delay_steps=DELAY_STEPS, covariance=CAMERA_COVARIANCE):
+    """The measurement offered at each step: None between camera instants; at camera instants the
+    noisy position captured delay_steps earlier (invalid before the first capture)."""
+    root = np.linalg.cholesky(covariance)
+    samples = []
+    for k in range(num_steps):
+        if k % MEASUREMENT_STEPS:
+            samples.append(None)
+        elif k < delay_steps:
+            samples.append(Measurement(np.zeros(3), covariance, False))
+        else:
+            position = H @ truth[k - delay_steps] + root @ rng.standard_normal(3)
+            samples.append(Measurement(position, covariance, True))
+    return samples
+
+
+def run_filter(kalman, state, forces, samples):
+    """Runs the filter; returns predictions (means, covariances for steps 1..K), infos, final state."""
+    means, covariances, infos = [], [], []
+    for force, sample in zip(forces, samples):
+        state, info = kalman.step(state, force, sample)
+        means.append(state.mean)
+        covariances.append(state.covariance)
+        infos.append(info)
+    return np.array(means), np.array(covariances), infos, state
+
+
+def paper_initial_truth():
+    return np.concatenate([NOMINAL_POSITION, [0.02, 0.0]])
+
+
+def prior_state(kalman):
+    return kalman.initial_state(np.concatenate([NOMINAL_POSITION, [0.0, 0.0]]), PRIOR_COVARIANCE)
+
+
+def rms(values):
+    return float(np.sqrt(np.mean(np.square(values))))
+
+
+# --- The maths ------------------------------------------------------------------------------------
+
+def test_expm_matches_closed_form():
+    omega = 3.0
+    rotation = expm(np.array([[0.0, omega], [-omega, 0.0]]))
+    np.testing.assert_allclose(rotation, [[np.cos(omega), np.sin(omega)],
+                                          [-np.sin(omega), np.cos(omega)]], atol=1e-13)
+    nilpotent = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]]) * 50.0
+    np.testing.assert_allclose(expm(nilpotent), np.eye(3) + nilpotent + nilpotent @ nilpotent / 2,
+                               rtol=1e-12, atol=1e-10)
+
+
+@pytest.mark.parametrize("masses,stiffnesses,dampings", [
+    (10.0, 2000.0, 3.0), ([10.0, 4.0], [2000.0, 9000.0], [3.0, 1.0])])
+def test_discretisation_matches_drake_zero_order_hold_and_van_loan(masses, stiffnesses, dampings):
+    model = ExtendedEnvironmentModel(masses, stiffnesses, dampings, force_noise_density=0.5,
+                                     position_random_walk_density=1e-6)
+    Phi, Gamma, Qd = discretize(model.F, model.G, model.Qc, PREDICTION_PERIOD)
+    n = model.num_states
+    drake = DiscreteTimeApproximation(
+        LinearSystem(model.F, model.G, np.eye(n), np.zeros((n, 1))), PREDICTION_PERIOD)
+    np.testing.assert_allclose(Phi, drake.A(), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(Gamma, drake.B(), rtol=1e-10, atol=1e-16)
+    # Qd = int_0^h e^{Fs} Qc e^{F^T s} ds by composite Simpson quadrature.
+    s = np.linspace(0.0, PREDICTION_PERIOD, 201)
+    integrand = np.array([expm(model.F * t) @ model.Qc @ expm(model.F * t).T for t in s])
+    weights = np.ones(s.size)
+    weights[1:-1:2], weights[2:-1:2] = 4.0, 2.0
+    quadrature = np.tensordot(weights, integrand, axes=1) * (s[1] - s[0]) / 3.0
+    np.testing.assert_allclose(Qd, quadrature, rtol=1e-9, atol=1e-18)
+
+
+def test_chi_square_quantiles():
+    assert chi_square_quantile(0.999, 3) == pytest.approx(16.2662362, rel=1e-7)
+    assert chi_square_quantile(0.95, 2) == pytest.approx(5.9914645, rel=1e-7)
+    assert chi_square_quantile(0.025, 150) == pytest.approx(117.98449, rel=1e-6)
+    assert chi_square_quantile(0.975, 150) == pytest.approx(185.80044, rel=1e-6)
+    assert chi_square_cdf(chi_square_quantile(0.3, 7), 7) == pytest.approx(0.3, abs=1e-12)
+
+
+def test_lumped_chain_model_blocks():
+    chain = LumpedMassModel([10.0, 4.0], [2000.0, 9000.0], [3.0, 1.0])
+    model = ExtendedEnvironmentModel([10.0, 4.0], [2000.0, 9000.0], [3.0, 1.0],
+                                     contact_normal=(0.0, 0.0, -2.0))
+    assert model.num_states == 7
+    np.testing.assert_array_equal(model.F[3:, 3:], chain.A)
+    np.testing.assert_array_equal(model.F[:3, :], 0.0)
+    np.testing.assert_array_equal(model.G[3:, 0], chain.B[:, 0])
+    np.testing.assert_array_equal(model.H, np.hstack([np.eye(3), [[0.0], [0.0], [-1.0]],
+                                                      np.zeros((3, 3))]))
+
+
+def test_filter_state_round_trips_through_a_vector():
+    kalman = make_filter()
+    state, _ = kalman.step(prior_state(kalman), 2.0)
+    vector = state.to_vector()
+    assert vector.size == FilterState.vector_size(5, DELAY_STEPS)
+    back = FilterState.from_vector(vector, 5, DELAY_STEPS)
+    np.testing.assert_array_equal(back.to_vector(), vector)
+
+
+# --- Consistency on data from the filter's own model ---------------------------------------------
+
+NUM_RUNS = 30
+RUN_STEPS = 500                 # 2 s
+
+
+@pytest.fixture(scope="module")
+def monte_carlo():
+    """NUM_RUNS runs of the delayed filter on data simulated from its own model and noises."""
+    kalman = make_filter(gate_probability=None)
+    rng = np.random.default_rng(20240605)
+    prior = prior_state(kalman)
+    prior_root = np.linalg.cholesky(PRIOR_COVARIANCE)
+    nees, innovations = [], []
+    for _ in range(NUM_RUNS):
+        x0 = prior.mean + prior_root @ rng.standard_normal(5)
+        forces = 10.0 * np.sin(2.0 * np.pi * 1.3 * PREDICTION_PERIOD * np.arange(RUN_STEPS))
+        truth = simulate_truth(RUN_STEPS, x0, forces, process_noise_rng=rng, reference=kalman)
+        samples = camera_samples(truth, kalman.model.H, rng, RUN_STEPS)
+        means, covariances, infos, _ = run_filter(kalman, prior, forces, samples)
+        errors = means - truth[1:]
+        nees.append(np.einsum("ki,kij,kj->k", errors, np.linalg.inv(covariances), errors))
+        whitened = [np.linalg.solve(np.linalg.cholesky(info.update.innovation_covariance),
+                                    info.update.innovation)
+                    for info in infos if info.status == "accepted"]
+        innovations.append(np.array(whitened))
+    return np.array(nees), innovations
+
+
+def normalised_autocorrelation(sequences, lag):
+    """Pooled sum_j nu_j . nu_{j+lag} / sqrt(sum |nu_j|^2 sum |nu_{j+lag}|^2) over the runs."""
+    cross = sum(float(np.sum(s[:-lag] * s[lag:])) for s in sequences)
+    head = sum(float(np.sum(s[:-lag] ** 2)) for s in sequences)
+    tail = sum(float(np.sum(s[lag:] ** 2)) for s in sequences)
+    return cross / np.sqrt(head * tail), sum(s[:-lag].size for s in sequences)
+
+
+def test_nees_within_chi_square_bounds(monte_carlo):
+    nees, _ = monte_carlo
+    average = nees.mean(axis=0)                       # per step, over the runs
+    dof = 5 * NUM_RUNS
+    low = chi_square_quantile(0.005, dof) / NUM_RUNS
+    high = chi_square_quantile(0.995, dof) / NUM_RUNS
+    inside = np.mean((average >= low) & (average <= high))
+    print(f"NEES: mean {nees.mean():.3f} (dim 5), per-step average inside the 99% bounds "
+          f"[{low:.2f}, {high:.2f}] at {100 * inside:.1f}% of steps")
+    assert inside >= 0.95
+    assert abs(nees.mean() - 5.0) < 0.5
+
+
+def test_innovation_sequence_is_white(monte_carlo):
+    _, innovations = monte_carlo
+    mean_nis = np.mean([np.sum(s**2, axis=1).mean() for s in innovations])
+    assert mean_nis == pytest.approx(3.0, abs=0.3)
+    for lag in range(1, 6):
+        rho, num_terms = normalised_autocorrelation(innovations, lag)
+        assert abs(rho) < 3.0 / np.sqrt(num_terms), (lag, rho)
+
+
+# --- The delay ------------------------------------------------------------------------------------
+
+def oscillation_data(num_steps=1500, seed=3, damping=3.0, delay_steps=DELAY_STEPS):
+    """The paper's free oscillation (z1(0) = 20 mm, no force) with 40 ms camera frames."""
+    forces = np.zeros(num_steps)
+    truth = simulate_truth(num_steps, paper_initial_truth(), forces, damping=damping)
+    model = ExtendedEnvironmentModel(10.0, 2000.0, damping)
+    samples = camera_samples(truth, model.H, np.random.default_rng(seed), num_steps, delay_steps)
+    return forces, truth, samples
+
+
+def z1_rms_after(means, truth, start=0.5):
+    times = PREDICTION_PERIOD * np.arange(1, len(means) + 1)
+    return rms((means[:, 3] - truth[1:, 3])[times >= start])
+
+
+def test_exact_delay_fusion_beats_treating_measurements_as_current():
+    forces, truth, samples = oscillation_data()
+    exact = make_filter(delay_steps=DELAY_STEPS, gate_probability=None)
+    naive = make_filter(delay_steps=0, gate_probability=None)
+    exact_means, _, exact_infos, _ = run_filter(exact, prior_state(exact), forces, samples)
+    naive_means, _, naive_infos, _ = run_filter(naive, prior_state(naive), forces, samples)
+    exact_rms = z1_rms_after(exact_means, truth)
+    naive_rms = z1_rms_after(naive_means, truth)
+    print(f"z1 RMS after 0.5 s with a 40 ms delay: exact {1e3 * exact_rms:.3f} mm, "
+          f"as current {1e3 * naive_rms:.3f} mm")
+    assert exact_rms < 0.2e-3
+    assert naive_rms > 5.0 * exact_rms
+
+    # A free oscillation seen 40 ms late is itself a free oscillation, so the naive filter's
+    # innovations look plausible: only the estimate's error reveals the lag.
+    nis = [info.update.nis for info in exact_infos[100:] if info.status == "accepted"]
+    assert np.mean(nis) == pytest.approx(3.0, abs=1.0)
+
+
+def textbook_kalman(Phi, Gamma, Qd, H, mean, covariance, forces, measurements):
+    """Plain Kalman filter: at step k, correct with measurements[k] (or not), then predict."""
+    means, covariances = [], []
+    for force, measurement in zip(forces, measurements):
+        if measurement is not None:
+            position, R = measurement
+            S = H @ covariance @ H.T + R
+            gain = covariance @ H.T @ np.linalg.inv(S)
+            mean = mean + gain @ (position - H @ mean)
+            covariance = (np.eye(mean.size) - gain @ H) @ covariance
+        mean = Phi @ mean + Gamma[:, 0] * force
+        covariance = Phi @ covariance @ Phi.T + Qd
+        means.append(mean)
+        covariances.append(covariance)
+    return np.array(means), np.array(covariances)
+
+
+def test_zero_delay_equals_plain_kalman_filter():
+    forces, truth, samples = oscillation_data(num_steps=600, delay_steps=0)
+    kalman = make_filter(delay_steps=0, gate_probability=None)
+    prior = prior_state(kalman)
+    means, covariances, _, _ = run_filter(kalman, prior, forces, samples)
+    offered = [None if s is None or not s.valid else (s.position, s.covariance) for s in samples]
+    reference_means, reference_covariances = textbook_kalman(
+        kalman.Phi, kalman.Gamma, kalman.Qd, kalman.model.H, prior.mean, prior.covariance, forces,
+        offered)
+    np.testing.assert_allclose(means, reference_means, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(covariances, reference_covariances, rtol=1e-7, atol=1e-15)
+
+
+@pytest.mark.parametrize("delay_steps", [DELAY_STEPS, 25])
+def test_delayed_fusion_equals_filter_that_had_each_frame_at_capture(delay_steps):
+    """At every step k, the estimate equals a plain filter that fused, at their capture steps, the
+    frames that had arrived by step k (25 steps: several frames in flight)."""
+    num_steps = 90
+    forces = 5.0 * np.cos(0.05 * np.arange(num_steps))
+    truth = simulate_truth(num_steps, paper_initial_truth(), forces)
+    kalman = make_filter(delay_steps=delay_steps, gate_probability=None)
+    samples = camera_samples(truth, kalman.model.H, np.random.default_rng(7), num_steps,
+                             delay_steps)
+    prior = prior_state(kalman)
+    means, covariances, _, _ = run_filter(kalman, prior, forces, samples)
+    for k in range(num_steps):
+        arrived = [None] * (k + 1)
+        for arrival in range(k + 1):
+            sample = samples[arrival]
+            if sample is not None and sample.valid:
+                arrived[arrival - delay_steps] = (sample.position, sample.covariance)
+        reference_means, reference_covariances = textbook_kalman(
+            kalman.Phi, kalman.Gamma, kalman.Qd, kalman.model.H, prior.mean, prior.covariance,
+            forces[:k + 1], arrived)
+        np.testing.assert_allclose(means[k], reference_means[-1], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(covariances[k], reference_covariances[-1], rtol=1e-7,
+                                   atol=1e-15)
+
+
+# --- Missing and wild measurements ---------------------------------------------------------------
+
+def test_invalid_frames_predict_only_and_covariance_grows():
+    forces, truth, samples = oscillation_data(num_steps=500)
+    outage = range(250, 350)                          # 1.0 s to 1.4 s: ten frames
+    samples = [s if k not in outage or s is None else Measurement(s.position, s.covariance, False)
+               for k, s in enumerate(samples)]
+    kalman = make_filter()
+    state = prior_state(kalman)
+    means, covariances, infos, final = run_filter(kalman, state, forces[:250], samples[:250])
+    before = np.trace(kalman.model.H @ covariances[-1] @ kalman.model.H.T)
+    mean, covariance = means[-1], covariances[-1]
+    state = final
+    for k in outage:
+        state, info = kalman.step(state, forces[k], samples[k])
+        mean, covariance = kalman_predict(mean, covariance, forces[k], kalman.Phi, kalman.Gamma,
+                                          kalman.Qd)
+        np.testing.assert_allclose(state.mean, mean, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(state.covariance, covariance, rtol=1e-12, atol=1e-18)
+    after = np.trace(kalman.model.H @ state.covariance @ kalman.model.H.T)
+    assert state.missing - final.missing == 10
+    assert after > 2.0 * before
+    # The measurements that resume bring the covariance back down.
+    means, covariances, _, resumed = run_filter(kalman, state, forces[350:], samples[350:])
+    assert np.trace(kalman.model.H @ covariances[-1] @ kalman.model.H.T) < 2.0 * before
+    assert resumed.accepted == state.accepted + 15
+
+
+def test_single_outlier_is_rejected_and_counted():
+    forces, truth, samples = oscillation_data(num_steps=400)
+    outlier_step = 250
+    wild = Measurement(samples[outlier_step].position + [0.0, 0.0, 0.05],
+                       samples[outlier_step].covariance)
+    with_outlier = list(samples)
+    with_outlier[outlier_step] = wild
+    without = list(samples)
+    without[outlier_step] = Measurement(wild.position, wild.covariance, False)
+    kalman = make_filter()
+    means, _, infos, final = run_filter(kalman, prior_state(kalman), forces, with_outlier)
+    reference, _, _, reference_final = run_filter(kalman, prior_state(kalman), forces, without)
+    assert infos[outlier_step].status == "rejected"
+    assert infos[outlier_step].update.nis > kalman.gate_threshold
+    assert (final.rejected, final.accepted) == (1, 38)
+    assert (reference_final.rejected, reference_final.missing) == (0, final.missing + 1)
+    np.testing.assert_array_equal(means, reference)
+    # Without the gate the same frame drags the estimate off by millimetres.
+    ungated = make_filter(gate_probability=None)
+    ungated_means, _, _, _ = run_filter(ungated, prior_state(ungated), forces, with_outlier)
+    assert np.max(np.abs(ungated_means[outlier_step:, 3] - reference[outlier_step:, 3])) > 2e-3
+
+
+# --- Model error ----------------------------------------------------------------------------------
+
+def test_converges_with_damping_100_percent_too_high():
+    forces, truth, samples = oscillation_data(num_steps=1000, seed=11)
+    kalman = make_filter(damping=6.0)
+    means, _, infos, final = run_filter(kalman, prior_state(kalman), forces, samples)
+    error = means[:, 3] - truth[1:, 3]
+    times = PREDICTION_PERIOD * np.arange(1, len(means) + 1)
+    print(f"z1 RMS with d 100% too high: {1e3 * rms(error[times >= 0.5]):.3f} mm after 0.5 s, "
+          f"{1e3 * rms(error[times >= 2.0]):.3f} mm after 2 s")
+    assert np.max(np.abs(error[times < 0.05])) > 5e-3
+    assert rms(error[times >= 0.5]) < 0.35e-3
+    assert final.rejected == 0
+
+
+# --- The LeafSystem -------------------------------------------------------------------------------
+
+def fixed_observer_context(observer, force=0.0, position=NOMINAL_POSITION, valid=0.0):
+    context = observer.CreateDefaultContext()
+    observer.get_measured_force_input_port().FixValue(context, [force])
+    observer.get_position_measurement_input_port().FixValue(context, position)
+    observer.get_measurement_covariance_input_port().FixValue(context, CAMERA_COVARIANCE.ravel())
+    observer.get_measurement_valid_input_port().FixValue(context, [valid])
+    return context
+
+
+def test_output_held_over_a_step_is_the_prediction_for_the_next_instant():
+    observer = MultiRateKalmanObserver(10.0, 2000.0, 3.0, NOMINAL_POSITION,
+                                       initial_environment_state=[0.02, 0.0])
+    assert observer.get_environment_state_output_port().get_name() == "environment_state"
+    context = fixed_observer_context(observer, force=4.0)
+    mean, covariance = observer.estimate(context)
+    np.testing.assert_array_equal(observer.get_environment_state_output_port().Eval(context),
+                                  [0.02, 0.0])
+    simulator = Simulator(observer, context)
+    kalman = observer.filter
+    for k in range(3):
+        simulator.AdvanceTo(k * PREDICTION_PERIOD + 0.001)       # just after the update at t_k
+        mean, covariance = kalman.predict(mean, covariance, 4.0)    # the prediction for t_{k+1}
+        np.testing.assert_allclose(observer.get_environment_state_output_port().Eval(context),
+                                   mean[3:5], rtol=1e-12)
+        np.testing.assert_allclose(observer.get_workpiece_position_output_port().Eval(context),
+                                   mean[:3] + np.array([0.0, 0.0, -1.0]) * mean[3], rtol=1e-12)
+        np.testing.assert_allclose(observer.get_estimated_state_output_port().Eval(context), mean)
+    # The frame read at t = 0 would show the position at t = -40 ms: before the history, missing.
+    assert observer.missing_measurements(context) == 1
+
+
+def test_counts_in_a_context_and_restart():
+    observer = MultiRateKalmanObserver(10.0, 2000.0, 3.0, NOMINAL_POSITION)
+    context = fixed_observer_context(observer, position=NOMINAL_POSITION, valid=1.0)
+    simulator = Simulator(observer, context)
+    simulator.AdvanceTo(0.41)                         # frames at 0, 0.04, ..., 0.40
+    assert observer.accepted_measurements(context) == 10
+    assert observer.missing_measurements(context) == 1
+    observer.get_position_measurement_input_port().FixValue(context, NOMINAL_POSITION + [0, 0, 0.05])
+    simulator.AdvanceTo(0.45)
+    assert observer.rejected_measurements(context) == 1
+    np.testing.assert_array_equal(observer.get_measurement_counts_output_port().Eval(context),
+                                  [10, 1, 1])
+    copy = context.Clone()
+    observer.set_initial_estimate(copy, np.concatenate([NOMINAL_POSITION, [0.01, 0.0]]))
+    np.testing.assert_array_equal(observer.get_measurement_counts_output_port().Eval(copy), [0, 0, 0])
+    np.testing.assert_array_equal(observer.get_environment_state_output_port().Eval(copy),
+                                  [0.01, 0.0])
+    assert observer.rejected_measurements(context) == 1
+
+
+class SyntheticCamera(LeafSystem):
+    """Samples the workpiece centre x_s + n z1 with Gaussian noise every 40 ms and holds it; read by
+    the observer at the next camera instant, each frame is 40 ms old (the paper's delay)."""
+
+    def __init__(self, workpiece_position, covariance, seed, num_frames=200):
+        super().__init__()
+        self._position = np.asarray(workpiece_position, dtype=float)
+        self._covariance = np.asarray(covariance, dtype=float)
+        # Noise indexed by frame number keeps the system deterministic per context.
+        self._noise = (np.linalg.cholesky(self._covariance)
+                       @ np.random.default_rng(seed).standard_normal((3, num_frames))).T
+        self._period = MEASUREMENT_STEPS * PREDICTION_PERIOD
+        self._state = self.DeclareVectorInputPort("environment_state", 2)
+        self.DeclareDiscreteState(4)                 # position (3), valid
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._capture)
+        self.DeclareVectorOutputPort(
+            "position_measurement", 3,
+            lambda context, out: out.SetFromVector(context.get_discrete_state_vector().value()[:3]),
+            prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort(
+            "measurement_covariance", 9,
+            lambda context, out: out.SetFromVector(self._covariance.ravel()),
+            prerequisites_of_calc={self.nothing_ticket()})
+        self.DeclareVectorOutputPort(
+            "measurement_valid", 1,
+            lambda context, out: out.SetFromVector(context.get_discrete_state_vector().value()[3:]),
+            prerequisites_of_calc={self.xd_ticket()})
+
+    def _capture(self, context, discrete_state):
+        frame = int(round(context.get_time() / self._period))
+        z1 = self._state.Eval(context)[0]
+        position = self._position + np.array([0.0, 0.0, -1.0]) * z1 + self._noise[frame]
+        discrete_state.get_mutable_vector().SetFromVector(np.append(position, 1.0))
+
+
+@pytest.mark.parametrize("chain", [False, True])
+def test_observer_in_a_diagram_tracks_the_environment(chain):
+    if chain:
+        parameters = ([10.0, 4.0], [2000.0, 9000.0], [3.0, 1.0])
+        environment = LumpedMassEnvironment(*parameters)
+    else:
+        parameters = (10.0, 2000.0, 3.0)
+        environment = MassSpringDamperEnvironment(*parameters)
+    builder = DiagramBuilder()
+    builder.AddSystem(environment)
+    force = builder.AddSystem(ConstantVectorSource([5.0]))
+    camera = builder.AddSystem(SyntheticCamera(NOMINAL_POSITION, CAMERA_COVARIANCE, seed=5))
+    observer = builder.AddSystem(MultiRateKalmanObserver(*parameters, NOMINAL_POSITION))
+    builder.Connect(force.get_output_port(), environment.get_contact_force_input_port())
+    builder.Connect(force.get_output_port(), observer.get_measured_force_input_port())
+    builder.Connect(environment.get_contact_point_state_output_port(), camera.get_input_port())
+    for name in ("position_measurement", "measurement_covariance", "measurement_valid"):
+        builder.Connect(camera.GetOutputPort(name), observer.GetInputPort(name))
+    true_log = LogVectorOutput(environment.get_contact_point_state_output_port(), builder,
+                               PREDICTION_PERIOD)
+    estimate_log = LogVectorOutput(observer.get_environment_state_output_port(), builder,
+                                   PREDICTION_PERIOD)
+    capture_log = LogVectorOutput(observer.get_capture_position_prediction_output_port(), builder,
+                                  PREDICTION_PERIOD)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    environment.set_initial_state(environment.GetMyMutableContextFromRoot(context), [0.02, 0.0])
+    simulator = Simulator(diagram, context)
+    simulator.get_mutable_integrator().set_target_accuracy(1e-8)
+    simulator.AdvanceTo(2.0)
+    times = true_log.FindLog(context).sample_times()
+    truth = true_log.FindLog(context).data()[0]
+    estimate = estimate_log.FindLog(context).data()[0]
+    after = times >= 0.5
+    error = rms((estimate - truth)[after])
+    # The logger at t_k sees the value held since t_{k-1}: the prediction for t_k.
+    one_step_late = rms((estimate[:-1] - truth[1:])[after[1:]])
+    print(f"diagram ({'chain' if chain else 'one mass'}): z1 RMS after 0.5 s {1e3 * error:.3f} mm "
+          f"(compared one step late: {1e3 * one_step_late:.3f} mm)")
+    assert error <= 0.3e-3
+    assert one_step_late > 2.0 * error
+    # Read at t_k, the capture prediction is the position at t_k - 40 ms (10 samples earlier).
+    capture = capture_log.FindLog(context).data()
+    true_positions = NOMINAL_POSITION[:, None] + np.array([[0.0], [0.0], [-1.0]]) * truth
+    capture_error = (capture[:, DELAY_STEPS:] - true_positions[:, :-DELAY_STEPS])[:, after[10:]]
+    assert rms(capture_error[2]) <= 0.3e-3
+    assert np.max(np.abs(capture_error[:2])) < 1e-3
+    observer_context = observer.GetMyContextFromRoot(context)
+    assert observer.accepted_measurements(observer_context) == 49
+    assert observer.rejected_measurements(observer_context) == 0
+
+
+# --- Parameter validation -------------------------------------------------------------------------
+
+@pytest.mark.parametrize("options,name", [
+    (dict(prediction_period=0.0), "prediction_period"),
+    (dict(prediction_period=-0.004), "prediction_period"),
+    (dict(measurement_period=0.0), "measurement_period"),
+    (dict(measurement_period=0.041), "measurement_period"),
+    (dict(measurement_period=0.002), "measurement_period"),
+    (dict(measurement_delay=-0.04), "measurement_delay"),
+    (dict(measurement_delay=0.041), "measurement_delay"),
+    (dict(mass=0.0), "mass"),
+    (dict(stiffness=-1.0), "stiffness"),
+    (dict(damping=-3.0), "damping"),
+    (dict(mass=[10.0, 5.0]), "same length"),
+    (dict(initial_position=[1.0, 0.0]), "initial_position"),
+    (dict(contact_normal=(0.0, 0.0, 0.0)), "contact_normal"),
+    (dict(force_noise_density=-1.0), "force_noise_density"),
+    (dict(position_random_walk_density=np.nan), "position_random_walk_density"),
+    (dict(initial_environment_state=[0.0, 0.0, 0.0]), "initial_environment_state"),
+    (dict(initial_position_std=0.0), "initial_position_std"),
+    (dict(initial_displacement_std=[0.1, 0.1]), "initial_displacement_std"),
+    (dict(initial_velocity_std=-0.3), "initial_velocity_std"),
+    (dict(initial_covariance=np.eye(4)), "initial_covariance"),
+    (dict(initial_covariance=-np.eye(5)), "initial_covariance"),
+    (dict(gate_probability=1.0), "gate_probability"),
+])
+def test_invalid_parameters_raise(options, name):
+    arguments = dict(mass=10.0, stiffness=2000.0, damping=3.0, initial_position=NOMINAL_POSITION)
+    arguments.update(options)
+    with pytest.raises(ValueError, match=name):
+        MultiRateKalmanObserver(**arguments)
+
+
+def test_zero_delay_and_no_gate_are_accepted():
+    observer = MultiRateKalmanObserver(10.0, 2000.0, 3.0, NOMINAL_POSITION, measurement_delay=0.0,
+                                       gate_probability=None)
+    assert observer.filter.delay_steps == 0 and observer.filter.gate_threshold is None
+    context = fixed_observer_context(observer, valid=1.0)
+    Simulator(observer, context).AdvanceTo(0.05)
+    assert observer.accepted_measurements(context) == 2          # frames at 0 and 0.04 s
