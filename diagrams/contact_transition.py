@@ -14,14 +14,20 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+
+from diagrams.arm import ArmHandles, add_arm, set_arm_initial_state
 
 from diagrams.results import SimulationResult
 from diagrams.scenario import ContactConfig, Scenario, contact_stiffness_scale
 from systems.contact import ContactForce, HertzContact, LinearContact, SmoothLinearContact
-from systems.controller import FullStateBacksteppingController, HoverLaw
+from systems.controller import (FullStateBacksteppingController, HoverLaw,
+                                SwitchedDampingController)
 from systems.damping import DampingFunction
 from systems.environment import LumpedMassEnvironment
+from systems.force_sensor import ForceSensor
+from systems.observer import MultiRateKalmanObserver
+from systems.position_sensor import SampledPositionSensor
 from systems.tool import DoubleIntegratorTool
 
 
@@ -38,7 +44,8 @@ def make_damping_function(scenario: Scenario) -> DampingFunction:
     return DampingFunction(contact_stiffness_scale(scenario.model.contact),
                            active_damping=d.active_damping, max_force=d.max_force,
                            smoothing_velocity=d.smoothing_velocity,
-                           saturation_blend=d.saturation_blend, two_sided=d.two_sided)
+                           saturation_blend=d.saturation_blend, two_sided=d.two_sided,
+                           release_force=d.release_force)
 
 
 def make_hover_law(scenario: Scenario) -> HoverLaw:
@@ -56,14 +63,61 @@ class ContactTransitionDiagram:
     tool: object
     controller: object
     loggers: dict = field(default_factory=dict)
+    observer: object = None
 
     def set_initial_conditions(self, context):
         """Puts the scenario's initial environment and tool states into a diagram context."""
         s = self.scenario
         self.environment.set_initial_state(
             self.environment.GetMyMutableContextFromRoot(context), s.environment.initial_state)
-        self.tool.set_initial_state(self.tool.GetMyMutableContextFromRoot(context),
-                                    [s.tool.initial_z3, s.tool.initial_z4])
+        if isinstance(self.tool, ArmHandles):
+            set_arm_initial_state(self.tool, context, s.tool.initial_z3, s.tool.initial_z4)
+        else:
+            self.tool.set_initial_state(self.tool.GetMyMutableContextFromRoot(context),
+                                        [s.tool.initial_z3, s.tool.initial_z4])
+
+
+def _add_controller(builder, s: Scenario):
+    c = s.controller
+    m = s.model
+    model_contact = make_contact_model(m.contact)
+    damping_function = make_damping_function(s)
+    if c.kind == "switched":
+        return builder.AddNamedSystem("controller", SwitchedDampingController(
+            m.mass, m.stiffness, m.damping, model_contact, damping_function, k3=c.k3, k4=c.k4,
+            p3=c.p3, stationary_force=c.stationary_force, control_period=c.control_period,
+            start_time=c.start_time, hover=make_hover_law(s), approach_speed=c.approach_speed))
+    # ``none`` keeps the tool hovering: the full-state law that never starts.
+    start_time = c.start_time if c.kind == "full_state" else np.inf
+    return builder.AddNamedSystem("controller", FullStateBacksteppingController(
+        m.mass, m.stiffness, m.damping, model_contact, damping_function, k3=c.k3, k4=c.k4,
+        p3=c.p3, p4=c.p4, start_time=start_time, hover=make_hover_law(s)))
+
+
+def _add_observer(builder, s: Scenario, measured_force):
+    o = s.sensing.observer
+    m = s.model
+    prior = np.asarray(s.environment.nominal_position) + np.asarray(o.initial_position_error)
+    observer = builder.AddNamedSystem("observer", MultiRateKalmanObserver(
+        m.mass, m.stiffness, m.damping, prior, contact_normal=s.contact_normal,
+        prediction_period=o.prediction_period, measurement_period=s.sensing.measurement_period,
+        measurement_delay=o.measurement_delay, force_noise_density=o.force_noise_density,
+        position_random_walk_density=o.position_random_walk_density,
+        initial_position_std=o.initial_position_std,
+        initial_displacement_std=o.initial_displacement_std,
+        initial_velocity_std=o.initial_velocity_std, gate_probability=o.gate_probability))
+    builder.Connect(measured_force, observer.get_measured_force_input_port())
+    return observer
+
+
+def _add_position_measurement(builder, s: Scenario, environment_state, observer):
+    """The workpiece position measurement ports: name -> output port."""
+    sensor = builder.AddNamedSystem("position_sensor", SampledPositionSensor(
+        s.environment.nominal_position, s.contact_normal, period=s.sensing.measurement_period,
+        noise_std=s.sensing.synthetic_noise_std, seed=s.seed))
+    builder.Connect(environment_state, sensor.get_environment_state_input_port())
+    return {name: sensor.GetOutputPort(name)
+            for name in ("position_measurement", "measurement_covariance", "measurement_valid")}
 
 
 def build_diagram(scenario: Scenario) -> ContactTransitionDiagram:
@@ -74,46 +128,73 @@ def build_diagram(scenario: Scenario) -> ContactTransitionDiagram:
     environment = builder.AddNamedSystem(
         "environment", LumpedMassEnvironment(e.masses, e.stiffnesses, e.dampings))
     contact = builder.AddNamedSystem("contact", ContactForce(make_contact_model(s.contact)))
-    tool = builder.AddNamedSystem("tool", DoubleIntegratorTool())
     environment_state = environment.get_contact_point_state_output_port()
-    tool_state = tool.get_state_output_port()
+    contact_force = contact.get_contact_force_output_port()
+    normal = np.asarray(s.contact_normal, dtype=float)
+    surface_origin = np.asarray(e.nominal_position) - normal * e.box_size / 2
+    if s.tool.robot == "arm":
+        tool = add_arm(builder, s.tool.arm, normal, surface_origin, s.tool.initial_z3)
+        tool_state = tool.tool_state
+        tool_acceleration = tool.tool_acceleration
+        builder.Connect(contact_force, tool.contact_force)
+    else:
+        tool = builder.AddNamedSystem("tool", DoubleIntegratorTool())
+        tool_state = tool.get_state_output_port()
+        tool_acceleration = tool.get_acceleration_input_port()
     builder.Connect(environment_state, contact.get_environment_state_input_port())
     builder.Connect(tool_state, contact.get_tool_state_input_port())
-    builder.Connect(contact.get_contact_force_output_port(),
-                    environment.get_contact_force_input_port())
+    builder.Connect(contact_force, environment.get_contact_force_input_port())
 
-    c = s.controller
-    m = s.model
-    start_time = c.start_time
-    if c.kind == "full_state":
-        controller = builder.AddNamedSystem("controller", FullStateBacksteppingController(
-            m.mass, m.stiffness, m.damping, make_contact_model(m.contact),
-            make_damping_function(s), k3=c.k3, k4=c.k4, p3=c.p3, p4=c.p4,
-            start_time=start_time, hover=make_hover_law(s)))
-    elif c.kind == "none":
-        controller = builder.AddNamedSystem("controller", FullStateBacksteppingController(
-            m.mass, m.stiffness, m.damping, make_contact_model(m.contact),
-            make_damping_function(s), k3=c.k3, k4=c.k4, p3=c.p3, p4=c.p4,
-            start_time=np.inf, hover=make_hover_law(s)))
+    force_sensor = builder.AddNamedSystem("force_sensor", ForceSensor(
+        s.sensing.force_period, s.sensing.force_noise, seed=s.seed))
+    builder.Connect(contact_force, force_sensor.get_contact_force_input_port())
+    measured_force = force_sensor.get_measured_force_output_port()
+
+    # What the controller knows of the environment.
+    observer = None
+    if s.sensing.estimate == "observer":
+        observer = _add_observer(builder, s, measured_force)
+        measurement = _add_position_measurement(builder, s, environment_state, observer)
+        for name in ("position_measurement", "measurement_covariance", "measurement_valid"):
+            builder.Connect(measurement[name], observer.GetInputPort(name))
+        estimated_state = observer.get_environment_state_output_port()
     else:
-        raise NotImplementedError(f"controller.kind {c.kind!r} is not available in this diagram")
-    builder.Connect(environment_state, controller.get_environment_state_input_port())
+        estimated_state = environment_state
+
+    controller = _add_controller(builder, s)
+    if isinstance(controller, SwitchedDampingController):
+        builder.Connect(estimated_state, controller.get_estimated_environment_state_input_port())
+        builder.Connect(measured_force, controller.get_measured_force_input_port())
+    else:
+        # Section III-A assumes the full state is measured.
+        builder.Connect(environment_state, controller.get_environment_state_input_port())
     builder.Connect(tool_state, controller.get_tool_state_input_port())
-    builder.Connect(controller.get_tool_acceleration_output_port(),
-                    tool.get_acceleration_input_port())
+    builder.Connect(controller.get_tool_acceleration_output_port(), tool_acceleration)
+    if isinstance(tool, ArmHandles):
+        # Force feed-forward from the sensor; the surface target (the tangential directions) from
+        # the estimated workpiece position.
+        builder.Connect(measured_force, tool.measured_force)
+        if observer is not None:
+            builder.Connect(observer.get_workpiece_position_output_port(), tool.surface_target)
+        else:
+            nominal = builder.AddNamedSystem(
+                "nominal_workpiece_position", ConstantVectorSource(e.nominal_position))
+            builder.Connect(nominal.get_output_port(), tool.surface_target)
 
     period = s.simulation.log_period
     loggers = {
         "environment": LogVectorOutput(environment_state, builder, period),
         "tool": LogVectorOutput(tool_state, builder, period),
-        "contact_force": LogVectorOutput(contact.get_contact_force_output_port(), builder,
-                                         period),
+        "contact_force": LogVectorOutput(contact_force, builder, period),
+        "measured_force": LogVectorOutput(measured_force, builder, period),
+        "estimate": LogVectorOutput(estimated_state, builder, period),
     }
     for name, logger in loggers.items():
         logger.set_name(f"log_{name}")
     diagram = builder.Build()
     diagram.set_name(f"contact_transition_{s.name}")
-    return ContactTransitionDiagram(s, diagram, environment, tool, controller, loggers)
+    return ContactTransitionDiagram(s, diagram, environment, tool, controller, loggers,
+                                    observer=observer)
 
 
 class _Progress:
@@ -177,6 +258,8 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
     time, environment = _logged(built.loggers["environment"], context)
     _, tool = _logged(built.loggers["tool"], context)
     _, force = _logged(built.loggers["contact_force"], context)
+    _, measured = _logged(built.loggers["measured_force"], context)
+    _, estimate = _logged(built.loggers["estimate"], context)
     extra = {}
     if isinstance(built.controller, FullStateBacksteppingController):
         z = np.vstack([environment[:2], tool[:2]])
@@ -184,8 +267,10 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
     start = s.controller.start_time if s.controller.kind != "none" else float("inf")
     return SimulationResult(
         time=time, z1=environment[0], z2=environment[1], z3=tool[0], z4=tool[1],
-        contact_force=force[0], measured_force=force[0].copy(),
-        z1_estimate=environment[0].copy(), z2_estimate=environment[1].copy(),
-        damping_start_time=start, stationary_force=0.0, scenario_name=s.name, extra=extra,
+        contact_force=force[0], measured_force=measured[0],
+        z1_estimate=estimate[0], z2_estimate=estimate[1],
+        damping_start_time=start,
+        stationary_force=s.controller.stationary_force if s.controller.kind == "switched" else 0.0,
+        scenario_name=s.name, extra=extra,
         info={"wall_clock_time": elapsed, "real_time_factor": s.simulation.duration / elapsed,
               "integrator_steps": int(integrator.get_num_steps_taken())})

@@ -18,6 +18,8 @@ from pathlib import Path
 
 from pydrake.common.yaml import yaml_dump, yaml_load_data, yaml_load_file, yaml_load_typed
 
+from diagrams.arm import ArmConfig
+
 SCENARIO_DIRECTORY = Path(__file__).resolve().parent / "scenarios"
 
 
@@ -68,9 +70,11 @@ class DampingConfig:
 
     active_damping: float = 200.0
     max_force: float = 35.0
-    smoothing_velocity: float = 0.005
-    saturation_blend: float = 0.05
+    smoothing_velocity: float = 0.01
+    saturation_blend: float = 0.04
     two_sided: bool = False
+    # Two-sided only: the largest force reduction while the environment moves away (N).
+    release_force: typing.Optional[float] = None
 
 
 @dataclass
@@ -89,6 +93,8 @@ class ControllerConfig:
     hover_damping: float = 40.0
     stationary_force: float = 15.0
     control_period: float = 0.004
+    # Switched law: the relative speed of the approach far from the surface (m/s); none: unlimited.
+    approach_speed: typing.Optional[float] = 0.06
 
 
 @dataclass
@@ -98,6 +104,42 @@ class ToolConfig:
     robot: str = "ideal"
     initial_z3: float = -0.05
     initial_z4: float = 0.0
+    arm: ArmConfig = field(default_factory=ArmConfig)
+
+
+@dataclass
+class ObserverConfig:
+    """The multi-rate Kalman observer (Section IV-A); its environment model is ``model``."""
+
+    prediction_period: float = 0.004
+    # The camera frame read at t is the workpiece position at t - measurement_delay.
+    measurement_delay: float = 0.04
+    force_noise_density: float = 0.03
+    position_random_walk_density: float = 1.0e-8
+    initial_position_std: float = 0.01
+    initial_displacement_std: float = 0.03
+    initial_velocity_std: float = 0.3
+    # Chi-square(3) gate on the normalised innovation; none: no gating.
+    gate_probability: typing.Optional[float] = 0.999
+    # The observer's prior for the workpiece centre is the true nominal position plus this, m.
+    initial_position_error: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+
+@dataclass
+class SensingConfig:
+    """How the controller learns the environment's state: ``truth`` (the simulated state itself) or
+    ``observer`` (the Kalman observer fed by the force sensor and a position measurement). The
+    position measurement is ``rendered`` (camera, image noise, edge tracker) or ``synthetic`` (the
+    true workpiece position plus Gaussian noise, no rendering)."""
+
+    estimate: str = "observer"
+    measurement: str = "rendered"
+    # The force sensor: a sample-and-hold of the contact force every force_period, with noise (N).
+    force_period: float = 0.004
+    force_noise: float = 0.0
+    measurement_period: float = 0.04
+    synthetic_noise_std: list[float] = field(default_factory=lambda: [0.0005, 0.0005, 0.0002])
+    observer: ObserverConfig = field(default_factory=ObserverConfig)
 
 
 @dataclass
@@ -122,12 +164,15 @@ class Scenario:
     damping: DampingConfig = field(default_factory=DampingConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     tool: ToolConfig = field(default_factory=ToolConfig)
+    sensing: SensingConfig = field(default_factory=SensingConfig)
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
 
 
 CONTACT_MODELS = ("linear", "smooth_linear", "hertz")
 CONTROLLER_KINDS = ("full_state", "switched", "none")
-ROBOTS = ("ideal",)
+ROBOTS = ("ideal", "arm")
+ESTIMATES = ("truth", "observer")
+MEASUREMENTS = ("rendered", "synthetic")
 INTEGRATORS = ("runge_kutta3", "runge_kutta5", "radau3")
 
 
@@ -191,6 +236,8 @@ def _apply_override(data, dotted, value):
         if not isinstance(child, dict):
             raise ScenarioError(f"{dotted}: {key} is not a group of fields")
         node = child
+    if hasattr(value, "tolist"):   # numpy scalars and arrays
+        value = value.tolist()
     if isinstance(value, str):
         try:
             value = yaml_load_data(f"value: {value}")["value"]
@@ -308,8 +355,13 @@ def validate(s: Scenario) -> None:
     _non_negative("model.damping", m.damping)
     _validate_contact("model.contact", m.contact)
     d = s.damping
-    for name in ("active_damping", "max_force", "smoothing_velocity", "saturation_blend"):
+    for name in ("active_damping", "max_force", "saturation_blend"):
         _positive(f"damping.{name}", getattr(d, name))
+    _non_negative("damping.smoothing_velocity", d.smoothing_velocity)
+    if d.release_force is not None:
+        if not d.two_sided:
+            raise ScenarioError("damping.release_force: applies only with damping.two_sided: true")
+        _positive("damping.release_force", d.release_force)
     c = s.controller
     _choice("controller.kind", c.kind, CONTROLLER_KINDS)
     for name in ("k3", "k4", "p3", "control_period", "hover_stiffness", "hover_damping"):
@@ -320,12 +372,61 @@ def validate(s: Scenario) -> None:
             raise ScenarioError(
                 f"controller.p4: must be >= p3 / (4 k3 k4) = {smallest:.6g}, got {c.p4}")
     _non_negative("controller.start_time", c.start_time)
+    if c.approach_speed is not None:
+        _positive("controller.approach_speed", c.approach_speed)
     _non_negative("controller.stationary_force", c.stationary_force)
     if c.stationary_force >= d.max_force:
         raise ScenarioError(
             f"controller.stationary_force: must be below damping.max_force ({d.max_force}), "
             f"got {c.stationary_force}")
+    if c.kind == "switched" and d.two_sided:
+        release = d.max_force if d.release_force is None else d.release_force
+        if release >= c.stationary_force:
+            raise ScenarioError(
+                f"damping.release_force: must be below controller.stationary_force "
+                f"({c.stationary_force}) with a two-sided damping function, got {release}")
     _choice("tool.robot", s.tool.robot, ROBOTS)
+    if s.tool.robot == "arm":
+        try:
+            s.tool.arm.validate()
+        except ValueError as error:
+            raise ScenarioError(f"tool.arm: {error}") from None
+    _choice("sensing.estimate", s.sensing.estimate, ESTIMATES)
+    _choice("sensing.measurement", s.sensing.measurement, MEASUREMENTS)
+    _positive("sensing.force_period", s.sensing.force_period)
+    _non_negative("sensing.force_noise", s.sensing.force_noise)
+    _positive("sensing.measurement_period", s.sensing.measurement_period)
+    if len(s.sensing.synthetic_noise_std) != 3:
+        raise ScenarioError("sensing.synthetic_noise_std: must have 3 entries")
+    for i, value in enumerate(s.sensing.synthetic_noise_std):
+        _positive(f"sensing.synthetic_noise_std[{i}]", value)
+    o = s.sensing.observer
+    _positive("sensing.observer.prediction_period", o.prediction_period)
+    _non_negative("sensing.observer.measurement_delay", o.measurement_delay)
+    if not _is_multiple(s.sensing.measurement_period, o.prediction_period):
+        raise ScenarioError(
+            f"sensing.measurement_period: must be a multiple of sensing.observer.prediction_period "
+            f"({o.prediction_period}), got {s.sensing.measurement_period}")
+    if not _is_multiple(o.measurement_delay, o.prediction_period):
+        raise ScenarioError(
+            f"sensing.observer.measurement_delay: must be a multiple of "
+            f"sensing.observer.prediction_period ({o.prediction_period}), got {o.measurement_delay}")
+    for name in ("force_noise_density", "position_random_walk_density", "initial_position_std",
+                 "initial_displacement_std", "initial_velocity_std"):
+        _positive(f"sensing.observer.{name}", getattr(o, name))
+    if o.gate_probability is not None and not 0.0 < o.gate_probability < 1.0:
+        raise ScenarioError(
+            f"sensing.observer.gate_probability: must be in (0, 1), got {o.gate_probability}")
+    if len(o.initial_position_error) != 3:
+        raise ScenarioError("sensing.observer.initial_position_error: must have 3 entries")
+    if c.kind == "switched" and not _is_multiple(s.sensing.measurement_period, c.control_period):
+        raise ScenarioError(
+            f"controller.control_period: must divide sensing.measurement_period "
+            f"({s.sensing.measurement_period}), got {c.control_period}")
+    if c.kind == "switched" and not _is_multiple(c.control_period, s.sensing.force_period):
+        raise ScenarioError(
+            f"controller.control_period: must be a multiple of sensing.force_period "
+            f"({s.sensing.force_period}), got {c.control_period}")
     sim = s.simulation
     _positive("simulation.duration", sim.duration)
     _positive("simulation.log_period", sim.log_period)

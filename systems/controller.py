@@ -197,3 +197,151 @@ class FullStateBacksteppingController(LeafSystem):
             return
         z = np.concatenate([self._environment_state.Eval(context), tool])
         output.SetAtIndex(0, self.law.control(z))
+
+
+class SwitchedDampingLaw:
+    """The observer-based damping law of Eq. (55) with the position error replaced by e_p (Eq. 56).
+
+    The environment enters through its estimate (z1_hat, z2_hat) and the measured contact force f_m;
+    the tool through its measured state (z3, z4). The penetration is estimated as
+    ``Psi^-1(f_m)`` in contact and ``z3 - z1_hat`` out of it. With
+
+    - alpha1 = z1_hat + h(z2_hat), f2_hat = (-k z1_hat - d z2_hat + f_m) / m (the model's acceleration),
+    - alpha1_dot = z2_hat + h'(z2_hat) f2_hat,
+    - alpha1_ddot = f2_hat + h''(z2_hat) f2_hat^2 + h'(z2_hat) (-k z2_hat - d f2_hat
+      + Psi'(delta) (z4 - z2_hat)) / m  (the corrected Eq. 48),
+    - d/dt[K(delta) z2_hat] = K'(delta) (z4 - z2_hat) z2_hat + K(delta) f2_hat,
+
+    u = -(k3 + k4)(z4 - alpha1_dot) - k3 k4 e_p + alpha1_ddot - k4 K z2_hat / p3
+    - d/dt[K z2_hat] / p3, where e_p = theta(Psi^-1(f_m)) Psi^-1(f_m) + theta(z1_hat - z3)(z3 - z1_hat)
+    - h(z2_hat) - Psi^-1(f_s). The last term is the constant that makes the stationary contact force
+    f_s: at rest u = 0 requires e_p = 0, i.e. Psi^-1(f_m) = Psi^-1(f_s), whatever the model error in
+    Psi, since the same model is used on both sides.
+
+    ``approach_speed`` (m/s, optional) limits the vision-based gap term of e_p to
+    -approach_speed (k3 + k4) / (k3 k4), so that far from the surface the tool closes in on it at
+    about ``approach_speed`` relative to the environment instead of in proportion to the gap: the
+    impact force grows with the speed at first contact (about speed * sqrt(K m)), and the paper's
+    law leaves the approach speed to the initial gap.
+    """
+
+    def __init__(self, mass, stiffness, damping, contact_model: ContactModel,
+                 damping_function: DampingFunction, k3=20.0, k4=20.0, p3=40000.0,
+                 stationary_force=15.0, approach_speed=None):
+        self.mass = _require_positive("mass", mass)
+        self.stiffness = _require_positive("stiffness", stiffness)
+        damping = float(damping)
+        if not np.isfinite(damping) or damping < 0:
+            raise ValueError(f"damping must be non-negative, got {damping}")
+        self.damping = damping
+        self.contact_model = contact_model
+        self.damping_function = damping_function
+        self.k3 = _require_positive("k3", k3)
+        self.k4 = _require_positive("k4", k4)
+        self.p3 = _require_positive("p3", p3)
+        stationary_force = float(stationary_force)
+        if not np.isfinite(stationary_force) or stationary_force < 0:
+            raise ValueError(f"stationary_force must be non-negative, got {stationary_force}")
+        if stationary_force >= damping_function.max_force:
+            raise ValueError(
+                f"stationary_force must be below the damping function's max_force "
+                f"({damping_function.max_force}), got {stationary_force}")
+        self.stationary_force = stationary_force
+        self.stationary_penetration = float(contact_model.inverse(stationary_force))
+        if approach_speed is None:
+            self.largest_gap_error = np.inf
+        else:
+            approach_speed = _require_positive("approach_speed", approach_speed)
+            self.largest_gap_error = approach_speed * (self.k3 + self.k4) / (self.k3 * self.k4)
+        self.approach_speed = approach_speed
+
+    def position_error(self, z1_hat, z2_hat, z3, measured_force):
+        """e_p of Eq. (56), less the stationary penetration."""
+        measured_penetration = float(self.contact_model.inverse(measured_force))
+        gap = max(z3 - z1_hat, -self.largest_gap_error) if z1_hat - z3 >= 0 else 0.0
+        return (measured_penetration + gap - self.damping_function.value(z2_hat)
+                - self.stationary_penetration)
+
+    def control(self, z1_hat, z2_hat, z3, z4, measured_force):
+        f_m = max(float(measured_force), 0.0)
+        delta = float(self.contact_model.inverse(f_m)) if f_m > 0 else z3 - z1_hat
+        K = float(self.contact_model.stiffness(delta))
+        K_prime = float(self.contact_model.stiffness_derivative(delta))
+        contact_slope = K_prime * delta + K
+        h = self.damping_function
+        h_prime = h.derivative(z2_hat)
+        f2 = (-self.stiffness * z1_hat - self.damping * z2_hat + f_m) / self.mass
+        delta_rate = z4 - z2_hat
+        alpha1_dot = z2_hat + h_prime * f2
+        f2_dot = (-self.stiffness * z2_hat - self.damping * f2 + contact_slope * delta_rate) / self.mass
+        alpha1_ddot = f2 + h.second_derivative(z2_hat) * f2**2 + h_prime * f2_dot
+        force_term_rate = K_prime * delta_rate * z2_hat + K * f2
+        e_p = self.position_error(z1_hat, z2_hat, z3, f_m)
+        return (-(self.k3 + self.k4) * (z4 - alpha1_dot) - self.k3 * self.k4 * e_p + alpha1_ddot
+                - self.k4 * K * z2_hat / self.p3 - force_term_rate / self.p3)
+
+
+class SwitchedDampingController(LeafSystem):
+    """The switched force/vision damping controller of Section IV-B (Eqs. 55-56), sampled.
+
+    .. pydrake_system::
+
+        name: SwitchedDampingController
+        input_ports:
+        - estimated_environment_state
+        - tool_state
+        - measured_force
+        output_ports:
+        - tool_acceleration
+
+    A periodic discrete update every ``control_period`` samples the inputs and computes u, which the
+    output holds until the next update (zero-order hold; the output depends on the state only).
+    Before ``start_time`` the ``hover`` law holds the tool clear of the surface; from it on, the law
+    of :class:`SwitchedDampingLaw`. Sampled at the same instants as an observer whose held output is
+    its prediction for the next instant, the estimate read at t_k is the one for t_k.
+    """
+
+    def __init__(self, mass, stiffness, damping, contact_model, damping_function,
+                 k3=20.0, k4=20.0, p3=40000.0, stationary_force=15.0, control_period=0.004,
+                 start_time=2.0, hover=None, approach_speed=None):
+        super().__init__()
+        self.law = SwitchedDampingLaw(mass, stiffness, damping, contact_model, damping_function,
+                                      k3=k3, k4=k4, p3=p3, stationary_force=stationary_force,
+                                      approach_speed=approach_speed)
+        self.control_period = _require_positive("control_period", control_period)
+        if np.isnan(start_time) or start_time < 0:
+            raise ValueError(f"start_time must be non-negative (inf: never), got {start_time}")
+        self.start_time = float(start_time)
+        self.hover = hover if hover is not None else HoverLaw()
+        self._estimated_environment_state = self.DeclareVectorInputPort(
+            "estimated_environment_state", 2)
+        self._tool_state = self.DeclareVectorInputPort("tool_state", 2)
+        self._measured_force = self.DeclareVectorInputPort("measured_force", 1)
+        self._command = self.DeclareDiscreteState(1)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.control_period, 0.0, self._update)
+        self._tool_acceleration = self.DeclareStateOutputPort("tool_acceleration", self._command)
+
+    def get_estimated_environment_state_input_port(self):
+        return self._estimated_environment_state
+
+    def get_tool_state_input_port(self):
+        return self._tool_state
+
+    def get_measured_force_input_port(self):
+        return self._measured_force
+
+    def get_tool_acceleration_output_port(self):
+        return self._tool_acceleration
+
+    def command(self, context, time):
+        """The u this controller computes at ``time`` from the inputs in ``context``."""
+        z3, z4 = self._tool_state.Eval(context)
+        # A small tolerance so that the update at exactly start_time already runs the damping law.
+        if time < self.start_time - 1e-9:
+            return self.hover.control(z3, z4)
+        z1_hat, z2_hat = self._estimated_environment_state.Eval(context)
+        force = self._measured_force.Eval(context)[0]
+        return self.law.control(z1_hat, z2_hat, z3, z4, force)
+
+    def _update(self, context, discrete_state):
+        discrete_state.get_mutable_vector().SetAtIndex(0, self.command(context, context.get_time()))

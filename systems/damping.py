@@ -5,111 +5,152 @@ from __future__ import annotations
 import numpy as np
 
 
-class DampingFunction:
-    """h(v), a penetration (m) that makes the contact force oppose the environment's velocity v = z2.
+class _Branch:
+    """One side of h as a function of the speed w >= 0: piecewise second-order polynomials.
 
-    Built from piecewise second-order polynomials in w = -v (the speed along -contact_normal):
-
-    - w <= 0: h = 0 (property 15: no force while the environment moves away from the tool);
-    - 0 < w <= smoothing_velocity: h = a w^2 / (2 smoothing_velocity), so h' is continuous at 0;
-    - up to the start of the saturation blend: h = a (w - smoothing_velocity / 2), a = active_damping /
-      contact_stiffness, i.e. about ``active_damping`` N s/m of extra damping through K h;
-    - over ``saturation_blend`` (m/s) the slope falls linearly to 0, and beyond it h stays at
-      max_force / contact_stiffness, so the commanded force K h never exceeds ``max_force``.
-
-    h and h' are continuous everywhere, h'' is piecewise constant, 0 <= h <= max_force / stiffness and
-    |h'| <= a (properties 14-16). With ``two_sided=True`` the function is extended as an odd function,
-    h(v) = -h(-v) for v > 0: it violates (14)-(15), as the paper's discussion suggests, to damp small
-    oscillations in both directions around a stationary contact force; z2 h(z2) <= 0 still holds.
+    - 0 < w <= smoothing: h = a w^2 / (2 smoothing) (absent when smoothing is 0);
+    - then linear with slope a, continuing the first piece;
+    - over ``blend`` the slope falls linearly to 0, and beyond it h stays at ``saturation``.
+    h and dh/dw are continuous; d2h/dw2 is piecewise constant.
     """
 
-    def __init__(self, contact_stiffness, active_damping=200.0, max_force=35.0,
-                 smoothing_velocity=0.005, saturation_blend=0.05, two_sided=False):
-        for name, value in (("contact_stiffness", contact_stiffness),
-                            ("active_damping", active_damping), ("max_force", max_force),
-                            ("smoothing_velocity", smoothing_velocity),
-                            ("saturation_blend", saturation_blend)):
-            if not np.isfinite(value) or value <= 0:
-                raise ValueError(f"{name} must be positive, got {value}")
-        self.contact_stiffness = float(contact_stiffness)
-        self.active_damping = float(active_damping)
-        self.max_force = float(max_force)
-        self.two_sided = bool(two_sided)
-        self.slope = self.active_damping / self.contact_stiffness
-        self.saturation = self.max_force / self.contact_stiffness
-        self.smoothing_velocity = float(smoothing_velocity)
-        self.saturation_blend = float(saturation_blend)
-        # Where the linear piece ends: the three pieces add up to the saturation level.
-        linear_end = (self.saturation / self.slope + 0.5 * self.smoothing_velocity
-                      - 0.5 * self.saturation_blend)
-        if linear_end < self.smoothing_velocity:
+    def __init__(self, slope, saturation, smoothing, blend, name):
+        a = slope
+        linear_end = saturation / a + 0.5 * smoothing - 0.5 * blend
+        if linear_end < smoothing:
             raise ValueError(
-                f"smoothing_velocity + saturation_blend must be <= 2 max_force / active_damping = "
-                f"{2 * self.max_force / self.active_damping:.4g} m/s, got "
-                f"{self.smoothing_velocity + self.saturation_blend:.4g}")
-        # Joints of the pieces in w, and the polynomial h = c0 + c1 (w - w_j) + c2 (w - w_j)^2 on each.
-        w0 = self.smoothing_velocity
-        w1 = linear_end
-        w2 = w1 + self.saturation_blend
-        a = self.slope
-        self.joints = np.array([0.0, w0, w1, w2])
-        self._coefficients = np.array([
-            [0.0, 0.0, a / (2 * w0)],
-            [a * w0 / 2, a, 0.0],
-            [a * (w1 - w0 / 2), a, -a / (2 * self.saturation_blend)],
-            [self.saturation, 0.0, 0.0],
-        ])
-        self._scalar_coefficients = [tuple(map(float, row)) for row in self._coefficients]
-        self._scalar_joints = [float(j) for j in self.joints]
+                f"{name}: smoothing_velocity + saturation_blend must be <= 2 * force / "
+                f"active_damping = {2 * saturation / a:.4g} m/s, got {smoothing + blend:.4g}")
+        joints = []
+        coefficients = []
+        if smoothing > 0:
+            joints.append(0.0)
+            coefficients.append((0.0, 0.0, a / (2 * smoothing)))
+        joints.append(smoothing)
+        coefficients.append((a * smoothing / 2, a, 0.0))
+        joints.append(linear_end)
+        coefficients.append((a * (linear_end - smoothing / 2), a, -a / (2 * blend)))
+        joints.append(linear_end + blend)
+        coefficients.append((saturation, 0.0, 0.0))
+        self.joints = np.array(joints)
+        self.coefficients = np.array(coefficients)
+        self._joint_list = [float(j) for j in joints]
+        self._coefficient_list = [tuple(map(float, c)) for c in coefficients]
 
-    def _pieces(self, w):
-        index = np.clip(np.searchsorted(self.joints, w, side="right") - 1, 0, 3)
-        c = self._coefficients[index]
+    def evaluate(self, w, order):
+        """d^order h / dw^order at speeds w >= 0 (array)."""
+        index = np.clip(np.searchsorted(self.joints, w, side="right") - 1, 0, len(self.joints) - 1)
+        c = self.coefficients[index]
         s = w - self.joints[index]
-        return c, s
-
-    def _one_sided(self, w, order):
-        """h and its derivatives with respect to w, for w >= 0."""
-        c, s = self._pieces(w)
         if order == 0:
             return c[..., 0] + s * (c[..., 1] + s * c[..., 2])
         if order == 1:
             return c[..., 1] + 2 * s * c[..., 2]
         return 2 * c[..., 2]
 
-    def _evaluate_scalar(self, v, order):
-        w = abs(v)
-        if v > 0 and not self.two_sided:
-            return 0.0
+    def evaluate_scalar(self, w, order):
         index = 0
-        while index < 3 and w >= self.joints[index + 1]:
+        last = len(self._joint_list) - 1
+        while index < last and w >= self._joint_list[index + 1]:
             index += 1
-        c0, c1, c2 = self._scalar_coefficients[index]
-        s = w - self._scalar_joints[index]
+        c0, c1, c2 = self._coefficient_list[index]
+        s = w - self._joint_list[index]
         if order == 0:
-            value = c0 + s * (c1 + s * c2)
-        elif order == 1:
-            value = c1 + 2.0 * s * c2
-        else:
-            value = 2.0 * c2
+            return c0 + s * (c1 + s * c2)
+        if order == 1:
+            return c1 + 2.0 * s * c2
+        return 2.0 * c2
+
+
+class DampingFunction:
+    """h(v), a penetration (m) that makes the contact force oppose the environment's velocity v = z2.
+
+    Through the contact stiffness K, ``K h`` is the extra force the controller asks for: about
+    ``active_damping`` N s/m times the speed, saturating at ``max_force``. Built from piecewise
+    second-order polynomials in the speed w = -v:
+
+    - one-sided (the default): h = 0 for v >= 0 (property 15, no force while the environment moves
+      away from the tool); for v < 0, h = a w^2 / (2 smoothing_velocity) up to ``smoothing_velocity``
+      (so h' is continuous at 0), then linear with slope a = active_damping / contact_stiffness, then
+      over ``saturation_blend`` the slope falls linearly to 0 and h stays at max_force /
+      contact_stiffness. Properties (14)-(16) hold with h-bar = a.
+    - ``two_sided=True``: h is linear through 0 (no smoothing needed, h'(0) = -a on both sides) and
+      for v > 0 it is negative, saturating at -release_force / contact_stiffness. This violates
+      (14)-(15), as the paper's discussion suggests, to damp small oscillations in both directions
+      around a stationary contact force; ``release_force`` must stay below that stationary force so
+      the contact is kept. z2 h(z2) <= 0 still holds, so W >= 0 in Eq. (18).
+
+    h and h' are continuous everywhere and h'' is piecewise constant.
+    """
+
+    def __init__(self, contact_stiffness, active_damping=200.0, max_force=35.0,
+                 smoothing_velocity=0.01, saturation_blend=0.04, two_sided=False,
+                 release_force=None):
+        for name, value in (("contact_stiffness", contact_stiffness),
+                            ("active_damping", active_damping), ("max_force", max_force),
+                            ("saturation_blend", saturation_blend)):
+            if not np.isfinite(value) or value <= 0:
+                raise ValueError(f"{name} must be positive, got {value}")
+        if not np.isfinite(smoothing_velocity) or smoothing_velocity < 0:
+            raise ValueError(f"smoothing_velocity must be non-negative, got {smoothing_velocity}")
+        if not two_sided and smoothing_velocity == 0:
+            raise ValueError("smoothing_velocity must be positive for a one-sided damping function "
+                             "(h' must be continuous at 0)")
+        self.contact_stiffness = float(contact_stiffness)
+        self.active_damping = float(active_damping)
+        self.max_force = float(max_force)
+        self.two_sided = bool(two_sided)
+        self.slope = self.active_damping / self.contact_stiffness
+        self.saturation = self.max_force / self.contact_stiffness
+        self.smoothing_velocity = float(smoothing_velocity) if not two_sided else 0.0
+        self.saturation_blend = float(saturation_blend)
+        self._push = _Branch(self.slope, self.saturation, self.smoothing_velocity,
+                             self.saturation_blend, "push side")
+        self.release_force = None
+        self._release = None
+        if self.two_sided:
+            release_force = self.max_force if release_force is None else float(release_force)
+            if not np.isfinite(release_force) or release_force <= 0:
+                raise ValueError(f"release_force must be positive, got {release_force}")
+            self.release_force = release_force
+            self._release = _Branch(self.slope, release_force / self.contact_stiffness, 0.0,
+                                    self.saturation_blend, "release side")
+        elif release_force is not None:
+            raise ValueError("release_force applies to a two-sided damping function only")
+
+    @property
+    def joints(self):
+        """The speeds (m/s, w = -v >= 0) where the push side's polynomial pieces meet."""
+        return self._push.joints
+
+    @property
+    def all_joints(self):
+        """Every velocity v where two polynomial pieces of h meet."""
+        joints = -self._push.joints
+        if self._release is not None:
+            joints = np.concatenate([joints, self._release.joints])
+        return np.unique(joints)
+
+    def _evaluate_scalar(self, v, order):
         if v > 0:
-            return -value
+            if self._release is None:
+                return 0.0
+            # h(v) = -h_r(v) for v > 0: every derivative changes sign too.
+            return -self._release.evaluate_scalar(v, order)
+        value = self._push.evaluate_scalar(-v, order)
+        # d/dv = -d/dw on the push side (v = -w).
         return -value if order == 1 else value
 
     def _evaluate(self, v, order):
         if np.ndim(v) == 0:
             return self._evaluate_scalar(float(v), order)
         v = np.asarray(v, dtype=float)
-        w = np.abs(v)
-        value = self._one_sided(w, order)
-        moving_away = v > 0
-        # d/dv = -d/dw for v < 0. Odd extension for v > 0: h(v) = -h1(v), h' = -h1'(v), h'' = -h1''(v).
-        sign_negative = (-1.0) ** order
-        if self.two_sided:
-            result = np.where(moving_away, -value, sign_negative * value)
+        push = self._push.evaluate(np.maximum(-v, 0.0), order) * (-1.0 if order == 1 else 1.0)
+        if self._release is None:
+            release = np.zeros_like(v)
         else:
-            result = np.where(moving_away, 0.0, sign_negative * value)
-        return float(result) if result.ndim == 0 else result
+            release = -self._release.evaluate(np.maximum(v, 0.0), order)
+        return np.where(v > 0, release, push)
 
     def value(self, v):
         """h(v), in m."""
@@ -126,4 +167,4 @@ class DampingFunction:
     def __repr__(self):
         return (f"DampingFunction(contact_stiffness={self.contact_stiffness}, "
                 f"active_damping={self.active_damping}, max_force={self.max_force}, "
-                f"two_sided={self.two_sided})")
+                f"two_sided={self.two_sided}, release_force={self.release_force})")

@@ -27,7 +27,7 @@ def test_properties_14_to_16():
 @pytest.mark.parametrize("two_sided", [False, True])
 def test_value_and_first_derivative_continuous_at_every_joint(two_sided):
     h = DampingFunction(KC, two_sided=two_sided)
-    joints = np.concatenate([-h.joints, h.joints[1:]])
+    joints = h.all_joints
     eps = 1e-10
     for joint in joints:
         assert h.value(joint - eps) == pytest.approx(h.value(joint + eps), abs=4 * h.slope * eps)
@@ -39,7 +39,7 @@ def test_derivatives_match_finite_differences(two_sided):
     h = DampingFunction(KC, two_sided=two_sided)
     v = np.linspace(-0.4, 0.4, 4001)
     step = 1e-7
-    away = np.min(np.abs(v[:, None] - np.concatenate([-h.joints, h.joints])[None]), axis=1) > 1e-5
+    away = np.min(np.abs(v[:, None] - np.append(h.all_joints, 0.0)[None]), axis=1) > 1e-5
     v = v[away]
     np.testing.assert_allclose(h.derivative(v), (h.value(v + step) - h.value(v - step)) / (2 * step),
                                atol=1e-9)
@@ -73,3 +73,16 @@ def test_scalar_and_array_evaluations_agree(two_sided):
     v = np.linspace(-0.5, 0.5, 1001)
     for method in (h.value, h.derivative, h.second_derivative):
         np.testing.assert_allclose([method(x) for x in v], method(v), atol=1e-15)
+
+
+def test_two_sided_is_linear_through_zero_and_limits_the_release():
+    h = DampingFunction(KC, two_sided=True, release_force=10.0)
+    assert h.derivative(-1e-6) == pytest.approx(-200.0 / KC)
+    assert h.derivative(1e-6) == pytest.approx(-200.0 / KC)
+    assert h.second_derivative(1e-6) == 0.0
+    assert KC * h.value(1.0) == pytest.approx(-10.0)
+    assert KC * h.value(-1.0) == pytest.approx(35.0)
+    with pytest.raises(ValueError, match="release_force"):
+        DampingFunction(KC, release_force=10.0)
+    with pytest.raises(ValueError, match="release side"):
+        DampingFunction(KC, two_sided=True, release_force=1.0, saturation_blend=0.02)

@@ -33,6 +33,8 @@ tool:
   robot: ideal
   initial_z3: -0.05
   initial_z4: 0.0
+sensing:
+  estimate: truth
 simulation:
   duration: 4.0
   log_period: 0.001
