@@ -2,7 +2,7 @@
 
 ``add_camera`` adds to a DiagramBuilder::
 
-    SceneGraph query ─► RgbdSensor (colour only is evaluated) ─► ImageNoise ─► ZeroOrderHold ─► color_image
+    SceneGraph ─► RgbdSensor (colour only) ─► ImageNoise ─► ZeroOrderHold ─► color_image
 
 The hold samples every ``period`` seconds (at ``offset + k * period``), so a
 frame is rendered, and its noise drawn, only at capture times; between
@@ -14,6 +14,7 @@ model (intrinsics, X_WC) is exactly the rendering camera's.
 """
 
 import dataclasses
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -50,7 +51,7 @@ class CameraConfig:
     height: int = 480
     # Vertical field of view (rad); fx = fy = height / 2 / tan(fov_y / 2).
     fov_y: float = float(np.deg2rad(45.0))
-    target: list = field(default_factory=lambda: [1.0, 0.0, 0.3])
+    target: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.3])
     distance: float = 1.5
     azimuth: float = float(np.deg2rad(-60.0))
     elevation: float = float(np.deg2rad(35.0))
@@ -152,8 +153,14 @@ def add_camera(builder, scene_graph, config=None, name="camera"):
 
     The sensor is fixed in the world. Its image is rendered only when the
     hold samples it at ``config.offset + k * config.period``.
+
+    Headless VTK renders through EGL on Mesa's llvmpipe, which rasterises on
+    one thread unless ``LP_NUM_THREADS`` says otherwise; unless it is set
+    already, it is set here to the number of CPUs before the first renderer
+    is made (measured on 2 cores: 35 ms -> 20 ms per 640x480 colour frame).
     """
     config = (config or CameraConfig()).validate()
+    os.environ.setdefault("LP_NUM_THREADS", str(os.cpu_count() or 1))
     if not scene_graph.HasRenderer(config.renderer_name):
         scene_graph.AddRenderer(config.renderer_name,
                                 MakeRenderEngineVtk(RenderEngineVtkParams()))

@@ -26,6 +26,7 @@ Coordinates: images have pixel centres at integer coordinates (u right, v
 down); the camera frame follows Drake (+z forward, +x right, +y down).
 """
 
+import math
 from dataclasses import dataclass, field
 
 import cv2
@@ -86,10 +87,67 @@ class TrackResult:
     weights: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
+def _solve_3x3(normal_matrix):
+    """x (a 3-tuple) with H x = g for the 4x4 [[H, g], [g^T, .]] (Cholesky of
+    the 3x3 H in Python floats: cheaper than a LAPACK call for one tiny
+    system); None if H is not positive definite."""
+    (a, b, c, g0), (_, e, f, g1), (_, _, i, g2), _ = normal_matrix.tolist()
+    if a <= 0.0:
+        return None
+    l00 = a ** 0.5
+    l10 = b / l00
+    l20 = c / l00
+    d11 = e - l10 * l10
+    if d11 <= 1e-12 * a:
+        return None
+    l11 = d11 ** 0.5
+    l21 = (f - l20 * l10) / l11
+    d22 = i - l20 * l20 - l21 * l21
+    if d22 <= 1e-12 * a:
+        return None
+    l22 = d22 ** 0.5
+    y0 = g0 / l00
+    y1 = (g1 - l10 * y0) / l11
+    y2 = (g2 - l20 * y0 - l21 * y1) / l22
+    x2 = y2 / l22
+    x1 = (y1 - l21 * x2) / l11
+    x0 = (y0 - l10 * x1 - l20 * x2) / l00
+    return (x0, x1, x2)
+
+
+def _profile_operators(half_width, line_offsets):
+    """Matrices that turn a sample into its profile and gradient.
+
+    ``pattern`` (6 x 2m, m = lines x steps): [u, v, t_u, t_v, n_u, n_v] @
+    pattern = [x | y] coordinates of the profile points, at unit steps
+    -L-1..L+1 along the normal n on each line offset along the tangent t.
+    ``difference`` (m x 2L+1): profile values @ difference = the central
+    difference, at steps -L..L, of the mean of the lines.
+    """
+    steps = np.arange(-half_width - 1, half_width + 2, dtype=float)
+    lines = line_offsets.size
+    m = lines * steps.size
+    pattern = np.zeros((6, 2 * m))
+    for axis in range(2):
+        block = slice(axis * m, (axis + 1) * m)
+        pattern[axis, block] = 1.0
+        pattern[2 + axis, block] = np.repeat(line_offsets, steps.size)
+        pattern[4 + axis, block] = np.tile(steps, lines)
+    difference = np.zeros((steps.size, steps.size - 2))
+    difference[2:, :] += np.eye(steps.size - 2)
+    difference[:-2, :] -= np.eye(steps.size - 2)
+    difference = np.tile(difference, (lines, 1)) / lines
+    return half_width, pattern.astype(np.float32), difference.astype(np.float32), m
+
+
 def _tukey_weights(residuals, threshold):
-    u = residuals / threshold
-    w = 1.0 - u * u
-    return np.where(np.abs(u) < 1.0, w * w, 0.0)
+    """Tukey's biweight (1 - (r/c)^2)^2 for |r| < c, else 0."""
+    u = residuals * (1.0 / threshold)
+    u *= u
+    np.subtract(1.0, u, out=u)
+    np.maximum(u, 0.0, out=u)
+    u *= u
+    return u
 
 
 class BoxEdgeTracker:
@@ -103,19 +161,27 @@ class BoxEdgeTracker:
         R_WB: 3x3 orientation of the box in the world (default identity).
         scales: number of pyramid levels, coarse to fine (factor 2 each).
         search_half_width: profile half-length along the edge normal, in
-            pixels of each level.
+            pixels of each level; one integer, or one per level (finest
+            first).
         sample_spacing: spacing of the edge samples along an edge, in pixels
             of each level.
         max_samples_per_edge: cap on samples per edge and level.
+        max_samples: cap on samples per level (the spacing grows to meet it,
+            which bounds the cost when the box is close).
         corner_margin: fraction of each edge's length left out at each end
             (near corners the profile crosses the other edges).
         border_margin: extra margin (pixels) between a profile and the
             image border; samples closer to the border are dropped.
+        crop_margin: the image is processed only inside the box's predicted
+            bounding box grown by this many pixels (None: the whole image).
         profile_lines: number of parallel profiles (1 px apart along the
-            edge) averaged per sample, to reduce noise.
+            edge) averaged per sample, to reduce noise; one integer, or one
+            per level (finest first). Default: 3 on the finest level, 1 on
+            the coarser ones, which the pyramid has already smoothed.
         min_gradient: smallest intensity step accepted as an edge (grey
             levels per pixel of the level).
-        iterations: IRLS iterations per round.
+        iterations: IRLS iterations per round on the finest level.
+        coarse_iterations: IRLS iterations per round on coarser levels.
         final_rounds: search-and-solve rounds on the finest level.
         tukey_c: Tukey's constant in units of the robust residual scale.
         min_scale: floor of the robust residual scale (full-resolution px).
@@ -123,6 +189,11 @@ class BoxEdgeTracker:
             estimates it from the weighted residuals of each frame.
         covariance_scale: factor applied to the covariance of Eq. (54), to
             account for errors correlated between neighbouring samples.
+        position_std_floor: standard deviation (m) of an isotropic error
+            added to Eq. (54) for what pixel noise does not explain (the
+            systematic error of edge locations in rendered images, a few
+            hundredths of a millimetre; with 0.01 mm the mean NEES in
+            benchmarks/vision_benchmark.py is close to 3).
         min_edges: fewest supporting edge points for a valid measurement.
         min_model_edges: fewest box edges with at least 3 supporting points.
         min_inlier_fraction: smallest share of supporting points among the
@@ -130,14 +201,18 @@ class BoxEdgeTracker:
         max_sigma: largest acceptable residual scale (px).
         max_correction: largest accepted distance (m) between the prediction
             and the estimate.
-        max_std: largest accepted standard deviation (m) along any direction.
+        max_std: largest accepted total standard deviation (m), the square
+            root of the covariance's trace.
     """
 
     def __init__(self, width, height, fx, fy, cx, cy, X_WC, box_size=0.4, R_WB=None,
                  scales=3, search_half_width=4, sample_spacing=4.0,
-                 max_samples_per_edge=60, corner_margin=0.08, border_margin=2,
-                 profile_lines=3, min_gradient=4.0, iterations=6, final_rounds=2,
+                 max_samples_per_edge=60, max_samples=250, corner_margin=0.08, border_margin=2,
+                 crop_margin=64,
+                 profile_lines=None, min_gradient=4.0, iterations=4, coarse_iterations=2,
+                 final_rounds=1,
                  tukey_c=4.685, min_scale=0.1, pixel_sigma=None, covariance_scale=1.0,
+                 position_std_floor=1e-5,
                  min_edges=30, min_model_edges=3, min_inlier_fraction=0.35,
                  max_sigma=2.0, max_correction=0.06, max_std=0.01):
         if int(width) != width or width < 16:
@@ -165,20 +240,35 @@ class BoxEdgeTracker:
             raise ValueError("R_WB must be a 3x3 rotation matrix")
         if int(scales) != scales or not 1 <= scales <= 5:
             raise ValueError("scales must be an integer in [1, 5]")
-        if int(search_half_width) != search_half_width or search_half_width < 2:
-            raise ValueError("search_half_width must be an integer >= 2")
+        widths = np.atleast_1d(np.asarray(search_half_width))
+        if widths.size == 1:
+            widths = np.repeat(widths, scales)
+        if (widths.shape != (scales,) or np.any(widths != np.round(widths))
+                or np.any(widths < 2)):
+            raise ValueError("search_half_width must be an integer >= 2 or one per scale")
         if not sample_spacing >= 1.0:
             raise ValueError("sample_spacing must be >= 1")
         if int(max_samples_per_edge) != max_samples_per_edge or max_samples_per_edge < 2:
             raise ValueError("max_samples_per_edge must be an integer >= 2")
+        if crop_margin is not None and not crop_margin >= 16:
+            raise ValueError("crop_margin must be >= 16 pixels or None")
+        if int(max_samples) != max_samples or max_samples < 10:
+            raise ValueError("max_samples must be an integer >= 10")
         if not 0.0 <= corner_margin < 0.5:
             raise ValueError("corner_margin must be in [0, 0.5)")
-        if int(profile_lines) != profile_lines or profile_lines < 1:
-            raise ValueError("profile_lines must be a positive integer")
+        if profile_lines is None:
+            profile_lines = [3] + [1] * (int(scales) - 1)
+        lines = np.atleast_1d(np.asarray(profile_lines))
+        if lines.size == 1:
+            lines = np.repeat(lines, scales)
+        if lines.shape != (scales,) or np.any(lines != np.round(lines)) or np.any(lines < 1):
+            raise ValueError("profile_lines must be a positive integer or one per scale")
         if not min_gradient > 0:
             raise ValueError("min_gradient must be positive")
         if int(iterations) != iterations or iterations < 1:
             raise ValueError("iterations must be a positive integer")
+        if int(coarse_iterations) != coarse_iterations or coarse_iterations < 1:
+            raise ValueError("coarse_iterations must be a positive integer")
         if int(final_rounds) != final_rounds or final_rounds < 1:
             raise ValueError("final_rounds must be a positive integer")
         if not tukey_c > 0:
@@ -189,6 +279,8 @@ class BoxEdgeTracker:
             raise ValueError("pixel_sigma must be positive or None")
         if not covariance_scale > 0:
             raise ValueError("covariance_scale must be positive")
+        if not position_std_floor >= 0:
+            raise ValueError("position_std_floor must be >= 0")
         if int(min_edges) != min_edges or min_edges < 3:
             raise ValueError("min_edges must be an integer >= 3")
         if not 0.0 <= min_inlier_fraction <= 1.0:
@@ -203,19 +295,23 @@ class BoxEdgeTracker:
         self.box_size = size
         self.R_WB = R_WB.copy()
         self.scales = int(scales)
-        self.search_half_width = int(search_half_width)
+        self.search_half_widths = tuple(int(width) for width in widths)
         self.sample_spacing = float(sample_spacing)
         self.max_samples_per_edge = int(max_samples_per_edge)
+        self.max_samples = int(max_samples)
         self.corner_margin = float(corner_margin)
         self.border_margin = float(border_margin)
-        self.profile_lines = int(profile_lines)
+        self.crop_margin = None if crop_margin is None else float(crop_margin)
+        self.profile_lines = tuple(int(count) for count in lines)
         self.min_gradient = float(min_gradient)
         self.iterations = int(iterations)
+        self.coarse_iterations = int(coarse_iterations)
         self.final_rounds = int(final_rounds)
         self.tukey_c = float(tukey_c)
         self.min_scale = float(min_scale)
         self.pixel_sigma = None if pixel_sigma is None else float(pixel_sigma)
         self.covariance_scale = float(covariance_scale)
+        self.position_std_floor = float(position_std_floor)
         self.min_edges = int(min_edges)
         self.min_model_edges = int(min_model_edges)
         self.min_inlier_fraction = float(min_inlier_fraction)
@@ -229,13 +325,14 @@ class BoxEdgeTracker:
         self._corners_C_at_origin = self._corners_B @ self._R_CB.T
         self._p_BC_at_origin = self.R_WB.T @ self.p_WC
         self._layouts = {}
+        self._level_layouts = {}
+        self._focal = np.array([self.fx, self.fy])
+        self._centre = np.array([self.cx, self.cy])
+        self._perpendicular = np.array([-1.0, 1.0])
         # Offsets of the parallel profile lines along the edge (pixels).
-        self._line_offsets = (np.arange(self.profile_lines, dtype=float)
-                              - 0.5 * (self.profile_lines - 1))
-        # Profile positions along the normal; one extra at each end for the
-        # central-difference gradient.
-        L = self.search_half_width
-        self._profile_steps = np.arange(-L - 1, L + 2, dtype=float)
+        self._operators = [
+            _profile_operators(width, np.arange(count, dtype=float) - 0.5 * (count - 1))
+            for width, count in zip(self.search_half_widths, self.profile_lines)]
 
     # ----------------------------------------------------------------- model
     def project(self, points_W):
@@ -269,9 +366,9 @@ class BoxEdgeTracker:
         return segments[in_front]
 
     def _sample_layout(self, edges, counts):
-        """Box-frame sample points and their owning edge (index into
-        ``edges``), evenly spread over the part of each edge away from its
-        corners; cached, since the layout repeats from frame to frame."""
+        """Box-frame sample points, the camera-frame direction of their edge
+        and their box-edge index, evenly spread over the part of each edge
+        away from its corners; cached, since layouts repeat between frames."""
         key = (edges.tobytes(), counts.tobytes())
         layout = self._layouts.get(key)
         if layout is None:
@@ -280,67 +377,83 @@ class BoxEdgeTracker:
             rank = np.arange(owner.size) - first[owner]
             t = self.corner_margin + (1.0 - 2.0 * self.corner_margin) * (
                 (rank + 0.5) / counts[owner])
-            start = self._corners_B[_EDGES[edges, 0]][owner]
-            end = self._corners_B[_EDGES[edges, 1]][owner]
-            layout = (start + (end - start) * t[:, None], owner)
+            start = self._corners_B[_EDGES[edges, 0]]
+            end = self._corners_B[_EDGES[edges, 1]]
+            direction = (end - start) / np.linalg.norm(end - start, axis=1)[:, None]
+            points_B = start[owner] + (end - start)[owner] * t[:, None]
+            layout = (points_B, direction[owner] @ self._R_CB.T, edges[owner])
             if len(self._layouts) > 512:
                 self._layouts.clear()
             self._layouts[key] = layout
         return layout
 
-    def _samples(self, position, level):
-        """Edge samples at ``position`` for pyramid ``level``: full-resolution
-        pixels (Nx2), Jacobian rows n^T du/dp (Nx3, pixels per metre), unit
-        edge tangents and normals (Nx2) and box-edge indices (N); None if no
-        edge is usable."""
-        edges, _ = self.visible_edges(position)
+    def _layouts_at(self, prediction):
+        """Per pyramid level (finest first), the sample layout of the edges
+        visible at ``prediction``, about ``sample_spacing`` level pixels
+        apart (fewer if there would be more than ``max_samples``); None if
+        no edge is visible.
+
+        Visibility is decided at the exact prediction; the number of samples
+        per edge, which only needs to be about right, is computed once per
+        set of visible edges and 2 cm cell of the prediction and cached.
+        """
+        edges, _ = self.visible_edges(prediction)
         if edges.size == 0:
             return None
-        c_C = self.R_CW @ position + self.t_CW
-        corners_C = self._corners_C_at_origin + c_C
-        z = corners_C[:, 2]
-        if np.any(z <= 1e-3):
+        key = (edges.tobytes(),) + tuple(int(round(x * 50.0)) for x in prediction.tolist())
+        layouts = self._level_layouts.get(key)
+        if layouts is None:
+            layouts = self._compute_layouts(edges, np.array(key[1:], dtype=float) / 50.0)
+            if len(self._level_layouts) > 4096:
+                self._level_layouts.clear()
+            self._level_layouts[key] = layouts
+        return layouts
+
+    def _compute_layouts(self, edges, position):
+        corners_C = self._corners_C_at_origin + (self.R_CW @ position + self.t_CW)
+        if corners_C[:, 2].min() <= 1e-3:
             return None
-        u = self.fx * corners_C[:, 0] / z + self.cx
-        v = self.fy * corners_C[:, 1] / z + self.cy
-        start, end = _EDGES[edges, 0], _EDGES[edges, 1]
-        du = u[end] - u[start]
-        dv = v[end] - v[start]
-        length = np.hypot(du, dv)
-        scale = 0.5 ** level
-        usable = length * scale * (1.0 - 2.0 * self.corner_margin)
-        counts = np.clip((usable / self.sample_spacing).astype(int) + 1,
-                         2, self.max_samples_per_edge)
-        keep = length * scale > 4.0
-        if not np.any(keep):
-            return None
-        edges, counts, du, dv, length = (
-            edges[keep], counts[keep], du[keep], dv[keep], length[keep])
-        points_B, owner = self._sample_layout(edges, counts)
-        points_C = points_B @ self._R_CB.T + c_C
-        x, y, z = points_C[:, 0], points_C[:, 1], points_C[:, 2]
-        inv_z = 1.0 / z
-        uv = np.empty((owner.size, 2))
-        uv[:, 0] = self.fx * x * inv_z + self.cx
-        uv[:, 1] = self.fy * y * inv_z + self.cy
-        tangent = np.empty((edges.size, 2))
-        tangent[:, 0] = du / length
-        tangent[:, 1] = dv / length
-        tangent = tangent[owner]
-        nu, nv = -tangent[:, 1], tangent[:, 0]
-        normal = np.column_stack([nu, nv])
-        # n^T d(u, v)/d(point_C), then rotated to the world frame.
-        row_C = np.empty((owner.size, 3))
-        row_C[:, 0] = nu * self.fx * inv_z
-        row_C[:, 1] = nv * self.fy * inv_z
-        row_C[:, 2] = -(nu * self.fx * x + nv * self.fy * y) * inv_z * inv_z
-        return uv, row_C @ self.R_CW, tangent, normal, edges[owner]
+        uv = corners_C[:, :2] / corners_C[:, 2:3] * self._focal + self._centre
+        segment = uv[_EDGES[edges, 1]] - uv[_EDGES[edges, 0]]
+        length = np.sqrt(np.einsum("ij,ij->i", segment, segment))
+        layouts = []
+        for level in range(self.scales):
+            level_length = length * 0.5 ** level
+            keep = level_length > 4.0
+            if not keep.any():
+                layouts.append(None)
+                continue
+            usable = level_length[keep] * (1.0 - 2.0 * self.corner_margin)
+            spacing = max(self.sample_spacing, usable.sum() / self.max_samples)
+            counts = np.minimum(np.maximum((usable / spacing).astype(int) + 1, 2),
+                                self.max_samples_per_edge)
+            layouts.append(self._sample_layout(edges[keep], counts))
+        return layouts
+
+    def _samples(self, position, layout):
+        """The samples of ``layout`` with the box at ``position``:
+        full-resolution pixels (Nx2), Jacobian rows n^T du/dp (Nx3, pixels per
+        metre), unit image tangents and normals of their edges (Nx2)."""
+        points_B, direction_C, _ = layout
+        points_C = points_B @ self._R_CB.T + (self.R_CW @ position + self.t_CW)
+        inv_z = 1.0 / points_C[:, 2:3]
+        xy = points_C[:, :2] * inv_z
+        uv = xy * self._focal + self._centre
+        # Image direction of the projected edge through each sample.
+        tangent = (direction_C[:, :2] - xy * direction_C[:, 2:3]) * self._focal
+        tangent /= np.sqrt(np.einsum("ij,ij->i", tangent, tangent))[:, None]
+        normal = tangent[:, ::-1] * self._perpendicular
+        # n^T d(u, v)/d(point_C) = [n_u fx, n_v fy, -n.(uv - c)] / z, rotated to world.
+        rows_C = np.empty((uv.shape[0], 3))
+        rows_C[:, :2] = normal * self._focal * inv_z
+        rows_C[:, 2] = -np.einsum("ij,ij->i", normal, uv - self._centre) * inv_z[:, 0]
+        return uv, rows_C @ self.R_CW, tangent, normal
 
     # ----------------------------------------------------------- measurement
-    def _search(self, image, uv_level, tangent, normal):
+    def _search(self, image, uv_level, tangent, normal, level):
         """Signed sub-pixel distance (pixels of the level) along ``normal``
-        from each sample to the strongest intensity step in the profile, NaN
-        where no step reaches ``min_gradient``.
+        from each sample to the strongest intensity step in the profile, and
+        whether a step reaching ``min_gradient`` was found.
 
         The profile is the mean of ``profile_lines`` parallel lines, each
         sampled bilinearly at unit steps; the gradient is the central
@@ -348,42 +461,43 @@ class BoxEdgeTracker:
         and its two neighbours.
         """
         w = image.shape[1]
-        lines = self._line_offsets[None, :, None]
-        steps = self._profile_steps[None, None, :]
-        px = (uv_level[:, 0, None, None] + lines * tangent[:, 0, None, None]
-              + steps * normal[:, 0, None, None])
-        py = (uv_level[:, 1, None, None] + lines * tangent[:, 1, None, None]
-              + steps * normal[:, 1, None, None])
+        # Profile point coordinates, (N, lines * steps), as one product each:
+        # [u, t_u, n_u] @ [1; line offset; step].
+        # float32 is ample for pixel coordinates below 10^4 (error < 1e-3 px).
+        half_width, pattern, difference, m = self._operators[level]
+        points = np.hstack([uv_level, tangent, normal]).astype(np.float32) @ pattern
         # Coordinates are >= 0 inside the margins, so truncation is floor.
-        x0 = px.astype(np.intp)
-        y0 = py.astype(np.intp)
-        ax = (px - x0).astype(np.float32)
-        ay = (py - y0).astype(np.float32)
-        index = y0 * w + x0
+        corner = points.astype(np.int32)
+        fraction = points - corner
+        ax = fraction[:, :m]
+        ay = fraction[:, m:]
+        index = corner[:, m:] * w + corner[:, :m]
         flat = image.reshape(-1)
-        v00 = flat[index]
-        v01 = flat[index + 1]
-        v10 = flat[index + w]
-        v11 = flat[index + (w + 1)]
+        v00 = np.take(flat, index).astype(np.float32)
+        v01 = np.take(flat, index + 1).astype(np.float32)
+        v10 = np.take(flat, index + w).astype(np.float32)
+        v11 = np.take(flat, index + (w + 1)).astype(np.float32)
         top = v00 + ax * (v01 - v00)
         bottom = v10 + ax * (v11 - v10)
-        profile = (top + ay * (bottom - top)).mean(axis=1)
-        gradient = np.abs(profile[:, 2:] - profile[:, :-2])
-        # gradient[:, k] is at step k - L; keep interior local maxima.
-        centre = gradient[:, 1:-1]
-        peak = ((centre >= gradient[:, :-2]) & (centre > gradient[:, 2:])
-                & (centre > 2.0 * self.min_gradient))
-        strength = np.where(peak, centre, 0.0)
-        best = np.argmax(strength, axis=1)
-        rows = np.arange(best.size)
-        found = strength[rows, best] > 0.0
-        a = gradient[rows, best]
-        b = gradient[rows, best + 1]
-        c = gradient[rows, best + 2]
+        # Mean over the lines and central difference along the profile, as
+        # one product: gradient[:, k] = profile[k + 1] - profile[k - 1].
+        gradient = np.abs((top + ay * (bottom - top)) @ difference)
+        # gradient[:, k] is at step k - L. The strongest step must lie inside
+        # the window (not at its ends, where the true peak may be outside).
+        size = gradient.shape[1]
+        best = np.argmax(gradient, axis=1)
+        flat_best = best + np.arange(0, gradient.size, size)
+        flat_gradient = gradient.reshape(-1)
+        found = (best > 0) & (best < size - 1)
+        flat_best[~found] = 1
+        b = flat_gradient[flat_best]
+        found &= b > 2.0 * self.min_gradient
+        a = flat_gradient[flat_best - 1]
+        c = flat_gradient[flat_best + 1]
+        # Vertex of the parabola through the peak and its neighbours.
         curvature = np.minimum(a - 2.0 * b + c, -1e-6)
         offset = np.clip(0.5 * (a - c) / curvature, -0.5, 0.5)
-        distance = (best + (1 - self.search_half_width)) + offset
-        return np.where(found, distance, np.nan)
+        return (best - half_width) + offset, found
 
     def _solve(self, J, d, level):
         """Tukey IRLS for dp in d = J dp; returns dp, weights, residuals, scale.
@@ -395,28 +509,40 @@ class BoxEdgeTracker:
         outliers.
         """
         floor = self.min_scale * 2.0 ** level
+        tolerance = 1e-6 * 2.0 ** level
+        iterations = self.iterations if level == 0 else self.coarse_iterations
         middle = d.size // 2
-        dp = np.zeros(3)
+        # [J | d]: one product gives the normal equations J^T W J and J^T W d.
+        augmented = np.empty((d.size, 4))
+        augmented[:, :3] = J
+        augmented[:, 3] = d
+        dp = (0.0, 0.0, 0.0)
         residual = d
         scale = floor
-        for _ in range(self.iterations):
+        for _ in range(iterations):
             magnitude = np.abs(residual)
-            scale = max(1.4826 * np.partition(magnitude, middle)[middle], floor)
-            weights = _tukey_weights(residual, self.tukey_c * scale)
-            Jw = J * weights[:, None]
-            try:
-                new_dp = np.linalg.solve(Jw.T @ J, Jw.T @ d)
-            except np.linalg.LinAlgError:
+            scale = max(1.4826 * float(np.partition(magnitude, middle)[middle]), floor)
+            weights = _tukey_weights(magnitude, self.tukey_c * scale)
+            new_dp = _solve_3x3((augmented * weights[:, None]).T @ augmented)
+            if new_dp is None:
                 break
             residual = d - J @ new_dp
-            step = np.max(np.abs(new_dp - dp))
+            step = max(abs(new_dp[0] - dp[0]), abs(new_dp[1] - dp[1]), abs(new_dp[2] - dp[2]))
             dp = new_dp
-            if step < 1e-6:
+            if step < tolerance:
                 break
-        weights = _tukey_weights(residual, self.tukey_c * scale)
-        return dp, weights, residual, scale
+        weights = _tukey_weights(np.abs(residual), self.tukey_c * scale)
+        return np.array(dp), weights, residual, scale
 
-    def _pyramid(self, image):
+    def _pyramid(self, image, prediction):
+        """Grey-level pyramid (finest first) of the part of ``image`` around
+        the box at ``prediction``, and the full-resolution pixel coordinates
+        of that part's origin.
+
+        The crop is the box's projected bounding box grown by
+        ``crop_margin`` pixels, its origin a multiple of 2^(scales-1) so that
+        level l maps to full resolution by x_0 = origin + 2^l x_l (cv2.pyrDown
+        centres pixel i of a level on pixel 2i of the one below)."""
         image = np.asarray(image)
         if image.ndim != 3 or image.shape[2] not in (3, 4) or image.dtype != np.uint8:
             raise ValueError("image must be an HxWx3 or HxWx4 uint8 array")
@@ -424,12 +550,28 @@ class BoxEdgeTracker:
             raise ValueError(
                 f"image is {image.shape[1]}x{image.shape[0]}, tracker expects "
                 f"{self.width}x{self.height}")
+        x0, y0, x1, y1 = 0, 0, self.width, self.height
+        if self.crop_margin is not None:
+            corners_C = self._corners_C_at_origin + (self.R_CW @ prediction + self.t_CW)
+            if corners_C[:, 2].min() > 1e-3:
+                uv = corners_C[:, :2] / corners_C[:, 2:3] * self._focal + self._centre
+                (u_low, v_low), (u_high, v_high) = uv.min(axis=0).tolist(), uv.max(axis=0).tolist()
+                align = 2 ** (self.scales - 1)
+                margin = self.crop_margin
+                x0 = min(max(int(math.floor((u_low - margin) / align)) * align, 0),
+                         self.width - align)
+                y0 = min(max(int(math.floor((v_low - margin) / align)) * align, 0),
+                         self.height - align)
+                x1 = max(min(int(math.ceil((u_high + margin) / align)) * align, self.width),
+                         x0 + align)
+                y1 = max(min(int(math.ceil((v_high + margin) / align)) * align, self.height),
+                         y0 + align)
         code = cv2.COLOR_RGBA2GRAY if image.shape[2] == 4 else cv2.COLOR_RGB2GRAY
-        levels = [cv2.cvtColor(np.ascontiguousarray(image), code)]
+        # cvtColor reads the strided view directly (no copy).
+        levels = [cv2.cvtColor(image[y0:y1, x0:x1], code)]
         for _ in range(1, self.scales):
             levels.append(cv2.pyrDown(levels[-1]))
-        # float32 for the interpolation arithmetic.
-        return [level.astype(np.float32) for level in levels]
+        return levels, np.array([x0, y0], dtype=float)
 
     def _invalid(self, position, reason, num_edges=0, **extra):
         return TrackResult(position=np.array(position, dtype=float),
@@ -442,47 +584,64 @@ class BoxEdgeTracker:
         prediction = np.asarray(predicted_position, dtype=float).reshape(-1)
         if prediction.shape != (3,) or not np.all(np.isfinite(prediction)):
             raise ValueError("predicted_position must be a finite 3-vector")
-        pyramid = self._pyramid(image)
         if (self.R_CW @ prediction + self.t_CW)[2] <= 0.5 * np.min(self.box_size):
+            self._pyramid(image, prediction)  # validates the image
             return self._invalid(prediction, "box not in front of the camera")
+        pyramid, origin = self._pyramid(image, prediction)
 
+        layouts = self._layouts_at(prediction)
+        if layouts is None:
+            return self._invalid(prediction, "no visible box edge")
         position = prediction.copy()
         rounds = list(range(self.scales - 1, 0, -1)) + [0] * self.final_rounds
-        margin = (self.search_half_width + 2 + self.border_margin
-                  + 0.5 * (self.profile_lines - 1))
         last = None
         for level in rounds:
-            samples = self._samples(position, level)
-            if samples is None:
-                return self._invalid(position, "no visible box edge in the image")
-            uv, J, tangent, normal, edge_index = samples
+            layout = layouts[level]
+            if layout is None:
+                continue
+            uv, J, tangent, normal = self._samples(position, layout)
+            edge_index = layout[2]
             scale = 0.5 ** level
-            uv_level = uv * scale
+            uv_level = (uv - origin) * scale
             h, w = pyramid[level].shape
-            inside = ((uv_level[:, 0] >= margin) & (uv_level[:, 0] <= w - 1 - margin)
-                      & (uv_level[:, 1] >= margin) & (uv_level[:, 1] <= h - 1 - margin))
-            count = int(np.count_nonzero(inside))
-            if count < self.min_edges:
-                return self._invalid(
-                    position, f"too few edge points inside the image "
-                    f"({count} < {self.min_edges})")
-            if count < inside.size:
+            margin = (self.search_half_widths[level] + 2 + self.border_margin
+                      + 0.5 * (self.profile_lines[level] - 1))
+            low = uv_level.min(axis=0)
+            high = uv_level.max(axis=0)
+            if (low[0] < margin or low[1] < margin or high[0] > w - 1 - margin
+                    or high[1] > h - 1 - margin):
+                inside = ((uv_level >= margin) & (uv_level <= (w - 1 - margin, h - 1 - margin))
+                          ).all(axis=1)
+                count = int(np.count_nonzero(inside))
+                if count < self.min_edges:
+                    if level > 0:
+                        continue  # too coarse to help; try the next level
+                    return self._invalid(
+                        position, f"too few edge points inside the image "
+                        f"({count} < {self.min_edges})")
                 uv, J, tangent, normal, edge_index, uv_level = (
                     uv[inside], J[inside], tangent[inside], normal[inside],
                     edge_index[inside], uv_level[inside])
-            distance = self._search(pyramid[level], uv_level, tangent, normal)
-            found = np.isfinite(distance)
+            distance, found = self._search(pyramid[level], uv_level, tangent, normal, level)
             count = int(np.count_nonzero(found))
             if count < self.min_edges:
+                if level > 0:
+                    continue
                 return self._invalid(
                     position, f"too few image edges found ({count} < {self.min_edges})")
-            d = distance[found] / scale
-            dp, weights, residual, robust_scale = self._solve(J[found], d, level)
+            if count < found.size:
+                J, distance = J[found], distance[found]
+            d = distance * (1.0 / scale)
+            dp, weights, residual, robust_scale = self._solve(J, d, level)
             position = position + dp
-            last = (J[found], d, weights, residual, robust_scale, uv[found],
-                    normal[found], edge_index[found], found.size)
+            last = (J, d, weights, residual, robust_scale, uv, normal, edge_index, found)
+        if last is None:
+            return self._invalid(prediction, "box edges too short in the image")
 
-        J, d, weights, residual, robust_scale, uv, normal, edge_index, searched = last
+        J, d, weights, residual, robust_scale, uv, normal, edge_index, found = last
+        searched = found.size
+        if np.count_nonzero(found) < searched:
+            uv, normal, edge_index = uv[found], normal[found], edge_index[found]
         found_uv = uv + normal * d[:, None]
         support = weights > 0.0
         num_edges = int(np.count_nonzero(support))
@@ -515,12 +674,14 @@ class BoxEdgeTracker:
                                  f"prediction (limit {self.max_correction:.3f} m)",
                                  num_edges, **drawing)
         try:
-            covariance = self.covariance_scale * sigma ** 2 * np.linalg.inv(H)
+            covariance = (self.covariance_scale * sigma ** 2 * np.linalg.inv(H)
+                          + self.position_std_floor ** 2 * np.eye(3))
         except np.linalg.LinAlgError:
             return self._invalid(position, "singular normal equations", num_edges, **drawing)
-        largest_std = float(np.sqrt(max(np.max(np.linalg.eigvalsh(covariance)), 0.0)))
-        if largest_std > self.max_std:
-            return self._invalid(position, f"standard deviation {largest_std:.4f} m above "
+        # sqrt(trace) bounds the largest standard deviation from above.
+        total_std = float(np.sqrt(max(np.trace(covariance), 0.0)))
+        if total_std > self.max_std:
+            return self._invalid(position, f"standard deviation {total_std:.4f} m above "
                                  f"{self.max_std:.4f} m", num_edges, **drawing)
         return TrackResult(position=position, covariance=0.5 * (covariance + covariance.T),
                            valid=True, num_edges=num_edges, reason="", **drawing)
@@ -557,8 +718,9 @@ def draw_tracking(image, tracker, result):
 class ImageNoise(LeafSystem):
     """Adds seeded Gaussian noise to the red, green and blue channels of an image.
 
-    Each channel of each pixel gets independent N(0, sigma^2) noise (grey
-    levels), rounded and saturated to [0, 255]; alpha is copied. The noise is
+    Each colour channel of each pixel gets independent N(0, sigma^2) noise
+    (grey levels); the sum is rounded and saturated to [0, 255]; alpha is
+    copied. The noise is
     a function of ``seed`` and the context time only: re-evaluating a context
     gives the same image, and frames at different times get independent
     noise. (Drawn with OpenCV's generator, reseeded on every evaluation from
@@ -600,15 +762,27 @@ class ImageNoise(LeafSystem):
         return int(np.random.SeedSequence([self._seed, max(micros, 0)]).generate_state(1)[0]
                    & 0x7FFFFFFF)
 
-    def add_noise(self, rgba, time):
-        """The noisy copy of an HxWx4 uint8 array, as at ``time``."""
+    def add_noise(self, image, time):
+        """The noisy copy of an HxWx3 or HxWx4 uint8 array, as at ``time``
+        (a fourth channel, alpha, is copied)."""
+        image = np.ascontiguousarray(image, dtype=np.uint8)
         if self._sigma == 0.0:
-            return np.array(rgba, dtype=np.uint8, copy=True)
-        rgba = np.ascontiguousarray(rgba, dtype=np.uint8)
-        noise = np.empty(rgba.shape, np.int16)
+            return image.copy()
+        height, width, channels = image.shape
+        rgb = cv2.cvtColor(image, cv2.COLOR_RGBA2RGB) if channels == 4 else image
+        # One single-channel draw over the interleaved RGB values: several
+        # times faster in OpenCV than a per-channel draw over RGBA.
+        noise = np.empty((height, width * 3), np.float32)
         cv2.setRNGSeed(self.noise_seed(time))
-        cv2.randn(noise, (0.0, 0.0, 0.0, 0.0), (self._sigma, self._sigma, self._sigma, 0.0))
-        return cv2.add(rgba, noise, dtype=cv2.CV_8U)
+        cv2.randn(noise, 0.0, self._sigma)
+        # Rounds and saturates to uint8.
+        noisy = cv2.add(rgb.reshape(height, width * 3), noise, dtype=cv2.CV_8U)
+        noisy = noisy.reshape(height, width, 3)
+        if channels == 3:
+            return noisy
+        rgba = cv2.cvtColor(noisy, cv2.COLOR_RGB2RGBA)
+        rgba[:, :, 3] = image[:, :, 3]
+        return rgba
 
     def _calc(self, context, output):
         image = self._input.Eval(context)
@@ -632,6 +806,10 @@ class EdgeTrackerSystem(LeafSystem):
     (before or at the same instant as the next update) reads the tracking of
     the frame captured at t_{k-1}: a measurement of the box position at
     t_k - period. Before the first update the outputs say "invalid".
+    Connect ``predicted_position`` to the best available estimate of the box
+    centre for the capture time, e.g. the observer's ``workpiece_position``:
+    read at t_{k-1} + offset, it is the value the observer holds over its
+    4 ms step starting at t_{k-1}.
 
     The covariance is Eq. (54) (m^2, row-major 3x3). On an invalid frame the
     stored position is the tracker's last iterate (or the prediction) and the
@@ -694,7 +872,8 @@ class EdgeTrackerSystem(LeafSystem):
         image = self._image_port.Eval(context)
         prediction = self._prediction_port.Eval(context)
         if image.width() != self._tracker.width or image.height() != self._tracker.height:
-            result = self._tracker._invalid(prediction, "no frame")
+            result = TrackResult(position=np.array(prediction), covariance=np.eye(3),
+                                 valid=False, num_edges=0, reason="no frame")
         else:
             result = self._tracker.track(image.data, prediction)
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(np.concatenate([

@@ -76,11 +76,13 @@ class WorkpieceGeometry(LeafSystem):
             raise ValueError(f"texture_path does not name a file: {texture_path}")
         if R_WB is None:
             R_WB = RotationMatrix()
-        elif not isinstance(R_WB, RotationMatrix):
-            try:
-                R_WB = RotationMatrix(np.asarray(R_WB, dtype=float))
-            except Exception as error:
-                raise ValueError("R_WB must be a rotation matrix") from error
+        else:
+            matrix = np.asarray(
+                R_WB.matrix() if isinstance(R_WB, RotationMatrix) else R_WB, dtype=float)
+            if (matrix.shape != (3, 3) or not np.allclose(matrix.T @ matrix, np.eye(3), atol=1e-9)
+                    or np.linalg.det(matrix) <= 0.0):
+                raise ValueError("R_WB must be a 3x3 rotation matrix")
+            R_WB = RotationMatrix(matrix)
         self._nominal_position = nominal_position
         self._contact_normal = contact_normal
         self._R_WB = R_WB
