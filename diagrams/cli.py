@@ -73,19 +73,32 @@ def write_graph(diagram, directory: Path):
 
 
 def run(args) -> int:
-    from diagrams.contact_transition import build_diagram, simulate
+    from diagrams.contact_transition import build_diagram, simulate, vision_frame
     from diagrams import plots
 
     scenario = load_scenario(args.scenario, _parse_overrides(args.overrides))
     out = Path(args.out) if args.out else Path("out") / scenario.name
     out.mkdir(parents=True, exist_ok=True)
+    meshcat = _start_meshcat()
+    if args.meshcat and meshcat is not None:
+        print(f"meshcat: {meshcat.web_url()}")
     try:
-        built = build_diagram(scenario)
+        built = build_diagram(scenario, meshcat=meshcat)
     except ValueError as error:  # a system rejected a parameter the scenario passed to it
         raise ScenarioError(f"scenario {scenario.name}: {error}") from None
-    result = simulate(scenario, progress=not args.quiet, built=built)
+    frames = {}
+    result = simulate(scenario, progress=not args.quiet, built=built,
+                      at_end=lambda b, context: frames.update(vision=vision_frame(b, context)))
     paths = result.save(out)
-    plots.plot_positions(result, out / "positions.png")
+    if frames.get("vision") is not None:
+        plots.save_image(frames["vision"], out / "vision.png")
+    if meshcat is not None:
+        html = meshcat.StaticHtml()
+        write_atomically(out / "recording.html", lambda p: Path(p).write_text(html))
+    else:
+        print("meshcat unavailable: no recording written", file=sys.stderr)
+    plots.plot_positions(result, out / "positions.png",
+                         show_estimate=scenario.sensing.estimate == "observer")
     plots.plot_force(result, out / "force.png", max_force=scenario.damping.max_force,
                      stationary_force=scenario.controller.stationary_force or None)
     if "lyapunov" in result.extra:
@@ -94,7 +107,19 @@ def run(args) -> int:
     print(f"scenario {scenario.name}: {scenario.description}")
     print(metrics_table(result.metrics()))
     print(f"outputs in {out}/")
+    if args.meshcat and meshcat is not None and sys.stdin.isatty():
+        input(f"meshcat at {meshcat.web_url()} shows the recording; press Enter to quit ")
     return 0
+
+
+def _start_meshcat():
+    """A headless Meshcat on a free localhost port, or None where it cannot start."""
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    try:
+        return Meshcat(MeshcatParams(host="localhost", port=0))
+    except Exception:  # e.g. DRAKE_ALLOW_NETWORK=none, or no free port
+        return None
 
 
 def main(argv=None) -> int:

@@ -12,11 +12,13 @@ import time as wall_clock
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, SceneGraph
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from diagrams.arm import ArmHandles, add_arm, set_arm_initial_state
+from diagrams.camera import add_camera, make_tracker
 
 from diagrams.results import SimulationResult
 from diagrams.scenario import ContactConfig, Scenario, contact_stiffness_scale
@@ -29,6 +31,14 @@ from systems.force_sensor import ForceSensor
 from systems.observer import MultiRateKalmanObserver
 from systems.position_sensor import SampledPositionSensor
 from systems.tool import DoubleIntegratorTool
+from systems.vision import EdgeTrackerSystem, draw_tracking
+from systems.visualization import ContactForceArrow, ToolMarker
+from systems.workpiece import WorkpieceGeometry
+
+
+# Meshcat frames every 16 ms: a multiple of the 2 and 4 ms sample periods, so visualising a run adds
+# no integration step boundaries and does not change its numbers.
+VISUALIZATION_PERIOD = 0.016
 
 
 def make_contact_model(config: ContactConfig):
@@ -64,6 +74,9 @@ class ContactTransitionDiagram:
     controller: object
     loggers: dict = field(default_factory=dict)
     observer: object = None
+    visualizer: object = None
+    camera: object = None
+    tracker: object = None
 
     def set_initial_conditions(self, context):
         """Puts the scenario's initial environment and tool states into a diagram context."""
@@ -102,6 +115,7 @@ def _add_observer(builder, s: Scenario, measured_force):
         m.mass, m.stiffness, m.damping, prior, contact_normal=s.contact_normal,
         prediction_period=o.prediction_period, measurement_period=s.sensing.measurement_period,
         measurement_delay=o.measurement_delay, force_noise_density=o.force_noise_density,
+        velocity_noise_density=o.velocity_noise_density,
         position_random_walk_density=o.position_random_walk_density,
         initial_position_std=o.initial_position_std,
         initial_displacement_std=o.initial_displacement_std,
@@ -110,18 +124,60 @@ def _add_observer(builder, s: Scenario, measured_force):
     return observer
 
 
-def _add_position_measurement(builder, s: Scenario, environment_state, observer):
-    """The workpiece position measurement ports: name -> output port."""
+def _add_position_measurement(builder, s: Scenario, environment_state, observer, scene_graph):
+    """The workpiece position measurement ports (name -> output port) and the camera, if any."""
+    names = ("position_measurement", "measurement_covariance", "measurement_valid")
+    if s.sensing.measurement == "rendered":
+        camera = add_camera(builder, scene_graph, s.sensing.camera)
+        tracker = builder.AddNamedSystem("edge_tracker", EdgeTrackerSystem(
+            make_tracker(s.sensing.camera, box_size=s.environment.box_size),
+            period=s.sensing.measurement_period, offset=s.sensing.tracking_offset))
+        builder.Connect(camera.get_color_image_output_port(),
+                        tracker.get_color_image_input_port())
+        # The observer's prediction for its next step: at most one step after the capture.
+        builder.Connect(observer.get_workpiece_position_output_port(),
+                        tracker.get_predicted_position_input_port())
+        return {name: tracker.GetOutputPort(name) for name in names}, camera, tracker
     sensor = builder.AddNamedSystem("position_sensor", SampledPositionSensor(
         s.environment.nominal_position, s.contact_normal, period=s.sensing.measurement_period,
         noise_std=s.sensing.synthetic_noise_std, seed=s.seed))
     builder.Connect(environment_state, sensor.get_environment_state_input_port())
-    return {name: sensor.GetOutputPort(name)
-            for name in ("position_measurement", "measurement_covariance", "measurement_valid")}
+    return {name: sensor.GetOutputPort(name) for name in names}, None, None
 
 
-def build_diagram(scenario: Scenario) -> ContactTransitionDiagram:
-    """Wires the scenario's systems into a Diagram."""
+def _add_scene(builder, s: Scenario, scene_graph, tool, tool_state, environment_state,
+               contact_force, meshcat):
+    """The workpiece geometry (and, for the ideal tool, a marker) in the SceneGraph, and the meshcat
+    visualisation with the contact-force arrow when ``meshcat`` is given."""
+    e = s.environment
+    normal = np.asarray(s.contact_normal, dtype=float)
+    workpiece = builder.AddNamedSystem("workpiece", WorkpieceGeometry(
+        scene_graph, e.nominal_position, normal, e.box_size))
+    builder.Connect(environment_state, workpiece.get_environment_state_input_port())
+    builder.Connect(workpiece.get_geometry_pose_output_port(),
+                    scene_graph.get_source_pose_port(workpiece.source_id()))
+    if isinstance(tool, ArmHandles):
+        tool_position = tool.tool_position
+    else:
+        marker = builder.AddNamedSystem("tool_marker", ToolMarker(
+            scene_graph, normal, np.asarray(e.nominal_position) - normal * e.box_size / 2))
+        builder.Connect(tool_state, marker.get_tool_state_input_port())
+        builder.Connect(marker.get_geometry_pose_output_port(),
+                        scene_graph.get_source_pose_port(marker.source_id()))
+        tool_position = marker.get_tool_position_output_port()
+    if meshcat is None:
+        return None
+    visualizer = MeshcatVisualizer.AddToBuilder(
+        builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=VISUALIZATION_PERIOD))
+    arrow = builder.AddNamedSystem("contact_force_arrow", ContactForceArrow(
+        meshcat, normal, publish_period=VISUALIZATION_PERIOD))
+    builder.Connect(contact_force, arrow.get_contact_force_input_port())
+    builder.Connect(tool_position, arrow.get_tool_position_input_port())
+    return visualizer
+
+
+def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
+    """Wires the scenario's systems into a Diagram; with ``meshcat``, also the visualisation."""
     s = scenario
     builder = DiagramBuilder()
     e = s.environment
@@ -132,8 +188,10 @@ def build_diagram(scenario: Scenario) -> ContactTransitionDiagram:
     contact_force = contact.get_contact_force_output_port()
     normal = np.asarray(s.contact_normal, dtype=float)
     surface_origin = np.asarray(e.nominal_position) - normal * e.box_size / 2
+    scene_graph = None
     if s.tool.robot == "arm":
         tool = add_arm(builder, s.tool.arm, normal, surface_origin, s.tool.initial_z3)
+        scene_graph = tool.scene_graph
         tool_state = tool.tool_state
         tool_acceleration = tool.tool_acceleration
         builder.Connect(contact_force, tool.contact_force)
@@ -150,11 +208,16 @@ def build_diagram(scenario: Scenario) -> ContactTransitionDiagram:
     builder.Connect(contact_force, force_sensor.get_contact_force_input_port())
     measured_force = force_sensor.get_measured_force_output_port()
 
+    rendered = s.sensing.estimate == "observer" and s.sensing.measurement == "rendered"
+    if (meshcat is not None or rendered) and scene_graph is None:
+        scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
+
     # What the controller knows of the environment.
-    observer = None
+    observer = camera = tracker = None
     if s.sensing.estimate == "observer":
         observer = _add_observer(builder, s, measured_force)
-        measurement = _add_position_measurement(builder, s, environment_state, observer)
+        measurement, camera, tracker = _add_position_measurement(
+            builder, s, environment_state, observer, scene_graph)
         for name in ("position_measurement", "measurement_covariance", "measurement_valid"):
             builder.Connect(measurement[name], observer.GetInputPort(name))
         estimated_state = observer.get_environment_state_output_port()
@@ -181,6 +244,11 @@ def build_diagram(scenario: Scenario) -> ContactTransitionDiagram:
                 "nominal_workpiece_position", ConstantVectorSource(e.nominal_position))
             builder.Connect(nominal.get_output_port(), tool.surface_target)
 
+    visualizer = None
+    if scene_graph is not None:
+        visualizer = _add_scene(builder, s, scene_graph, tool, tool_state, environment_state,
+                                contact_force, meshcat)
+
     period = s.simulation.log_period
     loggers = {
         "environment": LogVectorOutput(environment_state, builder, period),
@@ -194,7 +262,8 @@ def build_diagram(scenario: Scenario) -> ContactTransitionDiagram:
     diagram = builder.Build()
     diagram.set_name(f"contact_transition_{s.name}")
     return ContactTransitionDiagram(s, diagram, environment, tool, controller, loggers,
-                                    observer=observer)
+                                    observer=observer, visualizer=visualizer, camera=camera,
+                                    tracker=tracker)
 
 
 class _Progress:
@@ -225,15 +294,32 @@ class _Progress:
         self.stream.flush()
 
 
+def vision_frame(built: ContactTransitionDiagram, context):
+    """The last captured (noisy) camera frame, tracked from the observer's current prediction, with
+    the tracked edges drawn on it: an HxWx3 uint8 array, or None without a camera."""
+    if built.camera is None:
+        return None
+    camera_port = built.camera.get_color_image_output_port()
+    image = camera_port.Eval(camera_port.get_system().GetMyContextFromRoot(context)).data
+    observer_port = built.observer.get_workpiece_position_output_port()
+    predicted = observer_port.Eval(built.observer.GetMyContextFromRoot(context))
+    tracker = built.tracker.tracker()
+    return draw_tracking(image, tracker, tracker.track(image, predicted))
+
+
 def _logged(logger, context):
     log = logger.FindLog(context)
     return log.sample_times(), log.data()
 
 
 def simulate(scenario: Scenario, meshcat=None, progress=False,
-             built: ContactTransitionDiagram | None = None) -> SimulationResult:
-    """Simulates the scenario from its initial conditions to ``simulation.duration``."""
-    built = built or build_diagram(scenario)
+             built: ContactTransitionDiagram | None = None, at_end=None) -> SimulationResult:
+    """Simulates the scenario from its initial conditions to ``simulation.duration``.
+
+    ``at_end``, if given, is called with the built diagram and the final root context (e.g. to
+    take a camera frame) before the result is assembled.
+    """
+    built = built or build_diagram(scenario, meshcat=meshcat)
     s = built.scenario
     simulator = Simulator(built.diagram)
     context = simulator.get_mutable_context()
@@ -241,6 +327,8 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
     ResetIntegratorFromFlags(simulator, s.simulation.integrator, s.simulation.max_step)
     integrator = simulator.get_mutable_integrator()
     integrator.set_target_accuracy(s.simulation.accuracy)
+    if built.visualizer is not None:
+        built.visualizer.StartRecording(False)
     started = wall_clock.perf_counter()
     simulator.Initialize()
     bar = _Progress(s.simulation.duration) if progress else None
@@ -254,6 +342,11 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
     if bar:
         bar.close()
     elapsed = wall_clock.perf_counter() - started
+    if built.visualizer is not None:
+        built.visualizer.StopRecording()
+        built.visualizer.PublishRecording()
+    if at_end is not None:
+        at_end(built, context)
 
     time, environment = _logged(built.loggers["environment"], context)
     _, tool = _logged(built.loggers["tool"], context)

@@ -74,3 +74,14 @@ def plot_lyapunov(result: SimulationResult, path):
     axis.grid(True, which="both", alpha=0.3)
     figure.tight_layout()
     _save(figure, path)
+
+
+def save_image(rgb, path):
+    """Writes an HxWx3 uint8 RGB array as a PNG."""
+    import cv2
+
+    def write(p):
+        if not cv2.imwrite(p, cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
+            raise OSError(f"could not write {p}")
+
+    write_atomically(path, write)

@@ -19,6 +19,7 @@ from pathlib import Path
 from pydrake.common.yaml import yaml_dump, yaml_load_data, yaml_load_file, yaml_load_typed
 
 from diagrams.arm import ArmConfig
+from diagrams.camera import CameraConfig
 
 SCENARIO_DIRECTORY = Path(__file__).resolve().parent / "scenarios"
 
@@ -115,6 +116,7 @@ class ObserverConfig:
     # The camera frame read at t is the workpiece position at t - measurement_delay.
     measurement_delay: float = 0.04
     force_noise_density: float = 0.03
+    velocity_noise_density: float = 0.0
     position_random_walk_density: float = 1.0e-8
     initial_position_std: float = 0.01
     initial_displacement_std: float = 0.03
@@ -139,6 +141,9 @@ class SensingConfig:
     force_noise: float = 0.0
     measurement_period: float = 0.04
     synthetic_noise_std: list[float] = field(default_factory=lambda: [0.0005, 0.0005, 0.0002])
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    # The tracker runs this long after each capture (s), between two observer steps.
+    tracking_offset: float = 0.002
     observer: ObserverConfig = field(default_factory=ObserverConfig)
 
 
@@ -224,6 +229,18 @@ def _check_scalar(scalar_type, value, where):
         raise ScenarioError(f"{where}: expected {scalar_type.__name__}, got {value!r}")
 
 
+def _numbers(value):
+    """YAML 1.1 reads 1e-6 as a string; numbers written that way are numbers all the same."""
+    if isinstance(value, list):
+        return [_numbers(item) for item in value]
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
 def _apply_override(data, dotted, value):
     keys = dotted.split(".")
     if not all(keys):
@@ -240,7 +257,7 @@ def _apply_override(data, dotted, value):
         value = value.tolist()
     if isinstance(value, str):
         try:
-            value = yaml_load_data(f"value: {value}")["value"]
+            value = _numbers(yaml_load_data(f"value: {value}")["value"])
         except Exception:  # a string that is not YAML stays a string
             pass
     node[keys[-1]] = value
@@ -400,6 +417,19 @@ def validate(s: Scenario) -> None:
         raise ScenarioError("sensing.synthetic_noise_std: must have 3 entries")
     for i, value in enumerate(s.sensing.synthetic_noise_std):
         _positive(f"sensing.synthetic_noise_std[{i}]", value)
+    if s.sensing.measurement == "rendered":
+        try:
+            s.sensing.camera.validate()
+        except ValueError as error:
+            raise ScenarioError(f"sensing.camera: {error}") from None
+        if not math.isclose(s.sensing.camera.period, s.sensing.measurement_period):
+            raise ScenarioError(
+                f"sensing.camera.period: must equal sensing.measurement_period "
+                f"({s.sensing.measurement_period}), got {s.sensing.camera.period}")
+        if not 0.0 < s.sensing.tracking_offset < s.sensing.measurement_period:
+            raise ScenarioError(
+                f"sensing.tracking_offset: must be inside (0, sensing.measurement_period), got "
+                f"{s.sensing.tracking_offset}")
     o = s.sensing.observer
     _positive("sensing.observer.prediction_period", o.prediction_period)
     _non_negative("sensing.observer.measurement_delay", o.measurement_delay)
@@ -414,6 +444,7 @@ def validate(s: Scenario) -> None:
     for name in ("force_noise_density", "position_random_walk_density", "initial_position_std",
                  "initial_displacement_std", "initial_velocity_std"):
         _positive(f"sensing.observer.{name}", getattr(o, name))
+    _non_negative("sensing.observer.velocity_noise_density", o.velocity_noise_density)
     if o.gate_probability is not None and not 0.0 < o.gate_probability < 1.0:
         raise ScenarioError(
             f"sensing.observer.gate_probability: must be in (0, 1), got {o.gate_probability}")

@@ -37,6 +37,8 @@ class ContactModel:
 
     def force_derivative(self, delta):
         """dPsi/ddelta = K'(delta) delta + K(delta), positive in contact by property (11)."""
+        if np.ndim(delta) == 0:
+            return self.stiffness_derivative(delta) * float(delta) + self.stiffness(delta)
         delta = np.asarray(delta, dtype=float)
         return self.stiffness_derivative(delta) * delta + self.stiffness(delta)
 
@@ -106,7 +108,31 @@ class SmoothLinearContact(ContactModel):
         x = np.asarray(delta, dtype=float) / self.transition
         return self.stiffness_value / self.transition * _smootherstep_derivative(x)
 
+    def _inverse_scalar(self, force):
+        if force <= 0.0:
+            return 0.0
+        k, transition = self.stiffness_value, self.transition
+        if force >= k * transition:
+            return force / k
+        # Psi is strictly increasing on (0, transition): Newton iterations kept inside a bracket.
+        low, high = 0.0, transition
+        delta = min(transition, (force / k * transition * transition) ** (1.0 / 3.0) * 0.9)
+        for _ in range(60):
+            residual = self.force(delta) - force
+            if abs(residual) <= 1e-13 * force:
+                break
+            if residual < 0:
+                low = delta
+            else:
+                high = delta
+            slope = self.force_derivative(delta)
+            step = delta - residual / slope if slope > 0 else -1.0
+            delta = step if low <= step <= high else 0.5 * (low + high)
+        return delta
+
     def inverse(self, force):
+        if np.ndim(force) == 0:
+            return self._inverse_scalar(float(force))
         force = np.asarray(force, dtype=float)
         scalar = force.ndim == 0
         force = np.atleast_1d(force)

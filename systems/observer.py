@@ -193,14 +193,17 @@ class ExtendedEnvironmentModel:
     """The observer's continuous model: static workpiece position plus a lumped-mass environment.
 
     State ``x = [x_s (3), x1, v1, x2, v2, ...]``; ``dx/dt = F x + G (f_c + w_f) + [w_s; 0]`` with
-    ``E[w_f w_f^T] = force_noise_density delta(t)`` (N^2 s, an unmodelled force on the contact mass) and
+    ``E[w_f w_f^T] = (force_noise_density + velocity_noise_density v1^2) delta(t)`` (N^2 s, an
+    unmodelled force on the contact mass; the velocity-dependent part stands for an error in the
+    modelled damping, whose force grows with the speed) and
     ``E[w_s w_s^T] = position_random_walk_density I_3 delta(t)`` (m^2/s, a slow drift of ``x_s``).
     The camera sees ``y = H x = x_s + n x1``. ``mass``, ``stiffness`` and ``damping`` are scalars (the
     paper's single mass) or equal-length sequences (a :class:`LumpedMassModel` chain).
     """
 
     def __init__(self, mass, stiffness, damping, contact_normal=(0.0, 0.0, -1.0),
-                 force_noise_density=0.03, position_random_walk_density=1e-8):
+                 force_noise_density=0.03, position_random_walk_density=1e-8,
+                 velocity_noise_density=0.0):
         masses = _as_parameter_array("mass", mass)
         stiffnesses = _as_parameter_array("stiffness", stiffness)
         dampings = _as_parameter_array("damping", damping)
@@ -217,20 +220,24 @@ class ExtendedEnvironmentModel:
         if normal.size != 3 or not np.all(np.isfinite(normal)) or np.linalg.norm(normal) < 1e-9:
             raise ValueError(f"contact_normal must be a non-zero 3-vector, got {normal.tolist()}")
         for name, value in (("force_noise_density", force_noise_density),
-                            ("position_random_walk_density", position_random_walk_density)):
+                            ("position_random_walk_density", position_random_walk_density),
+                            ("velocity_noise_density", velocity_noise_density)):
             if not np.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be finite and non-negative, got {value}")
         self.environment = LumpedMassModel(masses, stiffnesses, dampings)
         self.contact_normal = normal / np.linalg.norm(normal)
         self.force_noise_density = float(force_noise_density)
         self.position_random_walk_density = float(position_random_walk_density)
+        self.velocity_noise_density = float(velocity_noise_density)
         n = self.num_states
         self.F = np.zeros((n, n))
         self.F[3:, 3:] = self.environment.A
         self.G = np.zeros((n, 1))
         self.G[3:, :] = self.environment.B
-        self.Qc = self.force_noise_density * (self.G @ self.G.T)
-        self.Qc[:3, :3] += self.position_random_walk_density * np.eye(3)
+        self.Qc_force = self.G @ self.G.T
+        self.Qc_walk = np.zeros((n, n))
+        self.Qc_walk[:3, :3] = self.position_random_walk_density * np.eye(3)
+        self.Qc = self.force_noise_density * self.Qc_force + self.Qc_walk
         self.H = np.zeros((3, n))
         self.H[:, :3] = np.eye(3)
         self.H[:, 3] = self.contact_normal
@@ -242,6 +249,11 @@ class ExtendedEnvironmentModel:
     def workpiece_position(self, mean):
         """``x_s + n z1`` for a state (mean) vector."""
         return mean[:3] + self.contact_normal * mean[3]
+
+    def force_noise_at(self, mean):
+        """The force noise density (N^2 s) at a state estimate: the constant part plus the
+        velocity-dependent one."""
+        return self.force_noise_density + self.velocity_noise_density * float(mean[4]) ** 2
 
 
 @dataclass
@@ -336,6 +348,9 @@ class DelayedKalmanFilter:
         self.delay_steps = int(delay_steps)
         self.gate_threshold = None if gate_threshold is None else float(gate_threshold)
         self.Phi, self.Gamma, self.Qd = discretize(model.F, model.G, model.Qc, self.prediction_period)
+        # The discrete noise is linear in the continuous one: a unit force density and the drift.
+        self._Qd_force = discretize(model.F, model.G, model.Qc_force, self.prediction_period)[2]
+        self._Qd_walk = discretize(model.F, model.G, model.Qc_walk, self.prediction_period)[2]
 
     @property
     def num_states(self):
@@ -354,7 +369,11 @@ class DelayedKalmanFilter:
                            np.zeros(d))
 
     def predict(self, mean, covariance, force):
-        return kalman_predict(mean, covariance, force, self.Phi, self.Gamma, self.Qd)
+        if self.model.velocity_noise_density == 0.0:
+            Qd = self.Qd
+        else:
+            Qd = self.model.force_noise_at(mean) * self._Qd_force + self._Qd_walk
+        return kalman_predict(mean, covariance, force, self.Phi, self.Gamma, Qd)
 
     def step(self, state: FilterState, force, measurement: Measurement | None = None):
         """One prediction period: the (delayed) measurement update if one is offered, then the
@@ -493,6 +512,10 @@ class MultiRateKalmanObserver(LeafSystem):
             the default 0.03 minimises the z1 error of the paper's oscillation with d 100% too high
             and 0.2 mm camera noise (a force-sensor noise sigma_f sampled every h adds sigma_f^2 h).
         position_random_walk_density: spectral density of the drift of ``x_s`` (m^2/s per axis).
+        velocity_noise_density: adds ``velocity_noise_density * v1^2`` to the force noise density,
+            v1 the estimated contact-mass velocity (N^2 s^3 / m^2): an unmodelled damping error
+            acts through the velocity, so the filter can trust the model in slow motion (in
+            contact) and not in fast motion. 0 keeps the filter linear and time-invariant.
         initial_environment_state: prior mean of the environment state ([z1, z2] or the chain's full
             state; default at rest).
         initial_position_std, initial_displacement_std, initial_velocity_std: prior standard
@@ -506,7 +529,7 @@ class MultiRateKalmanObserver(LeafSystem):
     def __init__(self, mass, stiffness, damping, initial_position, contact_normal=(0.0, 0.0, -1.0),
                  prediction_period=0.004, measurement_period=0.04, measurement_delay=0.04,
                  force_noise_density=0.03, position_random_walk_density=1e-8,
-                 initial_environment_state=None, initial_position_std=0.01,
+                 velocity_noise_density=0.0, initial_environment_state=None, initial_position_std=0.01,
                  initial_displacement_std=0.03, initial_velocity_std=0.3, initial_covariance=None,
                  gate_probability=0.999):
         super().__init__()
@@ -534,7 +557,8 @@ class MultiRateKalmanObserver(LeafSystem):
         if position.size != 3 or not np.all(np.isfinite(position)):
             raise ValueError(f"initial_position must be a finite 3-vector, got {position.tolist()}")
         model = ExtendedEnvironmentModel(mass, stiffness, damping, contact_normal,
-                                         force_noise_density, position_random_walk_density)
+                                         force_noise_density, position_random_walk_density,
+                                         velocity_noise_density)
         self._filter = DelayedKalmanFilter(model, prediction_period, delay_steps, gate_threshold)
         self._prediction_period = float(prediction_period)
         self._measurement_steps = measurement_steps

@@ -5,6 +5,7 @@ import numpy as np
 
 from pydrake.geometry import Cylinder, MeshcatCone, Rgba
 from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 
@@ -113,3 +114,69 @@ class ContactForceArrow(LeafSystem):
         self._meshcat.SetProperty(self._path + "/shaft", "scale", [1.0, 1.0, shaft], time)
         self._meshcat.SetTransform(self._path + "/head", RigidTransform([0.0, 0.0, max(length, self._head_length)]), time)
         self._meshcat.SetProperty(self._path, "visible", True, time)
+
+
+class ToolMarker(LeafSystem):
+    """The ideal tool of Section III as SceneGraph geometry: a sphere of ``radius`` whose lowest
+    point is the tool tip, at ``surface_origin + contact_normal * z3``; for meshcat views of
+    diagrams without the arm.
+
+    .. pydrake_system::
+
+        name: ToolMarker
+        input_ports:
+        - tool_state
+        output_ports:
+        - geometry_pose
+        - tool_position
+    """
+
+    def __init__(self, scene_graph, contact_normal=(0.0, 0.0, -1.0),
+                 surface_origin=(1.0, 0.0, 0.4), radius=0.02, name="tool_marker"):
+        super().__init__()
+        from pydrake.geometry import (FramePoseVector, GeometryFrame, GeometryInstance,
+                                      IllustrationProperties, Sphere)
+        n = np.asarray(contact_normal, dtype=float).reshape(-1)
+        if n.shape != (3,) or not np.isclose(np.linalg.norm(n), 1.0):
+            raise ValueError(f"contact_normal must be a unit 3-vector, got {contact_normal!r}")
+        if not np.isfinite(radius) or radius <= 0:
+            raise ValueError(f"radius must be positive, got {radius!r}")
+        self._normal = n
+        self._origin = np.asarray(surface_origin, dtype=float).reshape(3)
+        self._radius = float(radius)
+        self._source_id = scene_graph.RegisterSource(name)
+        self._frame_id = scene_graph.RegisterFrame(self._source_id, GeometryFrame(name))
+        sphere = GeometryInstance(RigidTransform(), Sphere(self._radius), name)
+        illustration = IllustrationProperties()
+        illustration.AddProperty("phong", "diffuse", Rgba(0.2, 0.2, 0.25, 1.0))
+        sphere.set_illustration_properties(illustration)
+        scene_graph.RegisterGeometry(self._source_id, self._frame_id, sphere)
+        self._tool_state = self.DeclareVectorInputPort("tool_state", 2)
+        self._geometry_pose = self.DeclareAbstractOutputPort(
+            "geometry_pose", lambda: AbstractValue.Make(FramePoseVector()), self._calc_pose)
+        self._tool_position = self.DeclareVectorOutputPort(
+            "tool_position", 3, self._calc_tool_position)
+
+    def source_id(self):
+        return self._source_id
+
+    def get_tool_state_input_port(self):
+        return self._tool_state
+
+    def get_geometry_pose_output_port(self):
+        return self._geometry_pose
+
+    def get_tool_position_output_port(self):
+        return self._tool_position
+
+    def _tip(self, context):
+        return self._origin + self._normal * self._tool_state.Eval(context)[0]
+
+    def _calc_pose(self, context, output):
+        centre = self._tip(context) - self._normal * self._radius
+        poses = output.get_mutable_value()
+        poses.clear()
+        poses.set_value(self._frame_id, RigidTransform(centre))
+
+    def _calc_tool_position(self, context, output):
+        output.SetFromVector(self._tip(context))

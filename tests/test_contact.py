@@ -70,3 +70,14 @@ def test_contact_force_system():
     assert system.get_contact_force_output_port().Eval(context)[0] == 0.0
     assert system.GetInputPort("environment_state").size() == 2
     assert system.GetOutputPort("contact_force").size() == 1
+
+
+@pytest.mark.parametrize("model", MODELS, ids=repr)
+def test_scalar_and_array_paths_agree(model):
+    delta = np.linspace(-0.002, 0.006, 801)
+    forces = model.force(delta)
+    np.testing.assert_allclose([model.force(d) for d in delta], forces, rtol=1e-12)
+    np.testing.assert_allclose([model.stiffness_derivative(d) for d in delta],
+                               model.stiffness_derivative(delta), rtol=1e-12)
+    np.testing.assert_allclose([model.inverse(f) for f in forces], model.inverse(forces),
+                               rtol=1e-9, atol=1e-15)

@@ -541,3 +541,23 @@ def test_zero_delay_and_no_gate_are_accepted():
     context = fixed_observer_context(observer, valid=1.0)
     Simulator(observer, context).AdvanceTo(0.05)
     assert observer.accepted_measurements(context) == 2          # frames at 0 and 0.04 s
+
+
+def test_velocity_dependent_force_noise():
+    """The discrete process noise at speed v is that of a force density q0 + c v^2."""
+    from systems.observer import DelayedKalmanFilter, ExtendedEnvironmentModel, discretize
+
+    model = ExtendedEnvironmentModel(10.0, 2000.0, 6.0, force_noise_density=0.003,
+                                     velocity_noise_density=0.5)
+    kalman = DelayedKalmanFilter(model, 0.004, delay_steps=10)
+    covariance = np.eye(model.num_states) * 1e-6
+    for speed in (0.0, 0.1, 0.3):
+        mean = np.array([1.0, 0.0, 0.2, 0.01, speed])
+        _, predicted = kalman.predict(mean, covariance, 5.0)
+        density = 0.003 + 0.5 * speed**2
+        reference = ExtendedEnvironmentModel(10.0, 2000.0, 6.0, force_noise_density=density)
+        Phi, _, Qd = discretize(reference.F, reference.G, reference.Qc, 0.004)
+        np.testing.assert_allclose(predicted, Phi @ covariance @ Phi.T + Qd, rtol=1e-10,
+                                   atol=1e-18)
+    with pytest.raises(ValueError, match="velocity_noise_density"):
+        ExtendedEnvironmentModel(10.0, 2000.0, 6.0, velocity_noise_density=-1.0)

@@ -1,0 +1,77 @@
+"""The paper's Section V experiment end to end, against the figures DESIGN.md says must hold."""
+
+import json
+
+import numpy as np
+import pytest
+
+from diagrams.cli import main
+from diagrams.contact_transition import simulate
+from diagrams.scenario import ScenarioError, load_scenario
+
+
+@pytest.fixture(scope="module")
+def paper_run():
+    return simulate(load_scenario("paper"))
+
+
+@pytest.mark.slow
+def test_paper_scenario_reaches_the_must_hold_figures(paper_run):
+    m = paper_run.metrics()
+    print("paper:", json.dumps({k: v for k, v in m.items()}, indent=1))
+    assert m["first_contact_time"] is not None and m["first_contact_time"] > 2.0
+    assert m["peak_force"] <= 35.0
+    assert m["contact_losses"] <= 1
+    assert m["residual_amplitude"] <= 1e-3
+    assert abs(m["stationary_force_error"]) <= 1.0
+    assert m["estimation_rms"] <= 0.3e-3
+    # Nothing touches the box before the damping controller starts.
+    assert np.all(paper_run.contact_force[paper_run.time < 2.0] == 0.0)
+
+
+@pytest.mark.slow
+def test_without_damping_the_oscillation_persists(paper_run):
+    undamped = simulate(load_scenario("paper_synthetic", {"controller.kind": "none"}))
+    m = undamped.metrics()
+    assert m["first_contact_time"] is None
+    # About 18 mm peak to peak over the last second, against <= 1 mm with damping.
+    assert 0.014 < m["residual_amplitude"] < 0.022
+    assert paper_run.metrics()["residual_amplitude"] < 0.1 * m["residual_amplitude"]
+
+
+def test_cli_paper_run_writes_every_output(tmp_path, capsys):
+    out = tmp_path / "paper"
+    code = main(["run", "paper", "--out", str(out), "--quiet", "--set", "simulation.duration=0.3"])
+    assert code == 0
+    for name in ("positions.png", "force.png", "vision.png", "metrics.json", "log.csv",
+                 "log.npz", "diagram.dot", "recording.html"):
+        assert (out / name).stat().st_size > 0, name
+    import cv2
+    frame = cv2.imread(str(out / "vision.png"))
+    assert frame.shape == (480, 640, 3)
+    report = json.loads((out / "metrics.json").read_text())
+    assert report["scenario"] == "paper" and "peak_force" in report
+    dot = (out / "diagram.dot").read_text()
+    for system in ("observer", "edge_tracker", "controller", "arm_plant", "environment"):
+        assert system in dot
+    printed = capsys.readouterr().out
+    assert "stationary_force_error" in printed
+
+
+@pytest.mark.parametrize("overrides, field", [
+    ({"controller.control_period": 0.006}, "controller.control_period: must divide"),
+    ({"sensing.observer.measurement_delay": -0.04}, "sensing.observer.measurement_delay"),
+    ({"sensing.observer.measurement_delay": 0.041}, "sensing.observer.measurement_delay: must be a multiple"),
+    ({"sensing.measurement_period": 0.042, "sensing.camera.period": 0.042},
+     "sensing.measurement_period: must be a multiple"),
+    ({"sensing.camera.period": 0.05}, "sensing.camera.period: must equal"),
+    ({"sensing.camera.noise_sigma": -1.0}, "sensing.camera: noise_sigma"),
+    ({"tool.arm.control_period": -0.001}, "tool.arm: control_period"),
+    ({"damping.release_force": 20.0}, "damping.release_force: must be below"),
+    ({"sensing.tracking_offset": 0.05}, "sensing.tracking_offset"),
+])
+def test_impossible_timings_and_values_are_rejected(overrides, field):
+    with pytest.raises(ScenarioError) as error:
+        load_scenario("paper", overrides)
+    assert field in str(error.value)
+    assert "\n" not in str(error.value)

@@ -1,0 +1,75 @@
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, Sine
+
+from systems.force_sensor import ForceSensor
+from systems.position_sensor import SampledPositionSensor
+
+
+def run_force_sensor(noise, seed, source):
+    builder = DiagramBuilder()
+    sensor = builder.AddSystem(ForceSensor(period=0.004, noise=noise, seed=seed))
+    signal = builder.AddSystem(source)
+    builder.Connect(signal.get_output_port(0), sensor.get_contact_force_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    samples = []
+    context = simulator.get_mutable_context()
+    sensor_context = sensor.GetMyContextFromRoot(context)
+    for t in np.arange(0.0005, 0.2, 0.001):
+        simulator.AdvanceTo(t)
+        samples.append((t, sensor.get_measured_force_output_port().Eval(sensor_context)[0]))
+    return np.array(samples)
+
+
+def test_force_sensor_samples_and_holds():
+    samples = run_force_sensor(0.0, 0, Sine(10.0, 5.0, 0.0, 1))
+    t, value = samples.T
+    held_from = np.floor(t / 0.004 + 1e-9) * 0.004
+    np.testing.assert_allclose(value, 10.0 * np.sin(5.0 * held_from), atol=1e-9)
+
+
+def test_force_sensor_noise_is_seeded_and_has_the_stated_spread():
+    first = run_force_sensor(0.5, 3, ConstantVectorSource([15.0]))
+    again = run_force_sensor(0.5, 3, ConstantVectorSource([15.0]))
+    other = run_force_sensor(0.5, 4, ConstantVectorSource([15.0]))
+    np.testing.assert_array_equal(first, again)
+    assert not np.allclose(first[:, 1], other[:, 1])
+    per_sample = first[::4, 1]
+    assert np.std(per_sample) == pytest.approx(0.5, rel=0.35)
+    assert np.mean(per_sample) == pytest.approx(15.0, abs=0.25)
+
+
+def test_force_sensor_rejects_bad_parameters():
+    with pytest.raises(ValueError, match="period"):
+        ForceSensor(period=0.0)
+    with pytest.raises(ValueError, match="noise"):
+        ForceSensor(noise=-1.0)
+
+
+def test_position_sensor_measures_the_workpiece_centre_one_period_late():
+    builder = DiagramBuilder()
+    sensor = builder.AddSystem(SampledPositionSensor(
+        [1.0, 0.0, 0.2], (0.0, 0.0, -1.0), period=0.04, noise_std=(1e-9, 1e-9, 1e-9)))
+    # z1(t) = 0.01 sin(5 t): the box centre moves along -z.
+    z1 = builder.AddSystem(Sine([0.01, 0.05], [5.0, 5.0], [0.0, np.pi / 2], 2))
+    builder.Connect(z1.get_output_port(0), sensor.get_environment_state_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = sensor.GetMyContextFromRoot(simulator.get_context())
+    assert sensor.get_measurement_valid_output_port().Eval(context)[0] == 0.0
+    simulator.AdvanceTo(0.1)   # last sample at t = 0.08
+    position = sensor.get_position_measurement_output_port().Eval(context)
+    np.testing.assert_allclose(position, [1.0, 0.0, 0.2 - 0.01 * np.sin(5 * 0.08)], atol=1e-8)
+    assert sensor.get_measurement_valid_output_port().Eval(context)[0] == 1.0
+    covariance = sensor.get_measurement_covariance_output_port().Eval(context).reshape(3, 3)
+    np.testing.assert_allclose(covariance, np.diag([1e-18] * 3))
+
+
+def test_position_sensor_rejects_bad_parameters():
+    with pytest.raises(ValueError, match="noise_std"):
+        SampledPositionSensor([1, 0, 0.2], noise_std=(0.0, 1e-3, 1e-3))
+    with pytest.raises(ValueError, match="contact_normal"):
+        SampledPositionSensor([1, 0, 0.2], contact_normal=(0, 0, -2))
