@@ -69,6 +69,9 @@ sensing:
     measurement_delay: 0.04
     force_noise_density: 0.003
     velocity_noise_density: 0.3
+    # The nominal position may drift slowly: lets the camera's small pose-dependent biases go into
+    # x_s instead of z1, whose error the controller's acceleration feed-forward amplifies.
+    position_random_walk_density: 3.0e-7
     gate_probability: 0.999
 simulation:
   duration: 6.0

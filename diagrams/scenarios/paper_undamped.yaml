@@ -72,6 +72,7 @@ sensing:
     measurement_delay: 0.04
     force_noise_density: 0.003
     velocity_noise_density: 0.3
+    position_random_walk_density: 3.0e-7
     gate_probability: 0.999
 simulation:
   duration: 6.0
