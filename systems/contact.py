@@ -31,9 +31,10 @@ class ContactModel:
 
     def force(self, delta):
         """Psi(delta) = K(delta) delta, in N (zero out of contact)."""
+        # "+ 0.0" turns the -0.0 of a negative penetration times zero stiffness into 0.0.
         if np.ndim(delta) == 0:
-            return self.stiffness(delta) * float(delta)
-        return self.stiffness(delta) * np.asarray(delta, dtype=float)
+            return self.stiffness(delta) * float(delta) + 0.0
+        return self.stiffness(delta) * np.asarray(delta, dtype=float) + 0.0
 
     def force_derivative(self, delta):
         """dPsi/ddelta = K'(delta) delta + K(delta), positive in contact by property (11)."""

@@ -42,15 +42,11 @@ class BacksteppingTerms:
     eps4: float        # Eq. (24)
 
 
-class BacksteppingLaw:
-    """The full-state backstepping law u(z) of Eq. (30) and its Lyapunov function V3 (Eq. 28).
-
-    ``u`` is chosen so that d eps4/dt = -k4 eps4 exactly, which gives
-    dV3/dt = -W - k3 p3 eps3^2 - k4 p4 eps4^2 + p3 eps3 eps4 <= 0 for p4 >= p3 / (4 k3 k4) (Eq. 31).
-    """
+class _DesignParameters:
+    """The controller's model of the environment and contact, and the backstepping gains."""
 
     def __init__(self, mass, stiffness, damping, contact_model: ContactModel,
-                 damping_function: DampingFunction, k3=20.0, k4=20.0, p3=40000.0, p4=None):
+                 damping_function: DampingFunction, k3, k4, p3):
         self.mass = _require_positive("mass", mass)
         self.stiffness = _require_positive("stiffness", stiffness)
         damping = float(damping)
@@ -62,6 +58,18 @@ class BacksteppingLaw:
         self.k3 = _require_positive("k3", k3)
         self.k4 = _require_positive("k4", k4)
         self.p3 = _require_positive("p3", p3)
+
+
+class BacksteppingLaw(_DesignParameters):
+    """The full-state backstepping law u(z) of Eq. (30) and its Lyapunov function V3 (Eq. 28).
+
+    ``u`` is chosen so that d eps4/dt = -k4 eps4 exactly, which gives
+    dV3/dt = -W - k3 p3 eps3^2 - k4 p4 eps4^2 + p3 eps3 eps4 <= 0 for p4 >= p3 / (4 k3 k4) (Eq. 31).
+    """
+
+    def __init__(self, mass, stiffness, damping, contact_model: ContactModel,
+                 damping_function: DampingFunction, k3=20.0, k4=20.0, p3=40000.0, p4=None):
+        super().__init__(mass, stiffness, damping, contact_model, damping_function, k3, k4, p3)
         smallest_p4 = self.p3 / (4.0 * self.k3 * self.k4)
         if p4 is None:
             p4 = smallest_p4
@@ -199,7 +207,7 @@ class FullStateBacksteppingController(LeafSystem):
         output.SetAtIndex(0, self.law.control(z))
 
 
-class SwitchedDampingLaw:
+class SwitchedDampingLaw(_DesignParameters):
     """The observer-based damping law of Eq. (55) with the position error replaced by e_p (Eq. 56).
 
     The environment enters through its estimate (z1_hat, z2_hat) and the measured contact force f_m;
@@ -228,17 +236,7 @@ class SwitchedDampingLaw:
     def __init__(self, mass, stiffness, damping, contact_model: ContactModel,
                  damping_function: DampingFunction, k3=20.0, k4=20.0, p3=40000.0,
                  stationary_force=15.0, approach_speed=None):
-        self.mass = _require_positive("mass", mass)
-        self.stiffness = _require_positive("stiffness", stiffness)
-        damping = float(damping)
-        if not np.isfinite(damping) or damping < 0:
-            raise ValueError(f"damping must be non-negative, got {damping}")
-        self.damping = damping
-        self.contact_model = contact_model
-        self.damping_function = damping_function
-        self.k3 = _require_positive("k3", k3)
-        self.k4 = _require_positive("k4", k4)
-        self.p3 = _require_positive("p3", p3)
+        super().__init__(mass, stiffness, damping, contact_model, damping_function, k3, k4, p3)
         stationary_force = float(stationary_force)
         if not np.isfinite(stationary_force) or stationary_force < 0:
             raise ValueError(f"stationary_force must be non-negative, got {stationary_force}")
