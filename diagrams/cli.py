@@ -7,10 +7,15 @@ import argparse
 import shutil
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 from diagrams.results import write_atomically
 from diagrams.scenario import ScenarioError, load_scenario
+
+
+class SimulationError(RuntimeError):
+    """A simulation that could not run to its end (diverged, integrator failure)."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -27,7 +32,7 @@ def _parser():
                      help="a scenario name (paper, ideal, ...) or a YAML file (default: paper)")
     run.add_argument("--out", default=None, help="output folder (default: out/<scenario>)")
     run.add_argument("--meshcat", action="store_true",
-                     help="show the run live in meshcat while it simulates")
+                     help="print the meshcat address, to watch the run live while it simulates")
     run.add_argument("--set", dest="overrides", action="append", default=[],
                      metavar="KEY=VALUE", help="override a scenario field, e.g. seed=3")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -66,9 +71,12 @@ def write_graph(diagram, directory: Path):
     paths = {"graph_dot": dot_path}
     if shutil.which("dot"):
         png_path = directory / "diagram.png"
-        write_atomically(png_path, lambda p: subprocess.run(
-            ["dot", "-Tpng", str(dot_path), "-o", p], check=True, capture_output=True))
-        paths["graph_png"] = png_path
+        try:
+            write_atomically(png_path, lambda p: subprocess.run(
+                ["dot", "-Tpng", str(dot_path), "-o", p], check=True, capture_output=True))
+            paths["graph_png"] = png_path
+        except subprocess.CalledProcessError:
+            print("graphviz could not draw the diagram: only diagram.dot written", file=sys.stderr)
     return paths
 
 
@@ -78,7 +86,10 @@ def run(args) -> int:
 
     scenario = load_scenario(args.scenario, _parse_overrides(args.overrides))
     out = Path(args.out) if args.out else Path("out") / scenario.name
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise ScenarioError(f"--out {out}: cannot create the folder ({error.strerror})") from None
     meshcat = _start_meshcat()
     if args.meshcat and meshcat is not None:
         print(f"meshcat: {meshcat.web_url()}")
@@ -87,8 +98,14 @@ def run(args) -> int:
     except ValueError as error:  # a system rejected a parameter the scenario passed to it
         raise ScenarioError(f"scenario {scenario.name}: {error}") from None
     frames = {}
-    result = simulate(scenario, progress=not args.quiet, built=built,
-                      at_end=lambda b, context: frames.update(vision=vision_frame(b, context)))
+    # A diverging run is reported as one line below; numpy's overflow warnings would add more.
+    warnings.simplefilter("ignore", RuntimeWarning)
+    try:
+        result = simulate(scenario, progress=not args.quiet, built=built,
+                          at_end=lambda b, context: frames.update(vision=vision_frame(b, context)))
+    except (RuntimeError, ArithmeticError) as error:
+        message = " ".join(str(error).split())
+        raise SimulationError(f"scenario {scenario.name}: the simulation failed: {message}") from None
     paths = result.save(out)
     if frames.get("vision") is not None:
         plots.save_image(frames["vision"], out / "vision.png")
@@ -114,8 +131,12 @@ def run(args) -> int:
 
 def _start_meshcat():
     """A headless Meshcat on a free localhost port, or None where it cannot start."""
+    import logging
+
     from pydrake.geometry import Meshcat, MeshcatParams
 
+    # The address is printed by the CLI itself when asked for (--meshcat).
+    logging.getLogger("drake").setLevel(logging.WARNING)
     try:
         return Meshcat(MeshcatParams(host="localhost", port=0))
     except Exception:  # e.g. DRAKE_ALLOW_NETWORK=none, or no free port
@@ -127,8 +148,11 @@ def main(argv=None) -> int:
         args = _parser().parse_args(argv)
         if args.command == "run":
             return run(args)
-    except ScenarioError as error:
+    except (ScenarioError, SimulationError) as error:
         print(f"active-damping: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:
+        print(f"active-damping: cannot write the outputs: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("active-damping: interrupted", file=sys.stderr)

@@ -328,7 +328,7 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
     integrator = simulator.get_mutable_integrator()
     integrator.set_target_accuracy(s.simulation.accuracy)
     if built.visualizer is not None:
-        built.visualizer.StartRecording(False)
+        built.visualizer.StartRecording(True)
     started = wall_clock.perf_counter()
     simulator.Initialize()
     bar = _Progress(s.simulation.duration) if progress else None
@@ -354,7 +354,7 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
     _, measured = _logged(built.loggers["measured_force"], context)
     _, estimate = _logged(built.loggers["estimate"], context)
     extra = {}
-    if isinstance(built.controller, FullStateBacksteppingController):
+    if s.controller.kind == "full_state":
         z = np.vstack([environment[:2], tool[:2]])
         extra["lyapunov"] = np.array([built.controller.lyapunov(z[:, i]) for i in range(z.shape[1])])
     start = s.controller.start_time if s.controller.kind != "none" else float("inf")
@@ -364,6 +364,6 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
         z1_estimate=estimate[0], z2_estimate=estimate[1],
         damping_start_time=start,
         stationary_force=s.controller.stationary_force if s.controller.kind == "switched" else 0.0,
-        scenario_name=s.name, extra=extra,
+        scenario_name=s.name, has_observer=built.observer is not None, extra=extra,
         info={"wall_clock_time": elapsed, "real_time_factor": s.simulation.duration / elapsed,
               "integrator_steps": int(integrator.get_num_steps_taken())})

@@ -25,9 +25,7 @@ def write_atomically(path, write):
     os.close(handle)
     try:
         write(temporary)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temporary, 0o666 & ~umask)
+        os.chmod(temporary, 0o644)
         os.replace(temporary, path)
     except BaseException:
         if os.path.exists(temporary):
@@ -39,9 +37,11 @@ def write_atomically(path, write):
 class SimulationResult:
     """Signals sampled every ``log_period``; z in m and m/s, forces in N, along contact_normal.
 
-    ``extra`` holds further named signals of the same length (``lyapunov`` for the full-state
-    controller, the observer's workpiece estimate, ...); ``info`` holds scalars (wall-clock time,
-    counts) that are not metrics of the transition itself.
+    ``extra`` holds further named signals of the same length (``lyapunov``, V3 of Eq. 28, for the
+    full-state controller); ``info`` holds figures of the run rather than of the transition
+    (wall-clock time, real-time factor, integrator steps), reported with the metrics.
+    ``z1_estimate`` and ``z2_estimate`` are what the controller used: the observer's estimate, or
+    the true state when the scenario has no observer (then ``estimation_rms`` is None).
     """
 
     time: np.ndarray
@@ -56,6 +56,7 @@ class SimulationResult:
     damping_start_time: float
     stationary_force: float = 0.0
     scenario_name: str = ""
+    has_observer: bool = True
     extra: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
 
@@ -73,7 +74,8 @@ class SimulationResult:
             "residual_amplitude": m.residual_amplitude(t, self.z1, window=1.0),
             "mean_final_force": m.stationary_force_error(t, f, 0.0, window=0.5),
             "stationary_force_error": m.stationary_force_error(t, f, self.stationary_force, 0.5),
-            "estimation_rms": m.estimation_rms(t, self.z1_estimate, self.z1, start=0.5),
+            "estimation_rms": (m.estimation_rms(t, self.z1_estimate, self.z1, start=0.5)
+                               if self.has_observer else None),
         }
         result.update(self.info)
         return result

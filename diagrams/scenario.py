@@ -20,6 +20,7 @@ from pydrake.common.yaml import yaml_dump, yaml_load_data, yaml_load_file, yaml_
 
 from diagrams.arm import ArmConfig
 from diagrams.camera import CameraConfig
+from systems.damping import DampingFunction
 
 SCENARIO_DIRECTORY = Path(__file__).resolve().parent / "scenarios"
 
@@ -188,7 +189,8 @@ def _scalar_types(annotation):
 
 
 def _check_raw(schema, data, path):
-    """Walks the raw YAML against the schema: unknown keys and wrong types, with dotted paths."""
+    """Walks the raw YAML against the schema: unknown keys, wrong types and non-finite numbers,
+    with dotted paths. Numbers that YAML 1.1 left as strings (``1e-6``) are converted in place."""
     if not isinstance(data, dict):
         raise ScenarioError(f"{path or 'scenario'}: expected a mapping, got {data!r}")
     fields = {f.name: f for f in dataclasses.fields(schema)}
@@ -205,18 +207,26 @@ def _check_raw(schema, data, path):
             (item_type,) = typing.get_args(annotation)
             if not isinstance(value, list):
                 raise ScenarioError(f"{where}: expected a list, got {value!r}")
-            for index, item in enumerate(value):
-                _check_scalar(item_type, item, f"{where}[{index}]")
+            data[key] = [_check_scalar(item_type, item, f"{where}[{index}]")
+                         for index, item in enumerate(value)]
             continue
         if value is None and type(None) in typing.get_args(annotation):
             continue
         (scalar_type,) = _scalar_types(annotation)
-        _check_scalar(scalar_type, value, where)
+        data[key] = _check_scalar(scalar_type, value, where)
 
 
 def _check_scalar(scalar_type, value, where):
+    """The value, checked against (and for numbers written as strings, converted to) its type."""
+    if scalar_type is float and isinstance(value, str):
+        try:
+            value = float(value)
+        except ValueError:
+            pass
     if scalar_type is float:
         ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if ok and not math.isfinite(value):
+            raise ScenarioError(f"{where}: must be a finite number, got {value!r}")
     elif scalar_type is int:
         ok = isinstance(value, int) and not isinstance(value, bool)
     elif scalar_type is bool:
@@ -227,6 +237,7 @@ def _check_scalar(scalar_type, value, where):
         ok = True
     if not ok:
         raise ScenarioError(f"{where}: expected {scalar_type.__name__}, got {value!r}")
+    return value
 
 
 def _numbers(value):
@@ -282,7 +293,10 @@ def load_scenario(name_or_path="paper", overrides=None) -> Scenario:
     try:
         data = yaml_load_file(str(path)) or {}
     except Exception as error:
-        raise ScenarioError(f"{path.name}: not valid YAML ({error})") from None
+        message = " ".join(str(error).split())
+        raise ScenarioError(f"{path.name}: not valid YAML ({message})") from None
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{path.name}: expected a mapping of fields at the top level")
     return scenario_from_data(data, overrides, default_name=path.stem)
 
 
@@ -342,10 +356,14 @@ def contact_stiffness_scale(contact: ContactConfig) -> float:
 
 def validate(s: Scenario) -> None:
     """Checks values and their consistency; raises ScenarioError naming the field."""
+    if not s.name.replace("_", "").replace("-", "").isalnum():
+        raise ScenarioError(f"name: must be letters, digits, '_' or '-', got {s.name!r}")
+    if s.seed < 0:
+        raise ScenarioError(f"seed: must be non-negative, got {s.seed}")
     if len(s.contact_normal) != 3:
         raise ScenarioError("contact_normal: must have 3 entries")
     norm = math.sqrt(sum(c * c for c in s.contact_normal))
-    if abs(norm - 1.0) > 1e-6:
+    if not abs(norm - 1.0) <= 1e-6:
         raise ScenarioError(f"contact_normal: must be a unit vector, its norm is {norm:.6g}")
     e = s.environment
     n = len(e.masses)
@@ -375,6 +393,13 @@ def validate(s: Scenario) -> None:
     for name in ("active_damping", "max_force", "saturation_blend"):
         _positive(f"damping.{name}", getattr(d, name))
     _non_negative("damping.smoothing_velocity", d.smoothing_velocity)
+    try:
+        DampingFunction(contact_stiffness_scale(s.model.contact), active_damping=d.active_damping,
+                        max_force=d.max_force, smoothing_velocity=d.smoothing_velocity,
+                        saturation_blend=d.saturation_blend, two_sided=d.two_sided,
+                        release_force=d.release_force)
+    except ValueError as error:
+        raise ScenarioError(f"damping: {error}") from None
     if d.release_force is not None:
         if not d.two_sided:
             raise ScenarioError("damping.release_force: applies only with damping.two_sided: true")
@@ -450,6 +475,21 @@ def validate(s: Scenario) -> None:
             f"sensing.observer.gate_probability: must be in (0, 1), got {o.gate_probability}")
     if len(o.initial_position_error) != 3:
         raise ScenarioError("sensing.observer.initial_position_error: must have 3 entries")
+    if s.sensing.estimate == "observer" and not math.isclose(o.measurement_delay,
+                                                             s.sensing.measurement_period):
+        raise ScenarioError(
+            f"sensing.observer.measurement_delay: the camera and the synthetic sensor deliver "
+            f"each measurement one sensing.measurement_period ({s.sensing.measurement_period}) "
+            f"after capture, got {o.measurement_delay}")
+    if s.sensing.measurement == "rendered" and s.sensing.camera.offset != 0.0:
+        raise ScenarioError(
+            f"sensing.camera.offset: must be 0 (the tracker and the observer assume captures at "
+            f"multiples of the period), got {s.sensing.camera.offset}")
+    if (c.kind == "switched" and s.sensing.estimate == "observer"
+            and not _is_multiple(c.control_period, o.prediction_period)):
+        raise ScenarioError(
+            f"controller.control_period: must be a multiple of sensing.observer.prediction_period "
+            f"({o.prediction_period}), got {c.control_period}")
     if c.kind == "switched" and not _is_multiple(s.sensing.measurement_period, c.control_period):
         raise ScenarioError(
             f"controller.control_period: must divide sensing.measurement_period "

@@ -262,7 +262,9 @@ class SwitchedDampingLaw(_DesignParameters):
 
     def control(self, z1_hat, z2_hat, z3, z4, measured_force):
         f_m = max(float(measured_force), 0.0)
-        delta = float(self.contact_model.inverse(f_m)) if f_m > 0 else z3 - z1_hat
+        # The penetration: from the force in contact; out of contact the estimated gap, which is
+        # never a penetration (an estimate that says "in contact" without force is wrong).
+        delta = float(self.contact_model.inverse(f_m)) if f_m > 0 else min(z3 - z1_hat, 0.0)
         K = float(self.contact_model.stiffness(delta))
         K_prime = float(self.contact_model.stiffness_derivative(delta))
         contact_slope = K_prime * delta + K
@@ -296,7 +298,10 @@ class SwitchedDampingController(LeafSystem):
     output holds until the next update (zero-order hold; the output depends on the state only).
     Before ``start_time`` the ``hover`` law holds the tool clear of the surface; from it on, the law
     of :class:`SwitchedDampingLaw`. Sampled at the same instants as an observer whose held output is
-    its prediction for the next instant, the estimate read at t_k is the one for t_k.
+    its prediction for the next instant, the estimate read at t_k is the one for t_k. A force sensor
+    sampled and held on the same clock is read one period after its sample (Drake's simultaneous
+    updates see pre-instant values): the force in e_p is f(t_(k-1)), a one-sample delay of the kind
+    a real sampled loop has.
     """
 
     def __init__(self, mass, stiffness, damping, contact_model, damping_function,

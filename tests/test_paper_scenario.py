@@ -59,7 +59,16 @@ def test_cli_paper_run_writes_every_output(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("overrides, field", [
-    ({"controller.control_period": 0.006}, "controller.control_period: must divide"),
+    ({"controller.control_period": 0.006},
+     "controller.control_period: must be a multiple of sensing.observer.prediction_period"),
+    ({"controller.control_period": 0.012}, "controller.control_period: must divide"),
+    ({"sensing.observer.measurement_delay": 0.08}, "sensing.observer.measurement_delay: the camera"),
+    ({"sensing.camera.offset": 0.01}, "sensing.camera.offset: must be 0"),
+    ({"seed": -1}, "seed: must be non-negative"),
+    ({"tool.initial_z3": "nan"}, "tool.initial_z3: must be a finite number"),
+    ({"contact_normal": "[.nan, 0, -1]"}, "contact_normal[0]: must be a finite number"),
+    ({"damping.saturation_blend": 1.0}, "damping: push side"),
+    ({"name": "../x"}, "name: must be letters"),
     ({"sensing.observer.measurement_delay": -0.04}, "sensing.observer.measurement_delay"),
     ({"sensing.observer.measurement_delay": 0.041}, "sensing.observer.measurement_delay: must be a multiple"),
     ({"sensing.measurement_period": 0.042, "sensing.camera.period": 0.042},
