@@ -135,8 +135,6 @@ class SmoothLinearContact(ContactModel):
         if np.ndim(force) == 0:
             return self._inverse_scalar(float(force))
         force = np.asarray(force, dtype=float)
-        scalar = force.ndim == 0
-        force = np.atleast_1d(force)
         result = np.maximum(force, 0.0) / self.stiffness_value
         inside = (force > 0) & (force < self.stiffness_value * self.transition)
         if np.any(inside):
@@ -158,7 +156,7 @@ class SmoothLinearContact(ContactModel):
                 newton_ok = (step >= low) & (step <= high)
                 delta = np.where(converged, delta, np.where(newton_ok, step, bisect))
             result[inside] = delta
-        return float(result[0]) if scalar else result
+        return result
 
     def __repr__(self):
         return f"SmoothLinearContact(stiffness={self.stiffness_value}, transition={self.transition})"

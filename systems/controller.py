@@ -45,6 +45,12 @@ class BacksteppingTerms:
 class _DesignParameters:
     """The controller's model of the environment and contact, and the backstepping gains."""
 
+    def _alpha1_second_derivative(self, z2, f2, h_prime, h_second, contact_slope, delta_rate):
+        """d^2 alpha1 / dt^2 = f2 + h'' f2^2 + h' df2/dt with
+        df2/dt = (-k z2 - d f2 + Psi'(delta) d delta/dt) / m (the corrected Eqs. 27 and 48)."""
+        f2_dot = (-self.stiffness * z2 - self.damping * f2 + contact_slope * delta_rate) / self.mass
+        return f2 + h_second * f2**2 + h_prime * f2_dot
+
     def __init__(self, mass, stiffness, damping, contact_model: ContactModel,
                  damping_function: DampingFunction, k3, k4, p3):
         self.mass = _require_positive("mass", mass)
@@ -108,10 +114,8 @@ class BacksteppingLaw(_DesignParameters):
     def alpha1_second_derivative(self, z, t: BacksteppingTerms):
         """d^2 alpha1 / dt^2 = f2 + h'' f2^2 + h' df2/dt (the corrected Eq. 27), without the u term
         (alpha1 does not depend on z4, so its second derivative does not contain u)."""
-        contact_slope = t.K_prime * t.delta + t.K
-        f2_dot = (-self.stiffness * z[1] - self.damping * t.f2
-                  + contact_slope * self.delta_rate(z, t)) / self.mass
-        return t.f2 + t.h_second * t.f2**2 + t.h_prime * f2_dot
+        return self._alpha1_second_derivative(z[1], t.f2, t.h_prime, t.h_second,
+                                              t.K_prime * t.delta + t.K, self.delta_rate(z, t))
 
     def control(self, z):
         """u of Eq. (30): d eps4/dt = u - alpha1'' + k3 eps3' + d(K z2)/dt / p3 = -k4 eps4."""
@@ -253,9 +257,11 @@ class SwitchedDampingLaw(_DesignParameters):
             self.largest_gap_error = approach_speed * (self.k3 + self.k4) / (self.k3 * self.k4)
         self.approach_speed = approach_speed
 
-    def position_error(self, z1_hat, z2_hat, z3, measured_force):
-        """e_p of Eq. (56), less the stationary penetration."""
-        measured_penetration = float(self.contact_model.inverse(measured_force))
+    def position_error(self, z1_hat, z2_hat, z3, measured_force, measured_penetration=None):
+        """e_p of Eq. (56), less the stationary penetration. ``measured_penetration`` is
+        Psi^-1(measured_force), when the caller has it already."""
+        if measured_penetration is None:
+            measured_penetration = float(self.contact_model.inverse(measured_force))
         gap = max(z3 - z1_hat, -self.largest_gap_error) if z1_hat - z3 >= 0 else 0.0
         return (measured_penetration + gap - self.damping_function.value(z2_hat)
                 - self.stationary_penetration)
@@ -264,7 +270,8 @@ class SwitchedDampingLaw(_DesignParameters):
         f_m = max(float(measured_force), 0.0)
         # The penetration: from the force in contact; out of contact the estimated gap, which is
         # never a penetration (an estimate that says "in contact" without force is wrong).
-        delta = float(self.contact_model.inverse(f_m)) if f_m > 0 else min(z3 - z1_hat, 0.0)
+        measured_penetration = float(self.contact_model.inverse(f_m))
+        delta = measured_penetration if f_m > 0 else min(z3 - z1_hat, 0.0)
         K = float(self.contact_model.stiffness(delta))
         K_prime = float(self.contact_model.stiffness_derivative(delta))
         contact_slope = K_prime * delta + K
@@ -273,10 +280,10 @@ class SwitchedDampingLaw(_DesignParameters):
         f2 = (-self.stiffness * z1_hat - self.damping * z2_hat + f_m) / self.mass
         delta_rate = z4 - z2_hat
         alpha1_dot = z2_hat + h_prime * f2
-        f2_dot = (-self.stiffness * z2_hat - self.damping * f2 + contact_slope * delta_rate) / self.mass
-        alpha1_ddot = f2 + h.second_derivative(z2_hat) * f2**2 + h_prime * f2_dot
+        alpha1_ddot = self._alpha1_second_derivative(
+            z2_hat, f2, h_prime, h.second_derivative(z2_hat), contact_slope, delta_rate)
         force_term_rate = K_prime * delta_rate * z2_hat + K * f2
-        e_p = self.position_error(z1_hat, z2_hat, z3, f_m)
+        e_p = self.position_error(z1_hat, z2_hat, z3, f_m, measured_penetration)
         return (-(self.k3 + self.k4) * (z4 - alpha1_dot) - self.k3 * self.k4 * e_p + alpha1_ddot
                 - self.k4 * K * z2_hat / self.p3 - force_term_rate / self.p3)
 
