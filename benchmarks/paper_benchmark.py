@@ -1,0 +1,53 @@
+"""The paper scenario's figures (DESIGN.md "Quality figures") over several phases of the oscillation
+at which the damping controller starts, and the cost of a run.
+
+    .venv/bin/python benchmarks/paper_benchmark.py [--scenario paper] [--starts 2.0 2.1 ...]
+                                                   [--set key=value ...]
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from diagrams.contact_transition import simulate  # noqa: E402
+from diagrams.scenario import load_scenario  # noqa: E402
+
+COLUMNS = (("peak_force", "peak N", 1.0), ("contact_losses", "losses", 1.0),
+           ("residual_amplitude", "p-p mm", 1e3), ("stationary_force_error", "force err N", 1.0),
+           ("settling_after_contact", "settle s", 1.0), ("estimation_rms", "est mm", 1e3),
+           ("real_time_factor", "x real time", 1.0))
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="paper")
+    parser.add_argument("--starts", type=float, nargs="+",
+                        default=list(np.round(np.linspace(2.0, 2.4, 5), 3)))
+    parser.add_argument("--set", dest="overrides", action="append", default=[])
+    args = parser.parse_args()
+    overrides = dict(item.split("=", 1) for item in args.overrides)
+    print(f"scenario {args.scenario}, overrides {overrides}")
+    print("start s  " + "  ".join(f"{title:>11}" for _, title, _ in COLUMNS))
+    rows = []
+    for start in args.starts:
+        scenario = load_scenario(args.scenario, {**overrides, "controller.start_time": start})
+        metrics = simulate(scenario).metrics()
+        row = [metrics[key] for key, _, _ in COLUMNS]
+        rows.append(row)
+        print(f"{start:7.3f}  " + "  ".join(
+            f"{'-':>11}" if value is None else f"{value * scale:11.3f}"
+            for value, (_, _, scale) in zip(row, COLUMNS)))
+    worst = []
+    for index, (key, _, scale) in enumerate(COLUMNS):
+        values = [abs(r[index]) for r in rows if r[index] is not None]
+        best_is_high = key == "real_time_factor"
+        worst.append((min(values) if best_is_high else max(values)) * scale if values else None)
+    print("worst    " + "  ".join(f"{'-':>11}" if v is None else f"{v:11.3f}" for v in worst))
+
+
+if __name__ == "__main__":
+    main()
