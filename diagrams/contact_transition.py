@@ -257,6 +257,8 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
         "measured_force": LogVectorOutput(measured_force, builder, period),
         "estimate": LogVectorOutput(estimated_state, builder, period),
     }
+    if isinstance(tool, ArmHandles):
+        loggers["arm_state"] = LogVectorOutput(tool.arm_state, builder, period)
     for name, logger in loggers.items():
         logger.set_name(f"log_{name}")
     diagram = builder.Build()
@@ -354,6 +356,10 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
     _, measured = _logged(built.loggers["measured_force"], context)
     _, estimate = _logged(built.loggers["estimate"], context)
     extra = {}
+    if "arm_state" in built.loggers:
+        _, arm_state = _logged(built.loggers["arm_state"], context)
+        for joint in range(3):
+            extra[f"q{joint + 1}"] = arm_state[joint]
     if s.controller.kind == "full_state":
         z = np.vstack([environment[:2], tool[:2]])
         extra["lyapunov"] = np.array([built.controller.lyapunov(z[:, i]) for i in range(z.shape[1])])

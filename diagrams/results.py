@@ -38,7 +38,7 @@ class SimulationResult:
     """Signals sampled every ``log_period``; z in m and m/s, forces in N, along contact_normal.
 
     ``extra`` holds further named signals of the same length (``lyapunov``, V3 of Eq. 28, for the
-    full-state controller); ``info`` holds figures of the run rather than of the transition
+    full-state controller; ``q1``-``q3``, the joint angles in rad, for the arm); ``info`` holds figures of the run rather than of the transition
     (wall-clock time, real-time factor, integrator steps), reported with the metrics.
     ``z1_estimate`` and ``z2_estimate`` are what the controller used: the observer's estimate, or
     the true state when the scenario has no observer (then ``estimation_rms`` is None).

@@ -27,19 +27,18 @@ def test_arm_reproduces_the_ideal_double_integrator():
 
 
 def test_joint_limits_hold_along_the_paper_motion():
-    scenario = load_scenario("paper_synthetic", {"simulation.duration": 3.0})
+    scenario = load_scenario("paper_synthetic", {"simulation.duration": 3.5})
     from diagrams.contact_transition import build_diagram
     built = build_diagram(scenario)
     plant = built.tool.plant
     lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
-    positions = []
-
-    def record(b, context):
-        positions.append(plant.GetPositions(plant.GetMyContextFromRoot(context)))
-
-    result = simulate(scenario, built=built, at_end=record)
-    assert np.all(positions[0] > lower + 0.1) and np.all(positions[0] < upper - 0.1)
+    result = simulate(scenario, built=built)
+    q = np.vstack([result.extra[f"q{i}"] for i in (1, 2, 3)])
+    assert q.shape == (3, result.time.size)
+    # Approach, impact and pressing: every sample well inside the limits.
+    assert np.all(q > lower[:, None] + 0.1) and np.all(q < upper[:, None] - 0.1)
     assert result.metrics()["first_contact_time"] is not None
+    assert np.ptp(q, axis=1).max() > 0.02   # the arm did move
 
 
 def test_meshcat_recording_animates_the_workpiece_arm_and_arrow():
