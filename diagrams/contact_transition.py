@@ -207,6 +207,8 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
         s.sensing.force_period, s.sensing.force_noise, seed=s.seed))
     builder.Connect(contact_force, force_sensor.get_contact_force_input_port())
     measured_force = force_sensor.get_measured_force_output_port()
+    # What the 4 ms observer and controller read at their instants: the sample taken then.
+    force_sample = force_sensor.get_force_sample_output_port()
 
     rendered = s.sensing.estimate == "observer" and s.sensing.measurement == "rendered"
     if (meshcat is not None or rendered) and scene_graph is None:
@@ -215,7 +217,7 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     # What the controller knows of the environment.
     observer = camera = tracker = None
     if s.sensing.estimate == "observer":
-        observer = _add_observer(builder, s, measured_force)
+        observer = _add_observer(builder, s, force_sample)
         measurement, camera, tracker = _add_position_measurement(
             builder, s, environment_state, observer, scene_graph)
         for name in ("position_measurement", "measurement_covariance", "measurement_valid"):
@@ -227,7 +229,7 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     controller = _add_controller(builder, s)
     if isinstance(controller, SwitchedDampingController):
         builder.Connect(estimated_state, controller.get_estimated_environment_state_input_port())
-        builder.Connect(measured_force, controller.get_measured_force_input_port())
+        builder.Connect(force_sample, controller.get_measured_force_input_port())
     else:
         # Section III-A assumes the full state is measured.
         builder.Connect(environment_state, controller.get_environment_state_input_port())

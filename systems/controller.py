@@ -305,10 +305,10 @@ class SwitchedDampingController(LeafSystem):
     output holds until the next update (zero-order hold; the output depends on the state only).
     Before ``start_time`` the ``hover`` law holds the tool clear of the surface; from it on, the law
     of :class:`SwitchedDampingLaw`. Sampled at the same instants as an observer whose held output is
-    its prediction for the next instant, the estimate read at t_k is the one for t_k. A force sensor
-    sampled and held on the same clock is read one period after its sample (Drake's simultaneous
-    updates see pre-instant values): the force in e_p is f(t_(k-1)), a one-sample delay of the kind
-    a real sampled loop has.
+    its prediction for the next instant, the estimate read at t_k is the one for t_k. Connect
+    ``measured_force`` to a sample taken at the same instants (ForceSensor's ``force_sample``); a
+    held sample on the same clock would be read one period late (Drake's simultaneous updates see
+    pre-instant values).
     """
 
     def __init__(self, mass, stiffness, damping, contact_model, damping_function,

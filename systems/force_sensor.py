@@ -18,10 +18,13 @@ class ForceSensor(LeafSystem):
         - contact_force
         output_ports:
         - measured_force
+        - force_sample
 
-    Consumers with discrete updates at the sampling instants read, at t_k, the sample taken at
-    t_(k-1) (Drake's simultaneous updates see pre-instant values): one period of delay, as a real
-    sampled sensor feeding a controller on the same clock.
+    ``measured_force`` is the held sample, for continuous-time consumers (and plots); a consumer
+    with discrete updates at the sampling instants would read there, at t_k, the sample of t_(k-1)
+    (Drake's simultaneous updates see pre-instant values). ``force_sample`` is for such consumers:
+    the contact force plus the noise of the current sample, so that read at t_k it is the sample
+    taken at t_k (the sensor and the consumer on the same clock, no extra delay).
     """
 
     def __init__(self, period=0.004, noise=0.0, seed=0):
@@ -37,6 +40,9 @@ class ForceSensor(LeafSystem):
         self._sample = self.DeclareDiscreteState(1)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self._measured_force = self.DeclareStateOutputPort("measured_force", self._sample)
+        self._force_sample = self.DeclareVectorOutputPort(
+            "force_sample", 1, self._calc_force_sample,
+            prerequisites_of_calc={self._contact_force.ticket(), self.time_ticket()})
 
     def get_contact_force_input_port(self):
         return self._contact_force
@@ -44,9 +50,23 @@ class ForceSensor(LeafSystem):
     def get_measured_force_output_port(self):
         return self._measured_force
 
+    def get_force_sample_output_port(self):
+        return self._force_sample
+
+    def _noise(self, index):
+        if self.noise == 0:
+            return 0.0
+        return self.noise * np.random.default_rng([self.seed, index]).standard_normal()
+
+    def _sample_index(self, time):
+        # The sample whose instant is at or before ``time`` (robust to rounding at the instants).
+        return int(np.floor(time / self.period + 1e-9))
+
+    def _calc_force_sample(self, context, output):
+        value = self._contact_force.Eval(context)[0]
+        output.SetAtIndex(0, value + self._noise(self._sample_index(context.get_time())))
+
     def _update(self, context, discrete_state):
         value = self._contact_force.Eval(context)[0]
-        if self.noise > 0:
-            index = int(round(context.get_time() / self.period))
-            value += self.noise * np.random.default_rng([self.seed, index]).standard_normal()
+        value += self._noise(self._sample_index(context.get_time()))
         discrete_state.get_mutable_vector().SetAtIndex(0, value)

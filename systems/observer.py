@@ -489,8 +489,9 @@ class MultiRateKalmanObserver(LeafSystem):
       whole mean ``[x_s, x1, v1, ...]`` and ``measurement_counts`` ``[accepted, rejected, missing]``.
     - ``capture_position_prediction`` is the predicted workpiece centre at ``t_{k+1} -
       measurement_delay``, given every frame captured before that instant: at a measurement instant
-      it is the prior for the frame being read (the capture instant), the right search prior for an
-      edge tracker whose image is ``measurement_delay`` old.
+      it is the prior for the frame being read (the capture instant): the search prior for an
+      edge tracker that runs just before the measurement instant. A tracker that runs just after
+      the capture wants ``workpiece_position`` instead (the prediction for its next step).
 
     A camera that is sampled and held every ``measurement_period`` (a ZeroOrderHold, RgbdSensorDiscrete)
     and read by this observer at the same instants is seen one measurement period after its capture,

@@ -73,3 +73,27 @@ def test_position_sensor_rejects_bad_parameters():
         SampledPositionSensor([1, 0, 0.2], noise_std=(0.0, 1e-3, 1e-3))
     with pytest.raises(ValueError, match="contact_normal"):
         SampledPositionSensor([1, 0, 0.2], contact_normal=(0, 0, -2))
+
+
+def test_force_sample_is_the_current_sample_for_discrete_consumers():
+    """Read at a sampling instant, ``force_sample`` is the sample of that instant (the force then,
+    with that sample's noise); the held ``measured_force`` still shows the previous one."""
+    builder = DiagramBuilder()
+    sensor = builder.AddSystem(ForceSensor(period=0.004, noise=0.3, seed=2))
+    signal = builder.AddSystem(Sine(10.0, 5.0, 0.0, 1))
+    builder.Connect(signal.get_output_port(0), sensor.get_contact_force_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    sensor_context = sensor.GetMyContextFromRoot(context)
+    simulator.AdvanceTo(0.0101)   # last sample at 8 ms, held
+    held = sensor.get_measured_force_output_port().Eval(sensor_context)[0]
+    # The sample at 8 ms as a consumer updating at 8 ms sees it: evaluate at that instant.
+    context.SetTime(0.008)
+    sample_at_8ms = sensor.get_force_sample_output_port().Eval(sensor_context)[0]
+    assert held == pytest.approx(sample_at_8ms, abs=1e-3)   # the input moved a little since
+    noise = sample_at_8ms - 10.0 * np.sin(5.0 * 0.008)
+    assert noise != 0.0 and abs(noise) < 1.5
+    context.SetTime(0.0121)
+    later = sensor.get_force_sample_output_port().Eval(sensor_context)[0]
+    assert later - 10.0 * np.sin(5.0 * 0.0121) != pytest.approx(noise)
