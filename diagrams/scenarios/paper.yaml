@@ -31,9 +31,9 @@ damping:
   max_force: 35.0
   saturation_blend: 0.04
   # Damping in both directions around the 15 N preload (the paper's Section VI suggestion), with at
-  # most 10 N of release so contact is kept.
+  # most 7 N of release so contact is kept.
   two_sided: true
-  release_force: 10.0
+  release_force: 7.0
 controller:
   kind: switched
   k3: 20.0
