@@ -7,6 +7,7 @@ import argparse
 import shutil
 import subprocess
 import sys
+import time
 import warnings
 from pathlib import Path
 
@@ -106,6 +107,7 @@ def run(args) -> int:
     except (RuntimeError, ArithmeticError) as error:
         message = " ".join(str(error).split())
         raise SimulationError(f"scenario {scenario.name}: the simulation failed: {message}") from None
+    written_since = time.time()
     paths = result.save(out)
     if frames.get("vision") is not None:
         plots.save_image(frames["vision"], out / "vision.png")
@@ -121,12 +123,28 @@ def run(args) -> int:
     if "lyapunov" in result.extra:
         plots.plot_lyapunov(result, out / "lyapunov.png")
     paths.update(write_graph(built.diagram, out))
+    _remove_stale_outputs(out, written_since)
     print(f"scenario {scenario.name}: {scenario.description}")
     print(metrics_table(result.metrics()))
     print(f"outputs in {out}/")
     if args.meshcat and meshcat is not None and sys.stdin.isatty():
         input(f"meshcat at {meshcat.web_url()} shows the recording; press Enter to quit ")
     return 0
+
+
+# What a run may write.
+OUTPUT_NAMES = ("positions.png", "force.png", "lyapunov.png", "vision.png", "metrics.json",
+                "log.csv", "log.npz", "recording.html", "diagram.dot", "diagram.png")
+
+
+def _remove_stale_outputs(out: Path, written_since):
+    """Removes outputs an earlier run left in ``out`` (older than ``written_since``, a time.time()
+    taken before this run wrote anything) that this run did not write again, so that a folder
+    always holds one run."""
+    for name in OUTPUT_NAMES:
+        path = out / name
+        if path.exists() and path.stat().st_mtime < written_since:
+            path.unlink()
 
 
 def _start_meshcat():

@@ -63,3 +63,15 @@ class _no_exception:
 
     def __exit__(self, *exc):
         return False
+
+
+def test_cli_rerun_into_the_same_folder_keeps_one_run(tmp_path):
+    out = tmp_path / "run"
+    assert main(["run", "ideal", "--out", str(out), "--quiet", "--set", "simulation.duration=0.2"]) == 0
+    assert (out / "lyapunov.png").exists()
+    # A scenario without the full-state law writes no V3 figure: the old one must not linger.
+    assert main(["run", "ideal", "--out", str(out), "--quiet", "--set", "simulation.duration=0.2",
+                 "--set", "controller.kind=none"]) == 0
+    assert not (out / "lyapunov.png").exists()
+    assert (out / "positions.png").exists() and (out / "log.csv").exists()
+    assert json.loads((out / "metrics.json").read_text())["first_contact_time"] is None
