@@ -13,15 +13,15 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from systems.contact import ContactModel
+from systems.contact import ContactModel, _require_positive
 from systems.damping import DampingFunction
 
 
-def _require_positive(name, value):
-    value = float(value)
-    if not np.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be positive, got {value}")
-    return value
+def _start_time(value):
+    """A validated start time of a damping law; inf means never."""
+    if np.isnan(value) or value < 0:
+        raise ValueError(f"start_time must be non-negative (inf: never), got {value}")
+    return float(value)
 
 
 @dataclass(frozen=True)
@@ -176,9 +176,7 @@ class FullStateBacksteppingController(LeafSystem):
         super().__init__()
         self.law = BacksteppingLaw(mass, stiffness, damping, contact_model, damping_function,
                                    k3=k3, k4=k4, p3=p3, p4=p4)
-        if np.isnan(start_time) or start_time < 0:
-            raise ValueError(f"start_time must be non-negative (inf: never), got {start_time}")
-        self.start_time = float(start_time)
+        self.start_time = _start_time(start_time)
         self.hover = hover if hover is not None else HoverLaw()
         self._environment_state = self.DeclareVectorInputPort("environment_state", 2)
         self._tool_state = self.DeclareVectorInputPort("tool_state", 2)
@@ -319,9 +317,7 @@ class SwitchedDampingController(LeafSystem):
                                       k3=k3, k4=k4, p3=p3, stationary_force=stationary_force,
                                       approach_speed=approach_speed)
         self.control_period = _require_positive("control_period", control_period)
-        if np.isnan(start_time) or start_time < 0:
-            raise ValueError(f"start_time must be non-negative (inf: never), got {start_time}")
-        self.start_time = float(start_time)
+        self.start_time = _start_time(start_time)
         self.hover = hover if hover is not None else HoverLaw()
         self._estimated_environment_state = self.DeclareVectorInputPort(
             "estimated_environment_state", 2)
