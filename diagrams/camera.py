@@ -1,13 +1,20 @@
 """The camera of the paper scenario: a VTK-rendered RGB camera sampled at capture times, with noise.
 
-``add_camera`` adds to a DiagramBuilder::
+``add_camera`` adds to a DiagramBuilder one of two arrangements (``CameraConfig.rendering``)::
 
-    SceneGraph ─► RgbdSensor (colour only) ─► ImageNoise ─► ZeroOrderHold ─► color_image
+    background:  SceneGraph ─► BackgroundColorCamera ─► ImageNoise ─► color_image
+    inline:      SceneGraph ─► RgbdSensor (colour only) ─► ImageNoise ─► ZeroOrderHold ─► color_image
 
-The hold samples every ``period`` seconds (at ``offset + k * period``), so a
-frame is rendered, and its noise drawn, only at capture times; between
-captures the held (noisy) frame is what every consumer reads. The depth and
-label ports of the sensor are left unconnected and never rendered.
+Both capture every ``period`` seconds (at ``offset + k * period``) and hold the
+frame until the next capture; both give the same clean pixels. ``inline``
+renders in the main thread when the hold samples, so the simulation waits for
+every frame; ``background`` stores the scene's poses at the capture and renders
+them on a worker thread while the simulation goes on (see
+:mod:`systems.background_camera`), so a consumer that reads the frame later in
+the period (the paper's edge tracker, just before the next capture) overlaps
+rendering with simulation. In ``background`` the noise is drawn when the frame
+is read (its seed is the time of reading); in ``inline``, at the capture.
+The depth and label images are never rendered.
 
 ``make_tracker`` builds the :class:`systems.vision.BoxEdgeTracker` whose camera
 model (intrinsics, X_WC) is exactly the rendering camera's.
@@ -32,7 +39,12 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.primitives import ZeroOrderHold
 from pydrake.systems.sensors import CameraInfo, ImageRgba8U, RgbdSensor
 
+from systems.background_camera import BackgroundColorCamera
 from systems.vision import BoxEdgeTracker, ImageNoise
+
+
+RENDERINGS = ("background", "inline")
+TEXTURE_FILTERINGS = ("linear", "nearest")
 
 
 @dataclass
@@ -64,6 +76,14 @@ class CameraConfig:
     near: float = 0.05
     far: float = 20.0
     renderer_name: str = "camera_vtk"
+    # "background" (render on a worker thread) or "inline" (an RgbdSensor in the diagram).
+    rendering: str = "background"
+    # How Mesa's software rasteriser (llvmpipe, the headless default) filters textures: "nearest"
+    # (nearest texel: aliased edges and texture, about 35% less CPU per frame: 33 against 52 ms
+    # for the paper's 640x480 scene on one core) or "linear" (bilinear, what VTK asks for; its
+    # FXAA pass then smooths the edges). One setting per process, read when the first renderer
+    # starts; GPU drivers ignore it. See ``configure_texture_filtering``.
+    texture_filtering: str = "nearest"
 
     def validate(self):
         """Raises ValueError naming the first invalid field."""
@@ -87,6 +107,12 @@ class CameraConfig:
             raise ValueError("noise_sigma must be >= 0")
         if not 0.0 < self.near < self.far:
             raise ValueError("near must be positive and less than far")
+        if self.rendering not in RENDERINGS:
+            raise ValueError(f"rendering must be one of {', '.join(RENDERINGS)}, got "
+                             f"{self.rendering!r}")
+        if self.texture_filtering not in TEXTURE_FILTERINGS:
+            raise ValueError(f"texture_filtering must be one of {', '.join(TEXTURE_FILTERINGS)}, "
+                             f"got {self.texture_filtering!r}")
         return self
 
     def position(self):
@@ -127,55 +153,101 @@ def look_at(position, target, up=(0.0, 0.0, 1.0)):
     return RigidTransform(R_WC, position)
 
 
+_texture_filtering_in_use = None
+
+
+def configure_texture_filtering(texture_filtering):
+    """Sets how Mesa's llvmpipe filters textures for this process (``LP_PERF=no_linear`` for
+    "nearest"), before the first renderer starts; raises ValueError if this process already
+    renders with the other setting (llvmpipe reads it once). Other ``LP_PERF`` flags are kept."""
+    global _texture_filtering_in_use
+    if texture_filtering not in TEXTURE_FILTERINGS:
+        raise ValueError(f"texture_filtering must be one of {', '.join(TEXTURE_FILTERINGS)}, got "
+                         f"{texture_filtering!r}")
+    if _texture_filtering_in_use is None:
+        flags = [flag for flag in os.environ.get("LP_PERF", "").split(",")
+                 if flag and flag != "no_linear"]
+        if texture_filtering == "nearest":
+            flags.append("no_linear")
+        if flags:
+            os.environ["LP_PERF"] = ",".join(flags)
+        else:
+            os.environ.pop("LP_PERF", None)
+        _texture_filtering_in_use = texture_filtering
+    elif texture_filtering != _texture_filtering_in_use:
+        raise ValueError(
+            f"texture_filtering: this process already renders with {_texture_filtering_in_use!r} "
+            f"(the software rasteriser reads it once); run {texture_filtering!r} in a new process")
+
+
 @dataclass
 class Camera:
-    """What ``add_camera`` returns: the systems it added and the camera model."""
+    """What ``add_camera`` returns: the systems it added and the camera model.
+
+    ``sensor`` is the BackgroundColorCamera or the RgbdSensor; ``hold`` is the capture hold of the
+    inline arrangement (None in the background one, whose camera holds its frame itself).
+    """
 
     config: CameraConfig
-    sensor: RgbdSensor
+    sensor: object
     noise: ImageNoise
-    hold: ZeroOrderHold
+    hold: object
     X_WC: RigidTransform
     camera_info: CameraInfo
 
     def get_color_image_output_port(self):
-        """The noisy colour image, held between captures (ImageRgba8U)."""
+        """The noisy colour image of the last capture (ImageRgba8U)."""
+        if self.hold is None:
+            return self.noise.get_color_image_output_port()
         return self.hold.get_output_port()
 
     def get_clean_color_image_output_port(self):
-        """The noise-free render; evaluating it renders a frame."""
+        """The noise-free image: in the background arrangement, the frame of the last capture; in
+        the inline one, a render of the current scene."""
+        if self.hold is None:
+            return self.sensor.get_color_image_output_port()
         return self.sensor.color_image_output_port()
 
 
 def add_camera(builder, scene_graph, config=None, name="camera"):
-    """Adds the VTK renderer (if absent), the sensor, the image noise and the
-    capture hold to ``builder``; returns a :class:`Camera`.
+    """Adds the camera, its image noise and (inline) the capture hold to ``builder``; returns a
+    :class:`Camera`.
 
-    The sensor is fixed in the world. Its image is rendered only when the
-    hold samples it at ``config.offset + k * config.period``.
+    The camera is fixed in the world. In the background arrangement it sees the perception
+    geometry registered in ``scene_graph`` so far (add it after the scene); the inline one adds the
+    VTK renderer to ``scene_graph`` (if absent) and renders only when the hold samples.
 
     Headless VTK renders through EGL on Mesa's llvmpipe, which rasterises on
     one thread unless ``LP_NUM_THREADS`` says otherwise; unless it is set
     already, it is set here to the number of CPUs before the first renderer
     is made (measured on 2 cores: 35 ms -> 20 ms per 640x480 colour frame).
+    ``config.texture_filtering`` goes through :func:`configure_texture_filtering`.
     """
     config = (config or CameraConfig()).validate()
     os.environ.setdefault("LP_NUM_THREADS", str(os.cpu_count() or 1))
-    if not scene_graph.HasRenderer(config.renderer_name):
-        scene_graph.AddRenderer(config.renderer_name,
-                                MakeRenderEngineVtk(RenderEngineVtkParams()))
+    configure_texture_filtering(config.texture_filtering)
     info = config.camera_info()
     core = RenderCameraCore(config.renderer_name, info,
                             ClippingRange(config.near, config.far), RigidTransform())
     color_camera = ColorRenderCamera(core, False)
-    depth_camera = DepthRenderCamera(core, DepthRange(config.near * 1.01, config.far * 0.99))
     X_WC = config.X_WC()
+    noise = builder.AddNamedSystem(
+        f"{name}_noise", ImageNoise(config.noise_sigma, config.seed))
+    if config.rendering == "background":
+        sensor = builder.AddNamedSystem(f"{name}_sensor", BackgroundColorCamera(
+            scene_graph, X_WC, color_camera, config.period, config.offset))
+        builder.Connect(scene_graph.get_query_output_port(), sensor.get_query_object_input_port())
+        builder.Connect(sensor.get_color_image_output_port(), noise.get_color_image_input_port())
+        return Camera(config=config, sensor=sensor, noise=noise, hold=None, X_WC=X_WC,
+                      camera_info=info)
+    if not scene_graph.HasRenderer(config.renderer_name):
+        scene_graph.AddRenderer(config.renderer_name,
+                                MakeRenderEngineVtk(RenderEngineVtkParams()))
+    depth_camera = DepthRenderCamera(core, DepthRange(config.near * 1.01, config.far * 0.99))
     sensor = builder.AddNamedSystem(
         f"{name}_sensor",
         RgbdSensor(scene_graph.world_frame_id(), X_WC, color_camera, depth_camera))
     builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
-    noise = builder.AddNamedSystem(
-        f"{name}_noise", ImageNoise(config.noise_sigma, config.seed))
     builder.Connect(sensor.color_image_output_port(), noise.get_color_image_input_port())
     hold = builder.AddNamedSystem(
         f"{name}_hold",

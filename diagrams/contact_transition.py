@@ -124,6 +124,19 @@ def _add_observer(builder, s: Scenario, measured_force):
     return observer
 
 
+def tracking_prior(s: Scenario, observer):
+    """The observer output the edge tracker starts from: the estimate of the box centre at the
+    capture instant. A tracker that runs in the last observer step before the next capture
+    (``tracking_offset >= measurement_period - prediction_period``) reads
+    ``capture_position_prediction``, then the prediction for exactly that instant; one that runs
+    earlier reads ``workpiece_position``, the prediction for the observer's next step (at most
+    one step after the capture)."""
+    late = s.sensing.measurement_period - s.sensing.observer.prediction_period
+    if s.sensing.tracking_offset >= late - 1e-9:
+        return observer.get_capture_position_prediction_output_port()
+    return observer.get_workpiece_position_output_port()
+
+
 def _add_position_measurement(builder, s: Scenario, environment_state, observer, scene_graph):
     """The workpiece position measurement ports (name -> output port) and the camera, if any."""
     names = ("position_measurement", "measurement_covariance", "measurement_valid")
@@ -134,9 +147,7 @@ def _add_position_measurement(builder, s: Scenario, environment_state, observer,
             period=s.sensing.measurement_period, offset=s.sensing.tracking_offset))
         builder.Connect(camera.get_color_image_output_port(),
                         tracker.get_color_image_input_port())
-        # The observer's prediction for its next step: at most one step after the capture.
-        builder.Connect(observer.get_workpiece_position_output_port(),
-                        tracker.get_predicted_position_input_port())
+        builder.Connect(tracking_prior(s, observer), tracker.get_predicted_position_input_port())
         return {name: tracker.GetOutputPort(name) for name in names}, camera, tracker
     sensor = builder.AddNamedSystem("position_sensor", SampledPositionSensor(
         s.environment.nominal_position, s.contact_normal, period=s.sensing.measurement_period,
@@ -214,6 +225,12 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     if (meshcat is not None or rendered) and scene_graph is None:
         scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
 
+    # The scene first: a camera sees the perception geometry registered before it.
+    visualizer = None
+    if scene_graph is not None:
+        visualizer = _add_scene(builder, s, scene_graph, tool, tool_state, environment_state,
+                                contact_force, meshcat)
+
     # What the controller knows of the environment.
     observer = camera = tracker = None
     if s.sensing.estimate == "observer":
@@ -245,11 +262,6 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
             nominal = builder.AddNamedSystem(
                 "nominal_workpiece_position", ConstantVectorSource(e.nominal_position))
             builder.Connect(nominal.get_output_port(), tool.surface_target)
-
-    visualizer = None
-    if scene_graph is not None:
-        visualizer = _add_scene(builder, s, scene_graph, tool, tool_state, environment_state,
-                                contact_force, meshcat)
 
     period = s.simulation.log_period
     loggers = {
@@ -299,13 +311,14 @@ class _Progress:
 
 
 def vision_frame(built: ContactTransitionDiagram, context):
-    """The last captured (noisy) camera frame, tracked from the observer's current prediction, with
+    """The last captured (noisy) camera frame, tracked from the tracker's prior (see
+    :func:`tracking_prior`) as the observer holds it now, with
     the tracked edges drawn on it: an HxWx3 uint8 array, or None without a camera."""
     if built.camera is None:
         return None
     camera_port = built.camera.get_color_image_output_port()
     image = camera_port.Eval(camera_port.get_system().GetMyContextFromRoot(context)).data
-    observer_port = built.observer.get_workpiece_position_output_port()
+    observer_port = tracking_prior(built.scenario, built.observer)
     predicted = observer_port.Eval(built.observer.GetMyContextFromRoot(context))
     tracker = built.tracker.tracker()
     return draw_tracking(image, tracker, tracker.track(image, predicted))

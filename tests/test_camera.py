@@ -1,8 +1,17 @@
 """Tests of diagrams/camera.py: the rendered camera, its capture timing, the tracker on its frames."""
 
+import os
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
 import numpy as np
 import pytest
-from pydrake.geometry import SceneGraph
+from pydrake.geometry import ClippingRange, ColorRenderCamera, RenderCameraCore, SceneGraph
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
@@ -11,13 +20,16 @@ from pydrake.trajectories import PiecewisePolynomial
 from diagrams.camera import (
     CameraConfig,
     add_camera,
+    configure_texture_filtering,
     look_at,
     make_tracker,
     tracker_intrinsics,
 )
+from systems.background_camera import BackgroundColorCamera, _Renderer
 from systems.vision import BoxEdgeTracker, EdgeTrackerSystem
 from systems.workpiece import WorkpieceGeometry
 
+REPOSITORY = Path(__file__).resolve().parents[1]
 NOMINAL = np.array([1.0, 0.0, 0.2])
 NORMAL = np.array([0.0, 0.0, -1.0])
 
@@ -46,6 +58,7 @@ def test_look_at_rejects_a_vertical_view():
     (dict(width=0), "width"), (dict(fov_y=4.0), "fov_y"), (dict(distance=-1.0), "distance"),
     (dict(period=0.0), "period"), (dict(noise_sigma=-1.0), "noise_sigma"),
     (dict(target=[1.0, 0.0]), "target"), (dict(near=30.0), "near"),
+    (dict(rendering="offline"), "rendering"), (dict(texture_filtering="cubic"), "texture_filtering"),
 ])
 def test_config_validation(changes, name):
     with pytest.raises(ValueError, match=name):
@@ -78,7 +91,7 @@ def _scene(config, z_trajectory=None):
 
 
 def test_rendered_frame_is_tracked_with_the_rendering_intrinsics():
-    config = CameraConfig(noise_sigma=0.0)
+    config = CameraConfig(noise_sigma=0.0, rendering="inline")
     builder, camera = _scene(config)
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
@@ -102,7 +115,7 @@ def test_rendered_frame_is_tracked_with_the_rendering_intrinsics():
 
 def test_system_in_a_diagram_tracks_the_frame_of_the_previous_capture():
     """Box moving at 0.25 m/s: the value held at t_k is the box at t_k - 0.04."""
-    config = CameraConfig(noise_sigma=8.0, seed=2)
+    config = CameraConfig(noise_sigma=8.0, seed=2, rendering="inline")
     speed = -0.25
     times = [0.0, 1.0]
     z = np.array([[0.012, 0.012 + speed], [speed, speed]])
@@ -142,3 +155,196 @@ def test_system_in_a_diagram_tracks_the_frame_of_the_previous_capture():
         covariance = tracker_system.get_measurement_covariance_output_port().Eval(
             tracker_context).reshape(3, 3)
         assert np.all(np.linalg.eigvalsh(covariance) > 0.0)
+
+
+def _arm_and_workpiece_scene(config):
+    """The arm of models/arm.sdf and the workpiece in one SceneGraph, with an inline and a
+    background camera of the same configuration looking at them."""
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    Parser(plant).AddModels(str(REPOSITORY / "models" / "arm.sdf"))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base"))
+    plant.Finalize()
+    workpiece = builder.AddSystem(WorkpieceGeometry(scene_graph, NOMINAL, NORMAL))
+    builder.Connect(workpiece.get_geometry_pose_output_port(),
+                    scene_graph.get_source_pose_port(workpiece.source_id()))
+    speed = -0.25
+    z = np.array([[0.012, 0.012 + speed], [speed, speed]])
+    source = builder.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold([0.0, 1.0], z)))
+    builder.Connect(source.get_output_port(), workpiece.get_environment_state_input_port())
+    inline = add_camera(builder, scene_graph, config.replace(rendering="inline"), name="inline")
+    background = add_camera(builder, scene_graph, config.replace(rendering="background"),
+                            name="background")
+    diagram = builder.Build()
+    return diagram, plant, inline, background
+
+
+def test_background_camera_gives_the_inline_cameras_pixels_at_each_capture():
+    """The arm moving (falling, unactuated) and the box moving: at every capture the background
+    camera's frame equals what an RgbdSensor in the diagram renders at that instant."""
+    config = CameraConfig(noise_sigma=0.0)
+    diagram, plant, inline, background = _arm_and_workpiece_scene(config)
+    assert isinstance(background.sensor, BackgroundColorCamera) and background.hold is None
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), [-0.4, 1.3, 0.7])
+    clean = background.get_clean_color_image_output_port()
+    clean_context = background.sensor.GetMyContextFromRoot(context)
+    # Before the first capture there is no frame.
+    assert clean.Eval(clean_context).width() == 0
+    previous = None
+    for k in range(3):
+        simulator.AdvanceTo(0.04 * k)
+        # The capture at t_k has not been handled yet: render the inline reference now.
+        reference = inline.get_clean_color_image_output_port().Eval(
+            inline.sensor.GetMyContextFromRoot(context)).data.copy()
+        simulator.AdvanceTo(0.04 * k + 0.03)
+        frame = clean.Eval(clean_context).data.copy()
+        np.testing.assert_array_equal(frame, reference)
+        # The frame is held until the next capture, and both cameras held the same one.
+        held_inline = inline.get_color_image_output_port().Eval(
+            inline.hold.GetMyContextFromRoot(context)).data
+        np.testing.assert_array_equal(held_inline, reference)
+        if previous is not None:
+            assert np.count_nonzero(np.any(frame != previous, axis=2)) > 1000
+        previous = frame
+
+
+def test_background_camera_renders_on_its_worker_thread_and_adds_noise_when_read(monkeypatch):
+    threads = []
+    render = _Renderer.render
+
+    def recording_render(self, poses):
+        threads.append(threading.get_ident())
+        return render(self, poses)
+
+    monkeypatch.setattr(_Renderer, "render", recording_render)
+    config = CameraConfig(noise_sigma=8.0, seed=4)
+    builder, camera = _scene(config, PiecewisePolynomial.ZeroOrderHold([0.0, 1.0],
+                                                                       np.zeros((2, 2))))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    simulator.AdvanceTo(0.05)
+    noisy_context = camera.noise.GetMyContextFromRoot(context)
+    noisy = camera.get_color_image_output_port().Eval(noisy_context).data.astype(int)
+    clean = camera.get_clean_color_image_output_port().Eval(
+        camera.sensor.GetMyContextFromRoot(context)).data.astype(int)
+    # Two captures of a scene that did not move: rendered once, off the main thread.
+    assert len(threads) == 1 and threading.get_ident() not in threads
+    # Away from saturation the noise has the configured spread.
+    unsaturated = (clean[:, :, :3] > 40) & (clean[:, :, :3] < 215)
+    difference = (noisy - clean)[:, :, :3][unsaturated]
+    assert unsaturated.sum() > 10000 and abs(difference.std() - 8.0) < 0.3
+    np.testing.assert_array_equal(noisy[:, :, 3], clean[:, :, 3])
+    camera.sensor.close()
+
+
+def test_background_camera_tracked_late_measures_the_capture():
+    """A tracker reading the frame 38 ms after the capture measures the box at the capture."""
+    config = CameraConfig(noise_sigma=8.0, seed=2)
+    speed = -0.25
+    z = np.array([[0.012, 0.012 + speed], [speed, speed]])
+    builder, camera = _scene(config, PiecewisePolynomial.FirstOrderHold([0.0, 1.0], z))
+    prediction = builder.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
+        [0.0, 1.0], np.column_stack([NOMINAL + [0.004, -0.003, 0.005]] * 2))))
+    tracker_system = builder.AddSystem(EdgeTrackerSystem(make_tracker(config), period=0.04,
+                                                         offset=0.038))
+    builder.Connect(camera.get_color_image_output_port(),
+                    tracker_system.get_color_image_input_port())
+    builder.Connect(prediction.get_output_port(),
+                    tracker_system.get_predicted_position_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    tracker_context = tracker_system.GetMyContextFromRoot(context)
+    for k in (1, 2):
+        simulator.AdvanceTo(0.04 * k)
+        assert tracker_system.get_measurement_valid_output_port().Eval(tracker_context)[0] == 1.0
+        measured = tracker_system.get_position_measurement_output_port().Eval(tracker_context)
+        truth = NOMINAL + NORMAL * (0.012 + speed * 0.04 * (k - 1))
+        assert np.linalg.norm(measured - truth) < 0.3e-3
+
+
+def test_background_camera_rejects_bad_arguments():
+    builder = DiagramBuilder()
+    scene_graph = builder.AddSystem(SceneGraph())
+    config = CameraConfig()
+    core = RenderCameraCore(config.renderer_name, config.camera_info(), ClippingRange(0.05, 20.0),
+                            RigidTransform())
+    camera = ColorRenderCamera(core, False)
+    with pytest.raises(ValueError, match="perception"):
+        BackgroundColorCamera(scene_graph, config.X_WC(), camera, period=0.04)
+    WorkpieceGeometry(scene_graph, NOMINAL, NORMAL)
+    with pytest.raises(ValueError, match="period"):
+        BackgroundColorCamera(scene_graph, config.X_WC(), camera, period=0.0)
+    with pytest.raises(ValueError, match="offset"):
+        BackgroundColorCamera(scene_graph, config.X_WC(), camera, period=0.04, offset=-1.0)
+
+
+def test_background_camera_after_close_cannot_render_a_new_frame():
+    config = CameraConfig()
+    moving = PiecewisePolynomial.FirstOrderHold([0.0, 1.0], np.array([[0.0, -0.2], [0.0, 0.0]]))
+    builder, camera = _scene(config, moving)
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(0.01)
+    camera.sensor.close()
+    with pytest.raises(RuntimeError):
+        simulator.AdvanceTo(0.05)
+
+
+def test_texture_filtering_is_one_setting_per_process():
+    configure_texture_filtering(CameraConfig().texture_filtering)
+    other = "linear" if CameraConfig().texture_filtering == "nearest" else "nearest"
+    with pytest.raises(ValueError, match="texture_filtering"):
+        configure_texture_filtering(other)
+    assert ("no_linear" in os.environ.get("LP_PERF", "").split(",")) == (
+        CameraConfig().texture_filtering == "nearest")
+
+
+_RENDER_IN_A_NEW_PROCESS = """
+import sys
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+from pydrake.geometry import SceneGraph
+from pydrake.systems.framework import DiagramBuilder
+from diagrams.camera import CameraConfig, add_camera
+from systems.workpiece import WorkpieceGeometry
+builder = DiagramBuilder()
+scene_graph = builder.AddSystem(SceneGraph())
+workpiece = builder.AddSystem(WorkpieceGeometry(scene_graph, [1.0, 0.0, 0.2], [0.0, 0.0, -1.0]))
+builder.Connect(workpiece.get_geometry_pose_output_port(),
+                scene_graph.get_source_pose_port(workpiece.source_id()))
+builder.ExportInput(workpiece.get_environment_state_input_port(), "environment_state")
+camera = add_camera(builder, scene_graph, CameraConfig(texture_filtering=sys.argv[2],
+                                                      rendering="inline"))
+diagram = builder.Build()
+context = diagram.CreateDefaultContext()
+diagram.get_input_port(0).FixValue(context, [0.0, 0.0])
+frame = camera.get_clean_color_image_output_port().Eval(
+    camera.sensor.GetMyContextFromRoot(context)).data
+np.save(sys.argv[3], frame)
+"""
+
+
+def test_texture_filtering_changes_the_rendered_edges(tmp_path):
+    """Rendered in two new processes: bilinear filtering (with VTK's FXAA) smooths edges and
+    texture, nearest filtering leaves hard steps."""
+    frames = {}
+    for filtering in ("linear", "nearest"):
+        path = tmp_path / f"{filtering}.npy"
+        environment = {k: v for k, v in os.environ.items() if k != "LP_PERF"}
+        subprocess.run([sys.executable, "-c", _RENDER_IN_A_NEW_PROCESS, str(REPOSITORY),
+                        filtering, str(path)], check=True, env=environment, timeout=120)
+        frames[filtering] = np.load(path)[:, :, :3].astype(int)
+    changed = np.any(frames["linear"] != frames["nearest"], axis=2)
+    assert 0.001 < changed.mean() < 0.5
+
+    def roughness(frame):
+        # Mean absolute Laplacian of the grey image: hard steps at edges and texels raise it.
+        grey = frame.mean(axis=2)
+        laplacian = (grey[1:-1, :-2] + grey[1:-1, 2:] + grey[:-2, 1:-1] + grey[2:, 1:-1]
+                     - 4.0 * grey[1:-1, 1:-1])
+        return np.abs(laplacian).mean()
+
+    assert roughness(frames["nearest"]) > 1.1 * roughness(frames["linear"])

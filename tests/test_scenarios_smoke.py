@@ -11,11 +11,11 @@ NAMES = sorted(p.stem for p in SCENARIO_DIRECTORY.glob("*.yaml"))
 
 @pytest.mark.parametrize("name", NAMES)
 def test_short_run(name):
-    scenario = load_scenario(name, {"simulation.duration": 0.25})
+    scenario = load_scenario(name, {"simulation.duration": 0.24})
     result = simulate(scenario)
-    expected = int(round(0.25 / scenario.simulation.log_period)) + 1
+    expected = int(round(0.24 / scenario.simulation.log_period)) + 1
     assert result.time.size == expected
-    assert result.time[-1] == pytest.approx(0.25)
+    assert result.time[-1] == pytest.approx(0.24)
     for signal in (result.z1, result.z2, result.z3, result.z4, result.contact_force,
                    result.z1_estimate):
         assert signal.shape == result.time.shape

@@ -1,0 +1,224 @@
+"""A colour camera that renders on a background thread while the simulation goes on.
+
+:class:`BackgroundColorCamera` is sampled like a camera behind a zero-order hold: at every capture
+instant ``offset + k * period`` a discrete update stores the world pose of every geometry with a
+perception role (read from the SceneGraph's query object), and ``color_image`` is the image of the
+scene at those stored poses, held until the next capture. The image is therefore a function of the
+Context alone, like any Drake output. What is different is when the pixels are made: the update
+hands the poses to a worker thread, which renders them with Drake's VTK engine in a private copy of
+the scene (its own SceneGraph, RgbdSensor and renderer), while the main thread simulates on. A
+consumer that reads ``color_image`` later in the frame period (an edge tracker that runs just before
+the next capture, say) finds the frame ready, or waits for it; a consumer that reads it at once just
+waits. Either way it gets the same pixels an RgbdSensor in the main diagram would have rendered at
+the capture instant.
+
+Two facts make the overlap real: pydrake releases the GIL inside ``Simulator.AdvanceTo``, both in
+the main simulation and in the worker's render step, and all of a camera's rendering (its OpenGL
+context included) lives on its one worker thread, which an EGL context requires.
+
+The scene copy is made from the perception geometry registered when the camera is constructed:
+geometry registered later is not seen. Only the rendered colour image is produced (no depth or
+labels).
+"""
+
+import collections
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import (
+    DepthRange,
+    DepthRenderCamera,
+    FramePoseVector,
+    GeometryFrame,
+    GeometryInstance,
+    MakeRenderEngineVtk,
+    PerceptionProperties,
+    RenderEngineVtkParams,
+    Role,
+    SceneGraph,
+)
+from pydrake.math import RigidTransform
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ZeroOrderHold
+from pydrake.systems.sensors import ImageRgba8U, RgbdSensor
+
+# Rendered frames kept per camera, keyed by the stored poses (the frame being captured, the one
+# being read, and a few a re-evaluated Context may still ask for).
+_CACHED_FRAMES = 4
+
+
+class _SceneCopy:
+    """The perception geometry of a SceneGraph, as data: one (name, shape, properties) per
+    geometry, in the SceneGraph's stable order."""
+
+    def __init__(self, scene_graph):
+        inspector = scene_graph.model_inspector()
+        self.geometry_ids = list(inspector.GetAllGeometryIds(Role.kPerception))
+        self.entries = [
+            (f"{inspector.GetName(geometry_id)}#{index}",
+             inspector.GetShape(geometry_id).Clone(),
+             PerceptionProperties(inspector.GetPerceptionProperties(geometry_id)))
+            for index, geometry_id in enumerate(self.geometry_ids)]
+
+
+class _Renderer:
+    """A private diagram that renders a _SceneCopy: SceneGraph (with a VTK renderer) -> RgbdSensor
+    -> ZeroOrderHold, advanced by its own Simulator one sample per frame, so that the render happens
+    inside ``AdvanceTo`` (C++, without the GIL). Built and used on the worker thread only."""
+
+    def __init__(self, scene, X_WC, color_camera, renderer_params):
+        builder = DiagramBuilder()
+        scene_graph = builder.AddSystem(SceneGraph())
+        scene_graph.AddRenderer(color_camera.core().renderer_name(),
+                                MakeRenderEngineVtk(renderer_params))
+        source = scene_graph.RegisterSource("background_camera_scene")
+        self._frames = []
+        for name, shape, properties in scene.entries:
+            frame = scene_graph.RegisterFrame(source, GeometryFrame(name))
+            instance = GeometryInstance(RigidTransform(), shape.Clone(), name)
+            instance.set_perception_properties(PerceptionProperties(properties))
+            scene_graph.RegisterGeometry(source, frame, instance)
+            self._frames.append(frame)
+        core = color_camera.core()
+        clipping = core.clipping()
+        depth_camera = DepthRenderCamera(core, DepthRange(clipping.near() * 1.01,
+                                                          clipping.far() * 0.99))
+        sensor = builder.AddSystem(RgbdSensor(scene_graph.world_frame_id(), X_WC, color_camera,
+                                              depth_camera))
+        builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+        intrinsics = core.intrinsics()
+        self._hold = builder.AddSystem(ZeroOrderHold(
+            1.0, AbstractValue.Make(ImageRgba8U(intrinsics.width(), intrinsics.height()))))
+        builder.Connect(sensor.color_image_output_port(), self._hold.get_input_port())
+        builder.ExportInput(scene_graph.get_source_pose_port(source), "poses")
+        self._diagram = builder.Build()
+        self._simulator = Simulator(self._diagram)
+        self._context = self._simulator.get_mutable_context()
+        self._hold_context = self._hold.GetMyContextFromRoot(self._context)
+        self._simulator.Initialize()
+        self._samples = 0
+
+    def render(self, poses):
+        """The colour image of the scene with geometry i at ``poses[i]`` (3x4 [R | p], world)."""
+        pose_vector = FramePoseVector()
+        for frame, pose in zip(self._frames, poses):
+            pose_vector.set_value(frame, RigidTransform(pose))
+        self._diagram.get_input_port(0).FixValue(self._context, pose_vector)
+        # The hold samples at integer times; advancing half a period past the next one renders
+        # exactly one frame.
+        self._simulator.AdvanceTo(self._samples + 0.5, interruptible=False)
+        self._samples += 1
+        return self._hold.get_output_port().Eval(self._hold_context)
+
+
+class BackgroundColorCamera(LeafSystem):
+    """A world-fixed colour camera sampled every ``period`` seconds, rendered on a worker thread.
+
+    At ``offset + k * period`` a periodic discrete update stores the world pose of every
+    perception geometry (12 numbers each, [R | p] row by row; NaN before the first capture) and
+    asks the worker thread to render them. ``color_image`` is the rendered image of the stored
+    poses (an empty 0x0 image before the first capture): evaluating it waits for the worker if the
+    frame is not ready yet. The pixels equal those of an ``RgbdSensor`` with the same camera and
+    the same renderer parameters rendering the main scene at the capture instant.
+
+    .. pydrake_system::
+
+        name: BackgroundColorCamera
+        input_ports:
+        - query_object
+        output_ports:
+        - color_image
+
+    Args:
+        scene_graph: the SceneGraph whose perception geometry is seen (registered before this
+            camera is constructed); connect its query output to ``query_object``.
+        X_WC: camera pose in the world (Drake camera frame: +z forward, +y down).
+        color_camera: the ColorRenderCamera (intrinsics, clipping, renderer name).
+        period: time between captures [s]; offset: time of the first capture [s].
+        renderer_params: RenderEngineVtkParams of the worker's renderer (default: Drake's).
+    """
+
+    def __init__(self, scene_graph, X_WC, color_camera, period, offset=0.0,
+                 renderer_params=None):
+        super().__init__()
+        if not (np.isfinite(period) and period > 0.0):
+            raise ValueError(f"period must be positive, got {period!r}")
+        if not (np.isfinite(offset) and offset >= 0.0):
+            raise ValueError(f"offset must be >= 0, got {offset!r}")
+        self._scene = _SceneCopy(scene_graph)
+        if not self._scene.entries:
+            raise ValueError("scene_graph has no geometry with a perception role to render")
+        self._X_WC = RigidTransform(X_WC)
+        self._color_camera = color_camera
+        self._renderer_params = renderer_params or RenderEngineVtkParams()
+        intrinsics = color_camera.core().intrinsics()
+        self._size = (intrinsics.width(), intrinsics.height())
+        self._renderer = None
+        self._executor = None
+        self._frames = collections.OrderedDict()
+        self._lock = threading.Lock()
+
+        self._query_object = self.DeclareAbstractInputPort(
+            "query_object", AbstractValue.Make(scene_graph.get_query_output_port().Allocate().get_value()))
+        count = len(self._scene.entries)
+        self._poses_index = self.DeclareDiscreteState(np.full(12 * count, np.nan))
+        self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._capture)
+        self._color_image = self.DeclareAbstractOutputPort(
+            "color_image", lambda: AbstractValue.Make(ImageRgba8U()), self._calc_color_image,
+            prerequisites_of_calc={self.xd_ticket()})
+
+    def get_query_object_input_port(self):
+        return self._query_object
+
+    def get_color_image_output_port(self):
+        return self._color_image
+
+    def image_size(self):
+        """(width, height) of the rendered images."""
+        return self._size
+
+    def close(self):
+        """Stops the worker thread (after the frames already asked for). Evaluating
+        ``color_image`` for a frame not rendered yet then raises."""
+        with self._lock:
+            if self._executor is not None:
+                self._executor.shutdown(wait=True)
+
+    def _render(self, poses):
+        # Runs on the worker thread, which owns the renderer (and its OpenGL context).
+        if self._renderer is None:
+            self._renderer = _Renderer(self._scene, self._X_WC, self._color_camera,
+                                       self._renderer_params)
+        return self._renderer.render(poses)
+
+    def _frame(self, stored):
+        """The future image of the stored pose vector, asking the worker for it if needed."""
+        key = stored.tobytes()
+        future = self._frames.get(key)
+        if future is None:
+            with self._lock:
+                if self._executor is None:
+                    self._executor = ThreadPoolExecutor(max_workers=1,
+                                                        thread_name_prefix="background_camera")
+                future = self._executor.submit(self._render, stored.reshape(-1, 3, 4))
+            self._frames[key] = future
+            while len(self._frames) > _CACHED_FRAMES:
+                self._frames.popitem(last=False)
+        return future
+
+    def _capture(self, context, discrete_state):
+        query_object = self._query_object.Eval(context)
+        poses = np.concatenate([query_object.GetPoseInWorld(geometry_id).GetAsMatrix34().reshape(-1)
+                                for geometry_id in self._scene.geometry_ids])
+        discrete_state.get_mutable_vector(self._poses_index).SetFromVector(poses)
+        self._frame(poses)
+
+    def _calc_color_image(self, context, output):
+        stored = context.get_discrete_state(self._poses_index).get_value()
+        if np.isnan(stored[0]):
+            output.set_value(ImageRgba8U())
+            return
+        output.set_value(self._frame(np.array(stored)).result())
