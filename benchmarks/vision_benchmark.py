@@ -13,6 +13,7 @@ covariance (mean NEES, expected 3, and the standard deviation of the
 z-scores along the vertical and depth, expected 1).
 
 Run: .venv/bin/python benchmarks/vision_benchmark.py [--frames N] [--sigma S]
+     [--texture-filtering linear|nearest]
 """
 
 import argparse
@@ -28,7 +29,12 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent))
 from pydrake.geometry import SceneGraph  # noqa: E402
 from pydrake.systems.framework import DiagramBuilder  # noqa: E402
 
-from diagrams.camera import CameraConfig, add_camera, make_tracker  # noqa: E402
+from diagrams.camera import (  # noqa: E402
+    TEXTURE_FILTERINGS,
+    CameraConfig,
+    add_camera,
+    make_tracker,
+)
 from systems.workpiece import WorkpieceGeometry  # noqa: E402
 
 NOMINAL = np.array([1.0, 0.0, 0.2])
@@ -129,6 +135,9 @@ def main(argv=None):
     parser.add_argument("--max-offset", type=float, default=0.015,
                         help="largest prediction error (m)")
     parser.add_argument("--seed", type=int, default=7)
+    parser.add_argument("--texture-filtering", choices=TEXTURE_FILTERINGS,
+                        default=CameraConfig().texture_filtering,
+                        help="how the software rasteriser filters textures")
     parser.add_argument("--option", action="append", default=[],
                         help="tracker option name=value (repeatable)")
     args = parser.parse_args(argv)
@@ -137,12 +146,15 @@ def main(argv=None):
         name, value = item.split("=", 1)
         options[name] = ast.literal_eval(value)  # numbers, tuples, None
     rng = np.random.default_rng(args.seed)
-    base = CameraConfig(noise_sigma=args.sigma, seed=args.seed)
+    # Frames are rendered at chosen box positions, without simulating: the inline camera.
+    base = CameraConfig(noise_sigma=args.sigma, seed=args.seed, rendering="inline",
+                        texture_filtering=args.texture_filtering)
     # Distances are camera-to-box-centre; the config's is camera-to-target.
     offset_to_box = np.asarray(base.target) - NOMINAL
     print(f"edge tracker benchmark: {args.frames} frames per distance, noise sigma "
           f"{args.sigma:g} grey levels, prediction error up to {args.max_offset*1e3:g} mm, "
-          f"z1 in [-25, 25] mm; errors in mm, vertical = contact normal, depth = optical axis")
+          f"z1 in [-25, 25] mm, {args.texture_filtering} texture filtering; errors in mm, "
+          f"vertical = contact normal, depth = optical axis")
     if options:
         print(f"tracker options: {options}")
     all_rows = []

@@ -6,8 +6,11 @@ import numpy as np
 import pytest
 
 from diagrams.cli import main
-from diagrams.contact_transition import simulate
+from pydrake.systems.sensors import RgbdSensor
+
+from diagrams.contact_transition import build_diagram, simulate, tracking_prior
 from diagrams.scenario import ScenarioError, load_scenario
+from systems.background_camera import BackgroundColorCamera
 
 
 @pytest.fixture(scope="module")
@@ -37,6 +40,35 @@ def test_without_damping_the_oscillation_persists(paper_run):
     # About 18 mm peak to peak over the last second, against <= 1 mm with damping.
     assert 0.014 < m["residual_amplitude"] < 0.022
     assert paper_run.metrics()["residual_amplitude"] < 0.1 * m["residual_amplitude"]
+
+
+def test_the_paper_diagram_renders_in_the_background_and_tracks_from_the_capture_prior():
+    built = build_diagram(load_scenario("paper"))
+    assert isinstance(built.camera.sensor, BackgroundColorCamera)
+    prior = tracking_prior(built.scenario, built.observer)
+    assert prior.get_name() == "capture_position_prediction"
+    # The tracker's prediction input is wired to that port.
+    tracker_input = built.tracker.get_predicted_position_input_port()
+    source_system, source_index = built.diagram.connection_map()[
+        (built.tracker, tracker_input.get_index())]
+    assert source_system is built.observer and source_index == prior.get_index()
+    early = load_scenario("paper", {"sensing.tracking_offset": 0.002,
+                                    "sensing.camera.rendering": "inline"})
+    built_early = build_diagram(early)
+    assert isinstance(built_early.camera.sensor, RgbdSensor)
+    assert tracking_prior(early, built_early.observer).get_name() == "workpiece_position"
+
+
+def test_the_tracker_measures_the_capture_in_both_arrangements():
+    """The first second of contact: the background camera tracked 38 ms after the capture and the
+    inline camera tracked 2 ms after it give measurements of the same instants, equally good."""
+    errors = {}
+    for rendering, offset in (("background", 0.038), ("inline", 0.002)):
+        scenario = load_scenario("paper", {"simulation.duration": 3.2, "sensing.tracking_offset":
+                                           offset, "sensing.camera.rendering": rendering})
+        result = simulate(scenario)
+        errors[rendering] = result.metrics()["estimation_rms"]
+    assert errors["background"] < 0.3e-3 and errors["inline"] < 0.3e-3
 
 
 def test_cli_paper_run_writes_every_output(tmp_path, capsys):

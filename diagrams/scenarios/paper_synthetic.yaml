@@ -53,8 +53,8 @@ tool:
   initial_z3: -0.05
   initial_z4: 0.0
   arm:
-    # The torque loop runs at 500 Hz; the damping controller at 250 Hz.
-    control_period: 0.002
+    # The torque loop runs at the damping controller's 4 ms.
+    control_period: 0.004
 sensing:
   estimate: observer
   measurement: synthetic
@@ -74,11 +74,14 @@ sensing:
     measurement_delay: 0.04
     force_noise_density: 0.003
     velocity_noise_density: 0.3
+    # The nominal position may drift slowly: lets the camera's small pose-dependent biases go into
+    # x_s instead of z1, whose error the controller's acceleration feed-forward amplifies.
     position_random_walk_density: 3.0e-7
     gate_probability: 0.999
 simulation:
   duration: 6.0
-  log_period: 0.002
+  # Logged on the 4 ms grid of the controller: logging adds no integration-step boundaries.
+  log_period: 0.004
   integrator: runge_kutta3
   accuracy: 1.0e-5
   max_step: 0.004
