@@ -2,19 +2,18 @@
 
 ``add_camera`` adds to a DiagramBuilder one of two arrangements (``CameraConfig.rendering``)::
 
-    background:  SceneGraph ─► BackgroundColorCamera ─► ImageNoise ─► color_image
+    background:  SceneGraph ─► BackgroundColorCamera (render + GaussianImageNoise) ─► color_image
     inline:      SceneGraph ─► RgbdSensor (colour only) ─► ImageNoise ─► ZeroOrderHold ─► color_image
 
-Both capture every ``period`` seconds (at ``offset + k * period``) and hold the
-frame until the next capture; both give the same clean pixels. ``inline``
-renders in the main thread when the hold samples, so the simulation waits for
-every frame; ``background`` stores the scene's poses at the capture and renders
-them on a worker thread while the simulation goes on (see
+Both capture every ``period`` seconds (at ``offset + k * period``), hold the
+frame until the next capture, and give the same pixels, clean and noisy (the
+noise is seeded by the capture time in both). ``inline`` renders in the main
+thread when the hold samples, so the simulation waits for every frame;
+``background`` stores the scene's poses at the capture and renders them, and
+adds the noise, on a worker thread while the simulation goes on (see
 :mod:`systems.background_camera`), so a consumer that reads the frame later in
 the period (the paper's edge tracker, just before the next capture) overlaps
-rendering with simulation. In ``background`` the noise is drawn when the frame
-is read (its seed is the time of reading); in ``inline``, at the capture.
-The depth and label images are never rendered.
+rendering with simulation. The depth and label images are never rendered.
 
 ``make_tracker`` builds the :class:`systems.vision.BoxEdgeTracker` whose camera
 model (intrinsics, X_WC) is exactly the rendering camera's.
@@ -40,7 +39,7 @@ from pydrake.systems.primitives import ZeroOrderHold
 from pydrake.systems.sensors import CameraInfo, ImageRgba8U, RgbdSensor
 
 from systems.background_camera import BackgroundColorCamera
-from systems.vision import BoxEdgeTracker, ImageNoise
+from systems.vision import BoxEdgeTracker, GaussianImageNoise, ImageNoise
 
 
 RENDERINGS = ("background", "inline")
@@ -184,13 +183,14 @@ def configure_texture_filtering(texture_filtering):
 class Camera:
     """What ``add_camera`` returns: the systems it added and the camera model.
 
-    ``sensor`` is the BackgroundColorCamera or the RgbdSensor; ``hold`` is the capture hold of the
-    inline arrangement (None in the background one, whose camera holds its frame itself).
+    ``sensor`` is the BackgroundColorCamera or the RgbdSensor. ``noise`` is the ImageNoise system
+    and ``hold`` the capture hold of the inline arrangement; in the background one ``noise`` is
+    the camera's GaussianImageNoise model and ``hold`` is None (the camera holds its frame).
     """
 
     config: CameraConfig
     sensor: object
-    noise: ImageNoise
+    noise: object
     hold: object
     X_WC: RigidTransform
     camera_info: CameraInfo
@@ -198,20 +198,20 @@ class Camera:
     def get_color_image_output_port(self):
         """The noisy colour image of the last capture (ImageRgba8U)."""
         if self.hold is None:
-            return self.noise.get_color_image_output_port()
+            return self.sensor.get_color_image_output_port()
         return self.hold.get_output_port()
 
     def get_clean_color_image_output_port(self):
         """The noise-free image: in the background arrangement, the frame of the last capture; in
         the inline one, a render of the current scene."""
         if self.hold is None:
-            return self.sensor.get_color_image_output_port()
+            return self.sensor.get_clean_color_image_output_port()
         return self.sensor.color_image_output_port()
 
 
 def add_camera(builder, scene_graph, config=None, name="camera"):
-    """Adds the camera, its image noise and (inline) the capture hold to ``builder``; returns a
-    :class:`Camera`.
+    """Adds the camera with its image noise (inline: and the capture hold) to ``builder``; returns
+    a :class:`Camera`.
 
     The camera is fixed in the world. In the background arrangement it sees the perception
     geometry registered in ``scene_graph`` so far (add it after the scene); the inline one adds the
@@ -219,27 +219,30 @@ def add_camera(builder, scene_graph, config=None, name="camera"):
 
     Headless VTK renders through EGL on Mesa's llvmpipe, which rasterises on
     one thread unless ``LP_NUM_THREADS`` says otherwise; unless it is set
-    already, it is set here to the number of CPUs before the first renderer
-    is made (measured on 2 cores: 35 ms -> 20 ms per 640x480 colour frame).
+    already, it is set here to one more than the number of CPUs before the
+    first renderer is made (measured on 2 cores: a 640x480 colour frame takes
+    35 ms on one thread, 20 ms on two; with the background camera sharing the
+    cores with the simulation, three threads finish the paper scenario about
+    2% sooner than two).
     ``config.texture_filtering`` goes through :func:`configure_texture_filtering`.
     """
     config = (config or CameraConfig()).validate()
-    os.environ.setdefault("LP_NUM_THREADS", str(os.cpu_count() or 1))
+    os.environ.setdefault("LP_NUM_THREADS", str((os.cpu_count() or 1) + 1))
     configure_texture_filtering(config.texture_filtering)
     info = config.camera_info()
     core = RenderCameraCore(config.renderer_name, info,
                             ClippingRange(config.near, config.far), RigidTransform())
     color_camera = ColorRenderCamera(core, False)
     X_WC = config.X_WC()
-    noise = builder.AddNamedSystem(
-        f"{name}_noise", ImageNoise(config.noise_sigma, config.seed))
     if config.rendering == "background":
+        noise = GaussianImageNoise(config.noise_sigma, config.seed)
         sensor = builder.AddNamedSystem(f"{name}_sensor", BackgroundColorCamera(
-            scene_graph, X_WC, color_camera, config.period, config.offset))
+            scene_graph, X_WC, color_camera, config.period, config.offset, noise=noise))
         builder.Connect(scene_graph.get_query_output_port(), sensor.get_query_object_input_port())
-        builder.Connect(sensor.get_color_image_output_port(), noise.get_color_image_input_port())
         return Camera(config=config, sensor=sensor, noise=noise, hold=None, X_WC=X_WC,
                       camera_info=info)
+    noise = builder.AddNamedSystem(
+        f"{name}_noise", ImageNoise(config.noise_sigma, config.seed))
     if not scene_graph.HasRenderer(config.renderer_name):
         scene_graph.AddRenderer(config.renderer_name,
                                 MakeRenderEngineVtk(RenderEngineVtkParams()))

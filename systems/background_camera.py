@@ -16,6 +16,11 @@ Two facts make the overlap real: pydrake releases the GIL inside ``Simulator.Adv
 the main simulation and in the worker's render step, and all of a camera's rendering (its OpenGL
 context included) lives on its one worker thread, which an EGL context requires.
 
+The camera can also add the pixel noise of a real sensor (a :class:`systems.vision.GaussianImageNoise`
+seeded by the capture time: the same noisy pixels an ImageNoise behind a capture hold gives). The
+noise is drawn on the thread that first reads ``color_image`` of a capture, which leaves the worker
+to render.
+
 The scene copy is made from the perception geometry registered when the camera is constructed:
 geometry registered later is not seen. Only the rendered colour image is produced (no depth or
 labels).
@@ -111,18 +116,34 @@ class _Renderer:
         # exactly one frame.
         self._simulator.AdvanceTo(self._samples + 0.5, interruptible=False)
         self._samples += 1
-        return self._hold.get_output_port().Eval(self._hold_context)
+        held = self._hold.get_output_port().Eval(self._hold_context)
+        # A copy of its own: the hold's value is overwritten by the next frame.
+        image = ImageRgba8U(held.width(), held.height())
+        image.mutable_data[:] = held.data
+        return image
+
+
+class _Frame:
+    """One capture: its time, the clean image the worker rendered (a future), and the noisy image,
+    made from the clean one when first asked for."""
+
+    def __init__(self, time, clean):
+        self.time = time
+        self.clean = clean
+        self.noisy = None
 
 
 class BackgroundColorCamera(LeafSystem):
     """A world-fixed colour camera sampled every ``period`` seconds, rendered on a worker thread.
 
-    At ``offset + k * period`` a periodic discrete update stores the world pose of every
-    perception geometry (12 numbers each, [R | p] row by row; NaN before the first capture) and
-    asks the worker thread to render them. ``color_image`` is the rendered image of the stored
-    poses (an empty 0x0 image before the first capture): evaluating it waits for the worker if the
-    frame is not ready yet. The pixels equal those of an ``RgbdSensor`` with the same camera and
-    the same renderer parameters rendering the main scene at the capture instant.
+    At ``offset + k * period`` a periodic discrete update stores the capture time and the world
+    pose of every perception geometry (12 numbers each, [R | p] row by row; NaN before the first
+    capture) and asks the worker thread to render them. ``color_image`` is that frame with the
+    noise of the capture time, ``clean_color_image`` the frame without noise (both empty, 0x0, before the first
+    capture): evaluating either waits for the worker if the frame is not ready yet. The clean
+    pixels equal those of an ``RgbdSensor`` with the same camera and renderer parameters rendering
+    the main scene at the capture instant; the noisy ones are ``noise.add_noise(clean, t_k)``.
+    A capture whose poses equal the previous capture's is not rendered again.
 
     .. pydrake_system::
 
@@ -131,6 +152,7 @@ class BackgroundColorCamera(LeafSystem):
         - query_object
         output_ports:
         - color_image
+        - clean_color_image
 
     Args:
         scene_graph: the SceneGraph whose perception geometry is seen (registered before this
@@ -138,37 +160,52 @@ class BackgroundColorCamera(LeafSystem):
         X_WC: camera pose in the world (Drake camera frame: +z forward, +y down).
         color_camera: the ColorRenderCamera (intrinsics, clipping, renderer name).
         period: time between captures [s]; offset: time of the first capture [s].
+        noise: a GaussianImageNoise (anything with ``add_noise(image, time)``), or None.
         renderer_params: RenderEngineVtkParams of the worker's renderer (default: Drake's).
     """
 
-    def __init__(self, scene_graph, X_WC, color_camera, period, offset=0.0,
+    def __init__(self, scene_graph, X_WC, color_camera, period, offset=0.0, noise=None,
                  renderer_params=None):
         super().__init__()
         if not (np.isfinite(period) and period > 0.0):
             raise ValueError(f"period must be positive, got {period!r}")
         if not (np.isfinite(offset) and offset >= 0.0):
             raise ValueError(f"offset must be >= 0, got {offset!r}")
+        if noise is not None and not callable(getattr(noise, "add_noise", None)):
+            raise ValueError("noise must have an add_noise(image, time) method, or be None")
         self._scene = _SceneCopy(scene_graph)
         if not self._scene.entries:
             raise ValueError("scene_graph has no geometry with a perception role to render")
         self._X_WC = RigidTransform(X_WC)
         self._color_camera = color_camera
+        self._noise = noise
         self._renderer_params = renderer_params or RenderEngineVtkParams()
         intrinsics = color_camera.core().intrinsics()
         self._size = (intrinsics.width(), intrinsics.height())
+        # Touched by the worker thread only.
         self._renderer = None
+        self._last_render = (None, None)
+        # Touched by the thread that evaluates the system only.
         self._executor = None
         self._frames = collections.OrderedDict()
         self._lock = threading.Lock()
 
         self._query_object = self.DeclareAbstractInputPort(
-            "query_object", AbstractValue.Make(scene_graph.get_query_output_port().Allocate().get_value()))
+            "query_object",
+            AbstractValue.Make(scene_graph.get_query_output_port().Allocate().get_value()))
         count = len(self._scene.entries)
-        self._poses_index = self.DeclareDiscreteState(np.full(12 * count, np.nan))
+        # [capture time, poses].
+        self._capture_index = self.DeclareDiscreteState(np.full(1 + 12 * count, np.nan))
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._capture)
+        state = {self.xd_ticket()}
         self._color_image = self.DeclareAbstractOutputPort(
-            "color_image", lambda: AbstractValue.Make(ImageRgba8U()), self._calc_color_image,
-            prerequisites_of_calc={self.xd_ticket()})
+            "color_image", lambda: AbstractValue.Make(ImageRgba8U()),
+            lambda context, output: self._calc_image(context, output, noisy=True),
+            prerequisites_of_calc=state)
+        self._clean_color_image = self.DeclareAbstractOutputPort(
+            "clean_color_image", lambda: AbstractValue.Make(ImageRgba8U()),
+            lambda context, output: self._calc_image(context, output, noisy=False),
+            prerequisites_of_calc=state)
 
     def get_query_object_input_port(self):
         return self._query_object
@@ -176,13 +213,16 @@ class BackgroundColorCamera(LeafSystem):
     def get_color_image_output_port(self):
         return self._color_image
 
+    def get_clean_color_image_output_port(self):
+        return self._clean_color_image
+
     def image_size(self):
         """(width, height) of the rendered images."""
         return self._size
 
     def close(self):
-        """Stops the worker thread (after the frames already asked for). Evaluating
-        ``color_image`` for a frame not rendered yet then raises."""
+        """Stops the worker thread (after the frames already asked for). Evaluating an image
+        of a capture not rendered yet then raises RuntimeError."""
         with self._lock:
             if self._executor is not None:
                 self._executor.shutdown(wait=True)
@@ -192,33 +232,48 @@ class BackgroundColorCamera(LeafSystem):
         if self._renderer is None:
             self._renderer = _Renderer(self._scene, self._X_WC, self._color_camera,
                                        self._renderer_params)
-        return self._renderer.render(poses)
+        key, image = self._last_render
+        if key != poses.tobytes():
+            image = self._renderer.render(poses.reshape(-1, 3, 4))
+            self._last_render = (poses.tobytes(), image)
+        return image
 
-    def _frame(self, stored):
-        """The future image of the stored pose vector, asking the worker for it if needed."""
-        key = stored.tobytes()
-        future = self._frames.get(key)
-        if future is None:
+    def _frame(self, capture):
+        """The _Frame of a stored capture, asking the worker to render it if needed."""
+        key = capture.tobytes()
+        frame = self._frames.get(key)
+        if frame is None:
             with self._lock:
                 if self._executor is None:
                     self._executor = ThreadPoolExecutor(max_workers=1,
                                                         thread_name_prefix="background_camera")
-                future = self._executor.submit(self._render, stored.reshape(-1, 3, 4))
-            self._frames[key] = future
+                future = self._executor.submit(self._render, capture[1:].copy())
+            frame = _Frame(float(capture[0]), future)
+            self._frames[key] = frame
             while len(self._frames) > _CACHED_FRAMES:
                 self._frames.popitem(last=False)
-        return future
+        return frame
 
     def _capture(self, context, discrete_state):
         query_object = self._query_object.Eval(context)
-        poses = np.concatenate([query_object.GetPoseInWorld(geometry_id).GetAsMatrix34().reshape(-1)
-                                for geometry_id in self._scene.geometry_ids])
-        discrete_state.get_mutable_vector(self._poses_index).SetFromVector(poses)
-        self._frame(poses)
+        capture = np.concatenate([[context.get_time()]] + [
+            query_object.GetPoseInWorld(geometry_id).GetAsMatrix34().reshape(-1)
+            for geometry_id in self._scene.geometry_ids])
+        discrete_state.get_mutable_vector(self._capture_index).SetFromVector(capture)
+        self._frame(capture)
 
-    def _calc_color_image(self, context, output):
-        stored = context.get_discrete_state(self._poses_index).get_value()
-        if np.isnan(stored[0]):
+    def _calc_image(self, context, output, noisy):
+        capture = context.get_discrete_state(self._capture_index).get_value()
+        if np.isnan(capture[0]):
             output.set_value(ImageRgba8U())
             return
-        output.set_value(self._frame(np.array(stored)).result())
+        frame = self._frame(np.array(capture))
+        clean = frame.clean.result()
+        if not noisy or self._noise is None:
+            output.set_value(clean)
+            return
+        if frame.noisy is None:
+            image = ImageRgba8U(clean.width(), clean.height())
+            image.mutable_data[:] = self._noise.add_noise(clean.data, frame.time)
+            frame.noisy = image
+        output.set_value(frame.noisy)

@@ -181,17 +181,20 @@ def _arm_and_workpiece_scene(config):
 
 def test_background_camera_gives_the_inline_cameras_pixels_at_each_capture():
     """The arm moving (falling, unactuated) and the box moving: at every capture the background
-    camera's frame equals what an RgbdSensor in the diagram renders at that instant."""
-    config = CameraConfig(noise_sigma=0.0)
+    camera's clean frame equals what an RgbdSensor in the diagram renders at that instant, and
+    its noisy frame equals the inline camera's held noisy frame."""
+    config = CameraConfig(noise_sigma=8.0, seed=5)
     diagram, plant, inline, background = _arm_and_workpiece_scene(config)
     assert isinstance(background.sensor, BackgroundColorCamera) and background.hold is None
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     plant.SetPositions(plant.GetMyMutableContextFromRoot(context), [-0.4, 1.3, 0.7])
+    background_context = background.sensor.GetMyContextFromRoot(context)
     clean = background.get_clean_color_image_output_port()
-    clean_context = background.sensor.GetMyContextFromRoot(context)
+    noisy = background.get_color_image_output_port()
     # Before the first capture there is no frame.
-    assert clean.Eval(clean_context).width() == 0
+    assert clean.Eval(background_context).width() == 0
+    assert noisy.Eval(background_context).width() == 0
     previous = None
     for k in range(3):
         simulator.AdvanceTo(0.04 * k)
@@ -199,18 +202,19 @@ def test_background_camera_gives_the_inline_cameras_pixels_at_each_capture():
         reference = inline.get_clean_color_image_output_port().Eval(
             inline.sensor.GetMyContextFromRoot(context)).data.copy()
         simulator.AdvanceTo(0.04 * k + 0.03)
-        frame = clean.Eval(clean_context).data.copy()
+        frame = clean.Eval(background_context).data.copy()
         np.testing.assert_array_equal(frame, reference)
-        # The frame is held until the next capture, and both cameras held the same one.
+        # Both cameras hold the same noisy frame until the next capture.
         held_inline = inline.get_color_image_output_port().Eval(
             inline.hold.GetMyContextFromRoot(context)).data
-        np.testing.assert_array_equal(held_inline, reference)
+        np.testing.assert_array_equal(noisy.Eval(background_context).data, held_inline)
+        assert np.any(held_inline != frame)
         if previous is not None:
             assert np.count_nonzero(np.any(frame != previous, axis=2)) > 1000
         previous = frame
 
 
-def test_background_camera_renders_on_its_worker_thread_and_adds_noise_when_read(monkeypatch):
+def test_background_camera_renders_on_its_worker_thread_and_adds_the_noise(monkeypatch):
     threads = []
     render = _Renderer.render
 
@@ -226,12 +230,13 @@ def test_background_camera_renders_on_its_worker_thread_and_adds_noise_when_read
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     simulator.AdvanceTo(0.05)
-    noisy_context = camera.noise.GetMyContextFromRoot(context)
-    noisy = camera.get_color_image_output_port().Eval(noisy_context).data.astype(int)
-    clean = camera.get_clean_color_image_output_port().Eval(
-        camera.sensor.GetMyContextFromRoot(context)).data.astype(int)
+    camera_context = camera.sensor.GetMyContextFromRoot(context)
+    noisy = camera.get_color_image_output_port().Eval(camera_context).data.astype(int)
+    clean = camera.get_clean_color_image_output_port().Eval(camera_context).data.astype(int)
     # Two captures of a scene that did not move: rendered once, off the main thread.
     assert len(threads) == 1 and threading.get_ident() not in threads
+    # ... but each capture has noise of its own: the frame of the capture at 0.04 s.
+    np.testing.assert_array_equal(noisy, camera.noise.add_noise(clean.astype(np.uint8), 0.04))
     # Away from saturation the noise has the configured spread.
     unsaturated = (clean[:, :, :3] > 40) & (clean[:, :, :3] < 215)
     difference = (noisy - clean)[:, :, :3][unsaturated]
