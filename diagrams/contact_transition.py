@@ -364,6 +364,9 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
         built.visualizer.PublishRecording()
     if at_end is not None:
         at_end(built, context)
+    if built.camera is not None and hasattr(built.camera.sensor, "close"):
+        # Frees the background camera's thread and renderer; another run starts them again.
+        built.camera.sensor.close()
 
     time, environment = _logged(built.loggers["environment"], context)
     _, tool = _logged(built.loggers["tool"], context)

@@ -221,11 +221,18 @@ class BackgroundColorCamera(LeafSystem):
         return self._size
 
     def close(self):
-        """Stops the worker thread (after the frames already asked for). Evaluating an image
-        of a capture not rendered yet then raises RuntimeError."""
+        """Releases the worker thread and its renderer (after the frames already asked for).
+        Frames rendered so far stay readable; a later capture starts a new worker."""
         with self._lock:
-            if self._executor is not None:
-                self._executor.shutdown(wait=True)
+            executor, self._executor = self._executor, None
+        if executor is not None:
+            # The renderer's OpenGL context is released on the thread that made it.
+            executor.submit(self._release_renderer)
+            executor.shutdown(wait=True)
+
+    def _release_renderer(self):
+        self._renderer = None
+        self._last_render = (None, None)
 
     def _render(self, poses):
         # Runs on the worker thread, which owns the renderer (and its OpenGL context).

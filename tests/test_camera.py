@@ -113,25 +113,31 @@ def test_rendered_frame_is_tracked_with_the_rendering_intrinsics():
     assert np.linalg.norm(naive.track(frame, truth).position - truth) > 0.8e-3
 
 
-def test_system_in_a_diagram_tracks_the_frame_of_the_previous_capture():
-    """Box moving at 0.25 m/s: the value held at t_k is the box at t_k - 0.04."""
-    config = CameraConfig(noise_sigma=8.0, seed=2, rendering="inline")
-    speed = -0.25
+def _tracked_moving_box(config, speed, offset):
+    """A box moving at ``speed`` from z1 = 12 mm, its camera, and an EdgeTrackerSystem running
+    ``offset`` after each capture from a prediction 7.7 mm off the truth; returns (simulator,
+    tracker system, camera)."""
     times = [0.0, 1.0]
     z = np.array([[0.012, 0.012 + speed], [speed, speed]])
     builder, camera = _scene(config, PiecewisePolynomial.FirstOrderHold(times, z))
-    offset = np.array([0.004, -0.003, 0.005])
-    positions = np.column_stack([NOMINAL + NORMAL * z1 + offset for z1 in z[0]])
+    error = np.array([0.004, -0.003, 0.005])
+    positions = np.column_stack([NOMINAL + NORMAL * z1 + error for z1 in z[0]])
     prediction = builder.AddSystem(TrajectorySource(
         PiecewisePolynomial.FirstOrderHold(times, positions)))
     tracker_system = builder.AddSystem(EdgeTrackerSystem(make_tracker(config), period=0.04,
-                                                         offset=0.002))
+                                                         offset=offset))
     builder.Connect(camera.get_color_image_output_port(),
                     tracker_system.get_color_image_input_port())
     builder.Connect(prediction.get_output_port(),
                     tracker_system.get_predicted_position_input_port())
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
+    return Simulator(builder.Build()), tracker_system, camera
+
+
+def test_system_in_a_diagram_tracks_the_frame_of_the_previous_capture():
+    """Box moving at 0.25 m/s: the value held at t_k is the box at t_k - 0.04."""
+    config = CameraConfig(noise_sigma=8.0, seed=2, rendering="inline")
+    speed = -0.25
+    simulator, tracker_system, camera = _tracked_moving_box(config, speed, offset=0.002)
     context = simulator.get_mutable_context()
     tracker_context = tracker_system.GetMyContextFromRoot(context)
     hold_context = camera.hold.GetMyContextFromRoot(context)
@@ -249,20 +255,8 @@ def test_background_camera_tracked_late_measures_the_capture():
     """A tracker reading the frame 38 ms after the capture measures the box at the capture."""
     config = CameraConfig(noise_sigma=8.0, seed=2)
     speed = -0.25
-    z = np.array([[0.012, 0.012 + speed], [speed, speed]])
-    builder, camera = _scene(config, PiecewisePolynomial.FirstOrderHold([0.0, 1.0], z))
-    prediction = builder.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
-        [0.0, 1.0], np.column_stack([NOMINAL + [0.004, -0.003, 0.005]] * 2))))
-    tracker_system = builder.AddSystem(EdgeTrackerSystem(make_tracker(config), period=0.04,
-                                                         offset=0.038))
-    builder.Connect(camera.get_color_image_output_port(),
-                    tracker_system.get_color_image_input_port())
-    builder.Connect(prediction.get_output_port(),
-                    tracker_system.get_predicted_position_input_port())
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    tracker_context = tracker_system.GetMyContextFromRoot(context)
+    simulator, tracker_system, camera = _tracked_moving_box(config, speed, offset=0.038)
+    tracker_context = tracker_system.GetMyContextFromRoot(simulator.get_mutable_context())
     for k in (1, 2):
         simulator.AdvanceTo(0.04 * k)
         assert tracker_system.get_measurement_valid_output_port().Eval(tracker_context)[0] == 1.0
@@ -287,15 +281,33 @@ def test_background_camera_rejects_bad_arguments():
         BackgroundColorCamera(scene_graph, config.X_WC(), camera, period=0.04, offset=-1.0)
 
 
-def test_background_camera_after_close_cannot_render_a_new_frame():
-    config = CameraConfig()
+def test_background_camera_close_releases_the_worker_and_a_new_capture_restarts_it(monkeypatch):
+    threads = []
+    render = _Renderer.render
+
+    def recording_render(self, poses):
+        threads.append(threading.current_thread())
+        return render(self, poses)
+
+    monkeypatch.setattr(_Renderer, "render", recording_render)
+    config = CameraConfig(noise_sigma=0.0)
     moving = PiecewisePolynomial.FirstOrderHold([0.0, 1.0], np.array([[0.0, -0.2], [0.0, 0.0]]))
     builder, camera = _scene(config, moving)
     simulator = Simulator(builder.Build())
+    context = simulator.get_mutable_context()
+    camera_context = camera.sensor.GetMyContextFromRoot(context)
+    port = camera.get_color_image_output_port()
     simulator.AdvanceTo(0.01)
+    first = port.Eval(camera_context).data.copy()
     camera.sensor.close()
-    with pytest.raises(RuntimeError):
-        simulator.AdvanceTo(0.05)
+    assert len(threads) == 1 and not threads[0].is_alive()
+    # The frame already rendered is still there.
+    np.testing.assert_array_equal(port.Eval(camera_context).data, first)
+    simulator.AdvanceTo(0.05)
+    second = port.Eval(camera_context).data
+    assert np.count_nonzero(np.any(second != first, axis=2)) > 100
+    assert len(threads) == 2 and threads[1] is not threads[0]
+    camera.sensor.close()
 
 
 def test_texture_filtering_is_one_setting_per_process():

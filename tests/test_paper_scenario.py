@@ -59,6 +59,18 @@ def test_the_paper_diagram_renders_in_the_background_and_tracks_from_the_capture
     assert tracking_prior(early, built_early.observer).get_name() == "workpiece_position"
 
 
+def test_a_built_paper_diagram_runs_twice_with_the_same_result():
+    """simulate() releases the background camera's worker at the end; the next run starts a new
+    one and reproduces the first run exactly."""
+    scenario = load_scenario("paper", {"simulation.duration": 0.3})
+    built = build_diagram(scenario)
+    first = simulate(scenario, built=built)
+    second = simulate(scenario, built=built)
+    assert built.camera.sensor._executor is None
+    np.testing.assert_array_equal(first.z1_estimate, second.z1_estimate)
+    np.testing.assert_array_equal(first.z3, second.z3)
+
+
 def test_the_tracker_measures_the_capture_in_both_arrangements():
     """The first second of contact: the background camera tracked 38 ms after the capture and the
     inline camera tracked 2 ms after it give measurements of the same instants, equally good."""
