@@ -21,6 +21,7 @@ model (intrinsics, X_WC) is exactly the rendering camera's.
 
 import dataclasses
 import os
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -156,27 +157,40 @@ _texture_filtering_in_use = None
 
 
 def configure_texture_filtering(texture_filtering):
-    """Sets how Mesa's llvmpipe filters textures for this process (``LP_PERF=no_linear`` for
-    "nearest"), before the first renderer starts; raises ValueError if this process already
-    renders with the other setting (llvmpipe reads it once). Other ``LP_PERF`` flags are kept."""
+    """Sets how Mesa's llvmpipe filters textures: ``LP_PERF`` gets ``no_linear`` for "nearest"
+    and loses it for "linear" (other flags are kept).
+
+    Mesa reads ``LP_PERF`` when it starts its screen, that is when a renderer starts while no
+    other renderer of the process is alive. So this must run before the process's first renderer:
+    ``add_camera`` calls it before making its camera, and the first call decides for the process
+    (a later call with the other setting raises ValueError), so that every camera this toolkit
+    makes in a process renders alike. A renderer that other code started before keeps the
+    environment of its time. GPU drivers ignore ``LP_PERF``.
+    """
     global _texture_filtering_in_use
     if texture_filtering not in TEXTURE_FILTERINGS:
         raise ValueError(f"texture_filtering must be one of {', '.join(TEXTURE_FILTERINGS)}, got "
                          f"{texture_filtering!r}")
-    if _texture_filtering_in_use is None:
-        flags = [flag for flag in os.environ.get("LP_PERF", "").split(",")
-                 if flag and flag != "no_linear"]
-        if texture_filtering == "nearest":
-            flags.append("no_linear")
-        if flags:
-            os.environ["LP_PERF"] = ",".join(flags)
-        else:
-            os.environ.pop("LP_PERF", None)
-        _texture_filtering_in_use = texture_filtering
-    elif texture_filtering != _texture_filtering_in_use:
-        raise ValueError(
-            f"texture_filtering: this process already renders with {_texture_filtering_in_use!r} "
-            f"(the software rasteriser reads it once); run {texture_filtering!r} in a new process")
+    if _texture_filtering_in_use is not None:
+        if texture_filtering != _texture_filtering_in_use:
+            raise ValueError(
+                f"texture_filtering: this process already renders with "
+                f"{_texture_filtering_in_use!r} (the software rasteriser reads it once); run "
+                f"{texture_filtering!r} in a new process")
+        return
+    # Mesa splits its flag lists at any character that cannot be part of a flag name.
+    flags = [flag for flag in re.split(r"[^A-Za-z0-9_]+", os.environ.get("LP_PERF", "")) if flag]
+    if texture_filtering == "linear" and "all" in flags:
+        raise ValueError("texture_filtering: 'linear' asked for, but LP_PERF=all in the "
+                         "environment forces nearest filtering")
+    flags = [flag for flag in flags if flag != "no_linear"]
+    if texture_filtering == "nearest" and "all" not in flags:
+        flags.append("no_linear")
+    if flags:
+        os.environ["LP_PERF"] = ",".join(flags)
+    else:
+        os.environ.pop("LP_PERF", None)
+    _texture_filtering_in_use = texture_filtering
 
 
 @dataclass
@@ -214,8 +228,10 @@ def add_camera(builder, scene_graph, config=None, name="camera"):
     a :class:`Camera`.
 
     The camera is fixed in the world. In the background arrangement it sees the perception
-    geometry registered in ``scene_graph`` so far (add it after the scene); the inline one adds the
-    VTK renderer to ``scene_graph`` (if absent) and renders only when the hold samples.
+    geometry registered in ``scene_graph`` so far (add it after the scene) and renders with a VTK
+    renderer of its own, with Drake's default parameters; the inline one adds such a renderer to
+    ``scene_graph`` unless one named ``config.renderer_name`` is there already (then that one,
+    with its parameters, renders) and renders only when the hold samples.
 
     Headless VTK renders through EGL on Mesa's llvmpipe, which rasterises on
     one thread unless ``LP_NUM_THREADS`` says otherwise; unless it is set

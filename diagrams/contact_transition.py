@@ -78,6 +78,12 @@ class ContactTransitionDiagram:
     camera: object = None
     tracker: object = None
 
+    def close(self):
+        """Releases what the diagram holds outside its Context: the background camera's worker
+        thread and renderer (a later run starts them again)."""
+        if self.camera is not None and hasattr(self.camera.sensor, "close"):
+            self.camera.sensor.close()
+
     def set_initial_conditions(self, context):
         """Puts the scenario's initial environment and tool states into a diagram context."""
         s = self.scenario
@@ -125,14 +131,14 @@ def _add_observer(builder, s: Scenario, measured_force):
 
 
 def tracking_prior(s: Scenario, observer):
-    """The observer output the edge tracker starts from: the estimate of the box centre at the
-    capture instant. A tracker that runs in the last observer step before the next capture
-    (``tracking_offset >= measurement_period - prediction_period``) reads
-    ``capture_position_prediction``, then the prediction for exactly that instant; one that runs
-    earlier reads ``workpiece_position``, the prediction for the observer's next step (at most
-    one step after the capture)."""
+    """The observer output the edge tracker starts from. The scenario puts the tracker inside the
+    first or the last observer step of a camera period (``sensing.tracking_offset`` in
+    (0, prediction_period) or (measurement_period - prediction_period, measurement_period)). In
+    the last step it reads ``capture_position_prediction``, the observer's estimate of the box
+    centre at exactly the capture instant; in the first, ``workpiece_position``, the prediction
+    for the end of the step that starts at the capture (one step after it)."""
     late = s.sensing.measurement_period - s.sensing.observer.prediction_period
-    if s.sensing.tracking_offset >= late - 1e-9:
+    if s.sensing.tracking_offset > late + 1e-9:
         return observer.get_capture_position_prediction_output_port()
     return observer.get_workpiece_position_output_port()
 
@@ -346,27 +352,29 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
     integrator.set_target_accuracy(s.simulation.accuracy)
     if built.visualizer is not None:
         built.visualizer.StartRecording(True)
-    started = wall_clock.perf_counter()
-    simulator.Initialize()
-    bar = _Progress(s.simulation.duration) if progress else None
-    chunk = max(s.simulation.duration / 100.0, s.simulation.log_period)
-    t = 0.0
-    while t < s.simulation.duration:
-        t = min(s.simulation.duration, t + chunk)
-        simulator.AdvanceTo(t)
+    try:
+        started = wall_clock.perf_counter()
+        simulator.Initialize()
+        bar = _Progress(s.simulation.duration) if progress else None
+        chunk = max(s.simulation.duration / 100.0, s.simulation.log_period)
+        t = 0.0
+        while t < s.simulation.duration:
+            t = min(s.simulation.duration, t + chunk)
+            simulator.AdvanceTo(t)
+            if bar:
+                bar.update(t)
         if bar:
-            bar.update(t)
-    if bar:
-        bar.close()
-    elapsed = wall_clock.perf_counter() - started
-    if built.visualizer is not None:
-        built.visualizer.StopRecording()
-        built.visualizer.PublishRecording()
-    if at_end is not None:
-        at_end(built, context)
-    if built.camera is not None and hasattr(built.camera.sensor, "close"):
-        # Frees the background camera's thread and renderer; another run starts them again.
-        built.camera.sensor.close()
+            bar.close()
+        elapsed = wall_clock.perf_counter() - started
+        if built.visualizer is not None:
+            built.visualizer.StopRecording()
+            built.visualizer.PublishRecording()
+        if at_end is not None:
+            at_end(built, context)
+    finally:
+        # Frees the background camera's thread and renderer, also when the run fails; another run
+        # starts them again.
+        built.close()
 
     time, environment = _logged(built.loggers["environment"], context)
     _, tool = _logged(built.loggers["tool"], context)

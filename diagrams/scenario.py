@@ -143,8 +143,10 @@ class SensingConfig:
     measurement_period: float = 0.04
     synthetic_noise_std: list[float] = field(default_factory=lambda: [0.0005, 0.0005, 0.0002])
     camera: CameraConfig = field(default_factory=CameraConfig)
-    # The tracker runs this long after each capture (s), between two observer steps.
-    tracking_offset: float = 0.002
+    # The tracker runs this long after each capture (s), inside the first or the last observer
+    # step of the camera period (see diagrams.contact_transition.tracking_prior). Late, the
+    # background camera renders while the simulation runs on.
+    tracking_offset: float = 0.038
     observer: ObserverConfig = field(default_factory=ObserverConfig)
 
 
@@ -451,10 +453,6 @@ def validate(s: Scenario) -> None:
             raise ScenarioError(
                 f"sensing.camera.period: must equal sensing.measurement_period "
                 f"({s.sensing.measurement_period}), got {s.sensing.camera.period}")
-        if not 0.0 < s.sensing.tracking_offset < s.sensing.measurement_period:
-            raise ScenarioError(
-                f"sensing.tracking_offset: must be inside (0, sensing.measurement_period), got "
-                f"{s.sensing.tracking_offset}")
     o = s.sensing.observer
     _positive("sensing.observer.prediction_period", o.prediction_period)
     _non_negative("sensing.observer.measurement_delay", o.measurement_delay)
@@ -466,6 +464,16 @@ def validate(s: Scenario) -> None:
         raise ScenarioError(
             f"sensing.observer.measurement_delay: must be a multiple of "
             f"sensing.observer.prediction_period ({o.prediction_period}), got {o.measurement_delay}")
+    if s.sensing.measurement == "rendered":
+        step = s.sensing.observer.prediction_period
+        period = s.sensing.measurement_period
+        offset = s.sensing.tracking_offset
+        first_step = 0.0 < offset < step - 1e-9
+        last_step = period - step + 1e-9 < offset < period
+        if not (first_step or last_step):
+            raise ScenarioError(
+                f"sensing.tracking_offset: must lie inside the first or the last observer step of "
+                f"the camera period, (0, {step:g}) or ({period - step:g}, {period:g}), got {offset}")
     for name in ("force_noise_density", "position_random_walk_density", "initial_position_std",
                  "initial_displacement_std", "initial_velocity_std"):
         _positive(f"sensing.observer.{name}", getattr(o, name))

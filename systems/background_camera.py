@@ -21,9 +21,10 @@ seeded by the capture time: the same noisy pixels an ImageNoise behind a capture
 noise is drawn on the thread that first reads ``color_image`` of a capture, which leaves the worker
 to render.
 
-The scene copy is made from the perception geometry registered when the camera is constructed:
-geometry registered later is not seen. Only the rendered colour image is produced (no depth or
-labels).
+The scene copy is made from the perception geometry registered when the camera is constructed;
+a capture raises if the perception geometry of the scene has changed since (geometry added or
+removed, roles or properties changed). Only the rendered colour image is produced (no depth or
+labels). One thread evaluates the camera (the simulation's); the worker is its only other user.
 """
 
 import collections
@@ -61,6 +62,7 @@ class _SceneCopy:
 
     def __init__(self, scene_graph):
         inspector = scene_graph.model_inspector()
+        self.version = inspector.geometry_version()
         self.geometry_ids = list(inspector.GetAllGeometryIds(Role.kPerception))
         self.entries = [
             (f"{inspector.GetName(geometry_id)}#{index}",
@@ -143,7 +145,9 @@ class BackgroundColorCamera(LeafSystem):
     capture): evaluating either waits for the worker if the frame is not ready yet. The clean
     pixels equal those of an ``RgbdSensor`` with the same camera and renderer parameters rendering
     the main scene at the capture instant; the noisy ones are ``noise.add_noise(clean, t_k)``.
-    A capture whose poses equal the previous capture's is not rendered again.
+    A capture whose poses equal the previous capture's is not rendered again. A capture raises
+    RuntimeError if the scene's perception geometry is no longer the one copied at construction;
+    reading the image of a capture whose render failed raises the render's error.
 
     .. pydrake_system::
 
@@ -236,13 +240,19 @@ class BackgroundColorCamera(LeafSystem):
 
     def _render(self, poses):
         # Runs on the worker thread, which owns the renderer (and its OpenGL context).
-        if self._renderer is None:
-            self._renderer = _Renderer(self._scene, self._X_WC, self._color_camera,
-                                       self._renderer_params)
         key, image = self._last_render
-        if key != poses.tobytes():
+        if key == poses.tobytes():
+            return image
+        try:
+            if self._renderer is None:
+                self._renderer = _Renderer(self._scene, self._X_WC, self._color_camera,
+                                           self._renderer_params)
             image = self._renderer.render(poses.reshape(-1, 3, 4))
-            self._last_render = (poses.tobytes(), image)
+        except BaseException:
+            # A failed step leaves the private simulator in an unknown state: start afresh.
+            self._release_renderer()
+            raise
+        self._last_render = (poses.tobytes(), image)
         return image
 
     def _frame(self, capture):
@@ -263,6 +273,12 @@ class BackgroundColorCamera(LeafSystem):
 
     def _capture(self, context, discrete_state):
         query_object = self._query_object.Eval(context)
+        inspector = query_object.inspector()
+        if (not inspector.geometry_version().IsSameAs(self._scene.version, Role.kPerception)
+                or inspector.GetAllGeometryIds(Role.kPerception) != self._scene.geometry_ids):
+            raise RuntimeError(
+                "BackgroundColorCamera: the scene's perception geometry changed after the camera "
+                "was made (it renders a copy made then); make the camera after the scene")
         capture = np.concatenate([[context.get_time()]] + [
             query_object.GetPoseInWorld(geometry_id).GetAsMatrix34().reshape(-1)
             for geometry_id in self._scene.geometry_ids])

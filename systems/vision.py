@@ -820,18 +820,21 @@ class EdgeTrackerSystem(LeafSystem):
     Timing contract: a periodic discrete update at ``offset + k * period``
     reads the ``color_image`` input and the ``predicted_position`` input,
     tracks, and stores the result; the outputs show the stored result until
-    the next update. With the camera's hold capturing at ``k * period`` and
-    ``0 < offset < period`` (default 0.002 s, between the capture and the
-    next 4 ms observer step), the frame tracked at t_{k-1} + offset is the one
-    captured at t_{k-1}, the prediction is the one available just after the
-    capture, and a consumer that samples the outputs at t_k = k * period
-    (before or at the same instant as the next update) reads the tracking of
-    the frame captured at t_{k-1}: a measurement of the box position at
-    t_k - period. Before the first update the outputs say "invalid".
+    the next update. With a camera that captures at ``k * period`` and holds
+    the frame until the next capture, and ``0 < offset < period``, the frame
+    tracked at t_{k-1} + offset is the one captured at t_{k-1}, and a consumer
+    that samples the outputs at t_k = k * period (before or at the same
+    instant as the next update) reads the tracking of the frame captured at
+    t_{k-1}: a measurement of the box position at t_k - period. Before the
+    first update the outputs say "invalid".
     Connect ``predicted_position`` to the best available estimate of the box
-    centre for the capture time, e.g. the observer's ``workpiece_position``:
-    read at t_{k-1} + offset, it is the value the observer holds over its
-    4 ms step starting at t_{k-1}.
+    centre at the capture time. With the paper's observer that is its
+    ``capture_position_prediction`` for a tracker in the last observer step
+    of the period (``offset`` 0.038 s with 4 ms steps: the paper scenario,
+    which leaves the background camera the time to render), or its
+    ``workpiece_position`` for one in the first step (e.g. 0.002 s: the
+    prediction for the end of the step that starts at the capture); see
+    ``diagrams.contact_transition.tracking_prior``.
 
     The covariance is Eq. (54) (m^2, row-major 3x3). On an invalid frame the
     stored position is the tracker's last iterate (or the prediction) and the

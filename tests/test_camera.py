@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pydrake.geometry import ClippingRange, ColorRenderCamera, RenderCameraCore, SceneGraph
+from pydrake.geometry import ClippingRange, ColorRenderCamera, RenderCameraCore, Role, SceneGraph
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
@@ -75,13 +75,31 @@ def test_tracker_matches_the_camera():
     np.testing.assert_allclose(tracker.X_WC, config.X_WC().GetAsMatrix4())
 
 
+_CAMERAS = []
+
+
+@pytest.fixture(autouse=True)
+def close_cameras():
+    """Releases the worker threads and renderers of the background cameras a test made."""
+    yield
+    while _CAMERAS:
+        _CAMERAS.pop().close()
+
+
+def _add_camera(builder, scene_graph, config, name="camera"):
+    camera = add_camera(builder, scene_graph, config, name=name)
+    if isinstance(camera.sensor, BackgroundColorCamera):
+        _CAMERAS.append(camera.sensor)
+    return camera
+
+
 def _scene(config, z_trajectory=None):
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
     workpiece = builder.AddSystem(WorkpieceGeometry(scene_graph, NOMINAL, NORMAL))
     builder.Connect(workpiece.get_geometry_pose_output_port(),
                     scene_graph.get_source_pose_port(workpiece.source_id()))
-    camera = add_camera(builder, scene_graph, config)
+    camera = _add_camera(builder, scene_graph, config)
     if z_trajectory is None:
         builder.ExportInput(workpiece.get_environment_state_input_port(), "environment_state")
     else:
@@ -178,9 +196,9 @@ def _arm_and_workpiece_scene(config):
     z = np.array([[0.012, 0.012 + speed], [speed, speed]])
     source = builder.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold([0.0, 1.0], z)))
     builder.Connect(source.get_output_port(), workpiece.get_environment_state_input_port())
-    inline = add_camera(builder, scene_graph, config.replace(rendering="inline"), name="inline")
-    background = add_camera(builder, scene_graph, config.replace(rendering="background"),
-                            name="background")
+    inline = _add_camera(builder, scene_graph, config.replace(rendering="inline"), name="inline")
+    background = _add_camera(builder, scene_graph, config.replace(rendering="background"),
+                             name="background")
     diagram = builder.Build()
     return diagram, plant, inline, background
 
@@ -308,6 +326,49 @@ def test_background_camera_close_releases_the_worker_and_a_new_capture_restarts_
     assert np.count_nonzero(np.any(second != first, axis=2)) > 100
     assert len(threads) == 2 and threads[1] is not threads[0]
     camera.sensor.close()
+
+
+def test_background_camera_refuses_a_scene_that_changed_after_it_was_made():
+    builder = DiagramBuilder()
+    scene_graph = builder.AddSystem(SceneGraph())
+    workpiece = builder.AddSystem(WorkpieceGeometry(scene_graph, NOMINAL, NORMAL))
+    builder.Connect(workpiece.get_geometry_pose_output_port(),
+                    scene_graph.get_source_pose_port(workpiece.source_id()))
+    builder.ExportInput(workpiece.get_environment_state_input_port(), "environment_state")
+    camera = _add_camera(builder, scene_graph, CameraConfig())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    diagram.get_input_port(0).FixValue(context, [0.0, 0.0])
+    simulator.AdvanceTo(0.01)
+    scene_graph.RemoveRole(scene_graph.GetMyMutableContextFromRoot(context),
+                           workpiece.source_id(), workpiece.geometry_id(), Role.kPerception)
+    with pytest.raises(RuntimeError, match="perception geometry changed"):
+        simulator.AdvanceTo(0.05)
+    assert camera.sensor.get_color_image_output_port().Eval(
+        camera.sensor.GetMyContextFromRoot(context)).width() == 640
+
+
+def test_texture_filtering_flags_are_read_as_mesa_reads_them(monkeypatch):
+    import diagrams.camera as camera_module
+
+    def configured(lp_perf, filtering):
+        monkeypatch.setattr(camera_module, "_texture_filtering_in_use", None)
+        if lp_perf is None:
+            monkeypatch.delenv("LP_PERF", raising=False)
+        else:
+            monkeypatch.setenv("LP_PERF", lp_perf)
+        configure_texture_filtering(filtering)
+        return os.environ.get("LP_PERF")
+
+    assert configured("no_mipmap no_linear", "linear") == "no_mipmap"
+    assert configured("no_linear", "linear") is None
+    assert configured(None, "linear") is None
+    assert configured("texmem;no_mipmap", "nearest") == "texmem,no_mipmap,no_linear"
+    assert configured(None, "nearest") == "no_linear"
+    assert configured("all", "nearest") == "all"
+    with pytest.raises(ValueError, match="LP_PERF=all"):
+        configured("all", "linear")
 
 
 def test_texture_filtering_is_one_setting_per_process():

@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from pydrake.systems.analysis import Simulator
 
 from diagrams.cli import main
 from pydrake.systems.sensors import RgbdSensor
@@ -71,15 +72,42 @@ def test_a_built_paper_diagram_runs_twice_with_the_same_result():
     np.testing.assert_array_equal(first.z3, second.z3)
 
 
+def test_the_late_tracker_starts_from_the_estimate_for_the_capture_instant():
+    """While the box swings at up to 0.28 m/s, the prior the tracker reads 38 ms after a capture
+    is the observer's estimate of the box at the capture, not at the time of reading (4-10 mm
+    away) nor one step after the capture."""
+    scenario = load_scenario("paper", {"simulation.duration": 1.0})
+    built = build_diagram(scenario)
+    simulator = Simulator(built.diagram)
+    context = simulator.get_mutable_context()
+    built.set_initial_conditions(context)
+    environment = built.environment.get_contact_point_state_output_port()
+    environment_context = built.environment.GetMyContextFromRoot(context)
+    tracker_context = built.tracker.GetMyContextFromRoot(context)
+    nominal = np.asarray(scenario.environment.nominal_position)
+    normal = np.asarray(scenario.contact_normal)
+    try:
+        for capture in (0.6, 0.64, 0.68, 0.72):
+            simulator.AdvanceTo(capture)
+            at_capture = nominal + normal * environment.Eval(environment_context)[0]
+            simulator.AdvanceTo(capture + 0.037)
+            at_reading = nominal + normal * environment.Eval(environment_context)[0]
+            prior = built.tracker.get_predicted_position_input_port().Eval(tracker_context)
+            assert abs(normal @ (prior - at_capture)) < 0.5e-3
+            if abs(normal @ (at_reading - at_capture)) > 4e-3:
+                assert abs(normal @ (prior - at_reading)) > 3e-3
+    finally:
+        built.close()
+
+
 def test_the_tracker_measures_the_capture_in_both_arrangements():
-    """The first second of contact: the background camera tracked 38 ms after the capture and the
-    inline camera tracked 2 ms after it give measurements of the same instants, equally good."""
+    """The approach and first contact: the background camera tracked 38 ms after the capture and
+    the inline camera tracked 2 ms after it both keep the z1 estimate within 0.3 mm RMS."""
     errors = {}
     for rendering, offset in (("background", 0.038), ("inline", 0.002)):
         scenario = load_scenario("paper", {"simulation.duration": 3.2, "sensing.tracking_offset":
                                            offset, "sensing.camera.rendering": rendering})
-        result = simulate(scenario)
-        errors[rendering] = result.metrics()["estimation_rms"]
+        errors[rendering] = simulate(scenario).metrics()["estimation_rms"]
     assert errors["background"] < 0.3e-3 and errors["inline"] < 0.3e-3
 
 
@@ -122,6 +150,8 @@ def test_cli_paper_run_writes_every_output(tmp_path, capsys):
     ({"tool.arm.control_period": -0.001}, "tool.arm: control_period"),
     ({"damping.release_force": 20.0}, "damping.release_force: must be below"),
     ({"sensing.tracking_offset": 0.05}, "sensing.tracking_offset"),
+    ({"sensing.tracking_offset": 0.036}, "sensing.tracking_offset: must lie inside the first or"),
+    ({"sensing.tracking_offset": 0.02}, "sensing.tracking_offset: must lie inside the first or"),
 ])
 def test_impossible_timings_and_values_are_rejected(overrides, field):
     with pytest.raises(ScenarioError) as error:

@@ -62,7 +62,9 @@ sensing:
   force_period: 0.004
   force_noise: 0.0
   measurement_period: 0.04
-  tracking_offset: 0.002
+  # The tracker runs 38 ms after each capture, just before the observer reads its result at the
+  # next capture: the camera renders in the background meanwhile.
+  tracking_offset: 0.038
   camera:
     width: 640
     height: 480
