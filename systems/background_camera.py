@@ -16,14 +16,15 @@ Two facts make the overlap real: pydrake releases the GIL inside ``Simulator.Adv
 the main simulation and in the worker's render step, and all of a camera's rendering (its OpenGL
 context included) lives on its one worker thread, which an EGL context requires.
 
-The camera can also add the pixel noise of a real sensor (a :class:`systems.vision.GaussianImageNoise`
-seeded by the capture time: the same noisy pixels an ImageNoise behind a capture hold gives). The
-noise is drawn on the thread that first reads ``color_image`` of a capture, which leaves the worker
-to render.
+The camera can also add the pixel noise of a real sensor (a
+:class:`systems.vision.GaussianImageNoise` seeded by the capture time: the same noisy pixels an
+ImageNoise behind a capture hold gives). The noise is drawn on the thread that first reads
+``color_image`` of a capture, which leaves the worker to render.
 
 The scene copy is made from the perception geometry registered when the camera is constructed;
-a capture raises if the perception geometry of the scene has changed since (geometry added or
-removed, roles or properties changed). Only the rendered colour image is produced (no depth or
+a capture raises if the scene's set of perception geometries has changed since (geometry added
+or removed, or given or stripped of its perception role); changed properties of a geometry that
+keeps its role are not seen. Only the rendered colour image is produced (no depth or
 labels). One thread evaluates the camera (the simulation's); the worker is its only other user.
 """
 
@@ -51,8 +52,8 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ZeroOrderHold
 from pydrake.systems.sensors import ImageRgba8U, RgbdSensor
 
-# Rendered frames kept per camera, keyed by the stored poses (the frame being captured, the one
-# being read, and a few a re-evaluated Context may still ask for).
+# Frames kept per camera, keyed by the stored capture (the frame being captured, the one being
+# read, and a few a re-evaluated Context may still ask for).
 _CACHED_FRAMES = 4
 
 
@@ -82,13 +83,13 @@ class _Renderer:
         scene_graph.AddRenderer(color_camera.core().renderer_name(),
                                 MakeRenderEngineVtk(renderer_params))
         source = scene_graph.RegisterSource("background_camera_scene")
-        self._frames = []
+        self._geometry_frames = []
         for name, shape, properties in scene.entries:
             frame = scene_graph.RegisterFrame(source, GeometryFrame(name))
             instance = GeometryInstance(RigidTransform(), shape.Clone(), name)
             instance.set_perception_properties(PerceptionProperties(properties))
             scene_graph.RegisterGeometry(source, frame, instance)
-            self._frames.append(frame)
+            self._geometry_frames.append(frame)
         core = color_camera.core()
         clipping = core.clipping()
         depth_camera = DepthRenderCamera(core, DepthRange(clipping.near() * 1.01,
@@ -111,7 +112,7 @@ class _Renderer:
     def render(self, poses):
         """The colour image of the scene with geometry i at ``poses[i]`` (3x4 [R | p], world)."""
         pose_vector = FramePoseVector()
-        for frame, pose in zip(self._frames, poses):
+        for frame, pose in zip(self._geometry_frames, poses):
             pose_vector.set_value(frame, RigidTransform(pose))
         self._diagram.get_input_port(0).FixValue(self._context, pose_vector)
         # The hold samples at integer times; advancing half a period past the next one renders
@@ -141,12 +142,13 @@ class BackgroundColorCamera(LeafSystem):
     At ``offset + k * period`` a periodic discrete update stores the capture time and the world
     pose of every perception geometry (12 numbers each, [R | p] row by row; NaN before the first
     capture) and asks the worker thread to render them. ``color_image`` is that frame with the
-    noise of the capture time, ``clean_color_image`` the frame without noise (both empty, 0x0, before the first
-    capture): evaluating either waits for the worker if the frame is not ready yet. The clean
+    noise of the capture time, ``clean_color_image`` the frame without noise (both empty, 0x0,
+    before the first capture): evaluating either waits for the worker if the frame is not ready
+    yet. The clean
     pixels equal those of an ``RgbdSensor`` with the same camera and renderer parameters rendering
     the main scene at the capture instant; the noisy ones are ``noise.add_noise(clean, t_k)``.
     A capture whose poses equal the previous capture's is not rendered again. A capture raises
-    RuntimeError if the scene's perception geometry is no longer the one copied at construction;
+    RuntimeError if the scene's perception geometries are no longer those copied at construction;
     reading the image of a capture whose render failed raises the render's error.
 
     .. pydrake_system::
