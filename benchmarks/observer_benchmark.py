@@ -71,17 +71,6 @@ def frames(truth, H, rng, delay_steps=DELAY_STEPS):
     return out
 
 
-def run(kalman, forces, samples):
-    state = prior(kalman)
-    means, covariances, infos = [], [], []
-    for force, sample in zip(forces, samples):
-        state, info = kalman.step(state, force, sample)
-        means.append(state.mean)
-        covariances.append(state.covariance)
-        infos.append(info)
-    return np.array(means), np.array(covariances), infos, state
-
-
 def rms(values):
     return float(np.sqrt(np.mean(np.square(values))))
 
@@ -97,7 +86,8 @@ def consistency(runs, seed, steps=500):
     for _ in range(runs):
         x0 = prior(kalman).mean + prior_root @ rng.standard_normal(5)
         truth = simulate(x0, forces, kalman.Phi, kalman.Gamma, noise_root, rng)
-        means, covariances, infos, _ = run(kalman, forces, frames(truth, kalman.model.H, rng))
+        samples = frames(truth, kalman.model.H, rng)
+        means, covariances, infos, _ = kalman.run(prior(kalman), forces, samples)
         errors = means - truth[1:]
         nees.append(np.einsum("ki,kij,kj->k", errors, np.linalg.inv(covariances), errors))
         accepted = [info.update for info in infos if info.status == "accepted"]
@@ -152,7 +142,7 @@ def delay_and_model_error(seeds, duration=6.0):
             values, rejected = [], 0
             for seed in seeds:
                 samples = frames(truth, truth_model.H, np.random.default_rng(seed))
-                means, _, _, final = run(kalman, forces, samples)
+                means, _, _, final = kalman.run(prior(kalman), forces, samples)
                 values.append(rms((means[:, 3] - truth[1:, 3])[times >= 0.5]))
                 rejected += final.rejected
             print(f"    {name:36s} {1e3 * np.mean(values):7.3f} mm  (worst {1e3 * max(values):.3f}, "

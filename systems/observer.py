@@ -411,6 +411,18 @@ class DelayedKalmanFilter:
         return FilterState(means, covariances, forces, state.num_steps + 1,
                            accepted, rejected, missing), info
 
+    def run(self, state: FilterState, forces, measurements):
+        """:meth:`step` over a sequence: ``forces[k]`` and ``measurements[k]`` (None: no frame)
+        at step k. Returns the predictions' means (K x n) and covariances (K x n x n), the
+        StepInfos and the final FilterState."""
+        means, covariances, infos = [], [], []
+        for force, measurement in zip(forces, measurements):
+            state, info = self.step(state, force, measurement)
+            means.append(state.mean)
+            covariances.append(state.covariance)
+            infos.append(info)
+        return np.array(means), np.array(covariances), infos, state
+
 
 def _checked_covariance(covariance):
     """The symmetrised 3x3 covariance, or None when it is not finite and positive definite."""

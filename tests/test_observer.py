@@ -61,17 +61,6 @@ def camera_samples(truth, H, rng, num_steps, delay_steps=DELAY_STEPS, covariance
     return samples
 
 
-def run_filter(kalman, state, forces, samples):
-    """Runs the filter; returns predictions (means, covariances for steps 1..K), infos, final state."""
-    means, covariances, infos = [], [], []
-    for force, sample in zip(forces, samples):
-        state, info = kalman.step(state, force, sample)
-        means.append(state.mean)
-        covariances.append(state.covariance)
-        infos.append(info)
-    return np.array(means), np.array(covariances), infos, state
-
-
 def paper_initial_truth():
     return np.concatenate([NOMINAL_POSITION, [0.02, 0.0]])
 
@@ -164,7 +153,7 @@ def monte_carlo():
         forces = 10.0 * np.sin(2.0 * np.pi * 1.3 * PREDICTION_PERIOD * np.arange(RUN_STEPS))
         truth = simulate_truth(RUN_STEPS, x0, forces, process_noise_rng=rng, reference=kalman)
         samples = camera_samples(truth, kalman.model.H, rng, RUN_STEPS)
-        means, covariances, infos, _ = run_filter(kalman, prior, forces, samples)
+        means, covariances, infos, _ = kalman.run(prior, forces, samples)
         errors = means - truth[1:]
         nees.append(np.einsum("ki,kij,kj->k", errors, np.linalg.inv(covariances), errors))
         whitened = [np.linalg.solve(np.linalg.cholesky(info.update.innovation_covariance),
@@ -224,8 +213,8 @@ def test_exact_delay_fusion_beats_treating_measurements_as_current():
     forces, truth, samples = oscillation_data()
     exact = make_filter(delay_steps=DELAY_STEPS, gate_probability=None)
     naive = make_filter(delay_steps=0, gate_probability=None)
-    exact_means, _, exact_infos, _ = run_filter(exact, prior_state(exact), forces, samples)
-    naive_means, _, naive_infos, _ = run_filter(naive, prior_state(naive), forces, samples)
+    exact_means, _, exact_infos, _ = exact.run(prior_state(exact), forces, samples)
+    naive_means, _, naive_infos, _ = naive.run(prior_state(naive), forces, samples)
     exact_rms = z1_rms_after(exact_means, truth)
     naive_rms = z1_rms_after(naive_means, truth)
     print(f"z1 RMS after 0.5 s with a 40 ms delay: exact {1e3 * exact_rms:.3f} mm, "
@@ -260,7 +249,7 @@ def test_zero_delay_equals_plain_kalman_filter():
     forces, truth, samples = oscillation_data(num_steps=600, delay_steps=0)
     kalman = make_filter(delay_steps=0, gate_probability=None)
     prior = prior_state(kalman)
-    means, covariances, _, _ = run_filter(kalman, prior, forces, samples)
+    means, covariances, _, _ = kalman.run(prior, forces, samples)
     offered = [None if s is None or not s.valid else (s.position, s.covariance) for s in samples]
     reference_means, reference_covariances = textbook_kalman(
         kalman.Phi, kalman.Gamma, kalman.Qd, kalman.model.H, prior.mean, prior.covariance, forces,
@@ -280,7 +269,7 @@ def test_delayed_fusion_equals_filter_that_had_each_frame_at_capture(delay_steps
     samples = camera_samples(truth, kalman.model.H, np.random.default_rng(7), num_steps,
                              delay_steps)
     prior = prior_state(kalman)
-    means, covariances, _, _ = run_filter(kalman, prior, forces, samples)
+    means, covariances, _, _ = kalman.run(prior, forces, samples)
     for k in range(num_steps):
         arrived = [None] * (k + 1)
         for arrival in range(k + 1):
@@ -304,7 +293,7 @@ def test_invalid_frames_predict_only_and_covariance_grows():
                for k, s in enumerate(samples)]
     kalman = make_filter()
     state = prior_state(kalman)
-    means, covariances, infos, final = run_filter(kalman, state, forces[:250], samples[:250])
+    means, covariances, infos, final = kalman.run(state, forces[:250], samples[:250])
     before = np.trace(kalman.model.H @ covariances[-1] @ kalman.model.H.T)
     mean, covariance = means[-1], covariances[-1]
     state = final
@@ -318,7 +307,7 @@ def test_invalid_frames_predict_only_and_covariance_grows():
     assert state.missing - final.missing == 10
     assert after > 2.0 * before
     # The measurements that resume bring the covariance back down.
-    means, covariances, _, resumed = run_filter(kalman, state, forces[350:], samples[350:])
+    means, covariances, _, resumed = kalman.run(state, forces[350:], samples[350:])
     assert np.trace(kalman.model.H @ covariances[-1] @ kalman.model.H.T) < 2.0 * before
     assert resumed.accepted == state.accepted + 15
 
@@ -333,8 +322,8 @@ def test_single_outlier_is_rejected_and_counted():
     without = list(samples)
     without[outlier_step] = Measurement(wild.position, wild.covariance, False)
     kalman = make_filter()
-    means, _, infos, final = run_filter(kalman, prior_state(kalman), forces, with_outlier)
-    reference, _, _, reference_final = run_filter(kalman, prior_state(kalman), forces, without)
+    means, _, infos, final = kalman.run(prior_state(kalman), forces, with_outlier)
+    reference, _, _, reference_final = kalman.run(prior_state(kalman), forces, without)
     assert infos[outlier_step].status == "rejected"
     assert infos[outlier_step].update.nis > kalman.gate_threshold
     assert (final.rejected, final.accepted) == (1, 38)
@@ -342,7 +331,7 @@ def test_single_outlier_is_rejected_and_counted():
     np.testing.assert_array_equal(means, reference)
     # Without the gate the same frame drags the estimate off by millimetres.
     ungated = make_filter(gate_probability=None)
-    ungated_means, _, _, _ = run_filter(ungated, prior_state(ungated), forces, with_outlier)
+    ungated_means, _, _, _ = ungated.run(prior_state(ungated), forces, with_outlier)
     assert np.max(np.abs(ungated_means[outlier_step:, 3] - reference[outlier_step:, 3])) > 2e-3
 
 
@@ -351,7 +340,7 @@ def test_single_outlier_is_rejected_and_counted():
 def test_converges_with_damping_100_percent_too_high():
     forces, truth, samples = oscillation_data(num_steps=1000, seed=11)
     kalman = make_filter(damping=6.0)
-    means, _, infos, final = run_filter(kalman, prior_state(kalman), forces, samples)
+    means, _, infos, final = kalman.run(prior_state(kalman), forces, samples)
     error = means[:, 3] - truth[1:, 3]
     times = PREDICTION_PERIOD * np.arange(1, len(means) + 1)
     print(f"z1 RMS with d 100% too high: {1e3 * rms(error[times >= 0.5]):.3f} mm after 0.5 s, "
