@@ -16,7 +16,17 @@ def _mark_start(axis, result: SimulationResult):
         axis.axvline(result.damping_start_time, color="0.6", linewidth=0.8, linestyle=":")
 
 
-def _save(figure, path):
+def _finish(figure, axis, result: SimulationResult, path, ylabel, title, legend=None,
+            grid="major"):
+    """The common end of every time plot: the start marker, labels, grid, legend, file."""
+    _mark_start(axis, result)
+    axis.set_xlabel("time (s)")
+    axis.set_ylabel(ylabel)
+    axis.set_title(title)
+    axis.grid(True, which=grid, alpha=0.3)
+    if legend:
+        axis.legend(loc=legend, fontsize=8)
+    figure.tight_layout()
     write_atomically(path, lambda p: figure.savefig(p, dpi=120, format="png"))
     plt.close(figure)
 
@@ -29,14 +39,8 @@ def plot_positions(result: SimulationResult, path, show_estimate=False):
     if show_estimate:
         axis.plot(result.time, 1e3 * result.z1_estimate, color="tab:blue", linewidth=0.8,
                   alpha=0.8, label=r"estimate $\hat z_1$")
-    _mark_start(axis, result)
-    axis.set_xlabel("time (s)")
-    axis.set_ylabel("position along the contact normal (mm)")
-    axis.set_title("Environment and tool positions")
-    axis.grid(True, alpha=0.3)
-    axis.legend(loc="lower right", fontsize=8)
-    figure.tight_layout()
-    _save(figure, path)
+    _finish(figure, axis, result, path, "position along the contact normal (mm)",
+            "Environment and tool positions", legend="lower right")
 
 
 def plot_force(result: SimulationResult, path, max_force=None, stationary_force=None):
@@ -52,14 +56,7 @@ def plot_force(result: SimulationResult, path, max_force=None, stationary_force=
     if stationary_force:
         axis.axhline(stationary_force, color="tab:green", linewidth=0.8, linestyle="--",
                      label=f"stationary force {stationary_force:g} N")
-    _mark_start(axis, result)
-    axis.set_xlabel("time (s)")
-    axis.set_ylabel("force (N)")
-    axis.set_title("Contact force")
-    axis.grid(True, alpha=0.3)
-    axis.legend(loc="upper right", fontsize=8)
-    figure.tight_layout()
-    _save(figure, path)
+    _finish(figure, axis, result, path, "force (N)", "Contact force", legend="upper right")
 
 
 def plot_lyapunov(result: SimulationResult, path):
@@ -67,13 +64,8 @@ def plot_lyapunov(result: SimulationResult, path):
     values = result.extra["lyapunov"]
     figure, axis = plt.subplots(figsize=(7, 3.2))
     axis.semilogy(result.time, np.maximum(values, 1e-12), "k-", linewidth=1.0)
-    _mark_start(axis, result)
-    axis.set_xlabel("time (s)")
-    axis.set_ylabel("$V_3$ (J)")
-    axis.set_title("Lyapunov function along the trajectory")
-    axis.grid(True, which="both", alpha=0.3)
-    figure.tight_layout()
-    _save(figure, path)
+    _finish(figure, axis, result, path, "$V_3$ (J)", "Lyapunov function along the trajectory",
+            grid="both")
 
 
 def save_image(rgb, path):
