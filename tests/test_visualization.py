@@ -3,8 +3,8 @@ the arm (headless Meshcat on a free localhost port)."""
 
 import base64
 import re
-import struct
 
+import msgpack
 import numpy as np
 import pytest
 from pydrake.geometry import Meshcat, MeshcatParams
@@ -25,77 +25,12 @@ def meshcat():
     return Meshcat(MeshcatParams(host="localhost", port=0))
 
 
-def unpack(data, i=0):
-    """Decodes one MessagePack value (the subset Meshcat emits) at data[i:]; returns (value, end)."""
-    b = data[i]
-    i += 1
-    if b <= 0x7F:
-        return b, i
-    if b >= 0xE0:
-        return b - 0x100, i
-    if 0x80 <= b <= 0x8F or b in (0xDE, 0xDF):
-        if b <= 0x8F:
-            size = b & 0x0F
-        else:
-            width = 2 if b == 0xDE else 4
-            size = int.from_bytes(data[i:i + width], "big")
-            i += width
-        out = {}
-        for _ in range(size):
-            key, i = unpack(data, i)
-            out[key], i = unpack(data, i)
-        return out, i
-    if 0x90 <= b <= 0x9F or b in (0xDC, 0xDD):
-        if b <= 0x9F:
-            size = b & 0x0F
-        else:
-            width = 2 if b == 0xDC else 4
-            size = int.from_bytes(data[i:i + width], "big")
-            i += width
-        out = []
-        for _ in range(size):
-            value, i = unpack(data, i)
-            out.append(value)
-        return out, i
-    if 0xA0 <= b <= 0xBF or b in (0xD9, 0xDA, 0xDB, 0xC4, 0xC5, 0xC6):
-        if b <= 0xBF:
-            size = b & 0x1F
-        else:
-            width = {0xD9: 1, 0xDA: 2, 0xDB: 4, 0xC4: 1, 0xC5: 2, 0xC6: 4}[b]
-            size = int.from_bytes(data[i:i + width], "big")
-            i += width
-        raw = bytes(data[i:i + size])
-        return (raw if b in (0xC4, 0xC5, 0xC6) else raw.decode()), i + size
-    if b == 0xC0:
-        return None, i
-    if b in (0xC2, 0xC3):
-        return b == 0xC3, i
-    if b == 0xCA:
-        return struct.unpack(">f", data[i:i + 4])[0], i + 4
-    if b == 0xCB:
-        return struct.unpack(">d", data[i:i + 8])[0], i + 8
-    if b in (0xCC, 0xCD, 0xCE, 0xCF):
-        width = {0xCC: 1, 0xCD: 2, 0xCE: 4, 0xCF: 8}[b]
-        return int.from_bytes(data[i:i + width], "big"), i + width
-    if b in (0xD0, 0xD1, 0xD2, 0xD3):
-        width = {0xD0: 1, 0xD1: 2, 0xD2: 4, 0xD3: 8}[b]
-        return int.from_bytes(data[i:i + width], "big", signed=True), i + width
-    if b in (0xC7, 0xC8, 0xC9, 0xD4, 0xD5, 0xD6, 0xD7, 0xD8):
-        # Extension types (typed arrays): skip the payload.
-        if b >= 0xD4:
-            size = {0xD4: 1, 0xD5: 2, 0xD6: 4, 0xD7: 8, 0xD8: 16}[b]
-        else:
-            width = {0xC7: 1, 0xC8: 2, 0xC9: 4}[b]
-            size = int.from_bytes(data[i:i + width], "big")
-            i += width
-        return bytes(data[i + 1:i + 1 + size]), i + 1 + size
-    raise ValueError(f"unsupported MessagePack byte 0x{b:02x}")
-
-
 def static_html_commands(html):
     """The Meshcat commands embedded in StaticHtml() (base64 MessagePack data URLs)."""
     blobs = re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html)
-    return [unpack(base64.b64decode(blob))[0] for blob in blobs]
+    # Extension values (typed arrays) are kept as their raw payload.
+    return [msgpack.unpackb(base64.b64decode(blob), strict_map_key=False,
+                            ext_hook=lambda code, data: data) for blob in blobs]
 
 
 def animation_tracks(html):
