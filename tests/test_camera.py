@@ -238,15 +238,22 @@ def test_background_camera_gives_the_inline_cameras_pixels_at_each_capture():
         previous = frame
 
 
-def test_background_camera_renders_on_its_worker_thread_and_adds_the_noise(monkeypatch):
+@pytest.fixture
+def render_threads(monkeypatch):
+    """The thread of every frame the background cameras render, in order."""
     threads = []
     render = _Renderer.render
 
     def recording_render(self, poses):
-        threads.append(threading.get_ident())
+        threads.append(threading.current_thread())
         return render(self, poses)
 
     monkeypatch.setattr(_Renderer, "render", recording_render)
+    return threads
+
+
+def test_background_camera_renders_on_its_worker_thread_and_adds_the_noise(render_threads):
+    threads = render_threads
     config = CameraConfig(noise_sigma=8.0, seed=4)
     builder, camera = _scene(config, PiecewisePolynomial.ZeroOrderHold([0.0, 1.0],
                                                                        np.zeros((2, 2))))
@@ -258,7 +265,7 @@ def test_background_camera_renders_on_its_worker_thread_and_adds_the_noise(monke
     noisy = camera.get_color_image_output_port().Eval(camera_context).data.astype(int)
     clean = camera.get_clean_color_image_output_port().Eval(camera_context).data.astype(int)
     # Two captures of a scene that did not move: rendered once, off the main thread.
-    assert len(threads) == 1 and threading.get_ident() not in threads
+    assert len(threads) == 1 and threads[0] is not threading.current_thread()
     # ... but each capture has noise of its own: the frame of the capture at 0.04 s.
     np.testing.assert_array_equal(noisy, camera.noise.add_noise(clean.astype(np.uint8), 0.04))
     # Away from saturation the noise has the configured spread.
@@ -299,15 +306,9 @@ def test_background_camera_rejects_bad_arguments():
         BackgroundColorCamera(scene_graph, config.X_WC(), camera, period=0.04, offset=-1.0)
 
 
-def test_background_camera_close_releases_the_worker_and_a_new_capture_restarts_it(monkeypatch):
-    threads = []
-    render = _Renderer.render
-
-    def recording_render(self, poses):
-        threads.append(threading.current_thread())
-        return render(self, poses)
-
-    monkeypatch.setattr(_Renderer, "render", recording_render)
+def test_background_camera_close_releases_the_worker_and_a_new_capture_restarts_it(
+        render_threads):
+    threads = render_threads
     config = CameraConfig(noise_sigma=0.0)
     moving = PiecewisePolynomial.FirstOrderHold([0.0, 1.0], np.array([[0.0, -0.2], [0.0, 0.0]]))
     builder, camera = _scene(config, moving)
