@@ -21,7 +21,7 @@ from diagrams.arm import ArmHandles, add_arm, set_arm_initial_state
 from diagrams.camera import add_camera, make_tracker
 
 from diagrams.results import SimulationResult
-from diagrams.scenario import ContactConfig, Scenario, contact_stiffness_scale
+from diagrams.scenario import ContactConfig, Scenario, contact_stiffness_scale, tracking_step
 from systems.contact import ContactForce, HertzContact, LinearContact, SmoothLinearContact
 from systems.controller import (FullStateBacksteppingController, HoverLaw,
                                 SwitchedDampingController)
@@ -137,8 +137,7 @@ def tracking_prior(s: Scenario, observer):
     the last step it reads ``capture_position_prediction``, the observer's estimate of the box
     centre at exactly the capture instant; in the first, ``workpiece_position``, the prediction
     for the end of the step that starts at the capture (one step after it)."""
-    late = s.sensing.measurement_period - s.sensing.observer.prediction_period
-    if s.sensing.tracking_offset > late + 1e-9:
+    if tracking_step(s.sensing) == "last":
         return observer.get_capture_position_prediction_output_port()
     return observer.get_workpiece_position_output_port()
 

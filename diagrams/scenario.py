@@ -276,6 +276,20 @@ def _apply_override(data, dotted, value):
     node[keys[-1]] = value
 
 
+def tracking_step(sensing: SensingConfig):
+    """Which observer step of the camera period the edge tracker runs in: "first" for
+    ``tracking_offset`` in (0, prediction_period), "last" for (measurement_period -
+    prediction_period, measurement_period), None otherwise (refused by validation)."""
+    step = sensing.observer.prediction_period
+    period = sensing.measurement_period
+    offset = sensing.tracking_offset
+    if 0.0 < offset < step - 1e-9:
+        return "first"
+    if period - step + 1e-9 < offset < period:
+        return "last"
+    return None
+
+
 def scenario_path(name_or_path) -> Path:
     """A bare name such as ``paper`` means ``diagrams/scenarios/paper.yaml``."""
     candidate = Path(name_or_path)
@@ -464,16 +478,13 @@ def validate(s: Scenario) -> None:
         raise ScenarioError(
             f"sensing.observer.measurement_delay: must be a multiple of "
             f"sensing.observer.prediction_period ({o.prediction_period}), got {o.measurement_delay}")
-    if s.sensing.measurement == "rendered":
+    if s.sensing.measurement == "rendered" and tracking_step(s.sensing) is None:
         step = s.sensing.observer.prediction_period
         period = s.sensing.measurement_period
         offset = s.sensing.tracking_offset
-        first_step = 0.0 < offset < step - 1e-9
-        last_step = period - step + 1e-9 < offset < period
-        if not (first_step or last_step):
-            raise ScenarioError(
-                f"sensing.tracking_offset: must lie inside the first or the last observer step of "
-                f"the camera period, (0, {step:g}) or ({period - step:g}, {period:g}), got {offset}")
+        raise ScenarioError(
+            f"sensing.tracking_offset: must lie inside the first or the last observer step of "
+            f"the camera period, (0, {step:g}) or ({period - step:g}, {period:g}), got {offset}")
     for name in ("force_noise_density", "position_random_walk_density", "initial_position_std",
                  "initial_displacement_std", "initial_velocity_std"):
         _positive(f"sensing.observer.{name}", getattr(o, name))
