@@ -7,7 +7,8 @@ workpiece centre ``y = x_s + n z1 + v`` with a covariance supplied per frame (Eq
 
 The maths lives in plain functions and classes so that it can be tested without Drake:
 
-- :func:`expm`, :func:`discretize`: exact zero-order-hold discretisation and Van Loan's process noise;
+- :func:`discretize`: exact zero-order-hold discretisation and Van Loan's process noise;
+- :func:`chi_square_quantile`: the threshold of the innovation gate;
 - :func:`kalman_predict`, :func:`kalman_update`: one prediction, one (gated, Joseph-form) correction;
 - :class:`ExtendedEnvironmentModel`: the continuous model ``dx/dt = F x + G f_c + w`` and ``y = H x + v``;
 - :class:`DelayedKalmanFilter` and :class:`FilterState`: the multi-rate filter with a short history that
@@ -17,42 +18,14 @@ The maths lives in plain functions and classes so that it can be tested without 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+from scipy.linalg import expm
+from scipy.special import gammaincinv
 
 from systems.environment import LumpedMassModel
-
-# Pade(13) coefficients and the scaling threshold of Higham's scaling-and-squaring method (2005).
-_PADE13 = (64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
-           129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
-           40840800.0, 960960.0, 16380.0, 182.0, 1.0)
-_THETA13 = 5.371920351148152
-
-
-def expm(matrix):
-    """Matrix exponential by Pade(13) scaling and squaring (Higham 2005), numpy only."""
-    A = np.asarray(matrix, dtype=float)
-    if A.ndim != 2 or A.shape[0] != A.shape[1]:
-        raise ValueError(f"matrix must be square, got shape {A.shape}")
-    norm = np.linalg.norm(A, 1)
-    squarings = max(0, int(math.ceil(math.log2(norm / _THETA13)))) if norm > 0 else 0
-    A = A / 2.0**squarings
-    b = _PADE13
-    identity = np.eye(A.shape[0])
-    A2 = A @ A
-    A4 = A2 @ A2
-    A6 = A4 @ A2
-    U = A @ (A6 @ (b[13] * A6 + b[11] * A4 + b[9] * A2)
-             + b[7] * A6 + b[5] * A4 + b[3] * A2 + b[1] * identity)
-    V = (A6 @ (b[12] * A6 + b[10] * A4 + b[8] * A2)
-         + b[6] * A6 + b[4] * A4 + b[2] * A2 + b[0] * identity)
-    result = np.linalg.solve(V - U, V + U)
-    for _ in range(squarings):
-        result = result @ result
-    return result
 
 
 def discretize(F, G, Qc, period):
@@ -81,64 +54,18 @@ def discretize(F, G, Qc, period):
     return Phi, Gamma, 0.5 * (Qd + Qd.T)
 
 
-def _regularized_lower_gamma(a, x):
-    """P(a, x) = gamma(a, x) / Gamma(a): series for x < a + 1, Lentz continued fraction otherwise."""
-    if x <= 0.0:
-        return 0.0
-    log_prefactor = -x + a * math.log(x) - math.lgamma(a)
-    if x < a + 1.0:
-        term = total = 1.0 / a
-        denominator = a
-        for _ in range(1000):
-            denominator += 1.0
-            term *= x / denominator
-            total += term
-            if abs(term) < abs(total) * 1e-16:
-                break
-        return total * math.exp(log_prefactor)
-    tiny = 1e-300
-    b = x + 1.0 - a
-    c = 1.0 / tiny
-    d = 1.0 / b
-    h = d
-    for i in range(1, 1000):
-        an = -i * (i - a)
-        b += 2.0
-        d = an * d + b
-        d = tiny if abs(d) < tiny else d
-        c = b + an / c
-        c = tiny if abs(c) < tiny else c
-        d = 1.0 / d
-        delta = d * c
-        h *= delta
-        if abs(delta - 1.0) < 1e-16:
-            break
-    return 1.0 - math.exp(log_prefactor) * h
-
-
-def chi_square_cdf(value, dof):
-    """Cumulative distribution function of the chi-square distribution with ``dof`` degrees of freedom."""
-    return _regularized_lower_gamma(0.5 * dof, 0.5 * float(value))
-
-
 def chi_square_quantile(probability, dof):
-    """The ``probability`` quantile of the chi-square distribution (bisection on the CDF)."""
+    """The ``probability`` quantile of the chi-square distribution with ``dof`` degrees of freedom.
+
+    The chi-square CDF is ``P(dof / 2, x / 2)``, P the regularised lower incomplete gamma function, so
+    the quantile is ``2 P^-1(dof / 2, probability)``. (scipy.special rather than scipy.stats.chi2.ppf:
+    the same value, and scipy.stats takes about half a second longer to import.)
+    """
     if not 0.0 < probability < 1.0:
         raise ValueError(f"probability must be in (0, 1), got {probability}")
     if dof <= 0:
         raise ValueError(f"dof must be positive, got {dof}")
-    low, high = 0.0, max(1.0, float(dof))
-    while chi_square_cdf(high, dof) < probability:
-        low, high = high, 2.0 * high
-    for _ in range(200):
-        middle = 0.5 * (low + high)
-        if chi_square_cdf(middle, dof) < probability:
-            low = middle
-        else:
-            high = middle
-        if high - low <= 1e-13 * high:
-            break
-    return 0.5 * (low + high)
+    return 2.0 * float(gammaincinv(0.5 * dof, probability))
 
 
 def kalman_predict(mean, covariance, force, Phi, Gamma, Qd):

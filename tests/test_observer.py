@@ -6,11 +6,12 @@ import pytest
 from pydrake.systems.analysis import DiscreteTimeApproximation, Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, LogVectorOutput
+from scipy.linalg import expm
 
 from systems.environment import LumpedMassEnvironment, LumpedMassModel, MassSpringDamperEnvironment
 from systems.observer import (
     DelayedKalmanFilter, ExtendedEnvironmentModel, FilterState, Measurement, MultiRateKalmanObserver,
-    chi_square_cdf, chi_square_quantile, discretize, expm, kalman_predict)
+    chi_square_quantile, discretize, kalman_predict)
 
 PREDICTION_PERIOD = 0.004
 MEASUREMENT_STEPS = 10          # 40 ms camera period
@@ -75,14 +76,32 @@ def rms(values):
 
 # --- The maths ------------------------------------------------------------------------------------
 
-def test_expm_matches_closed_form():
-    omega = 3.0
-    rotation = expm(np.array([[0.0, omega], [-omega, 0.0]]))
-    np.testing.assert_allclose(rotation, [[np.cos(omega), np.sin(omega)],
-                                          [-np.sin(omega), np.cos(omega)]], atol=1e-13)
-    nilpotent = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]]) * 50.0
-    np.testing.assert_allclose(expm(nilpotent), np.eye(3) + nilpotent + nilpotent @ nilpotent / 2,
-                               rtol=1e-12, atol=1e-10)
+@pytest.mark.parametrize("period", [PREDICTION_PERIOD, 0.04])
+def test_discretisation_matches_integrating_the_continuous_model(period):
+    """RK4 with 10 us steps on dPhi/dt = F Phi, dGamma/dt = F Gamma + G and
+    dQd/dt = F Qd + Qd F^T + Qc (zero at t = 0), which needs no matrix exponential."""
+    model = ExtendedEnvironmentModel([10.0, 4.0], [2000.0, 9000.0], [3.0, 1.0],
+                                     force_noise_density=0.5, position_random_walk_density=1e-6)
+    F, G, Qc = model.F, model.G, model.Qc
+
+    def derivative(state):
+        Phi, Gamma, Qd = state
+        return F @ Phi, F @ Gamma + G, F @ Qd + Qd @ F.T + Qc
+
+    state = (np.eye(model.num_states), np.zeros_like(G), np.zeros_like(Qc))
+    num_steps = int(round(period / 1e-5))
+    dt = period / num_steps
+    for _ in range(num_steps):
+        k1 = derivative(state)
+        k2 = derivative([x + 0.5 * dt * k for x, k in zip(state, k1)])
+        k3 = derivative([x + 0.5 * dt * k for x, k in zip(state, k2)])
+        k4 = derivative([x + dt * k for x, k in zip(state, k3)])
+        state = tuple(x + dt / 6.0 * (a + 2.0 * b + 2.0 * c + d)
+                      for x, a, b, c, d in zip(state, k1, k2, k3, k4))
+    Phi, Gamma, Qd = discretize(F, G, Qc, period)
+    np.testing.assert_allclose(Phi, state[0], rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(Gamma, state[1], rtol=1e-10, atol=1e-15)
+    np.testing.assert_allclose(Qd, state[2], rtol=1e-10, atol=1e-18)
 
 
 @pytest.mark.parametrize("masses,stiffnesses,dampings", [
@@ -110,7 +129,9 @@ def test_chi_square_quantiles():
     assert chi_square_quantile(0.95, 2) == pytest.approx(5.9914645, rel=1e-7)
     assert chi_square_quantile(0.025, 150) == pytest.approx(117.98449, rel=1e-6)
     assert chi_square_quantile(0.975, 150) == pytest.approx(185.80044, rel=1e-6)
-    assert chi_square_cdf(chi_square_quantile(0.3, 7), 7) == pytest.approx(0.3, abs=1e-12)
+    for probability, dof in ((0.0, 3), (1.0, 3), (0.5, 0)):
+        with pytest.raises(ValueError):
+            chi_square_quantile(probability, dof)
 
 
 def test_lumped_chain_model_blocks():
