@@ -19,16 +19,18 @@ from pydrake.multibody.plant import MultibodyPlant
 
 from systems.arm import (
     TaskSpaceFeedbackLinearization,
+    TaskSpaceGains,
     ToolContactSpatialForce,
     ToolKinematics,
 )
+from systems.parameters import ParameterError
 
 _REPOSITORY = Path(__file__).resolve().parents[1]
 
 
 @dataclasses.dataclass
-class ArmConfig:
-    """The arm's model, placement and inner-loop gains.
+class ArmConfig(TaskSpaceGains):
+    """The arm's model, placement and inner-loop gains (:class:`systems.arm.TaskSpaceGains`).
 
     ``model`` is a path to the SDF/URDF, relative to the repository root unless absolute.
     ``base_position`` and ``base_pitch`` place the base frame in the world (the pitch is a rotation
@@ -43,10 +45,6 @@ class ArmConfig:
     tool_frame: str = "tool"
     base_position: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
     base_pitch: float = 0.0
-    tangent_stiffness: float = 400.0
-    tangent_damping: float = 40.0
-    orientation_stiffness: float = 400.0
-    orientation_damping: float = 40.0
     tool_pitch: float = 0.0
     control_period: typing.Optional[float] = None
     initial_joint_guess: list[float] = dataclasses.field(default_factory=lambda: [-0.4, 1.3, 0.7])
@@ -56,23 +54,24 @@ class ArmConfig:
         return path if path.is_absolute() else _REPOSITORY / path
 
     def validate(self):
-        """Raises ValueError naming the first invalid field."""
+        """Raises ParameterError naming the first invalid field."""
         if not self.model_path().is_file():
-            raise ValueError(f"model: file not found: {self.model_path()}")
+            raise ParameterError("model", f"file not found: {self.model_path()}")
         if len(self.base_position) != 3 or not np.all(np.isfinite(self.base_position)):
-            raise ValueError(f"base_position must be a finite 3-vector, got {self.base_position!r}")
-        for name in ("tangent_stiffness", "tangent_damping", "orientation_stiffness",
-                     "orientation_damping"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value < 0:
-                raise ValueError(f"{name} must be nonnegative and finite, got {value!r}")
-        if not np.isfinite(self.base_pitch) or not np.isfinite(self.tool_pitch):
-            raise ValueError("base_pitch and tool_pitch must be finite")
+            raise ParameterError("base_position",
+                                 f"must be a finite 3-vector, got {self.base_position!r}")
+        TaskSpaceGains.validate(self)
+        for name in ("base_pitch", "tool_pitch"):
+            if not np.isfinite(getattr(self, name)):
+                raise ParameterError(name, "must be finite")
         if self.control_period is not None and not (
                 np.isfinite(self.control_period) and self.control_period > 0):
-            raise ValueError(f"control_period must be None or positive, got {self.control_period!r}")
+            raise ParameterError("control_period",
+                                 f"must be None or positive, got {self.control_period!r}")
         if len(self.initial_joint_guess) != 3:
-            raise ValueError(f"initial_joint_guess must have 3 entries, got {self.initial_joint_guess!r}")
+            raise ParameterError("initial_joint_guess",
+                                 f"must have 3 entries, got {self.initial_joint_guess!r}")
+        return self
 
     def base_pose(self):
         return RigidTransform(RollPitchYaw(0.0, self.base_pitch, 0.0), np.asarray(self.base_position))
@@ -156,13 +155,19 @@ def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_g
     builder.Connect(plant.get_geometry_pose_output_port(), scene_graph.get_source_pose_port(plant.get_source_id()))
     builder.Connect(scene_graph.get_query_output_port(), plant.get_geometry_query_input_port())
 
-    (model_instance,) = Parser(plant).AddModels(str(config.model_path()))
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(config.base_frame, model_instance),
-                     config.base_pose())
-    plant.Finalize()
-
-    kinematics = builder.AddNamedSystem(
-        "tool_kinematics", ToolKinematics(plant, normal, origin, config.tool_frame))
+    try:
+        (model_instance,) = Parser(plant).AddModels(str(config.model_path()))
+        plant.WeldFrames(plant.world_frame(),
+                         plant.GetFrameByName(config.base_frame, model_instance),
+                         config.base_pose())
+        plant.Finalize()
+        kinematics = builder.AddNamedSystem(
+            "tool_kinematics", ToolKinematics(plant, normal, origin, config.tool_frame))
+    except (RuntimeError, ValueError) as error:
+        # Drake's parser reports over many lines; the first says what is wrong.
+        first_line = next((line for line in str(error).splitlines() if line.strip()), "")
+        raise ParameterError("model", f"{config.model_path()} is not a usable arm model: "
+                             f"{first_line.strip()}") from None
     feedback = builder.AddNamedSystem(
         "task_space_feedback_linearization",
         TaskSpaceFeedbackLinearization(

@@ -40,6 +40,7 @@ from pydrake.systems.primitives import ZeroOrderHold
 from pydrake.systems.sensors import CameraInfo, ImageRgba8U, RgbdSensor
 
 from systems.background_camera import BackgroundColorCamera
+from systems.parameters import ParameterError
 from systems.vision import BoxEdgeTracker, GaussianImageNoise, ImageNoise
 
 
@@ -86,32 +87,32 @@ class CameraConfig:
     texture_filtering: str = "nearest"
 
     def validate(self):
-        """Raises ValueError naming the first invalid field."""
+        """Raises ParameterError naming the first invalid field."""
         if int(self.width) != self.width or self.width < 16:
-            raise ValueError("width must be an integer >= 16")
+            raise ParameterError("width", "must be an integer >= 16")
         if int(self.height) != self.height or self.height < 16:
-            raise ValueError("height must be an integer >= 16")
+            raise ParameterError("height", "must be an integer >= 16")
         if not 0.0 < self.fov_y < np.pi:
-            raise ValueError("fov_y must be in (0, pi)")
+            raise ParameterError("fov_y", "must be in (0, pi)")
         if np.asarray(self.target, dtype=float).shape != (3,):
-            raise ValueError("target must be a 3-vector")
+            raise ParameterError("target", "must be a 3-vector")
         if not self.distance > 0.0:
-            raise ValueError("distance must be positive")
+            raise ParameterError("distance", "must be positive")
         if not abs(self.elevation) < 0.5 * np.pi - 1e-3:
-            raise ValueError("elevation must be in (-pi/2, pi/2)")
+            raise ParameterError("elevation", "must be in (-pi/2, pi/2)")
         if not self.period > 0.0:
-            raise ValueError("period must be positive")
+            raise ParameterError("period", "must be positive")
         if not self.offset >= 0.0:
-            raise ValueError("offset must be >= 0")
+            raise ParameterError("offset", "must be >= 0")
         if not self.noise_sigma >= 0.0:
-            raise ValueError("noise_sigma must be >= 0")
+            raise ParameterError("noise_sigma", "must be >= 0")
         if not 0.0 < self.near < self.far:
-            raise ValueError("near must be positive and less than far")
+            raise ParameterError("near", "must be positive and less than far")
         if self.rendering not in RENDERINGS:
-            raise ValueError(f"rendering must be one of {', '.join(RENDERINGS)}, got "
+            raise ParameterError("rendering", f"must be one of {', '.join(RENDERINGS)}, got "
                              f"{self.rendering!r}")
         if self.texture_filtering not in TEXTURE_FILTERINGS:
-            raise ValueError(f"texture_filtering must be one of {', '.join(TEXTURE_FILTERINGS)}, "
+            raise ParameterError("texture_filtering", f"must be one of {', '.join(TEXTURE_FILTERINGS)}, "
                              f"got {self.texture_filtering!r}")
         return self
 

@@ -119,7 +119,7 @@ def run(args) -> int:
     plots.plot_positions(result, out / "positions.png",
                          show_estimate=scenario.sensing.estimate == "observer")
     plots.plot_force(result, out / "force.png", max_force=scenario.damping.max_force,
-                     stationary_force=scenario.controller.stationary_force or None)
+                     stationary_force=result.stationary_force or None)
     if "lyapunov" in result.extra:
         plots.plot_lyapunov(result, out / "lyapunov.png")
     paths.update(write_graph(built.diagram, out))

@@ -59,6 +59,8 @@ class SimulationResult:
     has_observer: bool = True
     extra: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
+    # What the run monitor saw at every integrator step (diagrams.monitor.ContactRecord).
+    contact: object = None
 
     def metrics(self) -> dict:
         t, f = self.time, self.contact_force

@@ -1,37 +1,49 @@
 """Scenarios: everything that differs between runs, as a dataclass tree loaded from YAML.
 
-The YAML goes through ``pydrake.common.yaml.yaml_load_typed``. Before that, the raw document is walked
-against the schema so that an unknown key or a value of the wrong type is reported with its dotted
-path; after it, :func:`validate` checks the values (signs, timings, gains) and raises
+The tree embeds the systems' own parameter dataclasses (``damping`` is
+:class:`systems.damping.DampingParameters`, ``sensing.observer`` extends
+:class:`systems.observer.ObserverParameters`, ...), so each default and each check of a single
+parameter lives in one place, beside the system that uses it. The parts that come in kinds are
+typed variants chosen by ``type`` (:mod:`diagrams.variants`): the contact models
+(:mod:`diagrams.contacts`), the controller (:mod:`diagrams.controllers`), the tool
+(:mod:`diagrams.tools`) and the position measurement (:mod:`diagrams.measurements`).
+
+:func:`load_scenario` reads a file (with ``base:`` inheritance and ``--set`` overrides, see
+:mod:`diagrams.scenario_yaml`), loads it with ``pydrake.common.yaml.yaml_load_typed`` and validates
+it: every part's own checks, then the rules that tie fields together (timings). Every error is a
 :class:`ScenarioError` with a one-line message naming the field.
 
 The simulated plant (``environment``, ``contact``) and what the controller and observer believe
 (``model``) are separate fields, so model errors are explicit.
 """
 
-
 import dataclasses
 import math
-import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pydrake.common.yaml import yaml_dump, yaml_load_data, yaml_load_file, yaml_load_typed
+from pydrake.common.yaml import yaml_dump, yaml_load_typed
+from pydrake.systems.analysis import GetIntegrationSchemes
 
-from diagrams.arm import ArmConfig
-from diagrams.camera import CameraConfig
-from systems.damping import DampingFunction
+from diagrams.contacts import CONTACT_MODELS, ContactModelConfig, SmoothLinearContactConfig
+from diagrams.controllers import CONTROLLERS, ControllerConfig
+from diagrams.measurements import MEASUREMENTS, PositionMeasurementConfig, tracking_step
+from diagrams.scenario_yaml import (SCENARIO_DIRECTORY, ScenarioError, check_and_tag, merge,
+                                    modernize, override_document, read_document, scenario_path)
+from diagrams.tools import TOOLS, ToolConfig
+from systems.damping import DampingParameters
+from systems.observer import ObserverParameters
+from systems.parameters import ParameterError, require_length, require_non_negative, require_positive
+from systems.workpiece import DEFAULT_BOX_SIZE, DEFAULT_NOMINAL_POSITION
 
-SCENARIO_DIRECTORY = Path(__file__).resolve().parent / "scenarios"
-
-
-class ScenarioError(ValueError):
-    """An invalid scenario; the message names the offending field."""
+__all__ = ["Scenario", "ScenarioError", "load_scenario", "scenario_from_data", "SCENARIO_DIRECTORY",
+           "scenario_path", "tracking_step"]
 
 
 @dataclass
 class EnvironmentConfig:
-    """The simulated environment: a chain of masses, the contact acting on the first."""
+    """The simulated environment: a chain of masses (kg), springs (N/m) and dampers (N s/m), the
+    contact acting on the first; the workpiece box on it."""
 
     masses: list[float] = field(default_factory=lambda: [10.0])
     stiffnesses: list[float] = field(default_factory=lambda: [2000.0])
@@ -39,335 +51,200 @@ class EnvironmentConfig:
     # [z1, z2], or the whole chain state [x1, v1, x2, v2, ...].
     initial_state: list[float] = field(default_factory=lambda: [0.02, 0.0])
     # World position of the workpiece centre at rest (the box centre), m.
-    nominal_position: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.2])
-    box_size: float = 0.4
+    nominal_position: list[float] = field(default_factory=lambda: list(DEFAULT_NOMINAL_POSITION))
+    box_size: float = DEFAULT_BOX_SIZE
 
-
-@dataclass
-class ContactConfig:
-    """A contact law: ``linear`` (stiffness), ``smooth_linear`` (stiffness, transition) or ``hertz``
-    (coefficient, exponent)."""
-
-    model: str = "linear"
-    stiffness: float = 10000.0
-    transition: float = 0.0005
-    coefficient: float = 1.0e6
-    exponent: float = 1.5
+    def validate(self):
+        n = len(self.masses)
+        if n == 0:
+            raise ParameterError("masses", "must not be empty")
+        for name in ("stiffnesses", "dampings"):
+            if len(getattr(self, name)) != n:
+                raise ParameterError(name, f"must have one entry per mass ({n}), got "
+                                     f"{len(getattr(self, name))}")
+        for i in range(n):
+            require_positive(f"masses[{i}]", self.masses[i])
+            require_positive(f"stiffnesses[{i}]", self.stiffnesses[i])
+            require_non_negative(f"dampings[{i}]", self.dampings[i])
+        if len(self.initial_state) not in (2, 2 * n):
+            lengths = "2" if n == 1 else f"2 or {2 * n}"
+            raise ParameterError("initial_state", f"must have {lengths} entries, got "
+                                 f"{len(self.initial_state)}")
+        require_length("nominal_position", self.nominal_position, 3)
+        require_positive("box_size", self.box_size)
+        return self
 
 
 @dataclass
 class ModelConfig:
-    """What the controller and the observer believe about the environment and the contact."""
+    """What the controller and the observer believe about the environment (kg, N/m, N s/m) and
+    the contact."""
 
     mass: float = 10.0
     stiffness: float = 2000.0
     damping: float = 6.0
-    contact: ContactConfig = field(default_factory=lambda: ContactConfig(
-        model="smooth_linear", stiffness=20000.0, transition=0.0005))
+    contact: ContactModelConfig = field(
+        default_factory=lambda: SmoothLinearContactConfig(stiffness=20000.0, transition=0.0005))
+
+    def validate(self):
+        require_positive("mass", self.mass)
+        require_positive("stiffness", self.stiffness)
+        require_non_negative("damping", self.damping)
+        return self
 
 
 @dataclass
-class DampingConfig:
-    """The damping function h (Eqs. 14-16); its contact stiffness is the model's."""
-
-    active_damping: float = 200.0
-    max_force: float = 35.0
-    smoothing_velocity: float = 0.01
-    saturation_blend: float = 0.04
-    two_sided: bool = False
-    # Two-sided only: the largest force reduction while the environment moves away (N).
-    release_force: typing.Optional[float] = None
-
-
-@dataclass
-class ControllerConfig:
-    """``full_state`` (Eq. 30, continuous time), ``switched`` (Eqs. 55-56, sampled) or ``none``."""
-
-    kind: str = "switched"
-    k3: float = 20.0
-    k4: float = 20.0
-    p3: float = 40000.0
-    p4: typing.Optional[float] = None
-    # The damping law is active from start_time; before it the tool hovers at hover_z3.
-    start_time: float = 2.0
-    hover_z3: float = -0.05
-    hover_stiffness: float = 400.0
-    hover_damping: float = 40.0
-    stationary_force: float = 15.0
-    control_period: float = 0.004
-    # Switched law: the relative speed of the approach far from the surface (m/s); none: unlimited.
-    approach_speed: typing.Optional[float] = 0.06
-
-
-@dataclass
-class ToolConfig:
-    """``ideal`` (double integrator) or ``arm`` (the three-link arm, feedback-linearised)."""
-
-    robot: str = "ideal"
-    initial_z3: float = -0.05
-    initial_z4: float = 0.0
-    arm: ArmConfig = field(default_factory=ArmConfig)
-
-
-@dataclass
-class ObserverConfig:
+class ObserverConfig(ObserverParameters):
     """The multi-rate Kalman observer (Section IV-A); its environment model is ``model``."""
 
-    prediction_period: float = 0.004
-    # The camera frame read at t is the workpiece position at t - measurement_delay.
-    measurement_delay: float = 0.04
-    force_noise_density: float = 0.03
-    velocity_noise_density: float = 0.0
-    position_random_walk_density: float = 1.0e-8
-    initial_position_std: float = 0.01
-    initial_displacement_std: float = 0.03
-    initial_velocity_std: float = 0.3
-    # Chi-square(3) gate on the normalised innovation; none: no gating.
-    gate_probability: typing.Optional[float] = 0.999
     # The observer's prior for the workpiece centre is the true nominal position plus this, m.
     initial_position_error: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+    def validate(self):
+        ObserverParameters.validate(self)
+        require_length("initial_position_error", self.initial_position_error, 3)
+        return self
+
+
+ESTIMATES = ("truth", "observer")
 
 
 @dataclass
 class SensingConfig:
-    """How the controller learns the environment's state: ``truth`` (the simulated state itself) or
-    ``observer`` (the Kalman observer fed by the force sensor and a position measurement). The
-    position measurement is ``rendered`` (camera, image noise, edge tracker) or ``synthetic`` (the
-    true workpiece position plus Gaussian noise, no rendering)."""
+    """How the controller learns the environment's state: ``estimate: truth`` (the simulated state
+    itself) or ``observer`` (the Kalman observer fed by the force sensor and the position
+    ``measurement``, every ``measurement_period`` seconds). The force sensor samples and holds
+    the contact force every ``force_period`` with Gaussian noise of ``force_noise`` N."""
 
     estimate: str = "observer"
-    measurement: str = "rendered"
-    # The force sensor: a sample-and-hold of the contact force every force_period, with noise (N).
     force_period: float = 0.004
     force_noise: float = 0.0
     measurement_period: float = 0.04
-    synthetic_noise_std: list[float] = field(default_factory=lambda: [0.0005, 0.0005, 0.0002])
-    camera: CameraConfig = field(default_factory=CameraConfig)
-    # The tracker runs this long after each capture (s), inside the first or the last observer
-    # step of the camera period (see diagrams.contact_transition.tracking_prior). Late, the
-    # background camera renders while the simulation runs on.
-    tracking_offset: float = 0.038
+    measurement: PositionMeasurementConfig = MEASUREMENTS.default("rendered")
     observer: ObserverConfig = field(default_factory=ObserverConfig)
+
+    def validate(self):
+        if self.estimate not in ESTIMATES:
+            raise ParameterError("estimate", f"must be one of {', '.join(ESTIMATES)}, got "
+                                 f"{self.estimate!r}")
+        require_positive("force_period", self.force_period)
+        require_non_negative("force_noise", self.force_noise)
+        require_positive("measurement_period", self.measurement_period)
+        return self
 
 
 @dataclass
 class SimulationConfig:
+    """How long and how finely to simulate: Drake's integrator ``integrator`` (a name of
+    ``pydrake.systems.analysis.GetIntegrationSchemes()``) at ``accuracy`` with steps of at most
+    ``max_step`` s; signals logged every ``log_period`` s."""
+
     duration: float = 6.0
     log_period: float = 0.001
     integrator: str = "runge_kutta3"
     accuracy: float = 1.0e-6
     max_step: float = 0.004
 
+    def validate(self):
+        for name in ("duration", "log_period", "accuracy", "max_step"):
+            require_positive(name, getattr(self, name))
+        schemes = GetIntegrationSchemes()
+        if self.integrator not in schemes:
+            raise ParameterError("integrator", f"must be one of {', '.join(schemes)}, got "
+                                 f"{self.integrator!r}")
+        if self.log_period > self.duration:
+            raise ParameterError("log_period", f"must not exceed duration ({self.duration:g})")
+        return self
+
 
 @dataclass
 class Scenario:
-    name: str = "paper"
+    name: str = "scenario"
     description: str = ""
     seed: int = 0
     # Unit vector from the tool into the environment, world frame.
     contact_normal: list[float] = field(default_factory=lambda: [0.0, 0.0, -1.0])
     environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
-    contact: ContactConfig = field(default_factory=ContactConfig)
+    contact: ContactModelConfig = CONTACT_MODELS.default("linear")
     model: ModelConfig = field(default_factory=ModelConfig)
-    damping: DampingConfig = field(default_factory=DampingConfig)
-    controller: ControllerConfig = field(default_factory=ControllerConfig)
-    tool: ToolConfig = field(default_factory=ToolConfig)
+    damping: DampingParameters = field(default_factory=DampingParameters)
+    controller: ControllerConfig = CONTROLLERS.default("switched")
+    tool: ToolConfig = TOOLS.default("ideal")
     sensing: SensingConfig = field(default_factory=SensingConfig)
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
 
-
-CONTACT_MODELS = ("linear", "smooth_linear", "hertz")
-CONTROLLER_KINDS = ("full_state", "switched", "none")
-ROBOTS = ("ideal", "arm")
-ESTIMATES = ("truth", "observer")
-MEASUREMENTS = ("rendered", "synthetic")
-INTEGRATORS = ("runge_kutta3", "runge_kutta5", "radau3")
+    def resolved_document(self) -> dict:
+        """Every field as plain data (variants with their ``type``): what ``scenario.yaml`` of a
+        run holds, and loads back to this scenario."""
+        from diagrams.scenario_yaml import to_document
+        return to_document(self)
 
 
-def _scalar_types(annotation):
-    if typing.get_origin(annotation) is typing.Union:
-        return tuple(a for a in typing.get_args(annotation) if a is not type(None))
-    return (annotation,)
+CONTACT_MODELS.attach(Scenario, "contact")
+CONTACT_MODELS.attach(ModelConfig, "contact")
+CONTROLLERS.attach(Scenario, "controller")
+TOOLS.attach(Scenario, "tool")
+MEASUREMENTS.attach(SensingConfig, "measurement")
 
 
-def _check_raw(schema, data, path):
-    """Walks the raw YAML against the schema: unknown keys, wrong types and non-finite numbers,
-    with dotted paths. Numbers that YAML 1.1 left as strings (``1e-6``) are converted in place."""
-    if not isinstance(data, dict):
-        raise ScenarioError(f"{path or 'scenario'}: expected a mapping, got {data!r}")
-    fields = {f.name: f for f in dataclasses.fields(schema)}
-    hints = typing.get_type_hints(schema)
-    for key, value in data.items():
-        where = f"{path}.{key}" if path else str(key)
-        if key not in fields:
-            raise ScenarioError(f"{where}: unknown field (known: {', '.join(fields)})")
-        annotation = hints[key]
-        if dataclasses.is_dataclass(annotation):
-            _check_raw(annotation, value, where)
-            continue
-        if typing.get_origin(annotation) is list:
-            (item_type,) = typing.get_args(annotation)
-            if not isinstance(value, list):
-                raise ScenarioError(f"{where}: expected a list, got {value!r}")
-            data[key] = [_check_scalar(item_type, item, f"{where}[{index}]")
-                         for index, item in enumerate(value)]
-            continue
-        if value is None and type(None) in typing.get_args(annotation):
-            continue
-        (scalar_type,) = _scalar_types(annotation)
-        data[key] = _check_scalar(scalar_type, value, where)
-
-
-def _check_scalar(scalar_type, value, where):
-    """The value, checked against (and for numbers written as strings, converted to) its type."""
-    if scalar_type is float and isinstance(value, str):
-        try:
-            value = float(value)
-        except ValueError:
-            pass
-    if scalar_type is float:
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-        if ok and not math.isfinite(value):
-            raise ScenarioError(f"{where}: must be a finite number, got {value!r}")
-    elif scalar_type is int:
-        ok = isinstance(value, int) and not isinstance(value, bool)
-    elif scalar_type is bool:
-        ok = isinstance(value, bool)
-    elif scalar_type is str:
-        ok = isinstance(value, str)
-    else:
-        ok = True
-    if not ok:
-        raise ScenarioError(f"{where}: expected {scalar_type.__name__}, got {value!r}")
-    return value
-
-
-def _numbers(value):
-    """YAML 1.1 reads 1e-6 as a string; numbers written that way are numbers all the same."""
-    if isinstance(value, list):
-        return [_numbers(item) for item in value]
-    if isinstance(value, str):
-        try:
-            return float(value)
-        except ValueError:
-            return value
-    return value
-
-
-def _apply_override(data, dotted, value):
-    keys = dotted.split(".")
-    if not all(keys):
-        raise ScenarioError(f"{dotted}: not a dotted field name")
-    node = data
-    for key in keys[:-1]:
-        child = node.get(key)
-        if child is None:
-            child = node[key] = {}
-        if not isinstance(child, dict):
-            raise ScenarioError(f"{dotted}: {key} is not a group of fields")
-        node = child
-    if hasattr(value, "tolist"):   # numpy scalars and arrays
-        value = value.tolist()
-    if isinstance(value, str):
-        try:
-            value = _numbers(yaml_load_data(f"value: {value}")["value"])
-        except Exception:  # a string that is not YAML stays a string
-            pass
-    node[keys[-1]] = value
-
-
-def tracking_step(sensing: SensingConfig):
-    """Which observer step of the camera period the edge tracker runs in: "first" for
-    ``tracking_offset`` in (0, prediction_period), "last" for (measurement_period -
-    prediction_period, measurement_period), None otherwise (refused by validation)."""
-    step = sensing.observer.prediction_period
-    period = sensing.measurement_period
-    offset = sensing.tracking_offset
-    if 0.0 < offset < step - 1e-9:
-        return "first"
-    if period - step + 1e-9 < offset < period:
-        return "last"
-    return None
-
-
-def scenario_path(name_or_path) -> Path:
-    """A bare name such as ``paper`` means ``diagrams/scenarios/paper.yaml``."""
-    candidate = Path(name_or_path)
-    if candidate.suffix in (".yaml", ".yml") or candidate.exists():
-        path = candidate
-    else:
-        path = SCENARIO_DIRECTORY / f"{name_or_path}.yaml"
-    if not path.is_file():
-        known = ", ".join(sorted(p.stem for p in SCENARIO_DIRECTORY.glob("*.yaml")))
-        raise ScenarioError(f"scenario: no scenario named {str(name_or_path)!r} (known: {known})")
-    return path
+def _resolved_layers(path: Path, seen=()) -> dict:
+    """The document of ``path`` with its ``base`` chain merged under it."""
+    if path.resolve() in seen:
+        chain = " -> ".join(p.name for p in seen + (path.resolve(),))
+        raise ScenarioError(f"{path.name}: base: the scenarios inherit in a circle ({chain})")
+    data = modernize(read_document(path), path.name)
+    base_name = data.pop("base", None)
+    if base_name is None:
+        return merge({}, data, Scenario, Scenario())
+    if not isinstance(base_name, str):
+        raise ScenarioError(f"{path.name}: base: expected a scenario name or path, got "
+                            f"{base_name!r}")
+    base = _resolved_layers(scenario_path(base_name, relative_to=path.parent),
+                            seen + (path.resolve(),))
+    base.pop("name", None)
+    base.pop("description", None)
+    return merge(base, data, Scenario, Scenario())
 
 
 def load_scenario(name_or_path="paper", overrides=None) -> Scenario:
-    """Loads and validates a scenario; ``overrides`` maps dotted field names to values."""
+    """Loads and validates a scenario; ``overrides`` maps dotted field names to values (values
+    given as text are read as YAML: ``"[8.0]"``, ``"true"``, ``"null"``)."""
     path = scenario_path(name_or_path)
-    try:
-        data = yaml_load_file(str(path)) or {}
-    except Exception as error:
-        message = " ".join(str(error).split())
-        raise ScenarioError(f"{path.name}: not valid YAML ({message})") from None
-    if not isinstance(data, dict):
-        raise ScenarioError(f"{path.name}: expected a mapping of fields at the top level")
-    return scenario_from_data(data, overrides, default_name=path.stem)
+    data = _resolved_layers(path)
+    data.setdefault("name", path.stem)
+    return scenario_from_data(data, overrides)
 
 
 def scenario_from_data(data, overrides=None, default_name="scenario") -> Scenario:
-    data = dict(data)
+    """A validated Scenario from a document (as a scenario file holds it) and overrides."""
+    data = merge({}, modernize(dict(data), default_name), Scenario, Scenario())
     data.setdefault("name", default_name)
-    for dotted, value in (overrides or {}).items():
-        _apply_override(data, dotted, value)
-    _check_raw(Scenario, data, "")
+    data = merge(data, override_document(overrides), Scenario, Scenario())
+    tagged = check_and_tag(Scenario, data, Scenario())
     try:
-        scenario = yaml_load_typed(schema=Scenario, data=yaml_dump(data), defaults=Scenario())
+        scenario = yaml_load_typed(schema=Scenario, data=yaml_dump(tagged), defaults=Scenario())
     except (RuntimeError, ValueError, TypeError) as error:
         raise ScenarioError(f"scenario: {error}") from None
     validate(scenario)
     return scenario
 
 
-def _positive(where, value):
-    if not (math.isfinite(value) and value > 0):
-        raise ScenarioError(f"{where}: must be positive, got {value}")
-
-
-def _non_negative(where, value):
-    if not (math.isfinite(value) and value >= 0):
-        raise ScenarioError(f"{where}: must be non-negative, got {value}")
-
-
-def _choice(where, value, choices):
-    if value not in choices:
-        raise ScenarioError(f"{where}: must be one of {', '.join(choices)}, got {value!r}")
+def _validate_parts(config, path):
+    """Runs every part's own ``validate`` (depth first), naming the field of the first error."""
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        if dataclasses.is_dataclass(value):
+            _validate_parts(value, f"{path}.{f.name}" if path else f.name)
+    if path and hasattr(config, "validate"):
+        try:
+            config.validate()
+        except ParameterError as error:
+            raise ScenarioError(str(error.within(path))) from None
 
 
 def _is_multiple(value, period):
     ratio = value / period
     return abs(ratio - round(ratio)) < 1e-9 * max(1.0, ratio)
-
-
-def _validate_contact(where, contact: ContactConfig):
-    _choice(f"{where}.model", contact.model, CONTACT_MODELS)
-    if contact.model in ("linear", "smooth_linear"):
-        _positive(f"{where}.stiffness", contact.stiffness)
-    if contact.model == "smooth_linear":
-        _positive(f"{where}.transition", contact.transition)
-    if contact.model == "hertz":
-        _positive(f"{where}.coefficient", contact.coefficient)
-        if not contact.exponent >= 1.0:
-            raise ScenarioError(f"{where}.exponent: must be >= 1, got {contact.exponent}")
-
-
-def contact_stiffness_scale(contact: ContactConfig) -> float:
-    """The stiffness that converts a force into a penetration for the damping function, N/m."""
-    if contact.model == "hertz":
-        # Secant stiffness of the Hertz law at 1 mm of penetration.
-        return contact.coefficient * 1e-3 ** (contact.exponent - 1.0)
-    return contact.stiffness
 
 
 def validate(s: Scenario) -> None:
@@ -381,148 +258,54 @@ def validate(s: Scenario) -> None:
     norm = math.sqrt(sum(c * c for c in s.contact_normal))
     if not abs(norm - 1.0) <= 1e-6:
         raise ScenarioError(f"contact_normal: must be a unit vector, its norm is {norm:.6g}")
-    e = s.environment
-    n = len(e.masses)
-    if n == 0:
-        raise ScenarioError("environment.masses: must not be empty")
-    for name in ("stiffnesses", "dampings"):
-        if len(getattr(e, name)) != n:
-            raise ScenarioError(
-                f"environment.{name}: must have one entry per mass ({n}), got {len(getattr(e, name))}")
-    for i in range(n):
-        _positive(f"environment.masses[{i}]", e.masses[i])
-        _positive(f"environment.stiffnesses[{i}]", e.stiffnesses[i])
-        _non_negative(f"environment.dampings[{i}]", e.dampings[i])
-    if len(e.initial_state) not in (2, 2 * n):
-        raise ScenarioError(
-            f"environment.initial_state: must have 2 or {2 * n} entries, got {len(e.initial_state)}")
-    if len(e.nominal_position) != 3:
-        raise ScenarioError("environment.nominal_position: must have 3 entries")
-    _positive("environment.box_size", e.box_size)
-    _validate_contact("contact", s.contact)
-    m = s.model
-    _positive("model.mass", m.mass)
-    _positive("model.stiffness", m.stiffness)
-    _non_negative("model.damping", m.damping)
-    _validate_contact("model.contact", m.contact)
-    d = s.damping
-    for name in ("active_damping", "max_force", "saturation_blend"):
-        _positive(f"damping.{name}", getattr(d, name))
-    _non_negative("damping.smoothing_velocity", d.smoothing_velocity)
+    _validate_parts(s, "")
+    _validate_timings(s)
+    # The controller's own consistency with the model and damping (e.g. the damping function's
+    # pieces, the stationary force below the limit) is checked by making its parts.
     try:
-        DampingFunction(contact_stiffness_scale(s.model.contact), active_damping=d.active_damping,
-                        max_force=d.max_force, smoothing_velocity=d.smoothing_velocity,
-                        saturation_blend=d.saturation_blend, two_sided=d.two_sided,
-                        release_force=d.release_force)
-    except ValueError as error:
-        raise ScenarioError(f"damping: {error}") from None
-    if d.release_force is not None:
-        if not d.two_sided:
-            raise ScenarioError("damping.release_force: applies only with damping.two_sided: true")
-        _positive("damping.release_force", d.release_force)
-    c = s.controller
-    _choice("controller.kind", c.kind, CONTROLLER_KINDS)
-    for name in ("k3", "k4", "p3", "control_period", "hover_stiffness", "hover_damping"):
-        _positive(f"controller.{name}", getattr(c, name))
-    if c.p4 is not None:
-        smallest = c.p3 / (4.0 * c.k3 * c.k4)
-        if not (math.isfinite(c.p4) and c.p4 >= smallest * (1 - 1e-12)):
-            raise ScenarioError(
-                f"controller.p4: must be >= p3 / (4 k3 k4) = {smallest:.6g}, got {c.p4}")
-    _non_negative("controller.start_time", c.start_time)
-    if c.approach_speed is not None:
-        _positive("controller.approach_speed", c.approach_speed)
-    _non_negative("controller.stationary_force", c.stationary_force)
-    if c.stationary_force >= d.max_force:
+        s.controller.check_with(s)
+    except ParameterError as error:
+        raise ScenarioError(str(error)) from None
+
+
+def _validate_timings(s: Scenario):
+    """The rules that tie the sampling of the camera, observer, force sensor and controller."""
+    sensing = s.sensing
+    o = sensing.observer
+    measurement = sensing.measurement
+    if measurement.renders and not math.isclose(measurement.camera.period,
+                                                sensing.measurement_period):
         raise ScenarioError(
-            f"controller.stationary_force: must be below damping.max_force ({d.max_force}), "
-            f"got {c.stationary_force}")
-    if c.kind == "switched" and d.two_sided:
-        release = d.max_force if d.release_force is None else d.release_force
-        if release >= c.stationary_force:
-            raise ScenarioError(
-                f"damping.release_force: must be below controller.stationary_force "
-                f"({c.stationary_force}) with a two-sided damping function, got {release}")
-    _choice("tool.robot", s.tool.robot, ROBOTS)
-    if s.tool.robot == "arm":
-        try:
-            s.tool.arm.validate()
-        except ValueError as error:
-            raise ScenarioError(f"tool.arm: {error}") from None
-    _choice("sensing.estimate", s.sensing.estimate, ESTIMATES)
-    _choice("sensing.measurement", s.sensing.measurement, MEASUREMENTS)
-    _positive("sensing.force_period", s.sensing.force_period)
-    _non_negative("sensing.force_noise", s.sensing.force_noise)
-    _positive("sensing.measurement_period", s.sensing.measurement_period)
-    if len(s.sensing.synthetic_noise_std) != 3:
-        raise ScenarioError("sensing.synthetic_noise_std: must have 3 entries")
-    for i, value in enumerate(s.sensing.synthetic_noise_std):
-        _positive(f"sensing.synthetic_noise_std[{i}]", value)
-    if s.sensing.measurement == "rendered":
-        try:
-            s.sensing.camera.validate()
-        except ValueError as error:
-            raise ScenarioError(f"sensing.camera: {error}") from None
-        if not math.isclose(s.sensing.camera.period, s.sensing.measurement_period):
-            raise ScenarioError(
-                f"sensing.camera.period: must equal sensing.measurement_period "
-                f"({s.sensing.measurement_period}), got {s.sensing.camera.period}")
-    o = s.sensing.observer
-    _positive("sensing.observer.prediction_period", o.prediction_period)
-    _non_negative("sensing.observer.measurement_delay", o.measurement_delay)
-    if not _is_multiple(s.sensing.measurement_period, o.prediction_period):
+            f"sensing.measurement.camera.period: must equal sensing.measurement_period "
+            f"({sensing.measurement_period}), got {measurement.camera.period}")
+    if not _is_multiple(sensing.measurement_period, o.prediction_period):
         raise ScenarioError(
             f"sensing.measurement_period: must be a multiple of sensing.observer.prediction_period "
-            f"({o.prediction_period}), got {s.sensing.measurement_period}")
-    if not _is_multiple(o.measurement_delay, o.prediction_period):
+            f"({o.prediction_period}), got {sensing.measurement_period}")
+    if measurement.renders and tracking_step(s) is None:
+        step, period = o.prediction_period, sensing.measurement_period
         raise ScenarioError(
-            f"sensing.observer.measurement_delay: must be a multiple of "
-            f"sensing.observer.prediction_period ({o.prediction_period}), got {o.measurement_delay}")
-    if s.sensing.measurement == "rendered" and tracking_step(s.sensing) is None:
-        step = s.sensing.observer.prediction_period
-        period = s.sensing.measurement_period
-        offset = s.sensing.tracking_offset
-        raise ScenarioError(
-            f"sensing.tracking_offset: must lie inside the first or the last observer step of "
-            f"the camera period, (0, {step:g}) or ({period - step:g}, {period:g}), got {offset}")
-    for name in ("force_noise_density", "position_random_walk_density", "initial_position_std",
-                 "initial_displacement_std", "initial_velocity_std"):
-        _positive(f"sensing.observer.{name}", getattr(o, name))
-    _non_negative("sensing.observer.velocity_noise_density", o.velocity_noise_density)
-    if o.gate_probability is not None and not 0.0 < o.gate_probability < 1.0:
-        raise ScenarioError(
-            f"sensing.observer.gate_probability: must be in (0, 1), got {o.gate_probability}")
-    if len(o.initial_position_error) != 3:
-        raise ScenarioError("sensing.observer.initial_position_error: must have 3 entries")
-    if s.sensing.estimate == "observer" and not math.isclose(o.measurement_delay,
-                                                             s.sensing.measurement_period):
+            f"sensing.measurement.tracking_offset: must lie inside the first or the last "
+            f"observer step of the camera period, (0, {step:g}) or ({period - step:g}, "
+            f"{period:g}), got {measurement.tracking_offset}")
+    if sensing.estimate == "observer" and not math.isclose(o.measurement_delay,
+                                                           sensing.measurement_period):
         raise ScenarioError(
             f"sensing.observer.measurement_delay: the camera and the synthetic sensor deliver "
-            f"each measurement one sensing.measurement_period ({s.sensing.measurement_period}) "
+            f"each measurement one sensing.measurement_period ({sensing.measurement_period}) "
             f"after capture, got {o.measurement_delay}")
-    if s.sensing.measurement == "rendered" and s.sensing.camera.offset != 0.0:
-        raise ScenarioError(
-            f"sensing.camera.offset: must be 0 (the tracker and the observer assume captures at "
-            f"multiples of the period), got {s.sensing.camera.offset}")
-    if (c.kind == "switched" and s.sensing.estimate == "observer"
-            and not _is_multiple(c.control_period, o.prediction_period)):
+    period = getattr(s.controller, "control_period", None)
+    if period is None:
+        return
+    if sensing.estimate == "observer" and not _is_multiple(period, o.prediction_period):
         raise ScenarioError(
             f"controller.control_period: must be a multiple of sensing.observer.prediction_period "
-            f"({o.prediction_period}), got {c.control_period}")
-    if c.kind == "switched" and not _is_multiple(s.sensing.measurement_period, c.control_period):
+            f"({o.prediction_period}), got {period}")
+    if not _is_multiple(sensing.measurement_period, period):
         raise ScenarioError(
             f"controller.control_period: must divide sensing.measurement_period "
-            f"({s.sensing.measurement_period}), got {c.control_period}")
-    if c.kind == "switched" and not _is_multiple(c.control_period, s.sensing.force_period):
+            f"({sensing.measurement_period}), got {period}")
+    if not _is_multiple(period, sensing.force_period):
         raise ScenarioError(
             f"controller.control_period: must be a multiple of sensing.force_period "
-            f"({s.sensing.force_period}), got {c.control_period}")
-    sim = s.simulation
-    _positive("simulation.duration", sim.duration)
-    _positive("simulation.log_period", sim.log_period)
-    _positive("simulation.accuracy", sim.accuracy)
-    _positive("simulation.max_step", sim.max_step)
-    _choice("simulation.integrator", sim.integrator, INTEGRATORS)
-    if sim.log_period > sim.duration:
-        raise ScenarioError(
-            f"simulation.log_period: must not exceed simulation.duration ({sim.duration})")
+            f"({sensing.force_period}), got {period}")

@@ -10,239 +10,43 @@ coordinates, all taken at the origin of the tool frame T (the tool tip):
 
 For n = [0, 0, -1] the tangent is t = [1, 0, 0].
 
-The maths lives in :class:`PlanarToolTask`, which evaluates positions, Jacobians and bias
-accelerations with the MultibodyPlant's own functions; the LeafSystems are thin adapters around it.
+The maths lives in :class:`systems.arm_task.PlanarToolTask`, which evaluates positions, Jacobians
+and bias accelerations with the MultibodyPlant's own functions; the LeafSystems are thin adapters
+around it. :class:`TaskSpaceGains` holds the inner loop's gains and their defaults.
 """
 
-import dataclasses
-import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
-from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem
 
-_WORLD_Y = np.array([0.0, 1.0, 0.0])
+from systems.arm_task import (PlanarToolTask, TaskKinematics, _positive, _vector3,
+                              wrap_angle)
+from systems.parameters import require_non_negative
+
+__all__ = ["PlanarToolTask", "TaskKinematics", "TaskSpaceGains", "ToolKinematics",
+           "TaskSpaceFeedbackLinearization", "ToolContactSpatialForce", "wrap_angle"]
 
 
-def _unit_in_plane_normal(contact_normal):
-    n = np.asarray(contact_normal, dtype=float).reshape(-1)
-    if n.shape != (3,) or not np.all(np.isfinite(n)):
-        raise ValueError(f"contact_normal must be a finite 3-vector, got {contact_normal!r}")
-    norm = np.linalg.norm(n)
-    if norm < 1e-12:
-        raise ValueError("contact_normal must be nonzero")
-    n = n / norm
-    if abs(n[1]) > 1e-9:
-        raise ValueError(f"contact_normal must lie in the arm's x-z plane (y component 0), got {contact_normal!r}")
-    return n
+@dataclass
+class TaskSpaceGains:
+    """The PD gains of the task directions the inner loop holds: the in-plane tangent
+    (1/s^2, 1/s) and the tool pitch (1/s^2, 1/s)."""
 
+    tangent_stiffness: float = 400.0
+    tangent_damping: float = 40.0
+    orientation_stiffness: float = 400.0
+    orientation_damping: float = 40.0
 
-def _vector3(value, name):
-    v = np.asarray(value, dtype=float).reshape(-1)
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise ValueError(f"{name} must be a finite 3-vector, got {value!r}")
-    return v
-
-
-def _positive(value, name):
-    value = float(value)
-    if not np.isfinite(value) or value <= 0.0:
-        raise ValueError(f"{name} must be positive and finite, got {value!r}")
-    return value
-
-
-def _nonnegative(value, name):
-    value = float(value)
-    if not np.isfinite(value) or value < 0.0:
-        raise ValueError(f"{name} must be nonnegative and finite, got {value!r}")
-    return value
-
-
-def wrap_angle(angle):
-    """Maps an angle to [-pi, pi)."""
-    return (angle + np.pi) % (2.0 * np.pi) - np.pi
-
-
-@dataclasses.dataclass
-class TaskKinematics:
-    """The tool tip's kinematics at one arm state (world frame; task order [n, t, pitch])."""
-
-    tool_position: np.ndarray
-    tool_velocity: np.ndarray
-    task_position: np.ndarray
-    task_velocity: np.ndarray
-    spatial_jacobian: np.ndarray
-    task_jacobian: np.ndarray
-
-
-class PlanarToolTask:
-    """Task-space kinematics of a planar arm's tool tip, from a finalised MultibodyPlant.
-
-    The plant must hold exactly the arm: three positions, three velocities, three actuators. All
-    functions take a plant context (the caller owns it) whose state has already been set.
-
-    Args:
-        plant: finalised MultibodyPlant.
-        contact_normal: unit vector n in the world frame (normalised here), in the x-z plane.
-        tool_frame_name: name of the frame at the tool tip.
-    """
-
-    def __init__(self, plant, contact_normal, tool_frame_name="tool"):
-        if not plant.is_finalized():
-            raise ValueError("plant must be finalized")
-        if plant.num_positions() != 3 or plant.num_velocities() != 3:
-            raise ValueError(
-                f"plant must hold exactly the three-joint arm (3 positions and velocities), got "
-                f"{plant.num_positions()} positions, {plant.num_velocities()} velocities")
-        if plant.num_actuators() != 3:
-            raise ValueError(f"plant must have 3 actuators, got {plant.num_actuators()}")
-        if not plant.HasFrameNamed(tool_frame_name):
-            raise ValueError(f"tool_frame_name {tool_frame_name!r} is not a frame of the plant")
-        self.plant = plant
-        self.normal = _unit_in_plane_normal(contact_normal)
-        self.tangent = np.cross(self.normal, _WORLD_Y)
-        self.tool_frame = plant.GetFrameByName(tool_frame_name)
-        self.world_frame = plant.world_frame()
-        # Rows of the 6D spatial quantities [w; v] selected by the task [n; t; pitch].
-        self._selection = np.zeros((3, 6))
-        self._selection[0, 3:] = self.normal
-        self._selection[1, 3:] = self.tangent
-        self._selection[2, :3] = _WORLD_Y
-        self._nx, self._nz = float(self.normal[0]), float(self.normal[2])
-        self._tx, self._tz = float(self.tangent[0]), float(self.tangent[2])
-        self._origin = np.zeros(3)
-        B = plant.MakeActuationMatrix()
-        # None when actuators are in joint order with unit gains (the SDF's case).
-        self._actuation_from_generalized = None if np.array_equal(B, np.eye(3)) else np.linalg.inv(B)
-
-    def tool_pose(self, context):
-        """X_WT, the pose of the tool frame in the world."""
-        return self.tool_frame.CalcPoseInWorld(context)
-
-    def tool_position(self, context):
-        return self.tool_pose(context).translation().copy()
-
-    def spatial_jacobian(self, context):
-        """J (6 x 3) with [w_WT; v_WT] = J v, for the tool tip, expressed in the world."""
-        return self.plant.CalcJacobianSpatialVelocity(
-            context, JacobianWrtVariable.kV, self.tool_frame, self._origin,
-            self.world_frame, self.world_frame)
-
-    def translational_jacobian(self, context):
-        """Jv (3 x 3) with v_WT = Jv v."""
-        return self.spatial_jacobian(context)[3:, :]
-
-    def tool_velocity(self, context):
-        return self.tool_frame.CalcSpatialVelocityInWorld(context).translational()
-
-    def normal_state(self, context, surface_origin):
-        """(z3, z4) = (n . (p_WT - surface_origin), n . v_WT), without Jacobians."""
-        p = self.tool_frame.CalcPoseInWorld(context).translation()
-        v = self.tool_frame.CalcSpatialVelocityInWorld(context).translational()
-        nx, nz = self._nx, self._nz
-        return (nx * (p[0] - surface_origin[0]) + nz * (p[2] - surface_origin[2]),
-                nx * v[0] + nz * v[2])
-
-    def _task_position(self, X_WT):
-        p = X_WT.translation()
-        # R_WT = Ry(theta) = [[c, 0, s], [0, 1, 0], [-s, 0, c]].
-        R = X_WT.rotation().matrix()
-        return np.array([self._nx * p[0] + self._nz * p[2], self._tx * p[0] + self._tz * p[2],
-                         math.atan2(R[0, 2], R[0, 0])])
-
-    def kinematics(self, context):
-        """All of :class:`TaskKinematics` from one pose and one Jacobian evaluation."""
-        X_WT = self.tool_frame.CalcPoseInWorld(context)
-        J = self.spatial_jacobian(context)
-        v = self.plant.GetVelocities(context)
-        J_task = self._selection @ J
-        return TaskKinematics(tool_position=X_WT.translation(), tool_velocity=J[3:, :] @ v,
-                              task_position=self._task_position(X_WT), task_velocity=J_task @ v,
-                              spatial_jacobian=J, task_jacobian=J_task)
-
-    def task_position(self, context):
-        """[n . p_WT, t . p_WT, theta]."""
-        return self._task_position(self.tool_frame.CalcPoseInWorld(context))
-
-    def task_jacobian(self, context):
-        """J_task (3 x 3): task velocity = J_task v."""
-        return self._selection @ self.spatial_jacobian(context)
-
-    def task_bias(self, context):
-        """Jdot_task v: the task acceleration at zero generalized acceleration."""
-        A = self.plant.CalcBiasSpatialAcceleration(
-            context, JacobianWrtVariable.kV, self.tool_frame, self._origin,
-            self.world_frame, self.world_frame)
-        a = A.translational()
-        return np.array([self._nx * a[0] + self._nz * a[2], self._tx * a[0] + self._tz * a[2],
-                         A.rotational()[1]])
-
-    def task_acceleration(self, context, vdot):
-        """Task acceleration for generalized acceleration vdot."""
-        return self.task_jacobian(context) @ np.asarray(vdot) + self.task_bias(context)
-
-    def effective_inertia_along_normal(self, context):
-        """The tip's effective mass along n, two ways.
-
-        Returns (free, held): ``free`` = 1 / (n^T Jv M^-1 Jv^T n), the mass a force along n sees
-        when the other task directions are free; ``held`` = Lambda_nn of the task-space inertia
-        Lambda = (J M^-1 J^T)^-1, the mass it sees when the tangent and pitch are held rigidly.
-        """
-        M = self.plant.CalcMassMatrix(context)
-        M_inv = np.linalg.inv(M)
-        J = self.task_jacobian(context)
-        free = 1.0 / float(J[0] @ M_inv @ J[0])
-        held = float(np.linalg.inv(J @ M_inv @ J.T)[0, 0])
-        return free, held
-
-    def computed_torque(self, context, task_acceleration_desired, contact_force, kinematics=None):
-        """Joint torques (in actuator order) that give the task acceleration
-        ``task_acceleration_desired`` while the environment pushes the tip with ``contact_force``
-        (3-vector, world frame). ``kinematics`` may pass :meth:`kinematics` of the same context.
-
-        M vdot + C(q, v) v = tau_g(q) + tau + Jv^T F (MultibodyPlant's equations of motion), with
-        vdot = J_task^-1 (a_des - Jdot_task v), gives
-        tau = M vdot + C v - tau_g - Jv^T F.
-        """
-        plant = self.plant
-        if kinematics is None:
-            kinematics = self.kinematics(context)
-        J_full = kinematics.spatial_jacobian
-        J = kinematics.task_jacobian
-        vdot = np.linalg.solve(J, np.asarray(task_acceleration_desired) - self.task_bias(context))
-        M = plant.CalcMassMatrix(context)
-        tau = (M @ vdot + plant.CalcBiasTerm(context)
-               - plant.CalcGravityGeneralizedForces(context)
-               - J_full[3:, :].T @ np.asarray(contact_force))
-        if self._actuation_from_generalized is None:
-            return tau
-        return self._actuation_from_generalized @ tau
-
-    def configuration_for(self, tool_position, pitch, q_guess, tolerance=1e-12, max_iterations=100):
-        """Inverse kinematics: q with tool tip at ``tool_position`` (its y component is ignored)
-        and tool pitch ``pitch``, by Newton's method on the task coordinates from ``q_guess``
-        (which selects the branch, e.g. elbow up). Raises RuntimeError if it does not converge."""
-        p = _vector3(tool_position, "tool_position")
-        target = np.array([self.normal @ p, self.tangent @ p, float(pitch)])
-        context = self.plant.CreateDefaultContext()
-        q = np.array(q_guess, dtype=float)
-        for _ in range(max_iterations):
-            self.plant.SetPositions(context, q)
-            error = target - self.task_position(context)
-            error[2] = wrap_angle(error[2])
-            if np.max(np.abs(error)) < tolerance:
-                return q
-            step = np.linalg.solve(self.task_jacobian(context), error)
-            # Limit the step so that a poor guess does not jump branches.
-            largest = np.max(np.abs(step))
-            if largest > 0.3:
-                step *= 0.3 / largest
-            q = q + step
-        raise RuntimeError(f"inverse kinematics did not converge for tool_position={p}, pitch={pitch}")
+    def validate(self):
+        for name in ("tangent_stiffness", "tangent_damping", "orientation_stiffness",
+                     "orientation_damping"):
+            require_non_negative(name, getattr(self, name))
+        return self
 
 
 class ToolKinematics(LeafSystem):
@@ -378,15 +182,20 @@ class TaskSpaceFeedbackLinearization(LeafSystem):
         period: None (continuous) or the sampling period [s] of the torque loop.
     """
 
-    def __init__(self, plant, contact_normal, tool_frame_name="tool", tangent_stiffness=400.0,
-                 tangent_damping=40.0, orientation_stiffness=400.0, orientation_damping=40.0,
+    def __init__(self, plant, contact_normal, tool_frame_name="tool",
+                 tangent_stiffness=TaskSpaceGains.tangent_stiffness,
+                 tangent_damping=TaskSpaceGains.tangent_damping,
+                 orientation_stiffness=TaskSpaceGains.orientation_stiffness,
+                 orientation_damping=TaskSpaceGains.orientation_damping,
                  orientation_target=0.0, period=None):
         super().__init__()
         self._task = PlanarToolTask(plant, contact_normal, tool_frame_name)
-        self._kp_t = _nonnegative(tangent_stiffness, "tangent_stiffness")
-        self._kd_t = _nonnegative(tangent_damping, "tangent_damping")
-        self._kp_r = _nonnegative(orientation_stiffness, "orientation_stiffness")
-        self._kd_r = _nonnegative(orientation_damping, "orientation_damping")
+        gains = TaskSpaceGains(tangent_stiffness, tangent_damping, orientation_stiffness,
+                               orientation_damping).validate()
+        self._kp_t = float(gains.tangent_stiffness)
+        self._kd_t = float(gains.tangent_damping)
+        self._kp_r = float(gains.orientation_stiffness)
+        self._kd_r = float(gains.orientation_damping)
         self._default_orientation_target = float(orientation_target)
         if not np.isfinite(self._default_orientation_target):
             raise ValueError(f"orientation_target must be finite, got {orientation_target!r}")

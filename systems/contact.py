@@ -10,12 +10,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-
-def _require_positive(name, value):
-    value = float(value)
-    if not np.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be positive, got {value}")
-    return value
+from systems.parameters import ParameterError, require_positive
 
 
 class ContactModel:
@@ -47,12 +42,17 @@ class ContactModel:
         """Psi^-1(force): the penetration that produces ``force``; 0 for force <= 0."""
         raise NotImplementedError
 
+    def reference_stiffness(self):
+        """One stiffness (N/m) that stands for the law, to turn forces into penetrations where a
+        number is needed (the damping function's slope): the spring's stiffness."""
+        raise NotImplementedError
+
 
 class LinearContact(ContactModel):
     """K(delta) = stiffness for delta > 0, else 0: the paper's true contact of Section V."""
 
     def __init__(self, stiffness):
-        self.stiffness_value = _require_positive("stiffness", stiffness)
+        self.stiffness_value = require_positive("stiffness", stiffness)
 
     def stiffness(self, delta):
         if np.ndim(delta) == 0:
@@ -66,6 +66,9 @@ class LinearContact(ContactModel):
 
     def inverse(self, force):
         return np.maximum(np.asarray(force, dtype=float), 0.0) / self.stiffness_value
+
+    def reference_stiffness(self):
+        return self.stiffness_value
 
     def __repr__(self):
         return f"LinearContact(stiffness={self.stiffness_value})"
@@ -91,8 +94,8 @@ class SmoothLinearContact(ContactModel):
     """
 
     def __init__(self, stiffness, transition):
-        self.stiffness_value = _require_positive("stiffness", stiffness)
-        self.transition = _require_positive("transition", transition)
+        self.stiffness_value = require_positive("stiffness", stiffness)
+        self.transition = require_positive("transition", transition)
 
     def stiffness(self, delta):
         if np.ndim(delta) == 0:
@@ -158,6 +161,9 @@ class SmoothLinearContact(ContactModel):
             result[inside] = delta
         return result
 
+    def reference_stiffness(self):
+        return self.stiffness_value
+
     def __repr__(self):
         return f"SmoothLinearContact(stiffness={self.stiffness_value}, transition={self.transition})"
 
@@ -170,10 +176,10 @@ class HertzContact(ContactModel):
     """
 
     def __init__(self, coefficient, exponent):
-        self.coefficient = _require_positive("coefficient", coefficient)
+        self.coefficient = require_positive("coefficient", coefficient)
         exponent = float(exponent)
         if not np.isfinite(exponent) or exponent < 1.0:
-            raise ValueError(f"exponent must be >= 1 (property 11), got {exponent}")
+            raise ParameterError("exponent", f"must be >= 1 (property 11), got {exponent:g}")
         self.exponent = exponent
 
     def stiffness(self, delta):
@@ -192,6 +198,13 @@ class HertzContact(ContactModel):
     def inverse(self, force):
         force = np.maximum(np.asarray(force, dtype=float), 0.0)
         return (force / self.coefficient) ** (1.0 / self.exponent)
+
+    # The penetration at which reference_stiffness takes the secant.
+    REFERENCE_PENETRATION = 1e-3
+
+    def reference_stiffness(self):
+        """The secant stiffness Psi(delta) / delta at 1 mm of penetration."""
+        return self.coefficient * self.REFERENCE_PENETRATION ** (self.exponent - 1.0)
 
     def __repr__(self):
         return f"HertzContact(coefficient={self.coefficient}, exponent={self.exponent})"

@@ -1,8 +1,54 @@
 """The damping function h(z2) of the virtual control alpha1 = z1 + h(z2) (paper Eqs. 12-16)."""
 
-from __future__ import annotations
+from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
+
+from systems.parameters import (ParameterError, require_non_negative, require_optional_positive,
+                                require_positive)
+
+
+LIMITS = ("desired_force", "damping_force")
+
+
+@dataclass
+class DampingParameters:
+    """The damping function's parameters, as a scenario's ``damping`` block states them.
+
+    ``active_damping`` (N s/m): the damping K h adds for small speeds; ``max_force`` (N): the
+    force limit; ``limit`` says what it limits: ``desired_force``, the whole desired contact force
+    of a law with a stationary force f_s (f_s plus the damping term: Psi(Psi^-1(f_s) + h) <=
+    max_force, the paper's Section V), or ``damping_force``, K h alone (f_s comes on top).
+    ``smoothing_velocity`` (m/s): the quadratic piece near 0 of a one-sided h;
+    ``saturation_blend`` (m/s): the speed range over which the slope falls to 0;
+    ``two_sided`` with ``release_force`` (N): damping in both directions, see DampingFunction.
+    """
+
+    active_damping: float = 200.0
+    max_force: float = 35.0
+    limit: str = "desired_force"
+    smoothing_velocity: float = 0.01
+    saturation_blend: float = 0.04
+    two_sided: bool = False
+    # Two-sided only: the largest force reduction while the environment moves away (N).
+    release_force: Optional[float] = None
+
+    def validate(self):
+        """Raises ParameterError naming the first invalid field."""
+        for name in ("active_damping", "max_force", "saturation_blend"):
+            require_positive(name, getattr(self, name))
+        require_non_negative("smoothing_velocity", self.smoothing_velocity)
+        if self.limit not in LIMITS:
+            raise ParameterError("limit", f"must be one of {', '.join(LIMITS)}, got {self.limit!r}")
+        if not self.two_sided and self.smoothing_velocity == 0:
+            raise ParameterError("smoothing_velocity", "must be positive for a one-sided damping "
+                                 "function (h' must be continuous at 0)")
+        require_optional_positive("release_force", self.release_force)
+        if self.release_force is not None and not self.two_sided:
+            raise ParameterError("release_force", "applies to a two-sided damping function only "
+                                 "(two_sided: true)")
+        return self
 
 
 class _Branch:
@@ -18,9 +64,9 @@ class _Branch:
         a = slope
         linear_end = saturation / a + 0.5 * smoothing - 0.5 * blend
         if linear_end < smoothing:
-            raise ValueError(
+            raise ParameterError("saturation_blend", (
                 f"{name}: smoothing_velocity + saturation_blend must be <= 2 * force / "
-                f"active_damping = {2 * saturation / a:.4g} m/s, got {smoothing + blend:.4g}")
+                f"active_damping = {2 * saturation / a:.4g} m/s, got {smoothing + blend:.4g}"))
         joints = []
         coefficients = []
         if smoothing > 0:
@@ -80,28 +126,30 @@ class DampingFunction:
       around a stationary contact force; ``release_force`` must stay below that stationary force so
       the contact is kept. z2 h(z2) <= 0 still holds, so W >= 0 in Eq. (18).
 
-    h and h' are continuous everywhere and h'' is piecewise constant.
+    h and h' are continuous everywhere and h'' is piecewise constant. ``saturation`` (m), when
+    given, is the value h saturates at instead of max_force / contact_stiffness (see
+    :func:`damping_function_for`).
     """
 
-    def __init__(self, contact_stiffness, active_damping=200.0, max_force=35.0,
-                 smoothing_velocity=0.01, saturation_blend=0.04, two_sided=False,
-                 release_force=None):
-        for name, value in (("contact_stiffness", contact_stiffness),
-                            ("active_damping", active_damping), ("max_force", max_force),
-                            ("saturation_blend", saturation_blend)):
-            if not np.isfinite(value) or value <= 0:
-                raise ValueError(f"{name} must be positive, got {value}")
-        if not np.isfinite(smoothing_velocity) or smoothing_velocity < 0:
-            raise ValueError(f"smoothing_velocity must be non-negative, got {smoothing_velocity}")
-        if not two_sided and smoothing_velocity == 0:
-            raise ValueError("smoothing_velocity must be positive for a one-sided damping function "
-                             "(h' must be continuous at 0)")
-        self.contact_stiffness = float(contact_stiffness)
+    def __init__(self, contact_stiffness, active_damping=DampingParameters.active_damping,
+                 max_force=DampingParameters.max_force,
+                 smoothing_velocity=DampingParameters.smoothing_velocity,
+                 saturation_blend=DampingParameters.saturation_blend,
+                 two_sided=DampingParameters.two_sided, release_force=DampingParameters.release_force,
+                 saturation=None):
+        parameters = DampingParameters(
+            active_damping=active_damping, max_force=max_force,
+            smoothing_velocity=smoothing_velocity, saturation_blend=saturation_blend,
+            two_sided=two_sided, release_force=release_force)
+        parameters.validate()
+        self.parameters = parameters
+        self.contact_stiffness = require_positive("contact_stiffness", contact_stiffness)
         self.active_damping = float(active_damping)
         self.max_force = float(max_force)
         self.two_sided = bool(two_sided)
         self.slope = self.active_damping / self.contact_stiffness
-        self.saturation = self.max_force / self.contact_stiffness
+        self.saturation = (self.max_force / self.contact_stiffness if saturation is None
+                           else require_positive("saturation", saturation))
         self.smoothing_velocity = float(smoothing_velocity) if not two_sided else 0.0
         self.saturation_blend = float(saturation_blend)
         self._push = _Branch(self.slope, self.saturation, self.smoothing_velocity,
@@ -109,14 +157,9 @@ class DampingFunction:
         self.release_force = None
         self._release = None
         if self.two_sided:
-            release_force = self.max_force if release_force is None else float(release_force)
-            if not np.isfinite(release_force) or release_force <= 0:
-                raise ValueError(f"release_force must be positive, got {release_force}")
-            self.release_force = release_force
-            self._release = _Branch(self.slope, release_force / self.contact_stiffness, 0.0,
+            self.release_force = self.max_force if release_force is None else float(release_force)
+            self._release = _Branch(self.slope, self.release_force / self.contact_stiffness, 0.0,
                                     self.saturation_blend, "release side")
-        elif release_force is not None:
-            raise ValueError("release_force applies to a two-sided damping function only")
 
     @property
     def joints(self):
@@ -168,3 +211,25 @@ class DampingFunction:
         return (f"DampingFunction(contact_stiffness={self.contact_stiffness}, "
                 f"active_damping={self.active_damping}, max_force={self.max_force}, "
                 f"two_sided={self.two_sided}, release_force={self.release_force})")
+
+
+def damping_function_for(parameters: DampingParameters, contact_model, stationary_force=0.0):
+    """The DampingFunction a law with the model contact ``contact_model`` and the stationary
+    force ``stationary_force`` uses. Its slope comes from the model's reference stiffness. With
+    ``limit: desired_force`` h saturates at Psi^-1(max_force) - Psi^-1(stationary_force), so that
+    the desired contact force Psi(Psi^-1(f_s) + h) never exceeds max_force; with
+    ``limit: damping_force`` at max_force / K (K h <= max_force, f_s on top)."""
+    parameters.validate()
+    saturation = None
+    if parameters.limit == "desired_force":
+        if not stationary_force < parameters.max_force:
+            raise ParameterError("max_force", (
+                f"the desired-force limit {parameters.max_force:g} N must exceed the stationary "
+                f"force {stationary_force:g} N"))
+        saturation = float(contact_model.inverse(parameters.max_force)
+                           - contact_model.inverse(stationary_force))
+    return DampingFunction(
+        contact_model.reference_stiffness(), active_damping=parameters.active_damping,
+        max_force=parameters.max_force, smoothing_velocity=parameters.smoothing_velocity,
+        saturation_blend=parameters.saturation_blend, two_sided=parameters.two_sided,
+        release_force=parameters.release_force, saturation=saturation)

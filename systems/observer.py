@@ -11,10 +11,13 @@ and classes so that it can be tested without Drake; their names are importable f
   :class:`FilterState`, :class:`Measurement` and :class:`StepInfo`).
 """
 
-from __future__ import annotations
+from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+
+from systems.parameters import (ParameterError, require_non_negative, require_positive)
 
 from systems.delayed_filter import (
     DelayedKalmanFilter, ExtendedEnvironmentModel, FilterState, Measurement, StepInfo)
@@ -22,8 +25,44 @@ from systems.kalman import KalmanUpdate, chi_square_quantile, discretize, kalman
 
 __all__ = [
     "DelayedKalmanFilter", "ExtendedEnvironmentModel", "FilterState", "KalmanUpdate", "Measurement",
-    "MultiRateKalmanObserver", "StepInfo", "chi_square_quantile", "discretize", "kalman_predict",
+    "MultiRateKalmanObserver", "ObserverParameters", "StepInfo", "chi_square_quantile", "discretize", "kalman_predict",
     "kalman_update"]
+
+
+@dataclass
+class ObserverParameters:
+    """The observer's sampling, noise model, prior and gate, with their defaults (the arguments of
+    :class:`MultiRateKalmanObserver` of the same names; a scenario's ``sensing.observer`` block).
+    Periods and the delay in s, densities in N^2 s (force) and m^2/s (drift), the velocity noise
+    in N^2 s^3/m^2, prior standard deviations in m and m/s."""
+
+    prediction_period: float = 0.004
+    # The camera frame read at t is the workpiece position at t - measurement_delay.
+    measurement_delay: float = 0.04
+    force_noise_density: float = 0.03
+    velocity_noise_density: float = 0.0
+    position_random_walk_density: float = 1.0e-8
+    initial_position_std: float = 0.01
+    initial_displacement_std: float = 0.03
+    initial_velocity_std: float = 0.3
+    # Chi-square(3) gate on the normalised innovation; None: no gating.
+    gate_probability: Optional[float] = 0.999
+
+    def validate(self):
+        require_positive("prediction_period", self.prediction_period)
+        require_non_negative("measurement_delay", self.measurement_delay)
+        if _integer_ratio(self.measurement_delay, self.prediction_period) is None:
+            raise ParameterError("measurement_delay", (
+                f"must be a multiple of prediction_period ({self.prediction_period:g}), "
+                f"got {self.measurement_delay:g}"))
+        for name in ("force_noise_density", "position_random_walk_density",
+                     "initial_position_std", "initial_displacement_std", "initial_velocity_std"):
+            require_positive(name, getattr(self, name))
+        require_non_negative("velocity_noise_density", self.velocity_noise_density)
+        if self.gate_probability is not None and not 0.0 < self.gate_probability < 1.0:
+            raise ParameterError("gate_probability",
+                                 f"must be in (0, 1) or None, got {self.gate_probability}")
+        return self
 
 
 def _integer_ratio(numerator, denominator):
@@ -128,11 +167,16 @@ class MultiRateKalmanObserver(LeafSystem):
     """
 
     def __init__(self, mass, stiffness, damping, initial_position, contact_normal=(0.0, 0.0, -1.0),
-                 prediction_period=0.004, measurement_period=0.04, measurement_delay=0.04,
-                 force_noise_density=0.03, position_random_walk_density=1e-8,
-                 velocity_noise_density=0.0, initial_environment_state=None, initial_position_std=0.01,
-                 initial_displacement_std=0.03, initial_velocity_std=0.3, initial_covariance=None,
-                 gate_probability=0.999):
+                 prediction_period=ObserverParameters.prediction_period, measurement_period=0.04,
+                 measurement_delay=ObserverParameters.measurement_delay,
+                 force_noise_density=ObserverParameters.force_noise_density,
+                 position_random_walk_density=ObserverParameters.position_random_walk_density,
+                 velocity_noise_density=ObserverParameters.velocity_noise_density,
+                 initial_environment_state=None,
+                 initial_position_std=ObserverParameters.initial_position_std,
+                 initial_displacement_std=ObserverParameters.initial_displacement_std,
+                 initial_velocity_std=ObserverParameters.initial_velocity_std,
+                 initial_covariance=None, gate_probability=ObserverParameters.gate_probability):
         super().__init__()
         for name, value in (("prediction_period", prediction_period),
                             ("measurement_period", measurement_period)):

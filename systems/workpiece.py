@@ -21,6 +21,10 @@ from pydrake.systems.framework import LeafSystem
 DEFAULT_TEXTURE_PATH = (pathlib.Path(__file__).resolve().parent.parent
                         / "models" / "workpiece_texture.png")
 
+# The paper's workpiece: a 0.4 m cube whose centre rests at [1, 0, 0.2] m (the default scenes).
+DEFAULT_NOMINAL_POSITION = (1.0, 0.0, 0.2)
+DEFAULT_BOX_SIZE = 0.4
+
 # Mean colour of the texture, used where a texture cannot be shown (meshcat).
 _ILLUSTRATION_RGBA = Rgba(0.77, 0.52, 0.28, 1.0)
 _MOUNT_RGBA = Rgba(0.35, 0.35, 0.38, 1.0)
@@ -60,8 +64,8 @@ class WorkpieceGeometry(LeafSystem):
     workpiece.source_id())``.
     """
 
-    def __init__(self, scene_graph, nominal_position=(1.0, 0.0, 0.2),
-                 contact_normal=(0.0, 0.0, -1.0), box_size=0.4,
+    def __init__(self, scene_graph, nominal_position=DEFAULT_NOMINAL_POSITION,
+                 contact_normal=(0.0, 0.0, -1.0), box_size=DEFAULT_BOX_SIZE,
                  texture_path=None, R_WB=None, mount=True,
                  name="workpiece"):
         super().__init__()

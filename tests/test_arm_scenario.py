@@ -30,7 +30,7 @@ def test_joint_limits_hold_along_the_paper_motion():
     scenario = load_scenario("paper_synthetic", {"simulation.duration": 3.5})
     from diagrams.contact_transition import build_diagram
     built = build_diagram(scenario)
-    plant = built.tool.plant
+    plant = built.tool.handles.plant
     lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
     result = simulate(scenario, built=built)
     q = np.vstack([result.extra[f"q{i}"] for i in (1, 2, 3)])

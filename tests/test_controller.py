@@ -68,7 +68,7 @@ def test_terms_by_hand():
 def test_p4_defaults_to_smallest_admissible_and_smaller_is_rejected():
     law = make_law(k3=20.0, k4=20.0, p3=40000.0)
     assert law.p4 == pytest.approx(25.0)
-    with pytest.raises(ValueError, match="p4 must be >= p3 / \\(4 k3 k4\\)"):
+    with pytest.raises(ValueError, match="p4: must be >= p3 / \\(4 k3 k4\\)"):
         make_law(p4=24.0)
     for name in ("k3", "k4", "p3"):
         with pytest.raises(ValueError, match=name):

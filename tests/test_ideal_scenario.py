@@ -11,7 +11,7 @@ from diagrams.scenario import load_scenario
 @pytest.mark.slow
 def test_ideal_scenario_damps_the_oscillation():
     damped = simulate(load_scenario("ideal"))
-    undamped = simulate(load_scenario("ideal", {"controller.kind": "none"}))
+    undamped = simulate(load_scenario("ideal", {"controller.type": "hover"}))
     d, u = damped.metrics(), undamped.metrics()
     print(f"ideal: settling {d['settling_time']} s, peak force {d['peak_force']:.2f} N, "
           f"residual {1e3 * d['residual_amplitude']:.3f} mm p-p "
@@ -71,7 +71,7 @@ def test_cli_rerun_into_the_same_folder_keeps_one_run(tmp_path):
     assert (out / "lyapunov.png").exists()
     # A scenario without the full-state law writes no V3 figure: the old one must not linger.
     assert main(["run", "ideal", "--out", str(out), "--quiet", "--set", "simulation.duration=0.2",
-                 "--set", "controller.kind=none"]) == 0
+                 "--set", "controller.type=hover"]) == 0
     assert not (out / "lyapunov.png").exists()
     assert (out / "positions.png").exists() and (out / "log.csv").exists()
     assert json.loads((out / "metrics.json").read_text())["first_contact_time"] is None

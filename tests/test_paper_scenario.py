@@ -35,7 +35,7 @@ def test_paper_scenario_reaches_the_must_hold_figures(paper_run):
 
 @pytest.mark.slow
 def test_without_damping_the_oscillation_persists(paper_run):
-    undamped = simulate(load_scenario("paper_synthetic", {"controller.kind": "none"}))
+    undamped = simulate(load_scenario("paper_synthetic", {"controller.type": "hover"}))
     m = undamped.metrics()
     assert m["first_contact_time"] is None
     # About 18 mm peak to peak over the last second, against <= 1 mm with damping.
@@ -135,23 +135,23 @@ def test_cli_paper_run_writes_every_output(tmp_path, capsys):
      "controller.control_period: must be a multiple of sensing.observer.prediction_period"),
     ({"controller.control_period": 0.012}, "controller.control_period: must divide"),
     ({"sensing.observer.measurement_delay": 0.08}, "sensing.observer.measurement_delay: the camera"),
-    ({"sensing.camera.offset": 0.01}, "sensing.camera.offset: must be 0"),
+    ({"sensing.camera.offset": 0.01}, "sensing.measurement.camera.offset: must be 0"),
     ({"seed": -1}, "seed: must be non-negative"),
     ({"tool.initial_z3": "nan"}, "tool.initial_z3: must be a finite number"),
     ({"contact_normal": "[.nan, 0, -1]"}, "contact_normal[0]: must be a finite number"),
-    ({"damping.saturation_blend": 1.0}, "damping: push side"),
+    ({"damping.saturation_blend": 1.0}, "damping.saturation_blend: push side"),
     ({"name": "../x"}, "name: must be letters"),
     ({"sensing.observer.measurement_delay": -0.04}, "sensing.observer.measurement_delay"),
     ({"sensing.observer.measurement_delay": 0.041}, "sensing.observer.measurement_delay: must be a multiple"),
     ({"sensing.measurement_period": 0.042, "sensing.camera.period": 0.042},
      "sensing.measurement_period: must be a multiple"),
-    ({"sensing.camera.period": 0.05}, "sensing.camera.period: must equal"),
-    ({"sensing.camera.noise_sigma": -1.0}, "sensing.camera: noise_sigma"),
-    ({"tool.arm.control_period": -0.001}, "tool.arm: control_period"),
+    ({"sensing.camera.period": 0.05}, "sensing.measurement.camera.period: must equal"),
+    ({"sensing.camera.noise_sigma": -1.0}, "sensing.measurement.camera.noise_sigma: must be >= 0"),
+    ({"tool.arm.control_period": -0.001}, "tool.arm.control_period: must be None or positive"),
     ({"damping.release_force": 20.0}, "damping.release_force: must be below"),
-    ({"sensing.tracking_offset": 0.05}, "sensing.tracking_offset"),
-    ({"sensing.tracking_offset": 0.036}, "sensing.tracking_offset: must lie inside the first or"),
-    ({"sensing.tracking_offset": 0.02}, "sensing.tracking_offset: must lie inside the first or"),
+    ({"sensing.tracking_offset": 0.05}, "sensing.measurement.tracking_offset"),
+    ({"sensing.tracking_offset": 0.036}, "sensing.measurement.tracking_offset: must lie inside the first or"),
+    ({"sensing.tracking_offset": 0.02}, "sensing.measurement.tracking_offset: must lie inside the first or"),
 ])
 def test_impossible_timings_and_values_are_rejected(overrides, field):
     with pytest.raises(ScenarioError) as error:

@@ -32,13 +32,14 @@ def test_truth_and_model_are_separate():
     ({"model.mass": 0.0}, "model.mass: must be positive"),
     ({"controller.p4": 1.0}, "controller.p4: must be >= p3 / (4 k3 k4) = 25"),
     ({"controller.k4": -2.0}, "controller.k4: must be positive"),
-    ({"controller.kind": "pid"}, "controller.kind: must be one of"),
-    ({"contact.model": "plastic"}, "contact.model: must be one of"),
+    ({"controller.type": "pid"}, "controller.type: unknown controller type 'pid' (known: switched, full_state, hover"),
+    ({"contact.model": "plastic"}, "contact.type: unknown contact model type 'plastic'"),
     ({"contact.exponent": 0.5, "contact.model": "hertz"}, "contact.exponent: must be >= 1"),
     ({"simulation.duration": "abc"}, "simulation.duration: expected float"),
     ({"environment.stiffnesses": "[1, 2]"}, "environment.stiffnesses: must have one entry per mass"),
     ({"contact_normal": "[0, 0, -2]"}, "contact_normal: must be a unit vector"),
-    ({"controller.stationary_force": 40.0}, "controller.stationary_force: must be below"),
+    ({"controller.type": "switched", "controller.stationary_force": 40.0},
+     "controller.stationary_force: must be below damping.max_force (35)"),
 ])
 def test_bad_input_names_the_field(overrides, field):
     with pytest.raises(ScenarioError) as error:

@@ -8,7 +8,7 @@ environment:
   dampings: [3.0]
   initial_state: [0.02, 0.0]
 contact:
-  model: smooth_linear
+  type: smooth_linear
   stiffness: 10000.0
   transition: 0.0005
 model:
@@ -16,21 +16,20 @@ model:
   stiffness: 2000.0
   damping: 3.0
   contact:
-    model: smooth_linear
+    type: smooth_linear
     stiffness: 10000.0
     transition: 0.0005
 damping:
   active_damping: 200.0
   max_force: 35.0
 controller:
-  kind: full_state
+  type: full_state
   k3: 20.0
   k4: 20.0
   p3: 40000.0
   start_time: 0.0
-  stationary_force: 0.0
 tool:
-  robot: ideal
+  type: ideal
   initial_z3: -0.05
   initial_z4: 0.0
 sensing:

@@ -16,26 +16,28 @@ environment:
   nominal_position: [1.0, 0.0, 0.2]
   box_size: 0.4
 contact:
-  model: linear
+  type: linear
   stiffness: 10000.0
 model:
   mass: 10.0
   stiffness: 2000.0
   damping: 6.0
   contact:
-    model: smooth_linear
+    type: smooth_linear
     stiffness: 20000.0
     transition: 0.001
 damping:
   active_damping: 200.0
   max_force: 35.0
   saturation_blend: 0.04
+  # max_force limits the damping term K h alone; the stationary force comes on top.
+  limit: damping_force
   # Damping in both directions around the 15 N preload (the paper's Section VI suggestion), with at
   # most 7 N of release so contact is kept.
   two_sided: true
   release_force: 7.0
 controller:
-  kind: switched
+  type: switched
   k3: 20.0
   k4: 20.0
   p3: 40000.0
@@ -45,7 +47,7 @@ controller:
   control_period: 0.004
   approach_speed: 0.05
 tool:
-  robot: arm
+  type: arm
   initial_z3: -0.05
   initial_z4: 0.0
   arm:
@@ -53,19 +55,20 @@ tool:
     control_period: 0.004
 sensing:
   estimate: observer
-  measurement: rendered
   force_period: 0.004
   force_noise: 0.0
   measurement_period: 0.04
-  # The tracker runs 38 ms after each capture, just before the observer reads its result at the
-  # next capture: the camera renders in the background meanwhile.
-  tracking_offset: 0.038
-  camera:
-    width: 640
-    height: 480
-    period: 0.04
-    noise_sigma: 8.0
-    seed: 1
+  measurement:
+    type: rendered
+    # The tracker runs 38 ms after each capture, just before the observer reads its result at the
+    # next capture: the camera renders in the background meanwhile.
+    tracking_offset: 0.038
+    camera:
+      width: 640
+      height: 480
+      period: 0.04
+      noise_sigma: 8.0
+      seed: 1
   observer:
     prediction_period: 0.004
     measurement_delay: 0.04

@@ -1,0 +1,148 @@
+"""Controller variants of a scenario (the ``controller`` block), by ``type``.
+
+Every controller has the same ports on the tool side (``tool_state`` in, ``tool_acceleration``
+out) and holds the tool with the hover law (:class:`systems.backstepping.HoverParameters`) until
+its damping law starts. Its model of the environment is the scenario's ``model``; its damping
+function is built from ``damping`` and the model contact.
+
+To add a controller: write its LeafSystem in ``systems/``, then here one config dataclass derived
+from :class:`ControllerConfig` (its parameters with their defaults, ``validate`` and ``add_to``)
+registered with ``@CONTROLLERS.register("name")``.
+"""
+
+import math
+from dataclasses import dataclass
+
+from diagrams.signals import ControllerParts, Signals
+from diagrams.variants import new_registry
+from systems.backstepping import (FullStateParameters, HoverLaw, HoverParameters,
+                                  SwitchedDampingParameters)
+from systems.controller import (FullStateBacksteppingController, HoverController,
+                                SwitchedDampingController)
+from systems.damping import damping_function_for
+from systems.parameters import ParameterError
+
+
+@dataclass
+class ControllerConfig(HoverParameters):
+    """A controller: the hover law's parameters, and how to add the controller to a diagram."""
+
+    def validate(self):
+        HoverParameters.validate(self)
+        return self
+
+    def add_to(self, builder, scenario, signals: Signals) -> ControllerParts:
+        raise NotImplementedError
+
+    def check_with(self, scenario):
+        """Checks what ties this controller to the rest of the scenario (its model, the damping
+        function); raises ParameterError with the full dotted name of the field."""
+
+    def hover_law(self):
+        return HoverLaw.from_parameters(self)
+
+
+CONTROLLERS = new_registry("controller", ControllerConfig)
+
+
+def _model_contact_and_damping(scenario, stationary_force):
+    model_contact = scenario.model.contact.build()
+    try:
+        damping_function = damping_function_for(scenario.damping, model_contact, stationary_force)
+    except ParameterError as error:
+        raise error.within("damping") from None
+    return model_contact, damping_function
+
+
+def _check_release(scenario, stationary_force):
+    """A two-sided damping function may release at most part of the stationary force, so that
+    contact is kept."""
+    d = scenario.damping
+    if d.two_sided:
+        release = d.max_force if d.release_force is None else d.release_force
+        if release >= stationary_force:
+            raise ParameterError("damping.release_force", (
+                f"must be below controller.stationary_force ({stationary_force:g}) with a "
+                f"two-sided damping function, got {release:g}"))
+
+
+@CONTROLLERS.register("switched")
+@dataclass
+class SwitchedControllerConfig(SwitchedDampingParameters, ControllerConfig):
+    """The switched force/vision damping law of Section IV-B (Eqs. 55-56), sampled every
+    ``control_period``, on the estimated environment state and the measured force."""
+
+    def validate(self):
+        ControllerConfig.validate(self)
+        SwitchedDampingParameters.validate(self)
+        return self
+
+    def check_with(self, scenario):
+        if not self.stationary_force < scenario.damping.max_force:
+            raise ParameterError("controller.stationary_force", (
+                f"must be below damping.max_force ({scenario.damping.max_force:g}), got "
+                f"{self.stationary_force:g}"))
+        _check_release(scenario, self.stationary_force)
+        try:
+            self.make_system(scenario)
+        except ParameterError as error:
+            raise (error if error.field.startswith("damping.") else error.within("controller"))
+
+    def make_system(self, scenario):
+        m = scenario.model
+        model_contact, damping_function = _model_contact_and_damping(
+            scenario, self.stationary_force)
+        return SwitchedDampingController(
+            m.mass, m.stiffness, m.damping, model_contact, damping_function, k3=self.k3,
+            k4=self.k4, p3=self.p3, stationary_force=self.stationary_force,
+            control_period=self.control_period, start_time=self.start_time,
+            hover=self.hover_law(), approach_speed=self.approach_speed)
+
+    def add_to(self, builder, scenario, signals):
+        controller = builder.AddNamedSystem("controller", self.make_system(scenario))
+        builder.Connect(signals.estimated_environment_state,
+                        controller.get_estimated_environment_state_input_port())
+        builder.Connect(signals.force_sample, controller.get_measured_force_input_port())
+        builder.Connect(signals.tool_state, controller.get_tool_state_input_port())
+        return ControllerParts(
+            controller, controller.get_tool_acceleration_output_port(), self.start_time,
+            self.stationary_force, desired_force=controller.get_desired_force_output_port(),
+            phase=controller.get_phase_output_port())
+
+
+@CONTROLLERS.register("full_state")
+@dataclass
+class FullStateControllerConfig(FullStateParameters, ControllerConfig):
+    """The full-state backstepping law of Section III-A (Eq. 30), continuous time, on the TRUE
+    environment state: the bound that perfect sensing gives."""
+
+    def validate(self):
+        ControllerConfig.validate(self)
+        FullStateParameters.validate(self)
+        return self
+
+    def add_to(self, builder, scenario, signals):
+        m = scenario.model
+        model_contact, damping_function = _model_contact_and_damping(scenario, 0.0)
+        controller = builder.AddNamedSystem("controller", FullStateBacksteppingController(
+            m.mass, m.stiffness, m.damping, model_contact, damping_function, k3=self.k3,
+            k4=self.k4, p3=self.p3, p4=self.p4, start_time=self.start_time,
+            hover=self.hover_law()))
+        # Section III-A assumes the full state is measured.
+        builder.Connect(signals.environment_state, controller.get_environment_state_input_port())
+        builder.Connect(signals.tool_state, controller.get_tool_state_input_port())
+        return ControllerParts(controller, controller.get_tool_acceleration_output_port(),
+                               self.start_time, 0.0, lyapunov=controller.lyapunov)
+
+
+@CONTROLLERS.register("hover")
+@dataclass
+class HoverControllerConfig(ControllerConfig):
+    """No damping law: the tool keeps hovering at ``hover_z3`` and the environment oscillates
+    on its own."""
+
+    def add_to(self, builder, scenario, signals):
+        controller = builder.AddNamedSystem("controller", HoverController(self.hover_law()))
+        builder.Connect(signals.tool_state, controller.get_tool_state_input_port())
+        return ControllerParts(controller, controller.get_tool_acceleration_output_port(),
+                               math.inf, 0.0)

@@ -1,0 +1,125 @@
+"""Position-measurement variants of a scenario (``sensing.measurement``), by ``type``: how the
+observer sees the workpiece centre. ``rendered`` renders camera frames of the scene and tracks the
+box's edges in them (Section IV-A); ``synthetic`` samples the true position with Gaussian noise,
+without rendering.
+
+Both give the observer the same three ports (``position_measurement``, ``measurement_covariance``,
+``measurement_valid``), each measurement one ``sensing.measurement_period`` after its capture. To add
+one: a config dataclass derived from :class:`PositionMeasurementConfig`, registered with
+``@MEASUREMENTS.register("name")``.
+"""
+
+from dataclasses import dataclass, field
+
+from diagrams.camera import CameraConfig, add_camera, make_tracker
+from diagrams.signals import MeasurementParts
+from diagrams.variants import new_registry
+from systems.parameters import ParameterError, require_length, require_positive
+from systems.position_sensor import SampledPositionSensor
+from systems.vision import EdgeTrackerSystem
+
+PORT_NAMES = ("position_measurement", "measurement_covariance", "measurement_valid")
+
+
+@dataclass
+class PositionMeasurementConfig:
+    """A measurement of the workpiece centre for the observer."""
+
+    # Whether it renders the scene (the diagram then has a SceneGraph with the workpiece in it).
+    renders = False
+
+    def validate(self):
+        return self
+
+    def add_to(self, builder, scenario, signals, observer, scene_graph) -> MeasurementParts:
+        raise NotImplementedError
+
+
+MEASUREMENTS = new_registry("position measurement", PositionMeasurementConfig)
+
+
+def tracking_step(scenario):
+    """Which observer step of the camera period the edge tracker runs in: "first" for
+    ``tracking_offset`` in (0, prediction_period), "last" for (measurement_period -
+    prediction_period, measurement_period), None otherwise (refused by validation)."""
+    step = scenario.sensing.observer.prediction_period
+    period = scenario.sensing.measurement_period
+    offset = scenario.sensing.measurement.tracking_offset
+    if 0.0 < offset < step - 1e-9:
+        return "first"
+    if period - step + 1e-9 < offset < period:
+        return "last"
+    return None
+
+
+def tracking_prior(scenario, observer):
+    """The observer output the edge tracker starts from. The scenario puts the tracker inside the
+    first or the last observer step of a camera period (``tracking_offset`` in
+    (0, prediction_period) or (measurement_period - prediction_period, measurement_period)). In
+    the last step it reads ``capture_position_prediction``, the observer's estimate of the box
+    centre at exactly the capture instant; in the first, ``workpiece_position``, the prediction
+    for the end of the step that starts at the capture (one step after it)."""
+    if tracking_step(scenario) == "last":
+        return observer.get_capture_position_prediction_output_port()
+    return observer.get_workpiece_position_output_port()
+
+
+@MEASUREMENTS.register("rendered")
+@dataclass
+class RenderedMeasurementConfig(PositionMeasurementConfig):
+    """The camera (``camera``) renders the scene every period; the edge tracker
+    (:class:`systems.vision.BoxEdgeTracker`) runs ``tracking_offset`` seconds after each capture,
+    from the observer's prediction of the box at the capture."""
+
+    renders = True
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    # The tracker runs this long after each capture (s), inside the first or the last observer
+    # step of the camera period (see tracking_prior). Late, the background camera renders while
+    # the simulation runs on.
+    tracking_offset: float = 0.038
+
+    def validate(self):
+        try:
+            self.camera.validate()
+        except ParameterError as error:
+            raise error.within("camera") from None
+        if self.camera.offset != 0.0:
+            raise ParameterError("camera.offset", (
+                f"must be 0 (the tracker and the observer assume captures at multiples of the "
+                f"period), got {self.camera.offset}"))
+        require_positive("tracking_offset", self.tracking_offset)
+        return self
+
+    def add_to(self, builder, scenario, signals, observer, scene_graph):
+        camera = add_camera(builder, scene_graph, self.camera)
+        tracker = builder.AddNamedSystem("edge_tracker", EdgeTrackerSystem(
+            make_tracker(self.camera, box_size=scenario.environment.box_size),
+            period=scenario.sensing.measurement_period, offset=self.tracking_offset))
+        builder.Connect(camera.get_color_image_output_port(),
+                        tracker.get_color_image_input_port())
+        builder.Connect(tracking_prior(scenario, observer),
+                        tracker.get_predicted_position_input_port())
+        return MeasurementParts({name: tracker.GetOutputPort(name) for name in PORT_NAMES},
+                                camera, tracker)
+
+
+@MEASUREMENTS.register("synthetic")
+@dataclass
+class SyntheticMeasurementConfig(PositionMeasurementConfig):
+    """The true workpiece centre sampled every period with Gaussian noise of per-axis standard
+    deviations ``noise_std`` (world frame, m): no rendering."""
+
+    noise_std: list[float] = field(default_factory=lambda: [0.0005, 0.0005, 0.0002])
+
+    def validate(self):
+        for index, value in enumerate(require_length("noise_std", self.noise_std, 3)):
+            require_positive(f"noise_std[{index}]", value)
+        return self
+
+    def add_to(self, builder, scenario, signals, observer, scene_graph):
+        sensor = builder.AddNamedSystem("position_sensor", SampledPositionSensor(
+            scenario.environment.nominal_position, scenario.contact_normal,
+            period=scenario.sensing.measurement_period, noise_std=self.noise_std,
+            seed=scenario.seed))
+        builder.Connect(signals.environment_state, sensor.get_environment_state_input_port())
+        return MeasurementParts({name: sensor.GetOutputPort(name) for name in PORT_NAMES})

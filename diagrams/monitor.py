@@ -1,0 +1,106 @@
+"""What a run watches at every integrator step: the contact, the sane envelope and the progress.
+
+:class:`RunMonitor` is given to ``Simulator.set_monitor``, which calls it after initialisation and
+after every integration step. It reads the diagram's exported ``contact_force`` and
+``environment_state`` outputs, so its figures do not depend on how often the log samples:
+
+- the peak contact force and when it happened, over every step;
+- the contacts and losses of contact (a loss: the force returns to zero after being positive),
+  counted on every step, so a loss shorter than the log period counts;
+- divergence: a workpiece more than ``max_displacement`` from rest, a force above ``max_force``
+  or a number that is not finite stops the run early (``EventStatus.ReachedTermination``) and
+  says which signal left the envelope;
+- a progress bar (tqdm) while the run advances, when asked for.
+"""
+
+import math
+from dataclasses import dataclass, field
+
+from pydrake.systems.framework import EventStatus
+
+# The sane envelope of a contact transition: beyond it the run has diverged.
+MAX_DISPLACEMENT = 0.2    # m, the workpiece from rest
+MAX_FORCE = 1.0e4         # N
+
+
+@dataclass
+class ContactRecord:
+    """The contact as seen at every integrator step."""
+
+    peak_force: float = 0.0
+    peak_time: float = None
+    first_contact_time: float = None
+    contact_losses: int = 0
+    steps: int = 0
+    in_contact: bool = False
+    diverged: bool = False
+    diverged_signal: str = None
+    diverged_time: float = None
+    contact_intervals: list = field(default_factory=list)
+
+
+class RunMonitor:
+    """Called by the Simulator after every step; see the module docstring."""
+
+    def __init__(self, diagram, duration, progress=False, max_displacement=MAX_DISPLACEMENT,
+                 max_force=MAX_FORCE):
+        self._diagram = diagram
+        self._force = diagram.GetOutputPort("contact_force")
+        self._environment = diagram.GetOutputPort("environment_state")
+        self._tool = diagram.GetOutputPort("tool_state")
+        self.duration = float(duration)
+        self.max_displacement = float(max_displacement)
+        self.max_force = float(max_force)
+        self.record = ContactRecord()
+        self._bar = None
+        if progress:
+            from tqdm import tqdm
+            self._bar = tqdm(total=round(self.duration, 6), unit="s sim", leave=True,
+                             bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s sim "
+                                        "[{elapsed}<{remaining}]")
+        self._shown = 0.0
+
+    def __call__(self, context):
+        record = self.record
+        t = context.get_time()
+        force = float(self._force.Eval(context)[0])
+        z1, z2 = self._environment.Eval(context)
+        z3, z4 = self._tool.Eval(context)
+        record.steps += 1
+        if force > record.peak_force:
+            record.peak_force, record.peak_time = force, t
+        touching = force > 0.0
+        if touching and not record.in_contact:
+            if record.first_contact_time is None:
+                record.first_contact_time = t
+            record.contact_intervals.append([t, None])
+        elif record.in_contact and not touching:
+            record.contact_losses += 1
+            record.contact_intervals[-1][1] = t
+        record.in_contact = touching
+        if self._bar is not None and (t - self._shown >= 0.01 * self.duration
+                                      or t >= self.duration):
+            self._bar.update(round(t - self._shown, 6))
+            self._shown = t
+        signal = self._left_envelope(force, (z1, z2, z3, z4))
+        if signal is not None:
+            record.diverged, record.diverged_signal, record.diverged_time = True, signal, t
+            return EventStatus.ReachedTermination(
+                self._diagram, f"{signal} left the sane envelope at t = {t:.4f} s")
+        return EventStatus.Succeeded()
+
+    def _left_envelope(self, force, state):
+        names = ("z1", "z2", "z3", "z4")
+        for name, value in zip(("contact_force",) + names, (force,) + tuple(state)):
+            if not math.isfinite(value):
+                return name
+        if abs(state[0]) > self.max_displacement:
+            return "z1"
+        if force > self.max_force:
+            return "contact_force"
+        return None
+
+    def close(self):
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
