@@ -5,14 +5,17 @@ from __future__ import annotations
 
 import argparse
 import shutil
+import signal
 import subprocess
 import sys
-import time
 import warnings
 from pathlib import Path
 
 from diagrams.results import write_atomically
+from diagrams.run_folder import OutputFolderError, RunFolder
 from diagrams.scenario import ScenarioError, load_scenario
+from diagrams.scenario_yaml import dump_document
+from systems.parameters import ParameterError
 
 
 class SimulationError(RuntimeError):
@@ -81,70 +84,84 @@ def write_graph(diagram, directory: Path):
     return paths
 
 
-def run(args) -> int:
-    from diagrams.contact_transition import build_diagram, simulate, vision_frame
-    from diagrams import plots
+# What a run may write into its folder.
+OUTPUT_NAMES = ("positions.png", "force.png", "lyapunov.png", "vision.png", "metrics.json",
+                "log.csv", "log.npz", "recording.html", "diagram.dot", "diagram.png",
+                "scenario.yaml")
 
-    scenario = load_scenario(args.scenario, _parse_overrides(args.overrides))
-    out = Path(args.out) if args.out else Path("out") / scenario.name
+
+def build(scenario, meshcat=None):
+    """The scenario's diagram; a parameter a system rejects is reported as a scenario error."""
+    from diagrams.contact_transition import build_diagram
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise ScenarioError(f"--out {out}: cannot create the folder ({error.strerror})") from None
-    meshcat = _start_meshcat()
-    if args.meshcat and meshcat is not None:
-        print(f"meshcat: {meshcat.web_url()}")
-    try:
-        built = build_diagram(scenario, meshcat=meshcat)
+        return build_diagram(scenario, meshcat=meshcat)
+    except ParameterError as error:
+        raise ScenarioError(str(error)) from None
     except ValueError as error:  # a system rejected a parameter the scenario passed to it
-        raise ScenarioError(f"scenario {scenario.name}: {error}") from None
-    frames = {}
-    # A diverging run is reported as one line below; numpy's overflow warnings would add more.
+        raise ScenarioError(f"scenario {scenario.name}: {' '.join(str(error).split())}") from None
+
+
+def run_simulation(scenario, built, progress=False, at_end=None):
+    """simulate(), with a failure of the simulation itself as one SimulationError line."""
+    from diagrams.contact_transition import simulate
+    # A diverging run is reported as one line; numpy's overflow warnings would add more.
     warnings.simplefilter("ignore", RuntimeWarning)
     try:
-        result = simulate(scenario, progress=not args.quiet, built=built,
-                          at_end=lambda b, context: frames.update(vision=vision_frame(b, context)))
+        return simulate(scenario, progress=progress, built=built, at_end=at_end)
     except (RuntimeError, ArithmeticError) as error:
         message = " ".join(str(error).split())
         raise SimulationError(f"scenario {scenario.name}: the simulation failed: {message}") from None
-    written_since = time.time()
-    paths = result.save(out)
-    if frames.get("vision") is not None:
-        plots.save_image(frames["vision"], out / "vision.png")
-    if meshcat is not None:
-        html = meshcat.StaticHtml()
-        write_atomically(out / "recording.html", lambda p: Path(p).write_text(html))
-    else:
-        print("meshcat unavailable: no recording written", file=sys.stderr)
-    plots.plot_positions(result, out / "positions.png",
-                         show_estimate=scenario.sensing.estimate == "observer")
-    plots.plot_force(result, out / "force.png", max_force=scenario.damping.max_force,
-                     stationary_force=result.stationary_force or None)
-    if "lyapunov" in result.extra:
-        plots.plot_lyapunov(result, out / "lyapunov.png")
-    paths.update(write_graph(built.diagram, out))
-    _remove_stale_outputs(out, written_since)
+
+
+def write_scenario(scenario, path):
+    """The resolved scenario (every field, after the overrides): ``run`` on it repeats the run."""
+    header = (f"# The resolved scenario {scenario.name!r}: every field, as the run used it.\n"
+              f"# active-damping run {path.name} repeats the run.\n")
+    text = dump_document(scenario.resolved_document(), header)
+    write_atomically(path, lambda p: Path(p).write_text(text))
+
+
+def run(args) -> int:
+    from diagrams import plots
+    from diagrams.contact_transition import vision_frame
+
+    scenario = load_scenario(args.scenario, _parse_overrides(args.overrides))
+    folder = RunFolder(Path(args.out) if args.out else Path("out") / scenario.name, OUTPUT_NAMES)
+    out = folder.prepare()
+    try:
+        meshcat = _start_meshcat()
+        if args.meshcat and meshcat is not None:
+            print(f"meshcat: {meshcat.web_url()}")
+        built = build(scenario, meshcat=meshcat)
+        frames = {}
+        result = run_simulation(
+            scenario, built, progress=not args.quiet,
+            at_end=lambda b, context: frames.update(vision=vision_frame(b, context)))
+        result.save(out)
+        write_scenario(scenario, out / "scenario.yaml")
+        if frames.get("vision") is not None:
+            plots.save_image(frames["vision"], out / "vision.png")
+        if meshcat is not None:
+            html = meshcat.StaticHtml()
+            write_atomically(out / "recording.html", lambda p: Path(p).write_text(html))
+        else:
+            print("meshcat unavailable: no recording written", file=sys.stderr)
+        plots.plot_positions(result, out / "positions.png",
+                             show_estimate=scenario.sensing.estimate == "observer")
+        plots.plot_force(result, out / "force.png", max_force=scenario.damping.max_force,
+                         stationary_force=result.stationary_force or None)
+        if "lyapunov" in result.extra:
+            plots.plot_lyapunov(result, out / "lyapunov.png")
+        write_graph(built.diagram, out)
+        folder.commit()
+    finally:
+        folder.abandon()
     print(f"scenario {scenario.name}: {scenario.description}")
     print(metrics_table(result.metrics()))
-    print(f"outputs in {out}/")
+    print(f"outputs in {folder.path}/")
     if args.meshcat and meshcat is not None and sys.stdin.isatty():
         input(f"meshcat at {meshcat.web_url()} shows the recording; press Enter to quit ")
     return 0
-
-
-# What a run may write.
-OUTPUT_NAMES = ("positions.png", "force.png", "lyapunov.png", "vision.png", "metrics.json",
-                "log.csv", "log.npz", "recording.html", "diagram.dot", "diagram.png")
-
-
-def _remove_stale_outputs(out: Path, written_since):
-    """Removes outputs an earlier run left in ``out`` (older than ``written_since``, a time.time()
-    taken before this run wrote anything) that this run did not write again, so that a folder
-    always holds one run."""
-    for name in OUTPUT_NAMES:
-        path = out / name
-        if path.exists() and path.stat().st_mtime < written_since:
-            path.unlink()
 
 
 def _start_meshcat():
@@ -161,12 +178,28 @@ def _start_meshcat():
         return None
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv=None) -> int:
+    # SIGTERM ends a run like Ctrl-C: one line, the earlier outputs left whole.
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        return _main(argv)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv) -> int:
     try:
         args = _parser().parse_args(argv)
         if args.command == "run":
             return run(args)
     except (ScenarioError, SimulationError) as error:
+        print(f"active-damping: {error}", file=sys.stderr)
+        return 2
+    except OutputFolderError as error:
         print(f"active-damping: {error}", file=sys.stderr)
         return 2
     except OSError as error:

@@ -12,6 +12,7 @@ where the controller has them); logging and the run monitor read those.
 """
 
 import time as wall_clock
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,6 +30,7 @@ from systems.contact import ContactForce
 from systems.environment import LumpedMassEnvironment
 from systems.force_sensor import ForceSensor
 from systems.observer import MultiRateKalmanObserver
+from systems.parameters import ParameterError
 from systems.vision import draw_tracking
 from systems.visualization import ContactForceArrow, ToolMarker
 from systems.workpiece import WorkpieceGeometry
@@ -124,6 +126,15 @@ def _add_scene(builder, s: Scenario, scene_graph, tool: ToolParts, environment_s
     return visualizer
 
 
+@contextmanager
+def _named(field_name):
+    """A part's ParameterError, named from the scenario's top (``tool.arm.model``)."""
+    try:
+        yield
+    except ParameterError as error:
+        raise error.within(field_name) from None
+
+
 def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     """Wires the scenario's systems into a Diagram; with ``meshcat``, also the visualisation."""
     s = scenario
@@ -134,7 +145,8 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     contact = builder.AddNamedSystem("contact", ContactForce(s.contact.build()))
     environment_state = environment.get_contact_point_state_output_port()
     contact_force = contact.get_contact_force_output_port()
-    tool = s.tool.add_to(builder, s, None)
+    with _named("tool"):
+        tool = s.tool.add_to(builder, s, None)
     builder.Connect(environment_state, contact.get_environment_state_input_port())
     builder.Connect(tool.tool_state, contact.get_tool_state_input_port())
     builder.Connect(contact_force, environment.get_contact_force_input_port())
@@ -167,13 +179,15 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     measurement = MeasurementParts()
     if with_observer:
         observer = _add_observer(builder, s, force_sample)
-        measurement = s.sensing.measurement.add_to(builder, s, signals, observer, scene_graph)
+        with _named("sensing.measurement"):
+            measurement = s.sensing.measurement.add_to(builder, s, signals, observer, scene_graph)
         for name, port in measurement.ports.items():
             builder.Connect(port, observer.GetInputPort(name))
         signals.estimated_environment_state = observer.get_environment_state_output_port()
         signals.workpiece_position = observer.get_workpiece_position_output_port()
 
-    controller = s.controller.add_to(builder, s, signals)
+    with _named("controller"):
+        controller = s.controller.add_to(builder, s, signals)
     builder.Connect(controller.tool_acceleration, tool.tool_acceleration)
     if tool.measured_force is not None:
         # Force feed-forward from the sensor.

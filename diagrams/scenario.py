@@ -137,13 +137,16 @@ class SensingConfig:
 class SimulationConfig:
     """How long and how finely to simulate: Drake's integrator ``integrator`` (a name of
     ``pydrake.systems.analysis.GetIntegrationSchemes()``) at ``accuracy`` with steps of at most
-    ``max_step`` s; signals logged every ``log_period`` s."""
+    ``max_step`` s; signals logged every ``log_period`` s. A run shorter than the controller's
+    start time needs ``approach_only: true``."""
 
     duration: float = 6.0
     log_period: float = 0.001
     integrator: str = "runge_kutta3"
     accuracy: float = 1.0e-6
     max_step: float = 0.004
+    # A run that ends before the controller's damping law starts must say that it is meant.
+    approach_only: bool = False
 
     def validate(self):
         for name in ("duration", "log_period", "accuracy", "max_step"):
@@ -260,6 +263,18 @@ def validate(s: Scenario) -> None:
         raise ScenarioError(f"contact_normal: must be a unit vector, its norm is {norm:.6g}")
     _validate_parts(s, "")
     _validate_timings(s)
+    start = getattr(s.controller, "start_time", None)
+    if start is not None and not start < s.simulation.duration and not s.simulation.approach_only:
+        raise ScenarioError(
+            f"controller.start_time: the damping law would start at {start:g} s, after the end of "
+            f"the run (simulation.duration {s.simulation.duration:g} s); set "
+            f"simulation.approach_only: true for a run of the approach alone")
+    penetration = s.tool.initial_z3 - s.environment.initial_state[0]
+    if penetration >= 0 and not s.tool.start_in_contact:
+        raise ScenarioError(
+            f"tool.initial_z3: the tool would start {penetration * 1e3:.3g} mm inside the "
+            f"workpiece (z3 = {s.tool.initial_z3:g} m, z1 = {s.environment.initial_state[0]:g} m); "
+            f"start it outside, or set tool.start_in_contact: true")
     # The controller's own consistency with the model and damping (e.g. the damping function's
     # pieces, the stationary force below the limit) is checked by making its parts.
     try:

@@ -20,10 +20,12 @@ from systems.tool import DoubleIntegratorTool
 @dataclass
 class ToolConfig:
     """A tool whose tip starts at z3 = ``initial_z3`` (m) moving at ``initial_z4`` (m/s) along the
-    contact normal."""
+    contact normal; outside the workpiece (z3 < z1) unless ``start_in_contact``."""
 
     initial_z3: float = -0.05
     initial_z4: float = 0.0
+    # A tool that starts pressed into the workpiece is refused unless this says it is meant.
+    start_in_contact: bool = False
 
     def validate(self):
         require_finite("initial_z3", self.initial_z3)

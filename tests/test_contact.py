@@ -8,12 +8,20 @@ MODELS = [LinearContact(10000.0), SmoothLinearContact(20000.0, 0.0005),
 DELTA = np.linspace(-0.01, 0.01, 4001)
 
 
+def stiffness_bound(model, largest_delta):
+    """K-bar of property (10): the spring's stiffness, or for Hertz the stiffness at the largest
+    penetration of the range (K grows with delta)."""
+    if isinstance(model, HertzContact):
+        return model.coefficient * largest_delta ** (model.exponent - 1.0)
+    return model.stiffness_value
+
+
 @pytest.mark.parametrize("model", MODELS, ids=repr)
 def test_properties_8_to_11(model):
     K = model.stiffness(DELTA)
     assert np.all(K >= 0)                                      # (8)
     assert np.all(K[DELTA < 0] == 0)                           # (9)
-    assert np.all(np.isfinite(K)) and K.max() < np.inf         # (10) on the range
+    assert np.all(K <= stiffness_bound(model, DELTA.max()))    # (10) on the range
     slope = model.force_derivative(DELTA[DELTA > 0])
     assert np.all(slope > 0)                                   # (11)
     force = model.force(DELTA)
@@ -81,3 +89,11 @@ def test_scalar_and_array_paths_agree(model):
                                model.stiffness_derivative(delta), rtol=1e-12)
     np.testing.assert_allclose([model.inverse(f) for f in forces], model.inverse(forces),
                                rtol=1e-9, atol=1e-15)
+
+
+def test_reference_stiffness():
+    assert LinearContact(10000.0).reference_stiffness() == 10000.0
+    assert SmoothLinearContact(20000.0, 0.001).reference_stiffness() == 20000.0
+    hertz = HertzContact(1.0e6, 1.5)
+    # The secant at 1 mm: the force there over the penetration.
+    assert hertz.reference_stiffness() == pytest.approx(hertz.force(1e-3) / 1e-3)

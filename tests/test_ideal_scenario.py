@@ -37,7 +37,8 @@ def test_cli_writes_every_output(tmp_path, capsys):
     log = np.load(out / "log.npz")
     assert log["time"][-1] == pytest.approx(0.3)
     assert "peak_force" in capsys.readouterr().out
-    assert not list(out.glob(".*"))   # no temporary files left behind
+    # No temporary files left behind: only the manifest of the files the run wrote.
+    assert [p.name for p in out.glob(".*")] == [".active-damping-run.json"]
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -63,7 +63,7 @@ def test_the_paper_diagram_renders_in_the_background_and_tracks_from_the_capture
 def test_a_built_paper_diagram_runs_twice_with_the_same_result():
     """simulate() releases the background camera's worker at the end; the next run starts a new
     one and reproduces the first run exactly."""
-    scenario = load_scenario("paper", {"simulation.duration": 0.3})
+    scenario = load_scenario("paper", {"simulation.duration": 0.3, "simulation.approach_only": True})
     built = build_diagram(scenario)
     first = simulate(scenario, built=built)
     second = simulate(scenario, built=built)
@@ -76,7 +76,7 @@ def test_the_late_tracker_starts_from_the_estimate_for_the_capture_instant():
     """While the box swings at up to 0.28 m/s, the prior the tracker reads 38 ms after a capture
     is the observer's estimate of the box at the capture, not at the time of reading (4-10 mm
     away) nor one step after the capture."""
-    scenario = load_scenario("paper", {"simulation.duration": 1.0})
+    scenario = load_scenario("paper", {"simulation.duration": 1.0, "simulation.approach_only": True})
     built = build_diagram(scenario)
     simulator = Simulator(built.diagram)
     context = simulator.get_mutable_context()
@@ -113,7 +113,8 @@ def test_the_tracker_measures_the_capture_in_both_arrangements():
 
 def test_cli_paper_run_writes_every_output(tmp_path, capsys):
     out = tmp_path / "paper"
-    code = main(["run", "paper", "--out", str(out), "--quiet", "--set", "simulation.duration=0.3"])
+    code = main(["run", "paper", "--out", str(out), "--quiet", "--set", "simulation.duration=0.3",
+                 "--set", "simulation.approach_only=true"])
     assert code == 0
     for name in ("positions.png", "force.png", "vision.png", "metrics.json", "log.csv",
                  "log.npz", "diagram.dot", "recording.html"):

@@ -1,4 +1,4 @@
-"""A short run of every shipped scenario, through the one entry point."""
+"""A short run of every shipped scenario, through the one entry point, and its wiring."""
 
 import numpy as np
 import pytest
@@ -11,26 +11,56 @@ NAMES = sorted(p.stem for p in SCENARIO_DIRECTORY.glob("*.yaml"))
 
 @pytest.mark.parametrize("name", NAMES)
 def test_short_run(name):
-    scenario = load_scenario(name, {"simulation.duration": 0.24})
+    scenario = load_scenario(name, {"simulation.duration": 0.24,
+                                    "simulation.approach_only": True})
     result = simulate(scenario)
     expected = int(round(0.24 / scenario.simulation.log_period)) + 1
     assert result.time.size == expected
     assert result.time[-1] == pytest.approx(0.24)
-    for signal in (result.z1, result.z2, result.z3, result.z4, result.contact_force,
-                   result.z1_estimate):
-        assert signal.shape == result.time.shape
-        assert np.all(np.isfinite(signal))
-    # The environment starts where the scenario puts it and the tool hovers short of it.
-    assert result.z1[0] == pytest.approx(scenario.environment.initial_state[0], abs=1e-9)
+    # The logged force is the scenario's true contact law at the logged states.
+    true_contact = scenario.contact.build()
+    np.testing.assert_allclose(result.contact_force, true_contact.force(result.z3 - result.z1),
+                               rtol=1e-9, atol=1e-9)
+    # The environment starts where the scenario puts it and moves as its model says at first:
+    # m z1'' = -k z1 (no contact, no velocity) at t = 0.
+    z1_0 = scenario.environment.initial_state[0]
+    assert result.z1[0] == pytest.approx(z1_0, abs=1e-9)
     assert result.z3[0] == pytest.approx(scenario.tool.initial_z3, abs=1e-6)
-    metrics = result.metrics()
-    assert metrics["peak_force"] >= 0.0
+    e = scenario.environment
+    dt = result.time[1] - result.time[0]
+    acceleration = -e.stiffnesses[0] / e.masses[0] * z1_0
+    assert result.z2[1] == pytest.approx(acceleration * dt, rel=0.05)
+    # The monitor saw every integrator step, at least as many as the log has samples.
+    assert result.contact.steps >= result.time.size - 1
+    assert result.contact.peak_force >= result.contact_force.max()
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_diagram_ports_are_named(name):
+def test_diagram_wiring(name):
     built = build_diagram(load_scenario(name))
-    names = {built.diagram.GetSubsystemByName(n).get_name()
-             for n in ("environment", "contact", "controller")}
-    assert names == {"environment", "contact", "controller"}
-    assert "contact_force" in built.diagram.GetGraphvizString()
+    diagram = built.diagram
+    connections = diagram.connection_map()
+    contact = diagram.GetSubsystemByName("contact")
+    environment = diagram.GetSubsystemByName("environment")
+    controller = built.controller.system
+
+    def source(system, port_name):
+        port = system.GetInputPort(port_name)
+        return connections[(system, port.get_index())]
+
+    # The contact force drives the environment; the contact reads both states.
+    assert source(environment, "contact_force") == (contact, contact.GetOutputPort(
+        "contact_force").get_index())
+    assert source(contact, "environment_state")[0] is environment
+    # The controller's command reaches the tool (the ideal tool or the arm's inner loop).
+    tool_input = built.tool.tool_acceleration
+    command = controller.GetOutputPort("tool_acceleration")
+    assert connections[(tool_input.get_system(), tool_input.get_index())] == (
+        controller, command.get_index())
+    # Logging and the run monitor read these exported outputs.
+    for output in ("environment_state", "tool_state", "contact_force", "measured_force",
+                   "estimated_environment_state"):
+        assert diagram.HasOutputPort(output), output
+    # With an observer, the controller sees the estimate; without one, the truth.
+    if built.observer is not None and controller.HasInputPort("estimated_environment_state"):
+        assert source(controller, "estimated_environment_state")[0] is built.observer

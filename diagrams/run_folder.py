@@ -1,0 +1,108 @@
+"""An output folder that holds one whole run and never loses a file the project did not write.
+
+A run writes its files into a staging folder inside the output folder, and only once all of them
+are written moves them into place (:meth:`RunFolder.commit`), with SIGINT and SIGTERM held back for
+the few renames, so an interrupted run leaves the earlier run's files as they were. The folder
+keeps a manifest (``.active-damping-run.json``) of the files the last run wrote: those, and only
+those, may be replaced or removed by the next run. A file of the same name that the manifest does
+not list (a user's own ``force.png``) stops the run before it simulates.
+"""
+
+import json
+import os
+import shutil
+import signal
+import tempfile
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+MANIFEST = ".active-damping-run.json"
+_STAGING_PREFIX = ".active-damping-staging-"
+
+
+class OutputFolderError(OSError):
+    """The output folder cannot take this run; the message says why in one line."""
+
+
+@contextmanager
+def signals_held():
+    """SIGINT and SIGTERM wait until the block is done (POSIX), so it runs whole."""
+    held = {signal.SIGINT, signal.SIGTERM}
+    try:
+        previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    except (AttributeError, ValueError):  # no signal masks here: run the block as it is
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+class RunFolder:
+    """The output folder ``path`` of a command that may write the files named ``names``."""
+
+    def __init__(self, path, names):
+        self.path = Path(path)
+        self.names = tuple(names)
+        self.staging = None
+
+    def previous_files(self) -> set:
+        """The files the last run into this folder wrote (from its manifest)."""
+        try:
+            manifest = json.loads((self.path / MANIFEST).read_text())
+            return set(manifest.get("files", []))
+        except (OSError, ValueError, AttributeError):
+            return set()
+
+    def prepare(self) -> Path:
+        """Checks that the folder can take the run and makes the staging folder; call before the
+        run's work, so that a folder that cannot be written is found at once."""
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise OutputFolderError(f"--out {self.path}: cannot create the folder "
+                                    f"({error.strerror})") from None
+        ours = self.previous_files()
+        foreign = [name for name in self.names
+                   if (self.path / name).exists() and name not in ours]
+        if foreign:
+            raise OutputFolderError(
+                f"--out {self.path}: holds {', '.join(foreign)}, which no earlier run wrote; "
+                f"choose another folder (a run never replaces a file it did not write)")
+        for stale in self.path.glob(_STAGING_PREFIX + "*"):
+            shutil.rmtree(stale, ignore_errors=True)   # left by a run that was killed
+        try:
+            self.staging = Path(tempfile.mkdtemp(prefix=_STAGING_PREFIX, dir=self.path))
+        except OSError as error:
+            raise OutputFolderError(f"--out {self.path}: cannot write there "
+                                    f"({error.strerror})") from None
+        return self.staging
+
+    def commit(self):
+        """Moves the staged files into the folder and removes the earlier run's files this run
+        did not write again; records the new manifest."""
+        written = sorted(p.name for p in self.staging.iterdir() if p.name in self.names)
+        unexpected = sorted(p.name for p in self.staging.iterdir() if p.name not in self.names)
+        if unexpected:
+            raise OutputFolderError(f"internal: a run wrote undeclared outputs {unexpected}")
+        previous = self.previous_files()
+        manifest = json.dumps({"files": written, "written": time.strftime("%Y-%m-%dT%H:%M:%S")})
+        staged_manifest = self.staging / MANIFEST
+        staged_manifest.write_text(manifest + "\n")
+        with signals_held():
+            for name in written:
+                os.replace(self.staging / name, self.path / name)
+            for name in sorted(previous - set(written)):
+                if name in self.names:
+                    (self.path / name).unlink(missing_ok=True)
+            os.replace(staged_manifest, self.path / MANIFEST)
+        self.abandon()
+        return [self.path / name for name in written]
+
+    def abandon(self):
+        """Removes the staging folder (the folder keeps the earlier run)."""
+        if self.staging is not None:
+            shutil.rmtree(self.staging, ignore_errors=True)
+            self.staging = None
