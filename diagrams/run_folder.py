@@ -27,17 +27,24 @@ class OutputFolderError(OSError):
 
 @contextmanager
 def signals_held():
-    """SIGINT and SIGTERM wait until the block is done (POSIX), so it runs whole."""
-    held = {signal.SIGINT, signal.SIGTERM}
+    """SIGINT and SIGTERM that arrive during the block are held back and delivered after it, so
+    that the block runs whole. (Python runs signal handlers in the main thread between bytecodes;
+    here the handler only notes the signal.)"""
+    held = []
+    names = (signal.SIGINT, signal.SIGTERM)
     try:
-        previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
-    except (AttributeError, ValueError):  # no signal masks here: run the block as it is
+        previous = {number: signal.signal(number, lambda number, frame: held.append(number))
+                    for number in names}
+    except ValueError:  # not the main thread: no handlers to change, run the block as it is
         yield
         return
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+        for number in held[:1]:
+            signal.raise_signal(number)
 
 
 class RunFolder:

@@ -1,0 +1,151 @@
+"""Scenario files: inheritance, typed variants, older field names, the resolved scenario."""
+
+import dataclasses
+from dataclasses import dataclass
+
+import pytest
+
+from diagrams.contacts import CONTACT_MODELS, ContactModelConfig, LinearContactConfig
+from diagrams.controllers import HoverControllerConfig, SwitchedControllerConfig
+from diagrams.measurements import SyntheticMeasurementConfig
+from diagrams.scenario import ScenarioError, load_scenario, scenario_from_data
+from diagrams.scenario_yaml import dump_document
+from systems.contact import LinearContact
+
+
+def test_a_variant_states_only_what_differs_from_its_base():
+    paper = load_scenario("paper")
+    synthetic = load_scenario("paper_synthetic")
+    assert isinstance(synthetic.sensing.measurement, SyntheticMeasurementConfig)
+    # Everything else is the paper's.
+    for name in ("environment", "contact", "model", "damping", "controller", "tool"):
+        assert getattr(synthetic, name) == getattr(paper, name), name
+    assert synthetic.sensing.observer == paper.sensing.observer
+    undamped = load_scenario("paper_undamped")
+    assert isinstance(undamped.controller, HoverControllerConfig)
+    # The fields the hover law shares with the switched law come from the base.
+    assert undamped.controller.hover_z3 == paper.controller.hover_z3
+
+
+def test_a_user_file_inherits_from_a_shipped_scenario(tmp_path):
+    mine = tmp_path / "heavy.yaml"
+    mine.write_text("base: paper_synthetic\ndescription: a heavier box\n"
+                    "environment:\n  masses: [12.0]\n")
+    scenario = load_scenario(mine)
+    assert scenario.name == "heavy"
+    assert scenario.environment.masses == [12.0]
+    assert scenario.environment.stiffnesses == [2000.0]
+    assert isinstance(scenario.sensing.measurement, SyntheticMeasurementConfig)
+    nested = tmp_path / "heavier.yaml"
+    nested.write_text("base: heavy.yaml\nenvironment:\n  masses: [13.0]\n")
+    assert load_scenario(nested).environment.masses == [13.0]
+
+
+def test_inheritance_in_a_circle_is_refused(tmp_path):
+    (tmp_path / "a.yaml").write_text("base: b.yaml\n")
+    (tmp_path / "b.yaml").write_text("base: a.yaml\n")
+    with pytest.raises(ScenarioError, match="inherit in a circle"):
+        load_scenario(tmp_path / "a.yaml")
+
+
+def test_changing_a_variant_type_keeps_the_shared_fields_and_drops_the_others():
+    # The paper's switched law has approach_speed and stationary_force; the hover law does not.
+    scenario = load_scenario("paper", {"controller.type": "hover"})
+    assert isinstance(scenario.controller, HoverControllerConfig)
+    assert scenario.controller.hover_z3 == -0.05
+    # Back to the switched law with a field of its own, in one layer of overrides.
+    scenario = load_scenario("paper_undamped", {"controller.type": "switched",
+                                                "controller.stationary_force": 12.0})
+    assert isinstance(scenario.controller, SwitchedControllerConfig)
+    assert scenario.controller.stationary_force == 12.0
+    # A type given by its name alone.
+    assert isinstance(load_scenario("paper", {"sensing.measurement": "synthetic"})
+                      .sensing.measurement, SyntheticMeasurementConfig)
+
+
+def test_a_field_of_another_variant_is_unknown():
+    with pytest.raises(ScenarioError, match="controller.approach_speed: unknown field"):
+        load_scenario("ideal", {"controller.approach_speed": 0.05})
+    with pytest.raises(ScenarioError, match="contact.transition: unknown field"):
+        load_scenario("paper", {"contact.transition": 0.001})
+
+
+@pytest.mark.parametrize("old, new, value, read", [
+    ("controller.kind", "controller.type", "hover", lambda s: type(s.controller).type_name),
+    ("contact.model", "contact.type", "hertz", lambda s: type(s.contact).type_name),
+    ("sensing.camera.noise_sigma", "sensing.measurement.camera.noise_sigma", 4.0,
+     lambda s: s.sensing.measurement.camera.noise_sigma),
+    ("sensing.tracking_offset", "sensing.measurement.tracking_offset", 0.002,
+     lambda s: s.sensing.measurement.tracking_offset),
+])
+def test_older_field_names_still_work(old, new, value, read):
+    assert read(load_scenario("paper", {old: value})) == read(load_scenario("paper", {new: value}))
+    assert read(load_scenario("paper", {old: value})) == value
+
+
+def test_older_names_in_a_file(tmp_path):
+    old = tmp_path / "old.yaml"
+    old.write_text("base: paper\nsensing:\n  measurement: synthetic\n"
+                   "  synthetic_noise_std: [0.001, 0.001, 0.0003]\ncontroller:\n  kind: none\n")
+    scenario = load_scenario(old)
+    assert scenario.sensing.measurement.noise_std == [0.001, 0.001, 0.0003]
+    assert isinstance(scenario.controller, HoverControllerConfig)
+
+
+def test_the_resolved_scenario_loads_back_to_the_same_tree(tmp_path):
+    for name, overrides in (("paper", {"seed": 3, "environment.masses": [11.0]}),
+                            ("paper_synthetic", {}), ("arm_ideal", {}), ("ideal", {})):
+        scenario = load_scenario(name, overrides)
+        path = tmp_path / f"{name}.yaml"
+        path.write_text(dump_document(scenario.resolved_document()))
+        assert load_scenario(path) == scenario
+
+
+def test_a_registered_variant_is_usable_at_once():
+    """Adding a contact model is one config class and one registration."""
+
+    @CONTACT_MODELS.register("doubled_linear")
+    @dataclass
+    class DoubledLinearConfig(ContactModelConfig):
+        stiffness: float = 5000.0
+
+        def build(self):
+            return LinearContact(2.0 * self.stiffness)
+
+    scenario = load_scenario("ideal", {"contact.type": "doubled_linear", "contact.stiffness": 4e3})
+    assert isinstance(scenario.contact, DoubledLinearConfig)
+    assert scenario.contact.build().stiffness(0.001) == 8000.0
+    # An unknown type is never a fallback.
+    with pytest.raises(ScenarioError, match="unknown contact model type 'quadratic'"):
+        load_scenario("ideal", {"contact.type": "quadratic"})
+    CONTACT_MODELS._classes.pop("doubled_linear")
+    CONTACT_MODELS._retype_slots()
+
+
+def test_the_system_defaults_are_the_scenario_defaults():
+    """One source per parameter: a default config and a system made without arguments agree."""
+    from systems.backstepping import HoverLaw, HoverParameters, SwitchedDampingParameters
+    from systems.controller import SwitchedDampingController
+    from systems.damping import DampingFunction, DampingParameters
+    from systems.observer import MultiRateKalmanObserver, ObserverParameters
+
+    h = DampingFunction(10000.0)
+    assert dataclasses.asdict(h.parameters) == dataclasses.asdict(DampingParameters())
+    controller = SwitchedDampingController(10.0, 2000.0, 6.0, LinearContact(1e4), h)
+    defaults = SwitchedDampingParameters()
+    assert controller.law.approach_speed == defaults.approach_speed
+    assert controller.control_period == defaults.control_period
+    assert controller.start_time == defaults.start_time
+    hover = HoverLaw()
+    assert (hover.position, hover.stiffness, hover.damping) == dataclasses.astuple(
+        HoverParameters())
+    observer = MultiRateKalmanObserver(10.0, 2000.0, 6.0, [1.0, 0.0, 0.2])
+    assert observer.filter.prediction_period == ObserverParameters().prediction_period
+    assert observer.model.force_noise_density == ObserverParameters().force_noise_density
+
+
+def test_scenario_from_data_names_the_field():
+    with pytest.raises(ScenarioError, match="environment.masses: expected a list"):
+        scenario_from_data({"environment": {"masses": 3.0}})
+    scenario = scenario_from_data({"contact": {"type": "linear", "stiffness": 5e3}})
+    assert scenario.contact == LinearContactConfig(stiffness=5e3)
