@@ -1,4 +1,4 @@
-"""The paper scenario's figures (DESIGN.md "Quality figures") over several phases of the oscillation
+"""The paper scenario's figures  over several phases of the oscillation
 at which the damping controller starts, and the cost of a run.
 
     .venv/bin/python benchmarks/paper_benchmark.py [--scenario paper] [--starts 2.0 2.1 ...]

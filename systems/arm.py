@@ -52,8 +52,8 @@ class TaskSpaceGains:
 class ToolKinematics(LeafSystem):
     """The arm's tool tip, seen along the contact normal and in the world.
 
-    ``tool_state`` = [z3, z4] with z3 = n . (p_WT - surface_origin), z4 = n . v_WT (DESIGN.md:
-    z3 = 0 on the resting contact surface, positive into the environment). ``tool_position`` and
+    ``tool_state`` = [z3, z4] with z3 = n . (p_WT - surface_origin), z4 = n . v_WT (z3 = 0 on the
+    resting contact surface, positive into the environment). ``tool_position`` and
     ``tool_velocity`` are the tip's world position and velocity, ``tool_pitch`` the tool's pitch
     angle (0: pointing straight down for the arm in models/arm.sdf).
 
@@ -273,7 +273,7 @@ class TaskSpaceFeedbackLinearization(LeafSystem):
 
 class ToolContactSpatialForce(LeafSystem):
     """The scalar contact force f_c as the spatial force the environment applies to the tool:
-    -n f_c at the origin of the tool frame (DESIGN.md: f_c pushes the tool along -n), for the
+    -n f_c at the origin of the tool frame (f_c pushes the tool along -n), for the
     MultibodyPlant's ``applied_spatial_force`` input.
 
     .. pydrake_system::

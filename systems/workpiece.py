@@ -45,8 +45,7 @@ class WorkpieceGeometry(LeafSystem):
 
     The box centre is at ``x_s + contact_normal * z1`` with the fixed
     orientation ``R_WB``, where ``z = [z1, z2]`` is the environment state
-    (DESIGN.md: z1 is the displacement of the contact point along the contact
-    normal). The cube has illustration properties (a plain colour, for meshcat)
+    (z1 is the displacement of the contact point along the contact normal). The cube has illustration properties (a plain colour, for meshcat)
     and perception properties with the texture as ``("phong", "diffuse_map")``
     (for the camera). With ``mount=True`` a fixed base plate and a spring
     column below the box are added for illustration only (the camera does not

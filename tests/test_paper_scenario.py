@@ -1,4 +1,4 @@
-"""The paper's Section V experiment end to end, against the figures DESIGN.md says must hold."""
+"""The paper's Section V experiment end to end, against the figures it must reach."""
 
 import json
 
