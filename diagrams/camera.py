@@ -22,6 +22,7 @@ model (intrinsics, X_WC) is exactly the rendering camera's.
 import dataclasses
 import os
 import re
+import typing
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -73,7 +74,8 @@ class CameraConfig:
     offset: float = 0.0
     # Standard deviation of the Gaussian pixel noise, in grey levels (0-255).
     noise_sigma: float = 8.0
-    seed: int = 1
+    # The image noise's seed; None: derived from the scenario's seed (the usual case).
+    seed: typing.Optional[int] = None
     near: float = 0.05
     far: float = 20.0
     renderer_name: str = "camera_vtk"
@@ -224,7 +226,7 @@ class Camera:
         return self.sensor.color_image_output_port()
 
 
-def add_camera(builder, scene_graph, config=None, name="camera"):
+def add_camera(builder, scene_graph, config=None, name="camera", seed=0):
     """Adds the camera with its image noise (inline: and the capture hold) to ``builder``; returns
     a :class:`Camera`.
 
@@ -244,6 +246,7 @@ def add_camera(builder, scene_graph, config=None, name="camera"):
     ``config.texture_filtering`` goes through :func:`configure_texture_filtering`.
     """
     config = (config or CameraConfig()).validate()
+    noise_seed = seed if config.seed is None else config.seed
     os.environ.setdefault("LP_NUM_THREADS", str((os.cpu_count() or 1) + 1))
     configure_texture_filtering(config.texture_filtering)
     info = config.camera_info()
@@ -252,14 +255,14 @@ def add_camera(builder, scene_graph, config=None, name="camera"):
     color_camera = ColorRenderCamera(core, False)
     X_WC = config.X_WC()
     if config.rendering == "background":
-        noise = GaussianImageNoise(config.noise_sigma, config.seed)
+        noise = GaussianImageNoise(config.noise_sigma, noise_seed)
         sensor = builder.AddNamedSystem(f"{name}_sensor", BackgroundColorCamera(
             scene_graph, X_WC, color_camera, config.period, config.offset, noise=noise))
         builder.Connect(scene_graph.get_query_output_port(), sensor.get_query_object_input_port())
         return Camera(config=config, sensor=sensor, noise=noise, hold=None, X_WC=X_WC,
                       camera_info=info)
     noise = builder.AddNamedSystem(
-        f"{name}_noise", ImageNoise(config.noise_sigma, config.seed))
+        f"{name}_noise", ImageNoise(config.noise_sigma, noise_seed))
     if not scene_graph.HasRenderer(config.renderer_name):
         scene_graph.AddRenderer(config.renderer_name,
                                 MakeRenderEngineVtk(RenderEngineVtkParams()))

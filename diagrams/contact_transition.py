@@ -25,6 +25,7 @@ from diagrams.measurements import tracking_prior
 from diagrams.monitor import RunMonitor
 from diagrams.results import SimulationResult
 from diagrams.scenario import Scenario
+from diagrams.seeds import stream_seed
 from diagrams.signals import ControllerParts, MeasurementParts, Signals, ToolParts
 from systems.contact import ContactForce
 from systems.environment import LumpedMassEnvironment
@@ -154,7 +155,8 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
         builder.Connect(contact_force, tool.contact_force)
 
     force_sensor = builder.AddNamedSystem("force_sensor", ForceSensor(
-        s.sensing.force_period, s.sensing.force_noise, seed=s.seed))
+        s.sensing.force_period, s.sensing.force_noise,
+        seed=stream_seed(s.seed, "force_sensor")))
     builder.Connect(contact_force, force_sensor.get_contact_force_input_port())
     measured_force = force_sensor.get_measured_force_output_port()
     # What the 4 ms observer and controller read at their instants: the sample taken then.

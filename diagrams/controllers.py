@@ -19,7 +19,8 @@ from systems.backstepping import (FullStateParameters, HoverLaw, HoverParameters
                                   SwitchedDampingParameters)
 from systems.controller import (FullStateBacksteppingController, HoverController,
                                 SwitchedDampingController)
-from systems.damping import damping_function_for
+from systems.damping import NoDamping, damping_function_for
+from systems.impedance import ImpedanceController, ImpedanceParameters
 from systems.parameters import ParameterError
 
 
@@ -146,3 +147,48 @@ class HoverControllerConfig(ControllerConfig):
         builder.Connect(signals.tool_state, controller.get_tool_state_input_port())
         return ControllerParts(controller, controller.get_tool_acceleration_output_port(),
                                math.inf, 0.0)
+
+
+@CONTROLLERS.register("force_regulation")
+@dataclass
+class ForceRegulationControllerConfig(SwitchedControllerConfig):
+    """The switched law of Eqs. (55)-(56) with h = 0: the same approach and stationary force,
+    no active damping. The baseline of a force controller that ignores the environment's
+    dynamics."""
+
+    def make_system(self, scenario):
+        m = scenario.model
+        return SwitchedDampingController(
+            m.mass, m.stiffness, m.damping, scenario.model.contact.build(),
+            NoDamping(scenario.damping.max_force), k3=self.k3, k4=self.k4, p3=self.p3,
+            stationary_force=self.stationary_force, control_period=self.control_period,
+            start_time=self.start_time, hover=self.hover_law(), approach_speed=self.approach_speed)
+
+
+@CONTROLLERS.register("impedance")
+@dataclass
+class ImpedanceControllerConfig(ImpedanceParameters, ControllerConfig):
+    """A Cartesian impedance of the tool along the normal (:mod:`systems.impedance`): a
+    spring-damper to a target inside the surface, set for the stationary force, as robot vendors'
+    impedance modes do. The defaults: 1000 N/m, a compliant vendor setting well below the
+    10000 N/m contact so that the impact is soft; 200 N s/m, the damping the method injects for
+    small speeds, so that both add the same damping once the tool moves with the box; 10 kg of
+    apparent mass, which makes the impedance critically damped (D = 2 sqrt(K M))."""
+
+    def validate(self):
+        ControllerConfig.validate(self)
+        ImpedanceParameters.validate(self)
+        return self
+
+    def add_to(self, builder, scenario, signals):
+        parameters = ImpedanceParameters(**{name: getattr(self, name) for name in (
+            "stiffness", "damping", "mass", "stationary_force", "control_period", "start_time")})
+        controller = builder.AddNamedSystem("controller", ImpedanceController(
+            parameters, scenario.model.stiffness, scenario.model.contact.build(),
+            hover=self.hover_law()))
+        builder.Connect(signals.force_sample, controller.get_measured_force_input_port())
+        builder.Connect(signals.tool_state, controller.get_tool_state_input_port())
+        return ControllerParts(
+            controller, controller.get_tool_acceleration_output_port(), self.start_time,
+            self.stationary_force, desired_force=controller.get_desired_force_output_port(),
+            phase=controller.get_phase_output_port())

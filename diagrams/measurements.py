@@ -12,6 +12,7 @@ one: a config dataclass derived from :class:`PositionMeasurementConfig`, registe
 from dataclasses import dataclass, field
 
 from diagrams.camera import CameraConfig, add_camera, make_tracker
+from diagrams.seeds import stream_seed
 from diagrams.signals import MeasurementParts
 from diagrams.variants import new_registry
 from systems.parameters import ParameterError, require_length, require_positive
@@ -91,7 +92,8 @@ class RenderedMeasurementConfig(PositionMeasurementConfig):
         return self
 
     def add_to(self, builder, scenario, signals, observer, scene_graph):
-        camera = add_camera(builder, scene_graph, self.camera)
+        camera = add_camera(builder, scene_graph, self.camera,
+                            seed=stream_seed(scenario.seed, "image_noise"))
         tracker = builder.AddNamedSystem("edge_tracker", EdgeTrackerSystem(
             make_tracker(self.camera, box_size=scenario.environment.box_size),
             period=scenario.sensing.measurement_period, offset=self.tracking_offset))
@@ -120,6 +122,6 @@ class SyntheticMeasurementConfig(PositionMeasurementConfig):
         sensor = builder.AddNamedSystem("position_sensor", SampledPositionSensor(
             scenario.environment.nominal_position, scenario.contact_normal,
             period=scenario.sensing.measurement_period, noise_std=self.noise_std,
-            seed=scenario.seed))
+            seed=stream_seed(scenario.seed, "position_sensor")))
         builder.Connect(signals.environment_state, sensor.get_environment_state_input_port())
         return MeasurementParts({name: sensor.GetOutputPort(name) for name in PORT_NAMES})

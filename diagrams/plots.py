@@ -43,10 +43,38 @@ def plot_positions(result: SimulationResult, path, show_estimate=False):
             "Environment and tool positions", legend="lower right")
 
 
+PHASE_COLOURS = {1.0: ("approach", "#fff3c4"), 2.0: ("contact", "#dff0d8")}
+
+
+def _shade_phases(axis, result: SimulationResult):
+    """Shades the damping law's approach and contact phases (its ``controller_phase`` log)."""
+    phase = result.extra.get("controller_phase")
+    if phase is None:
+        return
+    t = result.time
+    changes = np.flatnonzero(np.diff(phase)) + 1
+    starts = np.concatenate([[0], changes])
+    ends = np.concatenate([changes, [t.size - 1]])
+    labelled = set()
+    for start, end in zip(starts, ends):
+        label, colour = PHASE_COLOURS.get(float(phase[start]), (None, None))
+        if label is None:
+            continue
+        axis.axvspan(t[start], t[end], color=colour, zorder=0, linewidth=0,
+                     label=None if label in labelled else f"{label} phase")
+        labelled.add(label)
+
+
 def plot_force(result: SimulationResult, path, max_force=None, stationary_force=None):
-    """Fig. 4: the contact force f_c, N."""
-    figure, axis = plt.subplots(figsize=(7, 3.2))
+    """Fig. 4: the contact force f_c and the damping law's desired force Psi(delta_d), N, over
+    the law's phases."""
+    figure, axis = plt.subplots(figsize=(7, 3.4))
+    _shade_phases(axis, result)
     axis.plot(result.time, result.contact_force, "k-", linewidth=1.0, label="contact force $f_c$")
+    desired = result.extra.get("desired_force")
+    if desired is not None:
+        axis.step(result.time, desired, where="post", color="tab:red", linewidth=0.9,
+                  label=r"desired force $\Psi(\delta_d)$")
     if not np.allclose(result.measured_force, result.contact_force):
         axis.step(result.time, result.measured_force, where="post", color="tab:orange",
                   linewidth=0.6, alpha=0.8, label="measured force")

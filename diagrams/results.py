@@ -63,13 +63,22 @@ class SimulationResult:
     contact: object = None
 
     def metrics(self) -> dict:
+        """The figures of the transition. The peak force, the first contact and the losses of
+        contact come from the run monitor (every integrator step) when the run had one, so they
+        do not depend on the log's resolution; the rest from the log."""
         t, f = self.time, self.contact_force
-        first = m.first_contact_time(t, f)
+        if self.contact is not None:
+            peak, peak_time = self.contact.peak_force, self.contact.peak_time
+            first, losses = self.contact.first_contact_time, self.contact.contact_losses
+        else:
+            peak, first, losses = m.peak_force(t, f), m.first_contact_time(t, f), m.contact_losses(t, f)
+            peak_time = float(t[np.argmax(f)]) if peak > 0 else None
         settle = m.settling_time(t, self.z1)
         result = {
-            "peak_force": m.peak_force(t, f),
+            "peak_force": peak,
+            "peak_force_time": peak_time,
             "first_contact_time": first,
-            "contact_losses": m.contact_losses(t, f),
+            "contact_losses": losses,
             "settling_time": settle,
             "settling_after_contact": (None if settle is None or first is None
                                        else max(0.0, settle - first)),
@@ -79,6 +88,14 @@ class SimulationResult:
             "estimation_rms": (m.estimation_rms(t, self.z1_estimate, self.z1, start=0.5)
                                if self.has_observer else None),
         }
+        desired = self.extra.get("desired_force")
+        if desired is not None:
+            result["peak_desired_force"] = float(np.max(desired))
+            # The damping law's desired force around the contact-force peak (+-0.1 s): where the
+            # paper sees it limited.
+            result["desired_force_near_peak"] = (
+                None if peak_time is None else
+                float(np.max(desired[np.abs(t - peak_time) <= 0.1], initial=0.0)))
         result.update(self.info)
         return result
 

@@ -233,3 +233,21 @@ def damping_function_for(parameters: DampingParameters, contact_model, stationar
         max_force=parameters.max_force, smoothing_velocity=parameters.smoothing_velocity,
         saturation_blend=parameters.saturation_blend, two_sided=parameters.two_sided,
         release_force=parameters.release_force, saturation=saturation)
+
+
+class NoDamping:
+    """h = 0: no active damping (a force-regulation law with the same structure). ``max_force``
+    (N) is kept for the laws that check their stationary force against it."""
+
+    def __init__(self, max_force=DampingParameters.max_force):
+        self.max_force = require_positive("max_force", max_force)
+        self.two_sided = False
+
+    def value(self, v):
+        return 0.0 * np.asarray(v, dtype=float) if np.ndim(v) else 0.0
+
+    derivative = value
+    second_derivative = value
+
+    def __repr__(self):
+        return f"NoDamping(max_force={self.max_force})"

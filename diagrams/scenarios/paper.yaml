@@ -68,7 +68,6 @@ sensing:
       height: 480
       period: 0.04
       noise_sigma: 8.0
-      seed: 1
   observer:
     prediction_period: 0.004
     measurement_delay: 0.04
