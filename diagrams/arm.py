@@ -16,6 +16,7 @@ from pydrake.geometry import SceneGraph
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.primitives import Saturation
 
 from systems.arm import (
     TaskSpaceFeedbackLinearization,
@@ -105,6 +106,7 @@ class ArmHandles:
     tool_state: object
     tool_position: object
     arm_state: object
+    joint_torque: object = None
 
     def task(self):
         return self.kinematics.task()
@@ -129,7 +131,8 @@ class ArmHandles:
         return q
 
 
-def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_graph=None):
+def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_graph=None,
+            torque_limits=None):
     """Adds the arm to ``builder`` and returns its :class:`ArmHandles`.
 
     Creates a continuous MultibodyPlant (time_step = 0) registered with ``scene_graph`` (a new
@@ -137,7 +140,7 @@ def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_g
     finalises the plant, and sets its default joint positions so that the tip is at z3 =
     ``initial_z3`` on the line through ``surface_origin`` along ``contact_normal``, at rest.
     The plant's ``actuation``, ``applied_spatial_force`` and the kinematics' ``arm_state`` are
-    connected here.
+    connected here; with ``torque_limits`` (N m per joint) the actuation is saturated on the way.
     """
     config.validate()
     normal = np.asarray(contact_normal, dtype=float)
@@ -181,7 +184,14 @@ def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_g
 
     builder.Connect(plant.get_state_output_port(), kinematics.get_arm_state_input_port())
     builder.Connect(plant.get_state_output_port(), feedback.get_arm_state_input_port())
-    builder.Connect(feedback.get_actuation_output_port(), plant.get_actuation_input_port())
+    actuation = feedback.get_actuation_output_port()
+    if torque_limits:
+        # Joint torques the motors cannot exceed (N m): the commanded torque, saturated.
+        limits = np.asarray(torque_limits, dtype=float)
+        saturation = builder.AddNamedSystem("torque_limits", Saturation(-limits, limits))
+        builder.Connect(actuation, saturation.get_input_port())
+        actuation = saturation.get_output_port()
+    builder.Connect(actuation, plant.get_actuation_input_port())
     builder.Connect(adapter.get_spatial_forces_output_port(), plant.get_applied_spatial_force_input_port())
 
     handles = ArmHandles(
@@ -195,7 +205,7 @@ def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_g
         contact_force=adapter.get_contact_force_input_port(),
         tool_state=kinematics.get_tool_state_output_port(),
         tool_position=kinematics.get_tool_position_output_port(),
-        arm_state=plant.get_state_output_port())
+        arm_state=plant.get_state_output_port(), joint_torque=actuation)
     plant.SetDefaultPositions(handles.configuration_for(initial_z3))
     return handles
 

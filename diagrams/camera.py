@@ -299,15 +299,15 @@ def tracker_intrinsics(config=None):
             info.center_y() + RENDER_PRINCIPAL_POINT_OFFSET[1])
 
 
-def make_tracker(config=None, box_size=0.4, R_WB=None, **tracker_options):
+def make_tracker(config=None, box_size=0.4, R_WB=None, X_WC=None, **tracker_options):
     """The BoxEdgeTracker for images of this camera (same intrinsics, as
-    rendered, and X_WC)."""
+    rendered, and X_WC unless ``X_WC`` gives the pose the tracker is to believe)."""
     config = (config or CameraConfig()).validate()
     fx, fy, cx, cy = tracker_intrinsics(config)
     return BoxEdgeTracker(
         width=int(config.width), height=int(config.height),
         fx=fx, fy=fy, cx=cx, cy=cy,
-        X_WC=config.X_WC().GetAsMatrix4(),
+        X_WC=(config.X_WC() if X_WC is None else X_WC).GetAsMatrix4(),
         box_size=box_size,
         R_WB=None if R_WB is None else np.asarray(
             R_WB.matrix() if isinstance(R_WB, RotationMatrix) else R_WB, dtype=float),

@@ -19,7 +19,7 @@ import numpy as np
 from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, SceneGraph
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOutput
 
 from diagrams.measurements import tracking_prior
 from diagrams.monitor import RunMonitor
@@ -28,6 +28,7 @@ from diagrams.scenario import Scenario
 from diagrams.seeds import stream_seed
 from diagrams.signals import ControllerParts, MeasurementParts, Signals, ToolParts
 from systems.contact import ContactForce
+from systems.faults import MeasurementFaults, Occluder, PushForce
 from systems.environment import LumpedMassEnvironment
 from systems.force_sensor import ForceSensor
 from systems.observer import MultiRateKalmanObserver
@@ -136,6 +137,26 @@ def _named(field_name):
         raise error.within(field_name) from None
 
 
+def _add_occluder(builder, s: Scenario, scene_graph):
+    """A plate halfway between the camera and the box, covering about
+    ``faults.occlusion_fraction`` of the box's width as the camera sees it, from its left."""
+    faults = s.faults
+    camera = s.sensing.measurement.camera
+    X_WC = camera.X_WC()
+    box = np.asarray(s.environment.nominal_position, dtype=float)
+    right = X_WC.rotation().col(0)
+    extent = 1.5 * s.environment.box_size          # the box's width in the image, at the box
+    # Halfway to the camera a plate looks twice as large as it would at the box.
+    width = 0.5 * faults.occlusion_fraction * extent
+    centre = 0.5 * (box + X_WC.translation()) + right * (0.5 * width - 0.25 * extent)
+    start, end = faults.occlusion_window
+    occluder = builder.AddNamedSystem("occluder", Occluder(
+        scene_graph, centre, X_WC.rotation(), (width, 0.5 * extent, 0.005), start, end - start))
+    builder.Connect(occluder.get_geometry_pose_output_port(),
+                    scene_graph.get_source_pose_port(occluder.source_id()))
+    return occluder
+
+
 def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     """Wires the scenario's systems into a Diagram; with ``meshcat``, also the visualisation."""
     s = scenario
@@ -150,13 +171,24 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
         tool = s.tool.add_to(builder, s, None)
     builder.Connect(environment_state, contact.get_environment_state_input_port())
     builder.Connect(tool.tool_state, contact.get_tool_state_input_port())
-    builder.Connect(contact_force, environment.get_contact_force_input_port())
+    faults = s.faults
+    push = None
+    if faults.push_force:
+        # The workpiece feels the push besides the contact force; the tool only the contact.
+        push = builder.AddNamedSystem("push", PushForce(
+            faults.push_force, faults.push_time, faults.push_duration))
+        total = builder.AddNamedSystem("environment_force", Adder(2, 1))
+        builder.Connect(contact_force, total.get_input_port(0))
+        builder.Connect(push.get_force_output_port(), total.get_input_port(1))
+        builder.Connect(total.get_output_port(), environment.get_contact_force_input_port())
+    else:
+        builder.Connect(contact_force, environment.get_contact_force_input_port())
     if tool.contact_force is not None:
         builder.Connect(contact_force, tool.contact_force)
 
     force_sensor = builder.AddNamedSystem("force_sensor", ForceSensor(
-        s.sensing.force_period, s.sensing.force_noise,
-        seed=stream_seed(s.seed, "force_sensor")))
+        s.sensing.force_period, s.sensing.force_noise, seed=stream_seed(s.seed, "force_sensor"),
+        bias=faults.force_bias, drift=faults.force_drift, scale_error=faults.force_scale_error))
     builder.Connect(contact_force, force_sensor.get_contact_force_input_port())
     measured_force = force_sensor.get_measured_force_output_port()
     # What the 4 ms observer and controller read at their instants: the sample taken then.
@@ -169,10 +201,12 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
         scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
 
     # The scene first: a camera sees the perception geometry registered before it.
-    visualizer = None
+    visualizer = occluder = None
     if scene_graph is not None:
         visualizer = _add_scene(builder, s, scene_graph, tool, environment_state, contact_force,
                                 meshcat)
+        if faults.occlusion_window and with_observer and s.sensing.measurement.renders:
+            occluder = _add_occluder(builder, s, scene_graph)
 
     signals = Signals(environment_state, tool.tool_state, contact_force, measured_force,
                       force_sample, estimated_environment_state=environment_state)
@@ -183,8 +217,19 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
         observer = _add_observer(builder, s, force_sample)
         with _named("sensing.measurement"):
             measurement = s.sensing.measurement.add_to(builder, s, signals, observer, scene_graph)
-        for name, port in measurement.ports.items():
-            builder.Connect(port, observer.GetInputPort(name))
+        measured = measurement.ports
+        if faults.measurement_faults:
+            lossy = builder.AddNamedSystem("measurement_faults", MeasurementFaults(
+                s.sensing.measurement_period, seed=stream_seed(s.seed, "faults"),
+                drop_rate=faults.frame_drop_rate, drop_window=faults.frame_drop_window,
+                outlier_rate=faults.outlier_rate, outlier_magnitude=faults.outlier_magnitude,
+                late_rate=faults.late_frame_rate))
+            for name, port in measured.items():
+                builder.Connect(port, lossy.GetInputPort(name))
+            measured = {name: lossy.GetOutputPort(name) for name in measured}
+            measured["fault"] = lossy.get_fault_output_port()
+        for name in ("position_measurement", "measurement_covariance", "measurement_valid"):
+            builder.Connect(measured[name], observer.GetInputPort(name))
         signals.estimated_environment_state = observer.get_environment_state_output_port()
         signals.workpiece_position = observer.get_workpiece_position_output_port()
 
@@ -212,6 +257,17 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
         outputs["controller_phase"] = controller.phase
     if tool.joint_state is not None:
         outputs["joint_state"] = tool.joint_state
+    if with_observer:
+        outputs["position_measurement"] = measured["position_measurement"]
+        outputs["measurement_valid"] = measured["measurement_valid"]
+        if "fault" in measured:
+            outputs["measurement_fault"] = measured["fault"]
+    if push is not None:
+        outputs["push_force"] = push.get_force_output_port()
+    if occluder is not None:
+        outputs["occluded"] = occluder.get_occluded_output_port()
+    if faults.torque_limits and tool.joint_torque is not None:
+        outputs["joint_torque"] = tool.joint_torque
     for name, port in outputs.items():
         builder.ExportOutput(port, name)
     period = s.simulation.log_period
@@ -292,6 +348,19 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
         extra["desired_force"] = data["desired_force"][0]
     if "controller_phase" in data:
         extra["controller_phase"] = data["controller_phase"][0]
+    for name in ("measurement_fault", "push_force", "occluded"):
+        if name in data:
+            extra[name] = data[name][0]
+    if "joint_torque" in data:
+        for joint in range(3):
+            extra[f"tau{joint + 1}"] = data["joint_torque"][joint]
+    if "position_measurement" in data:
+        # The measurement the observer reads, along the normal from the rest position (m);
+        # NaN where it is marked invalid.
+        normal = np.asarray(s.contact_normal, dtype=float)
+        offset = normal @ (data["position_measurement"]
+                           - np.asarray(s.environment.nominal_position)[:, None])
+        extra["z1_measured"] = np.where(data["measurement_valid"][0] >= 0.5, offset, np.nan)
     environment, tool = data["environment_state"], data["tool_state"]
     if built.controller.lyapunov is not None:
         z = np.vstack([environment[:2], tool[:2]])

@@ -92,11 +92,17 @@ class RenderedMeasurementConfig(PositionMeasurementConfig):
         return self
 
     def add_to(self, builder, scenario, signals, observer, scene_graph):
-        camera = add_camera(builder, scene_graph, self.camera,
+        period = scenario.sensing.measurement_period
+        faults = scenario.faults
+        # A longer true delay than the observer models: each frame is captured that much earlier.
+        phase = (period - faults.capture_shift(scenario.sensing.observer.measurement_delay)) % period
+        camera_config = self.camera.replace(offset=phase)
+        camera = add_camera(builder, scene_graph, camera_config,
                             seed=stream_seed(scenario.seed, "image_noise"))
+        tracker_pose = faults.tracker_camera_pose(camera_config.X_WC())
         tracker = builder.AddNamedSystem("edge_tracker", EdgeTrackerSystem(
-            make_tracker(self.camera, box_size=scenario.environment.box_size),
-            period=scenario.sensing.measurement_period, offset=self.tracking_offset))
+            make_tracker(camera_config, box_size=scenario.environment.box_size, X_WC=tracker_pose),
+            period=period, offset=phase + self.tracking_offset))
         builder.Connect(camera.get_color_image_output_port(),
                         tracker.get_color_image_input_port())
         builder.Connect(tracking_prior(scenario, observer),
@@ -119,9 +125,14 @@ class SyntheticMeasurementConfig(PositionMeasurementConfig):
         return self
 
     def add_to(self, builder, scenario, signals, observer, scene_graph):
+        period = scenario.sensing.measurement_period
+        step = scenario.sensing.observer.prediction_period
+        shift = scenario.faults.capture_shift(scenario.sensing.observer.measurement_delay)
+        # A longer true delay: captured that much earlier, shown as late as a tracker would.
+        offset, latency = ((period - shift) % period, period - step) if shift > 0 else (0.0, 0.0)
         sensor = builder.AddNamedSystem("position_sensor", SampledPositionSensor(
             scenario.environment.nominal_position, scenario.contact_normal,
-            period=scenario.sensing.measurement_period, noise_std=self.noise_std,
-            seed=stream_seed(scenario.seed, "position_sensor")))
+            period=period, noise_std=self.noise_std,
+            seed=stream_seed(scenario.seed, "position_sensor"), offset=offset, latency=latency))
         builder.Connect(signals.environment_state, sensor.get_environment_state_input_port())
         return MeasurementParts({name: sensor.GetOutputPort(name) for name in PORT_NAMES})

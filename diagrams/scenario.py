@@ -27,6 +27,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes
 
 from diagrams.contacts import CONTACT_MODELS, ContactModelConfig, SmoothLinearContactConfig
 from diagrams.controllers import CONTROLLERS, ControllerConfig
+from diagrams.faults import FaultsConfig
 from diagrams.measurements import MEASUREMENTS, PositionMeasurementConfig, tracking_step
 from diagrams.scenario_yaml import (SCENARIO_DIRECTORY, ScenarioError, check_and_tag, merge,
                                     modernize, override_document, read_document, scenario_path)
@@ -174,6 +175,7 @@ class Scenario:
     controller: ControllerConfig = CONTROLLERS.default("switched")
     tool: ToolConfig = TOOLS.default("ideal")
     sensing: SensingConfig = field(default_factory=SensingConfig)
+    faults: FaultsConfig = field(default_factory=FaultsConfig)
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
 
     def resolved_document(self) -> dict:
@@ -309,6 +311,7 @@ def _validate_timings(s: Scenario):
             f"sensing.observer.measurement_delay: the camera and the synthetic sensor deliver "
             f"each measurement one sensing.measurement_period ({sensing.measurement_period}) "
             f"after capture, got {o.measurement_delay}")
+    _validate_faults(s)
     period = getattr(s.controller, "control_period", None)
     if period is None:
         return
@@ -324,3 +327,29 @@ def _validate_timings(s: Scenario):
         raise ScenarioError(
             f"controller.control_period: must be a multiple of sensing.force_period "
             f"({sensing.force_period}), got {period}")
+
+
+def _validate_faults(s: Scenario):
+    """The faults that need a part of the scenario, and the delays the pipeline can give."""
+    f = s.faults
+    sensing = s.sensing
+    renders = sensing.estimate == "observer" and sensing.measurement.renders
+    if not f.calibrated and not renders:
+        raise ScenarioError("faults.calibration_translation: a camera calibration error needs a "
+                            "rendered measurement (sensing.measurement.type: rendered)")
+    if f.occlusion_window and not renders:
+        raise ScenarioError("faults.occlusion_window: an occluder needs a rendered measurement "
+                            "(sensing.measurement.type: rendered)")
+    if f.torque_limits and type(s.tool).type_name != "arm":
+        raise ScenarioError("faults.torque_limits: apply to the arm (tool.type: arm)")
+    if (f.measurement_faults or f.camera_delay is not None) and sensing.estimate != "observer":
+        raise ScenarioError("faults: frame faults and camera_delay need the observer "
+                            "(sensing.estimate: observer)")
+    if f.camera_delay is not None:
+        step, period = sensing.observer.prediction_period, sensing.measurement_period
+        shift = f.capture_shift(sensing.observer.measurement_delay)
+        if not (-1e-9 <= shift <= period - 2 * step + 1e-9 and _is_multiple(shift + step, step)):
+            low = sensing.observer.measurement_delay
+            raise ScenarioError(
+                f"faults.camera_delay: must be a multiple of {step:g} s from {low:g} s (the "
+                f"modelled delay) to {low + period - 2 * step:g} s, got {f.camera_delay:g}")

@@ -50,7 +50,7 @@ class ToolParts:
     """What a tool config added. ``tool_state`` [z3, z4] out and ``tool_acceleration`` in are
     always there; the arm also takes the true ``contact_force`` (applied to its tip), the
     ``measured_force`` (force feed-forward) and a ``surface_target`` (world position), and gives
-    ``tool_position`` (world) and ``joint_state``. ``set_initial_state(context, z3, z4)`` puts the
+    ``tool_position`` (world), ``joint_state`` and ``joint_torque`` (the applied torques). ``set_initial_state(context, z3, z4)`` puts the
     tool at [z3, z4] in a root context. ``scene_graph`` is the SceneGraph the tool registered
     geometry with (None if it has none)."""
 
@@ -64,6 +64,7 @@ class ToolParts:
     surface_target: object = None
     tool_position: Optional[OutputPort] = None
     joint_state: Optional[OutputPort] = None
+    joint_torque: Optional[OutputPort] = None
 
 
 @dataclass

@@ -76,7 +76,7 @@ class ArmToolConfig(ToolConfig):
         surface_origin = np.asarray(e.nominal_position) - normal * e.box_size / 2
         try:
             arm = add_arm(builder, self.arm, normal, surface_origin, self.initial_z3,
-                          scene_graph=scene_graph)
+                          scene_graph=scene_graph, torque_limits=scenario.faults.torque_limits)
         except ParameterError as error:
             raise error.within("arm") from None
         except ValueError as error:  # the initial tool position is out of reach
@@ -88,4 +88,5 @@ class ArmToolConfig(ToolConfig):
         return ToolParts(arm.tool_state, arm.tool_acceleration, set_initial_state, handles=arm,
                          scene_graph=arm.scene_graph, contact_force=arm.contact_force,
                          measured_force=arm.measured_force, surface_target=arm.surface_target,
-                         tool_position=arm.tool_position, joint_state=arm.arm_state)
+                         tool_position=arm.tool_position, joint_state=arm.arm_state,
+                         joint_torque=arm.joint_torque)

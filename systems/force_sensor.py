@@ -10,6 +10,7 @@ class ForceSensor(LeafSystem):
     """Samples ``contact_force`` every ``period`` and holds it (zero-order hold), adding zero-mean
     Gaussian noise of standard deviation ``noise`` (N). The noise of sample k comes from a generator
     seeded by (seed, k), so a run is repeatable and independent of how often the output is read.
+    A miscalibrated sensor reads ``(1 + scale_error) f + bias + drift t`` (N, N/s) before the noise.
 
     .. pydrake_system::
 
@@ -27,7 +28,7 @@ class ForceSensor(LeafSystem):
     taken at t_k (the sensor and the consumer on the same clock, no extra delay).
     """
 
-    def __init__(self, period=0.004, noise=0.0, seed=0):
+    def __init__(self, period=0.004, noise=0.0, seed=0, bias=0.0, drift=0.0, scale_error=0.0):
         super().__init__()
         if not np.isfinite(period) or period <= 0:
             raise ValueError(f"period must be positive, got {period}")
@@ -36,6 +37,10 @@ class ForceSensor(LeafSystem):
         self.period = float(period)
         self.noise = float(noise)
         self.seed = int(seed)
+        for name, value in (("bias", bias), ("drift", drift), ("scale_error", scale_error)):
+            if not np.isfinite(value):
+                raise ValueError(f"{name} must be finite, got {value}")
+        self.bias, self.drift, self.scale_error = float(bias), float(drift), float(scale_error)
         self._contact_force = self.DeclareVectorInputPort("contact_force", 1)
         self._sample = self.DeclareDiscreteState(1)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
@@ -62,11 +67,16 @@ class ForceSensor(LeafSystem):
         # The sample whose instant is at or before ``time`` (robust to rounding at the instants).
         return int(np.floor(time / self.period + 1e-9))
 
+    def reading(self, force, time):
+        """What the sensor reads at ``time`` for the contact force ``force``."""
+        value = force
+        if self.scale_error or self.bias or self.drift:
+            value = (1.0 + self.scale_error) * force + self.bias + self.drift * time
+        return value + self._noise(self._sample_index(time))
+
     def _calc_force_sample(self, context, output):
-        value = self._contact_force.Eval(context)[0]
-        output.SetAtIndex(0, value + self._noise(self._sample_index(context.get_time())))
+        output.SetAtIndex(0, self.reading(self._contact_force.Eval(context)[0], context.get_time()))
 
     def _update(self, context, discrete_state):
-        value = self._contact_force.Eval(context)[0]
-        value += self._noise(self._sample_index(context.get_time()))
-        discrete_state.get_mutable_vector().SetAtIndex(0, value)
+        discrete_state.get_mutable_vector().SetAtIndex(
+            0, self.reading(self._contact_force.Eval(context)[0], context.get_time()))
