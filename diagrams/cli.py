@@ -11,6 +11,7 @@ import sys
 import warnings
 from pathlib import Path
 
+from diagrams.criteria import failures
 from diagrams.results import write_atomically
 from diagrams.run_folder import OutputFolderError, RunFolder
 from diagrams.scenario import ScenarioError, load_scenario
@@ -40,6 +41,29 @@ def _parser():
     run.add_argument("--set", dest="overrides", action="append", default=[],
                      metavar="KEY=VALUE", help="override a scenario field, e.g. seed=3")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--check", action="store_true",
+                     help="exit 1 when a criterion of the scenario fails (one line each)")
+    compare = commands.add_parser("compare", help="the method and the baselines on one scenario")
+    compare.add_argument("scenario", nargs="?", default="paper",
+                         help="a scenario name or a YAML file (default: paper)")
+    compare.add_argument("--out", required=True, help="output folder")
+    compare.add_argument("--controllers", default=None,
+                         help="comma-separated controller types (default: switched, "
+                              "force_regulation, impedance, full_state)")
+    compare.add_argument("--set", dest="overrides", action="append", default=[],
+                         metavar="KEY=VALUE", help="override a scenario field for every run")
+    compare.add_argument("--quiet", action="store_true", help="print only the table")
+    sweep = commands.add_parser("sweep", help="run a sweep of scenario runs (local pool or Dask)")
+    sweep.add_argument("sweep", help="the sweep file (YAML: scenario, overrides, grid, seeds)")
+    sweep.add_argument("--out", required=True, help="output folder (results.jsonl, summary.md)")
+    where = sweep.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None,
+                       help="local worker processes (default: one per core)")
+    where.add_argument("--scheduler", default=None,
+                       help="a Dask scheduler's address (tcp://host:8786): run on that cluster")
+    sweep.add_argument("--resume", action="store_true",
+                       help="go on with the sweep in --out: skip the runs it holds")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
 
 
@@ -156,12 +180,16 @@ def run(args) -> int:
         folder.commit()
     finally:
         folder.abandon()
+    metrics = result.metrics()
     print(f"scenario {scenario.name}: {scenario.description}")
-    print(metrics_table(result.metrics()))
+    print(metrics_table({k: v for k, v in metrics.items() if k != "criteria"}))
     print(f"outputs in {folder.path}/")
     if args.meshcat and meshcat is not None and sys.stdin.isatty():
         input(f"meshcat at {meshcat.web_url()} shows the recording; press Enter to quit ")
-    return 0
+    failed = failures(metrics)
+    for line in failed:
+        print(f"active-damping: {line}" if args.check else f"warning: {line}", file=sys.stderr)
+    return 1 if failed and args.check else 0
 
 
 def _start_meshcat():
@@ -196,6 +224,14 @@ def _main(argv) -> int:
         args = _parser().parse_args(argv)
         if args.command == "run":
             return run(args)
+        if args.command == "compare":
+            from diagrams.compare import compare_command
+            return compare_command(args)
+        if args.command == "sweep":
+            from diagrams.sweep import sweep_command
+            if args.workers is not None and args.workers < 1:
+                raise ScenarioError(f"--workers: must be at least 1, got {args.workers}")
+            return sweep_command(args)
     except (ScenarioError, SimulationError) as error:
         print(f"active-damping: {error}", file=sys.stderr)
         return 2

@@ -375,6 +375,7 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
         damping_start_time=built.controller.start_time,
         stationary_force=built.controller.stationary_force,
         scenario_name=s.name, has_observer=built.observer is not None, extra=extra,
-        contact=monitor.record,
+        contact=monitor.record, criteria=s.criteria,
+        environment_mass=s.environment.masses[0], environment_stiffness=s.environment.stiffnesses[0],
         info={"wall_clock_time": elapsed, "real_time_factor": duration / elapsed,
               "integrator_steps": int(simulator.get_integrator().get_num_steps_taken())})

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from diagrams import metrics as m
+from diagrams.criteria import oscillation_energy
 
 SIGNALS = ("time", "z1", "z2", "z3", "z4", "contact_force", "measured_force", "z1_estimate",
            "z2_estimate")
@@ -61,6 +62,11 @@ class SimulationResult:
     info: dict = field(default_factory=dict)
     # What the run monitor saw at every integrator step (diagrams.monitor.ContactRecord).
     contact: object = None
+    # The scenario's pass/fail limits (diagrams.criteria.CriteriaConfig), if any.
+    criteria: object = None
+    # The true contact mass (kg) and its spring (N/m), for the oscillation's energy.
+    environment_mass: float = None
+    environment_stiffness: float = None
 
     def metrics(self) -> dict:
         """The figures of the transition. The peak force, the first contact and the losses of
@@ -88,6 +94,18 @@ class SimulationResult:
             "estimation_rms": (m.estimation_rms(t, self.z1_estimate, self.z1, start=0.5)
                                if self.has_observer else None),
         }
+        if self.environment_mass is not None and np.isfinite(self.damping_start_time) \
+                and self.damping_start_time < t[-1]:
+            start, end = oscillation_energy(t, self.z1, self.z2, self.environment_mass,
+                                            self.environment_stiffness, self.damping_start_time)
+            result["oscillation_energy_at_start"] = start
+            result["oscillation_energy_at_end"] = end
+            result["energy_removed_fraction"] = 1.0 - end / start if start > 0 else None
+        record = self.contact
+        result["diverged"] = bool(record is not None and record.diverged)
+        if result["diverged"]:
+            result["diverged_signal"] = record.diverged_signal
+            result["diverged_time"] = record.diverged_time
         desired = self.extra.get("desired_force")
         if desired is not None:
             result["peak_desired_force"] = float(np.max(desired))
@@ -96,6 +114,10 @@ class SimulationResult:
             result["desired_force_near_peak"] = (
                 None if peak_time is None else
                 float(np.max(desired[np.abs(t - peak_time) <= 0.1], initial=0.0)))
+        if self.criteria is not None:
+            result["criteria"] = self.criteria.evaluate(result)
+            result["passed"] = (not result["diverged"]) and all(
+                check["passed"] is not False for check in result["criteria"].values())
         result.update(self.info)
         return result
 

@@ -27,6 +27,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes
 
 from diagrams.contacts import CONTACT_MODELS, ContactModelConfig, SmoothLinearContactConfig
 from diagrams.controllers import CONTROLLERS, ControllerConfig
+from diagrams.criteria import CriteriaConfig
 from diagrams.faults import FaultsConfig
 from diagrams.measurements import MEASUREMENTS, PositionMeasurementConfig, tracking_step
 from diagrams.scenario_yaml import (SCENARIO_DIRECTORY, ScenarioError, check_and_tag, merge,
@@ -176,6 +177,7 @@ class Scenario:
     tool: ToolConfig = TOOLS.default("ideal")
     sensing: SensingConfig = field(default_factory=SensingConfig)
     faults: FaultsConfig = field(default_factory=FaultsConfig)
+    criteria: CriteriaConfig = field(default_factory=CriteriaConfig)
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
 
     def resolved_document(self) -> dict:
