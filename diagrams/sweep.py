@@ -337,8 +337,10 @@ class _executor:
         if self.client is not None:
             self.client.close()
         else:
+            # The workers of an interrupted sweep are stopped, not waited for.
+            processes = list((getattr(self.executor, "_processes", None) or {}).values())
             self.executor.shutdown(wait=not interrupted, cancel_futures=interrupted)
             if interrupted:
-                for process in list(getattr(self.executor, "_processes", {}).values()):
+                for process in processes:
                     process.terminate()
         return False

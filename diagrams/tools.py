@@ -79,8 +79,9 @@ class ArmToolConfig(ToolConfig):
                           scene_graph=scene_graph, torque_limits=scenario.faults.torque_limits)
         except ParameterError as error:
             raise error.within("arm") from None
-        except ValueError as error:  # the initial tool position is out of reach
-            raise ParameterError("initial_z3", str(error)) from None
+        except (ValueError, RuntimeError) as error:  # the initial tool position is out of reach
+            raise ParameterError("initial_z3", f"the arm cannot reach z3 = {self.initial_z3:g} m "
+                                 f"({' '.join(str(error).split())})") from None
 
         def set_initial_state(context, z3, z4):
             set_arm_initial_state(arm, context, z3, z4)
