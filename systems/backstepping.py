@@ -164,7 +164,7 @@ class BacksteppingLaw(_DesignParameters):
         return (-self.stiffness * z1 - self.damping * z2 + force) / self.mass
 
     def terms(self, z) -> BacksteppingTerms:
-        z1, z2, z3, z4 = (float(value) for value in z)
+        z1, z2, z3, z4 = float(z[0]), float(z[1]), float(z[2]), float(z[3])
         delta = z3 - z1
         K = float(self.contact_model.stiffness(delta))
         K_prime = float(self.contact_model.stiffness_derivative(delta))
@@ -192,7 +192,6 @@ class BacksteppingLaw(_DesignParameters):
 
     def control(self, z):
         """u of Eq. (30): d eps4/dt = u - alpha1'' + k3 eps3' + d(K z2)/dt / p3 = -k4 eps4."""
-        z = np.asarray(z, dtype=float)
         t = self.terms(z)
         stiffness_rate = t.K_prime * self.delta_rate(z, t)
         force_term_rate = (stiffness_rate * z[1] + t.K * t.f2) / self.p3

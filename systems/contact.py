@@ -27,13 +27,13 @@ class ContactModel:
     def force(self, delta):
         """Psi(delta) = K(delta) delta, in N (zero out of contact)."""
         # "+ 0.0" turns the -0.0 of a negative penetration times zero stiffness into 0.0.
-        if np.ndim(delta) == 0:
+        if isinstance(delta, (float, int)):
             return self.stiffness(delta) * float(delta) + 0.0
         return self.stiffness(delta) * np.asarray(delta, dtype=float) + 0.0
 
     def force_derivative(self, delta):
         """dPsi/ddelta = K'(delta) delta + K(delta), positive in contact by property (11)."""
-        if np.ndim(delta) == 0:
+        if isinstance(delta, (float, int)):
             return self.stiffness_derivative(delta) * float(delta) + self.stiffness(delta)
         delta = np.asarray(delta, dtype=float)
         return self.stiffness_derivative(delta) * delta + self.stiffness(delta)
@@ -55,16 +55,18 @@ class LinearContact(ContactModel):
         self.stiffness_value = require_positive("stiffness", stiffness)
 
     def stiffness(self, delta):
-        if np.ndim(delta) == 0:
+        if isinstance(delta, (float, int)):
             return self.stiffness_value if delta > 0 else 0.0
         return np.where(np.asarray(delta) > 0, self.stiffness_value, 0.0) * 1.0
 
     def stiffness_derivative(self, delta):
-        if np.ndim(delta) == 0:
+        if isinstance(delta, (float, int)):
             return 0.0
         return np.zeros_like(np.asarray(delta, dtype=float))
 
     def inverse(self, force):
+        if isinstance(force, (float, int)):
+            return max(float(force), 0.0) / self.stiffness_value
         return np.maximum(np.asarray(force, dtype=float), 0.0) / self.stiffness_value
 
     def reference_stiffness(self):
@@ -98,13 +100,13 @@ class SmoothLinearContact(ContactModel):
         self.transition = require_positive("transition", transition)
 
     def stiffness(self, delta):
-        if np.ndim(delta) == 0:
+        if isinstance(delta, (float, int)):
             x = min(max(float(delta) / self.transition, 0.0), 1.0)
             return self.stiffness_value * x**3 * (x * (6.0 * x - 15.0) + 10.0)
         return self.stiffness_value * _smootherstep(np.asarray(delta, dtype=float) / self.transition)
 
     def stiffness_derivative(self, delta):
-        if np.ndim(delta) == 0:
+        if isinstance(delta, (float, int)):
             x = float(delta) / self.transition
             if x <= 0.0 or x >= 1.0:
                 return 0.0
@@ -135,7 +137,7 @@ class SmoothLinearContact(ContactModel):
         return delta
 
     def inverse(self, force):
-        if np.ndim(force) == 0:
+        if isinstance(force, (float, int)):
             return self._inverse_scalar(float(force))
         force = np.asarray(force, dtype=float)
         result = np.maximum(force, 0.0) / self.stiffness_value
@@ -183,11 +185,17 @@ class HertzContact(ContactModel):
         self.exponent = exponent
 
     def stiffness(self, delta):
+        if isinstance(delta, (float, int)):
+            return self.coefficient * float(delta) ** (self.exponent - 1.0) if delta > 0 else 0.0
         delta = np.asarray(delta, dtype=float)
         positive = np.maximum(delta, 0.0)
         return np.where(delta > 0, self.coefficient * positive ** (self.exponent - 1.0), 0.0)
 
     def stiffness_derivative(self, delta):
+        if isinstance(delta, (float, int)):
+            if delta <= 0 or self.exponent == 1.0:
+                return 0.0
+            return self.coefficient * (self.exponent - 1.0) * float(delta) ** (self.exponent - 2.0)
         delta = np.asarray(delta, dtype=float)
         if self.exponent == 1.0:
             return np.zeros_like(delta)
@@ -196,6 +204,8 @@ class HertzContact(ContactModel):
         return np.where(delta > 0, value, 0.0)
 
     def inverse(self, force):
+        if isinstance(force, (float, int)):
+            return (max(float(force), 0.0) / self.coefficient) ** (1.0 / self.exponent)
         force = np.maximum(np.asarray(force, dtype=float), 0.0)
         return (force / self.coefficient) ** (1.0 / self.exponent)
 

@@ -73,8 +73,8 @@ class FullStateBacksteppingController(LeafSystem):
         if context.get_time() < self.start_time:
             output.SetAtIndex(0, self.hover.control(tool[0], tool[1]))
             return
-        z = np.concatenate([self._environment_state.Eval(context), tool])
-        output.SetAtIndex(0, self.law.control(z))
+        z1, z2 = self._environment_state.Eval(context)
+        output.SetAtIndex(0, self.law.control((z1, z2, tool[0], tool[1])))
 
 
 class SwitchedDampingController(LeafSystem):

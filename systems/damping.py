@@ -185,7 +185,7 @@ class DampingFunction:
         return -value if order == 1 else value
 
     def _evaluate(self, v, order):
-        if np.ndim(v) == 0:
+        if isinstance(v, (float, int)):
             return self._evaluate_scalar(float(v), order)
         v = np.asarray(v, dtype=float)
         push = self._push.evaluate(np.maximum(-v, 0.0), order) * (-1.0 if order == 1 else 1.0)

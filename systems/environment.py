@@ -7,7 +7,8 @@ The environment's coordinates are displacements from the gravity-loaded rest pos
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import LinearSystem, MatrixGain
 
 
 def _positive_array(name, values, allow_zero=False):
@@ -83,7 +84,7 @@ class LumpedMassModel:
         return 0.5 * float(self.masses @ v**2) + 0.5 * float(self.stiffnesses @ stretch**2)
 
 
-class LumpedMassEnvironment(LeafSystem):
+class LumpedMassEnvironment(Diagram):
     """A passive lumped-mass chain in continuous time, driven by the contact force on its first mass.
 
     Implements the paper's remark after Eq. (11): any passive lumped-multiple-mass environment.
@@ -98,31 +99,39 @@ class LumpedMassEnvironment(LeafSystem):
         - contact_point_state
 
     ``state`` is ``[x1, v1, x2, v2, ...]`` (m, m/s); ``contact_point_state`` is ``[z1, z2]``.
+    The chain is linear, so it is built from Drake's C++ primitives: a ``LinearSystem``
+    dx/dt = A x + B f_c, y = x (:class:`LumpedMassModel`'s A and B) and a ``MatrixGain`` that picks
+    the contact point's state; nothing in it runs Python while it is simulated.
     """
 
     def __init__(self, masses, stiffnesses, dampings):
         super().__init__()
         self.model = LumpedMassModel(masses, stiffnesses, dampings)
         n = self.model.num_states
-        self.DeclareContinuousState(n)
-        self._contact_force = self.DeclareVectorInputPort("contact_force", 1)
-        self._state = self.DeclareVectorOutputPort(
-            "state", n, self._calc_state, prerequisites_of_calc={self.xc_ticket()})
-        self._contact_point_state = self.DeclareVectorOutputPort(
-            "contact_point_state", 2, self._calc_contact_point_state,
-            prerequisites_of_calc={self.xc_ticket()})
+        builder = DiagramBuilder()
+        self._chain = builder.AddNamedSystem("chain", LinearSystem(
+            self.model.A, self.model.B, np.eye(n), np.zeros((n, 1))))
+        pick = np.zeros((2, n))
+        pick[0, 0] = pick[1, 1] = 1.0
+        contact_point = builder.AddNamedSystem("contact_point", MatrixGain(pick))
+        builder.Connect(self._chain.get_output_port(), contact_point.get_input_port())
+        builder.ExportInput(self._chain.get_input_port(), "contact_force")
+        builder.ExportOutput(self._chain.get_output_port(), "state")
+        builder.ExportOutput(contact_point.get_output_port(), "contact_point_state")
+        builder.BuildInto(self)
 
     def get_contact_force_input_port(self):
-        return self._contact_force
+        return self.GetInputPort("contact_force")
 
     def get_state_output_port(self):
-        return self._state
+        return self.GetOutputPort("state")
 
     def get_contact_point_state_output_port(self):
-        return self._contact_point_state
+        return self.GetOutputPort("contact_point_state")
 
     def set_initial_state(self, context, state):
-        """Sets the continuous state; a 2-vector sets [z1, z2] with the other masses at rest."""
+        """Sets the continuous state in this system's context; a 2-vector sets [z1, z2] with the
+        other masses at rest."""
         state = np.asarray(state, dtype=float).ravel()
         full = np.zeros(self.model.num_states)
         if state.size == 2:
@@ -133,17 +142,6 @@ class LumpedMassEnvironment(LeafSystem):
             raise ValueError(
                 f"initial state must have 2 or {full.size} entries, got {state.size}")
         context.SetContinuousState(full)
-
-    def DoCalcTimeDerivatives(self, context, derivatives):
-        state = context.get_continuous_state_vector().CopyToVector()
-        force = self._contact_force.Eval(context)[0]
-        derivatives.get_mutable_vector().SetFromVector(self.model.derivatives(state, force))
-
-    def _calc_state(self, context, output: BasicVector):
-        output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
-
-    def _calc_contact_point_state(self, context, output: BasicVector):
-        output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[:2])
 
 
 class MassSpringDamperEnvironment(LumpedMassEnvironment):

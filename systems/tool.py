@@ -1,12 +1,11 @@
 """The ideal robot of Section III: a feedback-linearised tool tip, a double integrator (Eqs. 4-5)."""
 
-from __future__ import annotations
-
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import LinearSystem
 
 
-class DoubleIntegratorTool(LeafSystem):
+class DoubleIntegratorTool(Diagram):
     """Tool tip position z3 along the contact normal with dz3/dt = z4, dz4/dt = u (Eqs. 4-5).
 
     .. pydrake_system::
@@ -16,31 +15,28 @@ class DoubleIntegratorTool(LeafSystem):
         - acceleration
         output_ports:
         - state
+
+    A Drake ``LinearSystem`` (C++), wrapped with the named ports: ``state`` is [z3, z4].
     """
 
     def __init__(self):
         super().__init__()
-        self.DeclareContinuousState(2)
-        self._acceleration = self.DeclareVectorInputPort("acceleration", 1)
-        self._state = self.DeclareVectorOutputPort(
-            "state", 2, self._calc_state, prerequisites_of_calc={self.xc_ticket()})
+        builder = DiagramBuilder()
+        integrator = builder.AddNamedSystem("double_integrator", LinearSystem(
+            A=np.array([[0.0, 1.0], [0.0, 0.0]]), B=np.array([[0.0], [1.0]]), C=np.eye(2),
+            D=np.zeros((2, 1))))
+        builder.ExportInput(integrator.get_input_port(), "acceleration")
+        builder.ExportOutput(integrator.get_output_port(), "state")
+        builder.BuildInto(self)
 
     def get_acceleration_input_port(self):
-        return self._acceleration
+        return self.GetInputPort("acceleration")
 
     def get_state_output_port(self):
-        return self._state
+        return self.GetOutputPort("state")
 
     def set_initial_state(self, context, state):
         state = np.asarray(state, dtype=float).ravel()
         if state.size != 2:
             raise ValueError(f"tool state must be [z3, z4], got {state.size} entries")
         context.SetContinuousState(state)
-
-    def DoCalcTimeDerivatives(self, context, derivatives):
-        z = context.get_continuous_state_vector().CopyToVector()
-        u = self._acceleration.Eval(context)[0]
-        derivatives.get_mutable_vector().SetFromVector([z[1], u])
-
-    def _calc_state(self, context, output: BasicVector):
-        output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
