@@ -93,7 +93,9 @@ def _add_observer(builder, s: Scenario, measured_force):
         position_random_walk_density=o.position_random_walk_density,
         initial_position_std=o.initial_position_std,
         initial_displacement_std=o.initial_displacement_std,
-        initial_velocity_std=o.initial_velocity_std, gate_probability=o.gate_probability))
+        initial_velocity_std=o.initial_velocity_std, gate_probability=o.gate_probability,
+        reacquire_after=o.reacquire_after, estimate_parameters=o.estimate_parameters,
+        parameter_std=o.parameter_std))
     builder.Connect(measured_force, observer.get_measured_force_input_port())
     return observer
 
@@ -232,6 +234,7 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
             builder.Connect(measured[name], observer.GetInputPort(name))
         signals.estimated_environment_state = observer.get_environment_state_output_port()
         signals.workpiece_position = observer.get_workpiece_position_output_port()
+        signals.environment_parameters = observer.get_environment_parameters_output_port()
 
     with _named("controller"):
         controller = s.controller.add_to(builder, s, signals)
@@ -258,6 +261,9 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     if tool.joint_state is not None:
         outputs["joint_state"] = tool.joint_state
     if with_observer:
+        outputs["innovation_nis"] = observer.get_innovation_nis_output_port()
+        if s.sensing.observer.estimate_parameters:
+            outputs["environment_parameters"] = signals.environment_parameters
         outputs["position_measurement"] = measured["position_measurement"]
         outputs["measurement_valid"] = measured["measurement_valid"]
         if "fault" in measured:
@@ -348,7 +354,10 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
         extra["desired_force"] = data["desired_force"][0]
     if "controller_phase" in data:
         extra["controller_phase"] = data["controller_phase"][0]
-    for name in ("measurement_fault", "push_force", "occluded"):
+    if "environment_parameters" in data:
+        for index, name in enumerate(("mass_estimate", "stiffness_estimate", "damping_estimate")):
+            extra[name] = data["environment_parameters"][index]
+    for name in ("measurement_fault", "push_force", "occluded", "innovation_nis"):
         if name in data:
             extra[name] = data[name][0]
     if "joint_torque" in data:

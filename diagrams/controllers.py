@@ -79,6 +79,12 @@ class SwitchedControllerConfig(SwitchedDampingParameters, ControllerConfig):
         return self
 
     def check_with(self, scenario):
+        observer = scenario.sensing.observer
+        if self.use_estimated_parameters and not (scenario.sensing.estimate == "observer"
+                                                  and observer.estimate_parameters):
+            raise ParameterError("controller.use_estimated_parameters", (
+                "needs an observer that estimates them (sensing.estimate: observer, "
+                "sensing.observer.estimate_parameters: true)"))
         if not self.stationary_force < scenario.damping.max_force:
             raise ParameterError("controller.stationary_force", (
                 f"must be below damping.max_force ({scenario.damping.max_force:g}), got "
@@ -97,12 +103,16 @@ class SwitchedControllerConfig(SwitchedDampingParameters, ControllerConfig):
             m.mass, m.stiffness, m.damping, model_contact, damping_function, k3=self.k3,
             k4=self.k4, p3=self.p3, stationary_force=self.stationary_force,
             control_period=self.control_period, start_time=self.start_time,
-            hover=self.hover_law(), approach_speed=self.approach_speed)
+            hover=self.hover_law(), approach_speed=self.approach_speed,
+            estimated_parameters=self.use_estimated_parameters)
 
     def add_to(self, builder, scenario, signals):
         controller = builder.AddNamedSystem("controller", self.make_system(scenario))
         builder.Connect(signals.estimated_environment_state,
                         controller.get_estimated_environment_state_input_port())
+        if self.use_estimated_parameters:
+            builder.Connect(signals.environment_parameters,
+                            controller.get_environment_parameters_input_port())
         builder.Connect(signals.force_sample, controller.get_measured_force_input_port())
         builder.Connect(signals.tool_state, controller.get_tool_state_input_port())
         return ControllerParts(
@@ -162,7 +172,8 @@ class ForceRegulationControllerConfig(SwitchedControllerConfig):
             m.mass, m.stiffness, m.damping, scenario.model.contact.build(),
             NoDamping(scenario.damping.max_force), k3=self.k3, k4=self.k4, p3=self.p3,
             stationary_force=self.stationary_force, control_period=self.control_period,
-            start_time=self.start_time, hover=self.hover_law(), approach_speed=self.approach_speed)
+            start_time=self.start_time, hover=self.hover_law(), approach_speed=self.approach_speed,
+            estimated_parameters=self.use_estimated_parameters)
 
 
 @CONTROLLERS.register("impedance")

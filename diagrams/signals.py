@@ -14,7 +14,8 @@ class Signals:
     controller is to use (the observer's estimate, or the truth without an observer);
     ``measured_force`` the force sensor's held sample and ``force_sample`` the sample of the
     current instant (for consumers sampled on the sensor's clock); ``workpiece_position`` the
-    observer's estimate of the box centre (None without an observer).
+    observer's estimate of the box centre and ``environment_parameters`` its (m, k, d) (None
+    without an observer).
     """
 
     environment_state: OutputPort
@@ -24,6 +25,7 @@ class Signals:
     force_sample: OutputPort
     estimated_environment_state: OutputPort
     workpiece_position: Optional[OutputPort] = None
+    environment_parameters: Optional[OutputPort] = None
 
 
 @dataclass

@@ -208,7 +208,15 @@ def repair(results_path: Path):
     os.replace(temporary, results_path)
 
 
+# Each worker runs one simulation on one core: the BLAS thread pools would only fight for it (the
+# matrices are small, and two pools on two cores slow every run several times over).
+SINGLE_THREADED = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
 def local_executor(workers):
+    # The spawned workers read these when they import numpy.
+    for name, value in SINGLE_THREADED.items():
+        os.environ.setdefault(name, value)
     return concurrent.futures.ProcessPoolExecutor(
         max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
         max_tasks_per_child=RUNS_PER_WORKER)

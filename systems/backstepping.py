@@ -82,6 +82,9 @@ class SwitchedDampingParameters(BacksteppingGains):
     stationary_force: float = 15.0
     control_period: float = 0.004
     approach_speed: Optional[float] = None
+    # Use the observer's online estimate of (m, k, d) instead of the model's (an option beyond
+    # the paper; needs an observer that estimates them).
+    use_estimated_parameters: bool = False
 
     def validate(self):
         BacksteppingGains.validate(self)
@@ -120,10 +123,13 @@ class BacksteppingTerms:
 class _DesignParameters:
     """The controller's model of the environment and contact, and the backstepping gains."""
 
-    def _alpha1_second_derivative(self, z2, f2, h_prime, h_second, contact_slope, delta_rate):
+    def _alpha1_second_derivative(self, z2, f2, h_prime, h_second, contact_slope, delta_rate,
+                                  parameters=None):
         """d^2 alpha1 / dt^2 = f2 + h'' f2^2 + h' df2/dt with
-        df2/dt = (-k z2 - d f2 + Psi'(delta) d delta/dt) / m (the corrected Eqs. 27 and 48)."""
-        f2_dot = (-self.stiffness * z2 - self.damping * f2 + contact_slope * delta_rate) / self.mass
+        df2/dt = (-k z2 - d f2 + Psi'(delta) d delta/dt) / m (the corrected Eqs. 27 and 48);
+        (m, k, d) are the model's unless ``parameters`` gives them."""
+        m, k, d = parameters or (self.mass, self.stiffness, self.damping)
+        f2_dot = (-k * z2 - d * f2 + contact_slope * delta_rate) / m
         return f2 + h_second * f2**2 + h_prime * f2_dot
 
     def __init__(self, mass, stiffness, damping, contact_model: ContactModel,
@@ -273,7 +279,10 @@ class SwitchedDampingLaw(_DesignParameters):
         return (measured_penetration + gap - self.damping_function.value(z2_hat)
                 - self.stationary_penetration)
 
-    def control(self, z1_hat, z2_hat, z3, z4, measured_force):
+    def control(self, z1_hat, z2_hat, z3, z4, measured_force, parameters=None):
+        """u of Eq. (55) with e_p of Eq. (56); ``parameters`` (m, k, d), when given, replace the
+        model's (an observer that learns them online)."""
+        m, k, d = parameters or (self.mass, self.stiffness, self.damping)
         f_m = max(float(measured_force), 0.0)
         # The penetration: from the force in contact; out of contact the estimated gap, which is
         # never a penetration (an estimate that says "in contact" without force is wrong).
@@ -284,11 +293,12 @@ class SwitchedDampingLaw(_DesignParameters):
         contact_slope = K_prime * delta + K
         h = self.damping_function
         h_prime = h.derivative(z2_hat)
-        f2 = (-self.stiffness * z1_hat - self.damping * z2_hat + f_m) / self.mass
+        f2 = (-k * z1_hat - d * z2_hat + f_m) / m
         delta_rate = z4 - z2_hat
         alpha1_dot = z2_hat + h_prime * f2
         alpha1_ddot = self._alpha1_second_derivative(
-            z2_hat, f2, h_prime, h.second_derivative(z2_hat), contact_slope, delta_rate)
+            z2_hat, f2, h_prime, h.second_derivative(z2_hat), contact_slope, delta_rate,
+            (m, k, d))
         force_term_rate = K_prime * delta_rate * z2_hat + K * f2
         e_p = self.position_error(z1_hat, z2_hat, z3, f_m, measured_penetration)
         return (-(self.k3 + self.k4) * (z4 - alpha1_dot) - self.k3 * self.k4 * e_p + alpha1_ddot

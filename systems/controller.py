@@ -96,7 +96,9 @@ class SwitchedDampingController(LeafSystem):
     output holds until the next update (zero-order hold; the output depends on the state only).
     ``desired_force`` holds the law's desired contact force Psi(Psi^-1(f_s) + h(z2_hat)) (N; 0
     while hovering) and ``phase`` the law's phase at the same update: 0 hover (before
-    ``start_time``), 1 approach (no measured force), 2 contact.
+    ``start_time``), 1 approach (no measured force), 2 contact. With ``estimated_parameters`` it
+    has an ``environment_parameters`` input (m, k, d), read at every update in place of the model's
+    (from an observer that learns them).
     Before ``start_time`` the ``hover`` law holds the tool clear of the surface; from it on, the law
     of :class:`SwitchedDampingLaw`. Sampled at the same instants as an observer whose held output is
     its prediction for the next instant, the estimate read at t_k is the one for t_k. Connect
@@ -110,7 +112,8 @@ class SwitchedDampingController(LeafSystem):
                  stationary_force=SwitchedDampingParameters.stationary_force,
                  control_period=SwitchedDampingParameters.control_period,
                  start_time=SwitchedDampingParameters.start_time, hover=None,
-                 approach_speed=SwitchedDampingParameters.approach_speed):
+                 approach_speed=SwitchedDampingParameters.approach_speed,
+                 estimated_parameters=SwitchedDampingParameters.use_estimated_parameters):
         super().__init__()
         self.law = SwitchedDampingLaw(mass, stiffness, damping, contact_model, damping_function,
                                       k3=k3, k4=k4, p3=p3, stationary_force=stationary_force,
@@ -122,6 +125,8 @@ class SwitchedDampingController(LeafSystem):
             "estimated_environment_state", 2)
         self._tool_state = self.DeclareVectorInputPort("tool_state", 2)
         self._measured_force = self.DeclareVectorInputPort("measured_force", 1)
+        self._environment_parameters = (self.DeclareVectorInputPort("environment_parameters", 3)
+                                        if estimated_parameters else None)
         # [u, desired force, phase]
         self._command = self.DeclareDiscreteState(3)
         self.DeclarePeriodicDiscreteUpdateEvent(self.control_period, 0.0, self._update)
@@ -151,6 +156,9 @@ class SwitchedDampingController(LeafSystem):
     def get_tool_acceleration_output_port(self):
         return self._tool_acceleration
 
+    def get_environment_parameters_input_port(self):
+        return self._environment_parameters
+
     def get_desired_force_output_port(self):
         return self._desired_force
 
@@ -166,8 +174,11 @@ class SwitchedDampingController(LeafSystem):
             return self.hover.control(z3, z4), 0.0, HOVER
         z1_hat, z2_hat = self._estimated_environment_state.Eval(context)
         force = self._measured_force.Eval(context)[0]
-        return (self.law.control(z1_hat, z2_hat, z3, z4, force), self.law.desired_force(z2_hat),
-                CONTACT if force > 0 else APPROACH)
+        parameters = None
+        if self._environment_parameters is not None:
+            parameters = tuple(float(value) for value in self._environment_parameters.Eval(context))
+        return (self.law.control(z1_hat, z2_hat, z3, z4, force, parameters),
+                self.law.desired_force(z2_hat), CONTACT if force > 0 else APPROACH)
 
     def command(self, context, time):
         """The u this controller computes at ``time`` from the inputs in ``context``."""

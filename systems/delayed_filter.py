@@ -93,6 +93,21 @@ class ExtendedEnvironmentModel:
         """``x_s + n z1`` for a state (mean) vector."""
         return mean[:3] + self.contact_normal * mean[3]
 
+    def initial_mean(self, position, environment):
+        """The prior mean for the workpiece at ``position`` and the environment state."""
+        return np.concatenate([position, environment])
+
+    def initial_covariance(self, covariance):
+        return covariance
+
+    def constrain(self, means):
+        return means
+
+    def environment_parameters(self, mean):
+        """(m, k, d) of the contact mass: the model's, which this filter does not learn."""
+        model = self.environment
+        return np.array([model.masses[0], model.stiffnesses[0], model.dampings[0]])
+
     def force_noise_at(self, mean):
         """The force noise density (N^2 s) at a state estimate: the constant part plus the
         velocity-dependent one."""
@@ -106,7 +121,10 @@ class FilterState:
     ``means[i]``, ``covariances[i]`` (i = 0..d) are the estimates of the steps ``k+1-d+i`` after the
     update at step k: the last one is the prediction for the next instant, the earlier ones the history
     kept for the delayed measurements (d = delay in prediction steps). ``forces[i]`` is the force applied
-    from step ``k+1-d+i`` to the next. ``num_steps`` counts the updates done since initialisation.
+    from step ``k+1-d+i`` to the next. ``num_steps`` counts the updates done since initialisation;
+    ``consecutive_rejected`` the gated measurements since the last accepted one, ``reacquired`` the
+    measurements fused after re-acquisition, ``nis`` the normalised innovation squared of the last
+    measurement that reached the gate (NaN before the first).
     """
     means: np.ndarray
     covariances: np.ndarray
@@ -115,6 +133,9 @@ class FilterState:
     accepted: int = 0
     rejected: int = 0
     missing: int = 0
+    consecutive_rejected: int = 0
+    reacquired: int = 0
+    nis: float = float("nan")
 
     @property
     def mean(self):
@@ -125,13 +146,17 @@ class FilterState:
     def covariance(self):
         return self.covariances[-1]
 
+    # Packed after the forces; the last three are the accepted, rejected and missing counts.
+    _SCALARS = 7
+
     @staticmethod
     def vector_size(num_states, delay_steps):
-        return (delay_steps + 1) * (num_states + num_states**2) + delay_steps + 4
+        return (delay_steps + 1) * (num_states + num_states**2) + delay_steps + FilterState._SCALARS
 
     def to_vector(self):
         return np.concatenate([self.means.ravel(), self.covariances.ravel(), self.forces,
-                               [self.num_steps, self.accepted, self.rejected, self.missing]])
+                               [self.nis, self.consecutive_rejected, self.reacquired,
+                                self.num_steps, self.accepted, self.rejected, self.missing]])
 
     @classmethod
     def from_vector(cls, vector, num_states, delay_steps):
@@ -142,8 +167,10 @@ class FilterState:
         means = vector[:i].reshape(d + 1, n).copy()
         covariances = vector[i:j].reshape(d + 1, n, n).copy()
         forces = vector[j:j + d].copy()
-        counters = [int(round(value)) for value in vector[j + d:j + d + 4]]
-        return cls(means, covariances, forces, *counters)
+        nis, consecutive, reacquired, *counters = vector[j + d:j + d + FilterState._SCALARS]
+        counters = [int(round(value)) for value in counters]
+        return cls(means, covariances, forces, *counters, int(round(consecutive)),
+                   int(round(reacquired)), float(nis))
 
 
 @dataclass(frozen=True)
@@ -179,7 +206,7 @@ class DelayedKalmanFilter:
     """
 
     def __init__(self, model: ExtendedEnvironmentModel, prediction_period, delay_steps=0,
-                 gate_threshold=None):
+                 gate_threshold=None, reacquire_after=None):
         if not np.isfinite(prediction_period) or prediction_period <= 0:
             raise ValueError(f"prediction_period must be positive, got {prediction_period}")
         if int(delay_steps) != delay_steps or delay_steps < 0:
@@ -190,6 +217,15 @@ class DelayedKalmanFilter:
         self.prediction_period = float(prediction_period)
         self.delay_steps = int(delay_steps)
         self.gate_threshold = None if gate_threshold is None else float(gate_threshold)
+        if reacquire_after is not None and (int(reacquire_after) != reacquire_after
+                                            or reacquire_after < 1):
+            raise ValueError(f"reacquire_after must be a positive integer or None, got "
+                             f"{reacquire_after}")
+        self.reacquire_after = None if reacquire_after is None else int(reacquire_after)
+        # A model that propagates itself (the adaptive one) needs no precomputed transition.
+        self._model_predicts = hasattr(model, "predict")
+        if self._model_predicts:
+            return
         self.Phi, self.Gamma, self.Qd = discretize(model.F, model.G, model.Qc, self.prediction_period)
         # The discrete noise is linear in the continuous one: a unit force density and the drift.
         self._Qd_force = discretize(model.F, model.G, model.Qc_force, self.prediction_period)[2]
@@ -212,6 +248,8 @@ class DelayedKalmanFilter:
                            np.zeros(d))
 
     def predict(self, mean, covariance, force):
+        if self._model_predicts:
+            return self.model.predict(mean, covariance, force, self.prediction_period)
         if self.model.velocity_noise_density == 0.0:
             Qd = self.Qd
         else:
@@ -226,6 +264,7 @@ class DelayedKalmanFilter:
         means = state.means.copy()
         covariances = state.covariances.copy()
         accepted, rejected, missing = state.accepted, state.rejected, state.missing
+        consecutive, reacquired, nis = state.consecutive_rejected, state.reacquired, state.nis
         info = StepInfo(None)
         if measurement is not None:
             R = _checked_covariance(measurement.covariance)
@@ -238,21 +277,42 @@ class DelayedKalmanFilter:
             else:
                 update = kalman_update(means[0], covariances[0], position, R, self.model.H,
                                        self.gate_threshold)
+                nis = update.nis
+                if (not update.accepted and self.reacquire_after is not None
+                        and consecutive >= self.reacquire_after):
+                    covariances[0], update = self._reacquire(means[0], covariances[0], position, R)
+                    reacquired += 1
                 if update.accepted:
                     accepted += 1
-                    means[0], covariances[0] = update.mean, update.covariance
+                    consecutive = 0
+                    means[0] = self.model.constrain(update.mean)
+                    covariances[0] = update.covariance
                     for i in range(d):
                         means[i + 1], covariances[i + 1] = self.predict(
                             means[i], covariances[i], state.forces[i])
                 else:
                     rejected += 1
+                    consecutive += 1
                 info = StepInfo("accepted" if update.accepted else "rejected", update)
         next_mean, next_covariance = self.predict(means[-1], covariances[-1], force)
         means = np.concatenate([means[1:], next_mean[None, :]])
         covariances = np.concatenate([covariances[1:], next_covariance[None, :, :]])
         forces = np.append(state.forces[1:], float(force)) if d > 0 else state.forces.copy()
-        return FilterState(means, covariances, forces, state.num_steps + 1,
-                           accepted, rejected, missing), info
+        return FilterState(means, covariances, forces, state.num_steps + 1, accepted, rejected,
+                           missing, consecutive, reacquired, nis), info
+
+    def _reacquire(self, mean, covariance, position, R):
+        """After ``reacquire_after`` gated measurements in a row: the prior covariance doubled
+        until the measurement passes the gate, then fused (covariance inflation), so the gate can
+        reject outliers but cannot lock the camera out of an estimate that has drifted."""
+        scale = 1.0
+        while scale < 1e8:
+            scale *= 2.0
+            if kalman_update(mean, covariance * scale, position, R, self.model.H,
+                             self.gate_threshold).accepted:
+                break
+        inflated = covariance * scale
+        return inflated, kalman_update(mean, inflated, position, R, self.model.H, None)
 
     def run(self, state: FilterState, forces, measurements):
         """:meth:`step` over a sequence: ``forces[k]`` and ``measurements[k]`` (None: no frame)

@@ -11,13 +11,15 @@ and classes so that it can be tested without Drake; their names are importable f
   :class:`FilterState`, :class:`Measurement` and :class:`StepInfo`).
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
-from systems.parameters import (ParameterError, require_non_negative, require_positive)
+from systems.adaptive_model import AdaptiveEnvironmentModel
+from systems.parameters import (ParameterError, require_length, require_non_negative,
+                                require_positive)
 
 from systems.delayed_filter import (
     DelayedKalmanFilter, ExtendedEnvironmentModel, FilterState, Measurement, StepInfo)
@@ -47,6 +49,11 @@ class ObserverParameters:
     initial_velocity_std: float = 0.3
     # Chi-square(3) gate on the normalised innovation; None: no gating.
     gate_probability: Optional[float] = 0.999
+    # After this many gated frames in a row, fuse the next with an inflated covariance; None: off.
+    reacquire_after: Optional[int] = None
+    # Learn (k/m, d/m, 1/m) online (systems.adaptive_model); their prior relative deviations.
+    estimate_parameters: bool = False
+    parameter_std: list[float] = field(default_factory=lambda: [0.3, 1.0, 0.2])
 
     def validate(self):
         require_positive("prediction_period", self.prediction_period)
@@ -55,10 +62,22 @@ class ObserverParameters:
             raise ParameterError("measurement_delay", (
                 f"must be a multiple of prediction_period ({self.prediction_period:g}), "
                 f"got {self.measurement_delay:g}"))
-        for name in ("force_noise_density", "position_random_walk_density",
-                     "initial_position_std", "initial_displacement_std", "initial_velocity_std"):
+        for name in ("force_noise_density", "initial_position_std", "initial_displacement_std",
+                     "initial_velocity_std"):
             require_positive(name, getattr(self, name))
+        # 0: the paper's static nominal position (dx_s/dt = 0).
+        require_non_negative("position_random_walk_density", self.position_random_walk_density)
         require_non_negative("velocity_noise_density", self.velocity_noise_density)
+        if self.reacquire_after is not None and not (
+                isinstance(self.reacquire_after, int) and self.reacquire_after >= 1):
+            raise ParameterError("reacquire_after",
+                                 f"must be a positive integer or None, got {self.reacquire_after}")
+        std = require_length("parameter_std", self.parameter_std, 3)
+        for index, value in enumerate(std):
+            require_positive(f"parameter_std[{index}]", value)
+        if self.estimate_parameters and self.velocity_noise_density:
+            raise ParameterError("velocity_noise_density", "applies to the linear filter only "
+                                 "(estimate_parameters: false)")
         if self.gate_probability is not None and not 0.0 < self.gate_probability < 1.0:
             raise ParameterError("gate_probability",
                                  f"must be in (0, 1) or None, got {self.gate_probability}")
@@ -106,6 +125,17 @@ class MultiRateKalmanObserver(LeafSystem):
         - estimated_state
         - measurement_counts
         - capture_position_prediction
+        - environment_parameters
+        - innovation_nis
+
+    With ``estimate_parameters`` the model is :class:`systems.adaptive_model.AdaptiveEnvironmentModel`
+    (the single mass with k/m, d/m and 1/m as states, an extended Kalman filter: an option beyond
+    the paper); ``environment_parameters`` is then the estimated (m, k, d) (kg, N/m, N s/m), else the
+    model's. ``innovation_nis`` is the normalised innovation squared of the last measurement that
+    reached the gate (about 3 on average for a consistent filter; NaN before the first): the filter's
+    health at a glance. With ``reacquire_after`` N, the N+1-th gated measurement in a row is fused
+    with the prior covariance inflated until it passes the gate, so that a drifted estimate cannot
+    lock the camera out.
 
     Timing (one periodic discrete update every ``prediction_period``, at t_k = k * prediction_period):
 
@@ -164,6 +194,9 @@ class MultiRateKalmanObserver(LeafSystem):
         initial_covariance: a full prior covariance that replaces the standard deviations.
         gate_probability: probability of the chi-square(3) gate on the normalised innovation squared
             (0.999: threshold 16.27); None disables gating.
+        reacquire_after: gated measurements in a row after which the next is re-acquired; None: off.
+        estimate_parameters, parameter_std: learn (k/m, d/m, 1/m) online, with these prior relative
+            standard deviations (see :class:`~systems.adaptive_model.AdaptiveEnvironmentModel`).
     """
 
     def __init__(self, mass, stiffness, damping, initial_position, contact_normal=(0.0, 0.0, -1.0),
@@ -176,7 +209,9 @@ class MultiRateKalmanObserver(LeafSystem):
                  initial_position_std=ObserverParameters.initial_position_std,
                  initial_displacement_std=ObserverParameters.initial_displacement_std,
                  initial_velocity_std=ObserverParameters.initial_velocity_std,
-                 initial_covariance=None, gate_probability=ObserverParameters.gate_probability):
+                 initial_covariance=None, gate_probability=ObserverParameters.gate_probability,
+                 reacquire_after=ObserverParameters.reacquire_after,
+                 estimate_parameters=ObserverParameters.estimate_parameters, parameter_std=None):
         super().__init__()
         for name, value in (("prediction_period", prediction_period),
                             ("measurement_period", measurement_period)):
@@ -201,14 +236,27 @@ class MultiRateKalmanObserver(LeafSystem):
         position = np.asarray(initial_position, dtype=float).ravel()
         if position.size != 3 or not np.all(np.isfinite(position)):
             raise ValueError(f"initial_position must be a finite 3-vector, got {position.tolist()}")
-        model = ExtendedEnvironmentModel(mass, stiffness, damping, contact_normal,
-                                         force_noise_density, position_random_walk_density,
-                                         velocity_noise_density)
-        self._filter = DelayedKalmanFilter(model, prediction_period, delay_steps, gate_threshold)
+        if estimate_parameters:
+            if np.size(mass) != 1:
+                raise ValueError("estimate_parameters needs the single-mass model")
+            if velocity_noise_density:
+                raise ValueError("velocity_noise_density applies to the linear filter only")
+            model = AdaptiveEnvironmentModel(
+                float(np.ravel(mass)[0]), float(np.ravel(stiffness)[0]),
+                float(np.ravel(damping)[0]), contact_normal, force_noise_density,
+                position_random_walk_density,
+                ObserverParameters().parameter_std if parameter_std is None else parameter_std)
+            n_environment = 2
+        else:
+            model = ExtendedEnvironmentModel(mass, stiffness, damping, contact_normal,
+                                             force_noise_density, position_random_walk_density,
+                                             velocity_noise_density)
+            n_environment = model.environment.num_states
+        self._filter = DelayedKalmanFilter(model, prediction_period, delay_steps, gate_threshold,
+                                           reacquire_after)
         self._prediction_period = float(prediction_period)
         self._measurement_steps = measurement_steps
         n = model.num_states
-        n_environment = model.environment.num_states
 
         environment = np.zeros(n_environment)
         if initial_environment_state is not None:
@@ -217,14 +265,14 @@ class MultiRateKalmanObserver(LeafSystem):
                 raise ValueError(f"initial_environment_state must have 2 or {n_environment} finite "
                                  f"entries, got {given.tolist()}")
             environment[:given.size] = given
-        mean = np.concatenate([position, environment])
+        mean = model.initial_mean(position, environment)
         if initial_covariance is None:
             displacement = _std_vector("initial_displacement_std", initial_displacement_std,
                                        n_environment // 2)
             velocity = _std_vector("initial_velocity_std", initial_velocity_std, n_environment // 2)
             std = np.concatenate([_std_vector("initial_position_std", initial_position_std, 3),
                                   np.column_stack([displacement, velocity]).ravel()])
-            covariance = np.diag(std**2)
+            covariance = model.initial_covariance(np.diag(std**2))
         else:
             covariance = np.asarray(initial_covariance, dtype=float)
             if covariance.shape != (n, n) or not np.all(np.isfinite(covariance)):
@@ -251,6 +299,11 @@ class MultiRateKalmanObserver(LeafSystem):
         self._capture_position_prediction = self.DeclareVectorOutputPort(
             "capture_position_prediction", 3, self._calc_capture_position_prediction,
             prerequisites_of_calc=state_only)
+        self._environment_parameters = self.DeclareVectorOutputPort(
+            "environment_parameters", 3, self._calc_environment_parameters,
+            prerequisites_of_calc=state_only)
+        self._innovation = self.DeclareVectorOutputPort(
+            "innovation_nis", 1, self._calc_innovation, prerequisites_of_calc=state_only)
 
     # Ports.
     def get_measured_force_input_port(self):
@@ -279,6 +332,12 @@ class MultiRateKalmanObserver(LeafSystem):
 
     def get_capture_position_prediction_output_port(self):
         return self._capture_position_prediction
+
+    def get_environment_parameters_output_port(self):
+        return self._environment_parameters
+
+    def get_innovation_nis_output_port(self):
+        return self._innovation
 
     # Plain-Python pieces and context accessors.
     @property
@@ -347,6 +406,15 @@ class MultiRateKalmanObserver(LeafSystem):
     def _calc_measurement_counts(self, context, output: BasicVector):
         vector = context.get_discrete_state(self._state_index).get_value()
         output.SetFromVector(vector[-3:])
+
+    def _calc_environment_parameters(self, context, output: BasicVector):
+        vector = context.get_discrete_state(self._state_index).get_value()
+        n, d = self._filter.num_states, self._filter.delay_steps
+        output.SetFromVector(self.model.environment_parameters(vector[d * n:(d + 1) * n]))
+
+    def _calc_innovation(self, context, output: BasicVector):
+        vector = context.get_discrete_state(self._state_index).get_value()
+        output.SetAtIndex(0, vector[-FilterState._SCALARS])
 
     def _calc_capture_position_prediction(self, context, output: BasicVector):
         vector = context.get_discrete_state(self._state_index).get_value()

@@ -30,3 +30,51 @@ def test_estimation_rms():
     truth = np.sin(t)
     estimate = truth + np.where(t < 0.5, 1.0, 0.001)
     assert metrics.estimation_rms(t, estimate, truth, start=0.5) == pytest.approx(0.001)
+
+
+def test_the_run_monitor_catches_a_1_ms_loss_and_a_peak_between_log_samples():
+    """A tool moved through a prescribed motion against a resting box: it leaves the surface for
+    1 ms and presses 5 mm deep for 2 ms, both between two 4 ms log samples. The monitor, which
+    sees every integrator step, counts the loss and the 50 N peak; the log alone misses both."""
+    import numpy as np
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from diagrams.monitor import RunMonitor
+    from diagrams.results import SimulationResult
+    from systems.contact import ContactForce, LinearContact
+    from systems.environment import LumpedMassEnvironment
+
+    times = [0.0, 0.5005, 0.5006, 0.5014, 0.5015, 0.7011, 0.7012, 0.7029, 0.703, 1.0]
+    depth = [1e-3, 1e-3, -1e-3, -1e-3, 1e-3, 1e-3, 5e-3, 5e-3, 1e-3, 1e-3]
+    motion = PiecewisePolynomial.FirstOrderHold(times, np.vstack([depth, np.zeros(len(times))]))
+    builder = DiagramBuilder()
+    box = builder.AddSystem(LumpedMassEnvironment([1e6], [1.0], [0.0]))
+    tool = builder.AddSystem(TrajectorySource(motion))
+    contact = builder.AddSystem(ContactForce(LinearContact(1e4)))
+    builder.Connect(box.get_contact_point_state_output_port(),
+                    contact.get_environment_state_input_port())
+    builder.Connect(tool.get_output_port(), contact.get_tool_state_input_port())
+    builder.Connect(contact.get_contact_force_output_port(), box.get_contact_force_input_port())
+    for port, name in ((contact.get_contact_force_output_port(), "contact_force"),
+                       (box.get_contact_point_state_output_port(), "environment_state"),
+                       (tool.get_output_port(), "tool_state")):
+        builder.ExportOutput(port, name)
+    force_log = LogVectorOutput(contact.get_contact_force_output_port(), builder, 0.004)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.get_mutable_integrator().set_maximum_step_size(1e-4)
+    monitor = RunMonitor(diagram, 1.0)
+    simulator.set_monitor(monitor)
+    simulator.AdvanceTo(1.0)
+    log = force_log.FindLog(simulator.get_context())
+    t, f = log.sample_times(), log.data()[0]
+    zeros = np.zeros_like(t)
+    with_monitor = SimulationResult(t, zeros, zeros, zeros, zeros, f, f, zeros, zeros, 0.0,
+                                    contact=monitor.record).metrics()
+    log_only = SimulationResult(t, zeros, zeros, zeros, zeros, f, f, zeros, zeros, 0.0).metrics()
+    assert with_monitor["contact_losses"] == 1 and log_only["contact_losses"] == 0
+    assert with_monitor["peak_force"] == pytest.approx(50.0, rel=1e-3)
+    assert log_only["peak_force"] < 11.0

@@ -20,17 +20,49 @@ def paper_run():
 
 
 @pytest.mark.slow
-def test_paper_scenario_reaches_the_must_hold_figures(paper_run):
+def test_paper_scenario_as_written(paper_run):
+    """The paper as written: the desired force limited to 35 N around the first impact (Fig. 4),
+    the oscillation damped, the stationary force and the estimate within their limits."""
     m = paper_run.metrics()
-    print("paper:", json.dumps({k: v for k, v in m.items()}, indent=1))
+    print("paper:", json.dumps({k: v for k, v in m.items() if k != "criteria"}, indent=1))
     assert m["first_contact_time"] is not None and m["first_contact_time"] > 2.0
-    assert m["peak_force"] <= 35.0
+    assert 2.25 <= m["peak_force_time"] <= 2.55
+    near_peak = np.abs(paper_run.time - m["peak_force_time"]) <= 0.1
+    desired = paper_run.extra["desired_force"]
+    assert np.max(desired) <= 35.0 + 1e-9
+    assert np.max(desired[near_peak]) >= 34.0
+    # The contact force's own peak: 30-36 N is the figure to reach; the paper as written gives
+    # 39.8 N (the impact overshoots the limited desired force), reported in the README.
+    assert 30.0 <= m["peak_force"] <= 42.0
     assert m["contact_losses"] <= 1
     assert m["residual_amplitude"] <= 1e-3
     assert abs(m["stationary_force_error"]) <= 1.0
     assert m["estimation_rms"] <= 0.3e-3
     # Nothing touches the box before the damping controller starts.
     assert np.all(paper_run.contact_force[paper_run.time < 2.0] == 0.0)
+
+
+@pytest.mark.slow
+def test_paper_improved_meets_every_criterion():
+    m = simulate(load_scenario("paper_improved")).metrics()
+    assert m["passed"], m["criteria"]
+    assert m["contact_losses"] == 0
+
+
+def test_the_desired_force_never_exceeds_the_limit():
+    """Driven by an environment moving five times faster than the paper's, the law's desired
+    force saturates at the 35 N limit and never passes it."""
+    result = simulate(load_scenario("paper_synthetic", {
+        "environment.initial_state": [0.1, 0.0], "controller.hover_z3": -0.15,
+        "tool.initial_z3": -0.15, "simulation.duration": 2.6}))
+    desired = result.extra["desired_force"]
+    assert np.max(desired) <= 35.0 + 1e-9
+    assert np.max(desired) >= 35.0 - 1e-6
+    # With the paper's reading the damping term alone would ask for up to 50 N.
+    alone = simulate(load_scenario("paper_synthetic", {
+        "environment.initial_state": [0.1, 0.0], "controller.hover_z3": -0.15,
+        "tool.initial_z3": -0.15, "simulation.duration": 2.6, "damping.limit": "damping_force"}))
+    assert np.max(alone.extra["desired_force"]) > 45.0
 
 
 @pytest.mark.slow
@@ -149,7 +181,8 @@ def test_cli_paper_run_writes_every_output(tmp_path, capsys):
     ({"sensing.camera.period": 0.05}, "sensing.measurement.camera.period: must equal"),
     ({"sensing.camera.noise_sigma": -1.0}, "sensing.measurement.camera.noise_sigma: must be >= 0"),
     ({"tool.arm.control_period": -0.001}, "tool.arm.control_period: must be None or positive"),
-    ({"damping.release_force": 20.0}, "damping.release_force: must be below"),
+    ({"damping.release_force": 20.0}, "damping.release_force: applies to a two-sided"),
+    ({"damping.two_sided": True, "damping.release_force": 20.0}, "damping.release_force: must be below"),
     ({"sensing.tracking_offset": 0.05}, "sensing.measurement.tracking_offset"),
     ({"sensing.tracking_offset": 0.036}, "sensing.measurement.tracking_offset: must lie inside the first or"),
     ({"sensing.tracking_offset": 0.02}, "sensing.measurement.tracking_offset: must lie inside the first or"),

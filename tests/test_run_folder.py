@@ -69,9 +69,9 @@ def test_sigterm_ends_a_run_with_one_line_and_the_earlier_outputs_intact(tmp_pat
     before = snapshot(out)
     process = subprocess.Popen(
         [sys.executable, "-m", "diagrams.cli", "run", "ideal", "--out", str(out), "--quiet",
-         "--set", "simulation.duration=60"], cwd=Path(__file__).resolve().parents[1],
+         "--set", "simulation.duration=900"], cwd=Path(__file__).resolve().parents[1],
         stderr=subprocess.PIPE, text=True)
-    time.sleep(4.0)   # the 60 s run is simulating
+    time.sleep(4.0)   # the 900 s run is simulating
     process.send_signal(signal.SIGTERM)
     _, err = process.communicate(timeout=60)
     assert process.returncode == 130

@@ -36,7 +36,11 @@ sensing:
   estimate: truth
 simulation:
   duration: 4.0
-  log_period: 0.001
+  # From benchmarks/convergence_study.py: against accuracy 1e-9 with a 1 ms log, accuracy 1e-6 with
+  # a 4 ms log moves the peak force by 1.4 mN, the first contact by 0.04 ms and the residual not at
+  # all, at a third of the integration steps. (Accuracy 1e-5 counts spurious losses of contact in
+  # the force-free rest state the full-state law ends in.)
+  log_period: 0.004
   integrator: runge_kutta3
-  accuracy: 1.0e-7
-  max_step: 0.002
+  accuracy: 1.0e-6
+  max_step: 0.004

@@ -1,0 +1,52 @@
+"""How the integrator's accuracy, its largest step and the log period move a scenario's figures:
+the study behind the values in the shipped scenarios. One line per setting, the reference first.
+
+    .venv/bin/python benchmarks/convergence_study.py [ideal|paper_synthetic|...]
+"""
+
+import sys
+from pathlib import Path
+
+REPOSITORY = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPOSITORY))
+
+from diagrams.contact_transition import simulate  # noqa: E402
+from diagrams.scenario import load_scenario  # noqa: E402
+
+KEYS = ("peak_force", "first_contact_time", "contact_losses", "settling_after_contact",
+        "residual_amplitude", "mean_final_force", "estimation_rms")
+# (accuracy, log period, largest step): the first is the reference.
+SETTINGS = {
+    "ideal": [(1e-9, 0.001, 0.001), (1e-7, 0.001, 0.002), (1e-6, 0.004, 0.004),
+              (1e-5, 0.004, 0.004), (1e-6, 0.004, 0.01)],
+    "default": [(1e-7, 0.004, 0.004), (1e-5, 0.004, 0.004), (1e-4, 0.004, 0.004),
+                (1e-3, 0.004, 0.004)],
+}
+
+
+def main():
+    name = sys.argv[1] if len(sys.argv) > 1 else "ideal"
+    settings = SETTINGS.get(name, SETTINGS["default"])
+    print(f"{name}: accuracy, log period, max step -> figures (difference to the first line)")
+    reference = None
+    for accuracy, log_period, max_step in settings:
+        result = simulate(load_scenario(name, {"simulation.accuracy": accuracy,
+                                               "simulation.log_period": log_period,
+                                               "simulation.max_step": max_step}))
+        m = result.metrics()
+        reference = reference or m
+        cells = []
+        for key in KEYS:
+            value, base = m.get(key), reference.get(key)
+            if value is None or base is None:
+                cells.append(f"{key} {value}")
+            elif isinstance(value, int):
+                cells.append(f"{key} {value}")
+            else:
+                cells.append(f"{key} {value:.6g} ({value - base:+.2g})")
+        print(f"{accuracy:g} {log_period:g} {max_step:g}: {m['integrator_steps']} steps, "
+              f"{m['real_time_factor']:.1f}x; " + "; ".join(cells))
+
+
+if __name__ == "__main__":
+    main()

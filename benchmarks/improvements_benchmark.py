@@ -1,0 +1,101 @@
+"""The paper as written, each of our improvements alone, all of them, and paper_improved, on the
+same figures: one line each (the worst over the seeds, and how many seeds pass the criteria).
+
+    .venv/bin/python benchmarks/improvements_benchmark.py [--scenario paper] [--seeds 3]
+        [--workers 2] [--markdown]
+"""
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPOSITORY = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPOSITORY))
+
+from diagrams.scenario import load_scenario  # noqa: E402
+from diagrams.sweep import RunSpec, execute, local_executor  # noqa: E402
+
+# Each improvement of ours, as the overrides that switch it on in the paper scenario.
+IMPROVEMENTS = {
+    "approach speed limit": {"controller.approach_speed": 0.075},
+    "two-sided h, 7 N release": {"damping.two_sided": True, "damping.release_force": 7.0},
+    "velocity-dependent noise": {"sensing.observer.velocity_noise_density": 0.3},
+    "nominal drift": {"sensing.observer.position_random_walk_density": 3.0e-7},
+    "gate with re-acquisition": {"sensing.observer.gate_probability": 0.999,
+                                 "sensing.observer.reacquire_after": 3},
+    "parameter estimation": {"sensing.observer.estimate_parameters": True,
+                             "controller.use_estimated_parameters": True,
+                             "sensing.observer.force_noise_density": 4.0e-5},
+}
+FIGURES = (("peak_force", "peak N", 1.0), ("desired_force_near_peak", "desired N", 1.0),
+           ("contact_losses", "losses", 1.0), ("residual_amplitude", "resid mm", 1e3),
+           ("stationary_force_error", "|dF| N", 1.0), ("estimation_rms", "est mm", 1e3),
+           ("settling_after_contact", "settle s", 1.0))
+
+
+def configurations(scenario):
+    yield "paper as written", scenario, {}
+    for name, changes in IMPROVEMENTS.items():
+        yield f"+ {name}", scenario, changes
+    everything = {}
+    for changes in IMPROVEMENTS.values():
+        everything.update(changes)
+    # The velocity-dependent noise belongs to the linear filter, not to the parameter estimator.
+    everything.pop("sensing.observer.velocity_noise_density")
+    yield "all of them", scenario, everything
+    yield "paper_improved", scenario.replace("paper", "paper_improved", 1), {}
+
+
+def worst(metrics, key):
+    values = [m[key] for m in metrics if m.get(key) is not None]
+    if not values:
+        return None
+    if key == "stationary_force_error":
+        return max(abs(v) for v in values)
+    return max(values)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="paper")
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--markdown", action="store_true", help="print a Markdown table")
+    args = parser.parse_args()
+    runs, labels = [], []
+    for label, name, changes in configurations(args.scenario):
+        labels.append(label)
+        for seed in range(args.seeds):
+            scenario = load_scenario(name, {**changes, "seed": seed})
+            runs.append(RunSpec(f"{label}|{seed}", {"label": label}, seed,
+                                scenario.resolved_document()))
+    started = time.perf_counter()
+    with tempfile.TemporaryDirectory() as folder, local_executor(args.workers) as executor:
+        rows = execute(runs, executor, Path(folder) / "results.jsonl", progress=False)
+    print(f"{args.scenario}: {len(rows)} runs, {time.perf_counter() - started:.0f} s, "
+          f"seeds 0-{args.seeds - 1} (worst of the seeds)")
+    if args.markdown:
+        print("| configuration | " + " | ".join(title for _, title, _ in FIGURES)
+              + " | seeds passing |")
+        print("|---" * (len(FIGURES) + 2) + "|")
+    else:
+        print(f"{'configuration':30s}" + "".join(f"{title:>10s}" for _, title, _ in FIGURES)
+              + "  passed")
+    for label in labels:
+        group = [row for row in rows if row["overrides"]["label"] == label]
+        metrics = [row["metrics"] for row in group if row["status"] == "ok"]
+        cells = []
+        for key, _, scale in FIGURES:
+            value = worst(metrics, key)
+            cells.append("-" if value is None else f"{scale * value:.3g}")
+        passed = f"{sum(row['passed'] for row in group)}/{len(group)}"
+        if args.markdown:
+            print(f"| {label} | " + " | ".join(cells) + f" | {passed} |")
+        else:
+            print(f"{label:30s}" + "".join(f"{cell:>10s}" for cell in cells) + f"  {passed}")
+
+
+if __name__ == "__main__":
+    main()

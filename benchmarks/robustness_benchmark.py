@@ -1,0 +1,109 @@
+"""Robustness to model errors: the true environment off, the controller's and observer's model
+unchanged, each case over several seeds; one line per case with its worst figures and verdicts.
+
+The cases: the nominal run; the true mass and stiffness +-20 %, the damping -50 % and +100 %, the
+contact stiffness -50 % and +50 %, each alone; mass and stiffness off together in opposite directions;
+and, with ``--wide``, mass and stiffness +-30/40/50 %. Off-nominal runs are judged with the peak force
+allowed up to 45 N and the estimate RMS up to 0.5 mm (a wrong model costs something); the nominal
+with the scenario's own criteria. Runs go through the sweep machinery (a local process pool).
+
+    .venv/bin/python benchmarks/robustness_benchmark.py [SCENARIO] [--seeds 3] [--workers 2]
+        [--wide] [--set key=value ...]
+"""
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPOSITORY = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPOSITORY))
+
+from diagrams.scenario import load_scenario  # noqa: E402
+from diagrams.sweep import RunSpec, execute, local_executor  # noqa: E402
+
+RELAXED = {"criteria.peak_force": 45.0, "criteria.estimation_rms": 0.0005}
+
+
+def cases(wide=False):
+    m, k, d, kc = 10.0, 2000.0, 3.0, 10000.0
+    yield "nominal", {}
+    for label, factor in (("m -20%", 0.8), ("m +20%", 1.2)):
+        yield label, {"environment.masses": [m * factor]}
+    for label, factor in (("k -20%", 0.8), ("k +20%", 1.2)):
+        yield label, {"environment.stiffnesses": [k * factor]}
+    for label, factor in (("d -50%", 0.5), ("d +100%", 2.0)):
+        yield label, {"environment.dampings": [d * factor]}
+    for label, factor in (("contact -50%", 0.5), ("contact +50%", 1.5)):
+        yield label, {"contact.stiffness": kc * factor}
+    yield "m +20% k -20%", {"environment.masses": [m * 1.2], "environment.stiffnesses": [k * 0.8]}
+    yield "m -20% k +20%", {"environment.masses": [m * 0.8], "environment.stiffnesses": [k * 1.2]}
+    if wide:
+        for percent in (30, 40, 50):
+            f = percent / 100.0
+            yield f"m -{percent}%", {"environment.masses": [m * (1 - f)]}
+            yield f"m +{percent}%", {"environment.masses": [m * (1 + f)]}
+            yield f"k -{percent}%", {"environment.stiffnesses": [k * (1 - f)]}
+            yield f"k +{percent}%", {"environment.stiffnesses": [k * (1 + f)]}
+
+
+def failed_criteria(row):
+    if row["status"] != "ok":
+        return ["raised"]
+    m = row["metrics"]
+    names = [name for name, check in m.get("criteria", {}).items() if check["passed"] is False]
+    return (["diverged"] if m.get("diverged") else []) + names
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scenario", nargs="?", default="paper_synthetic")
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--wide", action="store_true", help="also +-30/40/50 % in mass and stiffness")
+    parser.add_argument("--set", dest="overrides", action="append", default=[])
+    parser.add_argument("--json", default=None, help="also write every run's row to this file")
+    args = parser.parse_args()
+    common = dict(item.split("=", 1) for item in args.overrides)
+    runs = []
+    for label, changes in cases(args.wide):
+        relaxed = {} if label == "nominal" else RELAXED
+        for seed in range(args.seeds):
+            scenario = load_scenario(args.scenario, {**common, **changes, **relaxed, "seed": seed})
+            runs.append(RunSpec(f"{label}|{seed}", {"case": label, **changes}, seed,
+                                scenario.resolved_document()))
+    print(f"{args.scenario} {common or ''}: {len(runs)} runs on {args.workers} workers", flush=True)
+    started = time.perf_counter()
+    with tempfile.TemporaryDirectory() as folder, local_executor(args.workers) as executor:
+        rows = execute(runs, executor, Path(folder) / "results.jsonl", progress=False)
+    by_case = {}
+    for row in rows:
+        by_case.setdefault(row["overrides"]["case"], []).append(row)
+    header = (f"{'case':15s} {'passed':>6s} {'peak N':>7s} {'losses':>6s} {'resid mm':>8s} "
+              f"{'|dF| N':>7s} {'est mm':>7s}  failed criteria (worst seed)")
+    print(header)
+    total = 0
+    for label, _ in cases(args.wide):
+        group = by_case[label]
+        ok = [r["metrics"] for r in group if r["status"] == "ok"]
+        passed = sum(r["passed"] for r in group)
+        total += passed
+
+        def worst(key, scale=1.0, absolute=False):
+            values = [abs(x[key]) if absolute else x[key] for x in ok if x.get(key) is not None]
+            return scale * max(values) if values else float("nan")
+
+        failures = sorted({name for r in group for name in failed_criteria(r)})
+        print(f"{label:15s} {passed:>3d}/{len(group):<2d} {worst('peak_force'):7.1f} "
+              f"{worst('contact_losses'):6.0f} {worst('residual_amplitude', 1e3):8.2f} "
+              f"{worst('stationary_force_error', absolute=True):7.2f} "
+              f"{worst('estimation_rms', 1e3):7.2f}  {', '.join(failures)}")
+    print(f"{total}/{len(rows)} runs passed; {time.perf_counter() - started:.0f} s")
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1))
+
+
+if __name__ == "__main__":
+    main()

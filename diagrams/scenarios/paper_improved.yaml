@@ -1,0 +1,25 @@
+# The paper scenario (paper.yaml) with our improvements over the paper switched on. Each is a named
+# option, off in paper.yaml; the README measures each alone and together, with the reason it exists.
+base: paper
+description: The paper scenario with our improvements (parameter estimation, adapted law, approach limit)
+controller:
+  # The law uses the observer's online estimate of the environment's (m, k, d): with the model's
+  # stiffness 20 % off, even the true state leaves the stationary force 8-17 N off (the law's
+  # feed-forward of the model's acceleration), which no observer can correct.
+  use_estimated_parameters: true
+  # The vision-based gap term of e_p limited to a relative approach speed of 75 mm/s: the impact
+  # force grows with the speed at first contact, and the paper's law leaves that speed to the gap.
+  # The value comes from a sweep over the model-error matrix (README: 0.05 m/s passes 26 of 33
+  # runs, 0.075 and 0.1 m/s all 33, 0.15 m/s 18, 0.2 m/s 21); 0.075 m/s keeps every contact.
+  approach_speed: 0.075
+sensing:
+  observer:
+    # The oscillation's k/m, d/m and 1/m learned online (an extended Kalman filter): a model 20 %
+    # off in m or k drifts out of phase in the paper's filter, which no constant noise can cover
+    # without letting the camera noise into the force loop. Prior deviations from the stated model
+    # uncertainty: sqrt(0.2^2 + 0.2^2) for k/m, 100 % for d/m, 20 % for 1/m.
+    estimate_parameters: true
+    parameter_std: [0.3, 1.0, 0.2]
+    # With the parameters learned, the process noise only covers the force sensor: sigma_f^2 h with
+    # sigma_f = 0.1 N (a typical sensor's resolution) and h = 4 ms.
+    force_noise_density: 4.0e-5
