@@ -53,6 +53,12 @@ def _parser():
     compare.add_argument("--set", dest="overrides", action="append", default=[],
                          metavar="KEY=VALUE", help="override a scenario field for every run")
     compare.add_argument("--quiet", action="store_true", help="print only the table")
+    bench = commands.add_parser("bench", help="where a run's time goes, by stage")
+    bench.add_argument("scenario", nargs="?", default="paper",
+                       help="a scenario name or a YAML file (default: paper)")
+    bench.add_argument("--repeat", type=int, default=2, help="plain runs (the fastest is kept)")
+    bench.add_argument("--set", dest="overrides", action="append", default=[],
+                       metavar="KEY=VALUE", help="override a scenario field")
     sweep = commands.add_parser("sweep", help="run a sweep of scenario runs (local pool or Dask)")
     sweep.add_argument("sweep", help="the sweep file (YAML: scenario, overrides, grid, seeds)")
     sweep.add_argument("--out", required=True, help="output folder (results.jsonl, summary.md)")
@@ -224,6 +230,11 @@ def _main(argv) -> int:
         args = _parser().parse_args(argv)
         if args.command == "run":
             return run(args)
+        if args.command == "bench":
+            from diagrams.bench import bench_command
+            if args.repeat < 1:
+                raise ScenarioError(f"--repeat: must be at least 1, got {args.repeat}")
+            return bench_command(args)
         if args.command == "compare":
             from diagrams.compare import compare_command
             return compare_command(args)

@@ -27,7 +27,7 @@ from diagrams.results import SimulationResult
 from diagrams.scenario import Scenario
 from diagrams.seeds import stream_seed
 from diagrams.signals import ControllerParts, MeasurementParts, Signals, ToolParts
-from systems.contact import ContactForce
+from systems.contact import contact_force_system
 from systems.faults import MeasurementFaults, Occluder, PushForce
 from systems.environment import LumpedMassEnvironment
 from systems.force_sensor import ForceSensor
@@ -166,7 +166,7 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     e = s.environment
     environment = builder.AddNamedSystem(
         "environment", LumpedMassEnvironment(e.masses, e.stiffnesses, e.dampings))
-    contact = builder.AddNamedSystem("contact", ContactForce(s.contact.build()))
+    contact = builder.AddNamedSystem("contact", contact_force_system(s.contact.build()))
     environment_state = environment.get_contact_point_state_output_port()
     contact_force = contact.get_contact_force_output_port()
     with _named("tool"):

@@ -8,7 +8,8 @@ after every integration step. It reads the diagram's exported ``contact_force`` 
 - the contacts and losses of contact (a loss: the force returns to zero after being positive),
   counted on every step, so a loss shorter than the log period counts;
 - divergence: a workpiece more than ``max_displacement`` from rest, a force above ``max_force``
-  or a number that is not finite stops the run early (``EventStatus.ReachedTermination``) and
+  or a number that is not finite (in the force or the box's state: the force depends on the
+  tool's) stops the run early (``EventStatus.ReachedTermination``) and
   says which signal left the envelope;
 - a progress bar (tqdm) while the run advances, when asked for.
 """
@@ -47,7 +48,6 @@ class RunMonitor:
         self._diagram = diagram
         self._force = diagram.GetOutputPort("contact_force")
         self._environment = diagram.GetOutputPort("environment_state")
-        self._tool = diagram.GetOutputPort("tool_state")
         self.duration = float(duration)
         self.max_displacement = float(max_displacement)
         self.max_force = float(max_force)
@@ -65,7 +65,6 @@ class RunMonitor:
         t = context.get_time()
         force = float(self._force.Eval(context)[0])
         z1, z2 = self._environment.Eval(context)
-        z3, z4 = self._tool.Eval(context)
         record.steps += 1
         if force > record.peak_force:
             record.peak_force, record.peak_time = force, t
@@ -82,7 +81,7 @@ class RunMonitor:
                                       or t >= self.duration):
             self._bar.update(round(t - self._shown, 6))
             self._shown = t
-        signal = self._left_envelope(force, (z1, z2, z3, z4))
+        signal = self._left_envelope(force, (z1, z2))
         if signal is not None:
             record.diverged, record.diverged_signal, record.diverged_time = True, signal, t
             return EventStatus.ReachedTermination(
@@ -90,7 +89,7 @@ class RunMonitor:
         return EventStatus.Succeeded()
 
     def _left_envelope(self, force, state):
-        names = ("z1", "z2", "z3", "z4")
+        names = ("z1", "z2")
         for name, value in zip(("contact_force",) + names, (force,) + tuple(state)):
             if not math.isfinite(value):
                 return name

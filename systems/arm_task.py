@@ -15,7 +15,7 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 
 _WORLD_Y = np.array([0.0, 1.0, 0.0])
 
@@ -100,6 +100,7 @@ class PlanarToolTask:
         self._nx, self._nz = float(self.normal[0]), float(self.normal[2])
         self._tx, self._tz = float(self.tangent[0]), float(self.tangent[2])
         self._origin = np.zeros(3)
+        self._force_elements = MultibodyForces(plant)
         B = plant.MakeActuationMatrix()
         # None when actuators are in joint order with unit gains (the SDF's case).
         self._actuation_from_generalized = None if np.array_equal(B, np.eye(3)) else np.linalg.inv(B)
@@ -191,7 +192,8 @@ class PlanarToolTask:
 
         M vdot + C(q, v) v = tau_g(q) + tau + Jv^T F (MultibodyPlant's equations of motion), with
         vdot = J_task^-1 (a_des - Jdot_task v), gives
-        tau = M vdot + C v - tau_g - Jv^T F.
+        tau = M vdot + C v - tau_g - Jv^T F. The first three terms are one inverse-dynamics call
+        of the plant (its force elements, gravity here, given as the applied forces).
         """
         plant = self.plant
         if kinematics is None:
@@ -199,9 +201,8 @@ class PlanarToolTask:
         J_full = kinematics.spatial_jacobian
         J = kinematics.task_jacobian
         vdot = np.linalg.solve(J, np.asarray(task_acceleration_desired) - self.task_bias(context))
-        M = plant.CalcMassMatrix(context)
-        tau = (M @ vdot + plant.CalcBiasTerm(context)
-               - plant.CalcGravityGeneralizedForces(context)
+        plant.CalcForceElementsContribution(context, self._force_elements)
+        tau = (plant.CalcInverseDynamics(context, vdot, self._force_elements)
                - J_full[3:, :].T @ np.asarray(contact_force))
         if self._actuation_from_generalized is None:
             return tau

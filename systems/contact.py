@@ -8,7 +8,8 @@ range of delta), and a force that increases with delta in contact, so Psi has an
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Adder, MatrixGain, Saturation
 
 from systems.parameters import ParameterError, require_positive
 
@@ -257,3 +258,55 @@ class ContactForce(LeafSystem):
         z1 = self._environment_state.Eval(context)[0]
         z3 = self._tool_state.Eval(context)[0]
         output.SetAtIndex(0, float(self.contact_model.force(z3 - z1)))
+
+
+class LinearContactForce(Diagram):
+    """The contact force of a :class:`LinearContact`, f_c = K max(z3 - z1, 0), from Drake's C++
+    primitives (two gains, an adder and a saturation): the same ports and values as
+    ``ContactForce(LinearContact(K))``, with no Python in the loop.
+
+    .. pydrake_system::
+
+        name: LinearContactForce
+        input_ports:
+        - environment_state
+        - tool_state
+        output_ports:
+        - contact_force
+    """
+
+    def __init__(self, contact_model: LinearContact):
+        super().__init__()
+        self.contact_model = contact_model
+        stiffness = contact_model.stiffness_value
+        builder = DiagramBuilder()
+        environment = builder.AddNamedSystem("environment_gain", MatrixGain(
+            np.array([[-stiffness, 0.0]])))
+        tool = builder.AddNamedSystem("tool_gain", MatrixGain(np.array([[stiffness, 0.0]])))
+        total = builder.AddNamedSystem("spring", Adder(2, 1))
+        # Only compression pushes: the force is never negative.
+        pushing = builder.AddNamedSystem("compression_only", Saturation([0.0], [np.inf]))
+        builder.Connect(environment.get_output_port(), total.get_input_port(0))
+        builder.Connect(tool.get_output_port(), total.get_input_port(1))
+        builder.Connect(total.get_output_port(), pushing.get_input_port())
+        builder.ExportInput(environment.get_input_port(), "environment_state")
+        builder.ExportInput(tool.get_input_port(), "tool_state")
+        builder.ExportOutput(pushing.get_output_port(), "contact_force")
+        builder.BuildInto(self)
+
+    def get_environment_state_input_port(self):
+        return self.GetInputPort("environment_state")
+
+    def get_tool_state_input_port(self):
+        return self.GetInputPort("tool_state")
+
+    def get_contact_force_output_port(self):
+        return self.GetOutputPort("contact_force")
+
+
+def contact_force_system(contact_model: ContactModel):
+    """The system that computes f_c = Psi(z3 - z1) for ``contact_model``: Drake's C++ primitives
+    for a linear law, :class:`ContactForce` for the others."""
+    if type(contact_model) is LinearContact:
+        return LinearContactForce(contact_model)
+    return ContactForce(contact_model)

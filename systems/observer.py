@@ -282,6 +282,7 @@ class MultiRateKalmanObserver(LeafSystem):
         self._initial = self._filter.initial_state(mean, covariance)
 
         self._state_index = self.DeclareDiscreteState(self._initial.to_vector())
+        self._last_written = (None, None)
         self.DeclarePeriodicDiscreteUpdateEvent(self._prediction_period, 0.0, self._update)
         self._measured_force = self.DeclareVectorInputPort("measured_force", 1)
         self._position_measurement = self.DeclareVectorInputPort("position_measurement", 3)
@@ -375,7 +376,13 @@ class MultiRateKalmanObserver(LeafSystem):
         context.SetDiscreteState(self._state_index, state.to_vector())
 
     def _update(self, context, discrete_state):
-        state = self.filter_state(context)
+        vector = context.get_discrete_state(self._state_index).get_value()
+        # The state the last update wrote is usually the one read now: reuse its unpacked form
+        # (a cache keyed by the vector's bytes, so a context set any other way is unpacked).
+        key = vector.tobytes()
+        cached_key, cached_state = self._last_written
+        state = cached_state if key == cached_key else FilterState.from_vector(
+            vector, self._filter.num_states, self._filter.delay_steps)
         step = int(round(context.get_time() / self._prediction_period))
         measurement = None
         if step % self._measurement_steps == 0:
@@ -385,7 +392,9 @@ class MultiRateKalmanObserver(LeafSystem):
                 bool(self._measurement_valid.Eval(context)[0] >= 0.5))
         force = self._measured_force.Eval(context)[0]
         state, _ = self._filter.step(state, force, measurement)
-        discrete_state.get_mutable_vector(self._state_index).SetFromVector(state.to_vector())
+        written = state.to_vector()
+        discrete_state.get_mutable_vector(self._state_index).SetFromVector(written)
+        self._last_written = (written.tobytes(), state)
         return EventStatus.Succeeded()
 
     def _calc_environment_state(self, context, output: BasicVector):

@@ -97,3 +97,21 @@ def test_reference_stiffness():
     hertz = HertzContact(1.0e6, 1.5)
     # The secant at 1 mm: the force there over the penetration.
     assert hertz.reference_stiffness() == pytest.approx(hertz.force(1e-3) / 1e-3)
+
+
+def test_the_linear_contact_in_cpp_gives_the_same_force():
+    from systems.contact import LinearContactForce
+    model = LinearContact(10000.0)
+    fast, reference = LinearContactForce(model), ContactForce(model)
+    rng = np.random.default_rng(7)
+    for system in (fast, reference):
+        system.context = system.CreateDefaultContext()
+    for _ in range(50):
+        environment, tool = rng.normal(0.0, 0.01, 2), rng.normal(0.0, 0.01, 2)
+        values = []
+        for system in (fast, reference):
+            system.get_environment_state_input_port().FixValue(system.context, environment)
+            system.get_tool_state_input_port().FixValue(system.context, tool)
+            values.append(system.get_contact_force_output_port().Eval(system.context)[0])
+        assert values[0] == pytest.approx(values[1], abs=1e-12)
+        assert values[0] >= 0.0
