@@ -37,6 +37,9 @@ FIGURES = (("peak_force", "peak N", 1.0), ("desired_force_near_peak", "desired N
 
 def configurations(scenario):
     yield "paper as written", scenario, {}
+    # The other reading of "a maximum desired contact force of 35 N": the limit on K h alone, the
+    # stationary 15 N on top (up to 50 N asked for).
+    yield "(35 N on the damping term alone)", scenario, {"damping.limit": "damping_force"}
     for name, changes in IMPROVEMENTS.items():
         yield f"+ {name}", scenario, changes
     everything = {}

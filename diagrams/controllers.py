@@ -113,12 +113,18 @@ class SwitchedControllerConfig(SwitchedDampingParameters, ControllerConfig):
         if self.use_estimated_parameters:
             builder.Connect(signals.environment_parameters,
                             controller.get_environment_parameters_input_port())
-        builder.Connect(signals.force_sample, controller.get_measured_force_input_port())
-        builder.Connect(signals.tool_state, controller.get_tool_state_input_port())
-        return ControllerParts(
-            controller, controller.get_tool_acceleration_output_port(), self.start_time,
-            self.stationary_force, desired_force=controller.get_desired_force_output_port(),
-            phase=controller.get_phase_output_port())
+        return _sampled_parts(builder, controller, self, signals)
+
+
+def _sampled_parts(builder, controller, config, signals):
+    """Connects a sampled law's force and tool inputs; its parts, with its desired force and
+    phase outputs."""
+    builder.Connect(signals.force_sample, controller.get_measured_force_input_port())
+    builder.Connect(signals.tool_state, controller.get_tool_state_input_port())
+    return ControllerParts(
+        controller, controller.get_tool_acceleration_output_port(), config.start_time,
+        config.stationary_force, desired_force=controller.get_desired_force_output_port(),
+        phase=controller.get_phase_output_port())
 
 
 @CONTROLLERS.register("full_state")
@@ -197,9 +203,4 @@ class ImpedanceControllerConfig(ImpedanceParameters, ControllerConfig):
         controller = builder.AddNamedSystem("controller", ImpedanceController(
             parameters, scenario.model.stiffness, scenario.model.contact.build(),
             hover=self.hover_law()))
-        builder.Connect(signals.force_sample, controller.get_measured_force_input_port())
-        builder.Connect(signals.tool_state, controller.get_tool_state_input_port())
-        return ControllerParts(
-            controller, controller.get_tool_acceleration_output_port(), self.start_time,
-            self.stationary_force, desired_force=controller.get_desired_force_output_port(),
-            phase=controller.get_phase_output_port())
+        return _sampled_parts(builder, controller, self, signals)

@@ -14,7 +14,7 @@ from systems.parameters import require_positive
 __all__ = ["BacksteppingGains", "BacksteppingLaw", "BacksteppingTerms", "FullStateParameters",
            "HoverLaw", "HoverParameters", "SwitchedDampingLaw", "SwitchedDampingParameters",
            "FullStateBacksteppingController", "SwitchedDampingController", "HoverController",
-           "HOVER", "APPROACH", "CONTACT"]
+           "SampledController", "HOVER", "APPROACH", "CONTACT"]
 
 # The phases of a damping law, as its ``phase`` output gives them.
 HOVER, APPROACH, CONTACT = 0.0, 1.0, 2.0
@@ -77,7 +77,55 @@ class FullStateBacksteppingController(LeafSystem):
         output.SetAtIndex(0, self.law.control((z1, z2, tool[0], tool[1])))
 
 
-class SwitchedDampingController(LeafSystem):
+class SampledController(LeafSystem):
+    """The common part of the sampled laws: a periodic discrete update every ``control_period``
+    computes (u, desired contact force, phase) with :meth:`evaluate` and the three outputs hold
+    them until the next update (they depend on the state only). Before ``start_time`` a law
+    uses ``hover`` (a :class:`HoverLaw`). Subclasses declare their inputs and ``evaluate``.
+    """
+
+    def __init__(self, control_period, start_time, hover=None):
+        super().__init__()
+        self.control_period = require_positive("control_period", control_period)
+        self.start_time = _start_time(start_time)
+        self.hover = hover if hover is not None else HoverLaw()
+        # [u, desired force, phase]
+        self._command = self.DeclareDiscreteState(3)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.control_period, 0.0, self._update)
+        state = {self.xd_ticket()}
+        self._tool_acceleration, self._desired_force, self._phase = (
+            self.DeclareVectorOutputPort(name, 1, lambda context, output, i=i: output.SetAtIndex(
+                0, context.get_discrete_state(self._command).GetAtIndex(i)),
+                prerequisites_of_calc=state)
+            for i, name in enumerate(("tool_acceleration", "desired_force", "phase")))
+
+    def get_tool_acceleration_output_port(self):
+        return self._tool_acceleration
+
+    def get_desired_force_output_port(self):
+        return self._desired_force
+
+    def get_phase_output_port(self):
+        return self._phase
+
+    def hovering(self, time):
+        # A small tolerance so that the update at exactly start_time already runs the law.
+        return time < self.start_time - 1e-9
+
+    def evaluate(self, context, time):
+        """(u, desired force, phase) at ``time`` from the inputs in ``context``."""
+        raise NotImplementedError
+
+    def command(self, context, time):
+        """The u this controller computes at ``time`` from the inputs in ``context``."""
+        return self.evaluate(context, time)[0]
+
+    def _update(self, context, discrete_state):
+        discrete_state.get_mutable_vector().SetFromVector(
+            self.evaluate(context, context.get_time()))
+
+
+class SwitchedDampingController(SampledController):
     """The switched force/vision damping controller of Section IV-B (Eqs. 55-56), sampled.
 
     .. pydrake_system::
@@ -114,35 +162,16 @@ class SwitchedDampingController(LeafSystem):
                  start_time=SwitchedDampingParameters.start_time, hover=None,
                  approach_speed=SwitchedDampingParameters.approach_speed,
                  estimated_parameters=SwitchedDampingParameters.use_estimated_parameters):
-        super().__init__()
         self.law = SwitchedDampingLaw(mass, stiffness, damping, contact_model, damping_function,
                                       k3=k3, k4=k4, p3=p3, stationary_force=stationary_force,
                                       approach_speed=approach_speed)
-        self.control_period = require_positive("control_period", control_period)
-        self.start_time = _start_time(start_time)
-        self.hover = hover if hover is not None else HoverLaw()
+        super().__init__(control_period, start_time, hover)
         self._estimated_environment_state = self.DeclareVectorInputPort(
             "estimated_environment_state", 2)
         self._tool_state = self.DeclareVectorInputPort("tool_state", 2)
         self._measured_force = self.DeclareVectorInputPort("measured_force", 1)
         self._environment_parameters = (self.DeclareVectorInputPort("environment_parameters", 3)
                                         if estimated_parameters else None)
-        # [u, desired force, phase]
-        self._command = self.DeclareDiscreteState(3)
-        self.DeclarePeriodicDiscreteUpdateEvent(self.control_period, 0.0, self._update)
-        state = {self.xd_ticket()}
-        self._tool_acceleration = self.DeclareVectorOutputPort(
-            "tool_acceleration", 1, lambda context, output: output.SetAtIndex(
-                0, context.get_discrete_state(self._command).GetAtIndex(0)),
-            prerequisites_of_calc=state)
-        self._desired_force = self.DeclareVectorOutputPort(
-            "desired_force", 1, lambda context, output: output.SetAtIndex(
-                0, context.get_discrete_state(self._command).GetAtIndex(1)),
-            prerequisites_of_calc=state)
-        self._phase = self.DeclareVectorOutputPort(
-            "phase", 1, lambda context, output: output.SetAtIndex(
-                0, context.get_discrete_state(self._command).GetAtIndex(2)),
-            prerequisites_of_calc=state)
 
     def get_estimated_environment_state_input_port(self):
         return self._estimated_environment_state
@@ -153,24 +182,12 @@ class SwitchedDampingController(LeafSystem):
     def get_measured_force_input_port(self):
         return self._measured_force
 
-    def get_tool_acceleration_output_port(self):
-        return self._tool_acceleration
-
     def get_environment_parameters_input_port(self):
         return self._environment_parameters
 
-    def get_desired_force_output_port(self):
-        return self._desired_force
-
-    def get_phase_output_port(self):
-        return self._phase
-
     def evaluate(self, context, time):
-        """(u, desired force, phase) this controller computes at ``time`` from the inputs in
-        ``context``."""
         z3, z4 = self._tool_state.Eval(context)
-        # A small tolerance so that the update at exactly start_time already runs the damping law.
-        if time < self.start_time - 1e-9:
+        if self.hovering(time):
             return self.hover.control(z3, z4), 0.0, HOVER
         z1_hat, z2_hat = self._estimated_environment_state.Eval(context)
         force = self._measured_force.Eval(context)[0]
@@ -179,15 +196,6 @@ class SwitchedDampingController(LeafSystem):
             parameters = tuple(float(value) for value in self._environment_parameters.Eval(context))
         return (self.law.control(z1_hat, z2_hat, z3, z4, force, parameters),
                 self.law.desired_force(z2_hat), CONTACT if force > 0 else APPROACH)
-
-    def command(self, context, time):
-        """The u this controller computes at ``time`` from the inputs in ``context``."""
-        return self.evaluate(context, time)[0]
-
-    def _update(self, context, discrete_state):
-        discrete_state.get_mutable_vector().SetFromVector(
-            self.evaluate(context, context.get_time()))
-
 
 class HoverController(LeafSystem):
     """The hover law alone (a :class:`HoverLaw`): the tool is held clear of the surface and no

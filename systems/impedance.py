@@ -19,12 +19,8 @@ oscillation: it damps the box only through the contact, by D_d acting on the too
 
 from dataclasses import dataclass
 
-from pydrake.systems.framework import LeafSystem
-
-from systems.backstepping import HoverLaw, _start_time
+from systems.controller import APPROACH, CONTACT, HOVER, SampledController
 from systems.parameters import require_non_negative, require_positive
-
-HOVER, APPROACH, CONTACT = 0.0, 1.0, 2.0
 
 
 @dataclass
@@ -68,7 +64,7 @@ class ImpedanceLaw:
         return (self.spring_force(z3, z4) - max(float(measured_force), 0.0)) / self.parameters.mass
 
 
-class ImpedanceController(LeafSystem):
+class ImpedanceController(SampledController):
     """The impedance law (see the module docstring), sampled every ``control_period``.
 
     .. pydrake_system::
@@ -89,20 +85,10 @@ class ImpedanceController(LeafSystem):
 
     def __init__(self, parameters: ImpedanceParameters, model_stiffness, contact_model,
                  hover=None):
-        super().__init__()
         self.law = ImpedanceLaw(parameters, model_stiffness, contact_model)
-        self.start_time = _start_time(parameters.start_time)
-        self.hover = hover if hover is not None else HoverLaw()
+        super().__init__(parameters.control_period, parameters.start_time, hover)
         self._tool_state = self.DeclareVectorInputPort("tool_state", 2)
         self._measured_force = self.DeclareVectorInputPort("measured_force", 1)
-        self._command = self.DeclareDiscreteState(3)
-        self.DeclarePeriodicDiscreteUpdateEvent(parameters.control_period, 0.0, self._update)
-        state = {self.xd_ticket()}
-        self._outputs = [self.DeclareVectorOutputPort(
-            name, 1, lambda context, output, i=i: output.SetAtIndex(
-                0, context.get_discrete_state(self._command).GetAtIndex(i)),
-            prerequisites_of_calc=state)
-            for i, name in enumerate(("tool_acceleration", "desired_force", "phase"))]
 
     def get_tool_state_input_port(self):
         return self._tool_state
@@ -110,23 +96,11 @@ class ImpedanceController(LeafSystem):
     def get_measured_force_input_port(self):
         return self._measured_force
 
-    def get_tool_acceleration_output_port(self):
-        return self._outputs[0]
-
-    def get_desired_force_output_port(self):
-        return self._outputs[1]
-
-    def get_phase_output_port(self):
-        return self._outputs[2]
-
     def evaluate(self, context, time):
         z3, z4 = self._tool_state.Eval(context)
-        if time < self.start_time - 1e-9:
+        if self.hovering(time):
             return self.hover.control(z3, z4), 0.0, HOVER
         force = self._measured_force.Eval(context)[0]
         p = self.law.parameters
         return (self.law.control(z3, z4, force), max(p.stiffness * (self.law.target - z3), 0.0),
                 CONTACT if force > 0 else APPROACH)
-
-    def _update(self, context, discrete_state):
-        discrete_state.get_mutable_vector().SetFromVector(self.evaluate(context, context.get_time()))
