@@ -213,13 +213,47 @@ def repair(results_path: Path):
 SINGLE_THREADED = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
+class RecyclingProcessPool(concurrent.futures.Executor):
+    """A local pool of spawned worker processes, replaced by a fresh one after every
+    ``workers * RUNS_PER_WORKER`` runs (Drake 1.51 never frees a Python system, so a worker's
+    memory grows with every diagram it builds). ``ProcessPoolExecutor(max_tasks_per_child=...)``
+    would do this, but in Python 3.11 it hangs once its first workers retire."""
+
+    def __init__(self, workers):
+        # The spawned workers read these when they import numpy.
+        for name, value in SINGLE_THREADED.items():
+            os.environ.setdefault(name, value)
+        self.workers = workers
+        self._pool = None
+        self._submitted = 0
+        self._retired = []
+
+    def _fresh_pool(self):
+        if self._pool is not None:
+            self._pool.shutdown(wait=False)
+            self._retired.append(self._pool)
+        self._pool = concurrent.futures.ProcessPoolExecutor(
+            max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"))
+        self._submitted = 0
+
+    def submit(self, fn, /, *args, **kwargs):
+        if self._pool is None or self._submitted >= self.workers * RUNS_PER_WORKER:
+            self._fresh_pool()
+        self._submitted += 1
+        return self._pool.submit(fn, *args, **kwargs)
+
+    def processes(self):
+        pools = self._retired + ([self._pool] if self._pool is not None else [])
+        return [process for pool in pools
+                for process in list((getattr(pool, "_processes", None) or {}).values())]
+
+    def shutdown(self, wait=True, *, cancel_futures=False):
+        for pool in self._retired + ([self._pool] if self._pool is not None else []):
+            pool.shutdown(wait=wait, cancel_futures=cancel_futures)
+
+
 def local_executor(workers):
-    # The spawned workers read these when they import numpy.
-    for name, value in SINGLE_THREADED.items():
-        os.environ.setdefault(name, value)
-    return concurrent.futures.ProcessPoolExecutor(
-        max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-        max_tasks_per_child=RUNS_PER_WORKER)
+    return RecyclingProcessPool(workers)
 
 
 def execute(runs, executor, results_path: Path, progress=True):
@@ -346,7 +380,7 @@ class _executor:
             self.client.close()
         else:
             # The workers of an interrupted sweep are stopped, not waited for.
-            processes = list((getattr(self.executor, "_processes", None) or {}).values())
+            processes = self.executor.processes()
             self.executor.shutdown(wait=not interrupted, cancel_futures=interrupted)
             if interrupted:
                 for process in processes:
