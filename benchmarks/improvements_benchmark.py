@@ -25,6 +25,7 @@ IMPROVEMENTS = {
     "nominal drift": {"sensing.observer.position_random_walk_density": 3.0e-7},
     "gate with re-acquisition": {"sensing.observer.gate_probability": 0.999,
                                  "sensing.observer.reacquire_after": 3},
+    "contact threshold 2 N": {"controller.contact_threshold": 2.0},
     "parameter estimation": {"sensing.observer.estimate_parameters": True,
                              "controller.use_estimated_parameters": True,
                              "sensing.observer.force_noise_density": 4.0e-5},

@@ -1,5 +1,5 @@
-"""The paper scenario's figures  over several phases of the oscillation
-at which the damping controller starts, and the cost of a run.
+"""The paper scenario's figures over several phases of the oscillation at which the damping
+controller starts, and the cost of a run.
 
     .venv/bin/python benchmarks/paper_benchmark.py [--scenario paper] [--starts 2.0 2.1 ...]
                                                    [--set key=value ...]
@@ -16,7 +16,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from diagrams.contact_transition import simulate  # noqa: E402
 from diagrams.scenario import load_scenario  # noqa: E402
 
-COLUMNS = (("peak_force", "peak N", 1.0), ("contact_losses", "losses", 1.0),
+COLUMNS = (("peak_force", "peak N", 1.0), ("peak_force_time", "peak at s", 1.0),
+           ("desired_force_near_peak", "desired N", 1.0), ("contact_losses", "losses", 1.0),
            ("residual_amplitude", "p-p mm", 1e3), ("stationary_force_error", "force err N", 1.0),
            ("settling_after_contact", "settle s", 1.0), ("estimation_rms", "est mm", 1e3),
            ("real_time_factor", "x real time", 1.0))
@@ -44,7 +45,7 @@ def main():
     worst = []
     for index, (key, _, scale) in enumerate(COLUMNS):
         values = [abs(r[index]) for r in rows if r[index] is not None]
-        best_is_high = key == "real_time_factor"
+        best_is_high = key in ("real_time_factor", "desired_force_near_peak")
         worst.append((min(values) if best_is_high else max(values)) * scale if values else None)
     print("worst    " + "  ".join(f"{'-':>11}" if v is None else f"{v:11.3f}" for v in worst))
 

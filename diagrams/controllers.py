@@ -104,7 +104,8 @@ class SwitchedControllerConfig(SwitchedDampingParameters, ControllerConfig):
             k4=self.k4, p3=self.p3, stationary_force=self.stationary_force,
             control_period=self.control_period, start_time=self.start_time,
             hover=self.hover_law(), approach_speed=self.approach_speed,
-            estimated_parameters=self.use_estimated_parameters)
+            estimated_parameters=self.use_estimated_parameters,
+            contact_threshold=self.contact_threshold)
 
     def add_to(self, builder, scenario, signals):
         controller = builder.AddNamedSystem("controller", self.make_system(scenario))
@@ -179,7 +180,8 @@ class ForceRegulationControllerConfig(SwitchedControllerConfig):
             NoDamping(scenario.damping.max_force), k3=self.k3, k4=self.k4, p3=self.p3,
             stationary_force=self.stationary_force, control_period=self.control_period,
             start_time=self.start_time, hover=self.hover_law(), approach_speed=self.approach_speed,
-            estimated_parameters=self.use_estimated_parameters)
+            estimated_parameters=self.use_estimated_parameters,
+            contact_threshold=self.contact_threshold)
 
 
 @CONTROLLERS.register("impedance")

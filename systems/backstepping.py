@@ -82,6 +82,8 @@ class SwitchedDampingParameters(BacksteppingGains):
     stationary_force: float = 15.0
     control_period: float = 0.004
     approach_speed: Optional[float] = None
+    # Measured forces at or below this (N) count as no contact (None: the paper's step at 0 N).
+    contact_threshold: Optional[float] = None
     # Use the observer's online estimate of (m, k, d) instead of the model's (an option beyond
     # the paper; needs an observer that estimates them).
     use_estimated_parameters: bool = False
@@ -92,6 +94,7 @@ class SwitchedDampingParameters(BacksteppingGains):
         require_non_negative("stationary_force", self.stationary_force)
         require_positive("control_period", self.control_period)
         require_optional_positive("approach_speed", self.approach_speed)
+        require_optional_positive("contact_threshold", self.contact_threshold)
         return self
 
 
@@ -248,7 +251,8 @@ class SwitchedDampingLaw(_DesignParameters):
                  damping_function: DampingFunction, k3=BacksteppingGains.k3,
                  k4=BacksteppingGains.k4, p3=BacksteppingGains.p3,
                  stationary_force=SwitchedDampingParameters.stationary_force,
-                 approach_speed=SwitchedDampingParameters.approach_speed):
+                 approach_speed=SwitchedDampingParameters.approach_speed,
+                 contact_threshold=SwitchedDampingParameters.contact_threshold):
         super().__init__(mass, stiffness, damping, contact_model, damping_function, k3, k4, p3)
         stationary_force = require_non_negative("stationary_force", stationary_force)
         if stationary_force >= damping_function.max_force:
@@ -263,6 +267,7 @@ class SwitchedDampingLaw(_DesignParameters):
             approach_speed = require_positive("approach_speed", approach_speed)
             self.largest_gap_error = approach_speed * (self.k3 + self.k4) / (self.k3 * self.k4)
         self.approach_speed = approach_speed
+        self.contact_threshold = require_optional_positive("contact_threshold", contact_threshold)
 
     def desired_force(self, z2_hat):
         """Psi(delta_d), the contact force the law asks for: delta_d = Psi^-1(f_s) + h(z2_hat),
@@ -284,6 +289,8 @@ class SwitchedDampingLaw(_DesignParameters):
         model's (an observer that learns them online)."""
         m, k, d = parameters or (self.mass, self.stiffness, self.damping)
         f_m = max(float(measured_force), 0.0)
+        if self.contact_threshold is not None and f_m <= self.contact_threshold:
+            f_m = 0.0
         # The penetration: from the force in contact; out of contact the estimated gap, which is
         # never a penetration (an estimate that says "in contact" without force is wrong).
         measured_penetration = float(self.contact_model.inverse(f_m))

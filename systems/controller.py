@@ -161,10 +161,12 @@ class SwitchedDampingController(SampledController):
                  control_period=SwitchedDampingParameters.control_period,
                  start_time=SwitchedDampingParameters.start_time, hover=None,
                  approach_speed=SwitchedDampingParameters.approach_speed,
-                 estimated_parameters=SwitchedDampingParameters.use_estimated_parameters):
+                 estimated_parameters=SwitchedDampingParameters.use_estimated_parameters,
+                 contact_threshold=SwitchedDampingParameters.contact_threshold):
         self.law = SwitchedDampingLaw(mass, stiffness, damping, contact_model, damping_function,
                                       k3=k3, k4=k4, p3=p3, stationary_force=stationary_force,
-                                      approach_speed=approach_speed)
+                                      approach_speed=approach_speed,
+                                      contact_threshold=contact_threshold)
         super().__init__(control_period, start_time, hover)
         self._estimated_environment_state = self.DeclareVectorInputPort(
             "estimated_environment_state", 2)
@@ -194,8 +196,9 @@ class SwitchedDampingController(SampledController):
         parameters = None
         if self._environment_parameters is not None:
             parameters = tuple(float(value) for value in self._environment_parameters.Eval(context))
+        touching = force > (self.law.contact_threshold or 0.0)
         return (self.law.control(z1_hat, z2_hat, z3, z4, force, parameters),
-                self.law.desired_force(z2_hat), CONTACT if force > 0 else APPROACH)
+                self.law.desired_force(z2_hat), CONTACT if touching else APPROACH)
 
 class HoverController(LeafSystem):
     """The hover law alone (a :class:`HoverLaw`): the tool is held clear of the surface and no

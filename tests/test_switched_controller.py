@@ -119,3 +119,17 @@ def test_update_times_in_a_diagram():
     simulator.AdvanceTo(0.02)
     times = np.unique(np.round(updates, 9))
     np.testing.assert_allclose(times, np.arange(0.0, 0.0201, 0.004), atol=1e-9)
+
+
+def test_a_contact_threshold_treats_small_forces_as_no_contact():
+    from systems.backstepping import SwitchedDampingLaw
+    from systems.contact import SmoothLinearContact
+    from systems.damping import DampingFunction
+    contact = SmoothLinearContact(20000.0, 0.001)
+    h = DampingFunction(20000.0)
+    plain = SwitchedDampingLaw(10.0, 2000.0, 6.0, contact, h)
+    guarded = SwitchedDampingLaw(10.0, 2000.0, 6.0, contact, h, contact_threshold=2.0)
+    state = (0.005, -0.1, -0.02, 0.05)
+    assert guarded.control(*state, 1.5) == pytest.approx(plain.control(*state, 0.0))
+    assert guarded.control(*state, 1.5) != pytest.approx(plain.control(*state, 1.5))
+    assert guarded.control(*state, 5.0) == pytest.approx(plain.control(*state, 5.0))

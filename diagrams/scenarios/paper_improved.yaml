@@ -1,7 +1,7 @@
 # The paper scenario (paper.yaml) with our improvements over the paper switched on. Each is a named
 # option, off in paper.yaml; the README measures each alone and together, with the reason it exists.
 base: paper
-description: The paper scenario with our improvements (parameter estimation, adapted law, approach limit)
+description: The paper scenario with our improvements (parameter estimation, adapted law, approach limit, gate, contact threshold)
 controller:
   # The law uses the observer's online estimate of the environment's (m, k, d): with the model's
   # stiffness 20 % off, even the true state leaves the stationary force 8-17 N off (the law's
@@ -12,6 +12,10 @@ controller:
   # The value comes from a sweep over the model-error matrix (README: 0.05 m/s passes 26 of 33
   # runs, 0.075 and 0.1 m/s all 33, 0.15 m/s 18, 0.2 m/s 21); 0.075 m/s keeps every contact.
   approach_speed: 0.075
+  # Measured forces up to 2 N count as no contact: the paper's step at 0 N takes any sensor bias
+  # for contact and runs the in-contact law in free space (a +0.2 N bias then hits the box at
+  # 200 N). 2 N is well above a sensor's noise and drift, well below the 15 N preload.
+  contact_threshold: 2.0
 sensing:
   observer:
     # The oscillation's k/m, d/m and 1/m learned online (an extended Kalman filter): a model 20 %
@@ -23,3 +27,8 @@ sensing:
     # With the parameters learned, the process noise only covers the force sensor: sigma_f^2 h with
     # sigma_f = 0.1 N (a typical sensor's resolution) and h = 4 ms.
     force_noise_density: 4.0e-5
+    # A chi-square gate on each frame, which re-acquires after three rejections in a row: tracker
+    # outliers are kept out (2 % of frames 20 mm off break the filter without it) and an
+    # unmodelled push cannot lock the camera out.
+    gate_probability: 0.999
+    reacquire_after: 3
