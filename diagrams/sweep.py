@@ -33,6 +33,7 @@ import itertools
 import json
 import multiprocessing
 import os
+import threading
 import time
 import traceback
 import typing
@@ -215,41 +216,81 @@ SINGLE_THREADED = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM
 
 class RecyclingProcessPool(concurrent.futures.Executor):
     """A local pool of spawned worker processes, replaced by a fresh one after every
-    ``workers * RUNS_PER_WORKER`` runs (Drake 1.51 never frees a Python system, so a worker's
-    memory grows with every diagram it builds). ``ProcessPoolExecutor(max_tasks_per_child=...)``
-    would do this, but in Python 3.11 it hangs once its first workers retire."""
+    ``workers * RUNS_PER_WORKER`` runs (Drake 1.51 never frees a Python system: a worker grows by
+    about 2 MB a run). ``ProcessPoolExecutor(max_tasks_per_child=...)`` would do this, but in
+    Python 3.11 it hangs once its first workers retire. Submissions are queued and fed to one pool
+    at a time by a dispatcher thread, so at most ``workers`` processes run."""
 
     def __init__(self, workers):
         # The spawned workers read these when they import numpy.
         for name, value in SINGLE_THREADED.items():
             os.environ.setdefault(name, value)
         self.workers = workers
+        self._queue = []
+        self._lock = threading.Condition()
+        self._closing = False
         self._pool = None
-        self._submitted = 0
-        self._retired = []
-
-    def _fresh_pool(self):
-        if self._pool is not None:
-            self._pool.shutdown(wait=False)
-            self._retired.append(self._pool)
-        self._pool = concurrent.futures.ProcessPoolExecutor(
-            max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"))
-        self._submitted = 0
+        self._dispatcher = threading.Thread(target=self._dispatch, daemon=True,
+                                            name="sweep_dispatcher")
+        self._dispatcher.start()
 
     def submit(self, fn, /, *args, **kwargs):
-        if self._pool is None or self._submitted >= self.workers * RUNS_PER_WORKER:
-            self._fresh_pool()
-        self._submitted += 1
-        return self._pool.submit(fn, *args, **kwargs)
+        future = concurrent.futures.Future()
+        with self._lock:
+            if self._closing:
+                raise RuntimeError("cannot submit after shutdown")
+            self._queue.append((future, fn, args, kwargs))
+            self._lock.notify()
+        return future
+
+    def _dispatch(self):
+        while True:
+            with self._lock:
+                while not self._queue and not self._closing:
+                    self._lock.wait()
+                if not self._queue:
+                    return
+                batch = self._queue[:self.workers * RUNS_PER_WORKER]
+                del self._queue[:len(batch)]
+                self._pool = concurrent.futures.ProcessPoolExecutor(
+                    max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"))
+            inner = []
+            for future, fn, args, kwargs in batch:
+                if not future.set_running_or_notify_cancel():
+                    continue
+                task = self._pool.submit(fn, *args, **kwargs)
+                task.add_done_callback(lambda done, outer=future: _copy_outcome(done, outer))
+                inner.append(task)
+            concurrent.futures.wait(inner)
+            self._pool.shutdown(wait=True)
 
     def processes(self):
-        pools = self._retired + ([self._pool] if self._pool is not None else [])
-        return [process for pool in pools
-                for process in list((getattr(pool, "_processes", None) or {}).values())]
+        pool = self._pool
+        return list((getattr(pool, "_processes", None) or {}).values()) if pool else []
 
     def shutdown(self, wait=True, *, cancel_futures=False):
-        for pool in self._retired + ([self._pool] if self._pool is not None else []):
-            pool.shutdown(wait=wait, cancel_futures=cancel_futures)
+        with self._lock:
+            self._closing = True
+            if cancel_futures:
+                for future, *_ in self._queue:
+                    future.cancel()
+                self._queue.clear()
+            self._lock.notify()
+        if cancel_futures and self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+        if wait:
+            self._dispatcher.join()
+
+
+def _copy_outcome(done, outer):
+    if outer.done():   # cancelled by a shutdown meanwhile
+        return
+    if done.cancelled():
+        outer.cancel()
+    elif done.exception() is not None:
+        outer.set_exception(done.exception())
+    else:
+        outer.set_result(done.result())
 
 
 def local_executor(workers):
