@@ -209,11 +209,6 @@ def repair(results_path: Path):
     os.replace(temporary, results_path)
 
 
-# Each worker runs one simulation on one core: the BLAS thread pools would only fight for it (the
-# matrices are small, and two pools on two cores slow every run several times over).
-SINGLE_THREADED = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-
-
 class RecyclingProcessPool(concurrent.futures.Executor):
     """A local pool of spawned worker processes, replaced by a fresh one after every
     ``workers * RUNS_PER_WORKER`` runs (Drake 1.51 never frees a Python system: a worker grows by
@@ -222,9 +217,7 @@ class RecyclingProcessPool(concurrent.futures.Executor):
     at a time by a dispatcher thread, so at most ``workers`` processes run."""
 
     def __init__(self, workers):
-        # The spawned workers read these when they import numpy.
-        for name, value in SINGLE_THREADED.items():
-            os.environ.setdefault(name, value)
+        # (The workers run one BLAS thread each: see systems/__init__.py.)
         self.workers = workers
         self._queue = []
         self._lock = threading.Condition()
