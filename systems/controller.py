@@ -80,8 +80,9 @@ class FullStateBacksteppingController(LeafSystem):
 class SampledController(LeafSystem):
     """The common part of the sampled laws: a periodic discrete update every ``control_period``
     computes (u, desired contact force, phase) with :meth:`evaluate` and the three outputs hold
-    them until the next update (they depend on the state only). Before ``start_time`` a law
-    uses ``hover`` (a :class:`HoverLaw`). Subclasses declare their inputs and ``evaluate``.
+    them until the next update (they depend on the state only). Every such law reads the
+    ``tool_state`` and the ``measured_force``; before ``start_time`` it uses ``hover`` (a
+    :class:`HoverLaw`). Subclasses declare their other inputs and :meth:`law`.
     """
 
     def __init__(self, control_period, start_time, hover=None):
@@ -89,6 +90,8 @@ class SampledController(LeafSystem):
         self.control_period = require_positive("control_period", control_period)
         self.start_time = _start_time(start_time)
         self.hover = hover if hover is not None else HoverLaw()
+        self._tool_state = self.DeclareVectorInputPort("tool_state", 2)
+        self._measured_force = self.DeclareVectorInputPort("measured_force", 1)
         # [u, desired force, phase]
         self._command = self.DeclareDiscreteState(3)
         self.DeclarePeriodicDiscreteUpdateEvent(self.control_period, 0.0, self._update)
@@ -99,6 +102,12 @@ class SampledController(LeafSystem):
                 prerequisites_of_calc=state)
             for i, name in enumerate(("tool_acceleration", "desired_force", "phase")))
 
+    def get_tool_state_input_port(self):
+        return self._tool_state
+
+    def get_measured_force_input_port(self):
+        return self._measured_force
+
     def get_tool_acceleration_output_port(self):
         return self._tool_acceleration
 
@@ -108,12 +117,16 @@ class SampledController(LeafSystem):
     def get_phase_output_port(self):
         return self._phase
 
-    def hovering(self, time):
-        # A small tolerance so that the update at exactly start_time already runs the law.
-        return time < self.start_time - 1e-9
-
     def evaluate(self, context, time):
         """(u, desired force, phase) at ``time`` from the inputs in ``context``."""
+        z3, z4 = self._tool_state.Eval(context)
+        # A small tolerance so that the update at exactly start_time already runs the law.
+        if time < self.start_time - 1e-9:
+            return self.hover.control(z3, z4), 0.0, HOVER
+        return self.law_output(context, z3, z4, self._measured_force.Eval(context)[0])
+
+    def law_output(self, context, z3, z4, force):
+        """(u, desired force, phase) of the law itself, from the tool state and the force."""
         raise NotImplementedError
 
     def command(self, context, time):
@@ -170,29 +183,17 @@ class SwitchedDampingController(SampledController):
         super().__init__(control_period, start_time, hover)
         self._estimated_environment_state = self.DeclareVectorInputPort(
             "estimated_environment_state", 2)
-        self._tool_state = self.DeclareVectorInputPort("tool_state", 2)
-        self._measured_force = self.DeclareVectorInputPort("measured_force", 1)
         self._environment_parameters = (self.DeclareVectorInputPort("environment_parameters", 3)
                                         if estimated_parameters else None)
 
     def get_estimated_environment_state_input_port(self):
         return self._estimated_environment_state
 
-    def get_tool_state_input_port(self):
-        return self._tool_state
-
-    def get_measured_force_input_port(self):
-        return self._measured_force
-
     def get_environment_parameters_input_port(self):
         return self._environment_parameters
 
-    def evaluate(self, context, time):
-        z3, z4 = self._tool_state.Eval(context)
-        if self.hovering(time):
-            return self.hover.control(z3, z4), 0.0, HOVER
+    def law_output(self, context, z3, z4, force):
         z1_hat, z2_hat = self._estimated_environment_state.Eval(context)
-        force = self._measured_force.Eval(context)[0]
         parameters = None
         if self._environment_parameters is not None:
             parameters = tuple(float(value) for value in self._environment_parameters.Eval(context))

@@ -19,7 +19,7 @@ oscillation: it damps the box only through the contact, by D_d acting on the too
 
 from dataclasses import dataclass
 
-from systems.controller import APPROACH, CONTACT, HOVER, SampledController
+from systems.controller import APPROACH, CONTACT, SampledController
 from systems.parameters import require_non_negative, require_positive
 
 
@@ -87,20 +87,8 @@ class ImpedanceController(SampledController):
                  hover=None):
         self.law = ImpedanceLaw(parameters, model_stiffness, contact_model)
         super().__init__(parameters.control_period, parameters.start_time, hover)
-        self._tool_state = self.DeclareVectorInputPort("tool_state", 2)
-        self._measured_force = self.DeclareVectorInputPort("measured_force", 1)
 
-    def get_tool_state_input_port(self):
-        return self._tool_state
-
-    def get_measured_force_input_port(self):
-        return self._measured_force
-
-    def evaluate(self, context, time):
-        z3, z4 = self._tool_state.Eval(context)
-        if self.hovering(time):
-            return self.hover.control(z3, z4), 0.0, HOVER
-        force = self._measured_force.Eval(context)[0]
+    def law_output(self, context, z3, z4, force):
         p = self.law.parameters
         return (self.law.control(z3, z4, force), max(p.stiffness * (self.law.target - z3), 0.0),
                 CONTACT if force > 0 else APPROACH)
