@@ -5,13 +5,16 @@ simulation's (main) thread and of every other thread (the background camera's wo
 rasteriser threads), and the real-time factor; once under ``cProfile`` (main thread), whose
 cumulative times of the systems' callbacks split the main thread's time by stage (scaled to the
 plain run's main-thread CPU; what is left is Drake's C++: integration, the plant, events, logging).
-Then, for a scenario that renders, the render floor: the run's frames rendered one after the
-other and nothing else; and the edge tracker alone, in frames per second. The outputs a run writes
-(log, metrics, figures) are timed last.
+Then, for a scenario that renders, the render floor: the run's frames (their recorded poses)
+rendered one after the other and nothing else; the CPU floor: the frames' CPU time and the main
+thread's spread over the machine's cores with perfect overlap, the best a run could do; and the
+edge tracker alone, in frames per second. The outputs a run writes (log, metrics, figures) are
+timed last.
 """
 
 import cProfile
 import dataclasses
+import os
 import pstats
 import resource
 import tempfile
@@ -48,12 +51,21 @@ def _cpu():
 
 
 def timed_run(scenario):
+    """(result, times): the run's wall time, the CPU time of its main thread and of the process,
+    and, for a background camera, its captures (the poses of every frame the run rendered)."""
     from diagrams.contact_transition import build_diagram, simulate
+    from systems.background_camera import BackgroundColorCamera
     built = build_diagram(scenario)
+    sensor = built.camera.sensor if built.camera is not None else None
+    recording = isinstance(sensor, BackgroundColorCamera)
+    if recording:
+        sensor.record_captures()
     cpu, main, wall = _cpu(), time.thread_time(), time.perf_counter()
     result = simulate(scenario, built=built)
-    return result, {"wall": time.perf_counter() - wall, "main": time.thread_time() - main,
-                    "cpu": _cpu() - cpu}
+    times = {"wall": time.perf_counter() - wall, "main": time.thread_time() - main,
+             "cpu": _cpu() - cpu}
+    times["captures"] = sensor.recorded_captures() if recording else None
+    return result, times
 
 
 def stage_split(scenario):
@@ -79,21 +91,19 @@ def stage_split(scenario):
     return split, total
 
 
-def render_floor(built, frames):
-    """(wall, CPU) of rendering ``frames`` frames of the scene one after the other, nothing else."""
-    from systems.background_camera import BackgroundColorCamera, _Renderer
-    sensor = built.camera.sensor
-    if not isinstance(sensor, BackgroundColorCamera):
+def render_floor(built, captures):
+    """(wall, CPU) of rendering a run's frames (``captures``, from :func:`timed_run`) one after
+    the other on this thread, and nothing else; None without a background camera or captures."""
+    from systems.background_camera import BackgroundColorCamera
+    sensor = built.camera.sensor if built.camera is not None else None
+    if not isinstance(sensor, BackgroundColorCamera) or captures is None or len(captures) == 0:
         return None
-    renderer = _Renderer(sensor._scene, sensor._X_WC, sensor._color_camera,
-                         sensor._renderer_params)
-    poses = np.array([np.eye(4)[:3].ravel()] * len(sensor._scene.entries))
-    renderer.render(poses.reshape(-1, 3, 4))   # warm up
+    renderer = sensor.make_renderer()
+    frames = [row[1:].reshape(-1, 3, 4) for row in captures]
+    renderer.render(frames[0])   # warm up: the renderer's start-up is not a frame's cost
     cpu, wall = _cpu(), time.perf_counter()
-    for k in range(frames):
-        moved = poses.copy()
-        moved[:, 11] = 1e-4 * k   # a different pose every frame, as in a run
-        renderer.render(moved.reshape(-1, 3, 4))
+    for poses in frames:
+        renderer.render(poses)
     return time.perf_counter() - wall, _cpu() - cpu
 
 
@@ -148,13 +158,18 @@ def bench_command(args) -> int:
     print(f"  outputs (log, metrics, figures), after the run: "
           f"{_time_outputs(result, scenario, plots):.3f} s")
     if built.camera is not None:
-        frames = int(round(scenario.simulation.duration / scenario.sensing.measurement_period))
-        floor = render_floor(built, frames)
+        floor = render_floor(built, plain["captures"])
         if floor is not None:
             wall, cpu = floor
-            print(f"  render floor: {frames} frames one after the other, {wall:.2f} s wall "
-                  f"({cpu:.2f} s CPU), {1e3 * wall / frames:.1f} ms a frame; the run takes "
+            frames = len(plain["captures"])
+            print(f"  render floor: the run's {frames} frames one after the other, {wall:.2f} s "
+                  f"wall ({cpu:.2f} s CPU), {1e3 * wall / frames:.1f} ms a frame; the run takes "
                   f"{plain['wall'] / wall:.2f}x the floor")
+            cores = os.cpu_count() or 1
+            best = max(wall, plain["main"], (cpu + plain["main"]) / cores)
+            print(f"  CPU floor: the frames' CPU and the main thread's, {cpu + plain['main']:.2f} s"
+                  f" over {cores} cores, overlapping perfectly: {best:.2f} s wall, at best "
+                  f"{scenario.simulation.duration / best:.2f}x real time")
         rate = tracker_rate(built, scenario)
         print(f"  edge tracker alone: {rate:.0f} frames/s ({1e3 / rate:.2f} ms a frame)")
         built.close()

@@ -195,6 +195,7 @@ class BackgroundColorCamera(LeafSystem):
         self._executor = None
         self._frames = collections.OrderedDict()
         self._lock = threading.Lock()
+        self._recorded = None
 
         self._query_object = self.DeclareAbstractInputPort(
             "query_object",
@@ -225,6 +226,25 @@ class BackgroundColorCamera(LeafSystem):
     def image_size(self):
         """(width, height) of the rendered images."""
         return self._size
+
+    def record_captures(self):
+        """From now on, keeps every capture (time and poses) for :meth:`recorded_captures`: to
+        render a run's frames again, one after the other (as ``active-damping bench`` does)."""
+        self._recorded = []
+
+    def recorded_captures(self):
+        """The captures made since :meth:`record_captures`, in order, as an array of rows
+        [time, poses of the perception geometries (12 numbers each)]; None if not recording."""
+        if self._recorded is None:
+            return None
+        return np.array(self._recorded).reshape(len(self._recorded), 1 + 12 * len(self._scene.entries))
+
+    def make_renderer(self):
+        """A renderer of this camera's scene for the calling thread, apart from the worker's:
+        ``make_renderer().render(poses)`` is the clean image with the perception geometries at
+        ``poses`` (n x 3 x 4, [R | p] in the world; a capture row without its time, reshaped).
+        Its OpenGL context belongs to the calling thread: use it and drop it there."""
+        return _Renderer(self._scene, self._X_WC, self._color_camera, self._renderer_params)
 
     def close(self):
         """Releases the worker thread and its renderer (after the frames already asked for).
@@ -285,6 +305,8 @@ class BackgroundColorCamera(LeafSystem):
             query_object.GetPoseInWorld(geometry_id).GetAsMatrix34().reshape(-1)
             for geometry_id in self._scene.geometry_ids])
         discrete_state.get_mutable_vector(self._capture_index).SetFromVector(capture)
+        if self._recorded is not None:
+            self._recorded.append(capture)
         self._frame(capture)
 
     def _calc_image(self, context, output, noisy):

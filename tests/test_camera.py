@@ -238,6 +238,35 @@ def test_background_camera_gives_the_inline_cameras_pixels_at_each_capture():
         previous = frame
 
 
+def test_recorded_captures_render_again_to_the_same_frames():
+    """record_captures keeps every capture in order; a renderer from make_renderer, on this
+    thread, turns a recorded row back into that capture's clean frame (the bench's render floor
+    renders a run's frames this way)."""
+    diagram, plant, _, background = _arm_and_workpiece_scene(CameraConfig(noise_sigma=8.0, seed=5))
+    sensor = background.sensor
+    assert sensor.recorded_captures() is None
+    sensor.record_captures()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), [-0.4, 1.3, 0.7])
+    background_context = sensor.GetMyContextFromRoot(context)
+    clean = background.get_clean_color_image_output_port()
+    frames = []
+    for k in range(3):
+        simulator.AdvanceTo(0.04 * k + 0.03)
+        frames.append(clean.Eval(background_context).data.copy())
+    captures = sensor.recorded_captures()
+    count = len(sensor._scene.entries)
+    assert captures.shape == (3, 1 + 12 * count)
+    np.testing.assert_allclose(captures[:, 0], [0.0, 0.04, 0.08])
+    renderer = sensor.make_renderer()
+    for row, frame in zip(captures, frames):
+        np.testing.assert_array_equal(renderer.render(row[1:].reshape(-1, 3, 4)).data, frame)
+    # The arm fell between the captures: the rows differ.
+    assert not np.array_equal(captures[0, 1:], captures[2, 1:])
+    sensor.close()
+
+
 @pytest.fixture
 def render_threads(monkeypatch):
     """The thread of every frame the background cameras render, in order."""
