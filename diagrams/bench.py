@@ -25,7 +25,8 @@ import numpy as np
 
 # Stage -> the callbacks whose cumulative time is that stage's (file suffix, function name).
 STAGES = {
-    "image noise": [("systems/image_noise.py", "add_noise")],
+    "image noise": [("systems/image_noise.py", "add_noise"),
+                    ("systems/image_noise.py", "noise_field")],
     "tracking": [("systems/edge_tracker.py", "track")],
     "waiting for frames": [("systems/background_camera.py", "_calc_image")],
     "observer": [("systems/observer.py", "_update")],
@@ -82,9 +83,13 @@ def stage_split(scenario):
     split = {}
     for stage, entries in STAGES.items():
         seconds = 0.0
-        for (filename, _, function), (_, _, _, cumulative, _) in stats.items():
+        for (filename, _, function), (_, _, _, cumulative, callers) in stats.items():
             if any(filename.endswith(suffix) and function == name for suffix, name in entries):
-                seconds += cumulative
+                # A callback called from another of the same stage is counted in the caller's.
+                seconds += cumulative - sum(
+                    caller_stats[3] for (caller_file, _, caller), caller_stats in callers.items()
+                    if any(caller_file.endswith(suffix) and caller == name
+                           for suffix, name in entries))
         split[stage] = seconds
     # The tracker reads the image, so its callback holds the wait and the noise: count them once.
     split["waiting for frames"] = max(split["waiting for frames"] - split["image noise"], 0.0)

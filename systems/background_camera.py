@@ -18,8 +18,10 @@ context included) lives on its one worker thread, which an EGL context requires.
 
 The camera can also add the pixel noise of a real sensor (a
 :class:`systems.vision.GaussianImageNoise` seeded by the capture time: the same noisy pixels an
-ImageNoise behind a capture hold gives). The noise is drawn on the thread that first reads
-``color_image`` of a capture, which leaves the worker to render.
+ImageNoise behind a capture hold gives). The noise is added by the thread that first reads
+``color_image`` of a capture, which leaves the worker to render; as it does not depend on the
+pixels, that thread draws it before waiting for a frame that is not ready yet, so that the draw
+fills the wait.
 
 The scene copy is made from the perception geometry registered when the camera is constructed;
 a capture raises if the scene's set of perception geometries has changed since (geometry added
@@ -315,12 +317,17 @@ class BackgroundColorCamera(LeafSystem):
             output.set_value(ImageRgba8U())
             return
         frame = self._frame(np.array(capture))
-        clean = frame.clean.result()
         if not noisy or self._noise is None:
-            output.set_value(clean)
+            output.set_value(frame.clean.result())
             return
         if frame.noisy is None:
+            field = None
+            if not frame.clean.done() and callable(getattr(self._noise, "noise_field", None)):
+                # The noise does not depend on the pixels: draw it while the worker renders.
+                width, height = self._size
+                field = self._noise.noise_field(height, width, frame.time)
+            clean = frame.clean.result()
             image = ImageRgba8U(clean.width(), clean.height())
-            image.mutable_data[:] = self._noise.add_noise(clean.data, frame.time)
+            image.mutable_data[:] = self._noise.add_noise(clean.data, frame.time, field=field)
             frame.noisy = image
         output.set_value(frame.noisy)

@@ -39,14 +39,12 @@ class GaussianImageNoise:
         return int(np.random.SeedSequence([self.seed, max(micros, 0)]).generate_state(1)[0]
                    & 0x7FFFFFFF)
 
-    def add_noise(self, image, time):
-        """The noisy copy of an HxWx3 or HxWx4 uint8 array, as at ``time``
-        (a fourth channel, alpha, is copied)."""
-        image = np.ascontiguousarray(image, dtype=np.uint8)
+    def noise_field(self, height, width, time):
+        """The noise of the frame at ``time`` for an image of ``height`` x ``width`` pixels:
+        float32, ``height`` x ``3 width`` (the interleaved RGB values), or None when sigma is 0.
+        It does not depend on the image: it can be drawn before the image exists."""
         if self.sigma == 0.0:
-            return image.copy()
-        height, width, channels = image.shape
-        rgb = cv2.cvtColor(image, cv2.COLOR_RGBA2RGB) if channels == 4 else image
+            return None
         # One single-channel draw over the interleaved RGB values: several
         # times faster in OpenCV than a per-channel draw over RGBA.
         noise = np.empty((height, width * 3), np.float32)
@@ -54,8 +52,23 @@ class GaussianImageNoise:
         # disturb a draw on another thread.
         cv2.setRNGSeed(self.noise_seed(time))
         cv2.randn(noise, 0.0, self.sigma)
+        return noise
+
+    def add_noise(self, image, time, field=None):
+        """The noisy copy of an HxWx3 or HxWx4 uint8 array, as at ``time``
+        (a fourth channel, alpha, is copied). ``field``: the frame's
+        :meth:`noise_field`, if it was drawn already."""
+        image = np.ascontiguousarray(image, dtype=np.uint8)
+        height, width, channels = image.shape
+        if field is None:
+            field = self.noise_field(height, width, time)
+        if field is None:
+            return image.copy()
+        if field.shape != (height, width * 3):
+            raise ValueError(f"noise field of shape {field.shape} for a {height}x{width} image")
+        rgb = cv2.cvtColor(image, cv2.COLOR_RGBA2RGB) if channels == 4 else image
         # Rounds and saturates to uint8.
-        noisy = cv2.add(rgb.reshape(height, width * 3), noise, dtype=cv2.CV_8U)
+        noisy = cv2.add(rgb.reshape(height, width * 3), field, dtype=cv2.CV_8U)
         noisy = noisy.reshape(height, width, 3)
         if channels == 3:
             return noisy

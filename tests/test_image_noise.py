@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pydrake.systems.sensors import ImageRgba8U
 
-from systems.image_noise import ImageNoise
+from systems.image_noise import GaussianImageNoise, ImageNoise
 
 
 def _grey_image(level=128):
@@ -66,3 +66,19 @@ def test_image_noise_on_plain_rgb_arrays():
     first = noise.add_noise(rgb, 0.12)
     np.testing.assert_array_equal(first, noise.add_noise(rgb, 0.12))
     assert first.shape == rgb.shape and 4.0 < first.astype(float).std() < 6.0
+
+
+def test_noise_field_drawn_ahead_gives_the_same_noisy_image():
+    """The field of a frame does not depend on the pixels: drawn before the image (as the
+    background camera does while it waits for a render), it gives the same noisy image."""
+    model = GaussianImageNoise(sigma=8.0, seed=3)
+    image = np.random.default_rng(0).integers(0, 256, (48, 64, 4), dtype=np.uint8)
+    field = model.noise_field(48, 64, 0.04)
+    assert field.shape == (48, 64 * 3) and field.dtype == np.float32
+    np.testing.assert_array_equal(model.add_noise(image, 0.04, field=field),
+                                  model.add_noise(image, 0.04))
+    # Another frame's field is another draw.
+    assert not np.array_equal(field, model.noise_field(48, 64, 0.08))
+    with pytest.raises(ValueError, match="noise field of shape"):
+        model.add_noise(image, 0.04, field=model.noise_field(48, 32, 0.04))
+    assert GaussianImageNoise(sigma=0.0).noise_field(48, 64, 0.04) is None
