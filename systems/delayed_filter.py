@@ -158,6 +158,23 @@ class FilterState:
                                [self.nis, self.consecutive_rejected, self.reacquired,
                                 self.num_steps, self.accepted, self.rejected, self.missing]])
 
+    @staticmethod
+    def packed_mean(vector, num_states, delay_steps, index=-1):
+        """``means[index]`` (the prediction by default; 0: the oldest in the history) read from a
+        :meth:`to_vector` vector without unpacking the rest (for output ports)."""
+        row = index % (delay_steps + 1)
+        return vector[row * num_states:(row + 1) * num_states]
+
+    @staticmethod
+    def packed_nis(vector):
+        """``nis`` read from a :meth:`to_vector` vector."""
+        return vector[-FilterState._SCALARS]
+
+    @staticmethod
+    def packed_counts(vector):
+        """[accepted, rejected, missing] read from a :meth:`to_vector` vector."""
+        return vector[-3:]
+
     @classmethod
     def from_vector(cls, vector, num_states, delay_steps):
         n, d = num_states, delay_steps

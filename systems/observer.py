@@ -397,35 +397,31 @@ class MultiRateKalmanObserver(LeafSystem):
         self._last_written = (written.tobytes(), state)
         return EventStatus.Succeeded()
 
-    def _calc_environment_state(self, context, output: BasicVector):
+    def _packed_mean(self, context, index=-1):
         vector = context.get_discrete_state(self._state_index).get_value()
-        n, d = self._filter.num_states, self._filter.delay_steps
-        output.SetFromVector(vector[d * n + 3:d * n + 5])
+        return FilterState.packed_mean(vector, self._filter.num_states, self._filter.delay_steps,
+                                       index)
+
+    def _calc_environment_state(self, context, output: BasicVector):
+        output.SetFromVector(self._packed_mean(context)[3:5])
 
     def _calc_workpiece_position(self, context, output: BasicVector):
-        vector = context.get_discrete_state(self._state_index).get_value()
-        n, d = self._filter.num_states, self._filter.delay_steps
-        output.SetFromVector(self.model.workpiece_position(vector[d * n:(d + 1) * n]))
+        output.SetFromVector(self.model.workpiece_position(self._packed_mean(context)))
 
     def _calc_estimated_state(self, context, output: BasicVector):
-        vector = context.get_discrete_state(self._state_index).get_value()
-        n, d = self._filter.num_states, self._filter.delay_steps
-        output.SetFromVector(vector[d * n:(d + 1) * n])
+        output.SetFromVector(self._packed_mean(context))
 
     def _calc_measurement_counts(self, context, output: BasicVector):
-        vector = context.get_discrete_state(self._state_index).get_value()
-        output.SetFromVector(vector[-3:])
+        output.SetFromVector(FilterState.packed_counts(
+            context.get_discrete_state(self._state_index).get_value()))
 
     def _calc_environment_parameters(self, context, output: BasicVector):
-        vector = context.get_discrete_state(self._state_index).get_value()
-        n, d = self._filter.num_states, self._filter.delay_steps
-        output.SetFromVector(self.model.environment_parameters(vector[d * n:(d + 1) * n]))
+        output.SetFromVector(self.model.environment_parameters(self._packed_mean(context)))
 
     def _calc_innovation(self, context, output: BasicVector):
-        vector = context.get_discrete_state(self._state_index).get_value()
-        output.SetAtIndex(0, vector[-FilterState._SCALARS])
+        output.SetAtIndex(0, FilterState.packed_nis(
+            context.get_discrete_state(self._state_index).get_value()))
 
     def _calc_capture_position_prediction(self, context, output: BasicVector):
-        vector = context.get_discrete_state(self._state_index).get_value()
-        n = self._filter.num_states
-        output.SetFromVector(self.model.workpiece_position(vector[:n]))
+        # The oldest prediction of the history: the one of the capture instant.
+        output.SetFromVector(self.model.workpiece_position(self._packed_mean(context, 0)))

@@ -153,6 +153,13 @@ def test_filter_state_round_trips_through_a_vector():
     assert vector.size == FilterState.vector_size(5, DELAY_STEPS)
     back = FilterState.from_vector(vector, 5, DELAY_STEPS)
     np.testing.assert_array_equal(back.to_vector(), vector)
+    # The observer's output ports read single fields straight from the packed vector.
+    for index in range(-(DELAY_STEPS + 1), DELAY_STEPS + 1):
+        np.testing.assert_array_equal(FilterState.packed_mean(vector, 5, DELAY_STEPS, index),
+                                      back.means[index])
+    np.testing.assert_array_equal(FilterState.packed_counts(vector),
+                                  [back.accepted, back.rejected, back.missing])
+    np.testing.assert_equal(FilterState.packed_nis(vector), back.nis)
 
 
 # --- Consistency on data from the filter's own model ---------------------------------------------
