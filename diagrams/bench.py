@@ -52,8 +52,9 @@ def _cpu():
 
 
 def timed_run(scenario):
-    """(result, times): the run's wall time, the CPU time of its main thread and of the process,
-    and, for a background camera, its captures (the poses of every frame the run rendered)."""
+    """(result, times, built): the run's wall time, the CPU time of its main thread and of the
+    process, and, for a background camera, its captures (the poses of every frame the run
+    rendered); ``built`` is the run's diagram."""
     from diagrams.contact_transition import build_diagram, simulate
     from systems.background_camera import BackgroundColorCamera
     built = build_diagram(scenario)
@@ -66,7 +67,7 @@ def timed_run(scenario):
     times = {"wall": time.perf_counter() - wall, "main": time.thread_time() - main,
              "cpu": _cpu() - cpu}
     times["captures"] = sensor.recorded_captures() if recording else None
-    return result, times
+    return result, times, built
 
 
 def stage_split(scenario):
@@ -134,14 +135,13 @@ def tracker_rate(built, scenario, repeats=200):
 
 def bench_command(args) -> int:
     from diagrams.cli import _parse_overrides
-    from diagrams.contact_transition import build_diagram
     from diagrams import plots
     from diagrams.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, _parse_overrides(args.overrides))
     print(f"scenario {scenario.name}: {scenario.simulation.duration:g} s simulated", flush=True)
     runs = [timed_run(scenario) for _ in range(args.repeat)]
-    result, plain = min(runs, key=lambda item: item[1]["wall"])
+    result, plain, built = min(runs, key=lambda item: item[1]["wall"])
     split, profiled_wall = stage_split(scenario)
     scale = plain["wall"] / profiled_wall if profiled_wall > 0 else 0.0
     others = max(plain["cpu"] - plain["main"], 0.0)
@@ -159,7 +159,6 @@ def bench_command(args) -> int:
                  max(plain["wall"] - accounted, 0.0)))
     for stage, seconds in rows:
         print(f"    {stage:48s} {seconds:6.3f} s {100 * seconds / plain['wall']:4.0f}%")
-    built = build_diagram(scenario)
     print(f"  outputs (log, metrics, figures), after the run: "
           f"{_time_outputs(result, scenario, plots):.3f} s")
     if built.camera is not None:

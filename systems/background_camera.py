@@ -187,6 +187,8 @@ class BackgroundColorCamera(LeafSystem):
         self._X_WC = RigidTransform(X_WC)
         self._color_camera = color_camera
         self._noise = noise
+        # A noise whose field can be drawn before the pixels exist (GaussianImageNoise's).
+        self._draws_field = callable(getattr(noise, "noise_field", None))
         self._renderer_params = renderer_params or RenderEngineVtkParams()
         intrinsics = color_camera.core().intrinsics()
         self._size = (intrinsics.width(), intrinsics.height())
@@ -239,7 +241,7 @@ class BackgroundColorCamera(LeafSystem):
         [time, poses of the perception geometries (12 numbers each)]; None if not recording."""
         if self._recorded is None:
             return None
-        return np.array(self._recorded).reshape(len(self._recorded), 1 + 12 * len(self._scene.entries))
+        return np.array(self._recorded).reshape(-1, 1 + 12 * len(self._scene.entries))
 
     def make_renderer(self):
         """A renderer of this camera's scene for the calling thread, apart from the worker's:
@@ -322,7 +324,7 @@ class BackgroundColorCamera(LeafSystem):
             return
         if frame.noisy is None:
             field = None
-            if not frame.clean.done() and callable(getattr(self._noise, "noise_field", None)):
+            if self._draws_field and not frame.clean.done():
                 # The noise does not depend on the pixels: draw it while the worker renders.
                 width, height = self._size
                 field = self._noise.noise_field(height, width, frame.time)
