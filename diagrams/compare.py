@@ -14,9 +14,8 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 
-from diagrams.results import write_atomically  # noqa: E402
+from diagrams.results import plain, write_atomically  # noqa: E402
 
 DEFAULT_CONTROLLERS = ("switched", "force_regulation", "impedance", "full_state")
 OUTPUT_NAMES = ("comparison.png", "comparison.md", "comparison.json", "scenario.yaml")
@@ -93,7 +92,7 @@ def compare_command(args) -> int:
             result = run_simulation(scenario, build(scenario))
             metrics = result.metrics()
             results.append((name, result))
-            entries.append({"controller": name, "metrics": _plain(metrics),
+            entries.append({"controller": name, "metrics": plain(metrics),
                             "passed": bool(metrics.get("passed", False))})
         text = json.dumps(entries, indent=2)
         write_atomically(out / "comparison.json", lambda p: Path(p).write_text(text + "\n"))
@@ -111,11 +110,3 @@ def compare_command(args) -> int:
             print(f"{entry['controller']}: {line}")
     print(f"outputs in {folder.path}/")
     return 0
-
-
-def _plain(value):
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    return value

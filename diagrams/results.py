@@ -34,6 +34,20 @@ def write_atomically(path, write):
         raise
 
 
+def plain(value, non_finite_as_none=False):
+    """``value`` for JSON: numpy scalars as Python ones, through dicts, lists and tuples (tuples
+    become lists); with ``non_finite_as_none``, infinite and NaN floats as None (strict JSON)."""
+    if isinstance(value, dict):
+        return {k: plain(v, non_finite_as_none) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v, non_finite_as_none) for v in value]
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        value = value.item()
+    if non_finite_as_none and isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
+
+
 @dataclass
 class SimulationResult:
     """Signals sampled every ``log_period``; z in m and m/s, forces in N, along contact_normal.

@@ -213,13 +213,18 @@ def _resolved_layers(path: Path, seen=()) -> dict:
     return merge(base, data, Scenario, Scenario())
 
 
+def scenario_document(path: Path) -> dict:
+    """The document of the scenario file ``path`` with its ``base`` chain merged in and its name
+    (the file's stem unless it names itself): what :func:`scenario_from_data` takes."""
+    data = _resolved_layers(path)
+    data.setdefault("name", path.stem)
+    return data
+
+
 def load_scenario(name_or_path="paper", overrides=None) -> Scenario:
     """Loads and validates a scenario; ``overrides`` maps dotted field names to values (values
     given as text are read as YAML: ``"[8.0]"``, ``"true"``, ``"null"``)."""
-    path = scenario_path(name_or_path)
-    data = _resolved_layers(path)
-    data.setdefault("name", path.stem)
-    return scenario_from_data(data, overrides)
+    return scenario_from_data(scenario_document(scenario_path(name_or_path)), overrides)
 
 
 def scenario_from_data(data, overrides=None, default_name="scenario") -> Scenario:

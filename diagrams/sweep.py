@@ -27,6 +27,7 @@ sweep loses nothing finished; ``resume`` skips the runs the file already holds.
 """
 
 import concurrent.futures
+import copy
 import dataclasses
 import hashlib
 import itertools
@@ -36,15 +37,14 @@ import os
 import threading
 import time
 import traceback
-import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from diagrams.scenario import Scenario, ScenarioError, load_scenario
-from diagrams.scenario_yaml import modern_name, parse_value, read_document
+from diagrams.results import write_atomically
+from diagrams.scenario import Scenario, ScenarioError, scenario_document, scenario_from_data
+from diagrams.scenario_yaml import modern_name, parse_value, read_document, scenario_path
 
 RESULTS = "results.jsonl"
 SWEEP_COPY = "sweep.yaml"
@@ -107,18 +107,22 @@ def plan_sweep(path) -> SweepPlan:
     if not isinstance(seeds, int) or isinstance(seeds, bool) or seeds < 1:
         raise ScenarioError(f"{path.name}: seeds: must be a positive integer, got {seeds!r}")
     draws = _draws(path, data.get("random"))
+    both = sorted(set(grid) & set(draws[0] if draws else {}))
+    if both:
+        raise ScenarioError(f"{path.name}: random.ranges.{both[0]}: also in grid; sweep a field "
+                            f"one way")
     points = [dict(zip(grid, values)) for values in itertools.product(*grid.values())] or [{}]
     if draws:
         points = [{**point, **draw} for point in points for draw in draws]
     base = data["scenario"]
-    scenario_file = base if Path(str(base)).is_absolute() or not str(base).endswith(
-        (".yaml", ".yml")) else str(path.parent / base)
+    # The scenario file (and its base chain) is read once; each run validates its own changes.
+    document = scenario_document(scenario_path(str(base), relative_to=path.parent))
     runs = []
     for point in points:
         for seed in range(seeds):
             changes = {**overrides, **point, "seed": seed}
             try:
-                scenario = load_scenario(scenario_file, changes)
+                scenario = scenario_from_data(copy.deepcopy(document), changes)
             except ScenarioError as error:
                 raise ScenarioError(f"{path.name}: run {point} seed {seed}: {error}") from None
             runs.append(RunSpec(_run_id(point, seed), point, seed, scenario.resolved_document()))
@@ -130,11 +134,17 @@ def _draws(path, spec):
         return []
     if not isinstance(spec, dict) or set(spec) - {"count", "seed", "ranges"}:
         raise ScenarioError(f"{path.name}: random: expected count, seed and ranges")
-    count, seed, ranges = spec.get("count"), spec.get("seed", 0), spec.get("ranges") or {}
-    if not isinstance(count, int) or count < 1:
+    count, seed, ranges = spec.get("count"), spec.get("seed", 0), spec.get("ranges")
+    if not isinstance(count, int) or isinstance(count, bool) or count < 1:
         raise ScenarioError(f"{path.name}: random.count: must be a positive integer")
+    if not isinstance(ranges, dict) or not ranges:
+        raise ScenarioError(f"{path.name}: random.ranges: expected the fields to draw, each "
+                            f"with [low, high]")
     for name, bounds in ranges.items():
-        if not (isinstance(bounds, list) and len(bounds) == 2 and bounds[0] < bounds[1]):
+        numbers = (isinstance(bounds, list) and len(bounds) == 2
+                   and all(isinstance(b, (int, float)) and not isinstance(b, bool)
+                           for b in bounds))
+        if not (numbers and bounds[0] < bounds[1]):
             raise ScenarioError(f"{path.name}: random.ranges.{name}: expected [low, high]")
     rng = np.random.default_rng(seed)
     draws = []
@@ -152,6 +162,7 @@ def run_document(document) -> dict:
     import warnings
 
     from diagrams.contact_transition import simulate
+    from diagrams.results import plain
     from diagrams.scenario import scenario_from_data
 
     warnings.simplefilter("ignore", RuntimeWarning)
@@ -159,7 +170,7 @@ def run_document(document) -> dict:
     try:
         result = simulate(scenario_from_data(document))
         metrics = result.metrics()
-        return {"status": "ok", "error": None, "metrics": _plain(metrics),
+        return {"status": "ok", "error": None, "metrics": plain(metrics, non_finite_as_none=True),
                 "passed": bool(metrics.get("passed", False)),
                 "wall_time": time.perf_counter() - started}
     except Exception as error:  # a run that raises is a failed row; the sweep goes on
@@ -167,18 +178,6 @@ def run_document(document) -> dict:
         return {"status": "failed", "error": f"{type(error).__name__}: {message}",
                 "metrics": None, "passed": False, "wall_time": time.perf_counter() - started,
                 "traceback": traceback.format_exc(limit=3)}
-
-
-def _plain(value):
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    if isinstance(value, float) and not np.isfinite(value):
-        return None
-    return value
 
 
 def finished_runs(results_path: Path) -> dict:
@@ -195,18 +194,16 @@ def finished_runs(results_path: Path) -> dict:
     return rows
 
 
-def repair(results_path: Path):
-    """Rewrites the results file without a torn last line, so that rows appended after a
-    killed sweep start on a line of their own."""
+def repair(results_path: Path, rows: dict):
+    """Rewrites the results file as ``rows`` (its :func:`finished_runs`) if it ends in a torn
+    line, so that rows appended after a killed sweep start on a line of their own."""
     if not results_path.exists():
         return
     text = results_path.read_text()
     if not text or text.endswith("\n"):
         return
-    kept = "".join(json.dumps(row) + "\n" for row in finished_runs(results_path).values())
-    temporary = results_path.with_name(results_path.name + ".repair")
-    temporary.write_text(kept)
-    os.replace(temporary, results_path)
+    kept = "".join(json.dumps(row) + "\n" for row in rows.values())
+    write_atomically(results_path, lambda p: Path(p).write_text(kept))
 
 
 class RecyclingProcessPool(concurrent.futures.Executor):
@@ -325,19 +322,11 @@ def copy_sweep_file(source: Path, out: Path):
     target.write_text(text)
 
 
-def load_rows(out: Path) -> list:
-    return list(finished_runs(out / RESULTS).values())
-
-
 def sweep_axes(plan: SweepPlan) -> list:
     axes = list(plan.grid)
     for draw in plan.draws[:1]:
         axes += [name for name in draw if name not in axes]
     return axes
-
-
-def yaml_text(value):
-    return yaml.safe_dump(value, default_flow_style=True).strip()
 
 
 def sweep_command(args) -> int:
@@ -359,18 +348,19 @@ def sweep_command(args) -> int:
     staging = folder.prepare()
     try:
         copy_sweep_file(source, out)
-        repair(results)
         done = finished_runs(results)
+        repair(results, done)
         pending = [spec for spec in plan.runs if spec.run not in done]
         print(f"sweep of {plan.scenario}: {len(plan.runs)} runs, {len(plan.runs) - len(pending)} "
               f"done already, {len(pending)} to run", flush=True)
         started = time.perf_counter()
+        new_rows = []
         if pending:
             with _executor(args) as executor:
-                execute(pending, executor, results, progress=not args.quiet)
+                new_rows = execute(pending, executor, results, progress=not args.quiet)
         wall_time = time.perf_counter() - started
         ids = {spec.run for spec in plan.runs}
-        rows = [row for row in load_rows(out) if row["run"] in ids]
+        rows = [row for row in [*done.values(), *new_rows] if row["run"] in ids]
         write_report(rows, plan, axes, staging, wall_time=wall_time)
         folder.commit()
     finally:

@@ -45,13 +45,18 @@ def _file_part(name):
     return name.replace(".", "_").replace("[", "").replace("]", "")
 
 
+def _pass_rate_name(a, b):
+    return f"pass_rate_{_file_part(a)}__{_file_part(b)}.png"
+
+
+def _metrics_name(a):
+    return f"metrics_{_file_part(a)}.png"
+
+
 def report_names(axes) -> list:
     """The files the report writes for these swept fields."""
-    names = ["summary.md"]
-    names += [f"pass_rate_{_file_part(a)}__{_file_part(b)}.png"
-              for a, b in itertools.combinations(axes, 2)]
-    names += [f"metrics_{_file_part(a)}.png" for a in axes]
-    return names
+    return (["summary.md"] + [_pass_rate_name(a, b) for a, b in itertools.combinations(axes, 2)]
+            + [_metrics_name(a) for a in axes])
 
 
 def pass_rate_map(rows, a, b, path):
@@ -102,7 +107,7 @@ def metric_plots(rows, axis_name, path):
     plt.close(figure)
 
 
-def summary(rows, plan, wall_time) -> str:
+def summary(rows, plan, axes, wall_time) -> str:
     ok = [r for r in rows if r["status"] == "ok"]
     failed = [r for r in rows if r["status"] == "failed"]
     passed = [r for r in rows if r["passed"]]
@@ -114,8 +119,6 @@ def summary(rows, plan, wall_time) -> str:
     if plan.overrides:
         lines += ["", "Every run: " + ", ".join(f"`{k}={json.dumps(v)}`"
                                                for k, v in plan.overrides.items())]
-    axes = list(plan.grid) + [name for name in (plan.draws[0] if plan.draws else {})
-                              if name not in plan.grid]
     for name in axes:
         lines += ["", f"## {name}", "", "| value | runs | passed | peak force (N, max) | "
                   "residual (mm, max) | force error (N, max abs) |", "|---|---|---|---|---|---|"]
@@ -142,8 +145,8 @@ def summary(rows, plan, wall_time) -> str:
 
 def write_report(rows, plan, axes, folder: Path, wall_time=None):
     write_atomically(folder / "summary.md",
-                     lambda p: Path(p).write_text(summary(rows, plan, wall_time)))
+                     lambda p: Path(p).write_text(summary(rows, plan, axes, wall_time)))
     for a, b in itertools.combinations(axes, 2):
-        pass_rate_map(rows, a, b, folder / f"pass_rate_{_file_part(a)}__{_file_part(b)}.png")
+        pass_rate_map(rows, a, b, folder / _pass_rate_name(a, b))
     for name in axes:
-        metric_plots(rows, name, folder / f"metrics_{_file_part(name)}.png")
+        metric_plots(rows, name, folder / _metrics_name(name))

@@ -126,3 +126,27 @@ def test_bad_sweep_files_name_the_key(tmp_path, capsys):
     bad.write_text("scenario: ideal\ngrid:\n  controller.k33: [1.0]\n")
     assert main(["sweep", str(bad), "--out", str(tmp_path / "o")]) == 2
     assert "controller.k33: unknown field" in capsys.readouterr().err
+    # Every run of a sweep has an id of its own: a field is swept one way, and a random block
+    # draws at least one field, a positive number of times, between two numbers.
+    for text, message in [
+            ("grid:\n  controller.k3: [15.0, 25.0]\nrandom:\n  count: 3\n  ranges:\n"
+             "    controller.k3: [15.0, 25.0]\n", "random.ranges.controller.k3: also in grid"),
+            ("random:\n  count: 3\n", "random.ranges: expected the fields to draw"),
+            ("random:\n  count: true\n  ranges:\n    controller.k3: [15.0, 25.0]\n",
+             "random.count: must be a positive integer"),
+            ("random:\n  count: 3\n  ranges:\n    controller.k3: [low, high]\n",
+             "random.ranges.controller.k3: expected [low, high]")]:
+        bad.write_text("scenario: ideal\n" + text)
+        assert main(["sweep", str(bad), "--out", str(tmp_path / "o")]) == 2
+        assert message in capsys.readouterr().err
+
+
+def test_a_sweep_scenario_file_is_found_beside_the_sweep_file(tmp_path):
+    (tmp_path / "mine.yaml").write_text("base: ideal\nname: mine\n")
+    path = tmp_path / "sweep.yaml"
+    path.write_text("scenario: mine.yaml\ngrid:\n  controller.k3: [15.0, 25.0]\nseeds: 2\n")
+    plan = plan_sweep(path)
+    assert len({spec.run for spec in plan.runs}) == 4
+    assert {spec.document["name"] for spec in plan.runs} == {"mine"}
+    assert sorted({spec.document["controller"]["k3"] for spec in plan.runs}) == [15.0, 25.0]
+    assert sorted(spec.document["seed"] for spec in plan.runs) == [0, 0, 1, 1]
