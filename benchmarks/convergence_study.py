@@ -38,9 +38,7 @@ def main():
         cells = []
         for key in KEYS:
             value, base = m.get(key), reference.get(key)
-            if value is None or base is None:
-                cells.append(f"{key} {value}")
-            elif isinstance(value, int):
+            if value is None or base is None or isinstance(value, int):
                 cells.append(f"{key} {value}")
             else:
                 cells.append(f"{key} {value:.6g} ({value - base:+.2g})")

@@ -1,5 +1,5 @@
-"""The paper as written, each of our improvements alone, all of them, and paper_improved, on the
-same figures: one line each (the worst over the seeds, and how many seeds pass the criteria).
+"""The paper as written, each of our improvements alone, all of them, and paper_improved (with the
+chosen scenario's position measurement), on the same figures: one line each (the worst over the seeds, and how many seeds pass the criteria).
 
     .venv/bin/python benchmarks/improvements_benchmark.py [--scenario paper] [--seeds 3]
         [--workers 2] [--markdown]
@@ -49,7 +49,10 @@ def configurations(scenario):
     # The velocity-dependent noise belongs to the linear filter, not to the parameter estimator.
     everything.pop("sensing.observer.velocity_noise_density")
     yield "all of them", scenario, everything
-    yield "paper_improved", scenario.replace("paper", "paper_improved", 1), {}
+    # paper_improved with the chosen scenario's position measurement (the rendered camera of
+    # paper, the sampled position of paper_synthetic).
+    measurement = load_scenario(scenario).resolved_document()["sensing"]["measurement"]
+    yield "paper_improved", "paper_improved", {"sensing.measurement": measurement}
 
 
 def worst(metrics, key):

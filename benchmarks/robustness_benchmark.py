@@ -21,6 +21,7 @@ from pathlib import Path
 REPOSITORY = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPOSITORY))
 
+from diagrams.cli import parse_overrides  # noqa: E402
 from diagrams.scenario import load_scenario  # noqa: E402
 from diagrams.sweep import RunSpec, execute, local_executor  # noqa: E402
 
@@ -66,7 +67,7 @@ def main():
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     parser.add_argument("--json", default=None, help="also write every run's row to this file")
     args = parser.parse_args()
-    common = dict(item.split("=", 1) for item in args.overrides)
+    common = parse_overrides(args.overrides)
     runs = []
     for label, changes in cases(args.wide):
         relaxed = {} if label == "nominal" else RELAXED

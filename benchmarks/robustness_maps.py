@@ -4,7 +4,6 @@ sweep folder given (made by `active-damping sweep benchmarks/sweeps/mass_stiffne
     .venv/bin/python benchmarks/robustness_maps.py OUT.png LABEL=FOLDER [LABEL=FOLDER ...]
 """
 
-import json
 import sys
 from pathlib import Path
 
@@ -14,10 +13,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from diagrams.sweep import RESULTS, finished_runs  # noqa: E402
+
 
 def grid(folder):
-    rows = [json.loads(line) for line in (Path(folder) / "results.jsonl").read_text().splitlines()
-            if line.strip()]
+    rows = list(finished_runs(Path(folder) / RESULTS).values())
     masses = sorted({row["overrides"]["environment.masses"][0] for row in rows})
     stiffnesses = sorted({row["overrides"]["environment.stiffnesses"][0] for row in rows})
     rate = np.full((len(stiffnesses), len(masses)), np.nan)
@@ -45,7 +47,7 @@ def main():
         axis.set_yticks(range(len(stiffnesses)), [f"{k:g}" for k in stiffnesses], fontsize=7)
         axis.set_xlabel("true mass (kg); the model's is 10")
         axis.set_ylabel("true stiffness (N/m); the model's is 2000")
-        passed = int(np.nansum(rate * 1))
+        passed = int(np.nansum(rate))
         axis.set_title(f"{label}: {passed} of {rate.size} pass", fontsize=9)
     figure.suptitle("Green: every criterion met (peak <= 45 N, estimate <= 0.5 mm off nominal); "
                     "numbers: peak force (N)", fontsize=8)

@@ -31,8 +31,7 @@ STAGES = {
     "waiting for frames": [("systems/background_camera.py", "_calc_image")],
     "observer": [("systems/observer.py", "_update")],
     "controller": [("systems/controller.py", "_update"), ("systems/controller.py",
-                                                           "_calc_tool_acceleration"),
-                   ("systems/impedance.py", "_update")],
+                                                           "_calc_tool_acceleration")],
     "arm (Python side)": [("systems/arm.py", "_update_torque"), ("systems/arm.py", "_calc_actuation"),
                           ("systems/arm.py", "_calc_tool_state"),
                           ("systems/arm.py", "_calc_spatial_forces")],
@@ -113,19 +112,21 @@ def render_floor(built, captures):
     return time.perf_counter() - wall, _cpu() - cpu
 
 
-def tracker_rate(built, scenario, repeats=200):
-    """Frames per second of the edge tracker alone on a rendered frame of the scene."""
+def tracker_rate(scenario, repeats=200):
+    """Frames per second of the edge tracker alone on a rendered frame of the scene (from a short
+    run of the approach)."""
     from diagrams.contact_transition import simulate
     frames = {}
 
     def grab(b, context):
         port = b.camera.get_color_image_output_port()
         frames["image"] = port.Eval(port.get_system().GetMyContextFromRoot(context)).data.copy()
+        frames["tracker"] = b.tracker.tracker()
 
     short = dataclasses.replace(scenario, simulation=dataclasses.replace(
         scenario.simulation, duration=0.2, approach_only=True))
     simulate(short, at_end=grab)
-    tracker = built.tracker.tracker()
+    tracker = frames["tracker"]
     prediction = np.asarray(scenario.environment.nominal_position, dtype=float)
     started = time.perf_counter()
     for _ in range(repeats):
@@ -134,11 +135,10 @@ def tracker_rate(built, scenario, repeats=200):
 
 
 def bench_command(args) -> int:
-    from diagrams.cli import _parse_overrides
-    from diagrams import plots
+    from diagrams.cli import parse_overrides
     from diagrams.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario, _parse_overrides(args.overrides))
+    scenario = load_scenario(args.scenario, parse_overrides(args.overrides))
     print(f"scenario {scenario.name}: {scenario.simulation.duration:g} s simulated", flush=True)
     runs = [timed_run(scenario) for _ in range(args.repeat)]
     result, plain, built = min(runs, key=lambda item: item[1]["wall"])
@@ -160,7 +160,7 @@ def bench_command(args) -> int:
     for stage, seconds in rows:
         print(f"    {stage:48s} {seconds:6.3f} s {100 * seconds / plain['wall']:4.0f}%")
     print(f"  outputs (log, metrics, figures), after the run: "
-          f"{_time_outputs(result, scenario, plots):.3f} s")
+          f"{_time_outputs(result, scenario):.3f} s")
     if built.camera is not None:
         floor = render_floor(built, plain["captures"])
         if floor is not None:
@@ -174,19 +174,16 @@ def bench_command(args) -> int:
             print(f"  CPU floor: the frames' CPU and the main thread's, {cpu + plain['main']:.2f} s"
                   f" over {cores} cores, overlapping perfectly: {best:.2f} s wall, at best "
                   f"{scenario.simulation.duration / best:.2f}x real time")
-        rate = tracker_rate(built, scenario)
+        rate = tracker_rate(scenario)
         print(f"  edge tracker alone: {rate:.0f} frames/s ({1e3 / rate:.2f} ms a frame)")
-        built.close()
     return 0
 
 
-def _time_outputs(result, scenario, plots):
+def _time_outputs(result, scenario):
+    from diagrams.cli import write_plots
     started = time.perf_counter()
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder)
         result.save(out)
-        plots.plot_positions(result, out / "positions.png",
-                             show_estimate=scenario.sensing.estimate == "observer")
-        plots.plot_force(result, out / "force.png", max_force=scenario.damping.max_force,
-                         stationary_force=result.stationary_force or None)
+        write_plots(result, scenario, out)
     return time.perf_counter() - started

@@ -73,7 +73,8 @@ def _parser():
     return parser
 
 
-def _parse_overrides(items):
+def parse_overrides(items):
+    """``--set KEY=VALUE`` items as a mapping of dotted fields to values (text, read as YAML later)."""
     overrides = {}
     for item in items:
         key, separator, value = item.partition("=")
@@ -151,11 +152,22 @@ def write_scenario(scenario, path):
     write_atomically(path, lambda p: Path(p).write_text(text))
 
 
+def write_plots(result, scenario, out):
+    """A run's figures in the folder ``out``: positions, force and (where the law has one) V."""
+    from diagrams import plots
+    plots.plot_positions(result, out / "positions.png",
+                         show_estimate=scenario.sensing.estimate == "observer")
+    plots.plot_force(result, out / "force.png", max_force=scenario.damping.max_force,
+                     stationary_force=result.stationary_force or None)
+    if "lyapunov" in result.extra:
+        plots.plot_lyapunov(result, out / "lyapunov.png")
+
+
 def run(args) -> int:
     from diagrams import plots
     from diagrams.contact_transition import vision_frame
 
-    scenario = load_scenario(args.scenario, _parse_overrides(args.overrides))
+    scenario = load_scenario(args.scenario, parse_overrides(args.overrides))
     folder = RunFolder(Path(args.out) if args.out else Path("out") / scenario.name, OUTPUT_NAMES)
     out = folder.prepare()
     try:
@@ -176,12 +188,7 @@ def run(args) -> int:
             write_atomically(out / "recording.html", lambda p: Path(p).write_text(html))
         else:
             print("meshcat unavailable: no recording written", file=sys.stderr)
-        plots.plot_positions(result, out / "positions.png",
-                             show_estimate=scenario.sensing.estimate == "observer")
-        plots.plot_force(result, out / "force.png", max_force=scenario.damping.max_force,
-                         stationary_force=result.stationary_force or None)
-        if "lyapunov" in result.extra:
-            plots.plot_lyapunov(result, out / "lyapunov.png")
+        write_plots(result, scenario, out)
         write_graph(built.diagram, out)
         folder.commit()
     finally:
@@ -243,10 +250,7 @@ def _main(argv) -> int:
             if args.workers is not None and args.workers < 1:
                 raise ScenarioError(f"--workers: must be at least 1, got {args.workers}")
             return sweep_command(args)
-    except (ScenarioError, SimulationError) as error:
-        print(f"active-damping: {error}", file=sys.stderr)
-        return 2
-    except OutputFolderError as error:
+    except (ScenarioError, SimulationError, OutputFolderError) as error:
         print(f"active-damping: {error}", file=sys.stderr)
         return 2
     except OSError as error:

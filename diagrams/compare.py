@@ -7,6 +7,7 @@ outputs: ``comparison.png`` (z1 and f_c of each, overlaid), ``comparison.md`` (a
 metrics include the oscillation energy removed between the start of the damping law and the end.
 """
 
+import itertools
 import json
 from pathlib import Path
 
@@ -50,7 +51,7 @@ def table(entries) -> str:
 
 def figure(results, path, title):
     plot, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for (name, result), colour in zip(results, COLOURS):
+    for (name, result), colour in zip(results, itertools.cycle(COLOURS)):
         top.plot(result.time, 1e3 * result.z1, color=colour, linewidth=1.0, label=name)
         bottom.plot(result.time, result.contact_force, color=colour, linewidth=0.9, label=name)
     top.set_ylabel("box $z_1$ (mm)")
@@ -66,7 +67,7 @@ def figure(results, path, title):
 
 
 def compare_command(args) -> int:
-    from diagrams.cli import _parse_overrides, build, run_simulation, write_scenario
+    from diagrams.cli import parse_overrides, build, run_simulation, write_scenario
     from diagrams.controllers import CONTROLLERS
     from diagrams.criteria import failures
     from diagrams.run_folder import RunFolder
@@ -78,7 +79,7 @@ def compare_command(args) -> int:
         if name not in CONTROLLERS.names():
             raise ScenarioError(f"--controllers: unknown controller type {name!r} (known: "
                                 f"{', '.join(CONTROLLERS.names())})")
-    overrides = _parse_overrides(args.overrides)
+    overrides = parse_overrides(args.overrides)
     scenarios = [(name, load_scenario(args.scenario, {**overrides, "controller.type": name}))
                  for name in controllers]
     base = load_scenario(args.scenario, overrides)

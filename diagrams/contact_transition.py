@@ -197,9 +197,9 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     force_sample = force_sensor.get_force_sample_output_port()
 
     with_observer = s.sensing.estimate == "observer"
+    renders = with_observer and s.sensing.measurement.renders
     scene_graph = tool.scene_graph
-    if (meshcat is not None or (with_observer and s.sensing.measurement.renders)) \
-            and scene_graph is None:
+    if (meshcat is not None or renders) and scene_graph is None:
         scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
 
     # The scene first: a camera sees the perception geometry registered before it.
@@ -207,7 +207,7 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     if scene_graph is not None:
         visualizer = _add_scene(builder, s, scene_graph, tool, environment_state, contact_force,
                                 meshcat)
-        if faults.occlusion_window and with_observer and s.sensing.measurement.renders:
+        if faults.occlusion_window and renders:
             occluder = _add_occluder(builder, s, scene_graph)
 
     signals = Signals(environment_state, tool.tool_state, contact_force, measured_force,
@@ -322,8 +322,6 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
     ApplySimulatorConfig(simulator_config(s), simulator)
     context = simulator.get_mutable_context()
     built.set_initial_conditions(context)
-    for logger in built.loggers.values():
-        logger.FindMutableLog(context).Clear()
     monitor = RunMonitor(built.diagram, s.simulation.duration, progress=progress)
     simulator.set_monitor(monitor)
     if built.visualizer is not None:
@@ -350,14 +348,11 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
     if "joint_state" in data:
         for joint in range(3):
             extra[f"q{joint + 1}"] = data["joint_state"][joint]
-    if "desired_force" in data:
-        extra["desired_force"] = data["desired_force"][0]
-    if "controller_phase" in data:
-        extra["controller_phase"] = data["controller_phase"][0]
     if "environment_parameters" in data:
         for index, name in enumerate(("mass_estimate", "stiffness_estimate", "damping_estimate")):
             extra[name] = data["environment_parameters"][index]
-    for name in ("measurement_fault", "push_force", "occluded", "innovation_nis"):
+    for name in ("desired_force", "controller_phase", "measurement_fault", "push_force",
+                 "occluded", "innovation_nis"):
         if name in data:
             extra[name] = data[name][0]
     if "joint_torque" in data:

@@ -10,6 +10,7 @@ from :class:`ControllerConfig` (its parameters with their defaults, ``validate``
 registered with ``@CONTROLLERS.register("name")``.
 """
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -46,13 +47,11 @@ class ControllerConfig(HoverParameters):
 CONTROLLERS = new_registry("controller", ControllerConfig)
 
 
-def _model_contact_and_damping(scenario, stationary_force):
-    model_contact = scenario.model.contact.build()
+def _damping_for(scenario, model_contact, stationary_force):
     try:
-        damping_function = damping_function_for(scenario.damping, model_contact, stationary_force)
+        return damping_function_for(scenario.damping, model_contact, stationary_force)
     except ParameterError as error:
         raise error.within("damping") from None
-    return model_contact, damping_function
 
 
 def _check_release(scenario, stationary_force):
@@ -95,10 +94,14 @@ class SwitchedControllerConfig(SwitchedDampingParameters, ControllerConfig):
         except ParameterError as error:
             raise (error if error.field.startswith("damping.") else error.within("controller"))
 
+    def damping_function(self, scenario, model_contact):
+        """h of the law: the scenario's damping function for the model contact."""
+        return _damping_for(scenario, model_contact, self.stationary_force)
+
     def make_system(self, scenario):
         m = scenario.model
-        model_contact, damping_function = _model_contact_and_damping(
-            scenario, self.stationary_force)
+        model_contact = scenario.model.contact.build()
+        damping_function = self.damping_function(scenario, model_contact)
         return SwitchedDampingController(
             m.mass, m.stiffness, m.damping, model_contact, damping_function, k3=self.k3,
             k4=self.k4, p3=self.p3, stationary_force=self.stationary_force,
@@ -141,7 +144,8 @@ class FullStateControllerConfig(FullStateParameters, ControllerConfig):
 
     def add_to(self, builder, scenario, signals):
         m = scenario.model
-        model_contact, damping_function = _model_contact_and_damping(scenario, 0.0)
+        model_contact = scenario.model.contact.build()
+        damping_function = _damping_for(scenario, model_contact, 0.0)
         controller = builder.AddNamedSystem("controller", FullStateBacksteppingController(
             m.mass, m.stiffness, m.damping, model_contact, damping_function, k3=self.k3,
             k4=self.k4, p3=self.p3, p4=self.p4, start_time=self.start_time,
@@ -173,15 +177,8 @@ class ForceRegulationControllerConfig(SwitchedControllerConfig):
     no active damping. The baseline of a force controller that ignores the environment's
     dynamics."""
 
-    def make_system(self, scenario):
-        m = scenario.model
-        return SwitchedDampingController(
-            m.mass, m.stiffness, m.damping, scenario.model.contact.build(),
-            NoDamping(scenario.damping.max_force), k3=self.k3, k4=self.k4, p3=self.p3,
-            stationary_force=self.stationary_force, control_period=self.control_period,
-            start_time=self.start_time, hover=self.hover_law(), approach_speed=self.approach_speed,
-            estimated_parameters=self.use_estimated_parameters,
-            contact_threshold=self.contact_threshold)
+    def damping_function(self, scenario, model_contact):
+        return NoDamping(scenario.damping.max_force)
 
 
 @CONTROLLERS.register("impedance")
@@ -200,8 +197,8 @@ class ImpedanceControllerConfig(ImpedanceParameters, ControllerConfig):
         return self
 
     def add_to(self, builder, scenario, signals):
-        parameters = ImpedanceParameters(**{name: getattr(self, name) for name in (
-            "stiffness", "damping", "mass", "stationary_force", "control_period", "start_time")})
+        parameters = ImpedanceParameters(**{f.name: getattr(self, f.name)
+                                            for f in dataclasses.fields(ImpedanceParameters)})
         controller = builder.AddNamedSystem("controller", ImpedanceController(
             parameters, scenario.model.stiffness, scenario.model.contact.build(),
             hover=self.hover_law()))

@@ -23,7 +23,8 @@ import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 from systems.parameters import (ParameterError, require_finite, require_length,
-                                require_non_negative, require_positive)
+                                require_non_negative, require_optional_positive,
+                                require_positive)
 
 
 @dataclass
@@ -57,8 +58,7 @@ class FaultsConfig:
                 raise ParameterError(name, f"must be [start, end] with start < end, or empty; "
                                      f"got {window}")
         require_non_negative("outlier_magnitude", self.outlier_magnitude)
-        if self.camera_delay is not None:
-            require_positive("camera_delay", self.camera_delay)
+        require_optional_positive("camera_delay", self.camera_delay)
         for name in ("force_bias", "force_drift", "force_scale_error", "push_force"):
             require_finite(name, getattr(self, name))
         if self.force_scale_error <= -1.0:
@@ -85,6 +85,11 @@ class FaultsConfig:
     def capture_shift(self, measurement_delay):
         """How much earlier than the observer assumes each frame is captured (s)."""
         return 0.0 if self.camera_delay is None else self.camera_delay - measurement_delay
+
+    def capture_phase(self, period, measurement_delay):
+        """The time of the first capture in a camera period of ``period`` (s): 0, or a frame
+        captured :meth:`capture_shift` earlier than the observer assumes."""
+        return (period - self.capture_shift(measurement_delay)) % period
 
     def tracker_camera_pose(self, X_WC: RigidTransform) -> RigidTransform:
         """The camera pose the tracker believes: rotated about the camera's own axes by

@@ -95,7 +95,7 @@ class RenderedMeasurementConfig(PositionMeasurementConfig):
         period = scenario.sensing.measurement_period
         faults = scenario.faults
         # A longer true delay than the observer models: each frame is captured that much earlier.
-        phase = (period - faults.capture_shift(scenario.sensing.observer.measurement_delay)) % period
+        phase = faults.capture_phase(period, scenario.sensing.observer.measurement_delay)
         camera_config = self.camera.replace(offset=phase)
         camera = add_camera(builder, scene_graph, camera_config,
                             seed=stream_seed(scenario.seed, "image_noise"))
@@ -127,9 +127,10 @@ class SyntheticMeasurementConfig(PositionMeasurementConfig):
     def add_to(self, builder, scenario, signals, observer, scene_graph):
         period = scenario.sensing.measurement_period
         step = scenario.sensing.observer.prediction_period
-        shift = scenario.faults.capture_shift(scenario.sensing.observer.measurement_delay)
+        delay = scenario.sensing.observer.measurement_delay
         # A longer true delay: captured that much earlier, shown as late as a tracker would.
-        offset, latency = ((period - shift) % period, period - step) if shift > 0 else (0.0, 0.0)
+        offset = scenario.faults.capture_phase(period, delay)
+        latency = period - step if scenario.faults.capture_shift(delay) > 0 else 0.0
         sensor = builder.AddNamedSystem("position_sensor", SampledPositionSensor(
             scenario.environment.nominal_position, scenario.contact_normal,
             period=period, noise_std=self.noise_std,

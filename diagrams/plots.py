@@ -9,6 +9,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from diagrams.results import SimulationResult, write_atomically  # noqa: E402
+from systems.controller import APPROACH, CONTACT  # noqa: E402
 
 
 def _mark_start(axis, result: SimulationResult):
@@ -43,7 +44,7 @@ def plot_positions(result: SimulationResult, path, show_estimate=False):
             "Environment and tool positions", legend="lower right")
 
 
-PHASE_COLOURS = {1.0: ("approach", "#fff3c4"), 2.0: ("contact", "#dff0d8")}
+PHASE_COLOURS = {APPROACH: ("approach", "#fff3c4"), CONTACT: ("contact", "#dff0d8")}
 
 
 def _shade_phases(axis, result: SimulationResult):

@@ -17,6 +17,7 @@ The simulated plant (``environment``, ``contact``) and what the controller and o
 (``model``) are separate fields, so model errors are explicit.
 """
 
+import copy
 import dataclasses
 import math
 from dataclasses import dataclass, field
@@ -31,7 +32,8 @@ from diagrams.criteria import CriteriaConfig
 from diagrams.faults import FaultsConfig
 from diagrams.measurements import MEASUREMENTS, PositionMeasurementConfig, tracking_step
 from diagrams.scenario_yaml import (SCENARIO_DIRECTORY, ScenarioError, check_and_tag, merge,
-                                    modernize, override_document, read_document, scenario_path)
+                                    modernize, override_document, read_document, scenario_path,
+                                    to_document)
 from diagrams.tools import TOOLS, ToolConfig
 from systems.damping import DampingParameters
 from systems.observer import ObserverParameters
@@ -183,7 +185,6 @@ class Scenario:
     def resolved_document(self) -> dict:
         """Every field as plain data (variants with their ``type``): what ``scenario.yaml`` of a
         run holds, and loads back to this scenario."""
-        from diagrams.scenario_yaml import to_document
         return to_document(self)
 
 
@@ -229,7 +230,8 @@ def load_scenario(name_or_path="paper", overrides=None) -> Scenario:
 
 def scenario_from_data(data, overrides=None, default_name="scenario") -> Scenario:
     """A validated Scenario from a document (as a scenario file holds it) and overrides."""
-    data = merge({}, modernize(dict(data), default_name), Scenario, Scenario())
+    # modernize moves old field names in place: it works on a copy, the caller's data is kept.
+    data = merge({}, modernize(copy.deepcopy(data), default_name), Scenario, Scenario())
     data.setdefault("name", default_name)
     data = merge(data, override_document(overrides), Scenario, Scenario())
     tagged = check_and_tag(Scenario, data, Scenario())

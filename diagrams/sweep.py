@@ -27,7 +27,6 @@ sweep loses nothing finished; ``resume`` skips the runs the file already holds.
 """
 
 import concurrent.futures
-import copy
 import dataclasses
 import hashlib
 import itertools
@@ -122,7 +121,7 @@ def plan_sweep(path) -> SweepPlan:
         for seed in range(seeds):
             changes = {**overrides, **point, "seed": seed}
             try:
-                scenario = scenario_from_data(copy.deepcopy(document), changes)
+                scenario = scenario_from_data(document, changes)
             except ScenarioError as error:
                 raise ScenarioError(f"{path.name}: run {point} seed {seed}: {error}") from None
             runs.append(RunSpec(_run_id(point, seed), point, seed, scenario.resolved_document()))

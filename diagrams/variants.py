@@ -57,9 +57,6 @@ class Variants:
     def names(self) -> list[str]:
         return list(self._classes)
 
-    def classes(self) -> list[type]:
-        return list(self._classes.values())
-
     def get(self, name) -> type:
         """The class registered as ``name``; UnknownVariant otherwise."""
         if not isinstance(name, str) or name not in self._classes:

@@ -1,5 +1,6 @@
 """Scenario files: inheritance, typed variants, older field names, the resolved scenario."""
 
+import copy
 import dataclasses
 from dataclasses import dataclass
 
@@ -149,3 +150,13 @@ def test_scenario_from_data_names_the_field():
         scenario_from_data({"environment": {"masses": 3.0}})
     scenario = scenario_from_data({"contact": {"type": "linear", "stiffness": 5e3}})
     assert scenario.contact == LinearContactConfig(stiffness=5e3)
+
+
+def test_scenario_from_data_leaves_the_callers_data_as_it_was():
+    """Older field names are moved on a copy: the same data loads again, to the same scenario."""
+    data = {"sensing": {"camera": {"noise_sigma": 4.0}}, "contact": {"model": "linear"}}
+    original = copy.deepcopy(data)
+    first = scenario_from_data(data)
+    assert data == original
+    assert scenario_from_data(data).resolved_document() == first.resolved_document()
+    assert first.sensing.measurement.camera.noise_sigma == 4.0
