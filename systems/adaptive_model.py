@@ -57,7 +57,6 @@ class AdaptiveEnvironmentModel:
         self.contact_normal = normal / np.linalg.norm(normal)
         self.force_noise_density = float(force_noise_density)
         self.position_random_walk_density = float(position_random_walk_density)
-        self.velocity_noise_density = 0.0
         std = np.asarray(parameter_std, dtype=float).ravel()
         if std.size != 3 or not np.all(np.isfinite(std)) or np.any(std <= 0):
             raise ValueError(f"parameter_std must be 3 positive numbers, got {std.tolist()}")
@@ -99,9 +98,6 @@ class AdaptiveEnvironmentModel:
         """(m, k, d) of a state mean."""
         a_k, a_d, b = np.clip(mean[A_K:], self.lower, self.upper)
         return np.array([1.0 / b, a_k / b, a_d / b])
-
-    def force_noise_at(self, mean):
-        return self.force_noise_density
 
     def predict(self, mean, covariance, force, period):
         """One EKF prediction over ``period`` with the force ``force`` held."""

@@ -24,9 +24,8 @@ from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem
 
-from systems.arm_task import (PlanarToolTask, TaskKinematics, _positive, _vector3,
-                              wrap_angle)
-from systems.parameters import require_non_negative
+from systems.arm_task import PlanarToolTask, TaskKinematics, _vector3, wrap_angle
+from systems.parameters import require_non_negative, require_optional_positive
 
 __all__ = ["PlanarToolTask", "TaskKinematics", "TaskSpaceGains", "ToolKinematics",
            "TaskSpaceFeedbackLinearization", "ToolContactSpatialForce", "wrap_angle"]
@@ -199,7 +198,7 @@ class TaskSpaceFeedbackLinearization(LeafSystem):
         self._default_orientation_target = float(orientation_target)
         if not np.isfinite(self._default_orientation_target):
             raise ValueError(f"orientation_target must be finite, got {orientation_target!r}")
-        self._period = None if period is None else _positive(period, "period")
+        self._period = require_optional_positive("period", period)
         self._plant_context = plant.CreateDefaultContext()
 
         nx = plant.num_multibody_states()

@@ -40,13 +40,6 @@ def _vector3(value, name):
     return v
 
 
-def _positive(value, name):
-    value = float(value)
-    if not np.isfinite(value) or value <= 0.0:
-        raise ValueError(f"{name} must be positive and finite, got {value!r}")
-    return value
-
-
 def wrap_angle(angle):
     """Maps an angle to [-pi, pi)."""
     return (angle + np.pi) % (2.0 * np.pi) - np.pi

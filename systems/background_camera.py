@@ -330,6 +330,9 @@ class BackgroundColorCamera(LeafSystem):
                 field = self._noise.noise_field(height, width, frame.time)
             clean = frame.clean.result()
             image = ImageRgba8U(clean.width(), clean.height())
-            image.mutable_data[:] = self._noise.add_noise(clean.data, frame.time, field=field)
+            if field is None:
+                image.mutable_data[:] = self._noise.add_noise(clean.data, frame.time)
+            else:
+                image.mutable_data[:] = self._noise.add_noise(clean.data, frame.time, field=field)
             frame.noisy = image
         output.set_value(frame.noisy)

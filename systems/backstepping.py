@@ -284,13 +284,19 @@ class SwitchedDampingLaw(_DesignParameters):
         return (measured_penetration + gap - self.damping_function.value(z2_hat)
                 - self.stationary_penetration)
 
+    def contact_force(self, measured_force):
+        """The measured force as the law reads it: 0 up to ``contact_threshold`` (out of
+        contact), the force above it."""
+        f_m = max(float(measured_force), 0.0)
+        if self.contact_threshold is not None and f_m <= self.contact_threshold:
+            return 0.0
+        return f_m
+
     def control(self, z1_hat, z2_hat, z3, z4, measured_force, parameters=None):
         """u of Eq. (55) with e_p of Eq. (56); ``parameters`` (m, k, d), when given, replace the
         model's (an observer that learns them online)."""
         m, k, d = parameters or (self.mass, self.stiffness, self.damping)
-        f_m = max(float(measured_force), 0.0)
-        if self.contact_threshold is not None and f_m <= self.contact_threshold:
-            f_m = 0.0
+        f_m = self.contact_force(measured_force)
         # The penetration: from the force in contact; out of contact the estimated gap, which is
         # never a penetration (an estimate that says "in contact" without force is wrong).
         measured_penetration = float(self.contact_model.inverse(f_m))

@@ -129,10 +129,6 @@ class SampledController(LeafSystem):
         """(u, desired force, phase) of the law itself, from the tool state and the force."""
         raise NotImplementedError
 
-    def command(self, context, time):
-        """The u this controller computes at ``time`` from the inputs in ``context``."""
-        return self.evaluate(context, time)[0]
-
     def _update(self, context, discrete_state):
         discrete_state.get_mutable_vector().SetFromVector(
             self.evaluate(context, context.get_time()))
@@ -197,7 +193,7 @@ class SwitchedDampingController(SampledController):
         parameters = None
         if self._environment_parameters is not None:
             parameters = tuple(float(value) for value in self._environment_parameters.Eval(context))
-        touching = force > (self.law.contact_threshold or 0.0)
+        touching = self.law.contact_force(force) > 0.0
         return (self.law.control(z1_hat, z2_hat, z3, z4, force, parameters),
                 self.law.desired_force(z2_hat), CONTACT if touching else APPROACH)
 

@@ -297,7 +297,7 @@ class DelayedKalmanFilter:
                 nis = update.nis
                 if (not update.accepted and self.reacquire_after is not None
                         and consecutive >= self.reacquire_after):
-                    covariances[0], update = self._reacquire(means[0], covariances[0], position, R)
+                    update = self._reacquire(means[0], covariances[0], position, R)
                     reacquired += 1
                 if update.accepted:
                     accepted += 1
@@ -321,15 +321,16 @@ class DelayedKalmanFilter:
     def _reacquire(self, mean, covariance, position, R):
         """After ``reacquire_after`` gated measurements in a row: the prior covariance doubled
         until the measurement passes the gate, then fused (covariance inflation), so the gate can
-        reject outliers but cannot lock the camera out of an estimate that has drifted."""
+        reject outliers but cannot lock the camera out of an estimate that has drifted. Returns
+        the (accepted) update."""
         scale = 1.0
         while scale < 1e8:
             scale *= 2.0
-            if kalman_update(mean, covariance * scale, position, R, self.model.H,
-                             self.gate_threshold).accepted:
-                break
-        inflated = covariance * scale
-        return inflated, kalman_update(mean, inflated, position, R, self.model.H, None)
+            update = kalman_update(mean, covariance * scale, position, R, self.model.H,
+                                   self.gate_threshold)
+            if update.accepted:
+                return update
+        return kalman_update(mean, covariance * scale, position, R, self.model.H, None)
 
     def run(self, state: FilterState, forces, measurements):
         """:meth:`step` over a sequence: ``forces[k]`` and ``measurements[k]`` (None: no frame)

@@ -92,12 +92,12 @@ class MeasurementFaults(LeafSystem):
         """The frame an observer reads at or after ``time``."""
         return int(np.ceil(time / self.period - 1e-9))
 
-    def fault_of(self, index, time=None):
+    def fault_of(self, index):
         """(fault, displacement) of frame ``index``: the same draws however often it is asked."""
         rng = np.random.default_rng([self.seed, index])
         draws = rng.random(3)
         direction = rng.normal(size=3)
-        time = index * self.period if time is None else time
+        time = index * self.period
         in_window = bool(self.drop_window) and self.drop_window[0] <= time < self.drop_window[1]
         if in_window or draws[0] < self.drop_rate:
             return DROPPED, None
