@@ -21,8 +21,9 @@ from pydrake.systems.primitives import Saturation
 from systems.arm import (
     TaskSpaceFeedbackLinearization,
     TaskSpaceGains,
-    ToolContactSpatialForce,
+    ToolContactGeneralizedForce,
     ToolKinematics,
+    ToolNormalState,
 )
 from systems.parameters import ParameterError
 
@@ -97,7 +98,7 @@ class ArmHandles:
     surface_origin: np.ndarray
     kinematics: ToolKinematics
     feedback_linearization: TaskSpaceFeedbackLinearization
-    contact_force_adapter: ToolContactSpatialForce
+    contact_force_adapter: ToolContactGeneralizedForce
     tool_acceleration: object
     measured_force: object
     surface_target: object
@@ -139,7 +140,7 @@ def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_g
     SceneGraph is added when None), welds the model's base frame at ``config.base_pose()``,
     finalises the plant, and sets its default joint positions so that the tip is at z3 =
     ``initial_z3`` on the line through ``surface_origin`` along ``contact_normal``, at rest.
-    The plant's ``actuation``, ``applied_spatial_force`` and the kinematics' ``arm_state`` are
+    The plant's ``actuation``, ``applied_generalized_force`` and the kinematics' ``arm_state`` are
     connected here; with ``torque_limits`` (N m per joint) the actuation is saturated on the way.
     """
     config.validate()
@@ -179,10 +180,16 @@ def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_g
             orientation_stiffness=config.orientation_stiffness,
             orientation_damping=config.orientation_damping,
             orientation_target=config.tool_pitch, period=config.control_period))
+    # The continuous-time loop (tool state -> contact force -> force on the tip), evaluated at
+    # every integrator stage, in C++; ToolKinematics gives the other kinematic outputs.
+    tool_state = builder.AddNamedSystem(
+        "tool_normal_state", ToolNormalState(plant, normal, origin, config.tool_frame))
     adapter = builder.AddNamedSystem(
-        "tool_contact_spatial_force", ToolContactSpatialForce(plant, normal, config.tool_frame))
+        "tool_contact_force", ToolContactGeneralizedForce(plant, normal, config.tool_frame))
 
     builder.Connect(plant.get_state_output_port(), kinematics.get_arm_state_input_port())
+    builder.Connect(plant.get_state_output_port(), tool_state.get_arm_state_input_port())
+    builder.Connect(plant.get_state_output_port(), adapter.get_arm_state_input_port())
     builder.Connect(plant.get_state_output_port(), feedback.get_arm_state_input_port())
     actuation = feedback.get_actuation_output_port()
     if torque_limits:
@@ -192,7 +199,8 @@ def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_g
         builder.Connect(actuation, saturation.get_input_port())
         actuation = saturation.get_output_port()
     builder.Connect(actuation, plant.get_actuation_input_port())
-    builder.Connect(adapter.get_spatial_forces_output_port(), plant.get_applied_spatial_force_input_port())
+    builder.Connect(adapter.get_generalized_force_output_port(),
+                    plant.get_applied_generalized_force_input_port())
 
     handles = ArmHandles(
         config=config, plant=plant, scene_graph=scene_graph, model_instance=model_instance,
@@ -203,7 +211,7 @@ def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_g
         surface_target=feedback.get_surface_target_input_port(),
         orientation_target=feedback.get_orientation_target_input_port(),
         contact_force=adapter.get_contact_force_input_port(),
-        tool_state=kinematics.get_tool_state_output_port(),
+        tool_state=tool_state.get_tool_state_output_port(),
         tool_position=kinematics.get_tool_position_output_port(),
         arm_state=plant.get_state_output_port(), joint_torque=actuation)
     plant.SetDefaultPositions(handles.configuration_for(initial_z3))

@@ -22,13 +22,17 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
-from pydrake.systems.framework import LeafSystem
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.symbolic import MakeVectorVariable
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Multiplexer, SymbolicVectorSystem
 
 from systems.arm_task import PlanarToolTask, TaskKinematics, _vector3, wrap_angle
 from systems.parameters import require_non_negative, require_optional_positive
 
 __all__ = ["PlanarToolTask", "TaskKinematics", "TaskSpaceGains", "ToolKinematics",
-           "TaskSpaceFeedbackLinearization", "ToolContactSpatialForce", "wrap_angle"]
+           "TaskSpaceFeedbackLinearization", "ToolContactSpatialForce", "ToolNormalState",
+           "ToolContactGeneralizedForce", "wrap_angle"]
 
 
 @dataclass
@@ -83,10 +87,17 @@ class ToolKinematics(LeafSystem):
         self._last_state = None
         nx = plant.num_multibody_states()
         self._arm_state = self.DeclareVectorInputPort("arm_state", nx)
-        self._tool_state = self.DeclareVectorOutputPort("tool_state", 2, self._calc_tool_state)
-        self._tool_position = self.DeclareVectorOutputPort("tool_position", 3, self._calc_tool_position)
-        self._tool_velocity = self.DeclareVectorOutputPort("tool_velocity", 3, self._calc_tool_velocity)
-        self._tool_pitch = self.DeclareVectorOutputPort("tool_pitch", 1, self._calc_tool_pitch)
+        # The outputs depend on the arm state alone (not on time): a value computed after a step
+        # serves the next step's first evaluation.
+        arm_state_only = {self.input_port_ticket(self._arm_state.get_index())}
+        self._tool_state = self.DeclareVectorOutputPort(
+            "tool_state", 2, self._calc_tool_state, prerequisites_of_calc=arm_state_only)
+        self._tool_position = self.DeclareVectorOutputPort(
+            "tool_position", 3, self._calc_tool_position, prerequisites_of_calc=arm_state_only)
+        self._tool_velocity = self.DeclareVectorOutputPort(
+            "tool_velocity", 3, self._calc_tool_velocity, prerequisites_of_calc=arm_state_only)
+        self._tool_pitch = self.DeclareVectorOutputPort(
+            "tool_pitch", 1, self._calc_tool_pitch, prerequisites_of_calc=arm_state_only)
 
     def get_arm_state_input_port(self):
         return self._arm_state
@@ -189,6 +200,7 @@ class TaskSpaceFeedbackLinearization(LeafSystem):
                  orientation_target=0.0, period=None):
         super().__init__()
         self._task = PlanarToolTask(plant, contact_normal, tool_frame_name)
+        self._tangent_x, self._tangent_z = float(self._task.tangent[0]), float(self._task.tangent[2])
         gains = TaskSpaceGains(tangent_stiffness, tangent_damping, orientation_stiffness,
                                orientation_damping).validate()
         self._kp_t = float(gains.tangent_stiffness)
@@ -250,18 +262,23 @@ class TaskSpaceFeedbackLinearization(LeafSystem):
         return np.array([u, a_t, a_r])
 
     def _torque(self, context):
+        # desired_task_acceleration and PlanarToolTask.computed_torque, in plain floats.
         task = self._task
         task.plant.SetPositionsAndVelocities(self._plant_context, self._arm_state.Eval(context))
         if self._orientation_target.HasValue(context):
             theta_ref = self._orientation_target.Eval(context)[0]
         else:
             theta_ref = self._default_orientation_target
-        kinematics = task.kinematics(self._plant_context)
-        a_des = self.desired_task_acceleration(
-            kinematics, self._tool_acceleration.Eval(context)[0],
-            self._surface_target.Eval(context), theta_ref)
-        contact_force = -task.normal * self._measured_force.Eval(context)[0]
-        return task.computed_torque(self._plant_context, a_des, contact_force, kinematics)
+        x, xdot, rows = task.task_terms(self._plant_context)
+        target_x, _, target_z = self._surface_target.Eval(context).tolist()
+        tangent_target = self._tangent_x * target_x + self._tangent_z * target_z
+        a_des = (self._tool_acceleration.Eval(context)[0],
+                 self._kp_t * (tangent_target - x[1]) - self._kd_t * xdot[1],
+                 self._kp_r * wrap_angle(float(theta_ref) - x[2]) - self._kd_r * xdot[2])
+        # F = -n f_c, so -Jv^T F = f_c Jv^T n = f_c times the normal row of J_task.
+        measured_force = self._measured_force.Eval(context)[0]
+        return task.torque_from_task_rows(self._plant_context, a_des, rows,
+                                          [measured_force * r for r in rows[0]])
 
     def _calc_actuation(self, context, output):
         output.SetFromVector(self._torque(context))
@@ -319,3 +336,116 @@ class ToolContactSpatialForce(LeafSystem):
         f_c = self._contact_force.Eval(context)[0]
         self._force.F_Bq_W = SpatialForce(self._torque_free, -self._normal * f_c)
         output.set_value([self._force])
+
+
+def _normal_expressions(plant, contact_normal, tool_frame_name):
+    """The arm state as symbolic variables x = [q, v], and, as expressions of x: the tip's world
+    position p_WT(q), n . v_WT(q, v), and the normal Jacobian row g(q) = Jv(q)^T n (v_WT = Jv v),
+    from the plant's own kinematics on its symbolic (``Expression``) version."""
+    task = PlanarToolTask(plant, contact_normal, tool_frame_name)
+    symbolic = plant.ToSymbolic()
+    context = symbolic.CreateDefaultContext()
+    x = MakeVectorVariable(plant.num_multibody_states(), "x")
+    symbolic.SetPositionsAndVelocities(context, x)
+    frame = symbolic.GetFrameByName(tool_frame_name)
+    world = symbolic.world_frame()
+    position = frame.CalcPoseInWorld(context).translation()
+    Jv = symbolic.CalcJacobianTranslationalVelocity(
+        context, JacobianWrtVariable.kV, frame, np.zeros(3), world, world)
+    # Sums written out: numpy's matmul on Expression arrays warns about invalid values.
+    n = task.normal.tolist()
+    normal_jacobian = [sum(n[i] * Jv[i, j] for i in range(3)) for j in range(Jv.shape[1])]
+    velocities = x[plant.num_positions():]
+    normal_velocity = sum(g * v for g, v in zip(normal_jacobian, velocities))
+    return task, x, position, normal_velocity, normal_jacobian
+
+
+def _symbolic_function(inputs, outputs):
+    """y = f(u) as a SymbolicVectorSystem. Drake 1.51's SymbolicVectorSystem demands dynamics
+    when a Diagram asks for its derivatives, so it carries one constant continuous state
+    (derivative 0, no integration error) that the outputs do not read."""
+    (unused,) = MakeVectorVariable(1, "unused")
+    return SymbolicVectorSystem(state=[unused], dynamics=[0.0 * unused], input=inputs,
+                                output=outputs, time=None)
+
+
+class ToolNormalState(Diagram):
+    """``tool_state`` = [z3, z4] of :class:`ToolKinematics`, evaluated in C++: the plant's
+    kinematics taken once as symbolic expressions of the arm state and evaluated by Drake's
+    ``SymbolicVectorSystem``, so the continuous-time loop (evaluated at every integrator stage)
+    runs no Python. z3 = n . (p_WT - surface_origin), z4 = n . v_WT = (Jv^T n) . v.
+
+    .. pydrake_system::
+
+        name: ToolNormalState
+        input_ports:
+        - arm_state
+        output_ports:
+        - tool_state
+
+    Args: as :class:`ToolKinematics`.
+    """
+
+    def __init__(self, plant, contact_normal, surface_origin, tool_frame_name="tool"):
+        super().__init__()
+        task, x, position, normal_velocity, _ = _normal_expressions(
+            plant, contact_normal, tool_frame_name)
+        origin = _vector3(surface_origin, "surface_origin")
+        z3 = sum(n * (p - o) for n, p, o in zip(task.normal.tolist(), position, origin.tolist()))
+        builder = DiagramBuilder()
+        kinematics = builder.AddNamedSystem("normal_kinematics", _symbolic_function(
+            x, [z3, normal_velocity]))
+        builder.ExportInput(kinematics.get_input_port(), "arm_state")
+        builder.ExportOutput(kinematics.get_output_port(), "tool_state")
+        builder.BuildInto(self)
+
+    def get_arm_state_input_port(self):
+        return self.GetInputPort("arm_state")
+
+    def get_tool_state_output_port(self):
+        return self.GetOutputPort("tool_state")
+
+
+class ToolContactGeneralizedForce(Diagram):
+    """The scalar contact force f_c as the generalized force it applies to the arm,
+    tau = Jv(q)^T (-n f_c): the same force as :class:`ToolContactSpatialForce` (-n f_c at the tool
+    tip), for the MultibodyPlant's ``applied_generalized_force`` input, evaluated in C++ (the
+    symbolic expressions of :class:`ToolNormalState`).
+
+    .. pydrake_system::
+
+        name: ToolContactGeneralizedForce
+        input_ports:
+        - arm_state
+        - contact_force
+        output_ports:
+        - generalized_force
+
+    Args:
+        plant: the finalised MultibodyPlant of the arm.
+        contact_normal: n, world frame, in the x-z plane.
+        tool_frame_name: frame at the tool tip (the point of application).
+    """
+
+    def __init__(self, plant, contact_normal, tool_frame_name="tool"):
+        super().__init__()
+        _, x, _, _, normal_jacobian = _normal_expressions(plant, contact_normal, tool_frame_name)
+        (contact_force,) = MakeVectorVariable(1, "f_c")
+        builder = DiagramBuilder()
+        inputs = builder.AddNamedSystem("inputs", Multiplexer([x.size, 1]))
+        force = builder.AddNamedSystem("generalized_force", _symbolic_function(
+            np.append(x, contact_force), [-contact_force * g for g in normal_jacobian]))
+        builder.Connect(inputs.get_output_port(), force.get_input_port())
+        builder.ExportInput(inputs.get_input_port(0), "arm_state")
+        builder.ExportInput(inputs.get_input_port(1), "contact_force")
+        builder.ExportOutput(force.get_output_port(), "generalized_force")
+        builder.BuildInto(self)
+
+    def get_arm_state_input_port(self):
+        return self.GetInputPort("arm_state")
+
+    def get_contact_force_input_port(self):
+        return self.GetInputPort("contact_force")
+
+    def get_generalized_force_output_port(self):
+        return self.GetOutputPort("generalized_force")

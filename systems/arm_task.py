@@ -45,6 +45,20 @@ def wrap_angle(angle):
     return (angle + np.pi) % (2.0 * np.pi) - np.pi
 
 
+def _solve3(rows, rhs):
+    """x with A x = rhs for a 3x3 A given by its rows, by Cramer's rule in floats (the task
+    Jacobian away from singular configurations); raises LinAlgError when A is singular."""
+    (a, b, c), (d, e, f), (g, h, i) = rows
+    r0, r1, r2 = rhs
+    c0, c1, c2 = e * i - f * h, f * g - d * i, d * h - e * g
+    determinant = a * c0 + b * c1 + c * c2
+    if determinant == 0.0 or not math.isfinite(determinant):
+        raise np.linalg.LinAlgError("singular task Jacobian")
+    return ((r0 * c0 + b * (f * r2 - r1 * i) + c * (r1 * h - e * r2)) / determinant,
+            (a * (r1 * i - f * r2) + r0 * c1 + c * (d * r2 - r1 * g)) / determinant,
+            (a * (e * r2 - r1 * h) + b * (r1 * g - d * r2) + r0 * c2) / determinant)
+
+
 @dataclasses.dataclass
 class TaskKinematics:
     """The tool tip's kinematics at one arm state (world frame; task order [n, t, pitch])."""
@@ -178,6 +192,23 @@ class PlanarToolTask:
         held = float(np.linalg.inv(J @ M_inv @ J.T)[0, 0])
         return free, held
 
+    def task_terms(self, context):
+        """(x, xdot, rows) in plain floats: the task position [n . p_WT, t . p_WT, theta], the
+        task velocity, and the rows of J_task (xdot = J_task v), from one pose and one Jacobian
+        evaluation (what the torque loop needs, without numpy's per-call overhead)."""
+        X_WT = self.tool_frame.CalcPoseInWorld(context)
+        J = self.spatial_jacobian(context).tolist()
+        v0, v1, v2 = self.plant.GetVelocities(context).tolist()
+        nx, nz, tx, tz = self._nx, self._nz, self._tx, self._tz
+        rows = (tuple(nx * a + nz * b for a, b in zip(J[3], J[5])),
+                tuple(tx * a + tz * b for a, b in zip(J[3], J[5])),
+                tuple(J[1]))
+        px, _, pz = X_WT.translation().tolist()
+        R = X_WT.rotation().matrix()
+        x = (nx * px + nz * pz, tx * px + tz * pz, math.atan2(R[0, 2], R[0, 0]))
+        xdot = tuple(r0 * v0 + r1 * v1 + r2 * v2 for r0, r1, r2 in rows)
+        return x, xdot, rows
+
     def computed_torque(self, context, task_acceleration_desired, contact_force, kinematics=None):
         """Joint torques (in actuator order) that give the task acceleration
         ``task_acceleration_desired`` while the environment pushes the tip with ``contact_force``
@@ -188,15 +219,21 @@ class PlanarToolTask:
         tau = M vdot + C v - tau_g - Jv^T F. The first three terms are one inverse-dynamics call
         of the plant (its force elements, gravity here, given as the applied forces).
         """
-        plant = self.plant
         if kinematics is None:
             kinematics = self.kinematics(context)
-        J_full = kinematics.spatial_jacobian
-        J = kinematics.task_jacobian
-        vdot = np.linalg.solve(J, np.asarray(task_acceleration_desired) - self.task_bias(context))
-        plant.CalcForceElementsContribution(context, self._force_elements)
-        tau = (plant.CalcInverseDynamics(context, vdot, self._force_elements)
-               - J_full[3:, :].T @ np.asarray(contact_force))
+        Jv = kinematics.spatial_jacobian[3:, :]
+        return self.torque_from_task_rows(
+            context, task_acceleration_desired, kinematics.task_jacobian.tolist(),
+            -(Jv.T @ np.asarray(contact_force, dtype=float)))
+
+    def torque_from_task_rows(self, context, task_acceleration_desired, rows, contact_torque):
+        """:meth:`computed_torque` from the rows of J_task (:meth:`task_terms`) and the generalized
+        force of the contact, ``contact_torque`` = -Jv^T F (3 floats or an array)."""
+        bias = self.task_bias(context).tolist()
+        vdot = _solve3(rows, [a - b for a, b in zip(task_acceleration_desired, bias)])
+        self.plant.CalcForceElementsContribution(context, self._force_elements)
+        tau = (self.plant.CalcInverseDynamics(context, np.array(vdot), self._force_elements)
+               + np.asarray(contact_torque, dtype=float))
         if self._actuation_from_generalized is None:
             return tau
         return self._actuation_from_generalized @ tau

@@ -21,10 +21,13 @@ from diagrams.arm import ArmConfig, add_arm, set_arm_initial_state
 from systems.arm import (
     PlanarToolTask,
     TaskSpaceFeedbackLinearization,
+    ToolContactGeneralizedForce,
     ToolContactSpatialForce,
     ToolKinematics,
+    ToolNormalState,
     wrap_angle,
 )
+from systems.arm_task import _solve3
 
 NORMAL = np.array([0.0, 0.0, -1.0])
 ORIGIN = np.array([1.0, 0.0, 0.4])
@@ -269,6 +272,82 @@ def test_spatial_force_adapter_applies_minus_n_f_at_the_tip():
     np.testing.assert_allclose(force.p_BoBq_B, tool.GetFixedPoseInBodyFrame().translation())
     np.testing.assert_allclose(force.F_Bq_W.translational(), [0.0, 0.0, 12.5])
     np.testing.assert_allclose(force.F_Bq_W.rotational(), np.zeros(3))
+
+
+ARM_STATES = np.random.default_rng(7).uniform([-0.6, -1.2, -1.0, -2.0, -2.0, -2.0],
+                                               [0.6, 1.2, 1.0, 2.0, 2.0, 2.0], size=(20, 6))
+
+
+@pytest.mark.parametrize("normal", [NORMAL, np.array([0.6, 0.0, -0.8])])
+def test_normal_state_in_cpp_equals_the_python_kinematics(normal):
+    """ToolNormalState (symbolic expressions evaluated in C++) gives ToolKinematics' tool_state,
+    and the hand-written forward kinematics, at random arm states and a tilted normal."""
+    _, arm = make_arm()
+    python = ToolKinematics(arm.plant, normal, ORIGIN)
+    cpp = ToolNormalState(arm.plant, normal, ORIGIN)
+    python_context, cpp_context = python.CreateDefaultContext(), cpp.CreateDefaultContext()
+    unit = normal / np.linalg.norm(normal)
+    for x in ARM_STATES:
+        python.get_arm_state_input_port().FixValue(python_context, x)
+        cpp.get_arm_state_input_port().FixValue(cpp_context, x)
+        expected = python.get_tool_state_output_port().Eval(python_context)
+        np.testing.assert_allclose(cpp.get_tool_state_output_port().Eval(cpp_context), expected,
+                                   rtol=0, atol=1e-12)
+        p, pdot, _ = hand_forward_kinematics(x[:3], x[3:])
+        np.testing.assert_allclose(expected, [unit @ (p - ORIGIN), unit @ pdot], atol=1e-12)
+
+
+@pytest.mark.parametrize("force", [0.0, 12.5, 40.0])
+def test_generalized_contact_force_moves_the_arm_as_the_spatial_force(force):
+    """The plant's accelerations under ToolContactGeneralizedForce (Jv^T (-n f_c) on
+    applied_generalized_force) equal those under ToolContactSpatialForce (-n f_c at the tip on
+    applied_spatial_force), at random states with the actuation fixed."""
+    _, arm = make_arm()
+    plant = arm.plant
+    generalized = ToolContactGeneralizedForce(plant, NORMAL)
+    spatial = ToolContactSpatialForce(plant, NORMAL)
+    g_context, s_context = generalized.CreateDefaultContext(), spatial.CreateDefaultContext()
+    generalized.get_contact_force_input_port().FixValue(g_context, [force])
+    spatial.get_contact_force_input_port().FixValue(s_context, [force])
+    (applied,) = spatial.get_spatial_forces_output_port().Eval(s_context)
+    plant_context = plant.CreateDefaultContext()
+    plant.get_actuation_input_port().FixValue(plant_context, [1.0, -2.0, 0.5])
+    for x in ARM_STATES:
+        plant.SetPositionsAndVelocities(plant_context, x)
+        generalized.get_arm_state_input_port().FixValue(g_context, x)
+        tau = generalized.get_generalized_force_output_port().Eval(g_context)
+        plant.get_applied_generalized_force_input_port().FixValue(plant_context, tau)
+        with_generalized = plant.EvalTimeDerivatives(plant_context).CopyToVector()
+        plant.get_applied_generalized_force_input_port().FixValue(plant_context, np.zeros(3))
+        plant.get_applied_spatial_force_input_port().FixValue(plant_context, [applied])
+        with_spatial = plant.EvalTimeDerivatives(plant_context).CopyToVector()
+        plant.get_applied_spatial_force_input_port().FixValue(plant_context, [])
+        np.testing.assert_allclose(with_generalized, with_spatial, rtol=0, atol=1e-9)
+        if force > 0:
+            assert np.linalg.norm(tau) > 0
+
+
+def test_task_terms_in_floats_equal_the_kinematics():
+    _, arm = make_arm()
+    task = arm.task()
+    context = arm.plant.CreateDefaultContext()
+    for x in ARM_STATES:
+        arm.plant.SetPositionsAndVelocities(context, x)
+        kinematics = task.kinematics(context)
+        position, velocity, rows = task.task_terms(context)
+        np.testing.assert_allclose(position, kinematics.task_position, atol=1e-14)
+        np.testing.assert_allclose(velocity, kinematics.task_velocity, atol=1e-13)
+        np.testing.assert_allclose(rows, kinematics.task_jacobian, atol=1e-14)
+
+
+def test_three_by_three_solve_matches_numpy_and_refuses_a_singular_matrix():
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        A, b = rng.normal(size=(3, 3)), rng.normal(size=3)
+        np.testing.assert_allclose(_solve3(A.tolist(), b.tolist()), np.linalg.solve(A, b),
+                                   rtol=1e-9, atol=1e-9)
+    with pytest.raises(np.linalg.LinAlgError):
+        _solve3([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 1.0, 1.0]], [1.0, 2.0, 3.0])
 
 
 @pytest.mark.parametrize("force", [0.0, 40.0])
