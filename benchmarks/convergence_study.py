@@ -19,8 +19,10 @@ KEYS = ("peak_force", "first_contact_time", "contact_losses", "settling_after_co
 SETTINGS = {
     "ideal": [(1e-9, 0.001, 0.001), (1e-7, 0.001, 0.002), (1e-6, 0.004, 0.004),
               (1e-5, 0.004, 0.004), (1e-6, 0.004, 0.01)],
-    "default": [(1e-7, 0.004, 0.004), (1e-5, 0.004, 0.004), (1e-4, 0.004, 0.004),
-                (1e-3, 0.004, 0.004)],
+    # A largest step equal to the 4 ms event spacing leaves the integrator an ulp short of some
+    # events, each then reached by an extra step of about 1e-15 s (drake#15021); 5 ms does not.
+    "default": [(1e-7, 0.004, 0.005), (1e-5, 0.004, 0.004), (1e-5, 0.004, 0.005),
+                (1e-4, 0.004, 0.005), (1e-3, 0.004, 0.005)],
 }
 
 

@@ -1,6 +1,10 @@
 """Writes tests/pinned_metrics.json: the figures of every shipped scenario, which
-test_pinned_metrics.py holds the code to (within the convergence study's tolerances). Rewrite it,
-with the reason in the commit, only when a change is meant to move a figure:
+test_pinned_metrics.py holds the code to, and each figure's spread under perturbations at the
+level of rounding (the environment's initial displacement moved by 1 pm to 1 nm either way).
+A closed loop that amplifies such perturbations (the rendered scenarios: the tracker's pixel
+decisions) cannot be held closer than that spread; the others are held to the convergence
+study's tolerances. Rewrite it, with the reason in the commit, only when a change is meant to
+move a figure:
 
     .venv/bin/python tests/pin_metrics.py
 """
@@ -19,13 +23,36 @@ KEYS = ("peak_force", "first_contact_time", "contact_losses", "residual_amplitud
         "mean_final_force", "estimation_rms")
 
 
-def figures(name):
-    metrics = simulate(load_scenario(name)).metrics()
+# Initial displacements added to the scenario's (m): far below anything physical.
+PERTURBATIONS = (1e-12, -1e-12, 1e-11, -1e-11, 1e-10, -1e-10, 1e-9, -1e-9)
+
+
+def figures(name, displacement=0.0):
+    overrides = None
+    if displacement:
+        z1, z2 = load_scenario(name).environment.initial_state[:2]
+        overrides = {"environment.initial_state": [z1 + displacement, z2]}
+    metrics = simulate(load_scenario(name, overrides)).metrics()
     return {key: metrics[key] for key in KEYS}
+
+
+def spread(runs):
+    """max - min of each figure over ``runs`` (None where a run has no value)."""
+    out = {}
+    for key in KEYS:
+        values = [run[key] for run in runs]
+        out[key] = None if None in values else max(values) - min(values)
+    return out
+
+
+def pin(name):
+    nominal = figures(name)
+    return {"figures": nominal,
+            "spread": spread([nominal] + [figures(name, d) for d in PERTURBATIONS])}
 
 
 if __name__ == "__main__":
     names = sorted(path.stem for path in SCENARIO_DIRECTORY.glob("*.yaml"))
-    pinned = {name: figures(name) for name in names}
+    pinned = {name: pin(name) for name in names}
     (ROOT / "tests" / "pinned_metrics.json").write_text(json.dumps(pinned, indent=1) + "\n")
     print(json.dumps(pinned, indent=1))

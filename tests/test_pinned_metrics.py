@@ -1,6 +1,7 @@
 """Every shipped scenario's figures stay where tests/pinned_metrics.json (tests/pin_metrics.py)
-put them, within the tolerances of the convergence study (benchmarks/convergence_study.py): a
-change meant only to make runs faster cannot move them."""
+put them, within the tolerances of the convergence study (benchmarks/convergence_study.py), or
+within the figure's own spread under picometre perturbations of the initial state where that is
+wider (the rendered scenarios): a change meant only to make runs faster cannot move them."""
 
 import json
 from pathlib import Path
@@ -20,7 +21,7 @@ TOLERANCE = {"peak_force": 0.1, "first_contact_time": 2e-3, "residual_amplitude"
 def test_the_figures_have_not_moved(name):
     now = figures(name)
     for key in KEYS:
-        pinned, value = PINNED[name][key], now[key]
+        pinned, value = PINNED[name]["figures"][key], now[key]
         if key == "contact_losses" and name in ("ideal", "arm_ideal"):
             # The full-state law ends at rest with zero force: the tool touches and leaves the
             # surface at the level of rounding, so that count means nothing there.
@@ -28,4 +29,5 @@ def test_the_figures_have_not_moved(name):
         if pinned is None or key == "contact_losses":
             assert value == pinned, (name, key, value, pinned)
         else:
-            assert value == pytest.approx(pinned, abs=TOLERANCE[key]), (name, key, value, pinned)
+            tolerance = max(TOLERANCE[key], PINNED[name]["spread"][key])
+            assert value == pytest.approx(pinned, abs=tolerance), (name, key, value, pinned)

@@ -111,4 +111,8 @@ simulation:
   log_period: 0.004
   integrator: runge_kutta3
   accuracy: 1.0e-5
-  max_step: 0.004
+  # Above the 4 ms event spacing, which bounds the steps anyway: a largest step equal to it leaves
+  # the integrator an ulp short of some events, each reached by an extra ~1e-15 s step (248 extra
+  # steps, 14 % of the run, from 4 s on; drake#15021). benchmarks/convergence_study.py: the
+  # figures do not move.
+  max_step: 0.005
