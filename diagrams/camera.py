@@ -32,20 +32,21 @@ from pydrake.geometry import (
     ColorRenderCamera,
     DepthRange,
     DepthRenderCamera,
-    MakeRenderEngineVtk,
     RenderCameraCore,
+    RenderEngineGlParams,
     RenderEngineVtkParams,
 )
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.primitives import ZeroOrderHold
 from pydrake.systems.sensors import CameraInfo, ImageRgba8U, RgbdSensor
 
-from systems.background_camera import BackgroundColorCamera
+from systems.background_camera import BackgroundColorCamera, make_render_engine
 from systems.parameters import ParameterError
 from systems.vision import BoxEdgeTracker, GaussianImageNoise, ImageNoise
 
 
 RENDERINGS = ("background", "inline")
+RENDERERS = ("vtk", "gl")
 TEXTURE_FILTERINGS = ("linear", "nearest")
 
 
@@ -87,6 +88,11 @@ class CameraConfig:
     # FXAA pass then smooths the edges). One setting per process, read when the first renderer
     # starts; GPU drivers ignore it. See ``configure_texture_filtering``.
     texture_filtering: str = "nearest"
+    # Drake's render engine: "vtk" (RenderEngineVtk, headless through EGL: the default, needs
+    # nothing) or "gl" (RenderEngineGl, an option where an X display exists, e.g. under
+    # xvfb-run; measured there: 7.6 against 11.6 ms a frame for the paper's scene). Both put
+    # the principal point where tracker_intrinsics says. One kind per process.
+    renderer: str = "vtk"
 
     def validate(self):
         """Raises ParameterError naming the first invalid field."""
@@ -113,10 +119,21 @@ class CameraConfig:
         if self.rendering not in RENDERINGS:
             raise ParameterError("rendering", f"must be one of {', '.join(RENDERINGS)}, got "
                              f"{self.rendering!r}")
+        if self.renderer not in RENDERERS:
+            raise ParameterError("renderer", f"must be one of {', '.join(RENDERERS)}, got "
+                                 f"{self.renderer!r}")
+        if self.renderer == "gl" and not os.environ.get("DISPLAY"):
+            raise ParameterError("renderer", "'gl' (Drake's RenderEngineGl) needs an X display "
+                                 "and DISPLAY is not set: run under xvfb-run, or use 'vtk'")
         if self.texture_filtering not in TEXTURE_FILTERINGS:
             raise ParameterError("texture_filtering", f"must be one of {', '.join(TEXTURE_FILTERINGS)}, "
                              f"got {self.texture_filtering!r}")
         return self
+
+    def renderer_params(self):
+        """The render engine's parameters: RenderEngineVtkParams or RenderEngineGlParams
+        (Drake's defaults) for ``renderer``."""
+        return RenderEngineGlParams() if self.renderer == "gl" else RenderEngineVtkParams()
 
     def position(self):
         """World position of the camera (m)."""
@@ -231,8 +248,9 @@ def add_camera(builder, scene_graph, config=None, name="camera", seed=0):
     a :class:`Camera`.
 
     The camera is fixed in the world. In the background arrangement it sees the perception
-    geometry registered in ``scene_graph`` so far (add it after the scene) and renders with a VTK
-    renderer of its own, with Drake's default parameters; the inline one adds such a renderer to
+    geometry registered in ``scene_graph`` so far (add it after the scene) and renders with a
+    renderer of its own (``config.renderer``), with Drake's default parameters; the inline one
+    adds such a renderer to
     ``scene_graph`` unless one named ``config.renderer_name`` is there already (then that one,
     with its parameters, renders) and renders only when the hold samples.
 
@@ -257,7 +275,8 @@ def add_camera(builder, scene_graph, config=None, name="camera", seed=0):
     if config.rendering == "background":
         noise = GaussianImageNoise(config.noise_sigma, noise_seed)
         sensor = builder.AddNamedSystem(f"{name}_sensor", BackgroundColorCamera(
-            scene_graph, X_WC, color_camera, config.period, config.offset, noise=noise))
+            scene_graph, X_WC, color_camera, config.period, config.offset, noise=noise,
+            renderer_params=config.renderer_params()))
         builder.Connect(scene_graph.get_query_output_port(), sensor.get_query_object_input_port())
         return Camera(config=config, sensor=sensor, noise=noise, hold=None, X_WC=X_WC,
                       camera_info=info)
@@ -265,7 +284,7 @@ def add_camera(builder, scene_graph, config=None, name="camera", seed=0):
         f"{name}_noise", ImageNoise(config.noise_sigma, noise_seed))
     if not scene_graph.HasRenderer(config.renderer_name):
         scene_graph.AddRenderer(config.renderer_name,
-                                MakeRenderEngineVtk(RenderEngineVtkParams()))
+                                make_render_engine(config.renderer_params()))
     depth_camera = DepthRenderCamera(core, DepthRange(config.near * 1.01, config.far * 0.99))
     sensor = builder.AddNamedSystem(
         f"{name}_sensor",
@@ -286,7 +305,8 @@ def add_camera(builder, scene_graph, config=None, name="camera", seed=0):
 # pixel-centre coordinates, relative to CameraInfo's (center_x, center_y):
 # half a pixel up and to the left (measured: tracking clean renders with the
 # CameraInfo values is biased by ~1.5 mm at 1.5 m, with this offset by
-# < 0.1 mm; tests/test_camera.py checks it).
+# < 0.1 mm; tests/test_camera.py checks it). RenderEngineGl renders the same
+# (measured under xvfb-run: 0.08-0.12 mm with this offset, 1.8 mm without).
 RENDER_PRINCIPAL_POINT_OFFSET = (-0.5, -0.5)
 
 

@@ -42,8 +42,10 @@ from pydrake.geometry import (
     FramePoseVector,
     GeometryFrame,
     GeometryInstance,
+    MakeRenderEngineGl,
     MakeRenderEngineVtk,
     PerceptionProperties,
+    RenderEngineGlParams,
     RenderEngineVtkParams,
     Role,
     SceneGraph,
@@ -74,8 +76,20 @@ class _SceneCopy:
             for index, geometry_id in enumerate(self.geometry_ids)]
 
 
+def make_render_engine(params):
+    """Drake's render engine for ``params``: RenderEngineVtkParams gives a VTK engine (headless
+    through EGL), RenderEngineGlParams a RenderEngineGl (needs an X display; one process cannot
+    hold both kinds)."""
+    if isinstance(params, RenderEngineGlParams):
+        return MakeRenderEngineGl(params)
+    if isinstance(params, RenderEngineVtkParams):
+        return MakeRenderEngineVtk(params)
+    raise ValueError(f"renderer_params must be RenderEngineVtkParams or RenderEngineGlParams, "
+                     f"got {type(params).__name__}")
+
+
 class _Renderer:
-    """A private diagram that renders a _SceneCopy: SceneGraph (with a VTK renderer) -> RgbdSensor
+    """A private diagram that renders a _SceneCopy: SceneGraph (with its renderer) -> RgbdSensor
     -> ZeroOrderHold, advanced by its own Simulator one sample per frame, so that the render happens
     inside ``AdvanceTo`` (C++, without the GIL). Built and used on the worker thread only."""
 
@@ -83,7 +97,7 @@ class _Renderer:
         builder = DiagramBuilder()
         scene_graph = builder.AddSystem(SceneGraph())
         scene_graph.AddRenderer(color_camera.core().renderer_name(),
-                                MakeRenderEngineVtk(renderer_params))
+                                make_render_engine(renderer_params))
         source = scene_graph.RegisterSource("background_camera_scene")
         self._geometry_frames = []
         for name, shape, properties in scene.entries:
@@ -169,7 +183,8 @@ class BackgroundColorCamera(LeafSystem):
         color_camera: the ColorRenderCamera (intrinsics, clipping, renderer name).
         period: time between captures [s]; offset: time of the first capture [s].
         noise: a GaussianImageNoise (anything with ``add_noise(image, time)``), or None.
-        renderer_params: RenderEngineVtkParams of the worker's renderer (default: Drake's).
+        renderer_params: RenderEngineVtkParams (default: Drake's) or RenderEngineGlParams of the
+            worker's renderer (see :func:`make_render_engine`).
     """
 
     def __init__(self, scene_graph, X_WC, color_camera, period, offset=0.0, noise=None,
@@ -190,6 +205,9 @@ class BackgroundColorCamera(LeafSystem):
         # A noise whose field can be drawn before the pixels exist (GaussianImageNoise's).
         self._draws_field = callable(getattr(noise, "noise_field", None))
         self._renderer_params = renderer_params or RenderEngineVtkParams()
+        if not isinstance(self._renderer_params, (RenderEngineVtkParams, RenderEngineGlParams)):
+            raise ValueError(f"renderer_params must be RenderEngineVtkParams or "
+                             f"RenderEngineGlParams, got {type(renderer_params).__name__}")
         intrinsics = color_camera.core().intrinsics()
         self._size = (intrinsics.width(), intrinsics.height())
         # Touched by the worker thread only.

@@ -8,7 +8,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pydrake.geometry import ClippingRange, ColorRenderCamera, RenderCameraCore, Role, SceneGraph
+from pydrake.geometry import (
+    ClippingRange,
+    ColorRenderCamera,
+    RenderCameraCore,
+    RenderEngineGlParams,
+    RenderEngineVtkParams,
+    Role,
+    SceneGraph,
+)
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
@@ -25,7 +33,8 @@ from diagrams.camera import (
     make_tracker,
     tracker_intrinsics,
 )
-from systems.background_camera import BackgroundColorCamera, _Renderer
+from systems.background_camera import BackgroundColorCamera, _Renderer, make_render_engine
+from systems.parameters import ParameterError
 from systems.vision import BoxEdgeTracker, EdgeTrackerSystem
 from systems.workpiece import WorkpieceGeometry
 
@@ -59,10 +68,35 @@ def test_look_at_rejects_a_vertical_view():
     (dict(period=0.0), "period"), (dict(noise_sigma=-1.0), "noise_sigma"),
     (dict(target=[1.0, 0.0]), "target"), (dict(near=30.0), "near"),
     (dict(rendering="offline"), "rendering"), (dict(texture_filtering="cubic"), "texture_filtering"),
+    (dict(renderer="opengl"), "renderer"),
 ])
 def test_config_validation(changes, name):
     with pytest.raises(ValueError, match=name):
         CameraConfig(**changes).validate()
+
+
+def test_gl_renderer_is_an_option_that_needs_a_display(monkeypatch):
+    """renderer: gl asks for Drake's RenderEngineGl, refused by name without an X display;
+    vtk (the default) needs none."""
+    monkeypatch.delenv("DISPLAY", raising=False)
+    with pytest.raises(ParameterError, match="renderer.*X display"):
+        CameraConfig(renderer="gl").validate()
+    assert isinstance(CameraConfig().validate().renderer_params(), RenderEngineVtkParams)
+    monkeypatch.setenv("DISPLAY", ":99")
+    config = CameraConfig(renderer="gl").validate()
+    assert isinstance(config.renderer_params(), RenderEngineGlParams)
+
+
+def test_gl_renderer_without_a_display_stops_the_command_with_one_line(tmp_path):
+    environment = {key: value for key, value in os.environ.items() if key != "DISPLAY"}
+    run = subprocess.run(
+        [sys.executable, "-m", "diagrams.cli", "run", "paper", "--out", str(tmp_path / "run"),
+         "--set", "sensing.measurement.camera.renderer=gl"],
+        capture_output=True, text=True, env=environment, cwd=REPOSITORY, timeout=120)
+    assert run.returncode == 2
+    assert run.stderr.strip().count("\n") == 0
+    assert "sensing.measurement.camera.renderer" in run.stderr and "xvfb-run" in run.stderr
+    assert not (tmp_path / "run").exists()
 
 
 def test_tracker_matches_the_camera():
@@ -333,6 +367,11 @@ def test_background_camera_rejects_bad_arguments():
         BackgroundColorCamera(scene_graph, config.X_WC(), camera, period=0.0)
     with pytest.raises(ValueError, match="offset"):
         BackgroundColorCamera(scene_graph, config.X_WC(), camera, period=0.04, offset=-1.0)
+    with pytest.raises(ValueError, match="renderer_params"):
+        BackgroundColorCamera(scene_graph, config.X_WC(), camera, period=0.04,
+                              renderer_params=CameraConfig())
+    with pytest.raises(ValueError, match="renderer_params"):
+        make_render_engine(object())
 
 
 def test_background_camera_close_releases_the_worker_and_a_new_capture_restarts_it(
