@@ -64,7 +64,7 @@ class RunMonitor:
         record = self.record
         t = context.get_time()
         force = float(self._force.Eval(context)[0])
-        z1, z2 = self._environment.Eval(context)
+        z1, z2 = self._environment.Eval(context).tolist()
         record.steps += 1
         if force > record.peak_force:
             record.peak_force, record.peak_time = force, t
@@ -81,19 +81,21 @@ class RunMonitor:
                                       or t >= self.duration):
             self._bar.update(round(t - self._shown, 6))
             self._shown = t
-        signal = self._left_envelope(force, (z1, z2))
+        signal = self._left_envelope(force, z1, z2)
         if signal is not None:
             record.diverged, record.diverged_signal, record.diverged_time = True, signal, t
             return EventStatus.ReachedTermination(
                 self._diagram, f"{signal} left the sane envelope at t = {t:.4f} s")
         return EventStatus.Succeeded()
 
-    def _left_envelope(self, force, state):
-        names = ("z1", "z2")
-        for name, value in zip(("contact_force",) + names, (force,) + tuple(state)):
-            if not math.isfinite(value):
-                return name
-        if abs(state[0]) > self.max_displacement:
+    def _left_envelope(self, force, z1, z2):
+        if not math.isfinite(force):
+            return "contact_force"
+        if not math.isfinite(z1):
+            return "z1"
+        if not math.isfinite(z2):
+            return "z2"
+        if abs(z1) > self.max_displacement:
             return "z1"
         if force > self.max_force:
             return "contact_force"

@@ -167,12 +167,15 @@ class PlanarToolTask:
 
     def task_bias(self, context):
         """Jdot_task v: the task acceleration at zero generalized acceleration."""
+        return np.array(self._task_bias_terms(context))
+
+    def _task_bias_terms(self, context):
         A = self.plant.CalcBiasSpatialAcceleration(
             context, JacobianWrtVariable.kV, self.tool_frame, self._origin,
             self.world_frame, self.world_frame)
-        a = A.translational()
-        return np.array([self._nx * a[0] + self._nz * a[2], self._tx * a[0] + self._tz * a[2],
-                         A.rotational()[1]])
+        ax, _, az = A.translational().tolist()
+        return (self._nx * ax + self._nz * az, self._tx * ax + self._tz * az,
+                float(A.rotational()[1]))
 
     def task_acceleration(self, context, vdot):
         """Task acceleration for generalized acceleration vdot."""
@@ -197,15 +200,15 @@ class PlanarToolTask:
         task velocity, and the rows of J_task (xdot = J_task v), from one pose and one Jacobian
         evaluation (what the torque loop needs, without numpy's per-call overhead)."""
         X_WT = self.tool_frame.CalcPoseInWorld(context)
-        J = self.spatial_jacobian(context).tolist()
+        _, pitch, _, Jx, _, Jz = self.spatial_jacobian(context).tolist()
         v0, v1, v2 = self.plant.GetVelocities(context).tolist()
         nx, nz, tx, tz = self._nx, self._nz, self._tx, self._tz
-        rows = (tuple(nx * a + nz * b for a, b in zip(J[3], J[5])),
-                tuple(tx * a + tz * b for a, b in zip(J[3], J[5])),
-                tuple(J[1]))
+        normal = (nx * Jx[0] + nz * Jz[0], nx * Jx[1] + nz * Jz[1], nx * Jx[2] + nz * Jz[2])
+        tangent = (tx * Jx[0] + tz * Jz[0], tx * Jx[1] + tz * Jz[1], tx * Jx[2] + tz * Jz[2])
+        rows = (normal, tangent, tuple(pitch))
         px, _, pz = X_WT.translation().tolist()
-        R = X_WT.rotation().matrix()
-        x = (nx * px + nz * pz, tx * px + tz * pz, math.atan2(R[0, 2], R[0, 0]))
+        (r00, _, r02), _, _ = X_WT.rotation().matrix().tolist()
+        x = (nx * px + nz * pz, tx * px + tz * pz, math.atan2(r02, r00))
         xdot = tuple(r0 * v0 + r1 * v1 + r2 * v2 for r0, r1, r2 in rows)
         return x, xdot, rows
 
@@ -229,8 +232,9 @@ class PlanarToolTask:
     def torque_from_task_rows(self, context, task_acceleration_desired, rows, contact_torque):
         """:meth:`computed_torque` from the rows of J_task (:meth:`task_terms`) and the generalized
         force of the contact, ``contact_torque`` = -Jv^T F (3 floats or an array)."""
-        bias = self.task_bias(context).tolist()
-        vdot = _solve3(rows, [a - b for a, b in zip(task_acceleration_desired, bias)])
+        b0, b1, b2 = self._task_bias_terms(context)
+        a0, a1, a2 = task_acceleration_desired
+        vdot = _solve3(rows, (a0 - b0, a1 - b1, a2 - b2))
         self.plant.CalcForceElementsContribution(context, self._force_elements)
         tau = (self.plant.CalcInverseDynamics(context, np.array(vdot), self._force_elements)
                + np.asarray(contact_torque, dtype=float))

@@ -92,15 +92,13 @@ class SampledController(LeafSystem):
         self.hover = hover if hover is not None else HoverLaw()
         self._tool_state = self.DeclareVectorInputPort("tool_state", 2)
         self._measured_force = self.DeclareVectorInputPort("measured_force", 1)
-        # [u, desired force, phase]
-        self._command = self.DeclareDiscreteState(3)
+        # u, the desired force and the phase, each a state group of its own so that each output
+        # is the state itself (evaluated in C++, no Python callback).
+        self._command = [self.DeclareDiscreteState(1) for _ in range(3)]
         self.DeclarePeriodicDiscreteUpdateEvent(self.control_period, 0.0, self._update)
-        state = {self.xd_ticket()}
         self._tool_acceleration, self._desired_force, self._phase = (
-            self.DeclareVectorOutputPort(name, 1, lambda context, output, i=i: output.SetAtIndex(
-                0, context.get_discrete_state(self._command).GetAtIndex(i)),
-                prerequisites_of_calc=state)
-            for i, name in enumerate(("tool_acceleration", "desired_force", "phase")))
+            self.DeclareStateOutputPort(name, group)
+            for name, group in zip(("tool_acceleration", "desired_force", "phase"), self._command))
 
     def get_tool_state_input_port(self):
         return self._tool_state
@@ -130,8 +128,8 @@ class SampledController(LeafSystem):
         raise NotImplementedError
 
     def _update(self, context, discrete_state):
-        discrete_state.get_mutable_vector().SetFromVector(
-            self.evaluate(context, context.get_time()))
+        for group, value in zip(self._command, self.evaluate(context, context.get_time())):
+            discrete_state.get_mutable_vector(group).SetAtIndex(0, value)
 
 
 class SwitchedDampingController(SampledController):

@@ -282,6 +282,10 @@ class MultiRateKalmanObserver(LeafSystem):
         self._initial = self._filter.initial_state(mean, covariance)
 
         self._state_index = self.DeclareDiscreteState(self._initial.to_vector())
+        # The three outputs read at every 4 ms step (by the controller, the torque loop and the
+        # log) are also held as state groups of their own, written with the filter state, so that
+        # they are the state itself (evaluated in C++, no Python callback).
+        self._held = [self.DeclareDiscreteState(value) for value in self._held_values(self._initial)]
         self._last_written = (None, None)
         self.DeclarePeriodicDiscreteUpdateEvent(self._prediction_period, 0.0, self._update)
         self._measured_force = self.DeclareVectorInputPort("measured_force", 1)
@@ -289,10 +293,8 @@ class MultiRateKalmanObserver(LeafSystem):
         self._measurement_covariance = self.DeclareVectorInputPort("measurement_covariance", 9)
         self._measurement_valid = self.DeclareVectorInputPort("measurement_valid", 1)
         state_only = {self.xd_ticket()}
-        self._environment_state = self.DeclareVectorOutputPort(
-            "environment_state", 2, self._calc_environment_state, prerequisites_of_calc=state_only)
-        self._workpiece_position = self.DeclareVectorOutputPort(
-            "workpiece_position", 3, self._calc_workpiece_position, prerequisites_of_calc=state_only)
+        self._environment_state = self.DeclareStateOutputPort("environment_state", self._held[0])
+        self._workpiece_position = self.DeclareStateOutputPort("workpiece_position", self._held[1])
         self._estimated_state = self.DeclareVectorOutputPort(
             "estimated_state", n, self._calc_estimated_state, prerequisites_of_calc=state_only)
         self._measurement_counts = self.DeclareVectorOutputPort(
@@ -303,8 +305,7 @@ class MultiRateKalmanObserver(LeafSystem):
         self._environment_parameters = self.DeclareVectorOutputPort(
             "environment_parameters", 3, self._calc_environment_parameters,
             prerequisites_of_calc=state_only)
-        self._innovation = self.DeclareVectorOutputPort(
-            "innovation_nis", 1, self._calc_innovation, prerequisites_of_calc=state_only)
+        self._innovation = self.DeclareStateOutputPort("innovation_nis", self._held[2])
 
     # Ports.
     def get_measured_force_input_port(self):
@@ -374,6 +375,8 @@ class MultiRateKalmanObserver(LeafSystem):
             covariance = self._initial.covariance
         state = self._filter.initial_state(mean, covariance)
         context.SetDiscreteState(self._state_index, state.to_vector())
+        for group, value in zip(self._held, self._held_values(state)):
+            context.SetDiscreteState(group, value)
 
     def _update(self, context, discrete_state):
         vector = context.get_discrete_state(self._state_index).get_value()
@@ -394,19 +397,21 @@ class MultiRateKalmanObserver(LeafSystem):
         state, _ = self._filter.step(state, force, measurement)
         written = state.to_vector()
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(written)
+        for group, value in zip(self._held, self._held_values(state)):
+            discrete_state.get_mutable_vector(group).SetFromVector(value)
         self._last_written = (written.tobytes(), state)
         return EventStatus.Succeeded()
+
+    def _held_values(self, state: FilterState):
+        """The values of the held outputs for a filter state: environment_state [z1, z2] and
+        workpiece_position of the prediction, and the last innovation's NIS."""
+        mean = state.mean
+        return mean[3:5], self.model.workpiece_position(mean), [state.nis]
 
     def _packed_mean(self, context, index=-1):
         vector = context.get_discrete_state(self._state_index).get_value()
         return FilterState.packed_mean(vector, self._filter.num_states, self._filter.delay_steps,
                                        index)
-
-    def _calc_environment_state(self, context, output: BasicVector):
-        output.SetFromVector(self._packed_mean(context)[3:5])
-
-    def _calc_workpiece_position(self, context, output: BasicVector):
-        output.SetFromVector(self.model.workpiece_position(self._packed_mean(context)))
 
     def _calc_estimated_state(self, context, output: BasicVector):
         output.SetFromVector(self._packed_mean(context))
@@ -417,10 +422,6 @@ class MultiRateKalmanObserver(LeafSystem):
 
     def _calc_environment_parameters(self, context, output: BasicVector):
         output.SetFromVector(self.model.environment_parameters(self._packed_mean(context)))
-
-    def _calc_innovation(self, context, output: BasicVector):
-        output.SetAtIndex(0, FilterState.packed_nis(
-            context.get_discrete_state(self._state_index).get_value()))
 
     def _calc_capture_position_prediction(self, context, output: BasicVector):
         # The oldest prediction of the history: the one of the capture instant.

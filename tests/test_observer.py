@@ -69,11 +69,17 @@ def test_counts_in_a_context_and_restart():
     assert observer.rejected_measurements(context) == 1
     np.testing.assert_array_equal(observer.get_measurement_counts_output_port().Eval(context),
                                   [10, 1, 1])
+    # The held outputs (state groups of their own) agree with the packed filter state.
+    nis = observer.get_innovation_nis_output_port().Eval(context)[0]
+    assert nis == observer.filter_state(context).nis and nis > 0
     copy = context.Clone()
     observer.set_initial_estimate(copy, np.concatenate([NOMINAL_POSITION, [0.01, 0.0]]))
     np.testing.assert_array_equal(observer.get_measurement_counts_output_port().Eval(copy), [0, 0, 0])
     np.testing.assert_array_equal(observer.get_environment_state_output_port().Eval(copy),
                                   [0.01, 0.0])
+    np.testing.assert_array_equal(observer.get_workpiece_position_output_port().Eval(copy),
+                                  NOMINAL_POSITION + np.array([0.0, 0.0, -1.0]) * 0.01)
+    assert np.isnan(observer.get_innovation_nis_output_port().Eval(copy)[0])
     assert observer.rejected_measurements(context) == 1
 
 
