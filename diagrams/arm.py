@@ -185,11 +185,12 @@ def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_g
     tool_state = builder.AddNamedSystem(
         "tool_normal_state", ToolNormalState(plant, normal, origin, config.tool_frame))
     adapter = builder.AddNamedSystem(
-        "tool_contact_force", ToolContactGeneralizedForce(plant, normal, config.tool_frame))
+        "tool_contact_force", ToolContactGeneralizedForce(plant.num_velocities()))
 
     builder.Connect(plant.get_state_output_port(), kinematics.get_arm_state_input_port())
     builder.Connect(plant.get_state_output_port(), tool_state.get_arm_state_input_port())
-    builder.Connect(plant.get_state_output_port(), adapter.get_arm_state_input_port())
+    builder.Connect(tool_state.get_normal_jacobian_output_port(),
+                    adapter.get_normal_jacobian_input_port())
     builder.Connect(plant.get_state_output_port(), feedback.get_arm_state_input_port())
     actuation = feedback.get_actuation_output_port()
     if torque_limits:

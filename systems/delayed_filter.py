@@ -210,6 +210,9 @@ class StepInfo:
     update: KalmanUpdate | None = None
 
 
+_NO_MEASUREMENT = StepInfo(None)
+
+
 class DelayedKalmanFilter:
     """Kalman filter predicted every ``prediction_period`` with the applied force, corrected by
     measurements that arrive ``delay_steps`` prediction steps after their capture.
@@ -278,12 +281,14 @@ class DelayedKalmanFilter:
         prediction with ``force``. Returns the new FilterState (the input is not modified) and a
         StepInfo."""
         d = self.delay_steps
-        means = state.means.copy()
-        covariances = state.covariances.copy()
+        # Without a measurement only the newest prediction is new: the history is not copied.
+        means, covariances = state.means, state.covariances
         accepted, rejected, missing = state.accepted, state.rejected, state.missing
         consecutive, reacquired, nis = state.consecutive_rejected, state.reacquired, state.nis
-        info = StepInfo(None)
+        info = _NO_MEASUREMENT
         if measurement is not None:
+            means = means.copy()
+            covariances = covariances.copy()
             R = _checked_covariance(measurement.covariance)
             position = np.asarray(measurement.position, dtype=float).ravel()
             usable = (measurement.valid and R is not None and position.size == 3
@@ -312,9 +317,10 @@ class DelayedKalmanFilter:
                     consecutive += 1
                 info = StepInfo("accepted" if update.accepted else "rejected", update)
         next_mean, next_covariance = self.predict(means[-1], covariances[-1], force)
-        means = np.concatenate([means[1:], next_mean[None, :]])
-        covariances = np.concatenate([covariances[1:], next_covariance[None, :, :]])
-        forces = np.append(state.forces[1:], float(force)) if d > 0 else state.forces.copy()
+        means = np.concatenate((means[1:], next_mean[None, :]))
+        covariances = np.concatenate((covariances[1:], next_covariance[None, :, :]))
+        forces = (np.concatenate((state.forces[1:], (float(force),))) if d > 0
+                  else state.forces.copy())
         return FilterState(means, covariances, forces, state.num_steps + 1, accepted, rejected,
                            missing, consecutive, reacquired, nis), info
 

@@ -12,7 +12,9 @@ Tolerances, all measured in simulations of the continuous MultibodyPlant by Drak
 import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_load_typed
-from pydrake.multibody.tree import RevoluteJoint
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import FixedOffsetFrame, RevoluteJoint, SpatialInertia, UnitInertia
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Sine
@@ -27,6 +29,7 @@ from systems.arm import (
     ToolNormalState,
     wrap_angle,
 )
+from systems.arm import _planar_chain_expressions
 from systems.arm_task import _solve3
 
 NORMAL = np.array([0.0, 0.0, -1.0])
@@ -299,13 +302,16 @@ def test_normal_state_in_cpp_equals_the_python_kinematics(normal):
 
 @pytest.mark.parametrize("force", [0.0, 12.5, 40.0])
 def test_generalized_contact_force_moves_the_arm_as_the_spatial_force(force):
-    """The plant's accelerations under ToolContactGeneralizedForce (Jv^T (-n f_c) on
-    applied_generalized_force) equal those under ToolContactSpatialForce (-n f_c at the tip on
-    applied_spatial_force), at random states with the actuation fixed."""
+    """The plant's accelerations under ToolContactGeneralizedForce (-f_c g, g the normal Jacobian
+    row of ToolNormalState, on applied_generalized_force) equal those under
+    ToolContactSpatialForce (-n f_c at the tip on applied_spatial_force), at random states with
+    the actuation fixed; g equals Jv^T n of the plant."""
     _, arm = make_arm()
     plant = arm.plant
-    generalized = ToolContactGeneralizedForce(plant, NORMAL)
+    kinematics = ToolNormalState(plant, NORMAL, ORIGIN)
+    generalized = ToolContactGeneralizedForce(plant.num_velocities())
     spatial = ToolContactSpatialForce(plant, NORMAL)
+    k_context = kinematics.CreateDefaultContext()
     g_context, s_context = generalized.CreateDefaultContext(), spatial.CreateDefaultContext()
     generalized.get_contact_force_input_port().FixValue(g_context, [force])
     spatial.get_contact_force_input_port().FixValue(s_context, [force])
@@ -314,7 +320,11 @@ def test_generalized_contact_force_moves_the_arm_as_the_spatial_force(force):
     plant.get_actuation_input_port().FixValue(plant_context, [1.0, -2.0, 0.5])
     for x in ARM_STATES:
         plant.SetPositionsAndVelocities(plant_context, x)
-        generalized.get_arm_state_input_port().FixValue(g_context, x)
+        kinematics.get_arm_state_input_port().FixValue(k_context, x)
+        g = kinematics.get_normal_jacobian_output_port().Eval(k_context)
+        np.testing.assert_allclose(g, arm.task().translational_jacobian(plant_context).T @ NORMAL,
+                                   atol=1e-12)
+        generalized.get_normal_jacobian_input_port().FixValue(g_context, g)
         tau = generalized.get_generalized_force_output_port().Eval(g_context)
         plant.get_applied_generalized_force_input_port().FixValue(plant_context, tau)
         with_generalized = plant.EvalTimeDerivatives(plant_context).CopyToVector()
@@ -325,6 +335,33 @@ def test_generalized_contact_force_moves_the_arm_as_the_spatial_force(force):
         np.testing.assert_allclose(with_generalized, with_spatial, rtol=0, atol=1e-9)
         if force > 0:
             assert np.linalg.norm(tau) > 0
+
+
+def test_normal_kinematics_of_a_chain_that_is_not_planar_come_from_the_plant():
+    """An arm whose last joint is not about y (the planar fit refuses it) still gets its tool
+    state, from the plant's symbolic kinematics."""
+    plant = MultibodyPlant(0.0)
+    parent = plant.world_frame()
+    for i, axis in enumerate(([0.0, 1.0, 0.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0])):
+        body = plant.AddRigidBody(f"link{i}", SpatialInertia(
+            1.0, np.zeros(3), UnitInertia.SolidSphere(0.05)))
+        joint = plant.AddJoint(RevoluteJoint(f"joint{i}", parent, body.body_frame(), axis))
+        plant.AddJointActuator(f"motor{i}", joint)
+        parent = plant.AddFrame(FixedOffsetFrame(f"end{i}", body.body_frame(),
+                                                 RigidTransform([0.5, 0.0, 0.1])))
+    plant.AddFrame(FixedOffsetFrame("tool", parent, RigidTransform([0.3, 0.0, 0.1])))
+    plant.Finalize()
+    task = PlanarToolTask(plant, NORMAL, "tool")
+    assert _planar_chain_expressions(plant, task, np.zeros(3), np.zeros(3)) is None
+    cpp = ToolNormalState(plant, NORMAL, ORIGIN)
+    python = ToolKinematics(plant, NORMAL, ORIGIN)
+    cpp_context, python_context = cpp.CreateDefaultContext(), python.CreateDefaultContext()
+    for x in ARM_STATES[:5]:
+        cpp.get_arm_state_input_port().FixValue(cpp_context, x)
+        python.get_arm_state_input_port().FixValue(python_context, x)
+        np.testing.assert_allclose(cpp.get_tool_state_output_port().Eval(cpp_context),
+                                   python.get_tool_state_output_port().Eval(python_context),
+                                   atol=1e-12)
 
 
 def test_task_terms_in_floats_equal_the_kinematics():
