@@ -30,7 +30,7 @@ from diagrams.signals import ControllerParts, MeasurementParts, Signals, ToolPar
 from systems.contact import contact_force_system
 from systems.faults import MeasurementFaults, Occluder, PushForce
 from systems.environment import LumpedMassEnvironment
-from systems.force_sensor import ForceSensor
+from systems.force_sensor import force_sensor_system
 from systems.observer import MultiRateKalmanObserver
 from systems.parameters import ParameterError
 from systems.vision import draw_tracking
@@ -188,7 +188,7 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     if tool.contact_force is not None:
         builder.Connect(contact_force, tool.contact_force)
 
-    force_sensor = builder.AddNamedSystem("force_sensor", ForceSensor(
+    force_sensor = builder.AddNamedSystem("force_sensor", force_sensor_system(
         s.sensing.force_period, s.sensing.force_noise, seed=stream_seed(s.seed, "force_sensor"),
         bias=faults.force_bias, drift=faults.force_drift, scale_error=faults.force_scale_error))
     builder.Connect(contact_force, force_sensor.get_contact_force_input_port())

@@ -268,17 +268,17 @@ class TaskSpaceFeedbackLinearization(LeafSystem):
         task = self._task
         task.plant.SetPositionsAndVelocities(self._plant_context, self._arm_state.Eval(context))
         if self._orientation_target.HasValue(context):
-            theta_ref = self._orientation_target.Eval(context)[0]
+            theta_ref = float(self._orientation_target.Eval(context)[0])
         else:
             theta_ref = self._default_orientation_target
         x, xdot, rows = task.task_terms(self._plant_context)
         target_x, _, target_z = self._surface_target.Eval(context).tolist()
         tangent_target = self._tangent_x * target_x + self._tangent_z * target_z
-        a_des = (self._tool_acceleration.Eval(context)[0],
+        a_des = (float(self._tool_acceleration.Eval(context)[0]),
                  self._kp_t * (tangent_target - x[1]) - self._kd_t * xdot[1],
-                 self._kp_r * wrap_angle(float(theta_ref) - x[2]) - self._kd_r * xdot[2])
+                 self._kp_r * wrap_angle(theta_ref - x[2]) - self._kd_r * xdot[2])
         # F = -n f_c, so -Jv^T F = f_c Jv^T n = f_c times the normal row of J_task.
-        measured_force = self._measured_force.Eval(context)[0]
+        measured_force = float(self._measured_force.Eval(context)[0])
         return task.torque_from_task_rows(self._plant_context, a_des, rows,
                                           [measured_force * r for r in rows[0]])
 

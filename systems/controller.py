@@ -117,11 +117,12 @@ class SampledController(LeafSystem):
 
     def evaluate(self, context, time):
         """(u, desired force, phase) at ``time`` from the inputs in ``context``."""
-        z3, z4 = self._tool_state.Eval(context)
+        # Plain floats: the laws' scalar arithmetic is several times slower on numpy scalars.
+        z3, z4 = self._tool_state.Eval(context).tolist()
         # A small tolerance so that the update at exactly start_time already runs the law.
         if time < self.start_time - 1e-9:
             return self.hover.control(z3, z4), 0.0, HOVER
-        return self.law_output(context, z3, z4, self._measured_force.Eval(context)[0])
+        return self.law_output(context, z3, z4, float(self._measured_force.Eval(context)[0]))
 
     def law_output(self, context, z3, z4, force):
         """(u, desired force, phase) of the law itself, from the tool state and the force."""
@@ -187,7 +188,7 @@ class SwitchedDampingController(SampledController):
         return self._environment_parameters
 
     def law_output(self, context, z3, z4, force):
-        z1_hat, z2_hat = self._estimated_environment_state.Eval(context)
+        z1_hat, z2_hat = self._estimated_environment_state.Eval(context).tolist()
         parameters = None
         if self._environment_parameters is not None:
             parameters = tuple(float(value) for value in self._environment_parameters.Eval(context))

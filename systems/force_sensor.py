@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import PassThrough, ZeroOrderHold
 
 
 class ForceSensor(LeafSystem):
@@ -80,3 +81,51 @@ class ForceSensor(LeafSystem):
     def _update(self, context, discrete_state):
         discrete_state.get_mutable_vector().SetAtIndex(
             0, self.reading(self._contact_force.Eval(context)[0], context.get_time()))
+
+
+class IdealForceSensor(Diagram):
+    """:class:`ForceSensor` without noise or miscalibration, from Drake's C++ primitives: a
+    zero-order hold sampling ``contact_force`` every ``period`` (``measured_force``) and the force
+    itself (``force_sample``, read at the sampling instants: the sample taken then). The same
+    ports and values as ``ForceSensor(period)``, with no Python in the loop.
+
+    .. pydrake_system::
+
+        name: IdealForceSensor
+        input_ports:
+        - contact_force
+        output_ports:
+        - measured_force
+        - force_sample
+    """
+
+    def __init__(self, period=0.004):
+        super().__init__()
+        if not np.isfinite(period) or period <= 0:
+            raise ValueError(f"period must be positive, got {period}")
+        self.period = float(period)
+        builder = DiagramBuilder()
+        hold = builder.AddNamedSystem("hold", ZeroOrderHold(self.period, 1))
+        sample = builder.AddNamedSystem("sample", PassThrough(1))
+        builder.ExportInput(hold.get_input_port(), "contact_force")
+        builder.ConnectInput("contact_force", sample.get_input_port())
+        builder.ExportOutput(hold.get_output_port(), "measured_force")
+        builder.ExportOutput(sample.get_output_port(), "force_sample")
+        builder.BuildInto(self)
+
+    def get_contact_force_input_port(self):
+        return self.GetInputPort("contact_force")
+
+    def get_measured_force_output_port(self):
+        return self.GetOutputPort("measured_force")
+
+    def get_force_sample_output_port(self):
+        return self.GetOutputPort("force_sample")
+
+
+def force_sensor_system(period=0.004, noise=0.0, seed=0, bias=0.0, drift=0.0, scale_error=0.0):
+    """The force sensor for these parameters: :class:`IdealForceSensor` (C++) when it adds
+    nothing to the force, :class:`ForceSensor` otherwise."""
+    if noise == 0 and bias == 0 and drift == 0 and scale_error == 0:
+        return IdealForceSensor(period)
+    return ForceSensor(period, noise, seed, bias, drift, scale_error)

@@ -4,13 +4,13 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Sine
 
-from systems.force_sensor import ForceSensor
+from systems.force_sensor import ForceSensor, IdealForceSensor, force_sensor_system
 from systems.position_sensor import SampledPositionSensor
 
 
-def run_force_sensor(noise, seed, source):
+def run_force_sensor(noise, seed, source, sensor=None):
     builder = DiagramBuilder()
-    sensor = builder.AddSystem(ForceSensor(period=0.004, noise=noise, seed=seed))
+    sensor = builder.AddSystem(sensor or ForceSensor(period=0.004, noise=noise, seed=seed))
     signal = builder.AddSystem(source)
     builder.Connect(signal.get_output_port(0), sensor.get_contact_force_input_port())
     diagram = builder.Build()
@@ -29,6 +29,23 @@ def test_force_sensor_samples_and_holds():
     t, value = samples.T
     held_from = np.floor(t / 0.004 + 1e-9) * 0.004
     np.testing.assert_allclose(value, 10.0 * np.sin(5.0 * held_from), atol=1e-9)
+
+
+def test_ideal_force_sensor_is_the_noise_free_sensor_in_cpp():
+    """IdealForceSensor (a zero-order hold and a pass-through) holds the same samples as a
+    ForceSensor without noise, and its force_sample is the force at the instant read."""
+    expected = run_force_sensor(0.0, 0, Sine(10.0, 5.0, 0.0, 1))
+    ideal = run_force_sensor(0.0, 0, Sine(10.0, 5.0, 0.0, 1), IdealForceSensor(0.004))
+    np.testing.assert_array_equal(ideal, expected)
+    sensor = IdealForceSensor(0.004)
+    context = sensor.CreateDefaultContext()
+    sensor.get_contact_force_input_port().FixValue(context, [7.5])
+    assert sensor.get_force_sample_output_port().Eval(context)[0] == 7.5
+    assert isinstance(force_sensor_system(0.004), IdealForceSensor)
+    for changes in (dict(noise=0.1), dict(bias=0.2), dict(drift=0.01), dict(scale_error=0.05)):
+        assert isinstance(force_sensor_system(0.004, **changes), ForceSensor)
+    with pytest.raises(ValueError, match="period"):
+        IdealForceSensor(0.0)
 
 
 def test_force_sensor_noise_is_seeded_and_has_the_stated_spread():
