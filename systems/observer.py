@@ -393,12 +393,12 @@ class MultiRateKalmanObserver(LeafSystem):
                 self._position_measurement.Eval(context),
                 self._measurement_covariance.Eval(context),
                 bool(self._measurement_valid.Eval(context)[0] >= 0.5))
-        force = self._measured_force.Eval(context)[0]
+        force = float(self._measured_force.Eval(context)[0])
         state, _ = self._filter.step(state, force, measurement)
         written = state.to_vector()
-        discrete_state.get_mutable_vector(self._state_index).SetFromVector(written)
+        discrete_state.set_value(self._state_index, written)
         for group, value in zip(self._held, self._held_values(state)):
-            discrete_state.get_mutable_vector(group).SetFromVector(value)
+            discrete_state.set_value(group, value)
         self._last_written = (written.tobytes(), state)
         return EventStatus.Succeeded()
 
