@@ -130,7 +130,7 @@ class SampledController(LeafSystem):
 
     def _update(self, context, discrete_state):
         for group, value in zip(self._command, self.evaluate(context, context.get_time())):
-            discrete_state.set_value(group, (value,))
+            discrete_state.get_mutable_vector(group).SetAtIndex(0, value)
 
 
 class SwitchedDampingController(SampledController):
