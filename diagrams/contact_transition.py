@@ -19,7 +19,7 @@ import numpy as np
 from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, SceneGraph
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOutput
+from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOutput, Multiplexer
 
 from diagrams.measurements import tracking_prior
 from diagrams.monitor import RunMonitor
@@ -54,7 +54,10 @@ class ContactTransitionDiagram:
     environment: LumpedMassEnvironment
     tool: ToolParts
     controller: ControllerParts
-    loggers: dict = field(default_factory=dict)
+    # One log of every signal (one publish event per sample instead of one per signal): the
+    # VectorLogSink and each signal's rows in it.
+    logger: object = None
+    log_rows: dict = field(default_factory=dict)
     observer: object = None
     visualizer: object = None
     measurement: MeasurementParts = field(default_factory=MeasurementParts)
@@ -276,13 +279,18 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
         outputs["joint_torque"] = tool.joint_torque
     for name, port in outputs.items():
         builder.ExportOutput(port, name)
-    period = s.simulation.log_period
-    loggers = {name: LogVectorOutput(port, builder, period) for name, port in outputs.items()}
-    for name, logger in loggers.items():
-        logger.set_name(f"log_{name}")
+    sizes = [port.size() for port in outputs.values()]
+    signals = builder.AddNamedSystem("logged_signals", Multiplexer(sizes))
+    rows, start = {}, 0
+    for index, (name, port) in enumerate(outputs.items()):
+        builder.Connect(port, signals.get_input_port(index))
+        rows[name] = slice(start, start + sizes[index])
+        start += sizes[index]
+    logger = LogVectorOutput(signals.get_output_port(), builder, s.simulation.log_period)
+    logger.set_name("log")
     diagram = builder.Build()
     diagram.set_name(f"contact_transition_{s.name}")
-    return ContactTransitionDiagram(s, diagram, environment, tool, controller, loggers,
+    return ContactTransitionDiagram(s, diagram, environment, tool, controller, logger, rows,
                                     observer=observer, visualizer=visualizer,
                                     measurement=measurement)
 
@@ -341,9 +349,10 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
         # Frees the background camera's thread and renderer, also when the run fails; another run
         # starts them again.
         built.close()
-    logs = {name: logger.FindLog(context) for name, logger in built.loggers.items()}
-    time = logs["environment_state"].sample_times()
-    data = {name: log.data() for name, log in logs.items()}
+    log = built.logger.FindLog(context)
+    time = log.sample_times()
+    logged = log.data()
+    data = {name: logged[rows] for name, rows in built.log_rows.items()}
     extra = {}
     if "joint_state" in data:
         for joint in range(3):
