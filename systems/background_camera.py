@@ -218,12 +218,6 @@ class BackgroundColorCamera(LeafSystem):
         self._frames = collections.OrderedDict()
         self._lock = threading.Lock()
         self._recorded = None
-        # The noise field of the next capture, drawn on a thread of its own once a frame is
-        # rendered (the rasteriser is idle until the next capture): capture time in
-        # microseconds -> future. Guarded by the lock (the worker fills it).
-        self._period = float(period)
-        self._noise_executor = None
-        self._fields = collections.OrderedDict()
 
         self._query_object = self.DeclareAbstractInputPort(
             "query_object",
@@ -283,35 +277,6 @@ class BackgroundColorCamera(LeafSystem):
             # The renderer's OpenGL context is released on the thread that made it.
             executor.submit(self._release_renderer)
             executor.shutdown(wait=True)
-        with self._lock:
-            noise_executor, self._noise_executor = self._noise_executor, None
-            self._fields.clear()
-        if noise_executor is not None:
-            noise_executor.shutdown(wait=True)
-
-    @staticmethod
-    def _field_key(time):
-        return int(round(float(time) * 1e6))
-
-    def _prepare_field(self, time):
-        # Called on the worker thread when a frame is rendered: the next capture's noise field,
-        # drawn while the simulation tracks this frame and the rasteriser is idle.
-        width, height = self._size
-        with self._lock:
-            if self._executor is None:
-                return
-            if self._noise_executor is None:
-                self._noise_executor = ThreadPoolExecutor(
-                    max_workers=1, thread_name_prefix="background_camera_noise")
-            self._fields[self._field_key(time)] = self._noise_executor.submit(
-                self._noise.noise_field, height, width, time)
-            while len(self._fields) > _CACHED_FRAMES:
-                self._fields.popitem(last=False)
-
-    def _prepared_field(self, time):
-        with self._lock:
-            future = self._fields.pop(self._field_key(time), None)
-        return None if future is None else future.result()
 
     def _release_renderer(self):
         self._renderer = None
@@ -344,9 +309,6 @@ class BackgroundColorCamera(LeafSystem):
                     self._executor = ThreadPoolExecutor(max_workers=1,
                                                         thread_name_prefix="background_camera")
                 future = self._executor.submit(self._render, capture[1:].copy())
-            if self._draws_field:
-                next_capture = float(capture[0]) + self._period
-                future.add_done_callback(lambda _, time=next_capture: self._prepare_field(time))
             frame = _Frame(float(capture[0]), future)
             self._frames[key] = frame
             while len(self._frames) > _CACHED_FRAMES:
@@ -379,8 +341,8 @@ class BackgroundColorCamera(LeafSystem):
             output.set_value(frame.clean.result())
             return
         if frame.noisy is None:
-            field = self._prepared_field(frame.time) if self._draws_field else None
-            if field is None and self._draws_field and not frame.clean.done():
+            field = None
+            if self._draws_field and not frame.clean.done():
                 # The noise does not depend on the pixels: draw it while the worker renders.
                 width, height = self._size
                 field = self._noise.noise_field(height, width, frame.time)

@@ -339,35 +339,6 @@ def test_background_camera_renders_on_its_worker_thread_and_adds_the_noise(rende
     camera.sensor.close()
 
 
-def test_background_camera_draws_the_next_captures_noise_when_a_frame_is_rendered():
-    """Once a frame is rendered, the noise field of the next capture is drawn on a thread of its
-    own (the rasteriser is idle until that capture); the noisy frames are unchanged by it."""
-    config = CameraConfig(noise_sigma=8.0, seed=6)
-    builder, camera = _scene(config, PiecewisePolynomial.FirstOrderHold(
-        [0.0, 1.0], np.array([[0.0, 0.2], [0.2, 0.2]])))
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    camera_context = camera.sensor.GetMyContextFromRoot(context)
-    drawn = []
-    noise_field = camera.noise.noise_field
-
-    def recorded(height, width, time):
-        drawn.append((round(time, 6), threading.current_thread().name))
-        return noise_field(height, width, time)
-
-    camera.noise.noise_field = recorded
-    for k in range(3):
-        simulator.AdvanceTo(0.04 * k + 0.03)
-        noisy = camera.get_color_image_output_port().Eval(camera_context).data
-        clean = camera.get_clean_color_image_output_port().Eval(camera_context).data
-        np.testing.assert_array_equal(noisy, camera.noise.add_noise(clean, 0.04 * k))
-    on_noise_thread = {time for time, name in drawn if name.startswith("background_camera_noise")}
-    assert {0.04, 0.08} <= on_noise_thread
-    camera.sensor.close()
-    assert not camera.sensor._fields
-
-
 def test_background_camera_tracked_late_measures_the_capture():
     """A tracker reading the frame 38 ms after the capture measures the box at the capture."""
     config = CameraConfig(noise_sigma=8.0, seed=2)
