@@ -403,11 +403,10 @@ def _planar_chain_expressions(plant, task, origin, q, samples=24, tolerance=1e-1
     for k in range(len(path)):
         for index, sign in path[:k + 1]:
             A[k, index] = sign
+    # Over whole turns, not the joint limits: the form holds at any angle, the continuous plant
+    # does not stop at its limits, and narrow limits would leave the fit ill-conditioned.
     rng = np.random.default_rng(0)
-    lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
-    lower = np.where(np.isfinite(lower), lower, -np.pi)
-    upper = np.where(np.isfinite(upper), upper, np.pi)
-    configurations = rng.uniform(lower, upper, size=(2 * samples, plant.num_positions()))
+    configurations = rng.uniform(-np.pi, np.pi, size=(2 * samples, plant.num_positions()))
     basis, values = [], []
     for configuration in configurations:
         plant.SetPositions(context, configuration)

@@ -373,7 +373,12 @@ class MultiRateKalmanObserver(LeafSystem):
         covariance defaults to the constructor's prior. Clears the history and the counters."""
         if covariance is None:
             covariance = self._initial.covariance
-        state = self._filter.initial_state(mean, covariance)
+        self.set_filter_state(context, self._filter.initial_state(mean, covariance))
+
+    def set_filter_state(self, context, state: FilterState):
+        """Puts ``state`` (a FilterState, e.g. one saved with :meth:`filter_state`) in
+        ``context``: the packed filter state and the outputs held from it. (Write the state
+        through here, not into the packed group alone: the held outputs would go stale.)"""
         context.SetDiscreteState(self._state_index, state.to_vector())
         for group, value in zip(self._held, self._held_values(state)):
             context.SetDiscreteState(group, value)

@@ -1,10 +1,11 @@
 """Writes tests/pinned_metrics.json: the figures of every shipped scenario, which
-test_pinned_metrics.py holds the code to, and each figure's spread under perturbations at the
-level of rounding (the environment's initial displacement moved by 1 pm to 1 nm either way).
-A closed loop that amplifies such perturbations (the rendered scenarios: the tracker's pixel
-decisions) cannot be held closer than that spread; the others are held to the convergence
-study's tolerances. Rewrite it, with the reason in the commit, only when a change is meant to
-move a figure:
+test_pinned_metrics.py holds the code to (within the convergence study's tolerances), and each
+figure's spread under perturbations far below anything physical (the environment's initial
+displacement moved by 1 pm to 1 nm either way), shown when the test fails. The rendered scenarios
+amplify such perturbations (the tracker's pixel decisions): their residual and mean force spread
+over tenths of a millimetre and of a newton, so a change that moves the integration steps moves
+them that much. Rewrite the file, with the reason in the commit, only when a change is meant to
+move a figure or moves the steps:
 
     .venv/bin/python tests/pin_metrics.py
 """

@@ -12,7 +12,7 @@ Tolerances, all measured in simulations of the continuous MultibodyPlant by Drak
 import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_load_typed
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import FixedOffsetFrame, RevoluteJoint, SpatialInertia, UnitInertia
 from pydrake.systems.analysis import Simulator
@@ -337,26 +337,91 @@ def test_generalized_contact_force_moves_the_arm_as_the_spatial_force(force):
             assert np.linalg.norm(tau) > 0
 
 
-def test_normal_kinematics_of_a_chain_that_is_not_planar_come_from_the_plant():
-    """An arm whose last joint is not about y (the planar fit refuses it) still gets its tool
-    state, from the plant's symbolic kinematics."""
+def _chain(axes, tool_on=-1, parent_pitch=0.0, weld_after=None, tool_pitch=0.0):
+    """A three-joint chain for the kinematics tests: joint i about ``axes[i]`` (in its parent
+    frame, which is pitched by ``parent_pitch`` about y), the tool frame on link ``tool_on``,
+    optionally a welded extra body after joint ``weld_after``."""
     plant = MultibodyPlant(0.0)
     parent = plant.world_frame()
-    for i, axis in enumerate(([0.0, 1.0, 0.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0])):
+    links = []
+    for i, axis in enumerate(axes):
         body = plant.AddRigidBody(f"link{i}", SpatialInertia(
             1.0, np.zeros(3), UnitInertia.SolidSphere(0.05)))
         joint = plant.AddJoint(RevoluteJoint(f"joint{i}", parent, body.body_frame(), axis))
         plant.AddJointActuator(f"motor{i}", joint)
-        parent = plant.AddFrame(FixedOffsetFrame(f"end{i}", body.body_frame(),
-                                                 RigidTransform([0.5, 0.0, 0.1])))
-    plant.AddFrame(FixedOffsetFrame("tool", parent, RigidTransform([0.3, 0.0, 0.1])))
+        links.append(body)
+        end = body.body_frame()
+        if weld_after == i:
+            extra = plant.AddRigidBody(f"extra{i}", SpatialInertia(
+                1.0, np.zeros(3), UnitInertia.SolidSphere(0.05)))
+            plant.WeldFrames(end, extra.body_frame(), RigidTransform([0.2, 0.0, -0.1]))
+            end = extra.body_frame()
+        parent = plant.AddFrame(FixedOffsetFrame(
+            f"end{i}", end, RigidTransform(RollPitchYaw(0.0, parent_pitch, 0.0),
+                                           [0.5 - 0.1 * i, 0.0, 0.1])))
+    plant.AddFrame(FixedOffsetFrame("tool", links[tool_on].body_frame(), RigidTransform(
+        RollPitchYaw(0.0, tool_pitch, 0.0), [0.3, 0.0, 0.1])))
     plant.Finalize()
-    task = PlanarToolTask(plant, NORMAL, "tool")
-    assert _planar_chain_expressions(plant, task, np.zeros(3), np.zeros(3)) is None
+    return plant
+
+
+Y, MINUS_Y = [0.0, 1.0, 0.0], [0.0, -1.0, 0.0]
+
+
+@pytest.mark.parametrize("chain, planar", [
+    (dict(axes=(Y, MINUS_Y, Y)), True),
+    (dict(axes=(MINUS_Y, MINUS_Y, MINUS_Y)), True),
+    (dict(axes=(Y, Y, Y), tool_on=1), True),
+    (dict(axes=(Y, Y, Y), tool_on=0), True),
+    (dict(axes=(Y, Y, Y), parent_pitch=0.4, tool_pitch=-0.3), True),
+    (dict(axes=(Y, Y, Y), weld_after=1), True),
+    (dict(axes=(Y, Y, [1.0, 0.0, 0.0])), False),
+    (dict(axes=(Y, [0.0, 0.6, 0.8], Y)), False),
+])
+def test_normal_kinematics_of_other_chains(chain, planar):
+    """Axes along -y, the tool on an inner link, pitched frames, a weld in the chain: the compact
+    planar form where every joint on the tool's path turns about y, the plant's symbolic
+    kinematics otherwise; either way the tool state and the normal Jacobian row agree with the
+    plant's own kinematics."""
+    plant = _chain(**chain)
+    normal = np.array([0.6, 0.0, -0.8])
+    task = PlanarToolTask(plant, normal, "tool")
+    assert (_planar_chain_expressions(plant, task, ORIGIN, np.zeros(3)) is not None) == planar
+    cpp = ToolNormalState(plant, normal, ORIGIN)
+    python = ToolKinematics(plant, normal, ORIGIN)
+    cpp_context, python_context = cpp.CreateDefaultContext(), python.CreateDefaultContext()
+    plant_context = plant.CreateDefaultContext()
+    for x in ARM_STATES[:6]:
+        cpp.get_arm_state_input_port().FixValue(cpp_context, x)
+        python.get_arm_state_input_port().FixValue(python_context, x)
+        np.testing.assert_allclose(cpp.get_tool_state_output_port().Eval(cpp_context),
+                                   python.get_tool_state_output_port().Eval(python_context),
+                                   atol=1e-12)
+        plant.SetPositionsAndVelocities(plant_context, x)
+        np.testing.assert_allclose(cpp.get_normal_jacobian_output_port().Eval(cpp_context),
+                                   task.translational_jacobian(plant_context).T @ task.normal,
+                                   atol=1e-12)
+
+
+def test_the_planar_fit_holds_beyond_narrow_joint_limits():
+    """The fit samples whole turns, not the joint limits: with limits of +-1 mrad the tool state
+    still agrees with the plant's kinematics at angles of several radians."""
+    plant = MultibodyPlant(0.0)
+    parent = plant.world_frame()
+    for i in range(3):
+        body = plant.AddRigidBody(f"link{i}", SpatialInertia(
+            1.0, np.zeros(3), UnitInertia.SolidSphere(0.05)))
+        joint = plant.AddJoint(RevoluteJoint(f"joint{i}", parent, body.body_frame(), Y,
+                                             -1e-3, 1e-3))
+        plant.AddJointActuator(f"motor{i}", joint)
+        parent = plant.AddFrame(FixedOffsetFrame(f"end{i}", body.body_frame(),
+                                                 RigidTransform([0.5, 0.0, 0.0])))
+    plant.AddFrame(FixedOffsetFrame("tool", parent, RigidTransform([0.2, 0.0, 0.0])))
+    plant.Finalize()
     cpp = ToolNormalState(plant, NORMAL, ORIGIN)
     python = ToolKinematics(plant, NORMAL, ORIGIN)
     cpp_context, python_context = cpp.CreateDefaultContext(), python.CreateDefaultContext()
-    for x in ARM_STATES[:5]:
+    for x in np.random.default_rng(1).uniform(-3.0, 3.0, size=(10, 6)):
         cpp.get_arm_state_input_port().FixValue(cpp_context, x)
         python.get_arm_state_input_port().FixValue(python_context, x)
         np.testing.assert_allclose(cpp.get_tool_state_output_port().Eval(cpp_context),

@@ -83,6 +83,21 @@ def test_counts_in_a_context_and_restart():
     assert observer.rejected_measurements(context) == 1
 
 
+def test_a_saved_filter_state_restores_the_held_outputs():
+    observer = MultiRateKalmanObserver(10.0, 2000.0, 3.0, NOMINAL_POSITION,
+                                       initial_environment_state=[0.02, 0.0])
+    context = fixed_observer_context(observer, force=4.0, valid=1.0)
+    saved = observer.filter_state(context)
+    Simulator(observer, context).AdvanceTo(0.2)
+    moved = observer.get_environment_state_output_port().Eval(context).copy()
+    observer.set_filter_state(context, saved)
+    np.testing.assert_array_equal(observer.get_environment_state_output_port().Eval(context),
+                                  saved.mean[3:5])
+    assert not np.array_equal(moved, saved.mean[3:5])
+    np.testing.assert_array_equal(observer.get_workpiece_position_output_port().Eval(context),
+                                  observer.model.workpiece_position(saved.mean))
+
+
 class SyntheticCamera(LeafSystem):
     """Samples the workpiece centre x_s + n z1 with Gaussian noise every 40 ms and holds it; read by
     the observer at the next camera instant, each frame is 40 ms old (the paper's delay)."""

@@ -1,7 +1,10 @@
 """Every shipped scenario's figures stay where tests/pinned_metrics.json (tests/pin_metrics.py)
-put them, within the tolerances of the convergence study (benchmarks/convergence_study.py), or
-within the figure's own spread under picometre perturbations of the initial state where that is
-wider (the rendered scenarios): a change meant only to make runs faster cannot move them."""
+put them, within the tolerances of the convergence study (benchmarks/convergence_study.py): a
+change meant only to make runs faster cannot move them. Changes of rounding inside the code
+leave even the rendered runs' figures in place (to about 1e-12); a change that moves the steps
+(a largest step, an event time) moves the figures of the rendered runs within their spread under
+picometre perturbations (recorded with the pins and shown on failure), and is re-pinned on
+purpose, with the reason in the commit."""
 
 import json
 from pathlib import Path
@@ -29,5 +32,6 @@ def test_the_figures_have_not_moved(name):
         if pinned is None or key == "contact_losses":
             assert value == pinned, (name, key, value, pinned)
         else:
-            tolerance = max(TOLERANCE[key], PINNED[name]["spread"][key])
-            assert value == pytest.approx(pinned, abs=tolerance), (name, key, value, pinned)
+            spread = PINNED[name]["spread"][key]
+            assert value == pytest.approx(pinned, abs=TOLERANCE[key]), (
+                name, key, value, pinned, f"spread under picometre perturbations: {spread:.3g}")
