@@ -90,8 +90,8 @@ class CameraConfig:
     texture_filtering: str = "nearest"
     # Drake's render engine: "vtk" (RenderEngineVtk, headless through EGL: the default, needs
     # nothing) or "gl" (RenderEngineGl, an option where an X display exists, e.g. under
-    # xvfb-run; measured there: 7.6 against 11.6 ms a frame for the paper's scene). Both put
-    # the principal point where tracker_intrinsics says. One kind per process.
+    # xvfb-run; measured there: 7.0-7.5 against 9.0-10.5 ms a frame for the paper's scene).
+    # Both put the principal point where tracker_intrinsics says. One kind per process.
     renderer: str = "vtk"
 
     def validate(self):
