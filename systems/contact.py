@@ -255,8 +255,9 @@ class ContactForce(LeafSystem):
         return self._contact_force
 
     def _calc_contact_force(self, context, output: BasicVector):
-        z1 = self._environment_state.Eval(context)[0]
-        z3 = self._tool_state.Eval(context)[0]
+        # Plain floats: the models' scalar paths are several times slower on numpy scalars.
+        z1 = float(self._environment_state.Eval(context)[0])
+        z3 = float(self._tool_state.Eval(context)[0])
         output.SetAtIndex(0, float(self.contact_model.force(z3 - z1)))
 
 

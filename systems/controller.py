@@ -69,12 +69,12 @@ class FullStateBacksteppingController(LeafSystem):
         return self.law.lyapunov(np.asarray(z, dtype=float))
 
     def _calc_tool_acceleration(self, context, output: BasicVector):
-        tool = self._tool_state.Eval(context)
+        z3, z4 = self._tool_state.Eval(context).tolist()
         if context.get_time() < self.start_time:
-            output.SetAtIndex(0, self.hover.control(tool[0], tool[1]))
+            output.SetAtIndex(0, self.hover.control(z3, z4))
             return
-        z1, z2 = self._environment_state.Eval(context)
-        output.SetAtIndex(0, self.law.control((z1, z2, tool[0], tool[1])))
+        z1, z2 = self._environment_state.Eval(context).tolist()
+        output.SetAtIndex(0, self.law.control((z1, z2, z3, z4)))
 
 
 class SampledController(LeafSystem):
