@@ -27,9 +27,10 @@ from pydrake.symbolic import MakeVectorVariable
 from pydrake.symbolic import cos as symbolic_cos
 from pydrake.symbolic import sin as symbolic_sin
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import Demultiplexer, Multiplexer, SymbolicVectorSystem
+from pydrake.systems.primitives import Demultiplexer, Multiplexer
 
 from systems.arm_task import PlanarToolTask, TaskKinematics, _vector3, wrap_angle
+from systems.symbolic import symbolic_function
 from systems.parameters import require_non_negative, require_optional_positive
 
 __all__ = ["PlanarToolTask", "TaskKinematics", "TaskSpaceGains", "ToolKinematics",
@@ -436,15 +437,6 @@ def _planar_chain_expressions(plant, task, origin, q, samples=24, tolerance=1e-1
     return z3, [0.0 * q[j] if isinstance(gj, int) else gj for j, gj in enumerate(g)]
 
 
-def _symbolic_function(inputs, outputs):
-    """y = f(u) as a SymbolicVectorSystem. Drake 1.51's SymbolicVectorSystem demands dynamics
-    when a Diagram asks for its derivatives, so it carries one constant continuous state
-    (derivative 0, no integration error) that the outputs do not read."""
-    (unused,) = MakeVectorVariable(1, "unused")
-    return SymbolicVectorSystem(state=[unused], dynamics=[0.0 * unused], input=inputs,
-                                output=outputs, time=None)
-
-
 class ToolNormalState(Diagram):
     """``tool_state`` = [z3, z4] of :class:`ToolKinematics` and the normal Jacobian row
     ``normal_jacobian`` = g(q) = Jv(q)^T n, evaluated in C++: the kinematics taken once as
@@ -470,7 +462,7 @@ class ToolNormalState(Diagram):
             plant, contact_normal, surface_origin, tool_frame_name)
         builder = DiagramBuilder()
         # One system for all five: the expressions share their terms only within one evaluation.
-        kinematics = builder.AddNamedSystem("normal_kinematics", _symbolic_function(
+        kinematics = builder.AddNamedSystem("normal_kinematics", symbolic_function(
             x, [z3, normal_velocity] + list(normal_jacobian)))
         split = builder.AddNamedSystem("split", Demultiplexer([2, len(normal_jacobian)]))
         builder.Connect(kinematics.get_output_port(), split.get_input_port())
@@ -516,7 +508,7 @@ class ToolContactGeneralizedForce(Diagram):
         (contact_force,) = MakeVectorVariable(1, "f_c")
         builder = DiagramBuilder()
         inputs = builder.AddNamedSystem("inputs", Multiplexer([g.size, 1]))
-        force = builder.AddNamedSystem("generalized_force", _symbolic_function(
+        force = builder.AddNamedSystem("generalized_force", symbolic_function(
             np.append(g, contact_force), [-contact_force * gj for gj in g]))
         builder.Connect(inputs.get_output_port(), force.get_input_port())
         builder.ExportInput(inputs.get_input_port(0), "normal_jacobian")

@@ -8,10 +8,15 @@ range of delta), and a force that increases with delta in contact, so Psi has an
 from __future__ import annotations
 
 import numpy as np
+from pydrake.symbolic import MakeVectorVariable, if_then_else
+from pydrake.symbolic import max as symbolic_max
+from pydrake.symbolic import min as symbolic_min
+from pydrake.symbolic import pow as symbolic_pow
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import Adder, MatrixGain, Saturation
+from pydrake.systems.primitives import Adder, MatrixGain, Multiplexer, Saturation
 
 from systems.parameters import ParameterError, require_positive
+from systems.symbolic import symbolic_function
 
 
 class ContactModel:
@@ -47,6 +52,12 @@ class ContactModel:
         """One stiffness (N/m) that stands for the law, to turn forces into penetrations where a
         number is needed (the damping function's slope): the spring's stiffness."""
         raise NotImplementedError
+
+    def symbolic_force(self, delta):
+        """Psi(delta) as a Drake symbolic expression of the Variable ``delta``, so that
+        :func:`contact_force_system` can evaluate the law in C++; None (the default) when the
+        law has no such form (then the Python :class:`ContactForce` evaluates it)."""
+        return None
 
 
 class LinearContact(ContactModel):
@@ -167,6 +178,11 @@ class SmoothLinearContact(ContactModel):
     def reference_stiffness(self):
         return self.stiffness_value
 
+    def symbolic_force(self, delta):
+        x = symbolic_min(symbolic_max(delta / self.transition, 0.0), 1.0)
+        stiffness = self.stiffness_value * x**3 * (x * (6.0 * x - 15.0) + 10.0)
+        return if_then_else(delta > 0.0, stiffness * delta, 0.0)
+
     def __repr__(self):
         return f"SmoothLinearContact(stiffness={self.stiffness_value}, transition={self.transition})"
 
@@ -216,6 +232,11 @@ class HertzContact(ContactModel):
     def reference_stiffness(self):
         """The secant stiffness Psi(delta) / delta at 1 mm of penetration."""
         return self.coefficient * self.REFERENCE_PENETRATION ** (self.exponent - 1.0)
+
+    def symbolic_force(self, delta):
+        penetration = symbolic_max(delta, 0.0)
+        return if_then_else(delta > 0.0,
+                            self.coefficient * symbolic_pow(penetration, self.exponent), 0.0)
 
     def __repr__(self):
         return f"HertzContact(coefficient={self.coefficient}, exponent={self.exponent})"
@@ -305,9 +326,53 @@ class LinearContactForce(Diagram):
         return self.GetOutputPort("contact_force")
 
 
+class SymbolicContactForce(Diagram):
+    """The contact force of a model with a :meth:`ContactModel.symbolic_force`, f_c =
+    Psi(z3 - z1) evaluated in C++ by a SymbolicVectorSystem: the same ports and values (to
+    rounding) as ``ContactForce(contact_model)``, with no Python in the loop.
+
+    .. pydrake_system::
+
+        name: SymbolicContactForce
+        input_ports:
+        - environment_state
+        - tool_state
+        output_ports:
+        - contact_force
+    """
+
+    def __init__(self, contact_model: ContactModel):
+        super().__init__()
+        self.contact_model = contact_model
+        z = MakeVectorVariable(4, "z")
+        force = contact_model.symbolic_force(z[2] - z[0])
+        if force is None:
+            raise ValueError(f"{contact_model!r} has no symbolic form (symbolic_force)")
+        builder = DiagramBuilder()
+        states = builder.AddNamedSystem("states", Multiplexer([2, 2]))
+        law = builder.AddNamedSystem("law", symbolic_function(z, [force]))
+        builder.Connect(states.get_output_port(), law.get_input_port())
+        builder.ExportInput(states.get_input_port(0), "environment_state")
+        builder.ExportInput(states.get_input_port(1), "tool_state")
+        builder.ExportOutput(law.get_output_port(), "contact_force")
+        builder.BuildInto(self)
+
+    def get_environment_state_input_port(self):
+        return self.GetInputPort("environment_state")
+
+    def get_tool_state_input_port(self):
+        return self.GetInputPort("tool_state")
+
+    def get_contact_force_output_port(self):
+        return self.GetOutputPort("contact_force")
+
+
 def contact_force_system(contact_model: ContactModel):
     """The system that computes f_c = Psi(z3 - z1) for ``contact_model``: Drake's C++ primitives
-    for a linear law, :class:`ContactForce` for the others."""
+    for a linear law, a SymbolicVectorSystem for a law with a symbolic form, the Python
+    :class:`ContactForce` for the others."""
     if type(contact_model) is LinearContact:
         return LinearContactForce(contact_model)
+    if contact_model.symbolic_force(MakeVectorVariable(1, "delta")[0]) is not None:
+        return SymbolicContactForce(contact_model)
     return ContactForce(contact_model)

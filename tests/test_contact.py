@@ -115,3 +115,38 @@ def test_the_linear_contact_in_cpp_gives_the_same_force():
             values.append(system.get_contact_force_output_port().Eval(system.context)[0])
         assert values[0] == pytest.approx(values[1], abs=1e-12)
         assert values[0] >= 0.0
+
+
+@pytest.mark.parametrize("model", [m for m in MODELS if not isinstance(m, LinearContact)],
+                         ids=repr)
+def test_the_smooth_and_hertz_contacts_in_cpp_give_the_same_force(model):
+    """contact_force_system evaluates a law with a symbolic form in C++ (SymbolicContactForce):
+    the same force as the Python ContactForce over the penetrations of DELTA, 0 out of contact
+    (not -0)."""
+    from systems.contact import SymbolicContactForce, contact_force_system
+    fast = contact_force_system(model)
+    assert isinstance(fast, SymbolicContactForce)
+    fast_context = fast.CreateDefaultContext()
+    fast.get_environment_state_input_port().FixValue(fast_context, [0.004, 0.2])
+    forces = []
+    for delta in DELTA[::20]:
+        fast.get_tool_state_input_port().FixValue(fast_context, [0.004 + delta, -0.1])
+        forces.append(fast.get_contact_force_output_port().Eval(fast_context)[0])
+    forces = np.array(forces)
+    expected = model.force(0.004 + DELTA[::20] - 0.004)
+    np.testing.assert_allclose(forces, expected, rtol=1e-13, atol=1e-12)
+    assert np.all(np.signbit(forces[DELTA[::20] <= 0]) == False)  # noqa: E712
+
+
+def test_a_law_without_a_symbolic_form_is_evaluated_in_python():
+    from systems.contact import ContactModel, contact_force_system
+
+    class Cubic(ContactModel):
+        def stiffness(self, delta):
+            return 1e6 * max(float(delta), 0.0) ** 2
+
+        def stiffness_derivative(self, delta):
+            return 2e6 * max(float(delta), 0.0)
+
+    assert Cubic().symbolic_force(0.001) is None
+    assert isinstance(contact_force_system(Cubic()), ContactForce)
