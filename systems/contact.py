@@ -282,7 +282,20 @@ class ContactForce(LeafSystem):
         output.SetAtIndex(0, float(self.contact_model.force(z3 - z1)))
 
 
-class LinearContactForce(Diagram):
+class _ContactForceDiagram(Diagram):
+    """The ports of a contact force built as a Diagram, named as :class:`ContactForce`'s."""
+
+    def get_environment_state_input_port(self):
+        return self.GetInputPort("environment_state")
+
+    def get_tool_state_input_port(self):
+        return self.GetInputPort("tool_state")
+
+    def get_contact_force_output_port(self):
+        return self.GetOutputPort("contact_force")
+
+
+class LinearContactForce(_ContactForceDiagram):
     """The contact force of a :class:`LinearContact`, f_c = K max(z3 - z1, 0), from Drake's C++
     primitives (two gains, an adder and a saturation): the same ports and values as
     ``ContactForce(LinearContact(K))``, with no Python in the loop.
@@ -316,17 +329,9 @@ class LinearContactForce(Diagram):
         builder.ExportOutput(pushing.get_output_port(), "contact_force")
         builder.BuildInto(self)
 
-    def get_environment_state_input_port(self):
-        return self.GetInputPort("environment_state")
-
-    def get_tool_state_input_port(self):
-        return self.GetInputPort("tool_state")
-
-    def get_contact_force_output_port(self):
-        return self.GetOutputPort("contact_force")
 
 
-class SymbolicContactForce(Diagram):
+class SymbolicContactForce(_ContactForceDiagram):
     """The contact force of a model with a :meth:`ContactModel.symbolic_force`, f_c =
     Psi(z3 - z1) evaluated in C++ by a SymbolicVectorSystem: the same ports and values (to
     rounding) as ``ContactForce(contact_model)``, with no Python in the loop.
@@ -357,14 +362,6 @@ class SymbolicContactForce(Diagram):
         builder.ExportOutput(law.get_output_port(), "contact_force")
         builder.BuildInto(self)
 
-    def get_environment_state_input_port(self):
-        return self.GetInputPort("environment_state")
-
-    def get_tool_state_input_port(self):
-        return self.GetInputPort("tool_state")
-
-    def get_contact_force_output_port(self):
-        return self.GetOutputPort("contact_force")
 
 
 def contact_force_system(contact_model: ContactModel):
