@@ -23,6 +23,28 @@ from systems.parameters import (ParameterError, require_finite, require_non_nega
                                 require_optional_positive, require_positive)
 
 
+def _contact_terms(contact_model, delta):
+    """(K, K', Psi) at one penetration, at once where the model can (``scalar_terms``)."""
+    terms = getattr(contact_model, "scalar_terms", None)
+    if terms is not None:
+        K, K_prime, force = terms(delta)
+    else:
+        K, K_prime = contact_model.stiffness(delta), contact_model.stiffness_derivative(delta)
+        force = contact_model.force(delta)
+    return float(K), float(K_prime), float(force)
+
+
+def _damping_terms(damping_function, v):
+    """(h, h', h'') at one velocity, at once where the function can (``value_and_derivatives``)."""
+    terms = getattr(damping_function, "value_and_derivatives", None)
+    if terms is not None:
+        h, h_prime, h_second = terms(v)
+    else:
+        h, h_prime = damping_function.value(v), damping_function.derivative(v)
+        h_second = damping_function.second_derivative(v)
+    return float(h), float(h_prime), float(h_second)
+
+
 @dataclass
 class BacksteppingGains:
     """The backstepping gains k3, k4 (1/s) and the weight p3 of eps3^2 in V2 (Eq. 22)."""
@@ -175,12 +197,10 @@ class BacksteppingLaw(_DesignParameters):
     def terms(self, z) -> BacksteppingTerms:
         z1, z2, z3, z4 = float(z[0]), float(z[1]), float(z[2]), float(z[3])
         delta = z3 - z1
-        K = float(self.contact_model.stiffness(delta))
-        K_prime = float(self.contact_model.stiffness_derivative(delta))
-        f2 = self.environment_acceleration(z1, z2, delta)
-        h = self.damping_function.value(z2)
-        h_prime = self.damping_function.derivative(z2)
-        h_second = self.damping_function.second_derivative(z2)
+        K, K_prime, force = _contact_terms(self.contact_model, delta)
+        # environment_acceleration, with the force computed with K.
+        f2 = (-self.stiffness * z1 - self.damping * z2 + force) / self.mass
+        h, h_prime, h_second = _damping_terms(self.damping_function, z2)
         alpha1 = z1 + h
         alpha1_dot = z2 + h_prime * f2
         eps3 = z3 - alpha1

@@ -48,6 +48,13 @@ class ContactModel:
         """Psi^-1(force): the penetration that produces ``force``; 0 for force <= 0."""
         raise NotImplementedError
 
+    def scalar_terms(self, delta):
+        """(K, K', Psi) at one penetration (a float): what :meth:`stiffness`,
+        :meth:`stiffness_derivative` and :meth:`force` give, together (a law may compute them
+        at once)."""
+        delta = float(delta)
+        return self.stiffness(delta), self.stiffness_derivative(delta), self.force(delta)
+
     def reference_stiffness(self):
         """One stiffness (N/m) that stands for the law, to turn forces into penetrations where a
         number is needed (the damping function's slope): the spring's stiffness."""
@@ -116,6 +123,18 @@ class SmoothLinearContact(ContactModel):
             x = min(max(float(delta) / self.transition, 0.0), 1.0)
             return self.stiffness_value * x**3 * (x * (6.0 * x - 15.0) + 10.0)
         return self.stiffness_value * _smootherstep(np.asarray(delta, dtype=float) / self.transition)
+
+    def scalar_terms(self, delta):
+        # The formulas of stiffness, stiffness_derivative and force, x computed once.
+        delta = float(delta)
+        ratio = delta / self.transition
+        x = min(max(ratio, 0.0), 1.0)
+        K = self.stiffness_value * x**3 * (x * (6.0 * x - 15.0) + 10.0)
+        if ratio <= 0.0 or ratio >= 1.0:
+            K_prime = 0.0
+        else:
+            K_prime = self.stiffness_value / self.transition * 30.0 * ratio**2 * (ratio - 1.0) ** 2
+        return K, K_prime, K * delta + 0.0
 
     def stiffness_derivative(self, delta):
         if isinstance(delta, (float, int)):

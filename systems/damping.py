@@ -107,6 +107,16 @@ class _Branch:
             return c1 + 2.0 * s * c2
         return 2.0 * c2
 
+    def evaluate_all_scalar(self, w):
+        """(h, dh/dw, d2h/dw2) at one speed w >= 0, from one search for its piece."""
+        index = 0
+        last = len(self._joint_list) - 1
+        while index < last and w >= self._joint_list[index + 1]:
+            index += 1
+        c0, c1, c2 = self._coefficient_list[index]
+        s = w - self._joint_list[index]
+        return c0 + s * (c1 + s * c2), c1 + 2.0 * s * c2, 2.0 * c2
+
 
 class DampingFunction:
     """h(v), a penetration (m) that makes the contact force oppose the environment's velocity v = z2.
@@ -199,6 +209,18 @@ class DampingFunction:
         """h(v), in m."""
         return self._evaluate(v, 0)
 
+    def value_and_derivatives(self, v):
+        """(h, dh/dv, d2h/dv2) at one velocity v (a float), from one search for its piece: what
+        :meth:`value`, :meth:`derivative` and :meth:`second_derivative` give, together."""
+        v = float(v)
+        if v > 0:
+            if self._release is None:
+                return 0.0, 0.0, 0.0
+            h, h_prime, h_second = self._release.evaluate_all_scalar(v)
+            return -h, -h_prime, -h_second
+        h, h_prime, h_second = self._push.evaluate_all_scalar(-v)
+        return h, -h_prime, h_second
+
     def derivative(self, v):
         """dh/dv, in s."""
         return self._evaluate(v, 1)
@@ -248,6 +270,9 @@ class NoDamping:
 
     derivative = value
     second_derivative = value
+
+    def value_and_derivatives(self, v):
+        return 0.0, 0.0, 0.0
 
     def __repr__(self):
         return f"NoDamping(max_force={self.max_force})"

@@ -150,3 +150,12 @@ def test_a_law_without_a_symbolic_form_is_evaluated_in_python():
 
     assert Cubic().symbolic_force(0.001) is None
     assert isinstance(contact_force_system(Cubic()), ContactForce)
+
+
+@pytest.mark.parametrize("model", MODELS, ids=repr)
+def test_scalar_terms_are_the_stiffness_its_derivative_and_the_force(model):
+    for delta in DELTA[::50]:
+        delta = float(delta)
+        assert model.scalar_terms(delta) == (model.stiffness(delta),
+                                             model.stiffness_derivative(delta),
+                                             model.force(delta))

@@ -86,3 +86,13 @@ def test_two_sided_is_linear_through_zero_and_limits_the_release():
         DampingFunction(KC, release_force=10.0)
     with pytest.raises(ValueError, match="release side"):
         DampingFunction(KC, two_sided=True, release_force=1.0, saturation_blend=0.02)
+
+
+@pytest.mark.parametrize("two_sided", [False, True])
+def test_value_and_derivatives_at_once_equal_the_three_calls(two_sided):
+    from systems.damping import NoDamping
+    h = DampingFunction(KC, two_sided=two_sided)
+    for v in np.linspace(-0.5, 0.5, 1001):
+        v = float(v)
+        assert h.value_and_derivatives(v) == (h.value(v), h.derivative(v), h.second_derivative(v))
+    assert NoDamping().value_and_derivatives(-0.1) == (0.0, 0.0, 0.0)
