@@ -100,9 +100,12 @@ class RenderedMeasurementConfig(PositionMeasurementConfig):
         camera = add_camera(builder, scene_graph, camera_config,
                             seed=stream_seed(scenario.seed, "image_noise"))
         tracker_pose = faults.tracker_camera_pose(camera_config.X_WC())
+        # Behind the background camera the tracking is deferred to the next capture's publish
+        # phase, where it runs while the worker renders that capture (the same measurements).
         tracker = builder.AddNamedSystem("edge_tracker", EdgeTrackerSystem(
             make_tracker(camera_config, box_size=scenario.environment.box_size, X_WC=tracker_pose),
-            period=period, offset=phase + self.tracking_offset))
+            period=period, offset=phase + self.tracking_offset,
+            deferred=camera_config.rendering == "background", capture_offset=phase))
         builder.Connect(camera.get_color_image_output_port(),
                         tracker.get_color_image_input_port())
         builder.Connect(tracking_prior(scenario, observer),

@@ -226,6 +226,10 @@ class BackgroundColorCamera(LeafSystem):
         # [capture time, poses].
         self._capture_index = self.DeclareDiscreteState(np.full(1 + 12 * count, np.nan))
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._capture)
+        # Publish events run before the discrete updates of the same instant: the render of a
+        # capture starts there, so that it goes on while the instant's other work (a deferred
+        # tracking of the previous frame, the other updates) runs. The capture itself finds it.
+        self.DeclarePeriodicPublishEvent(period, offset, self._start_render)
         state = {self.xd_ticket()}
         self._color_image = self.DeclareAbstractOutputPort(
             "color_image", lambda: AbstractValue.Make(ImageRgba8U()),
@@ -315,7 +319,18 @@ class BackgroundColorCamera(LeafSystem):
                 self._frames.popitem(last=False)
         return frame
 
+    def _start_render(self, context):
+        self._frame(self._capture_row(context))
+
     def _capture(self, context, discrete_state):
+        capture = self._capture_row(context)
+        discrete_state.get_mutable_vector(self._capture_index).SetFromVector(capture)
+        if self._recorded is not None:
+            self._recorded.append(capture)
+        self._frame(capture)
+
+    def _capture_row(self, context):
+        """[time, poses] of the perception geometry at the context's instant."""
         query_object = self._query_object.Eval(context)
         inspector = query_object.inspector()
         if (not inspector.geometry_version().IsSameAs(self._scene.version, Role.kPerception)
@@ -323,13 +338,9 @@ class BackgroundColorCamera(LeafSystem):
             raise RuntimeError(
                 "BackgroundColorCamera: the scene's perception geometry changed after the camera "
                 "was made (it renders a copy made then); make the camera after the scene")
-        capture = np.concatenate([[context.get_time()]] + [
+        return np.concatenate([[context.get_time()]] + [
             query_object.GetPoseInWorld(geometry_id).GetAsMatrix34().reshape(-1)
             for geometry_id in self._scene.geometry_ids])
-        discrete_state.get_mutable_vector(self._capture_index).SetFromVector(capture)
-        if self._recorded is not None:
-            self._recorded.append(capture)
-        self._frame(capture)
 
     def _calc_image(self, context, output, noisy):
         capture = context.get_discrete_state(self._capture_index).get_value()

@@ -24,6 +24,10 @@ __all__ = ["BoxEdgeTracker", "EdgeTrackerSystem", "GaussianImageNoise", "ImageNo
            "TrackResult", "draw_tracking"]
 
 
+# What the outputs show before the first tracking: an invalid measurement.
+_NO_RESULT = np.concatenate([np.zeros(3), np.eye(3).reshape(-1), [0.0, 0.0]])
+
+
 class EdgeTrackerSystem(LeafSystem):
     """Runs a BoxEdgeTracker on the camera frame once per capture and holds the result.
 
@@ -50,6 +54,15 @@ class EdgeTrackerSystem(LeafSystem):
     stored position is the tracker's last iterate (or the prediction) and the
     covariance is the identity; consumers must check ``measurement_valid``.
 
+    ``deferred=True`` keeps the contract's values but moves the work: the
+    update at ``offset + k * period`` stores only the prediction, and the frame
+    then shown is tracked when an output is first evaluated, at the latest by a
+    publish event at the next capture, ``capture_offset + (k + 1) * period``
+    (publish events run before that instant's discrete updates, so the camera
+    still shows the frame). With a camera that renders in the background and
+    starts each frame's render in that same publish phase, the tracking of one
+    frame then runs while the next one renders.
+
     .. pydrake_system::
 
         name: EdgeTrackerSystem
@@ -63,7 +76,7 @@ class EdgeTrackerSystem(LeafSystem):
         - num_edges
     """
 
-    def __init__(self, tracker, period=0.04, offset=0.002):
+    def __init__(self, tracker, period=0.04, offset=0.002, deferred=False, capture_offset=0.0):
         super().__init__()
         if not isinstance(tracker, BoxEdgeTracker):
             raise ValueError("tracker must be a BoxEdgeTracker")
@@ -71,30 +84,41 @@ class EdgeTrackerSystem(LeafSystem):
             raise ValueError("period must be positive")
         if not (np.isfinite(offset) and offset >= 0.0):
             raise ValueError("offset must be >= 0")
+        if not (np.isfinite(capture_offset) and 0.0 <= capture_offset <= offset):
+            raise ValueError("capture_offset must be in [0, offset]")
         self._tracker = tracker
+        self._deferred = bool(deferred)
         self._image_port = self.DeclareAbstractInputPort(
             "color_image", AbstractValue.Make(ImageRgba8U()))
         self._prediction_port = self.DeclareVectorInputPort("predicted_position", 3)
-        # State: position (3), covariance (9), valid (1), num_edges (1).
-        initial = np.concatenate([np.zeros(3), np.eye(3).reshape(-1), [0.0, 0.0]])
-        self._state_index = self.DeclareDiscreteState(initial)
-        self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
+        if self._deferred:
+            # State: the prediction (3), the update time, 1 once an update has run.
+            self._state_index = self.DeclareDiscreteState(np.zeros(5))
+            self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._store_prediction)
+            self.DeclarePeriodicPublishEvent(period, capture_offset, self._track_by_deadline)
+            self._deferred_result = (None, None)
+            result = self._deferred_track
+        else:
+            # State: position (3), covariance (9), valid (1), num_edges (1).
+            self._state_index = self.DeclareDiscreteState(_NO_RESULT)
+            self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
+            result = self._state
         state = {self.xd_ticket()}
         self._position_port = self.DeclareVectorOutputPort(
             "position_measurement", 3,
-            lambda context, out: out.SetFromVector(self._state(context)[0:3]),
+            lambda context, out: out.SetFromVector(result(context)[0:3]),
             prerequisites_of_calc=state)
         self._covariance_port = self.DeclareVectorOutputPort(
             "measurement_covariance", 9,
-            lambda context, out: out.SetFromVector(self._state(context)[3:12]),
+            lambda context, out: out.SetFromVector(result(context)[3:12]),
             prerequisites_of_calc=state)
         self._valid_port = self.DeclareVectorOutputPort(
             "measurement_valid", 1,
-            lambda context, out: out.SetFromVector(self._state(context)[12:13]),
+            lambda context, out: out.SetFromVector(result(context)[12:13]),
             prerequisites_of_calc=state)
         self._num_edges_port = self.DeclareVectorOutputPort(
             "num_edges", 1,
-            lambda context, out: out.SetFromVector(self._state(context)[13:14]),
+            lambda context, out: out.SetFromVector(result(context)[13:14]),
             prerequisites_of_calc=state)
 
     def tracker(self):
@@ -103,17 +127,40 @@ class EdgeTrackerSystem(LeafSystem):
     def _state(self, context):
         return context.get_discrete_state(self._state_index).get_value()
 
-    def _update(self, context, discrete_state):
-        image = self._image_port.Eval(context)
-        prediction = self._prediction_port.Eval(context)
+    def _track(self, image, prediction):
+        """[position (3), covariance (9), valid, num_edges] of ``image`` tracked from
+        ``prediction``."""
         if image.width() != self._tracker.width or image.height() != self._tracker.height:
             result = TrackResult(position=np.array(prediction), covariance=np.eye(3),
                                  valid=False, num_edges=0, reason="no frame")
         else:
             result = self._tracker.track(image.data, prediction)
-        discrete_state.get_mutable_vector(self._state_index).SetFromVector(np.concatenate([
+        return np.concatenate([
             result.position, np.asarray(result.covariance).reshape(-1),
-            [1.0 if result.valid else 0.0, float(result.num_edges)]]))
+            [1.0 if result.valid else 0.0, float(result.num_edges)]])
+
+    def _update(self, context, discrete_state):
+        discrete_state.get_mutable_vector(self._state_index).SetFromVector(self._track(
+            self._image_port.Eval(context), self._prediction_port.Eval(context)))
+
+    def _store_prediction(self, context, discrete_state):
+        discrete_state.get_mutable_vector(self._state_index).SetFromVector(np.concatenate([
+            self._prediction_port.Eval(context), [context.get_time(), 1.0]]))
+
+    def _deferred_track(self, context):
+        # The stored update (prediction and time) is the key: the frame is tracked once, while
+        # the camera still shows the frame of that update (see the class docstring).
+        state = self._state(context)
+        key = state.tobytes()
+        cached_key, cached = self._deferred_result
+        if key != cached_key:
+            cached = (self._track(self._image_port.Eval(context), state[:3]) if state[4] > 0.5
+                      else _NO_RESULT)
+            self._deferred_result = (key, cached)
+        return cached
+
+    def _track_by_deadline(self, context):
+        self._deferred_track(context)
 
     def get_color_image_input_port(self):
         return self._image_port

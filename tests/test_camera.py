@@ -165,7 +165,7 @@ def test_rendered_frame_is_tracked_with_the_rendering_intrinsics():
     assert np.linalg.norm(naive.track(frame, truth).position - truth) > 0.8e-3
 
 
-def _tracked_moving_box(config, speed, offset):
+def _tracked_moving_box(config, speed, offset, deferred=False):
     """A box moving at ``speed`` from z1 = 12 mm, its camera, and an EdgeTrackerSystem running
     ``offset`` after each capture from a prediction 7.7 mm off the truth; returns (simulator,
     tracker system, camera)."""
@@ -177,7 +177,7 @@ def _tracked_moving_box(config, speed, offset):
     prediction = builder.AddSystem(TrajectorySource(
         PiecewisePolynomial.FirstOrderHold(times, positions)))
     tracker_system = builder.AddSystem(EdgeTrackerSystem(make_tracker(config), period=0.04,
-                                                         offset=offset))
+                                                         offset=offset, deferred=deferred))
     builder.Connect(camera.get_color_image_output_port(),
                     tracker_system.get_color_image_input_port())
     builder.Connect(prediction.get_output_port(),
@@ -351,6 +351,43 @@ def test_background_camera_tracked_late_measures_the_capture():
         measured = tracker_system.get_position_measurement_output_port().Eval(tracker_context)
         truth = NOMINAL + NORMAL * (0.012 + speed * 0.04 * (k - 1))
         assert np.linalg.norm(measured - truth) < 0.3e-3
+
+
+def test_a_deferred_tracker_holds_the_same_measurements_and_tracks_while_the_next_frame_renders():
+    """deferred=True: the same held measurements as the tracker that tracks at its update, at
+    every 4 ms sample; each frame is tracked in the publish phase of the next capture, after the
+    background camera has started that capture's render, and once."""
+    config = CameraConfig(noise_sigma=8.0, seed=2)
+    runs = {}
+    for deferred in (False, True):
+        simulator, tracker_system, camera = _tracked_moving_box(config, -0.25, offset=0.038,
+                                                                deferred=deferred)
+        tracker = tracker_system.tracker()
+        events = []
+        track = tracker.track
+        tracker.track = lambda image, prediction, track=track, events=events: (
+            events.append(("track", len(camera.sensor._frames))), track(image, prediction))[1]
+        context = simulator.get_mutable_context()
+        tracker_context = tracker_system.GetMyContextFromRoot(context)
+        samples = []
+        # Read 1 ms after each 4 ms instant: the simulator handles an instant's events when it
+        # moves past it.
+        for t in np.arange(0.001, 0.2, 0.004):
+            simulator.AdvanceTo(t)
+            samples.append(np.concatenate([
+                tracker_system.get_position_measurement_output_port().Eval(tracker_context),
+                tracker_system.get_measurement_covariance_output_port().Eval(tracker_context),
+                tracker_system.get_measurement_valid_output_port().Eval(tracker_context)]))
+        runs[deferred] = (np.array(samples), events)
+        camera.sensor.close()
+    np.testing.assert_array_equal(runs[True][0], runs[False][0])
+    assert runs[True][0][:, 12].sum() > 30                    # valid measurements held
+    # One tracking a frame; the deferred one sees the next capture's render already asked for.
+    assert len(runs[True][1]) == len(runs[False][1]) == 4
+    assert [frames for _, frames in runs[True][1]] == [2, 3, 4, 4]
+    with pytest.raises(ValueError, match="capture_offset"):
+        EdgeTrackerSystem(make_tracker(config), period=0.04, offset=0.01, deferred=True,
+                          capture_offset=0.02)
 
 
 def test_background_camera_rejects_bad_arguments():
