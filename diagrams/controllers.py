@@ -19,6 +19,7 @@ from diagrams.variants import new_registry
 from systems.backstepping import (FullStateParameters, HoverLaw, HoverParameters,
                                   SwitchedDampingParameters)
 from systems.controller import (FullStateBacksteppingController, HoverController,
+                                SymbolicFullStateController,
                                 SwitchedDampingController)
 from systems.damping import NoDamping, damping_function_for
 from systems.impedance import ImpedanceController, ImpedanceParameters
@@ -146,10 +147,13 @@ class FullStateControllerConfig(FullStateParameters, ControllerConfig):
         m = scenario.model
         model_contact = scenario.model.contact.build()
         damping_function = _damping_for(scenario, model_contact, 0.0)
-        controller = builder.AddNamedSystem("controller", FullStateBacksteppingController(
+        python = FullStateBacksteppingController(
             m.mass, m.stiffness, m.damping, model_contact, damping_function, k3=self.k3,
             k4=self.k4, p3=self.p3, p4=self.p4, start_time=self.start_time,
-            hover=self.hover_law()))
+            hover=self.hover_law())
+        # The continuous law runs at every integrator stage: in C++ where it has a symbolic form.
+        controller = builder.AddNamedSystem(
+            "controller", SymbolicFullStateController.from_controller(python) or python)
         # Section III-A assumes the full state is measured.
         builder.Connect(signals.environment_state, controller.get_environment_state_input_port())
         builder.Connect(signals.tool_state, controller.get_tool_state_input_port())

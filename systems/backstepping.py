@@ -197,10 +197,17 @@ class BacksteppingLaw(_DesignParameters):
     def terms(self, z) -> BacksteppingTerms:
         z1, z2, z3, z4 = float(z[0]), float(z[1]), float(z[2]), float(z[3])
         delta = z3 - z1
-        K, K_prime, force = _contact_terms(self.contact_model, delta)
+        return self._terms_from((z1, z2, z3, z4), delta,
+                                _contact_terms(self.contact_model, delta),
+                                _damping_terms(self.damping_function, z2))
+
+    def _terms_from(self, z, delta, contact_terms, damping_terms):
+        # Plain arithmetic: floats here, or symbolic expressions for symbolic_control.
+        z1, z2, z3, z4 = z
+        K, K_prime, force = contact_terms
+        h, h_prime, h_second = damping_terms
         # environment_acceleration, with the force computed with K.
         f2 = (-self.stiffness * z1 - self.damping * z2 + force) / self.mass
-        h, h_prime, h_second = _damping_terms(self.damping_function, z2)
         alpha1 = z1 + h
         alpha1_dot = z2 + h_prime * f2
         eps3 = z3 - alpha1
@@ -221,7 +228,21 @@ class BacksteppingLaw(_DesignParameters):
 
     def control(self, z):
         """u of Eq. (30): d eps4/dt = u - alpha1'' + k3 eps3' + d(K z2)/dt / p3 = -k4 eps4."""
-        t = self.terms(z)
+        return self._control_from(z, self.terms(z))
+
+    def symbolic_control(self, z):
+        """u of :meth:`control` as a Drake symbolic expression of z = [z1, z2, z3, z4] (symbolic
+        Variables), the same formulas, for a law evaluated in C++; None when the contact model or
+        the damping function has no symbolic form (``symbolic_terms``)."""
+        delta = z[2] - z[0]
+        contact_terms = getattr(self.contact_model, "symbolic_terms", lambda _: None)(delta)
+        damping_terms = getattr(self.damping_function, "symbolic_terms", lambda _: None)(z[1])
+        if contact_terms is None or damping_terms is None:
+            return None
+        z = tuple(z)
+        return self._control_from(z, self._terms_from(z, delta, contact_terms, damping_terms))
+
+    def _control_from(self, z, t: BacksteppingTerms):
         stiffness_rate = t.K_prime * self.delta_rate(z, t)
         force_term_rate = (stiffness_rate * z[1] + t.K * t.f2) / self.p3
         return (-self.k4 * t.eps4 + self.alpha1_second_derivative(z, t)

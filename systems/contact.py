@@ -60,11 +60,18 @@ class ContactModel:
         number is needed (the damping function's slope): the spring's stiffness."""
         raise NotImplementedError
 
-    def symbolic_force(self, delta):
-        """Psi(delta) as a Drake symbolic expression of the Variable ``delta``, so that
-        :func:`contact_force_system` can evaluate the law in C++; None (the default) when the
-        law has no such form (then the Python :class:`ContactForce` evaluates it)."""
+    def symbolic_terms(self, delta):
+        """(K, K', Psi) as Drake symbolic expressions of ``delta`` (a symbolic Variable or
+        Expression), the same formulas as :meth:`scalar_terms`, so that the law can be evaluated
+        in C++; None (the default) when the law has no such form."""
         return None
+
+    def symbolic_force(self, delta):
+        """Psi(delta) as a symbolic expression (see :meth:`symbolic_terms`), or None; with it,
+        :func:`contact_force_system` evaluates the law in C++, without it the Python
+        :class:`ContactForce` does."""
+        terms = self.symbolic_terms(delta)
+        return None if terms is None else terms[2]
 
 
 class LinearContact(ContactModel):
@@ -90,6 +97,11 @@ class LinearContact(ContactModel):
 
     def reference_stiffness(self):
         return self.stiffness_value
+
+    def symbolic_terms(self, delta):
+        touching = delta > 0.0
+        return (if_then_else(touching, self.stiffness_value, 0.0), 0.0 * delta,
+                if_then_else(touching, self.stiffness_value * delta, 0.0))
 
     def __repr__(self):
         return f"LinearContact(stiffness={self.stiffness_value})"
@@ -197,10 +209,14 @@ class SmoothLinearContact(ContactModel):
     def reference_stiffness(self):
         return self.stiffness_value
 
-    def symbolic_force(self, delta):
-        x = symbolic_min(symbolic_max(delta / self.transition, 0.0), 1.0)
-        stiffness = self.stiffness_value * x**3 * (x * (6.0 * x - 15.0) + 10.0)
-        return if_then_else(delta > 0.0, stiffness * delta, 0.0)
+    def symbolic_terms(self, delta):
+        ratio = delta / self.transition
+        x = symbolic_min(symbolic_max(ratio, 0.0), 1.0)
+        K = self.stiffness_value * x**3 * (x * (6.0 * x - 15.0) + 10.0)
+        K_prime = if_then_else(
+            ratio > 0.0, if_then_else(ratio < 1.0, self.stiffness_value / self.transition * 30.0
+                                      * ratio**2 * (ratio - 1.0) ** 2, 0.0), 0.0)
+        return K, K_prime, if_then_else(delta > 0.0, K * delta, 0.0)
 
     def __repr__(self):
         return f"SmoothLinearContact(stiffness={self.stiffness_value}, transition={self.transition})"
@@ -252,10 +268,18 @@ class HertzContact(ContactModel):
         """The secant stiffness Psi(delta) / delta at 1 mm of penetration."""
         return self.coefficient * self.REFERENCE_PENETRATION ** (self.exponent - 1.0)
 
-    def symbolic_force(self, delta):
-        penetration = symbolic_max(delta, 0.0)
-        return if_then_else(delta > 0.0,
-                            self.coefficient * symbolic_pow(penetration, self.exponent), 0.0)
+    def symbolic_terms(self, delta):
+        # As the scalar formulas: K = c delta^(e - 1), K' = c (e - 1) delta^(e - 2), Psi = K delta.
+        touching = delta > 0.0
+        penetration = symbolic_max(delta, 1e-300)
+        K = if_then_else(touching, self.coefficient * symbolic_pow(penetration, self.exponent - 1.0),
+                         0.0)
+        if self.exponent == 1.0:
+            K_prime = 0.0 * delta
+        else:
+            K_prime = if_then_else(touching, self.coefficient * (self.exponent - 1.0)
+                                   * symbolic_pow(penetration, self.exponent - 2.0), 0.0)
+        return K, K_prime, if_then_else(touching, K * delta, 0.0)
 
     def __repr__(self):
         return f"HertzContact(coefficient={self.coefficient}, exponent={self.exponent})"

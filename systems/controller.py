@@ -4,12 +4,15 @@ switched force/vision law of Section IV-B (Eqs. 55-56), and the hover law alone.
 """
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.symbolic import MakeVectorVariable, Variable, if_then_else
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Multiplexer
 
 from systems.backstepping import (BacksteppingGains, BacksteppingLaw, BacksteppingTerms,
                                   FullStateParameters, HoverLaw, HoverParameters,
                                   SwitchedDampingLaw, SwitchedDampingParameters, _start_time)
 from systems.parameters import require_positive
+from systems.symbolic import symbolic_function
 
 __all__ = ["BacksteppingGains", "BacksteppingLaw", "BacksteppingTerms", "FullStateParameters",
            "HoverLaw", "HoverParameters", "SwitchedDampingLaw", "SwitchedDampingParameters",
@@ -75,6 +78,65 @@ class FullStateBacksteppingController(LeafSystem):
             return
         z1, z2 = self._environment_state.Eval(context).tolist()
         output.SetAtIndex(0, self.law.control((z1, z2, z3, z4)))
+
+
+class SymbolicFullStateController(Diagram):
+    """:class:`FullStateBacksteppingController`'s law (Eq. 30, and the hover law before
+    ``start_time``) evaluated in C++: the law's own formulas taken once as a symbolic expression
+    of [z1, z2, z3, z4] and time (:meth:`BacksteppingLaw.symbolic_control`) in a
+    SymbolicVectorSystem. The same ports; ``lyapunov(z)`` as the Python controller's. Build it
+    with :meth:`from_controller` (None when the law has no symbolic form).
+
+    .. pydrake_system::
+
+        name: SymbolicFullStateController
+        input_ports:
+        - environment_state
+        - tool_state
+        output_ports:
+        - tool_acceleration
+    """
+
+    def __init__(self, controller, u_law, z, time):
+        super().__init__()
+        self.law = controller.law
+        self.start_time = controller.start_time
+        self.hover = controller.hover
+        hover = self.hover.control(z[2], z[3])
+        u = u_law if self.start_time <= 0.0 else if_then_else(time < self.start_time, hover, u_law)
+        builder = DiagramBuilder()
+        states = builder.AddNamedSystem("states", Multiplexer([2, 2]))
+        law = builder.AddNamedSystem("law", symbolic_function(z, [u], time=time))
+        builder.Connect(states.get_output_port(), law.get_input_port())
+        builder.ExportInput(states.get_input_port(0), "environment_state")
+        builder.ExportInput(states.get_input_port(1), "tool_state")
+        builder.ExportOutput(law.get_output_port(), "tool_acceleration")
+        builder.BuildInto(self)
+
+    @classmethod
+    def from_controller(cls, controller: "FullStateBacksteppingController"):
+        z = MakeVectorVariable(4, "z")
+        u = controller.law.symbolic_control(z)
+        if u is None:
+            return None
+        return cls(controller, u, z, Variable("t"))
+
+    @property
+    def p4(self):
+        return self.law.p4
+
+    def lyapunov(self, z):
+        """V3 at z = [z1, z2, z3, z4]."""
+        return self.law.lyapunov(np.asarray(z, dtype=float))
+
+    def get_environment_state_input_port(self):
+        return self.GetInputPort("environment_state")
+
+    def get_tool_state_input_port(self):
+        return self.GetInputPort("tool_state")
+
+    def get_tool_acceleration_output_port(self):
+        return self.GetOutputPort("tool_acceleration")
 
 
 class SampledController(LeafSystem):

@@ -4,6 +4,7 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
+from pydrake.symbolic import if_then_else
 
 from systems.parameters import (ParameterError, require_non_negative, require_optional_positive,
                                 require_positive)
@@ -107,6 +108,22 @@ class _Branch:
             return c1 + 2.0 * s * c2
         return 2.0 * c2
 
+    def symbolic_all(self, w):
+        """(h, dh/dw, d2h/dw2) as symbolic expressions of ``w`` (the pieces of
+        :meth:`evaluate_scalar` chosen by nested if-then-else on the same joints)."""
+        pieces = []
+        for joint, (c0, c1, c2) in zip(self._joint_list, self._coefficient_list):
+            s = w - joint
+            pieces.append((c0 + s * (c1 + s * c2), c1 + 2.0 * s * c2, 2.0 * c2 + 0.0 * w))
+        h, h_prime, h_second = pieces[-1]
+        for index in range(len(pieces) - 2, -1, -1):
+            beyond = w >= self._joint_list[index + 1]
+            value, slope, curvature = pieces[index]
+            h = if_then_else(beyond, h, value)
+            h_prime = if_then_else(beyond, h_prime, slope)
+            h_second = if_then_else(beyond, h_second, curvature)
+        return h, h_prime, h_second
+
     def evaluate_all_scalar(self, w):
         """(h, dh/dw, d2h/dw2) at one speed w >= 0, from one search for its piece."""
         index = 0
@@ -209,6 +226,18 @@ class DampingFunction:
         """h(v), in m."""
         return self._evaluate(v, 0)
 
+    def symbolic_terms(self, v):
+        """(h, dh/dv, d2h/dv2) as Drake symbolic expressions of ``v`` (a symbolic Variable or
+        Expression): the formulas of :meth:`value_and_derivatives`, for a law evaluated in C++."""
+        push = self._push.symbolic_all(-v)
+        push = (push[0], -push[1], push[2])
+        if self._release is None:
+            release = (0.0 * v, 0.0 * v, 0.0 * v)
+        else:
+            release = tuple(-term for term in self._release.symbolic_all(v))
+        moving_away = v > 0.0
+        return tuple(if_then_else(moving_away, r, p) for r, p in zip(release, push))
+
     def value_and_derivatives(self, v):
         """(h, dh/dv, d2h/dv2) at one velocity v (a float), from one search for its piece: what
         :meth:`value`, :meth:`derivative` and :meth:`second_derivative` give, together."""
@@ -273,6 +302,9 @@ class NoDamping:
 
     def value_and_derivatives(self, v):
         return 0.0, 0.0, 0.0
+
+    def symbolic_terms(self, v):
+        return 0.0 * v, 0.0 * v, 0.0 * v
 
     def __repr__(self):
         return f"NoDamping(max_force={self.max_force})"

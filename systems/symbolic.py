@@ -5,11 +5,12 @@ from pydrake.symbolic import MakeVectorVariable
 from pydrake.systems.primitives import SymbolicVectorSystem
 
 
-def symbolic_function(inputs, outputs):
-    """y = f(u) as a SymbolicVectorSystem (one input port u = ``inputs``, one output port y =
-    ``outputs``, direct feedthrough). Drake 1.51's SymbolicVectorSystem demands dynamics when a
-    Diagram asks for its derivatives, so it carries one constant continuous state (derivative 0,
-    no integration error) that the outputs do not read."""
+def symbolic_function(inputs, outputs, time=None):
+    """y = f(u) (or f(t, u) with ``time`` the Variable of t in ``outputs``) as a
+    SymbolicVectorSystem (one input port u = ``inputs``, one output port y = ``outputs``, direct
+    feedthrough). Drake 1.51's SymbolicVectorSystem demands dynamics when a Diagram asks for its
+    derivatives, so it carries one constant continuous state (derivative 0, no integration error)
+    that the outputs do not read."""
     (unused,) = MakeVectorVariable(1, "unused")
     return SymbolicVectorSystem(state=[unused], dynamics=[0.0 * unused], input=inputs,
-                                output=outputs, time=None)
+                                output=outputs, time=time)

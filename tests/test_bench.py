@@ -20,8 +20,10 @@ def test_bench_splits_a_run_without_a_camera_by_stage(capsys):
     text = capsys.readouterr().out
     wall = float(re.search(r"wall ([0-9.]+) s, ([0-9.]+)x real time", text).group(1))
     stages = _stages(text)
-    # The full-state law is Python on the main thread; no camera, so no frames to wait for.
-    assert stages["controller"] > 0.0
+    # The full-state law and the contact run in C++ (no Python stage of theirs); no camera, so
+    # no frames to wait for.
+    assert "controller" not in stages and "contact and sensors" not in stages
+    assert stages["Drake C++: integration, plant, events, logging"] > 0.0
     assert "waiting for frames" not in stages and "image noise" not in stages
     assert sum(stages.values()) == pytest.approx(wall, rel=0.05, abs=0.01)
     assert "render floor" not in text and "edge tracker" not in text

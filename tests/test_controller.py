@@ -104,3 +104,49 @@ def test_hover_law_before_start_time():
     context.SetTime(2.0)
     assert controller.get_tool_acceleration_output_port().Eval(context)[0] == pytest.approx(
         controller.law.control([0.01, 0.0, -0.04, 0.1]))
+
+
+@pytest.mark.parametrize("contact", [SmoothLinearContact(10000.0, 0.0005), HertzContact(3e6, 1.5),
+                                     LinearContact(1e4)], ids=repr)
+@pytest.mark.parametrize("two_sided", [False, True])
+def test_the_law_in_cpp_is_the_python_controller(contact, two_sided):
+    """SymbolicFullStateController evaluates the law's own formulas in C++: the Python
+    controller's output at random states, before start_time (hover) and after, to rounding."""
+    from systems.controller import SymbolicFullStateController
+    hover = HoverLaw(position=-0.05, stiffness=400.0, damping=40.0)
+    python = FullStateBacksteppingController(
+        10.0, 2000.0, 3.0, contact, DampingFunction(10000.0, two_sided=two_sided),
+        start_time=1.0, hover=hover)
+    cpp = SymbolicFullStateController.from_controller(python)
+    contexts = python.CreateDefaultContext(), cpp.CreateDefaultContext()
+    for z in random_states(np.random.default_rng(4), 300):
+        for time in (0.5, 1.0, 1.5):
+            values = []
+            for system, context in zip((python, cpp), contexts):
+                context.SetTime(time)
+                system.get_environment_state_input_port().FixValue(context, z[:2])
+                system.get_tool_state_input_port().FixValue(context, z[2:])
+                values.append(system.get_tool_acceleration_output_port().Eval(context)[0])
+            assert values[1] == pytest.approx(values[0], rel=1e-12, abs=1e-9)
+    assert cpp.lyapunov(z) == python.lyapunov(z)
+
+
+def test_a_law_without_a_symbolic_form_stays_in_python():
+    from systems.controller import SymbolicFullStateController
+
+    class PythonOnly:
+        """A damping function with the three scalar methods only."""
+        max_force = 35.0
+
+        def value(self, v):
+            return 0.0
+
+        derivative = second_derivative = value
+
+    controller = FullStateBacksteppingController(10.0, 2000.0, 3.0, LinearContact(1e4),
+                                                 PythonOnly())
+    assert SymbolicFullStateController.from_controller(controller) is None
+    # Its three scalar methods serve the Python law: the same u as NoDamping's at-once terms.
+    from systems.damping import NoDamping
+    for z in random_states(np.random.default_rng(5), 20):
+        assert controller.law.control(z) == make_law(LinearContact(1e4), NoDamping()).control(z)

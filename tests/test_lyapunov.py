@@ -64,16 +64,13 @@ class PrintedEquation27(BacksteppingLaw):
         return t.eps3_dot
 
 
-def test_a_wrong_derivative_is_caught():
+def test_a_wrong_derivative_is_caught(monkeypatch):
+    """The law with the printed Eq. (27), built into the diagram (whose controller evaluates
+    the law's formulas, in C++ where they have a symbolic form), raises V3."""
+    monkeypatch.setattr(BacksteppingLaw, "delta_rate", PrintedEquation27.delta_rate)
     built = build_diagram(load_scenario("ideal", {"simulation.duration": 0.8}))
-    correct = built.controller.system.law
-    wrong = PrintedEquation27(correct.mass, correct.stiffness, correct.damping,
-                              correct.contact_model, correct.damping_function,
-                              correct.k3, correct.k4, correct.p3, correct.p4)
-    built.controller.system.law = wrong
     worst = 0.0
     for z in random_initial_conditions(seed=11, count=6):
         values = run(built, z, 0.8).extra["lyapunov"]
         worst = max(worst, largest_increase(values) / values[0])
-    built.controller.system.law = correct
     assert worst > 100 * TOLERANCE
