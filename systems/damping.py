@@ -95,22 +95,9 @@ class _Branch:
             return c[..., 1] + 2 * s * c[..., 2]
         return 2 * c[..., 2]
 
-    def evaluate_scalar(self, w, order):
-        index = 0
-        last = len(self._joint_list) - 1
-        while index < last and w >= self._joint_list[index + 1]:
-            index += 1
-        c0, c1, c2 = self._coefficient_list[index]
-        s = w - self._joint_list[index]
-        if order == 0:
-            return c0 + s * (c1 + s * c2)
-        if order == 1:
-            return c1 + 2.0 * s * c2
-        return 2.0 * c2
-
     def symbolic_all(self, w):
         """(h, dh/dw, d2h/dw2) as symbolic expressions of ``w`` (the pieces of
-        :meth:`evaluate_scalar` chosen by nested if-then-else on the same joints)."""
+        :meth:`evaluate_all_scalar` chosen by nested if-then-else on the same joints)."""
         pieces = []
         for joint, (c0, c1, c2) in zip(self._joint_list, self._coefficient_list):
             s = w - joint
@@ -201,19 +188,9 @@ class DampingFunction:
             joints = np.concatenate([joints, self._release.joints])
         return np.unique(joints)
 
-    def _evaluate_scalar(self, v, order):
-        if v > 0:
-            if self._release is None:
-                return 0.0
-            # h(v) = -h_r(v) for v > 0: every derivative changes sign too.
-            return -self._release.evaluate_scalar(v, order)
-        value = self._push.evaluate_scalar(-v, order)
-        # d/dv = -d/dw on the push side (v = -w).
-        return -value if order == 1 else value
-
     def _evaluate(self, v, order):
         if isinstance(v, (float, int)):
-            return self._evaluate_scalar(float(v), order)
+            return self.value_and_derivatives(v)[order]
         v = np.asarray(v, dtype=float)
         push = self._push.evaluate(np.maximum(-v, 0.0), order) * (-1.0 if order == 1 else 1.0)
         if self._release is None:
@@ -245,8 +222,10 @@ class DampingFunction:
         if v > 0:
             if self._release is None:
                 return 0.0, 0.0, 0.0
+            # h(v) = -h_r(v) for v > 0: every derivative changes sign too.
             h, h_prime, h_second = self._release.evaluate_all_scalar(v)
             return -h, -h_prime, -h_second
+        # d/dv = -d/dw on the push side (v = -w).
         h, h_prime, h_second = self._push.evaluate_all_scalar(-v)
         return h, -h_prime, h_second
 
