@@ -29,7 +29,7 @@ from systems.arm import (
     ToolNormalState,
     wrap_angle,
 )
-from systems.arm import _planar_chain_expressions
+from systems.arm_loop import _planar_chain_expressions
 from systems.arm_task import _solve3
 
 NORMAL = np.array([0.0, 0.0, -1.0])
