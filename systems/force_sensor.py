@@ -7,6 +7,12 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Leaf
 from pydrake.systems.primitives import PassThrough, ZeroOrderHold
 
 
+def _sampling_period(period):
+    if not np.isfinite(period) or period <= 0:
+        raise ValueError(f"period must be positive, got {period}")
+    return float(period)
+
+
 class ForceSensor(LeafSystem):
     """Samples ``contact_force`` every ``period`` and holds it (zero-order hold), adding zero-mean
     Gaussian noise of standard deviation ``noise`` (N). The noise of sample k comes from a generator
@@ -31,8 +37,7 @@ class ForceSensor(LeafSystem):
 
     def __init__(self, period=0.004, noise=0.0, seed=0, bias=0.0, drift=0.0, scale_error=0.0):
         super().__init__()
-        if not np.isfinite(period) or period <= 0:
-            raise ValueError(f"period must be positive, got {period}")
+        period = _sampling_period(period)
         if not np.isfinite(noise) or noise < 0:
             raise ValueError(f"noise must be non-negative, got {noise}")
         self.period = float(period)
@@ -101,9 +106,7 @@ class IdealForceSensor(Diagram):
 
     def __init__(self, period=0.004):
         super().__init__()
-        if not np.isfinite(period) or period <= 0:
-            raise ValueError(f"period must be positive, got {period}")
-        self.period = float(period)
+        self.period = _sampling_period(period)
         builder = DiagramBuilder()
         hold = builder.AddNamedSystem("hold", ZeroOrderHold(self.period, 1))
         sample = builder.AddNamedSystem("sample", PassThrough(1))
