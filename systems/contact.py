@@ -389,11 +389,10 @@ class SymbolicContactForce(_ContactForceDiagram):
         - contact_force
     """
 
-    def __init__(self, contact_model: ContactModel):
+    def __init__(self, contact_model: ContactModel, _law=None):
         super().__init__()
         self.contact_model = contact_model
-        z = MakeVectorVariable(4, "z")
-        force = contact_model.symbolic_force(z[2] - z[0])
+        z, force = _law or self._law(contact_model)
         if force is None:
             raise ValueError(f"{contact_model!r} has no symbolic form (symbolic_force)")
         builder = DiagramBuilder()
@@ -405,6 +404,16 @@ class SymbolicContactForce(_ContactForceDiagram):
         builder.ExportOutput(law.get_output_port(), "contact_force")
         builder.BuildInto(self)
 
+    @staticmethod
+    def _law(contact_model):
+        z = MakeVectorVariable(4, "z")
+        return z, contact_model.symbolic_force(z[2] - z[0])
+
+    @classmethod
+    def from_model(cls, contact_model: ContactModel):
+        """The system for ``contact_model``, or None when the law has no symbolic form."""
+        z, force = cls._law(contact_model)
+        return None if force is None else cls(contact_model, (z, force))
 
 
 def contact_force_system(contact_model: ContactModel):
@@ -413,6 +422,4 @@ def contact_force_system(contact_model: ContactModel):
     :class:`ContactForce` for the others."""
     if type(contact_model) is LinearContact:
         return LinearContactForce(contact_model)
-    if contact_model.symbolic_force(MakeVectorVariable(1, "delta")[0]) is not None:
-        return SymbolicContactForce(contact_model)
-    return ContactForce(contact_model)
+    return SymbolicContactForce.from_model(contact_model) or ContactForce(contact_model)
