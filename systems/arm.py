@@ -254,12 +254,16 @@ class TaskSpaceFeedbackLinearization(LeafSystem):
     def desired_task_acceleration(self, kinematics, u, surface_target, orientation_target):
         """a_des = [u, a_t, a_theta] for the tool kinematics ``kinematics`` (a
         :class:`TaskKinematics`)."""
-        task = self._task
-        x = kinematics.task_position
-        xdot = kinematics.task_velocity
-        a_t = self._kp_t * (task.tangent @ np.asarray(surface_target) - x[1]) - self._kd_t * xdot[1]
-        a_r = self._kp_r * wrap_angle(orientation_target - x[2]) - self._kd_r * xdot[2]
-        return np.array([u, a_t, a_r])
+        return np.array(self._task_acceleration(
+            kinematics.task_position.tolist(), kinematics.task_velocity.tolist(), float(u),
+            np.asarray(surface_target, dtype=float).tolist(), float(orientation_target)))
+
+    def _task_acceleration(self, x, xdot, u, surface_target, theta_ref):
+        # The PD laws of the class docstring, in plain floats (t has no y component).
+        target_x, _, target_z = surface_target
+        tangent_target = self._tangent_x * target_x + self._tangent_z * target_z
+        return (u, self._kp_t * (tangent_target - x[1]) - self._kd_t * xdot[1],
+                self._kp_r * wrap_angle(theta_ref - x[2]) - self._kd_r * xdot[2])
 
     def _torque(self, context):
         # desired_task_acceleration and PlanarToolTask.computed_torque, in plain floats.
@@ -270,11 +274,8 @@ class TaskSpaceFeedbackLinearization(LeafSystem):
         else:
             theta_ref = self._default_orientation_target
         x, xdot, rows = task.task_terms(self._plant_context)
-        target_x, _, target_z = self._surface_target.Eval(context).tolist()
-        tangent_target = self._tangent_x * target_x + self._tangent_z * target_z
-        a_des = (float(self._tool_acceleration.Eval(context)[0]),
-                 self._kp_t * (tangent_target - x[1]) - self._kd_t * xdot[1],
-                 self._kp_r * wrap_angle(theta_ref - x[2]) - self._kd_r * xdot[2])
+        a_des = self._task_acceleration(x, xdot, float(self._tool_acceleration.Eval(context)[0]),
+                                        self._surface_target.Eval(context).tolist(), theta_ref)
         # F = -n f_c, so -Jv^T F = f_c Jv^T n = f_c times the normal row of J_task.
         measured_force = float(self._measured_force.Eval(context)[0])
         return task.torque_from_task_rows(self._plant_context, a_des, rows,

@@ -600,3 +600,19 @@ def test_unreachable_initial_position_is_rejected():
     _, arm = make_arm()
     with pytest.raises((ValueError, RuntimeError)):
         arm.configuration_for(-1.2)
+
+
+def test_desired_task_acceleration_is_the_pd_laws_of_the_docstring():
+    _, arm = make_arm()
+    feedback = arm.feedback_linearization
+    context = arm.plant.CreateDefaultContext()
+    arm.plant.SetPositionsAndVelocities(context, ARM_STATES[3])
+    kinematics = arm.task().kinematics(context)
+    target = np.array([1.03, 0.2, 0.5])
+    a = feedback.desired_task_acceleration(kinematics, 0.7, target, 0.1)
+    x, xdot = kinematics.task_position, kinematics.task_velocity
+    tangent = arm.task().tangent
+    np.testing.assert_allclose(a, [
+        0.7,
+        400.0 * (tangent @ target - x[1]) - 40.0 * xdot[1],
+        400.0 * wrap_angle(0.1 - x[2]) - 40.0 * xdot[2]], rtol=1e-12)
