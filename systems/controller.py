@@ -23,7 +23,19 @@ __all__ = ["BacksteppingGains", "BacksteppingLaw", "BacksteppingTerms", "FullSta
 HOVER, APPROACH, CONTACT = 0.0, 1.0, 2.0
 
 
-class FullStateBacksteppingController(LeafSystem):
+class _FullStateLaw:
+    """What both full-state controllers give of their law (``self.law``)."""
+
+    @property
+    def p4(self):
+        return self.law.p4
+
+    def lyapunov(self, z):
+        """V3 at z = [z1, z2, z3, z4]."""
+        return self.law.lyapunov(np.asarray(z, dtype=float))
+
+
+class FullStateBacksteppingController(_FullStateLaw, LeafSystem):
     """The full-state backstepping damping controller of Section III-A (Eq. 30), continuous time.
 
     .. pydrake_system::
@@ -63,14 +75,6 @@ class FullStateBacksteppingController(LeafSystem):
     def get_tool_acceleration_output_port(self):
         return self._tool_acceleration
 
-    @property
-    def p4(self):
-        return self.law.p4
-
-    def lyapunov(self, z):
-        """V3 at z = [z1, z2, z3, z4]."""
-        return self.law.lyapunov(np.asarray(z, dtype=float))
-
     def _calc_tool_acceleration(self, context, output: BasicVector):
         z3, z4 = self._tool_state.Eval(context).tolist()
         if context.get_time() < self.start_time:
@@ -80,7 +84,7 @@ class FullStateBacksteppingController(LeafSystem):
         output.SetAtIndex(0, self.law.control((z1, z2, z3, z4)))
 
 
-class SymbolicFullStateController(Diagram):
+class SymbolicFullStateController(_FullStateLaw, Diagram):
     """:class:`FullStateBacksteppingController`'s law (Eq. 30, and the hover law before
     ``start_time``) evaluated in C++: the law's own formulas taken once as a symbolic expression
     of [z1, z2, z3, z4] and time (:meth:`BacksteppingLaw.symbolic_control`) in a
@@ -121,13 +125,6 @@ class SymbolicFullStateController(Diagram):
             return None
         return cls(controller, u, z, Variable("t"))
 
-    @property
-    def p4(self):
-        return self.law.p4
-
-    def lyapunov(self, z):
-        """V3 at z = [z1, z2, z3, z4]."""
-        return self.law.lyapunov(np.asarray(z, dtype=float))
 
     def get_environment_state_input_port(self):
         return self.GetInputPort("environment_state")
