@@ -1,6 +1,7 @@
 """``active-damping bench [SCENARIO]``: where a run's time goes.
 
-A run is simulated twice in this process: once plainly, for its wall time, the CPU time of the
+A run is simulated twice in this process: plainly (``--repeat`` times; the fastest is
+reported, and with several runs the fastest, median and slowest wall times too), for its wall time, the CPU time of the
 simulation's (main) thread and of every other thread (the background camera's worker and Mesa's
 rasteriser threads), and the real-time factor; once under ``cProfile`` (main thread), whose
 cumulative times of the systems' callbacks split the main thread's time by stage (scaled to the
@@ -17,6 +18,7 @@ import dataclasses
 import os
 import pstats
 import resource
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -147,6 +149,13 @@ def bench_command(args) -> int:
     print(f"  wall {plain['wall']:.2f} s, {scenario.simulation.duration / plain['wall']:.2f}x "
           f"real time (best of {args.repeat}); CPU {plain['cpu']:.2f} s: main thread "
           f"{plain['main']:.2f} s, other threads (camera worker, rasteriser) {others:.2f} s")
+    if len(runs) > 1:
+        walls = sorted(times["wall"] for _, times, _ in runs)
+        duration = scenario.simulation.duration
+        low, median, high = walls[0], statistics.median(walls), walls[-1]
+        print(f"  the {len(runs)} runs: wall {low:.3f} / {median:.3f} / {high:.3f} s (fastest / "
+              f"median / slowest), {duration / low:.2f}x / {duration / median:.2f}x / "
+              f"{duration / high:.2f}x real time")
     print(f"  the main thread's wall time by stage (profiled, scaled to the plain run):")
     rows = []
     accounted = 0.0

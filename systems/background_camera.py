@@ -135,11 +135,9 @@ class _Renderer:
         # exactly one frame.
         self._simulator.AdvanceTo(self._samples + 0.5, interruptible=False)
         self._samples += 1
-        held = self._hold.get_output_port().Eval(self._hold_context)
-        # A copy of its own: the hold's value is overwritten by the next frame.
-        image = ImageRgba8U(held.width(), held.height())
-        image.mutable_data[:] = held.data
-        return image
+        # The hold's state, read without its output port's copy, then copied once into a value
+        # of its own (the next frame overwrites the state), with no zero-filled image between.
+        return self._hold_context.get_abstract_state(0).Clone().get_value()
 
 
 class _Frame:

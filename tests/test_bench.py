@@ -27,6 +27,22 @@ def test_bench_splits_a_run_without_a_camera_by_stage(capsys):
     assert "waiting for frames" not in stages and "image noise" not in stages
     assert sum(stages.values()) == pytest.approx(wall, rel=0.05, abs=0.01)
     assert "render floor" not in text and "edge tracker" not in text
+    assert "runs: wall" not in text
+
+
+def test_bench_gives_the_spread_of_several_runs(capsys):
+    assert main(["bench", "ideal", "--repeat", "3"]) == 0
+    text = capsys.readouterr().out
+    best = re.search(r"wall ([0-9.]+) s, ([0-9.]+)x real time \(best of 3\)", text)
+    spread = re.search(r"the 3 runs: wall ([0-9.]+) / ([0-9.]+) / ([0-9.]+) s \(fastest / median "
+                       r"/ slowest\), ([0-9.]+)x / ([0-9.]+)x / ([0-9.]+)x real time", text)
+    assert best is not None and spread is not None
+    low, median, high = (float(spread.group(i)) for i in (1, 2, 3))
+    assert low <= median <= high
+    assert low == pytest.approx(float(best.group(1)), abs=0.005)
+    factors = [float(spread.group(i)) for i in (4, 5, 6)]
+    assert factors[0] >= factors[1] >= factors[2]
+    assert factors[1] == pytest.approx(4.0 / median, rel=0.02)
 
 
 def test_bench_renders_the_runs_own_frames_for_the_floor(capsys):
