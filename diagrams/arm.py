@@ -25,6 +25,7 @@ from systems.arm import (
     ToolKinematics,
     ToolNormalState,
 )
+from systems.arm_task import OutOfReach
 from systems.parameters import ParameterError
 
 _REPOSITORY = Path(__file__).resolve().parents[1]
@@ -127,7 +128,7 @@ class ArmHandles:
         lower = self.plant.GetPositionLowerLimits()
         upper = self.plant.GetPositionUpperLimits()
         if np.any(q < lower) or np.any(q > upper):
-            raise ValueError(f"z3={z3} (tangential_offset={tangential_offset}, pitch={pitch}) is "
+            raise OutOfReach(f"z3={z3} (tangential_offset={tangential_offset}, pitch={pitch}) is "
                              f"outside the arm's reach within its joint limits: q={q}")
         return q
 

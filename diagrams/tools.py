@@ -13,6 +13,7 @@ import numpy as np
 from diagrams.arm import ArmConfig, add_arm, set_arm_initial_state
 from diagrams.signals import ToolParts
 from diagrams.variants import new_registry
+from systems.arm_task import OutOfReach
 from systems.parameters import ParameterError, require_finite
 from systems.tool import DoubleIntegratorTool
 
@@ -79,7 +80,7 @@ class ArmToolConfig(ToolConfig):
                           scene_graph=scene_graph, torque_limits=scenario.faults.torque_limits)
         except ParameterError as error:
             raise error.within("arm") from None
-        except (ValueError, RuntimeError) as error:  # the initial tool position is out of reach
+        except OutOfReach as error:
             raise ParameterError("initial_z3", f"the arm cannot reach z3 = {self.initial_z3:g} m "
                                  f"({' '.join(str(error).split())})") from None
 

@@ -20,6 +20,11 @@ from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 _WORLD_Y = np.array([0.0, 1.0, 0.0])
 
 
+class OutOfReach(ValueError):
+    """A tool pose the arm cannot take: its inverse kinematics has no solution from the guess,
+    or the solution is outside the joint limits."""
+
+
 def _unit_in_plane_normal(contact_normal):
     n = np.asarray(contact_normal, dtype=float).reshape(-1)
     if n.shape != (3,) or not np.all(np.isfinite(n)):
@@ -245,7 +250,8 @@ class PlanarToolTask:
     def configuration_for(self, tool_position, pitch, q_guess, tolerance=1e-12, max_iterations=100):
         """Inverse kinematics: q with tool tip at ``tool_position`` (its y component is ignored)
         and tool pitch ``pitch``, by Newton's method on the task coordinates from ``q_guess``
-        (which selects the branch, e.g. elbow up). Raises RuntimeError if it does not converge."""
+        (which selects the branch, e.g. elbow up). Raises :class:`OutOfReach` if it does not
+        converge."""
         p = _vector3(tool_position, "tool_position")
         target = np.array([self.normal @ p, self.tangent @ p, float(pitch)])
         context = self.plant.CreateDefaultContext()
@@ -262,4 +268,4 @@ class PlanarToolTask:
             if largest > 0.3:
                 step *= 0.3 / largest
             q = q + step
-        raise RuntimeError(f"inverse kinematics did not converge for tool_position={p}, pitch={pitch}")
+        raise OutOfReach(f"inverse kinematics did not converge for tool_position={p}, pitch={pitch}")

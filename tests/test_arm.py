@@ -20,6 +20,8 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Sine
 
 from diagrams.arm import ArmConfig, add_arm, set_arm_initial_state
+from diagrams.contact_transition import build_diagram
+from diagrams.scenario import load_scenario
 from systems.arm import (
     PlanarToolTask,
     TaskSpaceFeedbackLinearization,
@@ -30,7 +32,8 @@ from systems.arm import (
     wrap_angle,
 )
 from systems.arm_loop import _planar_chain_expressions
-from systems.arm_task import _solve3
+from systems.arm_task import OutOfReach, _solve3
+from systems.parameters import ParameterError
 
 NORMAL = np.array([0.0, 0.0, -1.0])
 ORIGIN = np.array([1.0, 0.0, 0.4])
@@ -598,8 +601,30 @@ def test_sampled_inner_loop_tracks_within_the_zero_order_hold_error(wall):
 
 def test_unreachable_initial_position_is_rejected():
     _, arm = make_arm()
-    with pytest.raises((ValueError, RuntimeError)):
+    # Beyond the arm's length: the inverse kinematics does not converge.
+    with pytest.raises(OutOfReach, match="did not converge"):
         arm.configuration_for(-1.2)
+    # Within its length, but the tool pitched up needs a wrist angle past the joint's limit.
+    with pytest.raises(OutOfReach, match="within its joint limits"):
+        arm.configuration_for(-0.05, pitch=3.0)
+
+
+def test_a_scenario_names_the_start_the_arm_cannot_reach_and_nothing_else():
+    scenario = load_scenario("arm_ideal", {"tool.initial_z3": -1.5})
+    with pytest.raises(ParameterError, match="tool.initial_z3: the arm cannot reach z3 = -1.5 m"):
+        build_diagram(scenario)
+
+
+def test_another_fault_while_adding_the_arm_is_not_called_out_of_reach(monkeypatch):
+    import diagrams.tools
+
+    def broken_add_arm(*args, **kwargs):
+        raise ValueError("a fault that has nothing to do with reach")
+
+    monkeypatch.setattr(diagrams.tools, "add_arm", broken_add_arm)
+    with pytest.raises(ValueError, match="nothing to do with reach") as raised:
+        build_diagram(load_scenario("arm_ideal"))
+    assert not isinstance(raised.value, ParameterError)
 
 
 def test_desired_task_acceleration_is_the_pd_laws_of_the_docstring():
