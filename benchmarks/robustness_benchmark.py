@@ -28,26 +28,40 @@ from diagrams.sweep import RunSpec, execute, local_executor  # noqa: E402
 RELAXED = {"criteria.peak_force": 45.0, "criteria.estimation_rms": 0.0005}
 
 
-def cases(wide=False):
-    m, k, d, kc = 10.0, 2000.0, 3.0, 10000.0
+def cases(nominal, wide=False):
+    """(label, overrides) of each case, off the ``nominal`` scenario's own environment (every
+    mass, stiffness or damping of it scaled alike) and contact stiffness."""
+    e = nominal.environment
+
+    def scaled(key, values, factor):
+        return {f"environment.{key}": [value * factor for value in values]}
+
+    def masses(factor):
+        return scaled("masses", e.masses, factor)
+
+    def stiffnesses(factor):
+        return scaled("stiffnesses", e.stiffnesses, factor)
+
     yield "nominal", {}
     for label, factor in (("m -20%", 0.8), ("m +20%", 1.2)):
-        yield label, {"environment.masses": [m * factor]}
+        yield label, masses(factor)
     for label, factor in (("k -20%", 0.8), ("k +20%", 1.2)):
-        yield label, {"environment.stiffnesses": [k * factor]}
+        yield label, stiffnesses(factor)
     for label, factor in (("d -50%", 0.5), ("d +100%", 2.0)):
-        yield label, {"environment.dampings": [d * factor]}
-    for label, factor in (("contact -50%", 0.5), ("contact +50%", 1.5)):
-        yield label, {"contact.stiffness": kc * factor}
-    yield "m +20% k -20%", {"environment.masses": [m * 1.2], "environment.stiffnesses": [k * 0.8]}
-    yield "m -20% k +20%", {"environment.masses": [m * 0.8], "environment.stiffnesses": [k * 1.2]}
+        yield label, scaled("dampings", e.dampings, factor)
+    contact_stiffness = getattr(nominal.contact, "stiffness", None)
+    if contact_stiffness is not None:  # a contact law with a stiffness
+        for label, factor in (("contact -50%", 0.5), ("contact +50%", 1.5)):
+            yield label, {"contact.stiffness": contact_stiffness * factor}
+    yield "m +20% k -20%", {**masses(1.2), **stiffnesses(0.8)}
+    yield "m -20% k +20%", {**masses(0.8), **stiffnesses(1.2)}
     if wide:
         for percent in (30, 40, 50):
             f = percent / 100.0
-            yield f"m -{percent}%", {"environment.masses": [m * (1 - f)]}
-            yield f"m +{percent}%", {"environment.masses": [m * (1 + f)]}
-            yield f"k -{percent}%", {"environment.stiffnesses": [k * (1 - f)]}
-            yield f"k +{percent}%", {"environment.stiffnesses": [k * (1 + f)]}
+            yield f"m -{percent}%", masses(1 - f)
+            yield f"m +{percent}%", masses(1 + f)
+            yield f"k -{percent}%", stiffnesses(1 - f)
+            yield f"k +{percent}%", stiffnesses(1 + f)
 
 
 def failed_criteria(row):
@@ -68,8 +82,9 @@ def main():
     parser.add_argument("--json", default=None, help="also write every run's row to this file")
     args = parser.parse_args()
     common = parse_overrides(args.overrides)
+    nominal = load_scenario(args.scenario, common)
     runs = []
-    for label, changes in cases(args.wide):
+    for label, changes in cases(nominal, args.wide):
         relaxed = {} if label == "nominal" else RELAXED
         for seed in range(args.seeds):
             scenario = load_scenario(args.scenario, {**common, **changes, **relaxed, "seed": seed})
@@ -86,7 +101,7 @@ def main():
               f"{'|dF| N':>7s} {'est mm':>7s}  failed criteria (worst seed)")
     print(header)
     total = 0
-    for label, _ in cases(args.wide):
+    for label, _ in cases(nominal, args.wide):
         group = by_case[label]
         ok = [r["metrics"] for r in group if r["status"] == "ok"]
         passed = sum(r["passed"] for r in group)
