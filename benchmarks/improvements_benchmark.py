@@ -14,6 +14,7 @@ from pathlib import Path
 REPOSITORY = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPOSITORY))
 
+from diagrams.metrics import worst_over_runs  # noqa: E402
 from diagrams.scenario import load_scenario  # noqa: E402
 from diagrams.sweep import RunSpec, execute, local_executor  # noqa: E402
 
@@ -55,15 +56,6 @@ def configurations(scenario):
     yield "paper_improved", "paper_improved", {"sensing.measurement": measurement}
 
 
-def worst(metrics, key):
-    values = [m[key] for m in metrics if m.get(key) is not None]
-    if not values:
-        return None
-    if key == "stationary_force_error":
-        return max(abs(v) for v in values)
-    return max(values)
-
-
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="paper")
@@ -95,7 +87,7 @@ def main():
         metrics = [row["metrics"] for row in group if row["status"] == "ok"]
         cells = []
         for key, _, scale in FIGURES:
-            value = worst(metrics, key)
+            value = worst_over_runs(metrics, key)
             cells.append("-" if value is None else f"{scale * value:.3g}")
         passed = f"{sum(row['passed'] for row in group)}/{len(group)}"
         if args.markdown:

@@ -14,6 +14,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from diagrams.contact_transition import simulate  # noqa: E402
+from diagrams.metrics import worst_over_runs  # noqa: E402
 from diagrams.scenario import load_scenario  # noqa: E402
 
 COLUMNS = (("peak_force", "peak N", 1.0), ("peak_force_time", "peak at s", 1.0),
@@ -44,9 +45,9 @@ def main():
             for value, (_, _, scale) in zip(row, COLUMNS)))
     worst = []
     for index, (key, _, scale) in enumerate(COLUMNS):
-        values = [abs(r[index]) for r in rows if r[index] is not None]
-        best_is_high = key in ("real_time_factor", "desired_force_near_peak")
-        worst.append((min(values) if best_is_high else max(values)) * scale if values else None)
+        value = worst_over_runs([{key: row[index]} for row in rows], key, higher_is_better=key in (
+            "real_time_factor", "desired_force_near_peak"))
+        worst.append(None if value is None else value * scale)
     print("worst    " + "  ".join(f"{'-':>11}" if v is None else f"{v:11.3f}" for v in worst))
 
 

@@ -22,6 +22,7 @@ REPOSITORY = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPOSITORY))
 
 from diagrams.cli import parse_overrides  # noqa: E402
+from diagrams.metrics import worst_over_runs  # noqa: E402
 from diagrams.scenario import load_scenario  # noqa: E402
 from diagrams.sweep import RunSpec, execute, local_executor  # noqa: E402
 
@@ -107,14 +108,14 @@ def main():
         passed = sum(r["passed"] for r in group)
         total += passed
 
-        def worst(key, scale=1.0, absolute=False):
-            values = [abs(x[key]) if absolute else x[key] for x in ok if x.get(key) is not None]
-            return scale * max(values) if values else float("nan")
+        def worst(key, scale=1.0):
+            value = worst_over_runs(ok, key)
+            return float("nan") if value is None else scale * value
 
         failures = sorted({name for r in group for name in failed_criteria(r)})
         print(f"{label:15s} {passed:>3d}/{len(group):<2d} {worst('peak_force'):7.1f} "
               f"{worst('contact_losses'):6.0f} {worst('residual_amplitude', 1e3):8.2f} "
-              f"{worst('stationary_force_error', absolute=True):7.2f} "
+              f"{worst('stationary_force_error'):7.2f} "
               f"{worst('estimation_rms', 1e3):7.2f}  {', '.join(failures)}")
     print(f"{total}/{len(rows)} runs passed; {time.perf_counter() - started:.0f} s")
     if args.json:

@@ -65,3 +65,19 @@ def estimation_rms(time, estimate, truth, start=0.5):
     mask = _window(time, start)
     error = np.asarray(estimate)[mask] - np.asarray(truth)[mask]
     return float(np.sqrt(np.mean(error**2))) if error.size else 0.0
+
+
+# Figures with a sign, whose worst is their largest magnitude.
+SIGNED_FIGURES = ("stationary_force_error",)
+
+
+def worst_over_runs(metrics, key, higher_is_better=False):
+    """The worst value of the figure ``key`` over several runs' metrics (dicts; a run without the
+    figure, or with None, is left out): the largest, or with ``higher_is_better`` the smallest; a
+    signed figure (``SIGNED_FIGURES``) by its magnitude. None when no run has it."""
+    values = [m[key] for m in metrics if m.get(key) is not None]
+    if not values:
+        return None
+    if key in SIGNED_FIGURES:
+        values = [abs(value) for value in values]
+    return min(values) if higher_is_better else max(values)

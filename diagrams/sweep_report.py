@@ -11,6 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from diagrams.metrics import worst_over_runs  # noqa: E402
 from diagrams.results import write_atomically  # noqa: E402
 
 METRICS = ("peak_force", "contact_losses", "residual_amplitude", "stationary_force_error",
@@ -126,16 +127,13 @@ def summary(rows, plan, axes, wall_time) -> str:
             group = [r for r in rows if _label(r["overrides"].get(name)) == value]
             good = [r["metrics"] for r in group if r["status"] == "ok"]
 
-            def largest(metric, scale=1.0, absolute=False):
-                values = [g[metric] for g in good if g.get(metric) is not None]
-                if not values:
-                    return "-"
-                values = np.abs(values) if absolute else np.asarray(values)
-                return f"{scale * float(np.max(values)):.3g}"
+            def largest(metric, scale=1.0):
+                value = worst_over_runs(good, metric)
+                return "-" if value is None else f"{scale * float(value):.3g}"
 
             lines.append(f"| {value} | {len(group)} | {sum(r['passed'] for r in group)} | "
                          f"{largest('peak_force')} | {largest('residual_amplitude', 1e3)} | "
-                         f"{largest('stationary_force_error', absolute=True)} |")
+                         f"{largest('stationary_force_error')} |")
     if failed:
         lines += ["", "## Runs that raised", ""]
         lines += [f"- `{r['run']}` {json.dumps(r['overrides'])} seed {r['seed']}: {r['error']}"

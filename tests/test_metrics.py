@@ -32,6 +32,19 @@ def test_estimation_rms():
     assert metrics.estimation_rms(t, estimate, truth, start=0.5) == pytest.approx(0.001)
 
 
+def test_the_worst_over_runs_is_the_largest_the_largest_magnitude_or_the_smallest():
+    runs = [{"peak_force": 31.0, "stationary_force_error": 0.3, "real_time_factor": 3.1},
+            {"peak_force": 36.5, "stationary_force_error": -0.8, "real_time_factor": 2.4},
+            {"peak_force": 29.0, "stationary_force_error": None},
+            {}]
+    assert metrics.worst_over_runs(runs, "peak_force") == 36.5
+    # A signed figure by its magnitude.
+    assert metrics.worst_over_runs(runs, "stationary_force_error") == 0.8
+    assert metrics.worst_over_runs(runs, "real_time_factor", higher_is_better=True) == 2.4
+    assert metrics.worst_over_runs(runs, "estimation_rms") is None
+    assert metrics.worst_over_runs([], "peak_force") is None
+
+
 def test_the_run_monitor_catches_a_1_ms_loss_and_a_peak_between_log_samples():
     """A tool moved through a prescribed motion against a resting box: it leaves the surface for
     1 ms and presses 5 mm deep for 2 ms, both between two 4 ms log samples. The monitor, which
