@@ -7,7 +7,8 @@ rasteriser threads), and the real-time factor; once under ``cProfile`` (main thr
 cumulative times of the systems' callbacks split the main thread's time by stage (scaled to the
 plain run's main-thread CPU; what is left is Drake's C++: integration, the plant, events, logging).
 Then, for a scenario that renders, the render floor: the run's frames (their recorded poses)
-rendered one after the other and nothing else; the CPU floor: the frames' CPU time and the main
+rendered one after the other and nothing else, and as many frames of an empty scene (the cost of a
+frame whatever it shows); the CPU floor: the frames' CPU time and the main
 thread's spread over the machine's cores with perfect overlap, the best a run could do; and the
 edge tracker alone, in frames per second. The outputs a run writes (log, metrics, figures) are
 timed last.
@@ -104,8 +105,17 @@ def render_floor(built, captures):
     sensor = built.camera.sensor if built.camera is not None else None
     if not isinstance(sensor, BackgroundColorCamera) or captures is None or len(captures) == 0:
         return None
-    renderer = sensor.make_renderer()
-    frames = [row[1:].reshape(-1, 3, 4) for row in captures]
+    return _render_all(sensor.make_renderer(), [row[1:].reshape(-1, 3, 4) for row in captures])
+
+
+def empty_frame_floor(built, frames):
+    """(wall, CPU) of rendering ``frames`` frames of the run's camera over a scene without
+    geometry, one after the other: what the renderer costs a frame whatever the frame shows."""
+    sensor = built.camera.sensor
+    return _render_all(sensor.make_renderer(empty=True), [np.zeros((0, 3, 4))] * frames)
+
+
+def _render_all(renderer, frames):
     renderer.render(frames[0])   # warm up: the renderer's start-up is not a frame's cost
     cpu, wall = _cpu(), time.perf_counter()
     for poses in frames:
@@ -177,6 +187,10 @@ def bench_command(args) -> int:
             print(f"  render floor: the run's {frames} frames one after the other, {wall:.2f} s "
                   f"wall ({cpu:.2f} s CPU), {1e3 * wall / frames:.1f} ms a frame; the run takes "
                   f"{plain['wall'] / wall:.2f}x the floor")
+            empty_wall, empty_cpu = empty_frame_floor(built, frames)
+            print(f"  of which fixed: the same camera over an empty scene, "
+                  f"{1e3 * empty_wall / frames:.1f} ms wall ({1e3 * empty_cpu / frames:.1f} ms CPU) "
+                  f"a frame, {100 * empty_cpu / cpu:.0f} % of the frames' CPU")
             cores = os.cpu_count() or 1
             best = max(wall, plain["main"], (cpu + plain["main"]) / cores)
             print(f"  CPU floor: the frames' CPU and the main thread's, {cpu + plain['main']:.2f} s"

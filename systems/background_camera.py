@@ -31,6 +31,7 @@ labels). One thread evaluates the camera (the simulation's); the worker is its o
 """
 
 import collections
+import copy
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
@@ -263,12 +264,18 @@ class BackgroundColorCamera(LeafSystem):
             return None
         return np.array(self._recorded).reshape(-1, 1 + 12 * len(self._scene.entries))
 
-    def make_renderer(self):
+    def make_renderer(self, empty=False):
         """A renderer of this camera's scene for the calling thread, apart from the worker's:
         ``make_renderer().render(poses)`` is the clean image with the perception geometries at
         ``poses`` (n x 3 x 4, [R | p] in the world; a capture row without its time, reshaped).
+        With ``empty``, the same camera and renderer over a scene without geometry (``render``
+        takes a 0 x 3 x 4 array): what a frame costs whatever it shows.
         Its OpenGL context belongs to the calling thread: use it and drop it there."""
-        return _Renderer(self._scene, self._X_WC, self._color_camera, self._renderer_params)
+        scene = self._scene
+        if empty:
+            scene = copy.copy(scene)
+            scene.entries = []
+        return _Renderer(scene, self._X_WC, self._color_camera, self._renderer_params)
 
     def close(self):
         """Releases the worker thread and its renderer (after the frames already asked for).

@@ -54,6 +54,9 @@ def test_bench_renders_the_runs_own_frames_for_the_floor(capsys):
     floor = re.search(r"render floor: the run's (\d+) frames one after the other, ([0-9.]+) s "
                       r"wall \(([0-9.]+) s CPU\)", text)
     assert floor is not None and 7 <= int(floor.group(1)) <= 8
+    empty = re.search(r"of which fixed: the same camera over an empty scene, ([0-9.]+) ms wall "
+                      r"\(([0-9.]+) ms CPU\) a frame, (\d+) % of the frames' CPU", text)
+    assert empty is not None and 0 < float(empty.group(2))
     cpu_floor = re.search(r"CPU floor: .* ([0-9.]+) s over (\d+) cores, overlapping perfectly: "
                           r"([0-9.]+) s wall, at best ([0-9.]+)x real time", text)
     assert cpu_floor is not None

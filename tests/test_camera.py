@@ -298,6 +298,10 @@ def test_recorded_captures_render_again_to_the_same_frames():
         np.testing.assert_array_equal(renderer.render(row[1:].reshape(-1, 3, 4)).data, frame)
     # The arm fell between the captures: the rows differ.
     assert not np.array_equal(captures[0, 1:], captures[2, 1:])
+    # The empty scene's frame is the clear colour everywhere, where the scene's is not.
+    empty = sensor.make_renderer(empty=True).render(np.zeros((0, 3, 4))).data
+    assert empty.shape == frames[0].shape
+    assert np.all(empty == empty[0, 0]) and not np.all(frames[0] == frames[0][0, 0])
     sensor.close()
 
 
