@@ -1,17 +1,16 @@
 """``active-damping bench [SCENARIO]``: where a run's time goes.
 
-A run is simulated twice in this process: plainly (``--repeat`` times; the fastest is
-reported, and with several runs the fastest, median and slowest wall times too), for its wall time, the CPU time of the
-simulation's (main) thread and of every other thread (the background camera's worker and Mesa's
-rasteriser threads), and the real-time factor; once under ``cProfile`` (main thread), whose
+A run is simulated plainly ``--repeat`` times in this process, for its wall time, the CPU time of
+the simulation's (main) thread and of every other thread (the background camera's worker and
+Mesa's rasteriser threads), and the real-time factor (of the fastest run; with several runs the
+fastest, median and slowest wall times too); then once under ``cProfile`` (main thread), whose
 cumulative times of the systems' callbacks split the main thread's time by stage (scaled to the
 plain run's main-thread CPU; what is left is Drake's C++: integration, the plant, events, logging).
 Then, for a scenario that renders, the render floor: the run's frames (their recorded poses)
 rendered one after the other and nothing else, and as many frames of an empty scene (the cost of a
-frame whatever it shows); the CPU floor: the frames' CPU time and the main
-thread's spread over the machine's cores with perfect overlap, the best a run could do; and the
-edge tracker alone, in frames per second. The outputs a run writes (log, metrics, figures) are
-timed last.
+frame whatever it shows); the CPU floor: the frames' CPU time and the main thread's spread over
+the machine's cores with perfect overlap, the best a run could do; and the edge tracker alone, in
+frames per second. The outputs a run writes (log, metrics, figures) are timed last.
 """
 
 import cProfile
