@@ -1,8 +1,9 @@
 """Robustness to model errors: the true environment off, the controller's and observer's model
 unchanged, each case over several seeds; one line per case with its worst figures and verdicts.
 
-The cases: the nominal run; the true mass and stiffness +-20 %, the damping -50 % and +100 %, the
-contact stiffness -50 % and +50 %, each alone; mass and stiffness off together in opposite directions;
+The cases, off the scenario's own values: the nominal run; the true mass and stiffness +-20 %, the
+damping -50 % and +100 %, the contact stiffness -50 % and +50 % (for a contact law with a
+stiffness), each alone; mass and stiffness off together in opposite directions;
 and, with ``--wide``, mass and stiffness +-30/40/50 %. Off-nominal runs are judged with the peak force
 allowed up to 45 N and the estimate RMS up to 0.5 mm (a wrong model costs something); the nominal
 with the scenario's own criteria. Runs go through the sweep machinery (a local process pool).

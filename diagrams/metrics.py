@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -74,10 +76,13 @@ SIGNED_FIGURES = ("stationary_force_error",)
 def worst_over_runs(metrics, key, higher_is_better=False):
     """The worst value of the figure ``key`` over several runs' metrics (dicts; a run without the
     figure, or with None, is left out): the largest, or with ``higher_is_better`` the smallest; a
-    signed figure (``SIGNED_FIGURES``) by its magnitude. None when no run has it."""
+    signed figure (``SIGNED_FIGURES``) by its magnitude. None when no run has it; NaN when a run
+    has NaN."""
     values = [m[key] for m in metrics if m.get(key) is not None]
     if not values:
         return None
+    if any(math.isnan(value) for value in values):
+        return float("nan")
     if key in SIGNED_FIGURES:
         values = [abs(value) for value in values]
     return min(values) if higher_is_better else max(values)

@@ -251,7 +251,7 @@ class PlanarToolTask:
         """Inverse kinematics: q with tool tip at ``tool_position`` (its y component is ignored)
         and tool pitch ``pitch``, by Newton's method on the task coordinates from ``q_guess``
         (which selects the branch, e.g. elbow up). Raises :class:`OutOfReach` if it does not
-        converge."""
+        converge or meets a singular configuration."""
         p = _vector3(tool_position, "tool_position")
         target = np.array([self.normal @ p, self.tangent @ p, float(pitch)])
         context = self.plant.CreateDefaultContext()
@@ -262,7 +262,11 @@ class PlanarToolTask:
             error[2] = wrap_angle(error[2])
             if np.max(np.abs(error)) < tolerance:
                 return q
-            step = np.linalg.solve(self.task_jacobian(context), error)
+            try:
+                step = np.linalg.solve(self.task_jacobian(context), error)
+            except np.linalg.LinAlgError:
+                raise OutOfReach(f"the arm is singular (stretched or folded) on the way to "
+                                 f"tool_position={p}, pitch={pitch}") from None
             # Limit the step so that a poor guess does not jump branches.
             largest = np.max(np.abs(step))
             if largest > 0.3:

@@ -607,6 +607,11 @@ def test_unreachable_initial_position_is_rejected():
     # Within its length, but the tool pitched up needs a wrist angle past the joint's limit.
     with pytest.raises(OutOfReach, match="within its joint limits"):
         arm.configuration_for(-0.05, pitch=3.0)
+    # A singular Jacobian on the way (as at a fully stretched arm) is out of reach too.
+    task = arm.task()
+    task.task_jacobian = lambda context: np.zeros((3, 3))
+    with pytest.raises(OutOfReach, match="singular"):
+        task.configuration_for(arm.tool_position_for(-0.05), 0.0, [0.1, 0.2, 0.3])
 
 
 def test_a_scenario_names_the_start_the_arm_cannot_reach_and_nothing_else():

@@ -39,7 +39,8 @@ def test_bench_gives_the_spread_of_several_runs(capsys):
     assert best is not None and spread is not None
     low, median, high = (float(spread.group(i)) for i in (1, 2, 3))
     assert low <= median <= high
-    assert low == pytest.approx(float(best.group(1)), abs=0.005)
+    # The best is printed to 10 ms, the spread to 1 ms.
+    assert low == pytest.approx(float(best.group(1)), abs=0.0051)
     factors = [float(spread.group(i)) for i in (4, 5, 6)]
     assert factors[0] >= factors[1] >= factors[2]
     assert factors[1] == pytest.approx(4.0 / median, rel=0.02)

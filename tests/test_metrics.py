@@ -43,6 +43,9 @@ def test_the_worst_over_runs_is_the_largest_the_largest_magnitude_or_the_smalles
     assert metrics.worst_over_runs(runs, "real_time_factor", higher_is_better=True) == 2.4
     assert metrics.worst_over_runs(runs, "estimation_rms") is None
     assert metrics.worst_over_runs([], "peak_force") is None
+    # A NaN is the worst, wherever it comes.
+    for order in (runs + [{"peak_force": float("nan")}], [{"peak_force": float("nan")}] + runs):
+        assert np.isnan(metrics.worst_over_runs(order, "peak_force"))
 
 
 def test_the_run_monitor_catches_a_1_ms_loss_and_a_peak_between_log_samples():
