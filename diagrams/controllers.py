@@ -19,8 +19,7 @@ from diagrams.variants import new_registry
 from systems.backstepping import (FullStateParameters, HoverLaw, HoverParameters,
                                   SwitchedDampingParameters)
 from systems.controller import (FullStateBacksteppingController, HoverController,
-                                SymbolicFullStateController,
-                                SwitchedDampingController)
+                                SwitchedDampingController, SymbolicFullStateController)
 from systems.damping import NoDamping, damping_function_for
 from systems.impedance import ImpedanceController, ImpedanceParameters
 from systems.parameters import ParameterError

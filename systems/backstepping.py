@@ -23,26 +23,24 @@ from systems.parameters import (ParameterError, require_finite, require_non_nega
                                 require_optional_positive, require_positive)
 
 
+def _at_once(model, together, separately, x):
+    """The three floats ``model.<together>(x)`` gives, or, for a model without that method, its
+    three ``separately`` methods at x."""
+    terms = getattr(model, together, None)
+    values = terms(x) if terms is not None else [getattr(model, name)(x) for name in separately]
+    return tuple(float(value) for value in values)
+
+
 def _contact_terms(contact_model, delta):
     """(K, K', Psi) at one penetration, at once where the model can (``scalar_terms``)."""
-    terms = getattr(contact_model, "scalar_terms", None)
-    if terms is not None:
-        K, K_prime, force = terms(delta)
-    else:
-        K, K_prime = contact_model.stiffness(delta), contact_model.stiffness_derivative(delta)
-        force = contact_model.force(delta)
-    return float(K), float(K_prime), float(force)
+    return _at_once(contact_model, "scalar_terms", ("stiffness", "stiffness_derivative", "force"),
+                    delta)
 
 
 def _damping_terms(damping_function, v):
     """(h, h', h'') at one velocity, at once where the function can (``value_and_derivatives``)."""
-    terms = getattr(damping_function, "value_and_derivatives", None)
-    if terms is not None:
-        h, h_prime, h_second = terms(v)
-    else:
-        h, h_prime = damping_function.value(v), damping_function.derivative(v)
-        h_second = damping_function.second_derivative(v)
-    return float(h), float(h_prime), float(h_second)
+    return _at_once(damping_function, "value_and_derivatives",
+                    ("value", "derivative", "second_derivative"), v)
 
 
 @dataclass

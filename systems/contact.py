@@ -13,10 +13,10 @@ from pydrake.symbolic import max as symbolic_max
 from pydrake.symbolic import min as symbolic_min
 from pydrake.symbolic import pow as symbolic_pow
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import Adder, MatrixGain, Multiplexer, Saturation
+from pydrake.systems.primitives import Adder, MatrixGain, Saturation
 
 from systems.parameters import ParameterError, require_positive
-from systems.symbolic import symbolic_function
+from systems.symbolic import build_state_function
 
 
 class ContactModel:
@@ -373,7 +373,6 @@ class LinearContactForce(_ContactForceDiagram):
         builder.BuildInto(self)
 
 
-
 class SymbolicContactForce(_ContactForceDiagram):
     """The contact force of a model with a :meth:`ContactModel.symbolic_force`, f_c =
     Psi(z3 - z1) evaluated in C++ by a SymbolicVectorSystem: the same ports and values (to
@@ -395,14 +394,7 @@ class SymbolicContactForce(_ContactForceDiagram):
         z, force = _law or self._law(contact_model)
         if force is None:
             raise ValueError(f"{contact_model!r} has no symbolic form (symbolic_force)")
-        builder = DiagramBuilder()
-        states = builder.AddNamedSystem("states", Multiplexer([2, 2]))
-        law = builder.AddNamedSystem("law", symbolic_function(z, [force]))
-        builder.Connect(states.get_output_port(), law.get_input_port())
-        builder.ExportInput(states.get_input_port(0), "environment_state")
-        builder.ExportInput(states.get_input_port(1), "tool_state")
-        builder.ExportOutput(law.get_output_port(), "contact_force")
-        builder.BuildInto(self)
+        build_state_function(self, z, [force], "contact_force")
 
     @staticmethod
     def _law(contact_model):

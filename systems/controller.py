@@ -5,14 +5,13 @@ switched force/vision law of Section IV-B (Eqs. 55-56), and the hover law alone.
 
 import numpy as np
 from pydrake.symbolic import MakeVectorVariable, Variable, if_then_else
-from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import Multiplexer
+from pydrake.systems.framework import BasicVector, Diagram, LeafSystem
 
 from systems.backstepping import (BacksteppingGains, BacksteppingLaw, BacksteppingTerms,
                                   FullStateParameters, HoverLaw, HoverParameters,
                                   SwitchedDampingLaw, SwitchedDampingParameters, _start_time)
 from systems.parameters import require_positive
-from systems.symbolic import symbolic_function
+from systems.symbolic import build_state_function
 
 __all__ = ["BacksteppingGains", "BacksteppingLaw", "BacksteppingTerms", "FullStateParameters",
            "HoverLaw", "HoverParameters", "SwitchedDampingLaw", "SwitchedDampingParameters",
@@ -108,14 +107,7 @@ class SymbolicFullStateController(_FullStateLaw, Diagram):
         self.hover = controller.hover
         hover = self.hover.control(z[2], z[3])
         u = u_law if self.start_time <= 0.0 else if_then_else(time < self.start_time, hover, u_law)
-        builder = DiagramBuilder()
-        states = builder.AddNamedSystem("states", Multiplexer([2, 2]))
-        law = builder.AddNamedSystem("law", symbolic_function(z, [u], time=time))
-        builder.Connect(states.get_output_port(), law.get_input_port())
-        builder.ExportInput(states.get_input_port(0), "environment_state")
-        builder.ExportInput(states.get_input_port(1), "tool_state")
-        builder.ExportOutput(law.get_output_port(), "tool_acceleration")
-        builder.BuildInto(self)
+        build_state_function(self, z, [u], "tool_acceleration", time=time)
 
     @classmethod
     def from_controller(cls, controller: "FullStateBacksteppingController"):
@@ -124,7 +116,6 @@ class SymbolicFullStateController(_FullStateLaw, Diagram):
         if u is None:
             return None
         return cls(controller, u, z, Variable("t"))
-
 
     def get_environment_state_input_port(self):
         return self.GetInputPort("environment_state")

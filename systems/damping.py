@@ -95,13 +95,19 @@ class _Branch:
             return c[..., 1] + 2 * s * c[..., 2]
         return 2 * c[..., 2]
 
+    @staticmethod
+    def _piece(coefficients, s):
+        # (h, dh/dw, d2h/dw2) of a piece c0 + c1 s + c2 s^2 at s = w - its joint.
+        c0, c1, c2 = coefficients
+        return c0 + s * (c1 + s * c2), c1 + 2.0 * s * c2, 2.0 * c2
+
     def symbolic_all(self, w):
         """(h, dh/dw, d2h/dw2) as symbolic expressions of ``w`` (the pieces of
         :meth:`evaluate_all_scalar` chosen by nested if-then-else on the same joints)."""
         pieces = []
-        for joint, (c0, c1, c2) in zip(self._joint_list, self._coefficient_list):
-            s = w - joint
-            pieces.append((c0 + s * (c1 + s * c2), c1 + 2.0 * s * c2, 2.0 * c2 + 0.0 * w))
+        for joint, coefficients in zip(self._joint_list, self._coefficient_list):
+            h, h_prime, h_second = self._piece(coefficients, w - joint)
+            pieces.append((h, h_prime, h_second + 0.0 * w))
         h, h_prime, h_second = pieces[-1]
         for index in range(len(pieces) - 2, -1, -1):
             beyond = w >= self._joint_list[index + 1]
@@ -117,9 +123,7 @@ class _Branch:
         last = len(self._joint_list) - 1
         while index < last and w >= self._joint_list[index + 1]:
             index += 1
-        c0, c1, c2 = self._coefficient_list[index]
-        s = w - self._joint_list[index]
-        return c0 + s * (c1 + s * c2), c1 + 2.0 * s * c2, 2.0 * c2
+        return self._piece(self._coefficient_list[index], w - self._joint_list[index])
 
 
 class DampingFunction:

@@ -2,7 +2,8 @@
 for the parts of the continuous-time loop that are evaluated at every integrator stage."""
 
 from pydrake.symbolic import MakeVectorVariable
-from pydrake.systems.primitives import SymbolicVectorSystem
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Multiplexer, SymbolicVectorSystem
 
 
 def symbolic_function(inputs, outputs, time=None):
@@ -14,3 +15,18 @@ def symbolic_function(inputs, outputs, time=None):
     (unused,) = MakeVectorVariable(1, "unused")
     return SymbolicVectorSystem(state=[unused], dynamics=[0.0 * unused], input=inputs,
                                 output=outputs, time=time)
+
+
+def build_state_function(diagram, z, outputs, output_name, time=None):
+    """Builds into ``diagram`` (a Diagram not yet built) the function of the contact's state
+    z = [z1, z2, z3, z4] (symbolic Variables) in ``outputs``: inputs ``environment_state``
+    [z1, z2] and ``tool_state`` [z3, z4], output ``output_name`` (see :func:`symbolic_function`
+    for ``time``)."""
+    builder = DiagramBuilder()
+    states = builder.AddNamedSystem("states", Multiplexer([2, 2]))
+    law = builder.AddNamedSystem("law", symbolic_function(z, outputs, time=time))
+    builder.Connect(states.get_output_port(), law.get_input_port())
+    builder.ExportInput(states.get_input_port(0), "environment_state")
+    builder.ExportInput(states.get_input_port(1), "tool_state")
+    builder.ExportOutput(law.get_output_port(), output_name)
+    builder.BuildInto(diagram)
