@@ -21,7 +21,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorC
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOutput, Multiplexer
 
-from diagrams.measurements import tracking_prior
+from diagrams.measurements import link_latency, tracking_prior
 from diagrams.monitor import RunMonitor
 from diagrams.results import SimulationResult
 from diagrams.scenario import Scenario
@@ -91,14 +91,15 @@ def _add_observer(builder, s: Scenario, measured_force):
     observer = builder.AddNamedSystem("observer", MultiRateKalmanObserver(
         m.mass, m.stiffness, m.damping, prior, contact_normal=s.contact_normal,
         prediction_period=o.prediction_period, measurement_period=s.sensing.measurement_period,
-        measurement_delay=o.measurement_delay, force_noise_density=o.force_noise_density,
+        measurement_delay=o.measurement_delay, history=o.history_length(),
+        force_noise_density=o.force_noise_density,
         velocity_noise_density=o.velocity_noise_density,
         position_random_walk_density=o.position_random_walk_density,
         initial_position_std=o.initial_position_std,
         initial_displacement_std=o.initial_displacement_std,
         initial_velocity_std=o.initial_velocity_std, gate_probability=o.gate_probability,
         reacquire_after=o.reacquire_after, estimate_parameters=o.estimate_parameters,
-        parameter_std=o.parameter_std))
+        parameter_std=o.parameter_std, adaptation_hold=o.adaptation_hold))
     builder.Connect(measured_force, observer.get_measured_force_input_port())
     return observer
 
@@ -223,17 +224,24 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
         with _named("sensing.measurement"):
             measurement = s.sensing.measurement.add_to(builder, s, signals, observer, scene_graph)
         measured = measurement.ports
-        if faults.measurement_faults:
+        latency = link_latency(s)
+        if faults.measurement_faults or latency > 0.0:
+            # The link to the observer: the true latency beyond the measurement's own, and the
+            # frame faults.
             lossy = builder.AddNamedSystem("measurement_faults", MeasurementFaults(
-                s.sensing.measurement_period, seed=stream_seed(s.seed, "faults"),
-                drop_rate=faults.frame_drop_rate, drop_window=faults.frame_drop_window,
-                outlier_rate=faults.outlier_rate, outlier_magnitude=faults.outlier_magnitude,
-                late_rate=faults.late_frame_rate))
+                s.sensing.measurement_period, step=s.sensing.observer.prediction_period,
+                seed=stream_seed(s.seed, "faults"), drop_rate=faults.frame_drop_rate,
+                drop_window=faults.frame_drop_window, outlier_rate=faults.outlier_rate,
+                outlier_magnitude=faults.outlier_magnitude, late_rate=faults.late_frame_rate,
+                late_delay=faults.late_frame_delay, out_of_order_rate=faults.out_of_order_rate,
+                jitter=faults.latency_jitter, latency=latency,
+                timestamp_offset=faults.timestamp_offset))
             for name, port in measured.items():
                 builder.Connect(port, lossy.GetInputPort(name))
             measured = {name: lossy.GetOutputPort(name) for name in measured}
             measured["fault"] = lossy.get_fault_output_port()
-        for name in ("position_measurement", "measurement_covariance", "measurement_valid"):
+        for name in ("position_measurement", "measurement_covariance", "measurement_valid",
+                     "measurement_time"):
             builder.Connect(measured[name], observer.GetInputPort(name))
         signals.estimated_environment_state = observer.get_environment_state_output_port()
         signals.workpiece_position = observer.get_workpiece_position_output_port()
@@ -269,6 +277,7 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
             outputs["environment_parameters"] = signals.environment_parameters
         outputs["position_measurement"] = measured["position_measurement"]
         outputs["measurement_valid"] = measured["measurement_valid"]
+        outputs["measurement_time"] = measured["measurement_time"]
         if "fault" in measured:
             outputs["measurement_fault"] = measured["fault"]
     if push is not None:
@@ -361,7 +370,7 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
         for index, name in enumerate(("mass_estimate", "stiffness_estimate", "damping_estimate")):
             extra[name] = data["environment_parameters"][index]
     for name in ("desired_force", "controller_phase", "measurement_fault", "push_force",
-                 "occluded", "innovation_nis"):
+                 "occluded", "innovation_nis", "measurement_time"):
         if name in data:
             extra[name] = data[name][0]
     if "joint_torque" in data:

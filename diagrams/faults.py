@@ -7,8 +7,11 @@ column that shows it:
 |---|---|---|
 | ``frame_drop_rate``, ``frame_drop_window`` | frames lost at random / all in [start, end] | ``measurement_fault`` = 1 |
 | ``outlier_rate``, ``outlier_magnitude`` | frames displaced by the magnitude (m), random direction | ``measurement_fault`` = 2, ``z1_measured`` |
-| ``late_frame_rate`` | frames handed over one camera period late (jitter) | ``measurement_fault`` = 3 |
-| ``camera_delay`` | the true capture-to-observer delay (s) when it differs from the modelled one | ``z1_measured`` lags |
+| ``late_frame_rate``, ``late_frame_delay`` | frames that arrive that much later (s; one camera period by default), in order, stamped truly | ``measurement_fault`` = 3 |
+| ``out_of_order_rate`` | frames that arrive one period (and a step) late, after the next frame, stamped truly | ``measurement_fault`` = 4 |
+| ``latency_jitter`` | every frame up to that much later (s, uniform), in order, stamped truly | ``measurement_time`` |
+| ``camera_delay`` | the true capture-to-observer latency (s), stamped truly (the observer expects ``sensing.observer.measurement_delay``) | ``measurement_time`` |
+| ``timestamp_offset`` | every frame's stamp wrong by this (s): the one a stamp cannot fix | ``measurement_time`` |
 | ``force_bias``, ``force_drift``, ``force_scale_error`` | the force sensor: (1 + scale) f + bias + drift t | ``measured_force`` |
 | ``calibration_translation``, ``calibration_rotation`` | the tracker's camera pose (m, world; rad, roll-pitch-yaw about the camera) | ``z1_measured`` |
 | ``occlusion_window``, ``occlusion_fraction`` | a plate in front of the box, covering about that fraction of it | ``occluded`` |
@@ -34,7 +37,11 @@ class FaultsConfig:
     outlier_rate: float = 0.0
     outlier_magnitude: float = 0.02
     late_frame_rate: float = 0.0
+    late_frame_delay: Optional[float] = None
+    out_of_order_rate: float = 0.0
+    latency_jitter: float = 0.0
     camera_delay: Optional[float] = None
+    timestamp_offset: float = 0.0
     force_bias: float = 0.0
     force_drift: float = 0.0
     force_scale_error: float = 0.0
@@ -48,7 +55,8 @@ class FaultsConfig:
     torque_limits: list[float] = field(default_factory=list)
 
     def validate(self):
-        for name in ("frame_drop_rate", "outlier_rate", "late_frame_rate", "occlusion_fraction"):
+        for name in ("frame_drop_rate", "outlier_rate", "late_frame_rate", "out_of_order_rate",
+                     "occlusion_fraction"):
             value = require_non_negative(name, getattr(self, name))
             if value > 1.0:
                 raise ParameterError(name, f"must be a fraction in [0, 1], got {value:g}")
@@ -59,7 +67,10 @@ class FaultsConfig:
                                      f"got {window}")
         require_non_negative("outlier_magnitude", self.outlier_magnitude)
         require_optional_positive("camera_delay", self.camera_delay)
-        for name in ("force_bias", "force_drift", "force_scale_error", "push_force"):
+        require_optional_positive("late_frame_delay", self.late_frame_delay)
+        require_non_negative("latency_jitter", self.latency_jitter)
+        for name in ("force_bias", "force_drift", "force_scale_error", "push_force",
+                     "timestamp_offset"):
             require_finite(name, getattr(self, name))
         if self.force_scale_error <= -1.0:
             raise ParameterError("force_scale_error", "must be above -1 (a sensor that reads "
@@ -75,21 +86,28 @@ class FaultsConfig:
 
     @property
     def measurement_faults(self) -> bool:
+        """Whether a fault acts on the frames between the measurement and the observer."""
         return bool(self.frame_drop_rate or self.frame_drop_window or self.outlier_rate
-                    or self.late_frame_rate)
+                    or self.late_frame_rate or self.out_of_order_rate or self.latency_jitter
+                    or self.timestamp_offset)
 
     @property
     def calibrated(self) -> bool:
         return not (any(self.calibration_translation) or any(self.calibration_rotation))
 
-    def capture_shift(self, measurement_delay):
-        """How much earlier than the observer assumes each frame is captured (s)."""
-        return 0.0 if self.camera_delay is None else self.camera_delay - measurement_delay
+    def true_latency(self, measurement_delay):
+        """The capture-to-observer latency of every frame (s): ``camera_delay``, or the modelled
+        one."""
+        return measurement_delay if self.camera_delay is None else self.camera_delay
 
-    def capture_phase(self, period, measurement_delay):
-        """The time of the first capture in a camera period of ``period`` (s): 0, or a frame
-        captured :meth:`capture_shift` earlier than the observer assumes."""
-        return (period - self.capture_shift(measurement_delay)) % period
+    def lateness(self, period, step):
+        """The most a frame can arrive after its true latency (s): late, out of order, jittered."""
+        late = 0.0
+        if self.late_frame_rate:
+            late = period if self.late_frame_delay is None else self.late_frame_delay
+        if self.out_of_order_rate:
+            late = max(late, period + step)
+        return late + self.latency_jitter
 
     def tracker_camera_pose(self, X_WC: RigidTransform) -> RigidTransform:
         """The camera pose the tracker believes: rotated about the camera's own axes by

@@ -3,10 +3,12 @@ observer sees the workpiece centre. ``rendered`` renders camera frames of the sc
 box's edges in them (Section IV-A); ``synthetic`` samples the true position with Gaussian noise,
 without rendering.
 
-Both give the observer the same three ports (``position_measurement``, ``measurement_covariance``,
-``measurement_valid``), each measurement one ``sensing.measurement_period`` after its capture. To add
-one: a config dataclass derived from :class:`PositionMeasurementConfig`, registered with
-``@MEASUREMENTS.register("name")``.
+Both give the observer the same four ports (``position_measurement``, ``measurement_covariance``,
+``measurement_valid`` and ``measurement_time``, the capture time). Each has a latency of its own
+(:meth:`PositionMeasurementConfig.own_latency`): what the true latency
+(``faults.camera_delay``, or the modelled ``sensing.observer.measurement_delay``) asks beyond it, the
+link to the observer adds (:func:`link_latency`). To add one: a config dataclass derived from
+:class:`PositionMeasurementConfig`, registered with ``@MEASUREMENTS.register("name")``.
 """
 
 from dataclasses import dataclass, field
@@ -16,10 +18,11 @@ from diagrams.seeds import stream_seed
 from diagrams.signals import MeasurementParts
 from diagrams.variants import new_registry
 from systems.parameters import ParameterError, require_length, require_positive
-from systems.position_sensor import SampledPositionSensor
+from systems.position_sensor import position_sensor_system
 from systems.vision import EdgeTrackerSystem
 
-PORT_NAMES = ("position_measurement", "measurement_covariance", "measurement_valid")
+PORT_NAMES = ("position_measurement", "measurement_covariance", "measurement_valid",
+              "measurement_time")
 
 
 @dataclass
@@ -32,11 +35,28 @@ class PositionMeasurementConfig:
     def validate(self):
         return self
 
+    def own_latency(self, scenario) -> float:
+        """The capture-to-observer latency this measurement gives by itself (s): the shortest
+        true latency it can stand for."""
+        raise NotImplementedError
+
     def add_to(self, builder, scenario, signals, observer, scene_graph) -> MeasurementParts:
         raise NotImplementedError
 
 
 MEASUREMENTS = new_registry("position measurement", PositionMeasurementConfig)
+
+
+def true_latency(scenario):
+    """Every frame's capture-to-observer latency (s): ``faults.camera_delay``, or the modelled
+    ``sensing.observer.measurement_delay``."""
+    return scenario.faults.true_latency(scenario.sensing.observer.measurement_delay)
+
+
+def link_latency(scenario):
+    """What the link between the measurement and the observer adds to the measurement's own
+    latency to make the true one (s)."""
+    return max(0.0, true_latency(scenario) - scenario.sensing.measurement.own_latency(scenario))
 
 
 def tracking_step(scenario):
@@ -79,6 +99,13 @@ class RenderedMeasurementConfig(PositionMeasurementConfig):
     # the simulation runs on.
     tracking_offset: float = 0.038
 
+    def own_latency(self, scenario):
+        # The observer reads the tracker's result at its first update after the tracking: the
+        # next capture instant for a tracker in the last step, one step after it in the first.
+        if tracking_step(scenario) == "last":
+            return scenario.sensing.measurement_period
+        return scenario.sensing.observer.prediction_period
+
     def validate(self):
         try:
             self.camera.validate()
@@ -94,9 +121,7 @@ class RenderedMeasurementConfig(PositionMeasurementConfig):
     def add_to(self, builder, scenario, signals, observer, scene_graph):
         period = scenario.sensing.measurement_period
         faults = scenario.faults
-        # A longer true delay than the observer models: each frame is captured that much earlier.
-        phase = faults.capture_phase(period, scenario.sensing.observer.measurement_delay)
-        camera_config = self.camera.replace(offset=phase)
+        camera_config = self.camera
         camera = add_camera(builder, scene_graph, camera_config,
                             seed=stream_seed(scenario.seed, "image_noise"))
         tracker_pose = faults.tracker_camera_pose(camera_config.X_WC())
@@ -104,8 +129,8 @@ class RenderedMeasurementConfig(PositionMeasurementConfig):
         # phase, where it runs while the worker renders that capture (the same measurements).
         tracker = builder.AddNamedSystem("edge_tracker", EdgeTrackerSystem(
             make_tracker(camera_config, box_size=scenario.environment.box_size, X_WC=tracker_pose),
-            period=period, offset=phase + self.tracking_offset,
-            deferred=camera_config.rendering == "background", capture_offset=phase))
+            period=period, offset=self.tracking_offset,
+            deferred=camera_config.rendering == "background", capture_offset=0.0))
         builder.Connect(camera.get_color_image_output_port(),
                         tracker.get_color_image_input_port())
         builder.Connect(tracking_prior(scenario, observer),
@@ -127,16 +152,15 @@ class SyntheticMeasurementConfig(PositionMeasurementConfig):
             require_positive(f"noise_std[{index}]", value)
         return self
 
+    def own_latency(self, scenario):
+        # The sensor shows each sample after any latency up to a period; the link adds the rest.
+        return min(true_latency(scenario), scenario.sensing.measurement_period)
+
     def add_to(self, builder, scenario, signals, observer, scene_graph):
-        period = scenario.sensing.measurement_period
-        step = scenario.sensing.observer.prediction_period
-        delay = scenario.sensing.observer.measurement_delay
-        # A longer true delay: captured that much earlier, shown as late as a tracker would.
-        offset = scenario.faults.capture_phase(period, delay)
-        latency = period - step if scenario.faults.capture_shift(delay) > 0 else 0.0
-        sensor = builder.AddNamedSystem("position_sensor", SampledPositionSensor(
+        sensor = builder.AddNamedSystem("position_sensor", position_sensor_system(
             scenario.environment.nominal_position, scenario.contact_normal,
-            period=period, noise_std=self.noise_std,
-            seed=stream_seed(scenario.seed, "position_sensor"), offset=offset, latency=latency))
+            period=scenario.sensing.measurement_period, noise_std=self.noise_std,
+            seed=stream_seed(scenario.seed, "position_sensor"),
+            latency=self.own_latency(scenario), step=scenario.sensing.observer.prediction_period))
         builder.Connect(signals.environment_state, sensor.get_environment_state_input_port())
         return MeasurementParts({name: sensor.GetOutputPort(name) for name in PORT_NAMES})

@@ -314,12 +314,13 @@ def _validate_timings(s: Scenario):
             f"sensing.measurement.tracking_offset: must lie inside the first or the last "
             f"observer step of the camera period, (0, {step:g}) or ({period - step:g}, "
             f"{period:g}), got {measurement.tracking_offset}")
-    if sensing.estimate == "observer" and not math.isclose(o.measurement_delay,
-                                                           sensing.measurement_period):
+    if (sensing.estimate == "observer" and measurement.renders and tracking_step(s) == "last"
+            and not math.isclose(o.measurement_delay, sensing.measurement_period)):
         raise ScenarioError(
-            f"sensing.observer.measurement_delay: the camera and the synthetic sensor deliver "
-            f"each measurement one sensing.measurement_period ({sensing.measurement_period}) "
-            f"after capture, got {o.measurement_delay}")
+            f"sensing.observer.measurement_delay: the edge tracker runs just before the next "
+            f"capture and searches from the estimate measurement_delay earlier, which must be its "
+            f"frame's capture: one sensing.measurement_period ({sensing.measurement_period}), got "
+            f"{o.measurement_delay}")
     _validate_faults(s)
     period = getattr(s.controller, "control_period", None)
     if period is None:
@@ -354,11 +355,35 @@ def _validate_faults(s: Scenario):
     if (f.measurement_faults or f.camera_delay is not None) and sensing.estimate != "observer":
         raise ScenarioError("faults: frame faults and camera_delay need the observer "
                             "(sensing.estimate: observer)")
-    if f.camera_delay is not None:
-        step, period = sensing.observer.prediction_period, sensing.measurement_period
-        shift = f.capture_shift(sensing.observer.measurement_delay)
-        if not (-1e-9 <= shift <= period - 2 * step + 1e-9 and _is_multiple(shift + step, step)):
-            low = sensing.observer.measurement_delay
-            raise ScenarioError(
-                f"faults.camera_delay: must be a multiple of {step:g} s from {low:g} s (the "
-                f"modelled delay) to {low + period - 2 * step:g} s, got {f.camera_delay:g}")
+    if sensing.estimate != "observer":
+        return
+    observer = sensing.observer
+    step, period = observer.prediction_period, sensing.measurement_period
+    latency = f.true_latency(observer.measurement_delay)
+    where = "faults.camera_delay" if f.camera_delay is not None else \
+        "sensing.observer.measurement_delay"
+    own = sensing.measurement.own_latency(s)
+    if latency < max(own, step) - 1e-12:
+        reason = ("the edge tracker's result reaches the observer at the next capture" if renders
+                  and tracking_step(s) == "last" else "the observer reads a frame one step after "
+                  "it is shown at the earliest")
+        raise ScenarioError(f"{where}: the true capture-to-observer latency must be at least "
+                            f"{max(own, step):g} s ({reason}), got {latency:g}")
+    # The oldest a frame can be when the observer reads it: the true latency, the lateness and
+    # an early stamp, plus a wait for the observer's next update when they leave its step grid.
+    parts = {where: latency, "faults.late_frame_delay": f.lateness(period, step),
+             "faults.timestamp_offset": max(0.0, -f.timestamp_offset)}
+    age = sum(parts.values())
+    if f.latency_jitter or not all(_is_multiple(value, step) for value in parts.values() if value):
+        age += step
+    history = observer.history_length()
+    if age > history + 1e-9:
+        culprit = max(parts, key=parts.get)
+        if culprit == "faults.late_frame_delay" and not f.late_frame_rate \
+                and not f.out_of_order_rate:
+            culprit = "faults.latency_jitter"
+        raise ScenarioError(
+            f"{culprit}: frames would be up to {age:g} s old when the observer reads them "
+            f"(latency {latency:g} s, lateness {parts['faults.late_frame_delay']:g} s, early "
+            f"stamps {parts['faults.timestamp_offset']:g} s), beyond the observer's history of "
+            f"{history:g} s (sensing.observer.history)")

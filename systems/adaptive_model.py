@@ -42,6 +42,9 @@ class AdaptiveEnvironmentModel:
     """
 
     num_states = 8
+    # The parameters (a_k, a_d, b): the states an update can hold (DelayedKalmanFilter's
+    # adaptation hold).
+    parameter_states = slice(A_K, B + 1)
 
     def __init__(self, mass, stiffness, damping, contact_normal=(0.0, 0.0, -1.0),
                  force_noise_density=4e-5, position_random_walk_density=0.0,
@@ -87,6 +90,13 @@ class AdaptiveEnvironmentModel:
         P[:5, :5] = covariance
         P[5:, 5:] = np.diag(self.parameter_prior_std ** 2)
         return P
+
+    def inflate_state(self, covariance, scale):
+        """The covariance with the uncertainty of x_s, z1 and z2 scaled by ``scale`` and that of
+        the parameters kept (D P D with D = diag(sqrt(scale) I_5, I_3): still positive definite)."""
+        root = np.ones(self.num_states)
+        root[:A_K] = np.sqrt(scale)
+        return covariance * np.outer(root, root)
 
     def constrain(self, means):
         """The means (one or a stack) with the parameters kept inside the bounds."""

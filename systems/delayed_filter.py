@@ -1,4 +1,4 @@
-"""The observer's model and its multi-rate filter with delayed camera measurements (paper Sec. IV-A).
+"""The observer's model and its multi-rate filter with time-stamped camera measurements (paper Sec. IV-A).
 
 The observer estimates ``x = (x_s, z)``: the static nominal workpiece position ``x_s`` (3 states,
 ``dx_s/dt = 0``, Eq. 53's extension) and the environment's lumped-mass state ``z = [x1, v1, x2, v2, ...]``
@@ -8,8 +8,9 @@ workpiece centre ``y = x_s + n z1 + v`` with a covariance supplied per frame (Eq
 Plain Python, so that it can be tested without Drake:
 
 - :class:`ExtendedEnvironmentModel`: the continuous model ``dx/dt = F x + G f_c + w`` and ``y = H x + v``;
-- :class:`DelayedKalmanFilter` and :class:`FilterState`: the multi-rate filter with a short history that
-  fuses a delayed measurement exactly as one of the past state and re-propagates it to the present;
+- :class:`DelayedKalmanFilter` and :class:`FilterState`: the multi-rate filter with a history that
+  fuses each measurement exactly at its capture time (its stamp), whatever its latency or order of
+  arrival, and re-propagates the estimate to the present;
 - :class:`Measurement`, :class:`StepInfo`: a camera sample offered to the filter and what became of it.
 
 The prediction and correction steps themselves are those of :mod:`systems.kalman`.
@@ -100,8 +101,16 @@ class ExtendedEnvironmentModel:
     def initial_covariance(self, covariance):
         return covariance
 
+    # No state of this model is a parameter (the adaptive model's are).
+    parameter_states = None
+
     def constrain(self, means):
         return means
+
+    def inflate_state(self, covariance, scale):
+        """The covariance with the uncertainty of the state (not of parameters) scaled by
+        ``scale``: all of it here."""
+        return covariance * scale
 
     def environment_parameters(self, mean):
         """(m, k, d) of the contact mass: the model's, which this filter does not learn."""
@@ -114,28 +123,58 @@ class ExtendedEnvironmentModel:
         return self.force_noise_density + self.velocity_noise_density * float(mean[4]) ** 2
 
 
+
+# A fused measurement as the filter keeps it for re-fusion: its capture time, position (3), the
+# 3x3 covariance (9), the inflation of the prior it was fused with (1: none) and whether the
+# parameters were held (0 or 1).
+_FUSED_WIDTH = 15
+# How many normalised innovations squared the state keeps (the last frames that reached the gate).
+NIS_HISTORY = 16
+# Offsets inside a prediction step closer than this fraction of the step to its start are its start.
+_SNAP = 1e-9
+
+
 @dataclass
 class FilterState:
     """Everything the multi-rate filter remembers; packs into one flat vector for a Drake context.
 
-    ``means[i]``, ``covariances[i]`` (i = 0..d) are the estimates of the steps ``k+1-d+i`` after the
-    update at step k: the last one is the prediction for the next instant, the earlier ones the history
-    kept for the delayed measurements (d = delay in prediction steps). ``forces[i]`` is the force applied
-    from step ``k+1-d+i`` to the next. ``num_steps`` counts the updates done since initialisation;
-    ``consecutive_rejected`` the gated measurements since the last accepted one, ``reacquired`` the
-    measurements fused after re-acquisition, ``nis`` the normalised innovation squared of the last
-    measurement that reached the gate (NaN before the first).
+    After the update at step k, ``means[i]``, ``covariances[i]`` (i = 0..H) are the estimates at the
+    instants of steps ``k+1-H+i`` given every measurement fused so far whose capture time lies
+    before that instant: the last one is the prediction for the next instant, the earlier ones the
+    history kept for measurements that arrive late (H = the history in prediction steps).
+    ``forces[i]`` is the force applied from step ``k+1-H+i`` to the next. ``fused`` holds the
+    measurements fused with capture times inside the history, sorted by time (rows of capture
+    time, position, covariance, prior inflation, parameters held; unused rows NaN), so that one
+    that arrives later but was captured earlier can be fused before them.
+
+    ``num_steps`` counts the updates done since initialisation; ``accepted``, ``rejected``
+    (gated), ``missing`` (invalid, malformed or captured before the first update) and ``outside``
+    (captured before the history starts, or after the next instant) count the measurements;
+    ``consecutive_rejected`` the gated ones since the last accepted, ``reacquired`` those fused
+    after re-acquisition, ``hold`` the accepted measurements still to be fused with the
+    parameters held. ``nis`` is the normalised innovation squared of the last measurement that
+    reached the gate (NaN before the first) and ``recent_nis`` those of the last NIS_HISTORY,
+    newest first (NaN-padded). ``last_time`` and ``last_valid`` are the capture time and the
+    validity of the last measurement offered (a frame offered again is not taken twice) and
+    ``last_fusion_time`` the capture time of the newest accepted one.
     """
     means: np.ndarray
     covariances: np.ndarray
     forces: np.ndarray
+    fused: np.ndarray
+    recent_nis: np.ndarray
     num_steps: int = 0
     accepted: int = 0
     rejected: int = 0
     missing: int = 0
+    outside: int = 0
     consecutive_rejected: int = 0
     reacquired: int = 0
+    hold: int = 0
     nis: float = float("nan")
+    last_time: float = float("nan")
+    last_valid: int = 0
+    last_fusion_time: float = float("nan")
 
     @property
     def mean(self):
@@ -146,65 +185,108 @@ class FilterState:
     def covariance(self):
         return self.covariances[-1]
 
-    # Packed after the forces; the last three are the accepted, rejected and missing counts.
-    _SCALARS = 7
+    # Packed after the history, the fused measurements and the recent NIS, in this order; the
+    # last four are the counts.
+    _SCALARS = ("last_valid", "hold", "last_fusion_time", "last_time", "nis", "consecutive_rejected",
+                "reacquired", "num_steps", "accepted", "rejected", "missing", "outside")
 
     @staticmethod
-    def vector_size(num_states, delay_steps):
-        return (delay_steps + 1) * (num_states + num_states**2) + delay_steps + FilterState._SCALARS
+    def vector_size(num_states, history_steps, measurement_slots):
+        return ((history_steps + 1) * (num_states + num_states**2) + history_steps
+                + measurement_slots * _FUSED_WIDTH + NIS_HISTORY + len(FilterState._SCALARS))
+
+    def scalars(self):
+        """The values of ``_SCALARS``, in that order."""
+        return [self.last_valid, self.hold, self.last_fusion_time, self.last_time, self.nis,
+                self.consecutive_rejected, self.reacquired, self.num_steps, self.accepted,
+                self.rejected, self.missing, self.outside]
 
     def to_vector(self):
-        return np.concatenate([self.means.ravel(), self.covariances.ravel(), self.forces,
-                               [self.nis, self.consecutive_rejected, self.reacquired,
-                                self.num_steps, self.accepted, self.rejected, self.missing]])
+        return np.concatenate((self.means.ravel(), self.covariances.ravel(), self.forces,
+                               self.fused.ravel(), self.recent_nis, self.scalars()))
 
     @staticmethod
-    def packed_mean(vector, num_states, delay_steps, index=-1):
+    def packed_mean(vector, num_states, history_steps, index=-1):
         """``means[index]`` (the prediction by default; 0: the oldest in the history) read from a
         :meth:`to_vector` vector without unpacking the rest (for output ports)."""
-        row = index % (delay_steps + 1)
+        row = index % (history_steps + 1)
         return vector[row * num_states:(row + 1) * num_states]
+
+    @staticmethod
+    def _packed(vector, name):
+        return vector[FilterState._SCALARS.index(name) - len(FilterState._SCALARS)]
 
     @staticmethod
     def packed_nis(vector):
         """``nis`` read from a :meth:`to_vector` vector."""
-        return vector[-FilterState._SCALARS]
+        return FilterState._packed(vector, "nis")
+
+    @staticmethod
+    def packed_last_time(vector):
+        """``last_time`` read from a :meth:`to_vector` vector."""
+        return FilterState._packed(vector, "last_time")
+
+    @staticmethod
+    def packed_last_valid(vector):
+        """``last_valid`` read from a :meth:`to_vector` vector."""
+        return FilterState._packed(vector, "last_valid")
+
+    @staticmethod
+    def packed_last_fusion_time(vector):
+        """``last_fusion_time`` read from a :meth:`to_vector` vector."""
+        return FilterState._packed(vector, "last_fusion_time")
+
+    @staticmethod
+    def packed_recent_nis(vector):
+        """``recent_nis`` read from a :meth:`to_vector` vector."""
+        end = len(vector) - len(FilterState._SCALARS)
+        return vector[end - NIS_HISTORY:end]
 
     @staticmethod
     def packed_counts(vector):
-        """[accepted, rejected, missing] read from a :meth:`to_vector` vector."""
-        return vector[-3:]
+        """[accepted, rejected, missing, outside] read from a :meth:`to_vector` vector."""
+        return vector[-4:]
 
     @classmethod
-    def from_vector(cls, vector, num_states, delay_steps):
-        n, d = num_states, delay_steps
+    def from_vector(cls, vector, num_states, history_steps):
+        n, H = num_states, history_steps
         vector = np.asarray(vector, dtype=float)
-        i = (d + 1) * n
-        j = i + (d + 1) * n * n
-        means = vector[:i].reshape(d + 1, n).copy()
-        covariances = vector[i:j].reshape(d + 1, n, n).copy()
-        forces = vector[j:j + d].copy()
-        nis, consecutive, reacquired, *counters = vector[j + d:j + d + FilterState._SCALARS]
-        counters = [int(round(value)) for value in counters]
-        return cls(means, covariances, forces, *counters, int(round(consecutive)),
-                   int(round(reacquired)), float(nis))
+        i = (H + 1) * n
+        j = i + (H + 1) * n * n
+        means = vector[:i].reshape(H + 1, n).copy()
+        covariances = vector[i:j].reshape(H + 1, n, n).copy()
+        forces = vector[j:j + H].copy()
+        tail = len(FilterState._SCALARS)
+        slots = (vector.size - (j + H) - NIS_HISTORY - tail) // _FUSED_WIDTH
+        fused_end = j + H + slots * _FUSED_WIDTH
+        fused = vector[j + H:fused_end].reshape(slots, _FUSED_WIDTH).copy()
+        recent = vector[fused_end:fused_end + NIS_HISTORY].copy()
+        values = dict(zip(FilterState._SCALARS, vector[-tail:].tolist()))
+        for name in FilterState._SCALARS:
+            if name not in ("nis", "last_time", "last_fusion_time"):
+                values[name] = int(round(values[name]))
+        return cls(means, covariances, forces, fused, recent, **values)
 
 
 @dataclass(frozen=True)
 class Measurement:
-    """A camera sample: the workpiece centre position, its 3x3 covariance and the validity flag."""
+    """A camera sample: the workpiece centre position, its 3x3 covariance, the validity flag and
+    the capture time (s, the image's stamp; None: captured ``delay_steps`` prediction steps before
+    the step it is offered at)."""
     position: np.ndarray
     covariance: np.ndarray
     valid: bool = True
+    time: float | None = None
 
 
 @dataclass(frozen=True)
 class StepInfo:
     """What happened to the measurement offered to :meth:`DelayedKalmanFilter.step`.
 
-    ``status`` is None (no measurement offered), "accepted", "rejected" (gated) or "missing" (invalid,
-    malformed, or captured before the filter's history starts). ``update`` holds the innovation for
-    accepted and rejected measurements.
+    ``status`` is None (no measurement offered, or one already fused offered again), "accepted",
+    "rejected" (gated), "missing" (invalid, malformed, or captured before the filter's first
+    update) or "outside" (captured before the history starts or after the next instant: dropped).
+    ``update`` holds the innovation for accepted and rejected measurements.
     """
     status: str | None
     update: KalmanUpdate | None = None
@@ -215,18 +297,41 @@ _NO_MEASUREMENT = StepInfo(None)
 
 class DelayedKalmanFilter:
     """Kalman filter predicted every ``prediction_period`` with the applied force, corrected by
-    measurements that arrive ``delay_steps`` prediction steps after their capture.
+    camera measurements at their capture times.
 
-    A measurement offered at step k is one of the state at step ``k - delay_steps``. It is fused with
-    the estimate kept for that step (which already contains every earlier-captured measurement) and the
-    estimate is re-propagated through the stored forces to step k, overwriting the history so that the
-    next delayed measurement again meets an estimate that contains all earlier captures. The result
-    equals, to rounding, a Kalman filter that had each measurement at its capture time and only the
-    measurements that had arrived.
+    Each measurement carries its capture time (:class:`Measurement`); one without is taken as
+    captured ``delay_steps`` steps before the step it is offered at. The filter keeps the
+    estimates of the last ``history_steps`` instants, the forces applied since and the
+    measurements it fused in that window. A measurement captured inside the window is fused as a
+    measurement of the state at its capture time, exactly: the estimate is propagated from the
+    instant before the capture to it (the force held, through the fused measurements captured in
+    between), gated and fused there, and re-propagated to the present through the stored forces
+    and the later-captured measurements, which overwrites the history. So the result equals, to
+    rounding, a Kalman filter that had every measurement that has arrived at its capture time,
+    whatever the latency, the lateness or the order of arrival. A measurement captured before the
+    window (or after the next instant) is counted and dropped.
+
+    Args:
+        model: :class:`ExtendedEnvironmentModel` or a model that propagates itself (``predict``).
+        prediction_period: s.
+        delay_steps: the expected capture-to-arrival latency in steps (for measurements without a
+            capture time, and the default history).
+        gate_threshold: the NIS above which a measurement is rejected; None: no gate.
+        reacquire_after: after this many gated measurements in a row, fuse the next with the prior
+            inflated until it passes the gate; None: off.
+        history_steps: the window in steps (at least ``delay_steps``; default ``delay_steps``).
+        measurement_slots: how many fused measurements the window can hold (default one a step);
+            when full the oldest is forgotten for re-fusion (its effect stays in the history).
+        adaptation_hold: for a model with parameters among its states (the adaptive one): after a
+            gated measurement, the next this many accepted measurements (and a re-acquired one)
+            are fused with the parameters held (their rows of the gain zero), and a re-acquired
+            measurement inflates the state's uncertainty, not the parameters'; so an unmodelled
+            disturbance cannot drag the learned parameters. None: off.
     """
 
     def __init__(self, model: ExtendedEnvironmentModel, prediction_period, delay_steps=0,
-                 gate_threshold=None, reacquire_after=None):
+                 gate_threshold=None, reacquire_after=None, history_steps=None,
+                 measurement_slots=None, adaptation_hold=None):
         if not np.isfinite(prediction_period) or prediction_period <= 0:
             raise ValueError(f"prediction_period must be positive, got {prediction_period}")
         if int(delay_steps) != delay_steps or delay_steps < 0:
@@ -242,6 +347,26 @@ class DelayedKalmanFilter:
             raise ValueError(f"reacquire_after must be a positive integer or None, got "
                              f"{reacquire_after}")
         self.reacquire_after = None if reacquire_after is None else int(reacquire_after)
+        history_steps = self.delay_steps if history_steps is None else history_steps
+        if int(history_steps) != history_steps or history_steps < self.delay_steps:
+            raise ValueError(f"history_steps must be an integer >= delay_steps "
+                             f"({self.delay_steps}), got {history_steps}")
+        self.history_steps = int(history_steps)
+        slots = self.history_steps + 1 if measurement_slots is None else measurement_slots
+        if int(slots) != slots or slots < 1:
+            raise ValueError(f"measurement_slots must be a positive integer, got {slots}")
+        self.measurement_slots = int(slots)
+        if adaptation_hold is not None:
+            if int(adaptation_hold) != adaptation_hold or adaptation_hold < 0:
+                raise ValueError(f"adaptation_hold must be a non-negative integer or None, got "
+                                 f"{adaptation_hold}")
+            if getattr(model, "parameter_states", None) is None:
+                raise ValueError("adaptation_hold needs a model that estimates parameters")
+            if self.gate_threshold is None:
+                raise ValueError("adaptation_hold needs a gate (it holds after gated frames)")
+        self.adaptation_hold = None if adaptation_hold is None else int(adaptation_hold)
+        self._held_states = model.parameter_states if adaptation_hold is not None else None
+        self._partial = {}
         # A model that propagates itself (the adaptive one) needs no precomputed transition.
         self._model_predicts = hasattr(model, "predict")
         if self._model_predicts:
@@ -257,17 +382,19 @@ class DelayedKalmanFilter:
 
     def initial_state(self, mean, covariance):
         """A FilterState whose prediction for the first instant is (mean, covariance)."""
-        n, d = self.num_states, self.delay_steps
+        n, H = self.num_states, self.history_steps
         mean = np.asarray(mean, dtype=float).ravel()
         covariance = np.asarray(covariance, dtype=float)
         if mean.shape != (n,):
             raise ValueError(f"mean must have {n} entries, got {mean.size}")
         if covariance.shape != (n, n):
             raise ValueError(f"covariance must be {n}x{n}, got shape {covariance.shape}")
-        return FilterState(np.tile(mean, (d + 1, 1)), np.tile(covariance, (d + 1, 1, 1)),
-                           np.zeros(d))
+        return FilterState(np.tile(mean, (H + 1, 1)), np.tile(covariance, (H + 1, 1, 1)),
+                           np.zeros(H), np.full((self.measurement_slots, _FUSED_WIDTH), np.nan),
+                           np.full(NIS_HISTORY, np.nan))
 
     def predict(self, mean, covariance, force):
+        """One prediction step with the force held."""
         if self._model_predicts:
             return self.model.predict(mean, covariance, force, self.prediction_period)
         if self.model.velocity_noise_density == 0.0:
@@ -276,67 +403,226 @@ class DelayedKalmanFilter:
             Qd = self.model.force_noise_at(mean) * self._Qd_force + self._Qd_walk
         return kalman_predict(mean, covariance, force, self.Phi, self.Gamma, Qd)
 
-    def step(self, state: FilterState, force, measurement: Measurement | None = None):
-        """One prediction period: the (delayed) measurement update if one is offered, then the
-        prediction with ``force``. Returns the new FilterState (the input is not modified) and a
-        StepInfo."""
-        d = self.delay_steps
-        # Without a measurement only the newest prediction is new: the history is not copied.
-        means, covariances = state.means, state.covariances
-        accepted, rejected, missing = state.accepted, state.rejected, state.missing
-        consecutive, reacquired, nis = state.consecutive_rejected, state.reacquired, state.nis
-        info = _NO_MEASUREMENT
-        if measurement is not None:
-            means = means.copy()
-            covariances = covariances.copy()
-            R = _checked_covariance(measurement.covariance)
-            position = np.asarray(measurement.position, dtype=float).ravel()
-            usable = (measurement.valid and R is not None and position.size == 3
-                      and np.all(np.isfinite(position)) and state.num_steps >= d)
-            if not usable:
-                missing += 1
-                info = StepInfo("missing")
-            else:
-                update = kalman_update(means[0], covariances[0], position, R, self.model.H,
-                                       self.gate_threshold)
-                nis = update.nis
-                if (not update.accepted and self.reacquire_after is not None
-                        and consecutive >= self.reacquire_after):
-                    update = self._reacquire(means[0], covariances[0], position, R)
-                    reacquired += 1
-                if update.accepted:
-                    accepted += 1
-                    consecutive = 0
-                    means[0] = self.model.constrain(update.mean)
-                    covariances[0] = update.covariance
-                    for i in range(d):
-                        means[i + 1], covariances[i + 1] = self.predict(
-                            means[i], covariances[i], state.forces[i])
-                else:
-                    rejected += 1
-                    consecutive += 1
-                info = StepInfo("accepted" if update.accepted else "rejected", update)
-        next_mean, next_covariance = self.predict(means[-1], covariances[-1], force)
-        means = np.concatenate((means[1:], next_mean[None, :]))
-        covariances = np.concatenate((covariances[1:], next_covariance[None, :, :]))
-        forces = (np.concatenate((state.forces[1:], (float(force),))) if d > 0
-                  else state.forces.copy())
-        return FilterState(means, covariances, forces, state.num_steps + 1, accepted, rejected,
-                           missing, consecutive, reacquired, nis), info
+    def predict_over(self, mean, covariance, force, duration):
+        """A prediction over ``duration`` (s, up to a step) with the force held: the step's
+        own for a whole step."""
+        h = self.prediction_period
+        if abs(duration - h) <= _SNAP * h:
+            return self.predict(mean, covariance, force)
+        if self._model_predicts:
+            return self.model.predict(mean, covariance, force, duration)
+        key = round(duration / h, 12)
+        if key not in self._partial:
+            model = self.model
+            self._partial[key] = (discretize(model.F, model.G, model.Qc, duration),
+                                  discretize(model.F, model.G, model.Qc_force, duration)[2],
+                                  discretize(model.F, model.G, model.Qc_walk, duration)[2])
+        (Phi, Gamma, Qd), Qd_force, Qd_walk = self._partial[key]
+        if self.model.velocity_noise_density != 0.0:
+            Qd = self.model.force_noise_at(mean) * Qd_force + Qd_walk
+        return kalman_predict(mean, covariance, force, Phi, Gamma, Qd)
 
-    def _reacquire(self, mean, covariance, position, R):
+    def locate(self, time):
+        """(j, offset): the prediction step ``j`` whose interval [j h, (j + 1) h) holds ``time``
+        and the offset into it (s)."""
+        h = self.prediction_period
+        j = int(np.floor(time / h + _SNAP))
+        offset = time - j * h
+        return j, (0.0 if offset < _SNAP * h else offset)
+
+    def step(self, state: FilterState, force, measurement: Measurement | None = None, step=None):
+        """One prediction period at step ``step`` (default: ``state.num_steps``, a filter started
+        at step 0): the measurement update if one is offered, then the prediction with ``force``.
+        Returns the new FilterState (the input is not modified) and a StepInfo."""
+        H, h = self.history_steps, self.prediction_period
+        k = state.num_steps if step is None else int(step)
+        force = float(force)
+        if measurement is not None:
+            stamped = measurement.time is not None
+            stamp = float(measurement.time) if stamped else (k - self.delay_steps) * h
+            # A frame offered again (the same capture time and validity) was taken already.
+            if (stamped and stamp == state.last_time
+                    and int(measurement.valid) == state.last_valid):
+                measurement = None
+        forces = np.concatenate((state.forces[1:], (force,))) if H > 0 else state.forces.copy()
+        if measurement is None:
+            # Only the newest prediction is new: the history is not copied.
+            next_mean, next_covariance = self.predict(state.means[-1], state.covariances[-1],
+                                                      force)
+            means = np.concatenate((state.means[1:], next_mean[None, :]))
+            covariances = np.concatenate((state.covariances[1:], next_covariance[None, :, :]))
+            return FilterState(
+                means, covariances, forces, self._forget_before(state.fused, (k + 1 - H) * h),
+                state.recent_nis, state.num_steps + 1, state.accepted, state.rejected,
+                state.missing, state.outside, state.consecutive_rejected, state.reacquired,
+                state.hold, state.nis, state.last_time, state.last_valid,
+                state.last_fusion_time), _NO_MEASUREMENT
+        new = _Tally(state)
+        if stamped:
+            new.last_time, new.last_valid = stamp, int(measurement.valid)
+        info, history = self._offer(state, new, force, k, measurement, stamp)
+        if history is None:
+            next_mean, next_covariance = self.predict(state.means[-1], state.covariances[-1],
+                                                      force)
+            means = np.concatenate((state.means[1:], next_mean[None, :]))
+            covariances = np.concatenate((state.covariances[1:], next_covariance[None, :, :]))
+        else:
+            means, covariances = history
+        fused = self._forget_before(new.fused, (k + 1 - H) * h)
+        return new.state(means, covariances, forces, fused), info
+
+    def _offer(self, state, new, force, k, measurement, stamp):
+        """The measurement captured at ``stamp``: checked, located in the history, gated against
+        the estimate at its capture time and, when accepted, fused there. Returns the StepInfo and,
+        when it was fused, the re-propagated history (means, covariances), else None."""
+        H = self.history_steps
+        R = _checked_covariance(measurement.covariance)
+        position = np.asarray(measurement.position, dtype=float).ravel()
+        usable = (measurement.valid and R is not None and position.size == 3
+                  and np.all(np.isfinite(position)) and np.isfinite(stamp))
+        j, offset = self.locate(stamp) if usable else (None, None)
+        if not usable or j < k - state.num_steps:
+            new.missing += 1
+            return StepInfo("missing"), None
+        if j < k - H or j > k:
+            new.outside += 1
+            return StepInfo("outside"), None
+        if np.any(new.fused[:, 0] == stamp):
+            return _NO_MEASUREMENT, None      # the same capture, fused already
+        # The fused measurements of the capture's step and later (usually none: frames in order).
+        rows = self._rows_by_step(new.fused, j)
+        i = j - (k - H)                       # the history index of the instant before the capture
+        step_force = state.forces[i] if i < H else force
+        here = rows.get(j, [])
+        before = [row for row in here if row[0] < offset]
+        after = [row for row in here if row[0] > offset]
+        mean, covariance = self._advance(state.means[i], state.covariances[i], step_force, before,
+                                         0.0, offset)
+        held = self._held_states if new.hold > 0 else None
+        update = kalman_update(mean, covariance, position, R, self.model.H, self.gate_threshold,
+                               held)
+        new.nis = update.nis
+        new.recent_nis = np.concatenate(([update.nis], new.recent_nis[:-1]))
+        scale = 1.0
+        if (not update.accepted and self.reacquire_after is not None
+                and new.consecutive_rejected >= self.reacquire_after):
+            held = self._held_states
+            update, scale = self._reacquire(mean, covariance, position, R, held)
+            new.reacquired += 1
+        if not update.accepted:
+            new.rejected += 1
+            new.consecutive_rejected += 1
+            if self.adaptation_hold is not None:
+                new.hold = self.adaptation_hold
+            return StepInfo("rejected", update), None
+        new.accepted += 1
+        new.consecutive_rejected = 0
+        if held is not None and scale == 1.0:
+            new.hold -= 1
+        elif scale != 1.0 and self.adaptation_hold is not None:
+            new.hold = self.adaptation_hold
+        new.last_fusion_time = max(stamp, state.last_fusion_time) if np.isfinite(
+            state.last_fusion_time) else stamp
+        new.fused = _insert(new.fused, np.concatenate(
+            ([stamp], position, R.ravel(), [scale, 0.0 if held is None else 1.0])))
+        # Re-propagation: the rest of the capture's step, then every later step of the history.
+        n = self.num_states
+        means = np.empty((H + 2, n))
+        covariances = np.empty((H + 2, n, n))
+        means[:i + 1] = state.means[:i + 1]
+        covariances[:i + 1] = state.covariances[:i + 1]
+        means[i + 1], covariances[i + 1] = self._advance(
+            self.model.constrain(update.mean), update.covariance, step_force, after, offset,
+            self.prediction_period)
+        for index in range(i + 1, H + 1):
+            step_force = state.forces[index] if index < H else force
+            later = rows.get(k - H + index)
+            if later is None:
+                means[index + 1], covariances[index + 1] = self.predict(
+                    means[index], covariances[index], step_force)
+            else:
+                means[index + 1], covariances[index + 1] = self._advance(
+                    means[index], covariances[index], step_force, later, 0.0,
+                    self.prediction_period)
+        return StepInfo("accepted", update), (means[1:], covariances[1:])
+
+    def _rows_by_step(self, fused, first):
+        """The fused measurements captured in step ``first`` or later, by the step whose interval
+        holds their capture time: {step: [row with its capture time replaced by the offset into
+        the step, ...]} in time order."""
+        rows = {}
+        limit = (first - _SNAP) * self.prediction_period
+        for row in fused[::-1]:
+            if not row[0] >= limit:         # earlier, or an unused slot (NaN)
+                if row[0] == row[0]:
+                    break
+                continue
+            j, offset = self.locate(row[0])
+            entry = row.copy()
+            entry[0] = offset
+            rows.setdefault(j, []).insert(0, entry)
+        return rows
+
+    def _forget_before(self, fused, time):
+        """The fused measurements without those captured before ``time`` (an instant)."""
+        first = float(fused[0, 0])
+        limit = time - _SNAP * self.prediction_period
+        if not first >= limit:          # also when there is none (NaN)
+            if first != first:
+                return fused
+        else:
+            return fused
+        keep = [row for row in fused if row[0] >= limit]
+        out = np.full_like(fused, np.nan)
+        if keep:
+            out[:len(keep)] = keep
+        return out
+
+    def _advance(self, mean, covariance, force, rows, begin, end):
+        """(mean, covariance) propagated from the offset ``begin`` to ``end`` inside one step (s)
+        with ``force`` held, fusing on the way the stored ``rows`` (offsets in [begin, end),
+        in order)."""
+        at = begin
+        for row in rows:
+            if row[0] > at:
+                mean, covariance = self.predict_over(mean, covariance, force, row[0] - at)
+            mean, covariance = self._fuse_again(mean, covariance, row)
+            at = row[0]
+        if end > at:
+            mean, covariance = self.predict_over(mean, covariance, force, end - at)
+        return mean, covariance
+
+    def _fuse_again(self, mean, covariance, row):
+        """A stored measurement fused again (no gate: it passed when it arrived), with the prior
+        inflation and the parameters' hold it was fused with."""
+        scale = row[13]
+        if scale != 1.0:
+            covariance = self._inflated(covariance, scale)
+        held = self.model.parameter_states if row[14] else None
+        update = kalman_update(mean, covariance, row[1:4], row[4:13].reshape(3, 3),
+                               self.model.H, None, held)
+        return self.model.constrain(update.mean), update.covariance
+
+    def _inflated(self, covariance, scale):
+        if self.adaptation_hold is not None:
+            return self.model.inflate_state(covariance, scale)
+        return covariance * scale
+
+    def _reacquire(self, mean, covariance, position, R, held=None):
         """After ``reacquire_after`` gated measurements in a row: the prior covariance doubled
         until the measurement passes the gate, then fused (covariance inflation), so the gate can
-        reject outliers but cannot lock the camera out of an estimate that has drifted. Returns
-        the (accepted) update."""
+        reject outliers but cannot lock the camera out of an estimate that has drifted. With the
+        adaptation hold only the state's uncertainty is inflated and the parameters are held.
+        Returns the (accepted) update and the inflation."""
         scale = 1.0
         while scale < 1e8:
             scale *= 2.0
-            update = kalman_update(mean, covariance * scale, position, R, self.model.H,
-                                   self.gate_threshold)
+            update = kalman_update(mean, self._inflated(covariance, scale), position, R,
+                                   self.model.H, self.gate_threshold, held)
             if update.accepted:
-                return update
-        return kalman_update(mean, covariance * scale, position, R, self.model.H, None)
+                return update, scale
+        return kalman_update(mean, self._inflated(covariance, scale), position, R, self.model.H,
+                             None, held), scale
 
     def run(self, state: FilterState, forces, measurements):
         """:meth:`step` over a sequence: ``forces[k]`` and ``measurements[k]`` (None: no frame)
@@ -349,6 +635,39 @@ class DelayedKalmanFilter:
             covariances.append(state.covariance)
             infos.append(info)
         return np.array(means), np.array(covariances), infos, state
+
+
+class _Tally:
+    """The scalar parts of a FilterState (and the fused measurements and recent NIS) while a step
+    changes them."""
+
+    def __init__(self, state: FilterState):
+        self._state = state
+        self.__dict__.update(state.__dict__)
+
+    def state(self, means, covariances, forces, fused):
+        values = dict(self.__dict__)
+        del values["_state"]
+        values.update(means=means, covariances=covariances, forces=forces, fused=fused,
+                      num_steps=self.num_steps + 1)
+        return FilterState(**values)
+
+
+def _insert(fused, row):
+    """The fused rows with ``row`` inserted in time order (the oldest forgotten when full)."""
+    times = fused[:, 0]
+    used = int(np.count_nonzero(times == times))
+    if used < fused.shape[0] and (used == 0 or row[0] > times[used - 1]):
+        out = fused.copy()
+        out[used] = row
+        return out
+    rows = np.vstack([fused[:used], row[None, :]])
+    rows = rows[np.argsort(rows[:, 0], kind="stable")]
+    out = np.full_like(fused, np.nan)
+    if rows.shape[0] > fused.shape[0]:
+        rows = rows[1:]
+    out[:rows.shape[0]] = rows
+    return out
 
 
 def _checked_covariance(covariance):

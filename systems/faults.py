@@ -1,16 +1,20 @@
-"""Faults of a real cell, as systems to put in a diagram: lost, wrong and late camera frames, a push
-on the workpiece, an occluder in front of it.
+"""Faults of a real cell, as systems to put in a diagram: lost, wrong, late and wrongly stamped camera
+frames, a push on the workpiece, an occluder in front of it.
 
 - :class:`MeasurementFaults` sits between a position measurement (camera and tracker, or the
-  synthetic sensor) and the observer: it drops frames (at random and in a window), displaces some
-  (tracker outliers) and hands some over one camera period late (the observer then fuses the older
-  frame as the one it expects). Every draw comes from a generator seeded by (seed, frame index).
+  synthetic sensor) and the observer, as the link between a camera and its consumer: it drops
+  frames (at random and in a window), displaces some (tracker outliers), hands every frame over
+  later than it arrives (a longer true latency), some later still (late frames, jitter) or after
+  the next one (out of order), each with its true capture time, and can stamp them wrong by a
+  constant (a clock offset). Every draw comes from a generator seeded by (seed, frame index).
 - :class:`PushForce` is a force pulse on the environment along the contact normal.
 - :class:`Occluder` is a plate registered as perception geometry that covers part of the box,
   as the camera sees it, for a time window.
 
 Each exposes what it does as an output, so a run's log shows where the fault acted.
 """
+
+import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -19,10 +23,11 @@ from pydrake.geometry import (Box, FramePoseVector, GeometryFrame, GeometryInsta
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from systems.parameters import ParameterError, require_non_negative, require_positive
+from systems.parameters import (ParameterError, require_finite, require_non_negative,
+                                require_positive)
 
 # What MeasurementFaults did to the frame it hands over (its ``fault`` output).
-NO_FAULT, DROPPED, OUTLIER, LATE = 0.0, 1.0, 2.0, 3.0
+NO_FAULT, DROPPED, OUTLIER, LATE, OUT_OF_ORDER = 0.0, 1.0, 2.0, 3.0, 4.0
 
 
 def _rate(name, value):
@@ -39,8 +44,14 @@ def _window(name, window):
     return window
 
 
+# A frame in the link: [arrival time, capture time, position (3), covariance (9), valid, fault].
+_ARRIVAL, _TIME, _POSITION, _COVARIANCE, _VALID, _FAULT = 0, 1, slice(2, 5), slice(5, 14), 14, 15
+_WIDTH = 16
+_NO_FRAME = np.concatenate([[-np.inf, np.nan], np.zeros(3), np.eye(3).ravel(), [0.0, NO_FAULT]])
+
+
 class MeasurementFaults(LeafSystem):
-    """Passes a position measurement on, with frames lost, displaced or late.
+    """The link from a position measurement to the observer, with the faults of a real one.
 
     .. pydrake_system::
 
@@ -49,81 +60,170 @@ class MeasurementFaults(LeafSystem):
         - position_measurement
         - measurement_covariance
         - measurement_valid
+        - measurement_time
         output_ports:
         - position_measurement
         - measurement_covariance
         - measurement_valid
+        - measurement_time
         - fault
 
-    The frame an observer reads at t_k = k * period is frame k. With probability ``drop_rate``,
-    and always inside ``drop_window`` ([start, end] s), it is marked invalid (``fault`` 1); else
-    with probability ``outlier_rate`` its position is moved by ``outlier_magnitude`` (m) in a
-    random direction (``fault`` 2); else with probability ``late_rate`` the previous frame is handed
-    over instead (``fault`` 3). Between instants the outputs show what frame k+1 will be.
+    A frame is new on the inputs when its ``measurement_time`` (its capture time) changes. Its
+    index is ``round(capture time / period) + 1`` (the camera period at which an observer would
+    read it with the paper's timing), and the draws of a generator seeded by (seed, index) decide
+    its fate: lost with probability ``drop_rate``, and always when captured inside ``drop_window``
+    ([start, end] s): handed over marked invalid (``fault`` 1); else displaced by
+    ``outlier_magnitude`` (m) in a random direction with probability ``outlier_rate`` (``fault``
+    2). Independently it is late with probability ``late_rate``: ``late_delay`` (s) later than
+    the others (``fault`` 3), in order (the frames behind it wait); else out of order with
+    probability ``out_of_order_rate``: one period and one ``step`` late, after the next frame
+    (``fault`` 4). Every frame arrives ``latency`` (s) after the first ``step`` instant at which
+    it is on the inputs, plus up to ``jitter`` (s, uniform, in order), plus its lateness; frames
+    in order arrive at least one ``step`` apart. The outputs show the frame that arrived last
+    (a frame on time with no latency at once, as it appears on the inputs), with its capture time
+    plus ``timestamp_offset`` (s: a clock that is off by a constant; the physical timing is not).
+    An observer that updates every ``step`` reads each frame at the first update at or after its
+    arrival. Before any frame, the outputs say invalid, captured at NaN.
     """
 
-    def __init__(self, period, seed=0, drop_rate=0.0, drop_window=(), outlier_rate=0.0,
-                 outlier_magnitude=0.05, late_rate=0.0):
+    def __init__(self, period, step=0.004, seed=0, drop_rate=0.0, drop_window=(),
+                 outlier_rate=0.0, outlier_magnitude=0.05, late_rate=0.0, late_delay=None,
+                 out_of_order_rate=0.0, jitter=0.0, latency=0.0, timestamp_offset=0.0):
         super().__init__()
         self.period = require_positive("period", period)
+        self.step = require_positive("step", step)
         self.seed = int(seed)
         self.drop_rate = _rate("frame_drop_rate", drop_rate)
         self.drop_window = _window("frame_drop_window", drop_window)
         self.outlier_rate = _rate("outlier_rate", outlier_rate)
         self.outlier_magnitude = require_non_negative("outlier_magnitude", outlier_magnitude)
         self.late_rate = _rate("late_frame_rate", late_rate)
+        self.late_delay = require_positive(
+            "late_frame_delay", self.period if late_delay is None else late_delay)
+        self.out_of_order_rate = _rate("out_of_order_rate", out_of_order_rate)
+        self.jitter = require_non_negative("latency_jitter", jitter)
+        self.latency = require_non_negative("latency", latency)
+        self.timestamp_offset = require_finite("timestamp_offset", timestamp_offset)
+        # The most frames in the link at once: those of the longest lateness, and one.
+        longest = self.latency + self.jitter + max(self.late_delay, self.period + self.step)
+        self.capacity = int(math.ceil(longest / self.period)) + 2
         self._inputs = [self.DeclareVectorInputPort(name, size) for name, size in (
-            ("position_measurement", 3), ("measurement_covariance", 9), ("measurement_valid", 1))]
-        # The frame handed over at the last instant: position (3), covariance (9), valid (1).
-        self._previous = self.DeclareDiscreteState(np.concatenate([np.zeros(3), np.eye(3).ravel(),
-                                                                   [0.0]]))
-        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._store)
+            ("position_measurement", 3), ("measurement_covariance", 9), ("measurement_valid", 1),
+            ("measurement_time", 1))]
+        # [capture time of the last frame taken from the inputs, arrival of the last in order],
+        # the frame shown, and the frames on their way (arrival +inf: an empty slot).
+        self._taken = self.DeclareDiscreteState(np.array([np.nan, -np.inf]))
+        self._shown = self.DeclareDiscreteState(_NO_FRAME)
+        empty = np.tile(_NO_FRAME, self.capacity)
+        empty[_ARRIVAL::_WIDTH] = np.inf
+        self._queue = self.DeclareDiscreteState(empty)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.step, 0.0, self._update)
         self._outputs = [
-            self.DeclareVectorOutputPort(name, size, lambda context, output, i=i: output.SetFromVector(
-                self.frame(context)[i]))
-            for i, (name, size) in enumerate((("position_measurement", 3),
-                                              ("measurement_covariance", 9),
-                                              ("measurement_valid", 1), ("fault", 1)))]
+            self.DeclareVectorOutputPort(name, size, lambda context, output, part=part:
+                                         output.SetFromVector(np.atleast_1d(
+                                             self.frame(context)[part])))
+            for name, size, part in (("position_measurement", 3, _POSITION),
+                                     ("measurement_covariance", 9, _COVARIANCE),
+                                     ("measurement_valid", 1, _VALID),
+                                     ("measurement_time", 1, _TIME), ("fault", 1, _FAULT))]
 
     def get_fault_output_port(self):
-        return self._outputs[3]
+        return self._outputs[4]
 
-    def frame_index(self, time):
-        """The frame an observer reads at or after ``time``."""
-        return int(np.ceil(time / self.period - 1e-9))
+    def frame_index(self, capture_time):
+        """The index of the frame captured at ``capture_time``."""
+        return int(round(capture_time / self.period)) + 1
 
-    def fault_of(self, index):
-        """(fault, displacement) of frame ``index``: the same draws however often it is asked."""
+    def fate_of(self, index):
+        """(fault, displacement, extra delay, in order) of frame ``index``: the same draws however
+        often it is asked. ``fault`` is what shows on the ``fault`` output (a lost or displaced
+        frame may also be late)."""
         rng = np.random.default_rng([self.seed, index])
         draws = rng.random(3)
         direction = rng.normal(size=3)
-        time = index * self.period
-        in_window = bool(self.drop_window) and self.drop_window[0] <= time < self.drop_window[1]
+        order_draw, jitter_draw = rng.random(2)
+        capture = (index - 1) * self.period
+        in_window = bool(self.drop_window) and self.drop_window[0] <= capture < self.drop_window[1]
+        fault, displacement = NO_FAULT, None
         if in_window or draws[0] < self.drop_rate:
-            return DROPPED, None
-        if draws[1] < self.outlier_rate:
-            return OUTLIER, self.outlier_magnitude * direction / np.linalg.norm(direction)
+            fault = DROPPED
+        elif draws[1] < self.outlier_rate:
+            fault = OUTLIER
+            displacement = self.outlier_magnitude * direction / np.linalg.norm(direction)
+        extra, in_order = self.latency + self.jitter * jitter_draw, True
         if draws[2] < self.late_rate:
-            return LATE, None
-        return NO_FAULT, None
+            extra += self.late_delay
+            fault = fault if fault != NO_FAULT else LATE
+        elif order_draw < self.out_of_order_rate:
+            extra, in_order = extra + self.period + self.step, False
+            fault = fault if fault != NO_FAULT else OUT_OF_ORDER
+        return fault, displacement, extra, in_order
+
+    def _incoming(self, context):
+        """The frame on the inputs as it will travel ([arrival, ...] row) and whether it arrives
+        in order, or None when it was taken already (or there is none)."""
+        position, covariance, valid, time = (port.Eval(context) for port in self._inputs)
+        capture = float(time[0])
+        taken, last_in_order = context.get_discrete_state(self._taken).get_value()
+        if not capture == capture or capture == taken:
+            return None
+        fault, displacement, extra, in_order = self.fate_of(self.frame_index(capture))
+        # It is taken at the first step instant at or after now.
+        now = context.get_time()
+        seen = math.ceil(now / self.step - 1e-9) * self.step
+        arrival = seen + extra
+        if in_order:
+            arrival = max(arrival, last_in_order + self.step)
+        if fault == DROPPED:
+            valid = np.zeros(1)
+        elif displacement is not None:
+            position = position + displacement
+        row = np.concatenate([[arrival if extra > 0 or arrival > seen else now, capture],
+                              position, covariance, valid, [fault]])
+        return row, in_order
+
+    def _arrived(self, context):
+        """(the frame to show now, the incoming frame and whether it is in order, the queue)."""
+        now = context.get_time()
+        queue = context.get_discrete_state(self._queue).get_value().reshape(-1, _WIDTH)
+        shown = context.get_discrete_state(self._shown).get_value()
+        incoming = self._incoming(context)
+        latest = shown
+        due = queue[queue[:, _ARRIVAL] <= now + 1e-9]
+        if due.shape[0]:
+            latest = due[np.argmax(due[:, _ARRIVAL])]
+        if incoming is not None and incoming[0][_ARRIVAL] <= now + 1e-9:
+            if incoming[0][_ARRIVAL] >= latest[_ARRIVAL]:
+                latest = incoming[0]
+        return latest, incoming, queue
 
     def frame(self, context):
-        position, covariance, valid = (port.Eval(context) for port in self._inputs)
-        index = self.frame_index(context.get_time())
-        fault, displacement = self.fault_of(index)
-        if fault == LATE:
-            previous = context.get_discrete_state(self._previous).get_value()
-            position, covariance, valid = previous[:3], previous[3:12], previous[12:]
-        elif fault == DROPPED:
-            valid = np.zeros(1)
-        elif fault == OUTLIER:
-            position = position + displacement
-        return np.array(position), np.array(covariance), np.array(valid), np.array([fault])
+        """The row of the frame shown now, its capture time offset by ``timestamp_offset``."""
+        row = self._arrived(context)[0].copy()
+        row[_TIME] += self.timestamp_offset
+        return row
 
-    def _store(self, context, discrete_state):
-        position, covariance, valid, _ = self.frame(context)
-        discrete_state.get_mutable_vector(self._previous).SetFromVector(
-            np.concatenate([position, covariance, valid]))
+    def _update(self, context, discrete_state):
+        now = context.get_time()
+        shown, incoming, queue = self._arrived(context)
+        queue = queue[(queue[:, _ARRIVAL] > now + 1e-9) & np.isfinite(queue[:, _ARRIVAL])]
+        taken = context.get_discrete_state(self._taken).get_value().copy()
+        if incoming is not None:
+            row, in_order = incoming
+            taken[0] = row[_TIME]
+            if in_order:
+                taken[1] = row[_ARRIVAL]
+            if row[_ARRIVAL] > now + 1e-9:
+                queue = np.vstack([queue, row[None, :]])
+        if queue.shape[0] > self.capacity:
+            raise RuntimeError(f"MeasurementFaults: more than {self.capacity} frames in the link "
+                               f"at t = {now:.4f} s")
+        padded = np.tile(_NO_FRAME, (self.capacity, 1))
+        padded[:, _ARRIVAL] = np.inf
+        padded[:queue.shape[0]] = queue
+        discrete_state.get_mutable_vector(self._queue).SetFromVector(padded.ravel())
+        discrete_state.get_mutable_vector(self._shown).SetFromVector(shown)
+        discrete_state.get_mutable_vector(self._taken).SetFromVector(taken)
 
 
 def _switch_events(system, start, duration, state_index):

@@ -72,11 +72,15 @@ class KalmanUpdate:
     accepted: bool
 
 
-def kalman_update(mean, covariance, measurement, measurement_covariance, H, gate_threshold=None):
+def kalman_update(mean, covariance, measurement, measurement_covariance, H, gate_threshold=None,
+                  frozen=None):
     """Correction with ``y = H x + v``, ``E[v v^T] = R``; rejected when ``nis > gate_threshold``.
 
     The covariance uses the Joseph form ``(I - K H) P (I - K H)^T + K R K^T``, which stays symmetric
-    positive semi-definite in floating point. A rejected measurement returns the prior unchanged.
+    positive semi-definite in floating point, and is right for any gain. ``frozen`` (an index or a
+    slice of the state) zeroes those rows of the gain: the states it names keep their mean and the
+    covariance stays consistent (a "consider" update). A rejected measurement returns the prior
+    unchanged.
     """
     R = np.asarray(measurement_covariance, dtype=float)
     innovation = np.asarray(measurement, dtype=float) - H @ mean
@@ -89,6 +93,8 @@ def kalman_update(mean, covariance, measurement, measurement_covariance, H, gate
     if gate_threshold is not None and nis > gate_threshold:
         return KalmanUpdate(mean, covariance, innovation, S, nis, False)
     gain = np.linalg.solve(S, PHt.T).T
+    if frozen is not None:
+        gain[frozen] = 0.0
     posterior_mean = mean + gain @ innovation
     I_KH = np.eye(mean.size) - gain @ H
     posterior = I_KH @ covariance @ I_KH.T + gain @ R @ gain.T

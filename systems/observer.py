@@ -1,4 +1,4 @@
-"""Multi-rate Kalman observer of the environment with delayed camera measurements (paper Sec. IV-A).
+"""Multi-rate Kalman observer of the environment with time-stamped camera measurements (paper Sec. IV-A).
 
 :class:`MultiRateKalmanObserver` is the Drake LeafSystem. The maths it wraps lives in plain functions
 and classes so that it can be tested without Drake; their names are importable from here too:
@@ -7,8 +7,8 @@ and classes so that it can be tested without Drake; their names are importable f
   :func:`kalman_predict`, :func:`kalman_update` (gated, Joseph form) and :func:`chi_square_quantile`;
 - :mod:`systems.delayed_filter`: :class:`ExtendedEnvironmentModel` (the static workpiece position
   ``x_s`` and the environment's state ``z``, seen by the camera as ``x_s + n z1``) and
-  :class:`DelayedKalmanFilter`, which fuses the delayed camera measurements exactly (with
-  :class:`FilterState`, :class:`Measurement` and :class:`StepInfo`).
+  :class:`DelayedKalmanFilter`, which fuses each camera measurement exactly at its capture time
+  (with :class:`FilterState`, :class:`Measurement` and :class:`StepInfo`).
 """
 
 from dataclasses import dataclass, field
@@ -22,7 +22,7 @@ from systems.parameters import (ParameterError, require_length, require_non_nega
                                 require_positive)
 
 from systems.delayed_filter import (
-    DelayedKalmanFilter, ExtendedEnvironmentModel, FilterState, Measurement, StepInfo)
+    NIS_HISTORY, DelayedKalmanFilter, ExtendedEnvironmentModel, FilterState, Measurement, StepInfo)
 from systems.kalman import KalmanUpdate, chi_square_quantile, discretize, kalman_predict, kalman_update
 
 __all__ = [
@@ -39,8 +39,13 @@ class ObserverParameters:
     in N^2 s^3/m^2, prior standard deviations in m and m/s."""
 
     prediction_period: float = 0.004
-    # The camera frame read at t is the workpiece position at t - measurement_delay.
+    # The expected latency of a camera frame (s): when frames are expected (the tracker's search
+    # prior is the estimate at t - measurement_delay) and the default history. Each frame is
+    # fused at its own capture time, whatever its true latency.
     measurement_delay: float = 0.04
+    # How old a frame's capture time may be and still be fused (s); older frames are counted and
+    # dropped. None: measurement_delay + DEFAULT_LATENESS.
+    history: Optional[float] = None
     force_noise_density: float = 0.03
     velocity_noise_density: float = 0.0
     position_random_walk_density: float = 1.0e-8
@@ -54,6 +59,14 @@ class ObserverParameters:
     # Learn (k/m, d/m, 1/m) online (systems.adaptive_model); their prior relative deviations.
     estimate_parameters: bool = False
     parameter_std: list[float] = field(default_factory=lambda: [0.3, 1.0, 0.2])
+    # With estimate_parameters and a gate: after a gated frame, the next this many accepted
+    # frames leave the learned parameters as they are (and a re-acquired frame inflates the
+    # state's uncertainty only), so that an unmodelled push cannot drag them. None: off.
+    adaptation_hold: Optional[int] = None
+
+    def history_length(self):
+        """The history in s: ``history``, or the expected latency plus DEFAULT_LATENESS."""
+        return self.measurement_delay + DEFAULT_LATENESS if self.history is None else self.history
 
     def validate(self):
         require_positive("prediction_period", self.prediction_period)
@@ -62,6 +75,26 @@ class ObserverParameters:
             raise ParameterError("measurement_delay", (
                 f"must be a multiple of prediction_period ({self.prediction_period:g}), "
                 f"got {self.measurement_delay:g}"))
+        if self.history is not None:
+            require_positive("history", self.history)
+            if _integer_ratio(self.history, self.prediction_period) is None:
+                raise ParameterError("history", (
+                    f"must be a multiple of prediction_period ({self.prediction_period:g}), "
+                    f"got {self.history:g}"))
+            if self.history < self.measurement_delay - 1e-12:
+                raise ParameterError("history", (
+                    f"must be at least measurement_delay ({self.measurement_delay:g}), got "
+                    f"{self.history:g}"))
+        if self.adaptation_hold is not None:
+            if not (isinstance(self.adaptation_hold, int) and self.adaptation_hold >= 0):
+                raise ParameterError("adaptation_hold", f"must be a non-negative integer or "
+                                     f"None, got {self.adaptation_hold}")
+            if not self.estimate_parameters:
+                raise ParameterError("adaptation_hold", "holds learned parameters: needs "
+                                     "estimate_parameters: true")
+            if self.gate_probability is None:
+                raise ParameterError("adaptation_hold", "holds after gated frames: needs a gate "
+                                     "(gate_probability)")
         for name in ("force_noise_density", "initial_position_std", "initial_displacement_std",
                      "initial_velocity_std"):
             require_positive(name, getattr(self, name))
@@ -82,6 +115,11 @@ class ObserverParameters:
             raise ParameterError("gate_probability",
                                  f"must be in (0, 1) or None, got {self.gate_probability}")
         return self
+
+
+# How much later than expected a frame may arrive by default (s): a true latency 200 ms beyond the
+# expected one, or frames up to five 40 ms periods late.
+DEFAULT_LATENESS = 0.2
 
 
 def _integer_ratio(numerator, denominator):
@@ -119,6 +157,7 @@ class MultiRateKalmanObserver(LeafSystem):
         - position_measurement
         - measurement_covariance
         - measurement_valid
+        - measurement_time
         output_ports:
         - environment_state
         - workpiece_position
@@ -127,27 +166,36 @@ class MultiRateKalmanObserver(LeafSystem):
         - capture_position_prediction
         - environment_parameters
         - innovation_nis
+        - recent_nis
+        - last_fusion_time
 
     With ``estimate_parameters`` the model is :class:`systems.adaptive_model.AdaptiveEnvironmentModel`
     (the single mass with k/m, d/m and 1/m as states, an extended Kalman filter: an option beyond
     the paper); ``environment_parameters`` is then the estimated (m, k, d) (kg, N/m, N s/m), else the
     model's. ``innovation_nis`` is the normalised innovation squared of the last measurement that
     reached the gate (about 3 on average for a consistent filter; NaN before the first): the filter's
-    health at a glance. With ``reacquire_after`` N, the N+1-th gated measurement in a row is fused
-    with the prior covariance inflated until it passes the gate, so that a drifted estimate cannot
-    lock the camera out.
+    health at a glance; ``recent_nis`` those of the last 16, newest first (NaN-padded), for a
+    health test over a window; ``last_fusion_time`` the capture time of the newest accepted frame
+    (NaN before the first). With ``reacquire_after`` N, the N+1-th gated measurement in a row is
+    fused with the prior covariance inflated until it passes the gate, so that a drifted estimate
+    cannot lock the camera out. With ``adaptation_hold`` (and ``estimate_parameters``), the
+    parameters are held while the innovations say a disturbance is at work (see
+    :class:`~systems.delayed_filter.DelayedKalmanFilter`).
 
     Timing (one periodic discrete update every ``prediction_period``, at t_k = k * prediction_period):
 
-    - At the instants that are integer multiples of ``measurement_period`` the update first reads
-      ``position_measurement`` (3, m), ``measurement_covariance`` (9, the row-major 3x3 covariance, m^2)
-      and ``measurement_valid`` (1). The sample read at t is the measurement of the workpiece centre at
-      ``t - measurement_delay``: it is fused with the estimate kept for that instant and the estimate is
-      re-propagated to t through the forces applied since (exact delayed fusion). It is skipped when
-      ``measurement_valid < 0.5``, when the covariance is not finite and positive definite, or when the
-      capture instant precedes the observer's first update (counted as missing); it is rejected when its
-      normalised innovation squared exceeds the chi-square(3) ``gate_probability`` quantile (counted as
-      rejected). Rejected measurements do not shrink the covariance, so the gate widens during a run of
+    - Every update reads ``measurement_time`` (1, s): the capture time of the frame on the
+      measurement ports (NaN: none yet), and ``measurement_valid`` (1). When either differs from
+      the last frame read, the frame is new and the update reads ``position_measurement`` (3, m)
+      and ``measurement_covariance`` (9, the row-major 3x3 covariance, m^2), and fuses the frame as a
+      measurement of the workpiece centre at its capture time, exactly (see
+      :class:`~systems.delayed_filter.DelayedKalmanFilter`): whatever its latency (up to
+      ``history``), lateness or order of arrival. It is counted as missing when
+      ``measurement_valid < 0.5``, when the covariance is not finite and positive definite, or when
+      it was captured before the observer's first update; as outside when it was captured more
+      than ``history`` ago (or after the next instant: a wrong stamp), and dropped; as rejected when
+      its normalised innovation squared exceeds the chi-square(3) ``gate_probability`` quantile.
+      Rejected measurements do not shrink the covariance, so the gate widens during a run of
       rejections.
     - Then every update predicts one step ahead with the ``measured_force`` (1, N) read at t, held over
       the step.
@@ -155,21 +203,22 @@ class MultiRateKalmanObserver(LeafSystem):
       update also runs at t_{k+1} (and, as Drake's simultaneous updates do, reads the values from before
       the instant) sees the estimate for its own instant. ``environment_state`` is the estimated
       ``[z1, z2]``, ``workpiece_position`` is ``x_s + contact_normal * z1``, ``estimated_state`` the
-      whole mean ``[x_s, x1, v1, ...]`` and ``measurement_counts`` ``[accepted, rejected, missing]``.
+      whole mean ``[x_s, x1, v1, ...]`` and ``measurement_counts`` ``[accepted, rejected, missing,
+      outside]``.
     - ``capture_position_prediction`` is the predicted workpiece centre at ``t_{k+1} -
-      measurement_delay``, given every frame captured before that instant: at a measurement instant
-      it is the prior for the frame being read (the capture instant): the search prior for an
-      edge tracker that runs just before the measurement instant. A tracker that runs just after
-      the capture wants ``workpiece_position`` instead (the prediction for its next step).
+      measurement_delay``, given every frame captured before that instant: the estimate at the
+      capture instant of the frame expected next, the search prior for an edge tracker that runs
+      just before that frame is due. A tracker that runs just after the capture wants
+      ``workpiece_position`` instead (the prediction for its next step).
 
     A camera that is sampled and held every ``measurement_period`` (a ZeroOrderHold, RgbdSensorDiscrete)
     and read by this observer at the same instants is seen one measurement period after its capture,
     because the observer reads the value from before the instant: with the paper's 40 ms camera period
-    that is a 40 ms delay, ``measurement_delay = measurement_period``.
+    that is the expected 40 ms delay, ``measurement_delay = measurement_period``.
 
-    Everything (the mean and covariance of the last ``measurement_delay / prediction_period + 1``
-    instants, the forces applied since, the counters) lives in the discrete state vector, so contexts
-    copy and simulations are deterministic.
+    Everything (the mean and covariance of the last ``history / prediction_period + 1`` instants,
+    the forces applied since, the frames fused in that window, the counters) lives in the discrete
+    state vector, so contexts copy and simulations are deterministic.
 
     Args:
         mass, stiffness, damping: the environment as modelled: scalars, or equal-length sequences for a
@@ -177,7 +226,10 @@ class MultiRateKalmanObserver(LeafSystem):
         initial_position: the nominal workpiece centre, the prior mean of ``x_s`` (m).
         contact_normal: unit vector from the tool into the environment (normalised here).
         prediction_period, measurement_period, measurement_delay: s; the measurement period and the
-            delay must be integer multiples of the prediction period (the delay may be zero).
+            expected delay must be integer multiples of the prediction period (the delay may be
+            zero).
+        history: how old a frame's capture time may be and still be fused (s, a multiple of the
+            prediction period, at least the delay; default the delay plus ``DEFAULT_LATENESS``).
         force_noise_density: spectral density of the unmodelled force on the contact mass (N^2 s);
             the default 0.03 minimises the z1 error of the paper's oscillation with d 100% too high
             and 0.2 mm camera noise (a force-sensor noise sigma_f sampled every h adds sigma_f^2 h).
@@ -197,6 +249,8 @@ class MultiRateKalmanObserver(LeafSystem):
         reacquire_after: gated measurements in a row after which the next is re-acquired; None: off.
         estimate_parameters, parameter_std: learn (k/m, d/m, 1/m) online, with these prior relative
             standard deviations (see :class:`~systems.adaptive_model.AdaptiveEnvironmentModel`).
+        adaptation_hold: accepted frames after a gated one during which the parameters are held
+            (None: off).
     """
 
     def __init__(self, mass, stiffness, damping, initial_position, contact_normal=(0.0, 0.0, -1.0),
@@ -211,7 +265,9 @@ class MultiRateKalmanObserver(LeafSystem):
                  initial_velocity_std=ObserverParameters.initial_velocity_std,
                  initial_covariance=None, gate_probability=ObserverParameters.gate_probability,
                  reacquire_after=ObserverParameters.reacquire_after,
-                 estimate_parameters=ObserverParameters.estimate_parameters, parameter_std=None):
+                 estimate_parameters=ObserverParameters.estimate_parameters, parameter_std=None,
+                 history=ObserverParameters.history,
+                 adaptation_hold=ObserverParameters.adaptation_hold):
         super().__init__()
         for name, value in (("prediction_period", prediction_period),
                             ("measurement_period", measurement_period)):
@@ -227,6 +283,12 @@ class MultiRateKalmanObserver(LeafSystem):
         if delay_steps is None:
             raise ValueError(f"measurement_delay must be an integer multiple of prediction_period, "
                              f"got {measurement_delay} and {prediction_period}")
+        if history is None:
+            history = measurement_delay + DEFAULT_LATENESS
+        history_steps = _integer_ratio(history, prediction_period) if np.isfinite(history) else None
+        if history_steps is None or history_steps < delay_steps:
+            raise ValueError(f"history must be an integer multiple of prediction_period and at "
+                             f"least measurement_delay, got {history}")
         if gate_probability is None:
             gate_threshold = None
         elif not 0.0 < gate_probability < 1.0:
@@ -252,8 +314,10 @@ class MultiRateKalmanObserver(LeafSystem):
                                              force_noise_density, position_random_walk_density,
                                              velocity_noise_density)
             n_environment = model.environment.num_states
+        # Frames come one a camera period: the window holds at most this many captures.
+        slots = history_steps // measurement_steps + 2
         self._filter = DelayedKalmanFilter(model, prediction_period, delay_steps, gate_threshold,
-                                           reacquire_after)
+                                           reacquire_after, history_steps, slots, adaptation_hold)
         self._prediction_period = float(prediction_period)
         self._measurement_steps = measurement_steps
         n = model.num_states
@@ -292,13 +356,14 @@ class MultiRateKalmanObserver(LeafSystem):
         self._position_measurement = self.DeclareVectorInputPort("position_measurement", 3)
         self._measurement_covariance = self.DeclareVectorInputPort("measurement_covariance", 9)
         self._measurement_valid = self.DeclareVectorInputPort("measurement_valid", 1)
+        self._measurement_time = self.DeclareVectorInputPort("measurement_time", 1)
         state_only = {self.xd_ticket()}
         self._environment_state = self.DeclareStateOutputPort("environment_state", self._held[0])
         self._workpiece_position = self.DeclareStateOutputPort("workpiece_position", self._held[1])
         self._estimated_state = self.DeclareVectorOutputPort(
             "estimated_state", n, self._calc_estimated_state, prerequisites_of_calc=state_only)
         self._measurement_counts = self.DeclareVectorOutputPort(
-            "measurement_counts", 3, self._calc_measurement_counts, prerequisites_of_calc=state_only)
+            "measurement_counts", 4, self._calc_measurement_counts, prerequisites_of_calc=state_only)
         self._capture_position_prediction = self.DeclareVectorOutputPort(
             "capture_position_prediction", 3, self._calc_capture_position_prediction,
             prerequisites_of_calc=state_only)
@@ -306,6 +371,14 @@ class MultiRateKalmanObserver(LeafSystem):
             "environment_parameters", 3, self._calc_environment_parameters,
             prerequisites_of_calc=state_only)
         self._innovation = self.DeclareStateOutputPort("innovation_nis", self._held[2])
+        self._recent_nis = self.DeclareVectorOutputPort(
+            "recent_nis", NIS_HISTORY, lambda context, output: output.SetFromVector(
+                FilterState.packed_recent_nis(self._packed(context))),
+            prerequisites_of_calc=state_only)
+        self._last_fusion_time = self.DeclareVectorOutputPort(
+            "last_fusion_time", 1, lambda context, output: output.SetAtIndex(
+                0, FilterState.packed_last_fusion_time(self._packed(context))),
+            prerequisites_of_calc=state_only)
 
     # Ports.
     def get_measured_force_input_port(self):
@@ -319,6 +392,9 @@ class MultiRateKalmanObserver(LeafSystem):
 
     def get_measurement_valid_input_port(self):
         return self._measurement_valid
+
+    def get_measurement_time_input_port(self):
+        return self._measurement_time
 
     def get_environment_state_output_port(self):
         return self._environment_state
@@ -341,6 +417,12 @@ class MultiRateKalmanObserver(LeafSystem):
     def get_innovation_nis_output_port(self):
         return self._innovation
 
+    def get_recent_nis_output_port(self):
+        return self._recent_nis
+
+    def get_last_fusion_time_output_port(self):
+        return self._last_fusion_time
+
     # Plain-Python pieces and context accessors.
     @property
     def filter(self) -> DelayedKalmanFilter:
@@ -351,8 +433,8 @@ class MultiRateKalmanObserver(LeafSystem):
         return self._filter.model
 
     def filter_state(self, context) -> FilterState:
-        vector = context.get_discrete_state(self._state_index).get_value()
-        return FilterState.from_vector(vector, self._filter.num_states, self._filter.delay_steps)
+        return FilterState.from_vector(self._packed(context), self._filter.num_states,
+                                       self._filter.history_steps)
 
     def estimate(self, context):
         """(mean, covariance) of the held prediction, state ``[x_s, x1, v1, ...]``."""
@@ -368,9 +450,13 @@ class MultiRateKalmanObserver(LeafSystem):
     def missing_measurements(self, context):
         return self.filter_state(context).missing
 
+    def outside_measurements(self, context):
+        return self.filter_state(context).outside
+
     def set_initial_estimate(self, context, mean, covariance=None):
         """Restarts the filter in ``context`` from a prior (full state ``[x_s, x1, v1, ...]``); the
-        covariance defaults to the constructor's prior. Clears the history and the counters."""
+        covariance defaults to the constructor's prior. Clears the history and the counters (frames
+        captured before the next update are then missing)."""
         if covariance is None:
             covariance = self._initial.covariance
         self.set_filter_state(context, self._filter.initial_state(mean, covariance))
@@ -390,16 +476,20 @@ class MultiRateKalmanObserver(LeafSystem):
         key = vector.tobytes()
         cached_key, cached_state = self._last_written
         state = cached_state if key == cached_key else FilterState.from_vector(
-            vector, self._filter.num_states, self._filter.delay_steps)
+            vector, self._filter.num_states, self._filter.history_steps)
         step = int(round(context.get_time() / self._prediction_period))
         measurement = None
-        if step % self._measurement_steps == 0:
-            measurement = Measurement(
-                self._position_measurement.Eval(context),
-                self._measurement_covariance.Eval(context),
-                bool(self._measurement_valid.Eval(context)[0] >= 0.5))
+        stamp = float(self._measurement_time.Eval(context)[0])
+        # A new frame: one whose capture time (NaN: none yet) or validity differs from the last
+        # one read.
+        if stamp == stamp and (stamp != state.last_time or not state.last_valid):
+            valid = bool(self._measurement_valid.Eval(context)[0] >= 0.5)
+            if stamp != state.last_time or valid:
+                measurement = Measurement(self._position_measurement.Eval(context),
+                                          self._measurement_covariance.Eval(context), valid,
+                                          stamp)
         force = float(self._measured_force.Eval(context)[0])
-        state, _ = self._filter.step(state, force, measurement)
+        state, _ = self._filter.step(state, force, measurement, step)
         written = state.to_vector()
         discrete_state.set_value(self._state_index, written)
         for group, value in zip(self._held, self._held_values(state)):
@@ -413,21 +503,24 @@ class MultiRateKalmanObserver(LeafSystem):
         mean = state.mean
         return mean[3:5], self.model.workpiece_position(mean), [state.nis]
 
+    def _packed(self, context):
+        return context.get_discrete_state(self._state_index).get_value()
+
     def _packed_mean(self, context, index=-1):
-        vector = context.get_discrete_state(self._state_index).get_value()
-        return FilterState.packed_mean(vector, self._filter.num_states, self._filter.delay_steps,
-                                       index)
+        return FilterState.packed_mean(self._packed(context), self._filter.num_states,
+                                       self._filter.history_steps, index)
 
     def _calc_estimated_state(self, context, output: BasicVector):
         output.SetFromVector(self._packed_mean(context))
 
     def _calc_measurement_counts(self, context, output: BasicVector):
-        output.SetFromVector(FilterState.packed_counts(
-            context.get_discrete_state(self._state_index).get_value()))
+        output.SetFromVector(FilterState.packed_counts(self._packed(context)))
 
     def _calc_environment_parameters(self, context, output: BasicVector):
         output.SetFromVector(self.model.environment_parameters(self._packed_mean(context)))
 
     def _calc_capture_position_prediction(self, context, output: BasicVector):
-        # The oldest prediction of the history: the one of the capture instant.
-        output.SetFromVector(self.model.workpiece_position(self._packed_mean(context, 0)))
+        # The estimate measurement_delay before the next instant: that of the expected capture.
+        filter = self._filter
+        index = filter.history_steps - filter.delay_steps
+        output.SetFromVector(self.model.workpiece_position(self._packed_mean(context, index)))

@@ -1,15 +1,27 @@
-"""A camera stand-in: the workpiece centre sampled with Gaussian noise, for diagrams without rendering."""
+"""A camera stand-in: the workpiece centre sampled with Gaussian noise, for diagrams without rendering.
+
+:class:`SampledPositionSensor` shows each sample from its capture on; :class:`DelayedPositionSensor`
+adds a latency from Drake's C++ primitives (a discrete-time delay on the observer's clock), and
+:func:`position_sensor_system` picks the one a latency needs.
+"""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Demultiplexer, DiscreteTimeDelay, Multiplexer
+
+# What the position and validity outputs show before the first sample.
+_NOTHING = np.zeros(4)
 
 
 class SampledPositionSensor(LeafSystem):
     """Measures the workpiece centre ``nominal_position + contact_normal * z1`` every ``period``,
     with zero-mean Gaussian noise of per-axis standard deviations ``noise_std`` (world frame, m), and
-    reports the covariance of that noise: the same ports as the vision pipeline's tracker.
+    reports the covariance of that noise and the capture time: the same ports as the vision
+    pipeline's tracker.
 
     .. pydrake_system::
 
@@ -20,19 +32,18 @@ class SampledPositionSensor(LeafSystem):
         - position_measurement
         - measurement_covariance
         - measurement_valid
+        - measurement_time
 
-    A periodic discrete update at t_k samples the position and holds it; an observer updating at the
-    same instants reads it at t_(k+1), one period after capture (Drake's simultaneous updates read
-    pre-instant values), which is the camera's ``measurement_delay`` of one period. The noise of
-    sample k comes from a generator seeded by (seed, k). Before the first sample the output is
-    marked invalid. With ``offset`` the samples are taken at ``offset + k * period``; with a
-    ``latency`` each is shown only that long after it is taken (as a tracker's result is), so a
-    reader at the multiples of the period sees it one period later than the capture if
-    ``offset + latency`` reaches past the next multiple: a longer capture-to-reader delay.
+    A periodic discrete update at ``offset + k * period`` samples the position and holds it, with
+    ``measurement_time`` that instant; a reader with discrete updates on the same clock reads it at
+    its next update after the capture (Drake's simultaneous updates read pre-instant values): an
+    observer that updates every ``step`` a step after it, one that updates every ``period`` a
+    period after it. The noise of sample k comes from a generator seeded by (seed, k). Before the
+    first sample the outputs say invalid, captured at NaN.
     """
 
     def __init__(self, nominal_position, contact_normal=(0.0, 0.0, -1.0), period=0.04,
-                 noise_std=(0.0005, 0.0005, 0.0002), seed=0, offset=0.0, latency=0.0):
+                 noise_std=(0.0005, 0.0005, 0.0002), seed=0, offset=0.0):
         super().__init__()
         self.nominal_position = np.asarray(nominal_position, dtype=float).ravel()
         if self.nominal_position.size != 3 or not np.all(np.isfinite(self.nominal_position)):
@@ -51,20 +62,12 @@ class SampledPositionSensor(LeafSystem):
         self.seed = int(seed)
         if not (np.isfinite(offset) and 0.0 <= offset < self.period):
             raise ValueError(f"offset must be in [0, period), got {offset}")
-        if not (np.isfinite(latency) and 0.0 <= latency < self.period):
-            raise ValueError(f"latency must be in [0, period), got {latency}")
-        self.offset, self.latency = float(offset), float(latency)
+        self.offset = float(offset)
         self._environment_state = self.DeclareVectorInputPort("environment_state", 2)
-        # [position (3), valid (1)]: what the outputs show; with a latency, also the sample taken
-        # at the last capture and not yet shown.
-        self._sample = self.DeclareDiscreteState(np.zeros(4))
-        if self.latency == 0.0:
-            self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._update)
-        else:
-            self._pending = self.DeclareDiscreteState(np.zeros(4))
-            self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._capture)
-            self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset + self.latency,
-                                                    self._release)
+        # What the outputs show: [position (3), valid (1)], and the capture time.
+        self._sample = self.DeclareDiscreteState(_NOTHING)
+        self._time = self.DeclareDiscreteState(np.array([np.nan]))
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._update)
         ticket = {self.xd_ticket()}
         self._position = self.DeclareVectorOutputPort(
             "position_measurement", 3,
@@ -80,6 +83,7 @@ class SampledPositionSensor(LeafSystem):
             lambda context, output: output.SetAtIndex(
                 0, context.get_discrete_state(self._sample).value()[3]),
             prerequisites_of_calc=ticket)
+        self._measurement_time = self.DeclareStateOutputPort("measurement_time", self._time)
 
     def get_environment_state_input_port(self):
         return self._environment_state
@@ -93,18 +97,100 @@ class SampledPositionSensor(LeafSystem):
     def get_measurement_valid_output_port(self):
         return self._valid
 
-    def _measure(self, context):
-        z1 = self._environment_state.Eval(context)[0]
-        index = int(round((context.get_time() - self.offset) / self.period))
-        noise = self.noise_std * np.random.default_rng([self.seed, index]).standard_normal(3)
-        return np.append(self.nominal_position + self.contact_normal * z1 + noise, 1.0)
+    def get_measurement_time_output_port(self):
+        return self._measurement_time
 
     def _update(self, context, discrete_state):
-        discrete_state.get_mutable_vector(self._sample).SetFromVector(self._measure(context))
-
-    def _capture(self, context, discrete_state):
-        discrete_state.get_mutable_vector(self._pending).SetFromVector(self._measure(context))
-
-    def _release(self, context, discrete_state):
+        z1 = self._environment_state.Eval(context)[0]
+        time = context.get_time()
+        index = int(round((time - self.offset) / self.period))
+        noise = self.noise_std * np.random.default_rng([self.seed, index]).standard_normal(3)
         discrete_state.get_mutable_vector(self._sample).SetFromVector(
-            context.get_discrete_state(self._pending).get_value())
+            np.append(self.nominal_position + self.contact_normal * z1 + noise, 1.0))
+        discrete_state.get_mutable_vector(self._time).SetAtIndex(0, time)
+
+
+class DelayedPositionSensor(Diagram):
+    """:class:`SampledPositionSensor` seen ``latency`` seconds after each capture by a reader that
+    updates every ``step`` (an observer on the force sensor's clock): the sample, its validity and
+    its capture time pass through a :class:`pydrake.systems.primitives.DiscreteTimeDelay` on that
+    clock, in C++. The reader's first update at or after ``capture + latency`` (latency at least
+    two steps) reads sample k; the same ports as the sensor. (The delay starts full of zeros: until
+    the first sample comes through, the outputs say invalid, captured at 0 and then at NaN.)
+
+    .. pydrake_system::
+
+        name: DelayedPositionSensor
+        input_ports:
+        - environment_state
+        output_ports:
+        - position_measurement
+        - measurement_covariance
+        - measurement_valid
+        - measurement_time
+    """
+
+    def __init__(self, nominal_position, contact_normal=(0.0, 0.0, -1.0), period=0.04,
+                 noise_std=(0.0005, 0.0005, 0.0002), seed=0, offset=0.0, latency=0.04,
+                 step=0.004):
+        super().__init__()
+        steps = delay_steps(latency, step)
+        if steps < 2:
+            raise ValueError(f"latency must be at least two steps ({2 * step:g} s), got {latency}")
+        builder = DiagramBuilder()
+        sensor = builder.AddNamedSystem("sampler", SampledPositionSensor(
+            nominal_position, contact_normal, period, noise_std, seed, offset))
+        pack = builder.AddNamedSystem("pack", Multiplexer([3, 1, 1]))
+        # A reader one step after an update of the delay sees the sample the delay took then;
+        # the sampler's sample reaches the delay one step after the capture.
+        delay = builder.AddNamedSystem("delay", DiscreteTimeDelay(step, steps - 2, 5))
+        unpack = builder.AddNamedSystem("unpack", Demultiplexer([3, 1, 1]))
+        for index, port in enumerate((sensor.get_position_measurement_output_port(),
+                                      sensor.get_measurement_valid_output_port(),
+                                      sensor.get_measurement_time_output_port())):
+            builder.Connect(port, pack.get_input_port(index))
+        builder.Connect(pack.get_output_port(), delay.get_input_port())
+        builder.Connect(delay.get_output_port(), unpack.get_input_port())
+        builder.ExportInput(sensor.get_environment_state_input_port(), "environment_state")
+        for index, name in enumerate(("position_measurement", "measurement_valid",
+                                      "measurement_time")):
+            builder.ExportOutput(unpack.get_output_port(index), name)
+        builder.ExportOutput(sensor.get_measurement_covariance_output_port(),
+                             "measurement_covariance")
+        builder.BuildInto(self)
+        self.sensor = sensor
+        self.latency = steps * step
+
+    def get_environment_state_input_port(self):
+        return self.GetInputPort("environment_state")
+
+    def get_position_measurement_output_port(self):
+        return self.GetOutputPort("position_measurement")
+
+    def get_measurement_covariance_output_port(self):
+        return self.GetOutputPort("measurement_covariance")
+
+    def get_measurement_valid_output_port(self):
+        return self.GetOutputPort("measurement_valid")
+
+    def get_measurement_time_output_port(self):
+        return self.GetOutputPort("measurement_time")
+
+
+def delay_steps(latency, step):
+    """The latency in whole steps of a reader's clock (rounded up: the reader's first update at or
+    after it)."""
+    if not (np.isfinite(latency) and latency >= 0.0):
+        raise ValueError(f"latency must be non-negative, got {latency}")
+    return int(math.ceil(latency / step - 1e-9))
+
+
+def position_sensor_system(nominal_position, contact_normal=(0.0, 0.0, -1.0), period=0.04,
+                           noise_std=(0.0005, 0.0005, 0.0002), seed=0, latency=0.04, step=0.004):
+    """The synthetic position measurement that a reader updating every ``step`` sees ``latency``
+    after each capture: :class:`SampledPositionSensor` for one step, :class:`DelayedPositionSensor`
+    for more."""
+    if delay_steps(latency, step) <= 1:
+        return SampledPositionSensor(nominal_position, contact_normal, period, noise_std, seed)
+    return DelayedPositionSensor(nominal_position, contact_normal, period, noise_std, seed,
+                                 latency=latency, step=step)

@@ -53,6 +53,9 @@ class EdgeTrackerSystem(LeafSystem):
     The covariance is Eq. (54) (m^2, row-major 3x3). On an invalid frame the
     stored position is the tracker's last iterate (or the prediction) and the
     covariance is the identity; consumers must check ``measurement_valid``.
+    ``measurement_time`` is the capture time of the frame tracked (the
+    camera's stamp: the update time less ``offset - capture_offset``), NaN
+    before the first update.
 
     ``deferred=True`` keeps the contract's values but moves the work: the
     update at ``offset + k * period`` stores only the prediction, and the frame
@@ -73,6 +76,7 @@ class EdgeTrackerSystem(LeafSystem):
         - position_measurement
         - measurement_covariance
         - measurement_valid
+        - measurement_time
         - num_edges
     """
 
@@ -88,6 +92,9 @@ class EdgeTrackerSystem(LeafSystem):
             raise ValueError("capture_offset must be in [0, offset]")
         self._tracker = tracker
         self._deferred = bool(deferred)
+        self._capture_lag = float(offset) - float(capture_offset)
+        # The capture time of the frame tracked (a state group of its own: read every step).
+        self._time_index = self.DeclareDiscreteState(np.array([np.nan]))
         self._image_port = self.DeclareAbstractInputPort(
             "color_image", AbstractValue.Make(ImageRgba8U()))
         self._prediction_port = self.DeclareVectorInputPort("predicted_position", 3)
@@ -120,6 +127,7 @@ class EdgeTrackerSystem(LeafSystem):
             "num_edges", 1,
             lambda context, out: out.SetFromVector(result(context)[13:14]),
             prerequisites_of_calc=state)
+        self._time_port = self.DeclareStateOutputPort("measurement_time", self._time_index)
 
     def tracker(self):
         return self._tracker
@@ -139,13 +147,19 @@ class EdgeTrackerSystem(LeafSystem):
             result.position, np.asarray(result.covariance).reshape(-1),
             [1.0 if result.valid else 0.0, float(result.num_edges)]])
 
+    def _stamp(self, context, discrete_state):
+        discrete_state.get_mutable_vector(self._time_index).SetAtIndex(
+            0, context.get_time() - self._capture_lag)
+
     def _update(self, context, discrete_state):
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(self._track(
             self._image_port.Eval(context), self._prediction_port.Eval(context)))
+        self._stamp(context, discrete_state)
 
     def _store_prediction(self, context, discrete_state):
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(np.concatenate([
             self._prediction_port.Eval(context), [context.get_time(), 1.0]]))
+        self._stamp(context, discrete_state)
 
     def _deferred_track(self, context):
         # The stored update (prediction and time) is the key: the frame is tracked once, while
@@ -176,6 +190,9 @@ class EdgeTrackerSystem(LeafSystem):
 
     def get_measurement_valid_output_port(self):
         return self._valid_port
+
+    def get_measurement_time_output_port(self):
+        return self._time_port
 
     def get_num_edges_output_port(self):
         return self._num_edges_port

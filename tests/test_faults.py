@@ -3,10 +3,12 @@
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from diagrams.contact_transition import simulate
 from diagrams.scenario import ScenarioError, load_scenario
-from systems.faults import DROPPED, LATE, NO_FAULT, OUTLIER, MeasurementFaults, PushForce
+from systems.faults import (DROPPED, LATE, NO_FAULT, OUT_OF_ORDER, OUTLIER, MeasurementFaults,
+                            PushForce)
 from systems.force_sensor import ForceSensor
 
 SYNTHETIC = {"simulation.duration": 1.5, "simulation.approach_only": True}
@@ -23,41 +25,121 @@ def test_frame_drops_at_random_and_in_a_window():
         **SYNTHETIC, "simulation.duration": 6.0, "simulation.approach_only": False,
         "faults.frame_drop_rate": 0.3, "faults.frame_drop_window": [1.0, 1.4]}))
     faults = frame_faults(result)
-    # Every frame the observer reads in [1.0, 1.4) is lost (reads 25 to 34).
-    assert np.all(faults[24:34] == DROPPED)
-    outside = np.concatenate([faults[:24], faults[34:]])
+    # Every frame captured in [1.0, 1.4) is lost: those the observer reads 40 ms later (reads 26
+    # to 35).
+    assert np.all(faults[25:35] == DROPPED) and faults[24] != DROPPED
+    outside = np.concatenate([faults[:25], faults[35:]])
     assert 0.2 < np.mean(outside == DROPPED) < 0.4
     # A dropped frame reaches the observer as invalid: no measured position in the log.
     dropped = result.extra["measurement_fault"] == DROPPED
     assert np.all(np.isnan(result.extra["z1_measured"][dropped]))
 
 
-def test_measurement_faults_system_moves_outliers_by_the_magnitude_and_hands_late_frames_over():
-    faults = MeasurementFaults(0.04, seed=4, outlier_rate=0.3, outlier_magnitude=0.02,
-                               late_rate=0.3)
-    simulator = Simulator(faults)
-    context = simulator.get_mutable_context()
-    seen = {NO_FAULT: 0, OUTLIER: 0, LATE: 0}
-    previous = None
-    for k in range(1, 60):
-        position = np.array([1.0, 0.0, 0.2 + 0.001 * k])
-        faults.GetInputPort("position_measurement").FixValue(context, position)
-        faults.GetInputPort("measurement_covariance").FixValue(context, np.eye(3).ravel() * 1e-8)
-        faults.GetInputPort("measurement_valid").FixValue(context, [1.0])
-        # Just before the k-th read: the outputs show frame k, the state holds frame k - 1.
-        simulator.AdvanceTo(k * 0.04 - 1e-6)
-        out = faults.GetOutputPort("position_measurement").Eval(context)
-        fault = faults.get_fault_output_port().Eval(context)[0]
-        seen[fault] += 1
+class FrameSource(LeafSystem):
+    """A tracker's timing: the frame captured at k * period is ready 38 ms later, its z the
+    capture time."""
+
+    def __init__(self, period=0.04):
+        super().__init__()
+        self._frame = self.DeclareDiscreteState([np.nan])
+        self.DeclarePeriodicDiscreteUpdateEvent(period, period - 0.002, self._ready)
+        self._lag = period - 0.002
+        time = {self.xd_ticket()}
+        self.DeclareVectorOutputPort("position_measurement", 3, lambda context, out: out.SetFromVector(
+            [1.0, 0.0, np.nan_to_num(context.get_discrete_state(self._frame).GetAtIndex(0))]),
+            prerequisites_of_calc=time)
+        self.DeclareVectorOutputPort("measurement_covariance", 9, lambda context, out:
+                                     out.SetFromVector(np.eye(3).ravel() * 1e-8))
+        self.DeclareVectorOutputPort("measurement_valid", 1, lambda context, out: out.SetAtIndex(
+            0, float(np.isfinite(context.get_discrete_state(self._frame).GetAtIndex(0)))),
+            prerequisites_of_calc=time)
+        self.DeclareStateOutputPort("measurement_time", self._frame)
+
+    def _ready(self, context, discrete_state):
+        discrete_state.get_mutable_vector().SetAtIndex(0, context.get_time() - self._lag)
+
+
+class FrameReader(LeafSystem):
+    """An observer's timing: reads the frame every step, records the first read of each."""
+
+    def __init__(self, step=0.004):
+        super().__init__()
+        self.ports = {name: self.DeclareVectorInputPort(name, size) for name, size in (
+            ("position_measurement", 3), ("measurement_valid", 1), ("measurement_time", 1),
+            ("fault", 1))}
+        self.seen, self._last = [], None
+        self.DeclareDiscreteState(1)
+        self.DeclarePeriodicDiscreteUpdateEvent(step, 0.0, self._read)
+
+    def _read(self, context, discrete_state):
+        stamp = self.ports["measurement_time"].Eval(context)[0]
+        if stamp == stamp and stamp != self._last:
+            self.seen.append((context.get_time(), stamp,
+                              self.ports["position_measurement"].Eval(context)[2],
+                              self.ports["measurement_valid"].Eval(context)[0],
+                              self.ports["fault"].Eval(context)[0]))
+            self._last = stamp
+
+
+def run_link(link, duration=2.4):
+    """The frames a reader on the 4 ms clock sees through ``link``, fed a frame a period by a
+    tracker: [(read time, capture time, z, valid, fault)], each at its first read."""
+    builder = DiagramBuilder()
+    source = builder.AddSystem(FrameSource())
+    builder.AddSystem(link)
+    reader = builder.AddSystem(FrameReader())
+    for name in ("position_measurement", "measurement_covariance", "measurement_valid",
+                 "measurement_time"):
+        builder.Connect(source.GetOutputPort(name), link.GetInputPort(name))
+    for name in ("position_measurement", "measurement_valid", "measurement_time", "fault"):
+        builder.Connect(link.GetOutputPort(name), reader.ports[name])
+    Simulator(builder.Build()).AdvanceTo(duration)
+    return reader.seen
+
+
+def test_the_link_hands_frames_on_at_their_arrival_with_their_true_capture_times():
+    plain = run_link(MeasurementFaults(0.04))
+    # With no fault a frame reaches the reader as it comes: 40 ms after its capture.
+    assert all(np.isclose(t - stamp, 0.04) and fault == NO_FAULT for t, stamp, *_, fault in plain)
+    delayed = run_link(MeasurementFaults(0.04, latency=0.104))
+    assert all(np.isclose(t - stamp, 0.144) for t, stamp, *_ in delayed)
+    assert len(delayed) == len(plain) - 2          # the last two still on their way
+    offset = run_link(MeasurementFaults(0.04, timestamp_offset=-0.01))
+    assert all(np.isclose(t - stamp, 0.05) for t, stamp, *_ in offset)
+
+
+def test_the_link_moves_outliers_and_loses_frames_by_the_draws_of_their_index():
+    link = MeasurementFaults(0.04, seed=4, outlier_rate=0.3, outlier_magnitude=0.02,
+                             drop_rate=0.2)
+    seen = run_link(link)
+    faults = [fault for *_, fault in seen]
+    assert faults.count(OUTLIER) > 5 and faults.count(DROPPED) > 5
+    for t, stamp, z, valid, fault in seen:
+        expected, displacement, _, _ = link.fate_of(link.frame_index(stamp))
+        assert fault == expected
         if fault == OUTLIER:
-            assert np.linalg.norm(out - position) == pytest.approx(0.02)
-        elif fault == LATE and previous is not None:
-            np.testing.assert_allclose(out, previous)
+            assert abs(z - stamp) == pytest.approx(abs(displacement[2]))
+            assert np.linalg.norm(displacement) == pytest.approx(0.02)
+        elif fault == DROPPED:
+            assert valid == 0.0
         else:
-            np.testing.assert_allclose(out, position)
-        previous = out
-        simulator.AdvanceTo(k * 0.04 + 1e-6)   # the k-th read: the state keeps frame k
-    assert all(count > 5 for count in seen.values())
+            assert z == stamp and valid == 1.0
+
+
+def test_late_frames_arrive_in_order_and_out_of_order_frames_after_the_next():
+    late = run_link(MeasurementFaults(0.04, seed=1, late_rate=0.3, late_delay=0.08))
+    stamps = [stamp for _, stamp, *_ in late]
+    # Nothing is lost, the order is kept, a late frame and those behind it come later.
+    assert stamps == sorted(stamps) and len(stamps) >= 57
+    assert any(fault == LATE and np.isclose(t - stamp, 0.12) for t, stamp, *_, fault in late)
+    assert all(t - stamp >= 0.04 - 1e-9 for t, stamp, *_ in late)
+    swapped = run_link(MeasurementFaults(0.04, seed=2, out_of_order_rate=0.3))
+    stamps = [stamp for _, stamp, *_ in swapped]
+    overtaken = [(t, stamp) for t, stamp, *_, fault in swapped if fault == OUT_OF_ORDER]
+    assert len(overtaken) > 5 and len(set(stamps)) == len(stamps) >= 57
+    assert stamps != sorted(stamps)
+    # Each overtaken frame comes one period and one step late, after the next one.
+    assert all(np.isclose(t - stamp, 0.084) for t, stamp in overtaken)
 
 
 def test_the_true_camera_delay_is_the_one_asked_for():
@@ -65,14 +147,20 @@ def test_the_true_camera_delay_is_the_one_asked_for():
         **SYNTHETIC, "faults.camera_delay": 0.064,
         "sensing.measurement.noise_std": [1e-9, 1e-9, 1e-9]})
     result = simulate(scenario)
-    t = result.time
-    reads = np.flatnonzero(np.isclose(np.mod(t + 1e-9, 0.04), 0.0, atol=1e-6) & (t > 0.2))
-    measured = result.extra["z1_measured"][reads]
-    # The observer reads at t the box as it was at t - 64 ms (not at t - 40 ms, as it models).
-    np.testing.assert_allclose(measured, np.interp(t[reads] - 0.064, t, result.z1), atol=1e-5)
-    assert np.max(np.abs(measured - np.interp(t[reads] - 0.040, t, result.z1))) > 2e-3
-    with pytest.raises(ScenarioError, match="faults.camera_delay: must be a multiple"):
-        load_scenario("paper_synthetic", {"faults.camera_delay": 0.1})
+    t, stamps = result.time, result.extra["measurement_time"]
+    new = np.flatnonzero(np.isfinite(stamps[1:]) & (stamps[1:] != stamps[:-1])) + 1
+    new = new[t[new] > 0.2]
+    # Each frame is read 64 ms after its capture (the observer models 40 ms), and is the box at
+    # its capture time, the time it is stamped with.
+    np.testing.assert_allclose(t[new] - stamps[new], 0.064, atol=1e-9)
+    measured = result.extra["z1_measured"][new]
+    np.testing.assert_allclose(measured, np.interp(stamps[new], t, result.z1), atol=1e-5)
+    assert np.max(np.abs(measured - np.interp(t[new] - 0.040, t, result.z1))) > 2e-3
+    with pytest.raises(ScenarioError, match="faults.camera_delay: .* beyond the observer's "
+                                            "history"):
+        load_scenario("paper_synthetic", {"faults.camera_delay": 0.3})
+    with pytest.raises(ScenarioError, match="faults.timestamp_offset: .* history"):
+        load_scenario("paper_synthetic", {"faults.timestamp_offset": -0.25})
 
 
 def test_force_sensor_bias_drift_and_scale():

@@ -150,16 +150,19 @@ def test_filter_state_round_trips_through_a_vector():
     kalman = make_filter()
     state, _ = kalman.step(prior_state(kalman), 2.0)
     vector = state.to_vector()
-    assert vector.size == FilterState.vector_size(5, DELAY_STEPS)
+    assert vector.size == FilterState.vector_size(5, DELAY_STEPS, kalman.measurement_slots)
     back = FilterState.from_vector(vector, 5, DELAY_STEPS)
     np.testing.assert_array_equal(back.to_vector(), vector)
+    assert back.num_steps == 1 and np.isnan(back.last_time)
     # The observer's output ports read single fields straight from the packed vector.
     for index in range(-(DELAY_STEPS + 1), DELAY_STEPS + 1):
         np.testing.assert_array_equal(FilterState.packed_mean(vector, 5, DELAY_STEPS, index),
                                       back.means[index])
     np.testing.assert_array_equal(FilterState.packed_counts(vector),
-                                  [back.accepted, back.rejected, back.missing])
+                                  [back.accepted, back.rejected, back.missing, back.outside])
     np.testing.assert_equal(FilterState.packed_nis(vector), back.nis)
+    np.testing.assert_equal(FilterState.packed_last_time(vector), back.last_time)
+    np.testing.assert_equal(FilterState.packed_recent_nis(vector), back.recent_nis)
 
 
 # --- Consistency on data from the filter's own model ---------------------------------------------

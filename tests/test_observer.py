@@ -12,6 +12,7 @@ import systems.kalman
 import systems.observer
 from systems.environment import LumpedMassEnvironment, MassSpringDamperEnvironment
 from systems.observer import MultiRateKalmanObserver
+from systems.position_sensor import position_sensor_system
 from test_kalman import (
     CAMERA_COVARIANCE, DELAY_STEPS, MEASUREMENT_STEPS, NOMINAL_POSITION, PREDICTION_PERIOD, rms)
 
@@ -26,13 +27,23 @@ def test_the_filter_names_are_importable_from_the_observer_module():
 
 # --- The LeafSystem -------------------------------------------------------------------------------
 
-def fixed_observer_context(observer, force=0.0, position=NOMINAL_POSITION, valid=0.0):
+def fixed_observer_context(observer, force=0.0, position=NOMINAL_POSITION, valid=0.0,
+                           time=np.nan):
     context = observer.CreateDefaultContext()
     observer.get_measured_force_input_port().FixValue(context, [force])
     observer.get_position_measurement_input_port().FixValue(context, position)
     observer.get_measurement_covariance_input_port().FixValue(context, CAMERA_COVARIANCE.ravel())
     observer.get_measurement_valid_input_port().FixValue(context, [valid])
+    observer.get_measurement_time_input_port().FixValue(context, [time])
     return context
+
+
+def offer(observer, context, simulator, time, position=NOMINAL_POSITION, valid=1.0):
+    """Puts a frame captured at ``time`` on the ports and advances past the next update."""
+    observer.get_position_measurement_input_port().FixValue(context, position)
+    observer.get_measurement_valid_input_port().FixValue(context, [valid])
+    observer.get_measurement_time_input_port().FixValue(context, [time])
+    simulator.AdvanceTo(context.get_time() + PREDICTION_PERIOD)
 
 
 def test_output_held_over_a_step_is_the_prediction_for_the_next_instant():
@@ -53,28 +64,48 @@ def test_output_held_over_a_step_is_the_prediction_for_the_next_instant():
         np.testing.assert_allclose(observer.get_workpiece_position_output_port().Eval(context),
                                    mean[:3] + np.array([0.0, 0.0, -1.0]) * mean[3], rtol=1e-12)
         np.testing.assert_allclose(observer.get_estimated_state_output_port().Eval(context), mean)
-    # The frame read at t = 0 would show the position at t = -40 ms: before the history, missing.
-    assert observer.missing_measurements(context) == 1
-
-
-def test_counts_in_a_context_and_restart():
-    observer = MultiRateKalmanObserver(10.0, 2000.0, 3.0, NOMINAL_POSITION)
-    context = fixed_observer_context(observer, position=NOMINAL_POSITION, valid=1.0)
-    simulator = Simulator(observer, context)
-    simulator.AdvanceTo(0.41)                         # frames at 0, 0.04, ..., 0.40
-    assert observer.accepted_measurements(context) == 10
-    assert observer.missing_measurements(context) == 1
-    observer.get_position_measurement_input_port().FixValue(context, NOMINAL_POSITION + [0, 0, 0.05])
-    simulator.AdvanceTo(0.45)
-    assert observer.rejected_measurements(context) == 1
+    # No frame on the ports (a capture time of NaN): nothing is counted.
     np.testing.assert_array_equal(observer.get_measurement_counts_output_port().Eval(context),
-                                  [10, 1, 1])
+                                  [0, 0, 0, 0])
+
+
+def test_each_frame_is_taken_once_when_its_capture_time_changes():
+    observer = MultiRateKalmanObserver(10.0, 2000.0, 3.0, NOMINAL_POSITION)
+    context = fixed_observer_context(observer, valid=1.0, time=0.0)
+    simulator = Simulator(observer, context)
+    simulator.AdvanceTo(0.4)         # the same frame on the ports at 101 updates: taken once
+    assert observer.accepted_measurements(context) == 1
+    for k in range(9):               # frames captured 100 to 200 ms ago, between the steps
+        offer(observer, context, simulator, 0.2 + 0.013 * k)
+    assert observer.accepted_measurements(context) == 10
+    # Invalid: missing; captured before the observer started: missing; older than the history
+    # (0.24 s): outside, dropped; a capture time already fused: ignored.
+    offer(observer, context, simulator, 0.40, valid=0.0)
+    offer(observer, context, simulator, -0.004)
+    offer(observer, context, simulator, context.get_time() - 0.25)
+    offer(observer, context, simulator, 0.2 + 0.013 * 8)
+    offer(observer, context, simulator, 0.44, position=NOMINAL_POSITION + [0, 0, 0.05])
+    np.testing.assert_array_equal(observer.get_measurement_counts_output_port().Eval(context),
+                                  [10, 1, 2, 1])
+    assert observer.outside_measurements(context) == 1
     # The held outputs (state groups of their own) agree with the packed filter state.
     nis = observer.get_innovation_nis_output_port().Eval(context)[0]
-    assert nis == observer.filter_state(context).nis and nis > 0
+    assert nis == observer.filter_state(context).nis and nis > 16.27
+    recent = observer.get_recent_nis_output_port().Eval(context)
+    assert recent[0] == nis and np.all(np.isfinite(recent[:11])) and np.all(np.isnan(recent[11:]))
+    assert observer.get_last_fusion_time_output_port().Eval(context)[0] == pytest.approx(0.304)
+
+
+def test_restart_clears_the_counts():
+    observer = MultiRateKalmanObserver(10.0, 2000.0, 3.0, NOMINAL_POSITION)
+    context = fixed_observer_context(observer, valid=1.0, time=0.0)
+    simulator = Simulator(observer, context)
+    simulator.AdvanceTo(0.05)
+    offer(observer, context, simulator, 0.01, position=NOMINAL_POSITION + [0, 0, 0.05])
     copy = context.Clone()
     observer.set_initial_estimate(copy, np.concatenate([NOMINAL_POSITION, [0.01, 0.0]]))
-    np.testing.assert_array_equal(observer.get_measurement_counts_output_port().Eval(copy), [0, 0, 0])
+    np.testing.assert_array_equal(observer.get_measurement_counts_output_port().Eval(copy),
+                                  [0, 0, 0, 0])
     np.testing.assert_array_equal(observer.get_environment_state_output_port().Eval(copy),
                                   [0.01, 0.0])
     np.testing.assert_array_equal(observer.get_workpiece_position_output_port().Eval(copy),
@@ -86,7 +117,7 @@ def test_counts_in_a_context_and_restart():
 def test_a_saved_filter_state_restores_the_held_outputs():
     observer = MultiRateKalmanObserver(10.0, 2000.0, 3.0, NOMINAL_POSITION,
                                        initial_environment_state=[0.02, 0.0])
-    context = fixed_observer_context(observer, force=4.0, valid=1.0)
+    context = fixed_observer_context(observer, force=4.0, valid=1.0, time=0.0)
     saved = observer.filter_state(context)
     Simulator(observer, context).AdvanceTo(0.2)
     moved = observer.get_environment_state_output_port().Eval(context).copy()
@@ -96,41 +127,6 @@ def test_a_saved_filter_state_restores_the_held_outputs():
     assert not np.array_equal(moved, saved.mean[3:5])
     np.testing.assert_array_equal(observer.get_workpiece_position_output_port().Eval(context),
                                   observer.model.workpiece_position(saved.mean))
-
-
-class SyntheticCamera(LeafSystem):
-    """Samples the workpiece centre x_s + n z1 with Gaussian noise every 40 ms and holds it; read by
-    the observer at the next camera instant, each frame is 40 ms old (the paper's delay)."""
-
-    def __init__(self, workpiece_position, covariance, seed, num_frames=200):
-        super().__init__()
-        self._position = np.asarray(workpiece_position, dtype=float)
-        self._covariance = np.asarray(covariance, dtype=float)
-        # Noise indexed by frame number keeps the system deterministic per context.
-        self._noise = (np.linalg.cholesky(self._covariance)
-                       @ np.random.default_rng(seed).standard_normal((3, num_frames))).T
-        self._period = MEASUREMENT_STEPS * PREDICTION_PERIOD
-        self._state = self.DeclareVectorInputPort("environment_state", 2)
-        self.DeclareDiscreteState(4)                 # position (3), valid
-        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._capture)
-        self.DeclareVectorOutputPort(
-            "position_measurement", 3,
-            lambda context, out: out.SetFromVector(context.get_discrete_state_vector().value()[:3]),
-            prerequisites_of_calc={self.xd_ticket()})
-        self.DeclareVectorOutputPort(
-            "measurement_covariance", 9,
-            lambda context, out: out.SetFromVector(self._covariance.ravel()),
-            prerequisites_of_calc={self.nothing_ticket()})
-        self.DeclareVectorOutputPort(
-            "measurement_valid", 1,
-            lambda context, out: out.SetFromVector(context.get_discrete_state_vector().value()[3:]),
-            prerequisites_of_calc={self.xd_ticket()})
-
-    def _capture(self, context, discrete_state):
-        frame = int(round(context.get_time() / self._period))
-        z1 = self._state.Eval(context)[0]
-        position = self._position + np.array([0.0, 0.0, -1.0]) * z1 + self._noise[frame]
-        discrete_state.get_mutable_vector().SetFromVector(np.append(position, 1.0))
 
 
 @pytest.mark.parametrize("chain", [False, True])
@@ -144,12 +140,17 @@ def test_observer_in_a_diagram_tracks_the_environment(chain):
     builder = DiagramBuilder()
     builder.AddSystem(environment)
     force = builder.AddSystem(ConstantVectorSource([5.0]))
-    camera = builder.AddSystem(SyntheticCamera(NOMINAL_POSITION, CAMERA_COVARIANCE, seed=5))
+    # The synthetic camera: frames every 40 ms, seen by the observer 40 ms after capture.
+    camera = builder.AddSystem(position_sensor_system(
+        NOMINAL_POSITION, period=0.04, noise_std=np.sqrt(np.diag(CAMERA_COVARIANCE)), seed=5,
+        latency=0.04, step=PREDICTION_PERIOD))
     observer = builder.AddSystem(MultiRateKalmanObserver(*parameters, NOMINAL_POSITION))
     builder.Connect(force.get_output_port(), environment.get_contact_force_input_port())
     builder.Connect(force.get_output_port(), observer.get_measured_force_input_port())
-    builder.Connect(environment.get_contact_point_state_output_port(), camera.get_input_port())
-    for name in ("position_measurement", "measurement_covariance", "measurement_valid"):
+    builder.Connect(environment.get_contact_point_state_output_port(),
+                    camera.get_environment_state_input_port())
+    for name in ("position_measurement", "measurement_covariance", "measurement_valid",
+                 "measurement_time"):
         builder.Connect(camera.GetOutputPort(name), observer.GetInputPort(name))
     true_log = LogVectorOutput(environment.get_contact_point_state_output_port(), builder,
                                PREDICTION_PERIOD)
@@ -210,6 +211,9 @@ def test_observer_in_a_diagram_tracks_the_environment(chain):
     (dict(initial_covariance=np.eye(4)), "initial_covariance"),
     (dict(initial_covariance=-np.eye(5)), "initial_covariance"),
     (dict(gate_probability=1.0), "gate_probability"),
+    (dict(history=0.02), "history"),
+    (dict(history=0.041), "history"),
+    (dict(adaptation_hold=2), "adaptation_hold"),
 ])
 def test_invalid_parameters_raise(options, name):
     arguments = dict(mass=10.0, stiffness=2000.0, damping=3.0, initial_position=NOMINAL_POSITION)
@@ -222,6 +226,13 @@ def test_zero_delay_and_no_gate_are_accepted():
     observer = MultiRateKalmanObserver(10.0, 2000.0, 3.0, NOMINAL_POSITION, measurement_delay=0.0,
                                        gate_probability=None)
     assert observer.filter.delay_steps == 0 and observer.filter.gate_threshold is None
+    # The default history is the expected delay and 0.2 s more.
+    assert observer.filter.history_steps == 50
     context = fixed_observer_context(observer, valid=1.0)
-    Simulator(observer, context).AdvanceTo(0.05)
-    assert observer.accepted_measurements(context) == 2          # frames at 0 and 0.04 s
+    simulator = Simulator(observer, context)
+    # Each captured at the update that reads it (the update at the current time).
+    offer(observer, context, simulator, 0.0)
+    offer(observer, context, simulator, 0.004)
+    offer(observer, context, simulator, 0.012)     # after the next instant: outside
+    assert observer.accepted_measurements(context) == 2
+    assert observer.outside_measurements(context) == 1

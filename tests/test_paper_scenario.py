@@ -167,7 +167,7 @@ def test_cli_paper_run_writes_every_output(tmp_path, capsys):
     ({"controller.control_period": 0.006},
      "controller.control_period: must be a multiple of sensing.observer.prediction_period"),
     ({"controller.control_period": 0.012}, "controller.control_period: must divide"),
-    ({"sensing.observer.measurement_delay": 0.08}, "sensing.observer.measurement_delay: the camera"),
+    ({"sensing.observer.measurement_delay": 0.08}, "sensing.observer.measurement_delay: the edge tracker"),
     ({"sensing.camera.offset": 0.01}, "sensing.measurement.camera.offset: must be 0"),
     ({"seed": -1}, "seed: must be non-negative"),
     ({"tool.initial_z3": "nan"}, "tool.initial_z3: must be a finite number"),
