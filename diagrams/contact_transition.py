@@ -30,9 +30,10 @@ from diagrams.signals import ControllerParts, MeasurementParts, Signals, ToolPar
 from systems.contact import contact_force_system
 from systems.faults import MeasurementFaults, Occluder, PushForce
 from systems.environment import LumpedMassEnvironment
-from systems.force_sensor import force_sensor_system
+from systems.force_sensor import ForceTare, force_sensor_system
 from systems.observer import MultiRateKalmanObserver
 from systems.parameters import ParameterError
+from systems.supervisor import SafetySupervisor
 from systems.vision import draw_tracking
 from systems.visualization import ContactForceArrow, ToolMarker
 from systems.workpiece import WorkpieceGeometry
@@ -61,6 +62,7 @@ class ContactTransitionDiagram:
     observer: object = None
     visualizer: object = None
     measurement: MeasurementParts = field(default_factory=MeasurementParts)
+    supervisor: object = None
 
     @property
     def camera(self):
@@ -199,6 +201,18 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     measured_force = force_sensor.get_measured_force_output_port()
     # What the 4 ms observer and controller read at their instants: the sample taken then.
     force_sample = force_sensor.get_force_sample_output_port()
+    raw_force = measured_force
+    tare = None
+    if s.sensing.force_tare.enabled:
+        # The offset (and drift) estimated while the tool hovers in free space, subtracted
+        # from every reading the controller, the observer and the arm see.
+        tare = builder.AddNamedSystem("force_tare", ForceTare(
+            s.sensing.force_period, s.sensing.force_tare.start, s.controller.start_time,
+            drift=s.sensing.force_tare.drift))
+        builder.Connect(force_sample, tare.get_force_sample_input_port())
+        builder.Connect(measured_force, tare.get_measured_force_input_port())
+        measured_force = tare.get_measured_force_output_port()
+        force_sample = tare.get_force_sample_output_port()
 
     with_observer = s.sensing.estimate == "observer"
     renders = with_observer and s.sensing.measurement.renders
@@ -249,7 +263,20 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
 
     with _named("controller"):
         controller = s.controller.add_to(builder, s, signals)
-    builder.Connect(controller.tool_acceleration, tool.tool_acceleration)
+    # Between the controller and the tool, in every scenario: the safety supervisor.
+    supervisor = builder.AddNamedSystem("supervisor", SafetySupervisor(
+        s.supervisor, s.sensing.force_period, start_time=controller.start_time,
+        hold_force=controller.stationary_force, health=with_observer,
+        health_period=s.sensing.measurement_period))
+    builder.Connect(controller.tool_acceleration, supervisor.get_command_input_port())
+    builder.Connect(signals.force_sample, supervisor.get_measured_force_input_port())
+    builder.Connect(tool.tool_state, supervisor.get_tool_state_input_port())
+    if with_observer:
+        builder.Connect(observer.get_recent_nis_output_port(),
+                        supervisor.get_recent_nis_input_port())
+        builder.Connect(observer.get_last_fusion_time_output_port(),
+                        supervisor.get_last_fusion_time_input_port())
+    builder.Connect(supervisor.get_tool_acceleration_output_port(), tool.tool_acceleration)
     if tool.measured_force is not None:
         # Force feed-forward from the sensor.
         builder.Connect(measured_force, tool.measured_force)
@@ -263,12 +290,15 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
             builder.Connect(nominal.get_output_port(), tool.surface_target)
 
     outputs = {"environment_state": environment_state, "tool_state": tool.tool_state,
-               "contact_force": contact_force, "measured_force": measured_force,
+               "contact_force": contact_force, "measured_force": raw_force,
                "estimated_environment_state": signals.estimated_environment_state}
+    if tare is not None:
+        outputs["force_offset"] = tare.get_force_offset_output_port()
     if controller.desired_force is not None:
         outputs["desired_force"] = controller.desired_force
     if controller.phase is not None:
         outputs["controller_phase"] = controller.phase
+    outputs["supervisor_mode"] = supervisor.get_mode_output_port()
     if tool.joint_state is not None:
         outputs["joint_state"] = tool.joint_state
     if with_observer:
@@ -301,7 +331,7 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     diagram.set_name(f"contact_transition_{s.name}")
     return ContactTransitionDiagram(s, diagram, environment, tool, controller, logger, rows,
                                     observer=observer, visualizer=visualizer,
-                                    measurement=measurement)
+                                    measurement=measurement, supervisor=supervisor)
 
 
 def vision_frame(built: ContactTransitionDiagram, context):
@@ -370,7 +400,8 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
         for index, name in enumerate(("mass_estimate", "stiffness_estimate", "damping_estimate")):
             extra[name] = data["environment_parameters"][index]
     for name in ("desired_force", "controller_phase", "measurement_fault", "push_force",
-                 "occluded", "innovation_nis", "measurement_time"):
+                 "occluded", "innovation_nis", "measurement_time", "supervisor_mode",
+                 "force_offset"):
         if name in data:
             extra[name] = data[name][0]
     if "joint_torque" in data:
@@ -398,6 +429,7 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
         stationary_force=built.controller.stationary_force,
         scenario_name=s.name, has_observer=built.observer is not None, extra=extra,
         contact=monitor.record, criteria=s.criteria,
+        supervisor_trips=built.supervisor.trips(context),
         environment_mass=s.environment.masses[0], environment_stiffness=s.environment.stiffnesses[0],
         info={"wall_clock_time": elapsed, "real_time_factor": duration / elapsed,
               "integrator_steps": int(simulator.get_integrator().get_num_steps_taken())})

@@ -14,7 +14,8 @@ import numpy as np
 from systems.parameters import require_non_negative
 
 UNITS = {"peak_force": "N", "contact_losses": "", "residual_amplitude": "m",
-         "stationary_force_error": "N", "estimation_rms": "m", "settling_after_contact": "s"}
+         "stationary_force_error": "N", "estimation_rms": "m", "settling_after_contact": "s",
+         "supervisor_trips": ""}
 
 
 @dataclass
@@ -23,7 +24,7 @@ class CriteriaConfig:
     for the actual force's transient over it), the losses of contact after first contact, z1's
     peak to peak over the last second (m), |mean force over the last 0.5 s - stationary force|
     (N), the RMS of the z1 estimate from 0.5 s on (m), the time from first contact until z1 stays
-    within 1 mm of its final value (s)."""
+    within 1 mm of its final value (s), the safety supervisor's trips."""
 
     peak_force: Optional[float] = 36.0
     contact_losses: Optional[int] = 1
@@ -31,6 +32,7 @@ class CriteriaConfig:
     stationary_force_error: Optional[float] = 1.0
     estimation_rms: Optional[float] = 0.0003
     settling_after_contact: Optional[float] = None
+    supervisor_trips: Optional[int] = 0
 
     def validate(self):
         for name in UNITS:
@@ -48,7 +50,9 @@ class CriteriaConfig:
             if limit is None:
                 continue
             value = metrics.get(name)
-            if name == "estimation_rms" and value is None:
+            if name == "supervisor_trips":
+                value = None if value is None else len(value)
+            if name in ("estimation_rms", "supervisor_trips") and value is None:
                 passed = None
             elif value is None:
                 passed = False
@@ -67,13 +71,27 @@ def failures(metrics: dict) -> list[str]:
         lines.append(f"diverged: {metrics.get('diverged_signal')} left the sane envelope at "
                      f"t = {metrics.get('diverged_time'):.3f} s")
     for name, check in metrics.get("criteria", {}).items():
-        if check["passed"] is False:
+        if check["passed"] is False and name == "supervisor_trips":
+            trips = "; ".join(_trip_text(trip) for trip in metrics.get("supervisor_trips", []))
+            lines.append(f"criterion supervisor_trips: {check['value']} trip(s) beyond the limit "
+                         f"{check['limit']:g} ({trips})")
+        elif check["passed"] is False:
             unit = f" {UNITS[name]}" if UNITS[name] else ""
             value = "none" if check["value"] is None else f"{check['value']:.4g}"
             relation = "|value|" if name == "stationary_force_error" else "value"
             lines.append(f"criterion {name}: {relation} {value}{unit} beyond the limit "
                          f"{check['limit']:g}{unit}")
     return lines
+
+
+_TRIP_VALUES = {"max_force": ("measured force", "N"), "max_force_in_safe_mode": ("measured force", "N"),
+                "innovation": ("median NIS", ""), "no_frames": ("newest fused frame", "s old")}
+
+
+def _trip_text(trip):
+    what, unit = _TRIP_VALUES.get(trip["cause"], ("value", ""))
+    return (f"{trip['cause']} at t = {trip['time']:.3f} s, {what} {trip['value']:.4g}"
+            + (f" {unit}" if unit else ""))
 
 
 def oscillation_energy(time, z1, z2, mass, stiffness, at, final_window=0.5):

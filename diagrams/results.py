@@ -81,6 +81,8 @@ class SimulationResult:
     # The true contact mass (kg) and its spring (N/m), for the oscillation's energy.
     environment_mass: float = None
     environment_stiffness: float = None
+    # The safety supervisor's trips: [{"time", "cause", "value"}] (None: no supervisor).
+    supervisor_trips: list = None
 
     def metrics(self) -> dict:
         """The figures of the transition. The peak force, the first contact and the losses of
@@ -115,6 +117,8 @@ class SimulationResult:
             result["oscillation_energy_at_start"] = start
             result["oscillation_energy_at_end"] = end
             result["energy_removed_fraction"] = 1.0 - end / start if start > 0 else None
+        if self.supervisor_trips is not None:
+            result["supervisor_trips"] = [dict(trip) for trip in self.supervisor_trips]
         record = self.contact
         result["diverged"] = bool(record is not None and record.diverged)
         if result["diverged"]:

@@ -36,7 +36,9 @@ from diagrams.scenario_yaml import (SCENARIO_DIRECTORY, ScenarioError, check_and
                                     to_document)
 from diagrams.tools import TOOLS, ToolConfig
 from systems.damping import DampingParameters
+from systems.force_sensor import ForceTareParameters
 from systems.observer import ObserverParameters
+from systems.supervisor import SupervisorParameters
 from systems.parameters import ParameterError, require_length, require_non_negative, require_positive
 from systems.workpiece import DEFAULT_BOX_SIZE, DEFAULT_NOMINAL_POSITION
 
@@ -126,6 +128,7 @@ class SensingConfig:
     measurement_period: float = 0.04
     measurement: PositionMeasurementConfig = MEASUREMENTS.default("rendered")
     observer: ObserverConfig = field(default_factory=ObserverConfig)
+    force_tare: ForceTareParameters = field(default_factory=ForceTareParameters)
 
     def validate(self):
         if self.estimate not in ESTIMATES:
@@ -179,6 +182,7 @@ class Scenario:
     tool: ToolConfig = TOOLS.default("ideal")
     sensing: SensingConfig = field(default_factory=SensingConfig)
     faults: FaultsConfig = field(default_factory=FaultsConfig)
+    supervisor: SupervisorParameters = field(default_factory=SupervisorParameters)
     criteria: CriteriaConfig = field(default_factory=CriteriaConfig)
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
 
@@ -286,6 +290,20 @@ def validate(s: Scenario) -> None:
             f"tool.initial_z3: the tool would start {penetration * 1e3:.3g} mm inside the "
             f"workpiece (z3 = {s.tool.initial_z3:g} m, z1 = {s.environment.initial_state[0]:g} m); "
             f"start it outside, or set tool.start_in_contact: true")
+    tare = s.sensing.force_tare
+    if tare.enabled:
+        start = getattr(s.controller, "start_time", math.inf)
+        if s.tool.start_in_contact or not math.isfinite(start) or not tare.start < start:
+            raise ScenarioError(
+                f"sensing.force_tare.enabled: the tare needs free space before the damping law "
+                f"starts: a tool that starts outside the workpiece and a controller.start_time "
+                f"after sensing.force_tare.start ({tare.start:g} s), got "
+                f"{'a tool in contact' if s.tool.start_in_contact else f'start_time {start:g}'}")
+    stationary = getattr(s.controller, "stationary_force", 0.0)
+    if not s.supervisor.max_force > stationary:
+        raise ScenarioError(
+            f"supervisor.max_force: must be above the force the controller holds "
+            f"(controller.stationary_force {stationary:g} N), got {s.supervisor.max_force:g}")
     # The controller's own consistency with the model and damping (e.g. the damping function's
     # pieces, the stationary force below the limit) is checked by making its parts.
     try:

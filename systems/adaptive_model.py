@@ -92,8 +92,10 @@ class AdaptiveEnvironmentModel:
         return P
 
     def inflate_state(self, covariance, scale):
-        """The covariance with the uncertainty of x_s, z1 and z2 scaled by ``scale`` and that of
-        the parameters kept (D P D with D = diag(sqrt(scale) I_5, I_3): still positive definite)."""
+        """The covariance with the uncertainty of the box's motion (z1, z2) scaled by ``scale``
+        and that of x_s and the parameters kept (D P D with D = sqrt(scale) on z1 and z2, 1
+        elsewhere: still positive definite). A push moves the box, not its rest position or its
+        parameters."""
         root = np.ones(self.num_states)
         root[:A_K] = np.sqrt(scale)
         return covariance * np.outer(root, root)

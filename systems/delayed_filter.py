@@ -322,11 +322,12 @@ class DelayedKalmanFilter:
         history_steps: the window in steps (at least ``delay_steps``; default ``delay_steps``).
         measurement_slots: how many fused measurements the window can hold (default one a step);
             when full the oldest is forgotten for re-fusion (its effect stays in the history).
-        adaptation_hold: for a model with parameters among its states (the adaptive one): after a
-            gated measurement, the next this many accepted measurements (and a re-acquired one)
-            are fused with the parameters held (their rows of the gain zero), and a re-acquired
-            measurement inflates the state's uncertainty, not the parameters'; so an unmodelled
-            disturbance cannot drag the learned parameters. None: off.
+        adaptation_hold: for a model with parameters among its states (the adaptive one): a
+            re-acquired measurement (the sign of a disturbance the model does not know, such as a
+            push: ``reacquire_after`` gated ones in a row) inflates the state's uncertainty, not
+            the parameters', and it and the next this many accepted measurements are fused with
+            the parameters held (their rows of the gain zero); so an unmodelled disturbance
+            cannot drag the learned parameters. None: off.
     """
 
     def __init__(self, model: ExtendedEnvironmentModel, prediction_period, delay_steps=0,
@@ -362,8 +363,9 @@ class DelayedKalmanFilter:
                                  f"{adaptation_hold}")
             if getattr(model, "parameter_states", None) is None:
                 raise ValueError("adaptation_hold needs a model that estimates parameters")
-            if self.gate_threshold is None:
-                raise ValueError("adaptation_hold needs a gate (it holds after gated frames)")
+            if self.gate_threshold is None or self.reacquire_after is None:
+                raise ValueError("adaptation_hold needs a gate and re-acquisition (it holds "
+                                 "after a re-acquisition)")
         self.adaptation_hold = None if adaptation_hold is None else int(adaptation_hold)
         self._held_states = model.parameter_states if adaptation_hold is not None else None
         self._partial = {}
@@ -512,8 +514,6 @@ class DelayedKalmanFilter:
         if not update.accepted:
             new.rejected += 1
             new.consecutive_rejected += 1
-            if self.adaptation_hold is not None:
-                new.hold = self.adaptation_hold
             return StepInfo("rejected", update), None
         new.accepted += 1
         new.consecutive_rejected = 0

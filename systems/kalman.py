@@ -80,14 +80,19 @@ def kalman_update(mean, covariance, measurement, measurement_covariance, H, gate
     positive semi-definite in floating point, and is right for any gain. ``frozen`` (an index or a
     slice of the state) zeroes those rows of the gain: the states it names keep their mean and the
     covariance stays consistent (a "consider" update). A rejected measurement returns the prior
-    unchanged.
+    unchanged (so is one whose innovation covariance is not positive definite: NIS infinite).
     """
     R = np.asarray(measurement_covariance, dtype=float)
     innovation = np.asarray(measurement, dtype=float) - H @ mean
     PHt = covariance @ H.T
     S = H @ PHt + R
     S = 0.5 * (S + S.T)
-    cholesky = np.linalg.cholesky(S)
+    try:
+        cholesky = np.linalg.cholesky(S)
+    except np.linalg.LinAlgError:
+        # A prior that has lost its positive definiteness to rounding: no test is possible, so
+        # the measurement is not fused.
+        return KalmanUpdate(mean, covariance, innovation, S, float("inf"), False)
     whitened = np.linalg.solve(cholesky, innovation)
     nis = float(whitened @ whitened)
     if gate_threshold is not None and nis > gate_threshold:

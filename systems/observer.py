@@ -59,9 +59,10 @@ class ObserverParameters:
     # Learn (k/m, d/m, 1/m) online (systems.adaptive_model); their prior relative deviations.
     estimate_parameters: bool = False
     parameter_std: list[float] = field(default_factory=lambda: [0.3, 1.0, 0.2])
-    # With estimate_parameters and a gate: after a gated frame, the next this many accepted
-    # frames leave the learned parameters as they are (and a re-acquired frame inflates the
-    # state's uncertainty only), so that an unmodelled push cannot drag them. None: off.
+    # With estimate_parameters and re-acquisition: a re-acquired frame (after reacquire_after
+    # gated ones in a row: a disturbance the model does not know) inflates the state's
+    # uncertainty only, and it and the next this many accepted frames leave the learned
+    # parameters as they are, so that an unmodelled push cannot drag them. None: off.
     adaptation_hold: Optional[int] = None
 
     def history_length(self):
@@ -92,9 +93,9 @@ class ObserverParameters:
             if not self.estimate_parameters:
                 raise ParameterError("adaptation_hold", "holds learned parameters: needs "
                                      "estimate_parameters: true")
-            if self.gate_probability is None:
-                raise ParameterError("adaptation_hold", "holds after gated frames: needs a gate "
-                                     "(gate_probability)")
+            if self.gate_probability is None or self.reacquire_after is None:
+                raise ParameterError("adaptation_hold", "holds after a re-acquisition: needs a "
+                                     "gate and reacquire_after")
         for name in ("force_noise_density", "initial_position_std", "initial_displacement_std",
                      "initial_velocity_std"):
             require_positive(name, getattr(self, name))

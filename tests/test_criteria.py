@@ -15,15 +15,21 @@ def test_criteria_judge_each_metric_against_its_limit():
     criteria = CriteriaConfig(peak_force=36.0, contact_losses=1, residual_amplitude=0.001,
                               stationary_force_error=1.0, estimation_rms=None,
                               settling_after_contact=1.0)
+    trip = {"time": 2.25, "cause": "max_force", "value": 61.5}
     metrics = {"peak_force": 36.5, "contact_losses": 1, "residual_amplitude": 0.0004,
                "stationary_force_error": -1.2, "estimation_rms": 0.1,
-               "settling_after_contact": None}
+               "settling_after_contact": None, "supervisor_trips": [trip]}
     checks = criteria.evaluate(metrics)
     assert {name: check["passed"] for name, check in checks.items()} == {
         "peak_force": False, "contact_losses": True, "residual_amplitude": True,
-        "stationary_force_error": False, "settling_after_contact": False}
-    lines = failures({"criteria": checks})
-    assert len(lines) == 3 and lines[0].startswith("criterion peak_force: value 36.5 N")
+        "stationary_force_error": False, "settling_after_contact": False,
+        "supervisor_trips": False}
+    assert checks["supervisor_trips"]["value"] == 1
+    lines = failures({"criteria": checks, "supervisor_trips": [trip]})
+    assert len(lines) == 4 and lines[0].startswith("criterion peak_force: value 36.5 N")
+    assert lines[-1] == ("criterion supervisor_trips: 1 trip(s) beyond the limit 0 (max_force at "
+                         "t = 2.250 s, measured force 61.5 N)")
+    assert criteria.evaluate({**metrics, "supervisor_trips": []})["supervisor_trips"]["passed"]
     # Without an observer the estimate criterion does not apply.
     assert CriteriaConfig().evaluate({"estimation_rms": None})["estimation_rms"]["passed"] is None
 

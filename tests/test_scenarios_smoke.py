@@ -52,11 +52,17 @@ def test_diagram_wiring(name):
     assert source(environment, "contact_force") == (contact, contact.GetOutputPort(
         "contact_force").get_index())
     assert source(contact, "environment_state")[0] is environment
-    # The controller's command reaches the tool (the ideal tool or the arm's inner loop).
+    # The controller's command reaches the tool (the ideal tool or the arm's inner loop)
+    # through the safety supervisor, which watches the force the controller reads.
     tool_input = built.tool.tool_acceleration
     command = controller.GetOutputPort("tool_acceleration")
+    supervisor = built.supervisor
     assert connections[(tool_input.get_system(), tool_input.get_index())] == (
-        controller, command.get_index())
+        supervisor, supervisor.get_tool_acceleration_output_port().get_index())
+    assert source(supervisor, "command") == (controller, command.get_index())
+    assert source(supervisor, "measured_force") == source(controller, "measured_force") \
+        if controller.HasInputPort("measured_force") else True
+    assert supervisor.HasInputPort("recent_nis") == (built.observer is not None)
     # Logging and the run monitor read these exported outputs.
     for output in ("environment_state", "tool_state", "contact_force", "measured_force",
                    "estimated_environment_state"):

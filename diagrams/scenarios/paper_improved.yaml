@@ -1,7 +1,7 @@
 # The paper scenario (paper.yaml) with our improvements over the paper switched on. Each is a named
 # option, off in paper.yaml; the README measures each alone and together, with the reason it exists.
 base: paper
-description: The paper scenario with our improvements (parameter estimation, adapted law, approach limit, gate, contact threshold)
+description: The paper scenario with our improvements (parameter estimation, adapted law, approach limit, gate, contact threshold, adaptation hold, force tare)
 controller:
   # The law uses the observer's online estimate of the environment's (m, k, d): with the model's
   # stiffness 20 % off, even the true state leaves the stationary force 8-17 N off (the law's
@@ -32,3 +32,15 @@ sensing:
     # unmodelled push cannot lock the camera out.
     gate_probability: 0.999
     reacquire_after: 3
+    # A re-acquisition is the sign of a disturbance the model does not know (a push): it moves
+    # the box, not its rest position or its parameters. So the re-acquired frame widens only the
+    # box's motion (z1, z2), and it and the next 10 frames (0.4 s, some three periods of the
+    # oscillation) leave the learned (m, k, d) as they are: without this, a 20 N push of 0.1 s
+    # drags the learned damping 68-84 % off and nothing brings it back.
+    adaptation_hold: 10
+  # The force sensor's offset and its drift, fitted to the readings of the 2 s the tool hovers
+  # in free space and subtracted from then on: a +0.2 N offset otherwise reads as contact to the
+  # paper's law, and a +1 N one leaves the stationary force 0.5 N high.
+  force_tare:
+    enabled: true
+    drift: true
