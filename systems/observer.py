@@ -493,7 +493,11 @@ class MultiRateKalmanObserver(LeafSystem):
         state, _ = self._filter.step(state, force, measurement, step)
         written = state.to_vector()
         discrete_state.set_value(self._state_index, written)
-        for group, value in zip(self._held, self._held_values(state)):
+        # The last innovation's NIS changes only with a measurement (the update starts from the
+        # current state, so a group not written keeps its value).
+        held = self._held_values(state)
+        for group, value in zip(self._held if measurement is not None else self._held[:2],
+                                held):
             discrete_state.set_value(group, value)
         self._last_written = (written.tobytes(), state)
         return EventStatus.Succeeded()

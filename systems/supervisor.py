@@ -7,9 +7,9 @@ neither the camera nor the environment's model.
 - :class:`ForceHoldLaw`, :class:`RetreatLaw`: the safe modes' laws, plain Python.
 - :class:`SupervisorLogic`: the LeafSystem that decides, sampled on the force sensor's clock.
 - :class:`SafetySupervisor`: the Diagram to put between a controller and a tool: the logic, and
-  the switch of the command in C++ (``u = gain * u_controller + u_safe``, the gain 1 and the safe
-  command 0 until a trip), so that a run that never trips gets the controller's command exactly,
-  and a continuous-time law is not slowed by a Python call at every integrator stage.
+  Drake's C++ PortSwitch that passes the controller's command on until a trip and the safe
+  mode's after, so that a run that never trips gets the controller's command exactly, and a
+  continuous-time law is not slowed by a Python call at every integrator stage.
 
 A trip latches, as a protective stop does: the safe mode holds until the end of the run, and each
 trip is recorded with its time and cause (:meth:`SupervisorLogic.trips`).
@@ -19,14 +19,14 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
-from pydrake.symbolic import MakeVectorVariable
-from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus, LeafSystem
-from pydrake.systems.primitives import Multiplexer
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import (Diagram, DiagramBuilder, EventStatus, InputPortIndex,
+                                       LeafSystem)
+from pydrake.systems.primitives import PortSwitch
 
 from systems.delayed_filter import NIS_HISTORY
 from systems.parameters import (ParameterError, require_non_negative, require_optional_positive,
                                 require_positive)
-from systems.symbolic import symbolic_function
 
 # The modes, as the ``mode`` output gives them.
 NORMAL, FORCE_HOLD, RETREAT = 0.0, 1.0, 2.0
@@ -159,9 +159,9 @@ class SupervisorLogic(LeafSystem):
         - recent_nis
         - last_fusion_time
         output_ports:
-        - command_gain
         - safe_command
         - mode
+        - port_selector
 
     A periodic update every ``period`` (the force sensor's) reads ``measured_force`` (the sample
     of that instant) and, in a safe mode, ``tool_state``; one every ``health_period`` (the
@@ -169,14 +169,16 @@ class SupervisorLogic(LeafSystem):
     NaN-padded) and ``last_fusion_time`` (the capture time of its newest fused frame, NaN before
     the first). The health ports exist only with ``health=True``. A trip (the force above
     ``max_force``; the median of the last ``nis_window`` NIS above ``nis_threshold``; no frame
-    fused for ``max_frame_age``) sets ``command_gain`` from 1 to 0 and ``safe_command`` to the
-    safe mode's law, computed from then on at every update; ``mode`` is 0 (normal), 1 (force
-    hold) or 2 (retreat). All three are held state (evaluated in C++). In force hold, a force
-    above ``max_force`` for ``escalate_after`` escalates to the retreat.
+    fused for ``max_frame_age``) switches ``port_selector`` from ``switch_ports[0]`` to
+    ``switch_ports[1]`` (the InputPortIndex of a PortSwitch's command and safe-command ports)
+    and sets ``safe_command`` to the safe mode's law, computed from then on at every update;
+    ``mode`` is 0 (normal), 1 (force hold) or 2 (retreat). In force hold, a force above
+    ``max_force`` for ``escalate_after`` escalates to the retreat. ``safe_command`` and ``mode``
+    are the state itself (evaluated in C++); ``port_selector`` follows from the mode.
     """
 
     def __init__(self, parameters: SupervisorParameters, period, start_time=0.0, hold_force=0.0,
-                 health=False, health_period=0.04):
+                 health=False, health_period=0.04, switch_ports=(0, 1)):
         super().__init__()
         self.parameters = p = parameters.validate()
         self.period = require_positive("period", period)
@@ -185,9 +187,9 @@ class SupervisorLogic(LeafSystem):
                                  p.hold_gain, p.hold_speed, p.velocity_gain, p.yield_speed,
                                  limit=p.max_force)
         self.retreat = RetreatLaw(p.retreat_speed, p.velocity_gain)
+        self._command_port, self._safe_port = (InputPortIndex(int(i)) for i in switch_ports)
         self._force = self.DeclareVectorInputPort("measured_force", 1)
         self._tool_state = self.DeclareVectorInputPort("tool_state", 2)
-        self._gain = self.DeclareDiscreteState([1.0])
         self._safe = self.DeclareDiscreteState([0.0])
         self._mode = self.DeclareDiscreteState([NORMAL])
         # [retreat target z3, time above max_force in force hold, trips (time, cause, value)...]
@@ -199,11 +201,19 @@ class SupervisorLogic(LeafSystem):
             self._recent_nis = self.DeclareVectorInputPort("recent_nis", NIS_HISTORY)
             self._last_fusion_time = self.DeclareVectorInputPort("last_fusion_time", 1)
         if self._health:
-            self.DeclarePeriodicDiscreteUpdateEvent(require_positive("health_period",
-                                                                     health_period),
-                                                    0.0, self._watch_health)
-        self._outputs = [self.DeclareStateOutputPort(name, group) for name, group in (
-            ("command_gain", self._gain), ("safe_command", self._safe), ("mode", self._mode))]
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                require_positive("health_period", health_period), 0.0, self._watch_health)
+        self._outputs = [self.DeclareStateOutputPort(name, index) for name, index in (
+            ("safe_command", self._safe), ("mode", self._mode))]
+        # The selector from the mode (a PortSwitch reads an InputPortIndex, which a vector cannot
+        # hold; abstract state would need unrestricted updates, which invalidate the whole
+        # diagram's caches at every update).
+        self._outputs.append(self.DeclareAbstractOutputPort(
+            "port_selector", lambda: AbstractValue.Make(self._command_port),
+            lambda context, output: output.set_value(
+                self._command_port if context.get_discrete_state(self._mode).GetAtIndex(0)
+                == NORMAL else self._safe_port),
+            prerequisites_of_calc={self.xd_ticket()}))
 
     def get_measured_force_input_port(self):
         return self._force
@@ -217,13 +227,13 @@ class SupervisorLogic(LeafSystem):
     def get_last_fusion_time_input_port(self):
         return self._last_fusion_time
 
-    def get_command_gain_output_port(self):
+    def get_safe_command_output_port(self):
         return self._outputs[0]
 
-    def get_safe_command_output_port(self):
+    def get_mode_output_port(self):
         return self._outputs[1]
 
-    def get_mode_output_port(self):
+    def get_port_selector_output_port(self):
         return self._outputs[2]
 
     def mode(self, context):
@@ -245,15 +255,19 @@ class SupervisorLogic(LeafSystem):
         """(cause, value) of the health test failing at ``time``, or None."""
         p = self.parameters
         if p.nis_window is not None:
-            window = np.asarray(recent_nis[:p.nis_window], dtype=float)
-            if np.all(np.isfinite(window)):
-                median = float(np.median(window))
+            window = sorted(recent_nis[:p.nis_window].tolist())
+            # NaN (fewer frames than the window so far) sorts anywhere: test full windows only.
+            if all(value == value for value in window):
+                half = len(window) // 2
+                median = (window[half] if len(window) % 2
+                          else 0.5 * (window[half - 1] + window[half]))
                 if median > p.nis_threshold:
                     return "innovation", median
         if p.max_frame_age is not None:
-            newest = 0.0 if not np.isfinite(last_fusion_time) else float(last_fusion_time)
-            if time - newest > p.max_frame_age:
-                return "no_frames", time - newest
+            newest = float(last_fusion_time)
+            age = time - (newest if newest == newest else 0.0)
+            if age > p.max_frame_age:
+                return "no_frames", age
         return None
 
     def _safe_command(self, context, mode, memory, force):
@@ -264,59 +278,55 @@ class SupervisorLogic(LeafSystem):
             return self.retreat.control(z3, z4, memory[0])
         return self.hold.control(z4, force)
 
-    def _trip(self, context, discrete_state, memory, mode, cause, value):
+    def _trip(self, context, state, memory, mode, cause, value):
         index = next((i for i in range(_TRIPS) if not np.isfinite(memory[2 + 3 * i])), None)
         if index is not None:
             memory[2 + 3 * index:5 + 3 * index] = (context.get_time(), _CODES[cause], value)
-        discrete_state.get_mutable_vector(self._gain).SetAtIndex(0, 0.0)
-        discrete_state.get_mutable_vector(self._mode).SetAtIndex(0, mode)
+        state.get_mutable_vector(self._mode).SetAtIndex(0, mode)
         force = float(self._force.Eval(context)[0])
-        discrete_state.get_mutable_vector(self._safe).SetAtIndex(
+        state.get_mutable_vector(self._safe).SetAtIndex(
             0, self._safe_command(context, mode, memory, force))
-        discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
+        state.get_mutable_vector(self._memory).SetFromVector(memory)
 
     # Both watches read the mode and the memory from the update in progress: at an instant where
     # both run, the second sees what the first decided.
-    def _watch_force(self, context, discrete_state):
+    def _watch_force(self, context, state):
         force = float(self._force.Eval(context)[0])
-        mode = discrete_state.get_vector(self._mode).GetAtIndex(0)
+        mode = state.get_vector(self._mode).GetAtIndex(0)
         p = self.parameters
         if mode == NORMAL:
             if force > p.max_force:
-                memory = discrete_state.get_vector(self._memory).value().copy()
-                self._trip(context, discrete_state, memory, SAFE_MODES[p.safe_mode], "max_force",
-                           force)
+                memory = state.get_vector(self._memory).get_value().copy()
+                self._trip(context, state, memory, SAFE_MODES[p.safe_mode], "max_force", force)
             return EventStatus.Succeeded()
-        memory = discrete_state.get_vector(self._memory).value().copy()
+        memory = state.get_vector(self._memory).get_value().copy()
         if mode == FORCE_HOLD:
             memory[1] = memory[1] + self.period if force > p.max_force else 0.0
             if memory[1] > p.escalate_after + 1e-9:
-                self._trip(context, discrete_state, memory, RETREAT, "max_force_in_safe_mode",
-                           force)
+                self._trip(context, state, memory, RETREAT, "max_force_in_safe_mode", force)
                 return EventStatus.Succeeded()
-        discrete_state.get_mutable_vector(self._safe).SetAtIndex(
+        state.get_mutable_vector(self._safe).SetAtIndex(
             0, self._safe_command(context, mode, memory, force))
-        discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
+        state.get_mutable_vector(self._memory).SetFromVector(memory)
         return EventStatus.Succeeded()
 
-    def _watch_health(self, context, discrete_state):
+    def _watch_health(self, context, state):
         time = context.get_time()
         if (time < self.start_time - 1e-9
-                or discrete_state.get_vector(self._mode).GetAtIndex(0) != NORMAL):
+                or state.get_vector(self._mode).GetAtIndex(0) != NORMAL):
             return EventStatus.Succeeded()
         failure = self.health_failure(time, self._recent_nis.Eval(context),
                                       self._last_fusion_time.Eval(context)[0])
         if failure is not None:
-            memory = discrete_state.get_vector(self._memory).value().copy()
-            self._trip(context, discrete_state, memory, SAFE_MODES[self.parameters.safe_mode],
-                       *failure)
+            memory = state.get_vector(self._memory).get_value().copy()
+            self._trip(context, state, memory, SAFE_MODES[self.parameters.safe_mode], *failure)
         return EventStatus.Succeeded()
 
 
 class SafetySupervisor(Diagram):
     """The supervisor between a controller and a tool: :class:`SupervisorLogic` and the switch of
-    the command, ``tool_acceleration = command_gain * command + safe_command`` in C++ (a
-    SymbolicVectorSystem): the controller's command exactly until a trip, the safe mode's after.
+    the command, a C++ PortSwitch of (command, safe command) on the logic's ``port_selector``:
+    the controller's command exactly until a trip, the safe mode's after.
 
     .. pydrake_system::
 
@@ -339,16 +349,16 @@ class SafetySupervisor(Diagram):
                  health=False, health_period=0.04):
         super().__init__()
         builder = DiagramBuilder()
+        switch = builder.AddNamedSystem("switch", PortSwitch(1))
+        command = switch.DeclareInputPort("command")
+        safe = switch.DeclareInputPort("safe_command")
         logic = builder.AddNamedSystem("logic", SupervisorLogic(
-            parameters, period, start_time, hold_force, health, health_period))
-        pack = builder.AddNamedSystem("pack", Multiplexer([1, 1, 1]))
-        u, gain, safe = MakeVectorVariable(3, "u")
-        switch = builder.AddNamedSystem("switch", symbolic_function([u, gain, safe],
-                                                                    [gain * u + safe]))
-        builder.ExportInput(pack.get_input_port(0), "command")
-        builder.Connect(logic.get_command_gain_output_port(), pack.get_input_port(1))
-        builder.Connect(logic.get_safe_command_output_port(), pack.get_input_port(2))
-        builder.Connect(pack.get_output_port(), switch.get_input_port())
+            parameters, period, start_time, hold_force, health, health_period,
+            switch_ports=(command.get_index(), safe.get_index())))
+        builder.ExportInput(command, "command")
+        builder.Connect(logic.get_safe_command_output_port(), safe)
+        builder.Connect(logic.get_port_selector_output_port(),
+                        switch.get_port_selector_input_port())
         builder.ExportInput(logic.get_measured_force_input_port(), "measured_force")
         builder.ExportInput(logic.get_tool_state_input_port(), "tool_state")
         if health:
