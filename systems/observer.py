@@ -118,9 +118,9 @@ class ObserverParameters:
         return self
 
 
-# How much later than expected a frame may arrive by default (s): a true latency 200 ms beyond the
-# expected one, or frames up to five 40 ms periods late.
-DEFAULT_LATENESS = 0.2
+# How much later than expected a frame may arrive by default (s): two of the paper's 40 ms camera
+# periods (a frame one or two periods late). A longer true latency asks for a longer history.
+DEFAULT_LATENESS = 0.08
 
 
 def _integer_ratio(numerator, denominator):

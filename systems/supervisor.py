@@ -109,8 +109,8 @@ class ForceHoldLaw:
     the normal follows ``gain * (force - f_m)`` (m/s per N), closing in at ``speed`` (m/s) and
     yielding at ``yield_speed`` at most, through a velocity loop u = ``velocity_gain`` (v_d - z4);
     above ``limit`` (N) it yields at ``yield_speed`` outright, faster than the workpiece can
-    follow. Out of contact it closes in at ``gain * force`` or ``speed``; a push on the workpiece
-    makes it yield."""
+    follow. Out of contact (no force) it closes in at ``speed``; a push on the workpiece makes it
+    yield."""
 
     def __init__(self, force, gain, speed, velocity_gain, yield_speed=None, limit=np.inf):
         self.force = require_non_negative("hold_force", force)
@@ -122,7 +122,9 @@ class ForceHoldLaw:
         self.limit = float(limit)
 
     def velocity(self, measured_force):
-        force = max(float(measured_force), 0.0)
+        force = float(measured_force)
+        if force <= 0.0:
+            return self.speed if self.force > 0.0 else 0.0
         if force > self.limit:
             return -self.yield_speed
         return float(np.clip(self.gain * (self.force - force), -self.yield_speed, self.speed))

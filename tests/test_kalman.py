@@ -8,6 +8,7 @@ from pydrake.systems.analysis import DiscreteTimeApproximation
 from pydrake.systems.primitives import LinearSystem
 from scipy.linalg import expm
 
+from systems.adaptive_model import AdaptiveEnvironmentModel
 from systems.delayed_filter import (
     DelayedKalmanFilter, ExtendedEnvironmentModel, FilterState, Measurement)
 from systems.environment import LumpedMassModel
@@ -397,3 +398,140 @@ def test_velocity_dependent_force_noise():
                                    atol=1e-18)
     with pytest.raises(ValueError, match="velocity_noise_density"):
         ExtendedEnvironmentModel(10.0, 2000.0, 6.0, velocity_noise_density=-1.0)
+
+
+# --- Time-stamped frames ---------------------------------------------------------------------------
+
+def stamped_frames(truth, H, rng, num_steps, step=PREDICTION_PERIOD, captures_every=10):
+    """The frame captured at every ``captures_every``-th step: (capture step, Measurement with its
+    capture time)."""
+    root = np.linalg.cholesky(CAMERA_COVARIANCE)
+    frames = []
+    for k in range(0, num_steps, captures_every):
+        position = H @ truth[k] + root @ rng.standard_normal(3)
+        frames.append((k, Measurement(position, CAMERA_COVARIANCE, True, time=k * step)))
+    return frames
+
+
+def run_arrivals(kalman, forces, arrivals):
+    """Steps the filter, offering at step k the frames in ``arrivals[k]`` (one a step; several
+    arriving at one step are offered at the next steps, in the order given). Returns the means,
+    the final state and the frames offered."""
+    state = prior_state(kalman)
+    queue, means, offered = [], [], []
+    for k, force in enumerate(forces):
+        queue.extend(arrivals.get(k, []))
+        frame = queue.pop(0) if queue else None
+        state, _ = kalman.step(state, force, frame)
+        if frame is not None:
+            offered.append(frame)
+        means.append(state.mean)
+    return np.array(means), state, offered
+
+
+def test_frames_in_any_order_and_latency_give_the_filter_that_had_them_at_capture():
+    num_steps = 150
+    forces = 5.0 * np.cos(0.05 * np.arange(num_steps))
+    truth = simulate_truth(num_steps, paper_initial_truth(), forces)
+    kalman = DelayedKalmanFilter(ExtendedEnvironmentModel(10.0, 2000.0, 3.0), PREDICTION_PERIOD,
+                                 DELAY_STEPS, None, history_steps=60, measurement_slots=8)
+    frames = stamped_frames(truth, kalman.model.H, np.random.default_rng(11), num_steps)
+    rng = np.random.default_rng(5)
+    # Latencies from 1 to 50 steps: frames overtake each other.
+    arrivals = {}
+    for capture, frame in frames:
+        arrivals.setdefault(capture + int(rng.integers(1, 51)), []).append(frame)
+    means, state, offered = run_arrivals(kalman, forces, arrivals)
+    order = [frame.time for frame in offered]
+    assert order != sorted(order) and state.accepted == len(offered) > 10
+    # The reference: a plain filter with every frame offered, at its capture step.
+    seen = {int(round(frame.time / PREDICTION_PERIOD)): (frame.position, frame.covariance)
+            for frame in offered}
+    offered = [seen.get(k) for k in range(num_steps)]
+    prior = prior_state(kalman)
+    reference, _ = textbook_kalman(kalman.Phi, kalman.Gamma, kalman.Qd, kalman.model.H,
+                                   prior.mean, prior.covariance, forces, offered)
+    np.testing.assert_allclose(means[-1], reference[-1], rtol=1e-9, atol=1e-12)
+
+
+def test_a_frame_between_steps_is_fused_at_its_capture_time():
+    """A frame captured half-way through a 4 ms step equals a 2 ms filter that had it at one of its
+    own instants (the force held over the 4 ms step, the discretisation exact in both)."""
+    num_steps = 60
+    forces = 5.0 * np.cos(0.1 * np.arange(num_steps))
+    truth = simulate_truth(num_steps, paper_initial_truth(), forces)
+    model = ExtendedEnvironmentModel(10.0, 2000.0, 3.0, force_noise_density=0.05)
+    coarse = DelayedKalmanFilter(model, PREDICTION_PERIOD, 10, None, history_steps=20)
+    fine = DelayedKalmanFilter(model, PREDICTION_PERIOD / 2, 20, None, history_steps=40)
+    root = np.linalg.cholesky(CAMERA_COVARIANCE)
+    rng = np.random.default_rng(3)
+    captures = {k: Measurement(kalman_position(model, truth[k]) + root @ rng.standard_normal(3),
+                               CAMERA_COVARIANCE, True, time=(k + 0.5) * PREDICTION_PERIOD)
+                for k in range(2, num_steps - 12, 9)}
+    coarse_state, fine_state = prior_state(coarse), prior_state(fine)
+    for k in range(num_steps):
+        frame = captures.get(k - 10)
+        coarse_state, _ = coarse.step(coarse_state, forces[k], frame)
+        for half in range(2):
+            fine_state, _ = fine.step(fine_state, forces[k], frame if half == 0 else None)
+        np.testing.assert_allclose(coarse_state.mean, fine_state.mean, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(coarse_state.covariance, fine_state.covariance, rtol=1e-8,
+                                   atol=1e-15)
+    assert coarse_state.accepted == len(captures)
+
+
+def kalman_position(model, state):
+    return model.H @ state
+
+
+def test_frames_older_than_the_history_or_from_the_future_are_counted_and_dropped():
+    kalman = DelayedKalmanFilter(ExtendedEnvironmentModel(10.0, 2000.0, 3.0), PREDICTION_PERIOD,
+                                 10, None, history_steps=20)
+    state = prior_state(kalman)
+    for _ in range(40):
+        state, _ = kalman.step(state, 0.0)
+    before = state
+    frame = lambda time: Measurement(NOMINAL_POSITION, CAMERA_COVARIANCE, True, time=time)
+    # At step 40 the history reaches back to step 20.
+    state, info = kalman.step(before, 0.0, frame(19 * PREDICTION_PERIOD))
+    assert info.status == "outside" and state.outside == 1
+    np.testing.assert_array_equal(state.mean, kalman.step(before, 0.0)[0].mean)
+    assert kalman.step(before, 0.0, frame(42 * PREDICTION_PERIOD))[1].status == "outside"
+    assert kalman.step(before, 0.0, frame(20 * PREDICTION_PERIOD))[1].status == "accepted"
+    assert kalman.step(before, 0.0, frame(40.5 * PREDICTION_PERIOD))[1].status == "accepted"
+    # The same capture offered twice is taken once.
+    state, _ = kalman.step(before, 0.0, frame(30 * PREDICTION_PERIOD))
+    again, info = kalman.step(state, 0.0, frame(30 * PREDICTION_PERIOD))
+    assert info.status is None and again.accepted == 1
+
+
+def test_the_adaptation_hold_keeps_the_parameters_through_a_push():
+    """A free oscillation, then the box displaced 5 mm at once (a push): the gate rejects, the
+    filter re-acquires; with the hold the learned parameters do not move, without it they do."""
+    num_steps = 750
+    truth = simulate_truth(num_steps, paper_initial_truth(), np.zeros(num_steps))
+    pushed = truth.copy()
+    pushed[500:, 3] += 0.005
+    results = {}
+    for hold in (None, 10):
+        model = AdaptiveEnvironmentModel(10.0, 2000.0, 3.0, force_noise_density=4e-5)
+        kalman = DelayedKalmanFilter(model, PREDICTION_PERIOD, DELAY_STEPS,
+                                     chi_square_quantile(0.999, 3), reacquire_after=3,
+                                     adaptation_hold=hold)
+        state = kalman.initial_state(model.initial_mean(NOMINAL_POSITION, [0.0, 0.0]),
+                                     model.initial_covariance(PRIOR_COVARIANCE))
+        samples = camera_samples(pushed, ExtendedEnvironmentModel(10.0, 2000.0, 3.0).H,
+                                 np.random.default_rng(4), num_steps)
+        parameters = []
+        for k in range(num_steps):
+            state, _ = kalman.step(state, 0.0, samples[k])
+            parameters.append(state.mean[5:].copy())
+        assert state.reacquired >= 1
+        results[hold] = np.array(parameters)
+    before = results[10][505]
+    change = np.abs(results[10][-1] - before) / before
+    drift = np.abs(results[None][-1] - results[None][505]) / results[None][505]
+    print("relative change of (k/m, d/m) over the push: with the hold", change[:2],
+          "without", drift[:2])
+    assert np.all(change[:2] < 0.01), change
+    assert np.max(drift[:2]) > 5 * np.max(change[:2]), drift

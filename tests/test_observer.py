@@ -70,7 +70,7 @@ def test_output_held_over_a_step_is_the_prediction_for_the_next_instant():
 
 
 def test_each_frame_is_taken_once_when_its_capture_time_changes():
-    observer = MultiRateKalmanObserver(10.0, 2000.0, 3.0, NOMINAL_POSITION)
+    observer = MultiRateKalmanObserver(10.0, 2000.0, 3.0, NOMINAL_POSITION, history=0.24)
     context = fixed_observer_context(observer, valid=1.0, time=0.0)
     simulator = Simulator(observer, context)
     simulator.AdvanceTo(0.4)         # the same frame on the ports at 101 updates: taken once
@@ -79,7 +79,7 @@ def test_each_frame_is_taken_once_when_its_capture_time_changes():
         offer(observer, context, simulator, 0.2 + 0.013 * k)
     assert observer.accepted_measurements(context) == 10
     # Invalid: missing; captured before the observer started: missing; older than the history
-    # (0.24 s): outside, dropped; a capture time already fused: ignored.
+    # (0.24 s here): outside, dropped; a capture time already fused: ignored.
     offer(observer, context, simulator, 0.40, valid=0.0)
     offer(observer, context, simulator, -0.004)
     offer(observer, context, simulator, context.get_time() - 0.25)
@@ -226,8 +226,8 @@ def test_zero_delay_and_no_gate_are_accepted():
     observer = MultiRateKalmanObserver(10.0, 2000.0, 3.0, NOMINAL_POSITION, measurement_delay=0.0,
                                        gate_probability=None)
     assert observer.filter.delay_steps == 0 and observer.filter.gate_threshold is None
-    # The default history is the expected delay and 0.2 s more.
-    assert observer.filter.history_steps == 50
+    # The default history is the expected delay and 80 ms more.
+    assert observer.filter.history_steps == 20
     context = fixed_observer_context(observer, valid=1.0)
     simulator = Simulator(observer, context)
     # Each captured at the update that reads it (the update at the current time).

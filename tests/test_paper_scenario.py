@@ -186,6 +186,19 @@ def test_cli_paper_run_writes_every_output(tmp_path, capsys):
     ({"sensing.tracking_offset": 0.05}, "sensing.measurement.tracking_offset"),
     ({"sensing.tracking_offset": 0.036}, "sensing.measurement.tracking_offset: must lie inside the first or"),
     ({"sensing.tracking_offset": 0.02}, "sensing.measurement.tracking_offset: must lie inside the first or"),
+    # The real cell's timing: what the history can hold, what the pipeline can give.
+    ({"faults.camera_delay": 0.2}, "faults.camera_delay: frames would be up to 0.2 s old"),
+    ({"faults.camera_delay": 0.02}, "faults.camera_delay: the true capture-to-observer latency must be at least 0.04"),
+    ({"faults.timestamp_offset": -0.1}, "faults.timestamp_offset: frames would be up to"),
+    ({"faults.late_frame_rate": 0.1, "faults.late_frame_delay": 0.1}, "faults.late_frame_delay: frames would be up to"),
+    ({"faults.latency_jitter": 0.1}, "faults.latency_jitter: frames would be up to"),
+    ({"faults.out_of_order_rate": 1.5}, "faults.out_of_order_rate: must be a fraction"),
+    ({"sensing.observer.history": 0.02}, "sensing.observer.history: must be at least measurement_delay"),
+    ({"sensing.force_tare.enabled": True, "controller.type": "hover"}, "sensing.force_tare.enabled: the tare needs free space"),
+    ({"sensing.force_tare.start": 2.5, "sensing.force_tare.enabled": True}, "sensing.force_tare.enabled: the tare needs free space"),
+    ({"sensing.observer.adaptation_hold": 5}, "sensing.observer.adaptation_hold: holds learned parameters"),
+    ({"supervisor.max_force": 15.0}, "supervisor.max_force: must be above the force the controller holds"),
+    ({"supervisor.safe_mode": "halt"}, "supervisor.safe_mode: must be one of force_hold, retreat"),
 ])
 def test_impossible_timings_and_values_are_rejected(overrides, field):
     with pytest.raises(ScenarioError) as error:

@@ -1,11 +1,12 @@
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, Sine
 
-from systems.force_sensor import ForceSensor, IdealForceSensor, force_sensor_system
-from systems.position_sensor import SampledPositionSensor
+from systems.force_sensor import ForceSensor, ForceTare, IdealForceSensor, force_sensor_system
+from systems.position_sensor import (DelayedPositionSensor, SampledPositionSensor,
+                                     position_sensor_system)
 
 
 def run_force_sensor(noise, seed, source, sensor=None):
@@ -114,3 +115,102 @@ def test_force_sample_is_the_current_sample_for_discrete_consumers():
     context.SetTime(0.0121)
     later = sensor.get_force_sample_output_port().Eval(sensor_context)[0]
     assert later - 10.0 * np.sin(5.0 * 0.0121) != pytest.approx(noise)
+
+
+# --- Stamps and latency -----------------------------------------------------------------------------
+
+class Reader(LeafSystem):
+    """An observer's clock: reads a measurement's ports at every 4 ms update and records each new
+    capture time with the time it was first read."""
+
+    def __init__(self):
+        super().__init__()
+        self.time = self.DeclareVectorInputPort("measurement_time", 1)
+        self.valid = self.DeclareVectorInputPort("measurement_valid", 1)
+        self.position = self.DeclareVectorInputPort("position_measurement", 3)
+        self.DeclareDiscreteState(1)
+        self.DeclarePeriodicDiscreteUpdateEvent(0.004, 0.0, self._read)
+        self.seen = []
+
+    def _read(self, context, discrete_state):
+        stamp = self.time.Eval(context)[0]
+        valid = self.valid.Eval(context)[0]
+        if stamp == stamp and valid and (not self.seen or self.seen[-1][1] != stamp):
+            self.seen.append((context.get_time(), stamp, self.position.Eval(context)[2]))
+
+
+@pytest.mark.parametrize("latency", [0.004, 0.04, 0.064, 0.2])
+def test_the_synthetic_sensor_is_read_its_latency_after_each_capture_with_its_stamp(latency):
+    builder = DiagramBuilder()
+    sensor = builder.AddSystem(position_sensor_system(
+        [1.0, 0.0, 0.2], period=0.04, noise_std=(1e-9, 1e-9, 1e-9), latency=latency,
+        step=0.004))
+    z1 = builder.AddSystem(Sine([0.01, 0.05], [5.0, 5.0], [0.0, np.pi / 2], 2))
+    reader = builder.AddSystem(Reader())
+    builder.Connect(z1.get_output_port(0), sensor.get_environment_state_input_port())
+    for name in ("measurement_time", "measurement_valid", "position_measurement"):
+        builder.Connect(sensor.GetOutputPort(name), reader.GetInputPort(name))
+    Simulator(builder.Build()).AdvanceTo(1.0)
+    assert isinstance(sensor, DelayedPositionSensor) == (latency > 0.004)
+    read, stamps, z = np.array(reader.seen).T
+    np.testing.assert_allclose(stamps, 0.04 * np.arange(stamps.size), atol=1e-12)
+    np.testing.assert_allclose(read - stamps, latency, atol=1e-9)
+    # Each frame is the box at its capture time.
+    np.testing.assert_allclose(z, 0.2 - 0.01 * np.sin(5.0 * stamps), atol=1e-8)
+
+
+# --- The tare ---------------------------------------------------------------------------------------
+
+def run_tare(reading, drift, until=3.0, start=0.0, end=2.0):
+    """A sensor reading ``reading(t)`` (N, a Sine or a constant source), tared over [start, end):
+    the tared force_sample read at 4 ms instants after ``until``, and the final offset."""
+    builder = DiagramBuilder()
+    sensor = builder.AddSystem(IdealForceSensor(0.004))
+    tare = builder.AddSystem(ForceTare(0.004, start, end, drift=drift))
+    builder.AddSystem(reading)
+    builder.Connect(reading.get_output_port(0), sensor.get_contact_force_input_port())
+    builder.Connect(sensor.get_force_sample_output_port(), tare.get_force_sample_input_port())
+    builder.Connect(sensor.get_measured_force_output_port(), tare.get_measured_force_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(until)
+    context = tare.GetMyContextFromRoot(simulator.get_context())
+    return (tare.get_force_sample_output_port().Eval(context)[0],
+            tare.get_measured_force_output_port().Eval(context)[0],
+            tare.get_force_offset_output_port().Eval(context)[0], tare, context)
+
+
+def test_the_tare_subtracts_the_offset_seen_in_free_space():
+    sample, held, offset, tare, context = run_tare(ConstantVectorSource([1.7]), drift=False)
+    assert offset == pytest.approx(1.7) and sample == pytest.approx(0.0, abs=1e-12)
+    assert held == pytest.approx(0.0, abs=1e-12)
+    # 500 samples in [0, 2): the window's sums.
+    sums = context.get_discrete_state_vector().value()
+    assert sums[0] == 500
+
+
+def test_the_tare_with_drift_fits_the_offset_and_its_rate_and_extrapolates():
+    # A sensor drifting 0.1 N/s from a -2 N offset: read 4 s after the window, still 0.
+    drifting = builder_free_ramp(-2.0, 0.1)
+    sample, held, offset, _, _ = run_tare(drifting, drift=True, until=6.0)
+    assert offset == pytest.approx(-2.0 + 0.1 * 6.0, abs=1e-9)
+    assert sample == pytest.approx(0.0, abs=1e-9)
+    # Without the rate, the drift since the window's mean instant is left.
+    sample, _, offset, _, _ = run_tare(builder_free_ramp(-2.0, 0.1), drift=False, until=6.0)
+    assert sample == pytest.approx(0.1 * (6.0 - 0.998), abs=1e-6)
+
+
+def test_a_sensor_that_reads_zero_is_passed_on_bit_for_bit():
+    sample, held, offset, _, _ = run_tare(Sine(0.0, 1.0, 0.0, 1), drift=True)
+    assert (sample, held, offset) == (0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="window"):
+        ForceTare(0.004, 2.0, 1.0)
+
+
+def builder_free_ramp(offset, rate):
+    """A reading offset + rate t, from Drake's primitives (a ramp: Sine of tiny frequency is not
+    one, so an affine system of the time)."""
+    from pydrake.systems.primitives import AffineSystem
+    # x' = 1 (x = t from x(0) = 0), y = rate x + offset.
+    return AffineSystem(A=[[0.0]], B=np.zeros((1, 0)), f0=[1.0], C=[[rate]], D=np.zeros((1, 0)),
+                        y0=[offset])

@@ -32,6 +32,10 @@ sensing:
     # unmodelled push cannot lock the camera out.
     gate_probability: 0.999
     reacquire_after: 3
+    # Frames are fused at their capture times up to 240 ms after them: a camera pipeline 200 ms
+    # slower than the 40 ms expected (a loaded vision computer, a network hop), or frames late by
+    # five periods.
+    history: 0.24
     # A re-acquisition is the sign of a disturbance the model does not know (a push): it moves
     # the box, not its rest position or its parameters. So the re-acquired frame widens only the
     # box's motion (z1, z2), and it and the next 10 frames (0.4 s, some three periods of the

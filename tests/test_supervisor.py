@@ -1,0 +1,217 @@
+"""The safety supervisor (systems/supervisor.py): its laws, the logic alone (trips, causes, latching,
+escalation, the health test), the diagram's switch (the controller's command exactly until a trip),
+and in a scenario: present everywhere, silent in the nominal runs, acting on a real fault."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from diagrams.contact_transition import simulate
+from diagrams.scenario import ScenarioError, load_scenario
+from systems.supervisor import (FORCE_HOLD, NORMAL, RETREAT, ForceHoldLaw, RetreatLaw,
+                                SafetySupervisor, SupervisorLogic, SupervisorParameters)
+
+PERIOD = 0.004
+
+
+# --- The laws -------------------------------------------------------------------------------------
+
+def test_force_hold_closes_in_slowly_holds_the_force_and_yields_fast():
+    law = ForceHoldLaw(15.0, gain=0.002, speed=0.05, velocity_gain=100.0, yield_speed=0.5,
+                       limit=60.0)
+    assert law.velocity(0.0) == 0.05                          # free space: closes in
+    assert law.velocity(5.0) == pytest.approx(0.02)           # touching: gain * force error
+    assert law.velocity(15.0) == 0.0                          # at the hold force: still
+    assert law.velocity(-5.0) == 0.05                         # a negative reading is no force
+    assert law.velocity(40.0) == pytest.approx(-0.05)         # pressed: backs off
+    assert law.velocity(60.5) == -0.5                         # beyond the limit: yields outright
+    assert ForceHoldLaw(40.0, 0.01, 0.05, 100.0).velocity(1.0) == 0.05   # closing-in limit
+    assert ForceHoldLaw(0.0, 0.01, 0.05, 100.0).velocity(0.0) == 0.0     # nothing to hold
+    # The velocity loop: u drives z4 to the desired speed.
+    assert law.control(0.05, 0.0) == pytest.approx(0.0)
+    assert law.control(0.0, 15.0) == 0.0 and law.control(0.1, 15.0) == pytest.approx(-10.0)
+
+
+def test_retreat_backs_off_at_a_bounded_speed_and_stops_at_its_target():
+    law = RetreatLaw(speed=0.05, velocity_gain=100.0)
+    assert law.velocity(0.0, -0.05) == -0.05                  # far: at the speed limit
+    assert law.velocity(-0.05, -0.05) == 0.0                  # there: still
+    assert law.velocity(-0.049, -0.05) == pytest.approx(-0.025)
+    # A double integrator under the law reaches the target without passing it.
+    z3, z4, dt = 0.002, 0.1, 1e-4
+    lowest = z3
+    for _ in range(int(1.5 / dt)):
+        z4 += law.control(z3, z4, -0.05) * dt
+        z3 += z4 * dt
+        lowest = min(lowest, z3)
+        assert z4 >= -0.05 - 1e-3 or z3 > -0.04
+    assert z3 == pytest.approx(-0.05, abs=1e-4) and lowest > -0.0505
+
+
+# --- The logic alone --------------------------------------------------------------------------------
+
+def logic_context(logic, force=0.0, tool=(0.0, 0.0), nis=None, fusion=0.0):
+    context = logic.CreateDefaultContext()
+    logic.get_measured_force_input_port().FixValue(context, [force])
+    logic.get_tool_state_input_port().FixValue(context, list(tool))
+    if nis is not None:
+        logic.get_recent_nis_input_port().FixValue(context, nis)
+        logic.get_last_fusion_time_input_port().FixValue(context, [fusion])
+    return context
+
+
+def test_a_force_above_the_limit_trips_once_and_latches():
+    logic = SupervisorLogic(SupervisorParameters(max_force=60.0), PERIOD, hold_force=15.0,
+                            switch_ports=(1, 2))
+    context = logic_context(logic, force=59.0)
+    simulator = Simulator(logic, context)
+    simulator.AdvanceTo(0.1)
+    assert logic.mode(context) == NORMAL and logic.trips(context) == []
+    assert int(logic.get_port_selector_output_port().Eval(context)) == 1   # the command port
+    logic.get_measured_force_input_port().FixValue(context, [61.0])
+    simulator.AdvanceTo(0.105)                 # the update at 0.1 (AdvanceTo(0.1) stopped before it)
+    assert logic.mode(context) == FORCE_HOLD
+    trips = logic.trips(context)
+    assert len(trips) == 1 and trips[0]["cause"] == "max_force"
+    assert trips[0]["time"] == pytest.approx(0.1) and trips[0]["value"] == 61.0
+    assert int(logic.get_port_selector_output_port().Eval(context)) == 2   # the safe port
+    # Above the limit the force hold yields at once: u = 100 (-0.5 - 0).
+    assert logic.get_safe_command_output_port().Eval(context)[0] == pytest.approx(-50.0)
+    # The force back to normal: still in force hold (latched), holding 15 N.
+    logic.get_measured_force_input_port().FixValue(context, [15.0])
+    logic.get_tool_state_input_port().FixValue(context, [0.0, 0.01])
+    simulator.AdvanceTo(0.2)
+    assert logic.mode(context) == FORCE_HOLD and len(logic.trips(context)) == 1
+    assert logic.get_safe_command_output_port().Eval(context)[0] == pytest.approx(-1.0)
+
+
+def test_a_force_that_stays_above_the_limit_in_force_hold_escalates_to_the_retreat():
+    parameters = SupervisorParameters(max_force=60.0, escalate_after=0.02, retreat_distance=0.05)
+    logic = SupervisorLogic(parameters, PERIOD, hold_force=15.0)
+    context = logic_context(logic, force=70.0, tool=(0.003, 0.0))
+    simulator = Simulator(logic, context)
+    simulator.AdvanceTo(0.03)
+    assert logic.mode(context) == RETREAT
+    assert [trip["cause"] for trip in logic.trips(context)] == ["max_force",
+                                                                 "max_force_in_safe_mode"]
+    # The retreat heads for 50 mm short of where the tool was when it escalated.
+    assert logic.get_safe_command_output_port().Eval(context)[0] == pytest.approx(
+        100.0 * -0.05)
+
+
+def test_the_safe_mode_is_the_one_asked_for():
+    logic = SupervisorLogic(SupervisorParameters(safe_mode="retreat"), PERIOD, hold_force=15.0)
+    context = logic_context(logic, force=100.0)
+    Simulator(logic, context).AdvanceTo(0.01)
+    assert logic.mode(context) == RETREAT
+
+
+def test_the_health_test_trips_on_innovations_and_on_a_lost_camera_from_the_start_time():
+    parameters = SupervisorParameters(nis_window=10, nis_threshold=100.0, max_frame_age=0.5)
+    logic = SupervisorLogic(parameters, PERIOD, start_time=1.0, hold_force=15.0, health=True)
+    assert logic.health_failure(2.0, np.full(16, 3.0), 1.9) is None
+    # More than half of the last 10 frames far off: the median is above the threshold.
+    nis = np.full(16, 3.0)
+    nis[:6] = 500.0
+    assert logic.health_failure(2.0, nis, 1.9) == ("innovation", 500.0)
+    nis[:6], nis[:5] = 3.0, 500.0        # half: the median is between, (3 + 500) / 2
+    assert logic.health_failure(2.0, nis, 1.9) == ("innovation", 251.5)
+    # Fewer frames than the window so far: no verdict on the innovations.
+    partial = np.full(16, np.nan)
+    partial[:4] = 1e4
+    assert logic.health_failure(2.0, partial, 1.9) is None
+    assert logic.health_failure(2.0, np.full(16, 3.0), 1.4) == ("no_frames", pytest.approx(0.6))
+    assert logic.health_failure(0.6, np.full(16, np.nan), np.nan) == ("no_frames", 0.6)
+    # In a context: nothing before the start time, then the trip.
+    context = logic_context(logic, force=10.0, nis=nis, fusion=0.0)
+    simulator = Simulator(logic, context)
+    simulator.AdvanceTo(0.99)
+    assert logic.mode(context) == NORMAL
+    simulator.AdvanceTo(1.01)
+    assert logic.mode(context) == FORCE_HOLD
+    assert logic.trips(context)[0]["cause"] == "innovation"
+    assert logic.trips(context)[0]["time"] == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("changes,field", [
+    (dict(max_force=0.0), "max_force"), (dict(safe_mode="stop"), "safe_mode"),
+    (dict(nis_window=20), "nis_window"), (dict(nis_window=0), "nis_window"),
+    (dict(nis_threshold=-1.0), "nis_threshold"), (dict(max_frame_age=0.0), "max_frame_age"),
+    (dict(hold_force=70.0), "hold_force"), (dict(yield_speed=0.0), "yield_speed")])
+def test_invalid_parameters_name_the_field(changes, field):
+    with pytest.raises(ValueError, match=f"^{field}:"):
+        SupervisorParameters(**changes).validate()
+
+
+# --- The switch -----------------------------------------------------------------------------------
+
+def switch_diagram(command, force):
+    builder = DiagramBuilder()
+    supervisor = builder.AddSystem(SafetySupervisor(SupervisorParameters(), PERIOD,
+                                                    hold_force=15.0))
+    for port, value in ((supervisor.get_command_input_port(), [command]),
+                        (supervisor.get_measured_force_input_port(), [force]),
+                        (supervisor.get_tool_state_input_port(), [0.0, 0.02])):
+        source = builder.AddSystem(ConstantVectorSource(value))
+        builder.Connect(source.get_output_port(), port)
+    builder.ExportOutput(supervisor.get_tool_acceleration_output_port(), "u")
+    builder.ExportOutput(supervisor.get_mode_output_port(), "mode")
+    return builder.Build(), supervisor
+
+
+def test_the_switch_passes_the_command_on_exactly_until_a_trip():
+    command = 1.2345678901234567
+    diagram, supervisor = switch_diagram(command, force=30.0)
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(0.5)
+    context = simulator.get_context()
+    assert diagram.GetOutputPort("u").Eval(context)[0] == command       # bit for bit
+    assert supervisor.trips(context) == []
+    diagram, supervisor = switch_diagram(command, force=80.0)
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(0.01)
+    context = simulator.get_context()
+    assert diagram.GetOutputPort("mode").Eval(context)[0] == FORCE_HOLD
+    assert diagram.GetOutputPort("u").Eval(context)[0] == pytest.approx(100.0 * (-0.5 - 0.02))
+
+
+# --- In the scenarios -------------------------------------------------------------------------------
+
+QUICK = {"simulation.duration": 1.0, "simulation.approach_only": True}
+
+
+def test_every_scenario_has_one_and_bad_input_names_the_field():
+    for name, overrides in (("ideal", {}), ("paper_synthetic", QUICK)):
+        scenario = load_scenario(name, overrides)
+        assert scenario.supervisor.max_force == 60.0
+    with pytest.raises(ScenarioError, match="^supervisor.max_force: must be above the force "
+                                            "the controller holds"):
+        load_scenario("paper", {"supervisor.max_force": 10.0})
+    with pytest.raises(ScenarioError, match="^supervisor.max_force: must be positive"):
+        load_scenario("paper", {"supervisor.max_force": -5.0})
+    with pytest.raises(ScenarioError, match="^supervisor.safe_mode: must be one of"):
+        load_scenario("paper", {"supervisor.safe_mode": "freeze"})
+
+
+def test_a_run_records_its_trips_and_logs_the_mode():
+    # The camera lost from the start: no frame is ever fused, so the supervisor switches to the
+    # force hold as the damping law starts, and the force sensor alone holds 15 N.
+    result = simulate(load_scenario("paper_synthetic", {
+        "faults.frame_drop_rate": 1.0}))
+    metrics = result.metrics()
+    assert [trip["cause"] for trip in metrics["supervisor_trips"]] == ["no_frames"]
+    assert metrics["supervisor_trips"][0]["time"] == pytest.approx(2.0)
+    assert metrics["criteria"]["supervisor_trips"] == {"limit": 0, "value": 1, "passed": False}
+    mode = result.extra["supervisor_mode"]
+    assert np.all(mode[result.time < 2.0] == NORMAL) and np.all(mode[result.time > 2.01] ==
+                                                                FORCE_HOLD)
+    assert metrics["stationary_force_error"] == pytest.approx(0.0, abs=0.3)
+    assert metrics["peak_force"] < 60.0
+
+
+@pytest.mark.slow
+def test_the_nominal_runs_never_trip():
+    for name in ("paper_synthetic", "paper_undamped", "ideal", "arm_ideal"):
+        assert simulate(load_scenario(name)).metrics()["supervisor_trips"] == [], name
