@@ -101,7 +101,8 @@ def _add_observer(builder, s: Scenario, measured_force):
         initial_displacement_std=o.initial_displacement_std,
         initial_velocity_std=o.initial_velocity_std, gate_probability=o.gate_probability,
         reacquire_after=o.reacquire_after, estimate_parameters=o.estimate_parameters,
-        parameter_std=o.parameter_std, adaptation_hold=o.adaptation_hold))
+        parameter_std=o.parameter_std, adaptation_hold=o.adaptation_hold,
+        reacquire_alignment=o.reacquire_alignment))
     builder.Connect(measured_force, observer.get_measured_force_input_port())
     return observer
 
@@ -369,7 +370,8 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
     ApplySimulatorConfig(simulator_config(s), simulator)
     context = simulator.get_mutable_context()
     built.set_initial_conditions(context)
-    monitor = RunMonitor(built.diagram, s.simulation.duration, progress=progress)
+    monitor = RunMonitor(built.diagram, s.simulation.duration, progress=progress,
+                         force_limit=s.supervisor.max_force)
     simulator.set_monitor(monitor)
     if built.visualizer is not None:
         built.visualizer.StartRecording(True)

@@ -7,6 +7,8 @@ after every integration step. It reads the diagram's exported ``contact_force`` 
 - the peak contact force and when it happened, over every step;
 - the contacts and losses of contact (a loss: the force returns to zero after being positive),
   counted on every step, so a loss shorter than the log period counts;
+- the time the force spends above ``force_limit`` (the supervisor's ``max_force``), summed over
+  the steps that end above it;
 - divergence: a workpiece more than ``max_displacement`` from rest, a force above ``max_force``
   or a number that is not finite (in the force or the box's state: the force depends on the
   tool's) stops the run early (``EventStatus.ReachedTermination``) and
@@ -38,19 +40,22 @@ class ContactRecord:
     diverged_signal: str = None
     diverged_time: float = None
     contact_intervals: list = field(default_factory=list)
+    time_above_limit: float = 0.0
+    last_time: float = None
 
 
 class RunMonitor:
     """Called by the Simulator after every step; see the module docstring."""
 
     def __init__(self, diagram, duration, progress=False, max_displacement=MAX_DISPLACEMENT,
-                 max_force=MAX_FORCE):
+                 max_force=MAX_FORCE, force_limit=math.inf):
         self._diagram = diagram
         self._force = diagram.GetOutputPort("contact_force")
         self._environment = diagram.GetOutputPort("environment_state")
         self.duration = float(duration)
         self.max_displacement = float(max_displacement)
         self.max_force = float(max_force)
+        self.force_limit = float(force_limit)
         self.record = ContactRecord()
         self._bar = None
         if progress:
@@ -66,6 +71,9 @@ class RunMonitor:
         force = float(self._force.Eval(context)[0])
         z1, z2 = self._environment.Eval(context).tolist()
         record.steps += 1
+        if force > self.force_limit and record.last_time is not None:
+            record.time_above_limit += t - record.last_time
+        record.last_time = t
         if force > record.peak_force:
             record.peak_force, record.peak_time = force, t
         touching = force > 0.0

@@ -119,6 +119,10 @@ class SimulationResult:
             result["energy_removed_fraction"] = 1.0 - end / start if start > 0 else None
         if self.supervisor_trips is not None:
             result["supervisor_trips"] = [dict(trip) for trip in self.supervisor_trips]
+        if self.contact is not None:
+            # Over every integrator step: how long the contact force spent above the
+            # supervisor's max_force (s).
+            result["time_above_max_force"] = self.contact.time_above_limit
         record = self.contact
         result["diverged"] = bool(record is not None and record.diverged)
         if result["diverged"]:

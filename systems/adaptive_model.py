@@ -91,13 +91,13 @@ class AdaptiveEnvironmentModel:
         P[5:, 5:] = np.diag(self.parameter_prior_std ** 2)
         return P
 
-    def inflate_state(self, covariance, scale):
-        """The covariance with the uncertainty of the box's motion (z1, z2) scaled by ``scale``
-        and that of x_s and the parameters kept (D P D with D = sqrt(scale) on z1 and z2, 1
-        elsewhere: still positive definite). A push moves the box, not its rest position or its
-        parameters."""
+    def inflate_state(self, covariance, scale, motion_only=False):
+        """The covariance with the uncertainty of the state scaled by ``scale`` and that of the
+        parameters kept (D P D with D = sqrt(scale) on the state, 1 on the parameters: still
+        positive definite). The state is x_s, z1 and z2, or with ``motion_only`` the box's
+        motion z1 and z2 alone: a push moves the box, not its rest position."""
         root = np.ones(self.num_states)
-        root[:A_K] = np.sqrt(scale)
+        root[Z1 if motion_only else 0:A_K] = np.sqrt(scale)
         return covariance * np.outer(root, root)
 
     def constrain(self, means):

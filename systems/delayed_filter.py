@@ -107,9 +107,10 @@ class ExtendedEnvironmentModel:
     def constrain(self, means):
         return means
 
-    def inflate_state(self, covariance, scale):
-        """The covariance with the uncertainty of the state (not of parameters) scaled by
-        ``scale``: all of it here."""
+    def inflate_state(self, covariance, scale, motion_only=False):
+        """The covariance with the uncertainty of the state (not of parameters; with
+        ``motion_only`` of the environment's motion, not of x_s) scaled by ``scale``: all of it
+        here, which has no parameters."""
         return covariance * scale
 
     def environment_parameters(self, mean):
@@ -125,13 +126,16 @@ class ExtendedEnvironmentModel:
 
 
 # A fused measurement as the filter keeps it for re-fusion: its capture time, position (3), the
-# 3x3 covariance (9), the inflation of the prior it was fused with (1: none) and whether the
-# parameters were held (0 or 1).
-_FUSED_WIDTH = 15
+# 3x3 covariance (9), the inflation of the prior it was fused with (1: none), whether the
+# parameters were held (0 or 1) and whether the inflation was of the motion alone (0 or 1).
+_FUSED_WIDTH = 16
 # How many normalised innovations squared the state keeps (the last frames that reached the gate).
 NIS_HISTORY = 16
 # Offsets inside a prediction step closer than this fraction of the step to its start are its start.
 _SNAP = 1e-9
+# A frame this far from the estimate (its NIS; ten standard deviations) is more than the filter's
+# over-confidence: it is a disturbance, or an outlier.
+FAR = 100.0
 
 
 @dataclass
@@ -154,7 +158,8 @@ class FilterState:
     after re-acquisition, ``hold`` the accepted measurements still to be fused with the
     parameters held. ``nis`` is the normalised innovation squared of the last measurement that
     reached the gate (NaN before the first) and ``recent_nis`` those of the last NIS_HISTORY,
-    newest first (NaN-padded). ``last_time`` and ``last_valid`` are the capture time and the
+    newest first (NaN-padded); ``last_rejection`` the innovation (m, world) of the last gated
+    measurement (NaN before the first). ``last_time`` and ``last_valid`` are the capture time and the
     validity of the last measurement offered (a frame offered again is not taken twice) and
     ``last_fusion_time`` the capture time of the newest accepted one.
     """
@@ -163,6 +168,7 @@ class FilterState:
     forces: np.ndarray
     fused: np.ndarray
     recent_nis: np.ndarray
+    last_rejection: np.ndarray
     num_steps: int = 0
     accepted: int = 0
     rejected: int = 0
@@ -185,15 +191,15 @@ class FilterState:
     def covariance(self):
         return self.covariances[-1]
 
-    # Packed after the history, the fused measurements and the recent NIS, in this order; the
-    # last four are the counts.
+    # Packed after the history, the fused measurements, the recent NIS and the last rejection, in
+    # this order; the last four are the counts.
     _SCALARS = ("last_valid", "hold", "last_fusion_time", "last_time", "nis", "consecutive_rejected",
                 "reacquired", "num_steps", "accepted", "rejected", "missing", "outside")
 
     @staticmethod
     def vector_size(num_states, history_steps, measurement_slots):
         return ((history_steps + 1) * (num_states + num_states**2) + history_steps
-                + measurement_slots * _FUSED_WIDTH + NIS_HISTORY + len(FilterState._SCALARS))
+                + measurement_slots * _FUSED_WIDTH + NIS_HISTORY + 3 + len(FilterState._SCALARS))
 
     def scalars(self):
         """The values of ``_SCALARS``, in that order."""
@@ -203,7 +209,8 @@ class FilterState:
 
     def to_vector(self):
         return np.concatenate((self.means.ravel(), self.covariances.ravel(), self.forces,
-                               self.fused.ravel(), self.recent_nis, self.scalars()))
+                               self.fused.ravel(), self.recent_nis, self.last_rejection,
+                               self.scalars()))
 
     @staticmethod
     def packed_mean(vector, num_states, history_steps, index=-1):
@@ -239,7 +246,7 @@ class FilterState:
     @staticmethod
     def packed_recent_nis(vector):
         """``recent_nis`` read from a :meth:`to_vector` vector."""
-        end = len(vector) - len(FilterState._SCALARS)
+        end = len(vector) - len(FilterState._SCALARS) - 3
         return vector[end - NIS_HISTORY:end]
 
     @staticmethod
@@ -257,15 +264,16 @@ class FilterState:
         covariances = vector[i:j].reshape(H + 1, n, n).copy()
         forces = vector[j:j + H].copy()
         tail = len(FilterState._SCALARS)
-        slots = (vector.size - (j + H) - NIS_HISTORY - tail) // _FUSED_WIDTH
+        slots = (vector.size - (j + H) - NIS_HISTORY - 3 - tail) // _FUSED_WIDTH
         fused_end = j + H + slots * _FUSED_WIDTH
         fused = vector[j + H:fused_end].reshape(slots, _FUSED_WIDTH).copy()
         recent = vector[fused_end:fused_end + NIS_HISTORY].copy()
+        rejection = vector[fused_end + NIS_HISTORY:fused_end + NIS_HISTORY + 3].copy()
         values = dict(zip(FilterState._SCALARS, vector[-tail:].tolist()))
         for name in FilterState._SCALARS:
             if name not in ("nis", "last_time", "last_fusion_time"):
                 values[name] = int(round(values[name]))
-        return cls(means, covariances, forces, fused, recent, **values)
+        return cls(means, covariances, forces, fused, recent, rejection, **values)
 
 
 @dataclass(frozen=True)
@@ -328,11 +336,15 @@ class DelayedKalmanFilter:
             the parameters', and it and the next this many accepted measurements are fused with
             the parameters held (their rows of the gain zero); so an unmodelled disturbance
             cannot drag the learned parameters. None: off.
+        reacquire_alignment: with re-acquisition, take a frame far from the estimate (NIS above
+            FAR) only if its innovation points the way the last gated one did (a cosine at least
+            this): a disturbance moves the box one way for several frames, outliers scatter;
+            frames nearer are re-acquired as without it. None: any frame.
     """
 
     def __init__(self, model: ExtendedEnvironmentModel, prediction_period, delay_steps=0,
                  gate_threshold=None, reacquire_after=None, history_steps=None,
-                 measurement_slots=None, adaptation_hold=None):
+                 measurement_slots=None, adaptation_hold=None, reacquire_alignment=None):
         if not np.isfinite(prediction_period) or prediction_period <= 0:
             raise ValueError(f"prediction_period must be positive, got {prediction_period}")
         if int(delay_steps) != delay_steps or delay_steps < 0:
@@ -367,6 +379,11 @@ class DelayedKalmanFilter:
                 raise ValueError("adaptation_hold needs a gate and re-acquisition (it holds "
                                  "after a re-acquisition)")
         self.adaptation_hold = None if adaptation_hold is None else int(adaptation_hold)
+        if reacquire_alignment is not None and not -1.0 <= reacquire_alignment <= 1.0:
+            raise ValueError(f"reacquire_alignment must be a cosine in [-1, 1] or None, got "
+                             f"{reacquire_alignment}")
+        self.reacquire_alignment = (None if reacquire_alignment is None
+                                    else float(reacquire_alignment))
         self._held_states = model.parameter_states if adaptation_hold is not None else None
         self._partial = {}
         # A model that propagates itself (the adaptive one) needs no precomputed transition.
@@ -393,7 +410,7 @@ class DelayedKalmanFilter:
             raise ValueError(f"covariance must be {n}x{n}, got shape {covariance.shape}")
         return FilterState(np.tile(mean, (H + 1, 1)), np.tile(covariance, (H + 1, 1, 1)),
                            np.zeros(H), np.full((self.measurement_slots, _FUSED_WIDTH), np.nan),
-                           np.full(NIS_HISTORY, np.nan))
+                           np.full(NIS_HISTORY, np.nan), np.full(3, np.nan))
 
     def predict(self, mean, covariance, force):
         """One prediction step with the force held."""
@@ -455,7 +472,8 @@ class DelayedKalmanFilter:
             covariances = np.concatenate((state.covariances[1:], next_covariance[None, :, :]))
             return FilterState(
                 means, covariances, forces, self._forget_before(state.fused, (k + 1 - H) * h),
-                state.recent_nis, state.num_steps + 1, state.accepted, state.rejected,
+                state.recent_nis, state.last_rejection, state.num_steps + 1, state.accepted,
+                state.rejected,
                 state.missing, state.outside, state.consecutive_rejected, state.reacquired,
                 state.hold, state.nis, state.last_time, state.last_valid,
                 state.last_fusion_time), _NO_MEASUREMENT
@@ -505,15 +523,19 @@ class DelayedKalmanFilter:
                                held)
         new.nis = update.nis
         new.recent_nis = np.concatenate(([update.nis], new.recent_nis[:-1]))
-        scale = 1.0
+        scale, motion = 1.0, False
         if (not update.accepted and self.reacquire_after is not None
-                and new.consecutive_rejected >= self.reacquire_after):
+                and new.consecutive_rejected >= self.reacquire_after
+                and (update.nis <= FAR or self._aligned(update.innovation, new.last_rejection))):
             held = self._held_states
-            update, scale = self._reacquire(mean, covariance, position, R, held)
+            # Far from the estimate with the parameters held: a disturbance moved the box.
+            motion = self.adaptation_hold is not None and update.nis > FAR
+            update, scale = self._reacquire(mean, covariance, position, R, held, motion)
             new.reacquired += 1
         if not update.accepted:
             new.rejected += 1
             new.consecutive_rejected += 1
+            new.last_rejection = np.array(update.innovation, dtype=float)
             return StepInfo("rejected", update), None
         new.accepted += 1
         new.consecutive_rejected = 0
@@ -524,7 +546,8 @@ class DelayedKalmanFilter:
         new.last_fusion_time = max(stamp, state.last_fusion_time) if np.isfinite(
             state.last_fusion_time) else stamp
         new.fused = _insert(new.fused, np.concatenate(
-            ([stamp], position, R.ravel(), [scale, 0.0 if held is None else 1.0])))
+            ([stamp], position, R.ravel(),
+             [scale, 0.0 if held is None else 1.0, 1.0 if scale != 1.0 and motion else 0.0])))
         # Re-propagation: the rest of the capture's step, then every later step of the history.
         n = self.num_states
         means = np.empty((H + 2, n))
@@ -592,23 +615,36 @@ class DelayedKalmanFilter:
             mean, covariance = self.predict_over(mean, covariance, force, end - at)
         return mean, covariance
 
+    def _aligned(self, innovation, previous):
+        """Whether a re-acquisition may take a frame far from the estimate (NIS above FAR):
+        always, or with ``reacquire_alignment`` only when its innovation points the way the last
+        gated one did (the cosine of the angle between them at least that), as the frames after
+        a push do, and random outliers rarely (5 % of pairs at 0.9)."""
+        if self.reacquire_alignment is None:
+            return True
+        if not np.all(np.isfinite(previous)):
+            return False
+        norms = np.linalg.norm(innovation) * np.linalg.norm(previous)
+        return bool(norms > 0.0 and float(innovation @ previous) >= self.reacquire_alignment
+                    * norms)
+
     def _fuse_again(self, mean, covariance, row):
         """A stored measurement fused again (no gate: it passed when it arrived), with the prior
         inflation and the parameters' hold it was fused with."""
         scale = row[13]
         if scale != 1.0:
-            covariance = self._inflated(covariance, scale)
+            covariance = self._inflated(covariance, scale, bool(row[15]))
         held = self.model.parameter_states if row[14] else None
         update = kalman_update(mean, covariance, row[1:4], row[4:13].reshape(3, 3),
                                self.model.H, None, held)
         return self.model.constrain(update.mean), update.covariance
 
-    def _inflated(self, covariance, scale):
+    def _inflated(self, covariance, scale, motion=False):
         if self.adaptation_hold is not None:
-            return self.model.inflate_state(covariance, scale)
+            return self.model.inflate_state(covariance, scale, motion)
         return covariance * scale
 
-    def _reacquire(self, mean, covariance, position, R, held=None):
+    def _reacquire(self, mean, covariance, position, R, held=None, motion=False):
         """After ``reacquire_after`` gated measurements in a row: the prior covariance doubled
         until the measurement passes the gate, then fused (covariance inflation), so the gate can
         reject outliers but cannot lock the camera out of an estimate that has drifted. With the
@@ -617,12 +653,12 @@ class DelayedKalmanFilter:
         scale = 1.0
         while scale < 1e8:
             scale *= 2.0
-            update = kalman_update(mean, self._inflated(covariance, scale), position, R,
+            update = kalman_update(mean, self._inflated(covariance, scale, motion), position, R,
                                    self.model.H, self.gate_threshold, held)
             if update.accepted:
                 return update, scale
-        return kalman_update(mean, self._inflated(covariance, scale), position, R, self.model.H,
-                             None, held), scale
+        return kalman_update(mean, self._inflated(covariance, scale, motion), position, R,
+                             self.model.H, None, held), scale
 
     def run(self, state: FilterState, forces, measurements):
         """:meth:`step` over a sequence: ``forces[k]`` and ``measurements[k]`` (None: no frame)

@@ -56,6 +56,10 @@ class ObserverParameters:
     gate_probability: Optional[float] = 0.999
     # After this many gated frames in a row, fuse the next with an inflated covariance; None: off.
     reacquire_after: Optional[int] = None
+    # With re-acquisition: a frame far from the estimate (NIS above 100) is re-acquired only if its
+    # innovation points the way the last gated one did (the cosine of their angle at least this);
+    # None: any frame.
+    reacquire_alignment: Optional[float] = None
     # Learn (k/m, d/m, 1/m) online (systems.adaptive_model); their prior relative deviations.
     estimate_parameters: bool = False
     parameter_std: list[float] = field(default_factory=lambda: [0.3, 1.0, 0.2])
@@ -86,6 +90,13 @@ class ObserverParameters:
                 raise ParameterError("history", (
                     f"must be at least measurement_delay ({self.measurement_delay:g}), got "
                     f"{self.history:g}"))
+        if self.reacquire_alignment is not None:
+            if self.reacquire_after is None:
+                raise ParameterError("reacquire_alignment", "applies to re-acquisition: needs "
+                                     "reacquire_after")
+            if not -1.0 <= self.reacquire_alignment <= 1.0:
+                raise ParameterError("reacquire_alignment", f"must be a cosine in [-1, 1], got "
+                                     f"{self.reacquire_alignment:g}")
         if self.adaptation_hold is not None:
             if not (isinstance(self.adaptation_hold, int) and self.adaptation_hold >= 0):
                 raise ParameterError("adaptation_hold", f"must be a non-negative integer or "
@@ -250,8 +261,10 @@ class MultiRateKalmanObserver(LeafSystem):
         reacquire_after: gated measurements in a row after which the next is re-acquired; None: off.
         estimate_parameters, parameter_std: learn (k/m, d/m, 1/m) online, with these prior relative
             standard deviations (see :class:`~systems.adaptive_model.AdaptiveEnvironmentModel`).
-        adaptation_hold: accepted frames after a gated one during which the parameters are held
-            (None: off).
+        adaptation_hold: accepted frames after a re-acquisition during which the parameters are
+            held (None: off).
+        reacquire_alignment: re-acquire only a frame whose innovation points the way the last
+            gated one did (a cosine; None: any frame).
     """
 
     def __init__(self, mass, stiffness, damping, initial_position, contact_normal=(0.0, 0.0, -1.0),
@@ -268,7 +281,8 @@ class MultiRateKalmanObserver(LeafSystem):
                  reacquire_after=ObserverParameters.reacquire_after,
                  estimate_parameters=ObserverParameters.estimate_parameters, parameter_std=None,
                  history=ObserverParameters.history,
-                 adaptation_hold=ObserverParameters.adaptation_hold):
+                 adaptation_hold=ObserverParameters.adaptation_hold,
+                 reacquire_alignment=ObserverParameters.reacquire_alignment):
         super().__init__()
         for name, value in (("prediction_period", prediction_period),
                             ("measurement_period", measurement_period)):
@@ -318,7 +332,8 @@ class MultiRateKalmanObserver(LeafSystem):
         # Frames come one a camera period: the window holds at most this many captures.
         slots = history_steps // measurement_steps + 2
         self._filter = DelayedKalmanFilter(model, prediction_period, delay_steps, gate_threshold,
-                                           reacquire_after, history_steps, slots, adaptation_hold)
+                                           reacquire_after, history_steps, slots, adaptation_hold,
+                                           reacquire_alignment)
         self._prediction_period = float(prediction_period)
         self._measurement_steps = measurement_steps
         n = model.num_states

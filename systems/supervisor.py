@@ -46,9 +46,9 @@ class SupervisorParameters:
     what a trip switches to, ``force_hold`` (hold ``hold_force`` on the force sensor alone) or
     ``retreat`` (leave the surface by ``retreat_distance`` at ``retreat_speed`` at most). The
     estimator's health, checked from the damping law's start (nothing uses the estimate before):
-    the median normalised innovation squared of the last ``nis_window`` frames above
-    ``nis_threshold`` (more than half the recent frames far from the estimate; None: no test),
-    or no frame fused for ``max_frame_age`` s (None: no test). In force hold the tool
+    at least ``nis_fraction`` of the last ``nis_window`` frames with a normalised innovation
+    squared above ``nis_threshold`` (the recent frames far from the estimate; None: no test), or
+    no frame fused for ``max_frame_age`` s (None: no test). In force hold the tool
     moves at ``hold_gain`` (m/s per N) times the force error, closing in at ``hold_speed`` (m/s)
     and yielding at ``yield_speed`` at most (at once above ``max_force``), through a velocity
     loop of ``velocity_gain`` (1/s); a
@@ -61,12 +61,15 @@ class SupervisorParameters:
     # contact forces ISO/TS 15066 allows on the hands and arms (140 N and more).
     max_force: float = 60.0
     safe_mode: str = "force_hold"
-    nis_window: Optional[int] = 10
-    # A median innovation of ten standard deviations: the estimate has lost the box by far more
-    # than it believes (a 20 mm outlier against a 0.2 mm tracker is 10^4). Not the 0.999 gate
-    # (16.27): the rendered runs' filter is over-confident in contact, some frames at NIS 17-80
-    # while its error stays under 0.2 mm, and a supervisor must not stop a task that works.
+    nis_window: Optional[int] = 16
+    # An innovation of ten standard deviations: the estimate far from a frame, by far more than it
+    # believes (a 20 mm outlier against a 0.2 mm tracker is 10^4). Not the 0.999 gate (16.27): the
+    # rendered runs' filter is over-confident in contact, some frames at NIS 17-80 while its error
+    # stays under 0.2 mm, and a supervisor must not stop a task that works.
     nis_threshold: float = 100.0
+    # A lost estimate is far from every frame; one that rejects outliers is far from some: with
+    # 30 % outliers, 13 or more of 16 frames beyond the threshold has a chance of about 1e-5.
+    nis_fraction: float = 0.8
     max_frame_age: Optional[float] = 0.5
     # None: the controller's stationary force.
     hold_force: Optional[float] = None
@@ -92,6 +95,8 @@ class SupervisorParameters:
             raise ParameterError("nis_window", f"must be an integer from 1 to {NIS_HISTORY} or "
                                  f"None, got {self.nis_window}")
         require_positive("nis_threshold", self.nis_threshold)
+        if not 0.0 < self.nis_fraction <= 1.0:
+            raise ParameterError("nis_fraction", f"must be in (0, 1], got {self.nis_fraction:g}")
         require_optional_positive("max_frame_age", self.max_frame_age)
         if self.hold_force is not None:
             require_non_negative("hold_force", self.hold_force)
@@ -170,8 +175,8 @@ class SupervisorLogic(LeafSystem):
     camera's), from ``start_time`` on, reads the observer's ``recent_nis`` (newest first,
     NaN-padded) and ``last_fusion_time`` (the capture time of its newest fused frame, NaN before
     the first). The health ports exist only with ``health=True``. A trip (the force above
-    ``max_force``; the median of the last ``nis_window`` NIS above ``nis_threshold``; no frame
-    fused for ``max_frame_age``) switches ``port_selector`` from ``switch_ports[0]`` to
+    ``max_force``; ``nis_fraction`` of the last ``nis_window`` NIS above ``nis_threshold``; no
+    frame fused for ``max_frame_age``) switches ``port_selector`` from ``switch_ports[0]`` to
     ``switch_ports[1]`` (the InputPortIndex of a PortSwitch's command and safe-command ports)
     and sets ``safe_command`` to the safe mode's law, computed from then on at every update;
     ``mode`` is 0 (normal), 1 (force hold) or 2 (retreat). In force hold, a force above
@@ -242,8 +247,8 @@ class SupervisorLogic(LeafSystem):
         return context.get_discrete_state(self._mode).GetAtIndex(0)
 
     def trips(self, context):
-        """The trips so far: [{"time", "cause", "value"}] (value: the force in N, the median NIS,
-        or the age of the newest fused frame in s)."""
+        """The trips so far: [{"time", "cause", "value"}] (value: the force in N, the fraction of
+        recent frames far from the estimate, or the age of the newest fused frame in s)."""
         memory = context.get_discrete_state(self._memory).get_value()
         out = []
         for index in range(_TRIPS):
@@ -257,14 +262,12 @@ class SupervisorLogic(LeafSystem):
         """(cause, value) of the health test failing at ``time``, or None."""
         p = self.parameters
         if p.nis_window is not None:
-            window = sorted(recent_nis[:p.nis_window].tolist())
-            # NaN (fewer frames than the window so far) sorts anywhere: test full windows only.
+            window = recent_nis[:p.nis_window].tolist()
+            # NaN: fewer frames than the window so far; no verdict until it is full.
             if all(value == value for value in window):
-                half = len(window) // 2
-                median = (window[half] if len(window) % 2
-                          else 0.5 * (window[half - 1] + window[half]))
-                if median > p.nis_threshold:
-                    return "innovation", median
+                fraction = sum(1 for value in window if value > p.nis_threshold) / len(window)
+                if fraction >= p.nis_fraction - 1e-12:
+                    return "innovation", fraction
         if p.max_frame_age is not None:
             newest = float(last_fusion_time)
             age = time - (newest if newest == newest else 0.0)

@@ -109,22 +109,26 @@ def test_the_safe_mode_is_the_one_asked_for():
 
 
 def test_the_health_test_trips_on_innovations_and_on_a_lost_camera_from_the_start_time():
-    parameters = SupervisorParameters(nis_window=10, nis_threshold=100.0, max_frame_age=0.5)
+    parameters = SupervisorParameters(nis_window=16, nis_threshold=100.0, nis_fraction=0.8,
+                                      max_frame_age=0.5)
     logic = SupervisorLogic(parameters, PERIOD, start_time=1.0, hold_force=15.0, health=True)
     assert logic.health_failure(2.0, np.full(16, 3.0), 1.9) is None
-    # More than half of the last 10 frames far off: the median is above the threshold.
+    # 13 of the last 16 frames far off (0.81): lost; 12 (0.75), as outliers can be: not.
     nis = np.full(16, 3.0)
-    nis[:6] = 500.0
-    assert logic.health_failure(2.0, nis, 1.9) == ("innovation", 500.0)
-    nis[:6], nis[:5] = 3.0, 500.0        # half: the median is between, (3 + 500) / 2
-    assert logic.health_failure(2.0, nis, 1.9) == ("innovation", 251.5)
+    nis[:13] = 500.0
+    assert logic.health_failure(2.0, nis, 1.9) == ("innovation", 13 / 16)
+    nis[12] = 3.0
+    assert logic.health_failure(2.0, nis, 1.9) is None
+    nis[12] = 100.0                       # at the threshold is not beyond it
+    assert logic.health_failure(2.0, nis, 1.9) is None
     # Fewer frames than the window so far: no verdict on the innovations.
     partial = np.full(16, np.nan)
-    partial[:4] = 1e4
+    partial[:14] = 1e4
     assert logic.health_failure(2.0, partial, 1.9) is None
     assert logic.health_failure(2.0, np.full(16, 3.0), 1.4) == ("no_frames", pytest.approx(0.6))
     assert logic.health_failure(0.6, np.full(16, np.nan), np.nan) == ("no_frames", 0.6)
     # In a context: nothing before the start time, then the trip.
+    nis[12] = 500.0
     context = logic_context(logic, force=10.0, nis=nis, fusion=0.0)
     simulator = Simulator(logic, context)
     simulator.AdvanceTo(0.99)
@@ -139,6 +143,7 @@ def test_the_health_test_trips_on_innovations_and_on_a_lost_camera_from_the_star
     (dict(max_force=0.0), "max_force"), (dict(safe_mode="stop"), "safe_mode"),
     (dict(nis_window=20), "nis_window"), (dict(nis_window=0), "nis_window"),
     (dict(nis_threshold=-1.0), "nis_threshold"), (dict(max_frame_age=0.0), "max_frame_age"),
+    (dict(nis_fraction=0.0), "nis_fraction"), (dict(nis_fraction=1.5), "nis_fraction"),
     (dict(hold_force=70.0), "hold_force"), (dict(yield_speed=0.0), "yield_speed")])
 def test_invalid_parameters_name_the_field(changes, field):
     with pytest.raises(ValueError, match=f"^{field}:"):

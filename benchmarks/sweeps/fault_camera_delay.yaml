@@ -1,7 +1,11 @@
-# The true capture-to-observer delay longer than the 40 ms the observer models.
+# The true capture-to-observer latency, stamped truly (the observer expects 40 ms); 88 and 132 ms
+# are two and three times the 44 ms at which the unstamped observer first failed.
 scenario: paper_improved
 overrides:
   sensing.measurement: synthetic
+  # Off-nominal runs are judged with the peak allowed to 45 N and the estimate to 0.5 mm.
+  criteria.peak_force: 45.0
+  criteria.estimation_rms: 0.0005
 grid:
-  faults.camera_delay: [0.04, 0.044, 0.048, 0.052, 0.056, 0.06, 0.064, 0.068, 0.072]
+  faults.camera_delay: [0.04, 0.06, 0.08, 0.088, 0.12, 0.132, 0.16, 0.2]
 seeds: 3

@@ -32,6 +32,10 @@ sensing:
     # unmodelled push cannot lock the camera out.
     gate_probability: 0.999
     reacquire_after: 3
+    # A frame far from the estimate (NIS above 100) is re-acquired only if it points the way the
+    # last gated one did (within 25 degrees): a push moves the box one way for several frames,
+    # tracker outliers scatter. Without it 20 % of frames 20 mm off break a seed of three.
+    reacquire_alignment: 0.9
     # Frames are fused at their capture times up to 240 ms after them: a camera pipeline 200 ms
     # slower than the 40 ms expected (a loaded vision computer, a network hop), or frames late by
     # five periods.
