@@ -31,6 +31,12 @@ IMPROVEMENTS = {
                              "controller.use_estimated_parameters": True,
                              "sensing.observer.force_noise_density": 4.0e-5},
 }
+# The options of paper_improved for a real cell, as the overrides that switch each off.
+REAL_CELL = {
+    "adaptation hold": {"sensing.observer.adaptation_hold": None},
+    "re-acquisition alignment": {"sensing.observer.reacquire_alignment": None},
+    "force tare": {"sensing.force_tare.enabled": False},
+}
 FIGURES = (("peak_force", "peak N", 1.0), ("desired_force_near_peak", "desired N", 1.0),
            ("contact_losses", "losses", 1.0), ("residual_amplitude", "resid mm", 1e3),
            ("stationary_force_error", "|dF| N", 1.0), ("estimation_rms", "est mm", 1e3),
@@ -54,6 +60,12 @@ def configurations(scenario):
     # paper, the sampled position of paper_synthetic).
     measurement = load_scenario(scenario).resolved_document()["sensing"]["measurement"]
     yield "paper_improved", "paper_improved", {"sensing.measurement": measurement}
+    # paper_improved without each option that serves a real cell (their gain shows under the
+    # faults: benchmarks/fault_catalogue.py); without a fault the tare and the alignment leave the
+    # run as it is.
+    for name, changes in REAL_CELL.items():
+        yield f"paper_improved without {name}", "paper_improved", {
+            "sensing.measurement": measurement, **changes}
 
 
 def main():

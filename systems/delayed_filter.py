@@ -526,10 +526,13 @@ class DelayedKalmanFilter:
         scale, motion = 1.0, False
         if (not update.accepted and self.reacquire_after is not None
                 and new.consecutive_rejected >= self.reacquire_after
-                and (update.nis <= FAR or self._aligned(update.innovation, new.last_rejection))):
+                and (update.nis <= FAR
+                     or self.aligned_with(update.innovation, new.last_rejection))):
             held = self._held_states
-            # Far from the estimate with the parameters held: a disturbance moved the box.
-            motion = self.adaptation_hold is not None and update.nis > FAR
+            # Far from the estimate along the contact normal, with the parameters held: a
+            # disturbance moved the box (a push), not its rest position.
+            motion = (self.adaptation_hold is not None and update.nis > FAR
+                      and self.along_normal(update.innovation))
             update, scale = self._reacquire(mean, covariance, position, R, held, motion)
             new.reacquired += 1
         if not update.accepted:
@@ -615,7 +618,16 @@ class DelayedKalmanFilter:
             mean, covariance = self.predict_over(mean, covariance, force, end - at)
         return mean, covariance
 
-    def _aligned(self, innovation, previous):
+    def along_normal(self, innovation):
+        """Whether an innovation lies within about 15 degrees of the contact normal (its part
+        across the normal at most a quarter of it): the box moved, as a push moves it; a tracker
+        outlier points anywhere (3 % of random directions pass)."""
+        normal = self.model.contact_normal
+        along = float(innovation @ normal)
+        across = np.linalg.norm(innovation - along * normal)
+        return bool(across <= 0.25 * abs(along))
+
+    def aligned_with(self, innovation, previous):
         """Whether a re-acquisition may take a frame far from the estimate (NIS above FAR):
         always, or with ``reacquire_alignment`` only when its innovation points the way the last
         gated one did (the cosine of the angle between them at least that), as the frames after
@@ -648,8 +660,9 @@ class DelayedKalmanFilter:
         """After ``reacquire_after`` gated measurements in a row: the prior covariance doubled
         until the measurement passes the gate, then fused (covariance inflation), so the gate can
         reject outliers but cannot lock the camera out of an estimate that has drifted. With the
-        adaptation hold only the state's uncertainty is inflated and the parameters are held.
-        Returns the (accepted) update and the inflation."""
+        adaptation hold only the state's uncertainty is inflated and the parameters are held;
+        with ``motion``, only the box's motion. Returns the (accepted) update and the
+        inflation."""
         scale = 1.0
         while scale < 1e8:
             scale *= 2.0

@@ -535,3 +535,17 @@ def test_the_adaptation_hold_keeps_the_parameters_through_a_push():
           "without", drift[:2])
     assert np.all(change[:2] < 0.01), change
     assert np.max(drift[:2]) > 5 * np.max(change[:2]), drift
+
+
+def test_a_far_frame_is_a_push_only_along_the_normal_and_only_when_it_persists():
+    model = AdaptiveEnvironmentModel(10.0, 2000.0, 3.0)
+    kalman = DelayedKalmanFilter(model, PREDICTION_PERIOD, DELAY_STEPS,
+                                 chi_square_quantile(0.999, 3), reacquire_after=3,
+                                 adaptation_hold=10, reacquire_alignment=0.9)
+    # The box seen 5 mm further along the normal (-z), give or take a little across it.
+    assert kalman.along_normal(np.array([0.001, 0.0, -0.005]))
+    assert not kalman.along_normal(np.array([0.004, 0.0, -0.005]))
+    # Two frames pointing the same way (within 25 degrees) confirm each other; outliers scatter.
+    assert kalman.aligned_with(np.array([0.0, 0.001, -0.008]), np.array([0.0, 0.0, -0.004]))
+    assert not kalman.aligned_with(np.array([0.02, 0.0, 0.0]), np.array([0.0, 0.0, -0.02]))
+    assert not kalman.aligned_with(np.array([0.0, 0.0, -0.02]), np.full(3, np.nan))
