@@ -136,6 +136,10 @@ _SNAP = 1e-9
 # A frame this far from the estimate (its NIS; ten standard deviations) is more than the filter's
 # over-confidence: it is a disturbance, or an outlier.
 FAR = 100.0
+# A re-acquisition after this many frames accepted since the last one (1 s of the paper's camera)
+# comes from a disturbance of a box that was tracked; sooner (a start, a calibration error being
+# absorbed) the model itself may be what is still wrong.
+STEADY = 25
 
 
 @dataclass
@@ -161,7 +165,8 @@ class FilterState:
     newest first (NaN-padded); ``last_rejection`` the innovation (m, world) of the last gated
     measurement (NaN before the first). ``last_time`` and ``last_valid`` are the capture time and the
     validity of the last measurement offered (a frame offered again is not taken twice) and
-    ``last_fusion_time`` the capture time of the newest accepted one.
+    ``last_fusion_time`` the capture time of the newest accepted one; ``steady`` the frames
+    accepted since the last re-acquisition (or the start).
     """
     means: np.ndarray
     covariances: np.ndarray
@@ -181,6 +186,7 @@ class FilterState:
     last_time: float = float("nan")
     last_valid: int = 0
     last_fusion_time: float = float("nan")
+    steady: int = 0
 
     @property
     def mean(self):
@@ -193,8 +199,9 @@ class FilterState:
 
     # Packed after the history, the fused measurements, the recent NIS and the last rejection, in
     # this order; the last four are the counts.
-    _SCALARS = ("last_valid", "hold", "last_fusion_time", "last_time", "nis", "consecutive_rejected",
-                "reacquired", "num_steps", "accepted", "rejected", "missing", "outside")
+    _SCALARS = ("steady", "last_valid", "hold", "last_fusion_time", "last_time", "nis",
+                "consecutive_rejected", "reacquired", "num_steps", "accepted", "rejected", "missing",
+                "outside")
 
     @staticmethod
     def vector_size(num_states, history_steps, measurement_slots):
@@ -203,7 +210,8 @@ class FilterState:
 
     def scalars(self):
         """The values of ``_SCALARS``, in that order."""
-        return [self.last_valid, self.hold, self.last_fusion_time, self.last_time, self.nis,
+        return [self.steady, self.last_valid, self.hold, self.last_fusion_time, self.last_time,
+                self.nis,
                 self.consecutive_rejected, self.reacquired, self.num_steps, self.accepted,
                 self.rejected, self.missing, self.outside]
 
@@ -335,7 +343,11 @@ class DelayedKalmanFilter:
             push: ``reacquire_after`` gated ones in a row) inflates the state's uncertainty, not
             the parameters', and it and the next this many accepted measurements are fused with
             the parameters held (their rows of the gain zero); so an unmodelled disturbance
-            cannot drag the learned parameters. None: off.
+            cannot drag the learned parameters; this after a steady track only (STEADY frames
+            accepted since the last re-acquisition, or within a hold), before it a re-acquisition
+            widens everything, parameters too. A re-acquired frame far from the estimate (NIS
+            above FAR) along the contact normal widens the box's motion alone: a push moved the
+            box, not its rest position. None: off.
         reacquire_alignment: with re-acquisition, take a frame far from the estimate (NIS above
             FAR) only if its innovation points the way the last gated one did (a cosine at least
             this): a disturbance moves the box one way for several frames, outliers scatter;
@@ -476,7 +488,7 @@ class DelayedKalmanFilter:
                 state.rejected,
                 state.missing, state.outside, state.consecutive_rejected, state.reacquired,
                 state.hold, state.nis, state.last_time, state.last_valid,
-                state.last_fusion_time), _NO_MEASUREMENT
+                state.last_fusion_time, state.steady), _NO_MEASUREMENT
         new = _Tally(state)
         if stamped:
             new.last_time, new.last_valid = stamp, int(measurement.valid)
@@ -528,11 +540,12 @@ class DelayedKalmanFilter:
                 and new.consecutive_rejected >= self.reacquire_after
                 and (update.nis <= FAR
                      or self.aligned_with(update.innovation, new.last_rejection))):
-            held = self._held_states
-            # Far from the estimate along the contact normal, with the parameters held: a
-            # disturbance moved the box (a push), not its rest position.
-            motion = (self.adaptation_hold is not None and update.nis > FAR
-                      and self.along_normal(update.innovation))
+            # After a steady track, a disturbance the model does not know: the parameters are
+            # held; far from the estimate along the contact normal, it moved the box (a push),
+            # not its rest position. Sooner, the parameters may be what is still wrong.
+            steady = self.adaptation_hold is not None and (new.steady >= STEADY or new.hold > 0)
+            held = self._held_states if steady else None
+            motion = steady and update.nis > FAR and self.along_normal(update.innovation)
             update, scale = self._reacquire(mean, covariance, position, R, held, motion)
             new.reacquired += 1
         if not update.accepted:
@@ -541,10 +554,11 @@ class DelayedKalmanFilter:
             new.last_rejection = np.array(update.innovation, dtype=float)
             return StepInfo("rejected", update), None
         new.accepted += 1
+        new.steady = 0 if scale != 1.0 else new.steady + 1
         new.consecutive_rejected = 0
         if held is not None and scale == 1.0:
             new.hold -= 1
-        elif scale != 1.0 and self.adaptation_hold is not None:
+        elif scale != 1.0 and held is not None:
             new.hold = self.adaptation_hold
         new.last_fusion_time = max(stamp, state.last_fusion_time) if np.isfinite(
             state.last_fusion_time) else stamp
@@ -644,15 +658,15 @@ class DelayedKalmanFilter:
         """A stored measurement fused again (no gate: it passed when it arrived), with the prior
         inflation and the parameters' hold it was fused with."""
         scale = row[13]
-        if scale != 1.0:
-            covariance = self._inflated(covariance, scale, bool(row[15]))
         held = self.model.parameter_states if row[14] else None
+        if scale != 1.0:
+            covariance = self._inflated(covariance, scale, bool(row[15]), held is not None)
         update = kalman_update(mean, covariance, row[1:4], row[4:13].reshape(3, 3),
                                self.model.H, None, held)
         return self.model.constrain(update.mean), update.covariance
 
-    def _inflated(self, covariance, scale, motion=False):
-        if self.adaptation_hold is not None:
+    def _inflated(self, covariance, scale, motion=False, held=True):
+        if self.adaptation_hold is not None and held:
             return self.model.inflate_state(covariance, scale, motion)
         return covariance * scale
 
@@ -666,12 +680,13 @@ class DelayedKalmanFilter:
         scale = 1.0
         while scale < 1e8:
             scale *= 2.0
-            update = kalman_update(mean, self._inflated(covariance, scale, motion), position, R,
+            update = kalman_update(mean, self._inflated(covariance, scale, motion,
+                                                        held is not None), position, R,
                                    self.model.H, self.gate_threshold, held)
             if update.accepted:
                 return update, scale
-        return kalman_update(mean, self._inflated(covariance, scale, motion), position, R,
-                             self.model.H, None, held), scale
+        return kalman_update(mean, self._inflated(covariance, scale, motion, held is not None),
+                             position, R, self.model.H, None, held), scale
 
     def run(self, state: FilterState, forces, measurements):
         """:meth:`step` over a sequence: ``forces[k]`` and ``measurements[k]`` (None: no frame)
