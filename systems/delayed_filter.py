@@ -343,11 +343,12 @@ class DelayedKalmanFilter:
             push: ``reacquire_after`` gated ones in a row) inflates the state's uncertainty, not
             the parameters', and it and the next this many accepted measurements are fused with
             the parameters held (their rows of the gain zero); so an unmodelled disturbance
-            cannot drag the learned parameters; this after a steady track only (STEADY frames
-            accepted since the last re-acquisition, or within a hold), before it a re-acquisition
-            widens everything, parameters too. A re-acquired frame far from the estimate (NIS
-            above FAR) along the contact normal widens the box's motion alone: a push moved the
-            box, not its rest position. None: off.
+            cannot drag the learned parameters; this after a steady track (STEADY frames
+            accepted since the last re-acquisition, or within a hold) or for a frame far from
+            the estimate (NIS above FAR), else a re-acquisition widens everything, parameters
+            too (the model may be what is still wrong). A far frame after a steady track, along
+            the contact normal, widens the box's motion alone: a push moved the box, not its rest
+            position. None: off.
         reacquire_alignment: with re-acquisition, take a frame far from the estimate (NIS above
             FAR) only if its innovation points the way the last gated one did (a cosine at least
             this): a disturbance moves the box one way for several frames, outliers scatter;
@@ -544,8 +545,10 @@ class DelayedKalmanFilter:
             # held; far from the estimate along the contact normal, it moved the box (a push),
             # not its rest position. Sooner, the parameters may be what is still wrong.
             steady = self.adaptation_hold is not None and (new.steady >= STEADY or new.hold > 0)
-            held = self._held_states if steady else None
-            motion = steady and update.nis > FAR and self.along_normal(update.innovation)
+            far = update.nis > FAR
+            held = self._held_states if steady or (far and self.adaptation_hold is not None) \
+                else None
+            motion = steady and far and self.along_normal(update.innovation)
             update, scale = self._reacquire(mean, covariance, position, R, held, motion)
             new.reacquired += 1
         if not update.accepted:

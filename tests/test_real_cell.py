@@ -1,0 +1,66 @@
+"""What a real cell does to the method (paper_improved, synthetic measurement, seed 0), judged as
+the fault sweeps judge it: the off-nominal criteria (peak 45 N, estimate 0.5 mm) and no trip of the
+supervisor. One run a fault; the sweeps in benchmarks/sweeps/fault_*.yaml measure each over
+seeds and values."""
+
+import numpy as np
+import pytest
+
+from diagrams.contact_transition import simulate
+from diagrams.scenario import load_scenario
+
+OFF_NOMINAL = {"sensing.measurement": "synthetic", "criteria.peak_force": 45.0,
+               "criteria.estimation_rms": 0.0005}
+
+
+def run(**faults):
+    overrides = {**OFF_NOMINAL, **{f"faults.{name}": value for name, value in faults.items()}}
+    return simulate(load_scenario("paper_improved", overrides))
+
+
+def passes(result):
+    metrics = result.metrics()
+    failed = [name for name, check in metrics["criteria"].items() if check["passed"] is False]
+    return metrics["passed"], failed, metrics
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("faults", [
+    {"camera_delay": 0.2},                        # five times the latency the observer expects
+    {"late_frame_rate": 0.2},                     # one period late, in order
+    {"out_of_order_rate": 0.1},
+    {"outlier_rate": 0.2, "outlier_magnitude": 0.02},
+])
+def test_the_criteria_hold_under_the_camera_faults_of_a_real_cell(faults):
+    passed, failed, metrics = passes(run(**faults))
+    assert passed, (faults, failed)
+    assert metrics["supervisor_trips"] == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("bias, drift", [(2.0, 0.0), (-2.0, 0.0), (2.0, 0.1)])
+def test_a_tared_sensor_holds_the_true_stationary_force(bias, drift):
+    passed, failed, metrics = passes(run(force_bias=bias, force_drift=drift))
+    assert passed, failed
+    assert abs(metrics["stationary_force_error"]) <= 0.3
+
+
+@pytest.mark.slow
+def test_a_push_does_not_drag_the_learned_parameters():
+    result = run(push_force=20.0, push_time=4.0, push_duration=0.1)
+    before = np.searchsorted(result.time, 3.99)
+    for name in ("mass_estimate", "stiffness_estimate", "damping_estimate"):
+        values = result.extra[name]
+        assert values[-1] == pytest.approx(values[before], rel=0.1), name
+    # The box recovers: by the end the stationary force is back (its oscillation takes longer,
+    # see fault_push_recovery.yaml).
+    assert abs(result.metrics()["stationary_force_error"]) < 1.0
+
+
+@pytest.mark.slow
+def test_beyond_the_breaking_points_the_force_stays_bounded():
+    for faults in ({"outlier_rate": 0.6, "outlier_magnitude": 0.02}, {"frame_drop_rate": 1.0},
+                   {"push_force": -30.0, "push_time": 4.0, "push_duration": 0.1}):
+        metrics = run(**faults).metrics()
+        assert not metrics["diverged"], faults
+        assert metrics["time_above_max_force"] <= 0.02, (faults, metrics["time_above_max_force"])
