@@ -34,8 +34,9 @@ SAFE_MODES = {"force_hold": FORCE_HOLD, "retreat": RETREAT}
 # The causes of a trip, by code.
 CAUSES = {1: "max_force", 2: "innovation", 3: "no_frames", 4: "max_force_in_safe_mode"}
 _CODES = {name: code for code, name in CAUSES.items()}
-# The trips the logic remembers: the first one and an escalation.
+# The trips the logic remembers: the first one and an escalation; where they start in its memory.
 _TRIPS = 2
+_FIRST_TRIP = 3
 
 
 @dataclass
@@ -44,7 +45,8 @@ class SupervisorParameters:
 
     ``max_force`` (N): a measured contact force above it trips the supervisor. ``safe_mode``:
     what a trip switches to, ``force_hold`` (hold ``hold_force`` on the force sensor alone) or
-    ``retreat`` (leave the surface by ``retreat_distance`` at ``retreat_speed`` at most). The
+    ``retreat`` (leave the surface by ``retreat_distance`` at ``retreat_speed`` at most, yielding
+    at ``yield_speed`` to any contact on the way). The
     estimator's health, checked from the damping law's start (nothing uses the estimate before):
     at least ``nis_fraction`` of the last ``nis_window`` frames with a normalised innovation
     squared above ``nis_threshold`` (the recent frames far from the estimate; None: no test), or
@@ -52,8 +54,8 @@ class SupervisorParameters:
     moves at ``hold_gain`` (m/s per N) times the force error, closing in at ``hold_speed`` (m/s)
     and yielding at ``yield_speed`` at most (at once above ``max_force``), through a velocity
     loop of ``velocity_gain`` (1/s); a
-    force above ``max_force`` for longer than ``escalate_after`` s in force hold escalates to the
-    retreat.
+    force above ``max_force`` for longer than ``escalate_after`` s in force hold, or above it again
+    once it had fallen below, escalates to the retreat.
     """
 
     # 60 N: a third above the 45 N that a run off its nominal model may peak at and still meet
@@ -77,9 +79,10 @@ class SupervisorParameters:
     # velocity loop (damping ratio 1.1), both slow beside the 4 ms sampling (100 1/s * 4 ms = 0.4).
     hold_gain: float = 0.002
     # Closing in at 50 mm/s at most (an impact of about 0.05 m/s * sqrt(10 kN/m * 10 kg) = 16 N);
-    # yielding to a force above the hold force at up to 0.5 m/s, faster than a pushed box.
+    # yielding to a force above the hold force at up to 1 m/s, faster than the box moves even
+    # after a law has pumped it to a 60 mm swing (0.85 m/s at 14 rad/s).
     hold_speed: float = 0.05
-    yield_speed: float = 0.5
+    yield_speed: float = 1.0
     velocity_gain: float = 100.0
     retreat_speed: float = 0.05
     retreat_distance: float = 0.05
@@ -141,17 +144,23 @@ class ForceHoldLaw:
 class RetreatLaw:
     """Backs the tool away from the surface to ``target`` (a z3, m) at ``speed`` (m/s) at most and
     holds it there: v_d = clip(velocity_gain / 4 (target - z3), -speed, speed) and u =
-    ``velocity_gain`` (v_d - z4) (critically damped about the target)."""
+    ``velocity_gain`` (v_d - z4) (critically damped about the target). Touched on the way or
+    there (a measured force above zero), it yields at ``yield_speed``: a box still swinging
+    cannot press on it."""
 
-    def __init__(self, speed, velocity_gain):
+    def __init__(self, speed, velocity_gain, yield_speed=None):
         self.speed = require_positive("retreat_speed", speed)
         self.velocity_gain = require_positive("velocity_gain", velocity_gain)
+        self.yield_speed = require_positive("yield_speed",
+                                            speed if yield_speed is None else yield_speed)
 
-    def velocity(self, z3, target):
+    def velocity(self, z3, target, measured_force=0.0):
+        if measured_force > 0.0:
+            return -self.yield_speed
         return float(np.clip(0.25 * self.velocity_gain * (target - z3), -self.speed, self.speed))
 
-    def control(self, z3, z4, target):
-        return self.velocity_gain * (self.velocity(z3, target) - z4)
+    def control(self, z3, z4, target, measured_force=0.0):
+        return self.velocity_gain * (self.velocity(z3, target, measured_force) - z4)
 
 
 class SupervisorLogic(LeafSystem):
@@ -193,14 +202,15 @@ class SupervisorLogic(LeafSystem):
         self.hold = ForceHoldLaw(p.hold_force if p.hold_force is not None else hold_force,
                                  p.hold_gain, p.hold_speed, p.velocity_gain, p.yield_speed,
                                  limit=p.max_force)
-        self.retreat = RetreatLaw(p.retreat_speed, p.velocity_gain)
+        self.retreat = RetreatLaw(p.retreat_speed, p.velocity_gain, p.yield_speed)
         self._command_port, self._safe_port = (InputPortIndex(int(i)) for i in switch_ports)
         self._force = self.DeclareVectorInputPort("measured_force", 1)
         self._tool_state = self.DeclareVectorInputPort("tool_state", 2)
         self._safe = self.DeclareDiscreteState([0.0])
         self._mode = self.DeclareDiscreteState([NORMAL])
-        # [retreat target z3, time above max_force in force hold, trips (time, cause, value)...]
-        self._memory = self.DeclareDiscreteState(np.concatenate([[np.nan, 0.0],
+        # [retreat target z3, time above max_force in force hold, 1 once the force has fallen
+        # below max_force in force hold, trips (time, cause, value)...]
+        self._memory = self.DeclareDiscreteState(np.concatenate([[np.nan, 0.0, 0.0],
                                                                  np.full(3 * _TRIPS, np.nan)]))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._watch_force)
         self._health = bool(health) and (p.nis_window is not None or p.max_frame_age is not None)
@@ -252,7 +262,7 @@ class SupervisorLogic(LeafSystem):
         memory = context.get_discrete_state(self._memory).get_value()
         out = []
         for index in range(_TRIPS):
-            time, code, value = memory[2 + 3 * index:5 + 3 * index]
+            time, code, value = memory[_FIRST_TRIP + 3 * index:_FIRST_TRIP + 3 + 3 * index]
             if np.isfinite(time):
                 out.append({"time": float(time), "cause": CAUSES[int(code)],
                             "value": float(value)})
@@ -278,15 +288,20 @@ class SupervisorLogic(LeafSystem):
     def _safe_command(self, context, mode, memory, force):
         z3, z4 = self._tool_state.Eval(context).tolist()
         if mode == RETREAT:
-            if not np.isfinite(memory[0]):
-                memory[0] = z3 - self.parameters.retreat_distance
-            return self.retreat.control(z3, z4, memory[0])
+            # The target: retreat_distance back from where the tool was when it tripped, or from
+            # where a swinging box pushed it since.
+            target = z3 - self.parameters.retreat_distance
+            if not np.isfinite(memory[0]) or (force > 0.0 and target < memory[0]):
+                memory[0] = target
+            return self.retreat.control(z3, z4, memory[0], force)
         return self.hold.control(z4, force)
 
     def _trip(self, context, state, memory, mode, cause, value):
-        index = next((i for i in range(_TRIPS) if not np.isfinite(memory[2 + 3 * i])), None)
+        index = next((i for i in range(_TRIPS)
+                      if not np.isfinite(memory[_FIRST_TRIP + 3 * i])), None)
         if index is not None:
-            memory[2 + 3 * index:5 + 3 * index] = (context.get_time(), _CODES[cause], value)
+            memory[_FIRST_TRIP + 3 * index:_FIRST_TRIP + 3 + 3 * index] = (
+                context.get_time(), _CODES[cause], value)
         state.get_mutable_vector(self._mode).SetAtIndex(0, mode)
         force = float(self._force.Eval(context)[0])
         state.get_mutable_vector(self._safe).SetAtIndex(
@@ -306,10 +321,14 @@ class SupervisorLogic(LeafSystem):
             return EventStatus.Succeeded()
         memory = state.get_vector(self._memory).get_value().copy()
         if mode == FORCE_HOLD:
-            memory[1] = memory[1] + self.period if force > p.max_force else 0.0
-            if memory[1] > p.escalate_after + 1e-9:
+            above = force > p.max_force
+            memory[1] = memory[1] + self.period if above else 0.0
+            # The force hold cannot hold the force: above the limit for escalate_after, or above
+            # it again once it had fallen below (a box swinging back at the tool).
+            if memory[1] > p.escalate_after + 1e-9 or (above and memory[2]):
                 self._trip(context, state, memory, RETREAT, "max_force_in_safe_mode", force)
                 return EventStatus.Succeeded()
+            memory[2] = memory[2] or float(not above)
         state.get_mutable_vector(self._safe).SetAtIndex(
             0, self._safe_command(context, mode, memory, force))
         state.get_mutable_vector(self._memory).SetFromVector(memory)

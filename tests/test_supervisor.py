@@ -35,7 +35,8 @@ def test_force_hold_closes_in_slowly_holds_the_force_and_yields_fast():
 
 
 def test_retreat_backs_off_at_a_bounded_speed_and_stops_at_its_target():
-    law = RetreatLaw(speed=0.05, velocity_gain=100.0)
+    law = RetreatLaw(speed=0.05, velocity_gain=100.0, yield_speed=1.0)
+    assert law.velocity(0.0, -0.05, measured_force=5.0) == -1.0   # touched: yields outright
     assert law.velocity(0.0, -0.05) == -0.05                  # far: at the speed limit
     assert law.velocity(-0.05, -0.05) == 0.0                  # there: still
     assert law.velocity(-0.049, -0.05) == pytest.approx(-0.025)
@@ -77,14 +78,30 @@ def test_a_force_above_the_limit_trips_once_and_latches():
     assert len(trips) == 1 and trips[0]["cause"] == "max_force"
     assert trips[0]["time"] == pytest.approx(0.1) and trips[0]["value"] == 61.0
     assert int(logic.get_port_selector_output_port().Eval(context)) == 2   # the safe port
-    # Above the limit the force hold yields at once: u = 100 (-0.5 - 0).
-    assert logic.get_safe_command_output_port().Eval(context)[0] == pytest.approx(-50.0)
+    # Above the limit the force hold yields at once: u = 100 (-1 - 0).
+    assert logic.get_safe_command_output_port().Eval(context)[0] == pytest.approx(-100.0)
     # The force back to normal: still in force hold (latched), holding 15 N.
     logic.get_measured_force_input_port().FixValue(context, [15.0])
     logic.get_tool_state_input_port().FixValue(context, [0.0, 0.01])
     simulator.AdvanceTo(0.2)
     assert logic.mode(context) == FORCE_HOLD and len(logic.trips(context)) == 1
     assert logic.get_safe_command_output_port().Eval(context)[0] == pytest.approx(-1.0)
+
+
+def test_a_force_above_the_limit_again_in_force_hold_escalates_to_the_retreat():
+    logic = SupervisorLogic(SupervisorParameters(max_force=60.0), PERIOD, hold_force=15.0)
+    context = logic_context(logic, force=70.0)
+    simulator = Simulator(logic, context)
+    simulator.AdvanceTo(0.01)
+    assert logic.mode(context) == FORCE_HOLD
+    logic.get_measured_force_input_port().FixValue(context, [20.0])
+    simulator.AdvanceTo(0.05)
+    assert logic.mode(context) == FORCE_HOLD
+    logic.get_measured_force_input_port().FixValue(context, [61.0])
+    simulator.AdvanceTo(0.06)
+    assert logic.mode(context) == RETREAT
+    # Touched in the retreat, the tool yields outright: u = 100 (-1 - 0).
+    assert logic.get_safe_command_output_port().Eval(context)[0] == pytest.approx(-100.0)
 
 
 def test_a_force_that_stays_above_the_limit_in_force_hold_escalates_to_the_retreat():
@@ -96,9 +113,12 @@ def test_a_force_that_stays_above_the_limit_in_force_hold_escalates_to_the_retre
     assert logic.mode(context) == RETREAT
     assert [trip["cause"] for trip in logic.trips(context)] == ["max_force",
                                                                  "max_force_in_safe_mode"]
-    # The retreat heads for 50 mm short of where the tool was when it escalated.
-    assert logic.get_safe_command_output_port().Eval(context)[0] == pytest.approx(
-        100.0 * -0.05)
+    # Pressed in the retreat (70 N), it yields at 1 m/s; let go, it heads for 50 mm short of
+    # where the tool was.
+    assert logic.get_safe_command_output_port().Eval(context)[0] == pytest.approx(-100.0)
+    logic.get_measured_force_input_port().FixValue(context, [0.0])
+    simulator.AdvanceTo(0.04)
+    assert logic.get_safe_command_output_port().Eval(context)[0] == pytest.approx(100.0 * -0.05)
 
 
 def test_the_safe_mode_is_the_one_asked_for():
@@ -179,7 +199,7 @@ def test_the_switch_passes_the_command_on_exactly_until_a_trip():
     simulator.AdvanceTo(0.01)
     context = simulator.get_context()
     assert diagram.GetOutputPort("mode").Eval(context)[0] == FORCE_HOLD
-    assert diagram.GetOutputPort("u").Eval(context)[0] == pytest.approx(100.0 * (-0.5 - 0.02))
+    assert diagram.GetOutputPort("u").Eval(context)[0] == pytest.approx(100.0 * (-1.0 - 0.02))
 
 
 # --- In the scenarios -------------------------------------------------------------------------------
