@@ -99,16 +99,18 @@ def breaking_point(rows):
     on each side: each a list of values."""
     values = [_sort_key(json.dumps(row["value"])) for row in rows]
     centre = min(range(len(rows)), key=lambda i: abs(values[i]))
+    if rows[centre]["passing"] < rows[centre]["runs"]:
+        return [], [rows[centre]["value"]]
     holds, fails = [], []
     for direction in (-1, 1):
-        index, last = centre, None
+        index, last = centre + direction, rows[centre]["value"]
         while 0 <= index < len(rows):
             if rows[index]["passing"] < rows[index]["runs"]:
                 fails.append(rows[index]["value"])
                 break
             last = rows[index]["value"]
             index += direction
-        if last is not None and last not in holds:
+        if last not in holds:
             holds.append(last)
     return holds, fails
 

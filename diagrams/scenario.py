@@ -394,12 +394,23 @@ def _validate_faults(s: Scenario):
     age = sum(parts.values())
     if f.latency_jitter or not all(_is_multiple(value, step) for value in parts.values() if value):
         age += step
+    if f.timestamp_offset > latency + 1e-9:
+        raise ScenarioError(
+            f"faults.timestamp_offset: frames would be stamped after the observer reads them "
+            f"(the latency is {latency:g} s, the offset {f.timestamp_offset:g} s); at most "
+            f"{latency:g}")
     history = observer.history_length()
     if age > history + 1e-9:
         culprit = max(parts, key=parts.get)
-        if culprit == "faults.late_frame_delay" and not f.late_frame_rate \
-                and not f.out_of_order_rate:
-            culprit = "faults.latency_jitter"
+        if culprit == "faults.late_frame_delay":
+            # The lateness is the largest of the late frames' delay, an overtaking's period
+            # and a step, plus the jitter: name the one that makes most of it.
+            late = (period if f.late_frame_delay is None else f.late_frame_delay) \
+                if f.late_frame_rate else 0.0
+            overtaken = period + step if f.out_of_order_rate else 0.0
+            culprit = max((("faults.late_frame_delay", late),
+                           ("faults.out_of_order_rate", overtaken),
+                           ("faults.latency_jitter", f.latency_jitter)), key=lambda x: x[1])[0]
         raise ScenarioError(
             f"{culprit}: frames would be up to {age:g} s old when the observer reads them "
             f"(latency {latency:g} s, lateness {parts['faults.late_frame_delay']:g} s, early "

@@ -124,7 +124,6 @@ class ExtendedEnvironmentModel:
         return self.force_noise_density + self.velocity_noise_density * float(mean[4]) ** 2
 
 
-
 # A fused measurement as the filter keeps it for re-fusion: its capture time, position (3), the
 # 3x3 covariance (9), the inflation of the prior it was fused with (1: none), whether the
 # parameters were held (0 or 1) and whether the inflation was of the motion alone (0 or 1).
@@ -152,7 +151,8 @@ class FilterState:
     history kept for measurements that arrive late (H = the history in prediction steps).
     ``forces[i]`` is the force applied from step ``k+1-H+i`` to the next. ``fused`` holds the
     measurements fused with capture times inside the history, sorted by time (rows of capture
-    time, position, covariance, prior inflation, parameters held; unused rows NaN), so that one
+    time, position, covariance, prior inflation, parameters held, motion alone inflated; unused
+    rows NaN), so that one
     that arrives later but was captured earlier can be fused before them.
 
     ``num_steps`` counts the updates done since initialisation; ``accepted``, ``rejected``
@@ -240,11 +240,6 @@ class FilterState:
     def packed_last_time(vector):
         """``last_time`` read from a :meth:`to_vector` vector."""
         return FilterState._packed(vector, "last_time")
-
-    @staticmethod
-    def packed_last_valid(vector):
-        """``last_valid`` read from a :meth:`to_vector` vector."""
-        return FilterState._packed(vector, "last_valid")
 
     @staticmethod
     def packed_last_fusion_time(vector):
@@ -343,11 +338,11 @@ class DelayedKalmanFilter:
             push: ``reacquire_after`` gated ones in a row) inflates the state's uncertainty, not
             the parameters', and it and the next this many accepted measurements are fused with
             the parameters held (their rows of the gain zero); so an unmodelled disturbance
-            cannot drag the learned parameters; this after a steady track (STEADY frames
-            accepted since the last re-acquisition, or within a hold) or for a frame far from
-            the estimate (NIS above FAR), else a re-acquisition widens everything, parameters
-            too (the model may be what is still wrong). A far frame after a steady track, along
-            the contact normal, widens the box's motion alone: a push moved the box, not its rest
+            cannot drag the learned parameters; this for a frame far from the estimate (NIS
+            above FAR), while a re-acquisition nearer it widens everything, parameters too (the
+            filter catching up with what it is still learning). A far frame after a steady track
+            (STEADY frames accepted since the last re-acquisition, or within a hold), along the
+            contact normal, widens the box's motion alone: a push moved the box, not its rest
             position. None: off.
         reacquire_alignment: with re-acquisition, take a frame far from the estimate (NIS above
             FAR) only if its innovation points the way the last gated one did (a cosine at least
@@ -445,6 +440,8 @@ class DelayedKalmanFilter:
             return self.model.predict(mean, covariance, force, duration)
         key = round(duration / h, 12)
         if key not in self._partial:
+            if len(self._partial) >= 256:        # stamps off the camera's grid: keep it bounded
+                self._partial.clear()
             model = self.model
             self._partial[key] = (discretize(model.F, model.G, model.Qc, duration),
                                   discretize(model.F, model.G, model.Qc_force, duration)[2],
@@ -469,6 +466,8 @@ class DelayedKalmanFilter:
         H, h = self.history_steps, self.prediction_period
         k = state.num_steps if step is None else int(step)
         force = float(force)
+        if force != force:
+            raise ValueError(f"the force at step {k} is not a number")
         if measurement is not None:
             stamped = measurement.time is not None
             stamp = float(measurement.time) if stamped else (k - self.delay_steps) * h
@@ -541,14 +540,15 @@ class DelayedKalmanFilter:
                 and new.consecutive_rejected >= self.reacquire_after
                 and (update.nis <= FAR
                      or self.aligned_with(update.innovation, new.last_rejection))):
-            # After a steady track, a disturbance the model does not know: the parameters are
-            # held; far from the estimate along the contact normal, it moved the box (a push),
-            # not its rest position. Sooner, the parameters may be what is still wrong.
-            steady = self.adaptation_hold is not None and (new.steady >= STEADY or new.hold > 0)
-            far = update.nis > FAR
-            held = self._held_states if steady or (far and self.adaptation_hold is not None) \
-                else None
-            motion = steady and far and self.along_normal(update.innovation)
+            # Far from the estimate: a disturbance the model does not know (or an outlier pair),
+            # which must not move the learned parameters; after a steady track and along the
+            # contact normal it moved the box (a push), not its rest position. A re-acquisition
+            # nearer the estimate is the filter catching up with what it is still learning: the
+            # parameters learn from it as from any frame.
+            far = self.adaptation_hold is not None and update.nis > FAR
+            steady = new.steady >= STEADY or new.hold > 0
+            held = self._held_states if far else None
+            motion = far and steady and self.along_normal(update.innovation)
             update, scale = self._reacquire(mean, covariance, position, R, held, motion)
             new.reacquired += 1
         if not update.accepted:
@@ -709,12 +709,10 @@ class _Tally:
     changes them."""
 
     def __init__(self, state: FilterState):
-        self._state = state
         self.__dict__.update(state.__dict__)
 
     def state(self, means, covariances, forces, fused):
         values = dict(self.__dict__)
-        del values["_state"]
         values.update(means=means, covariances=covariances, forces=forces, fused=fused,
                       num_steps=self.num_steps + 1)
         return FilterState(**values)

@@ -21,7 +21,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.geometry import (Box, FramePoseVector, GeometryFrame, GeometryInstance,
                               IllustrationProperties, PerceptionProperties, RenderLabel, Rgba)
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from systems.parameters import (ParameterError, require_finite, require_non_negative,
                                 require_positive)
@@ -82,6 +82,7 @@ class MeasurementFaults(LeafSystem):
     in order arrive at least one ``step`` apart. The outputs show the frame that arrived last
     (a frame on time with no latency at once, as it appears on the inputs), with its capture time
     plus ``timestamp_offset`` (s: a clock that is off by a constant; the physical timing is not).
+    Two frames due in the same ``step`` are handed over one step apart, so none is lost.
     An observer that updates every ``step`` reads each frame at the first update at or after its
     arrival. Before any frame, the outputs say invalid, captured at NaN.
     """
@@ -174,6 +175,12 @@ class MeasurementFaults(LeafSystem):
         arrival = seen + extra
         if in_order:
             arrival = max(arrival, last_in_order + self.step)
+        # One frame an observer step: a frame due in the step of one on its way comes a step
+        # later (the ports hold one frame; two due together would lose one).
+        queue = context.get_discrete_state(self._queue).get_value().reshape(-1, _WIDTH)
+        due = queue[np.isfinite(queue[:, _ARRIVAL]), _ARRIVAL]
+        while due.size and np.any(np.abs(due - arrival) < 0.5 * self.step):
+            arrival += self.step
         if fault == DROPPED:
             valid = np.zeros(1)
         elif displacement is not None:

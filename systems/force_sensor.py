@@ -1,10 +1,9 @@
-"""A sampled force sensor: the contact force plus Gaussian noise, sampled and held."""
-
+"""A sampled force sensor: the contact force plus Gaussian noise, sampled and held; and its tare."""
 
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import PassThrough, ZeroOrderHold
 
 from systems.parameters import require_non_negative

@@ -95,7 +95,7 @@ def kalman_update(mean, covariance, measurement, measurement_covariance, H, gate
         return KalmanUpdate(mean, covariance, innovation, S, float("inf"), False)
     whitened = np.linalg.solve(cholesky, innovation)
     nis = float(whitened @ whitened)
-    if gate_threshold is not None and nis > gate_threshold:
+    if gate_threshold is not None and not nis <= gate_threshold:     # NaN too
         return KalmanUpdate(mean, covariance, innovation, S, nis, False)
     gain = np.linalg.solve(S, PHt.T).T
     if frozen is not None:

@@ -63,10 +63,11 @@ class ObserverParameters:
     # Learn (k/m, d/m, 1/m) online (systems.adaptive_model); their prior relative deviations.
     estimate_parameters: bool = False
     parameter_std: list[float] = field(default_factory=lambda: [0.3, 1.0, 0.2])
-    # With estimate_parameters and re-acquisition: a re-acquired frame (after reacquire_after
-    # gated ones in a row: a disturbance the model does not know) inflates the state's
-    # uncertainty only, and it and the next this many accepted frames leave the learned
-    # parameters as they are, so that an unmodelled push cannot drag them. None: off.
+    # With estimate_parameters and re-acquisition: a re-acquired frame far from the estimate (a
+    # disturbance the model does not know, such as a push) and the next this many accepted
+    # frames leave the learned parameters as they are, and after a steady track one along the
+    # contact normal widens the box's motion alone; so that an unmodelled push cannot drag
+    # them (see DelayedKalmanFilter). None: off.
     adaptation_hold: Optional[int] = None
 
     def history_length(self):
@@ -197,8 +198,9 @@ class MultiRateKalmanObserver(LeafSystem):
     Timing (one periodic discrete update every ``prediction_period``, at t_k = k * prediction_period):
 
     - Every update reads ``measurement_time`` (1, s): the capture time of the frame on the
-      measurement ports (NaN: none yet), and ``measurement_valid`` (1). When either differs from
-      the last frame read, the frame is new and the update reads ``position_measurement`` (3, m)
+      measurement ports (NaN: none yet), and ``measurement_valid`` (1). When the capture time
+      differs from the last frame read, or the same frame has become valid, the frame is new and
+      the update reads ``position_measurement`` (3, m)
       and ``measurement_covariance`` (9, the row-major 3x3 covariance, m^2), and fuses the frame as a
       measurement of the workpiece centre at its capture time, exactly (see
       :class:`~systems.delayed_filter.DelayedKalmanFilter`): whatever its latency (up to

@@ -43,19 +43,18 @@ _FIRST_TRIP = 3
 class SupervisorParameters:
     """The supervisor's limits, its estimator-health test and its safe modes.
 
-    ``max_force`` (N): a measured contact force above it trips the supervisor. ``safe_mode``:
-    what a trip switches to, ``force_hold`` (hold ``hold_force`` on the force sensor alone) or
+    ``max_force`` (N): a measured contact force above it trips the supervisor. ``safe_mode``: what
+    a trip switches to, ``force_hold`` (hold ``hold_force`` on the force sensor alone) or
     ``retreat`` (leave the surface by ``retreat_distance`` at ``retreat_speed`` at most, yielding
-    at ``yield_speed`` to any contact on the way). The
-    estimator's health, checked from the damping law's start (nothing uses the estimate before):
-    at least ``nis_fraction`` of the last ``nis_window`` frames with a normalised innovation
-    squared above ``nis_threshold`` (the recent frames far from the estimate; None: no test), or
-    no frame fused for ``max_frame_age`` s (None: no test). In force hold the tool
-    moves at ``hold_gain`` (m/s per N) times the force error, closing in at ``hold_speed`` (m/s)
-    and yielding at ``yield_speed`` at most (at once above ``max_force``), through a velocity
-    loop of ``velocity_gain`` (1/s); a
-    force above ``max_force`` for longer than ``escalate_after`` s in force hold, or above it again
-    once it had fallen below, escalates to the retreat.
+    at ``yield_speed`` to any contact on the way). The estimator's health, checked from the
+    damping law's start (nothing uses the estimate before): at least ``nis_fraction`` of the last
+    ``nis_window`` frames with a normalised innovation squared above ``nis_threshold`` (the recent
+    frames far from the estimate; None: no test), or no frame fused for ``max_frame_age`` s
+    (None: no test). In force hold the tool moves at ``hold_gain`` (m/s per N) times the force
+    error, closing in at ``hold_speed`` (m/s) and yielding at ``yield_speed`` at most (at once
+    above ``max_force``), through a velocity loop of ``velocity_gain`` (1/s); a force above
+    ``max_force`` for longer than ``escalate_after`` s in force hold, or above it again once it
+    had fallen below, escalates to the retreat.
     """
 
     # 60 N: a third above the 45 N that a run off its nominal model may peak at and still meet
@@ -133,7 +132,7 @@ class ForceHoldLaw:
         force = float(measured_force)
         if force <= 0.0:
             return self.speed if self.force > 0.0 else 0.0
-        if force > self.limit:
+        if not force <= self.limit:          # above it, or not a number
             return -self.yield_speed
         return float(np.clip(self.gain * (self.force - force), -self.yield_speed, self.speed))
 
@@ -155,7 +154,7 @@ class RetreatLaw:
                                             speed if yield_speed is None else yield_speed)
 
     def velocity(self, z3, target, measured_force=0.0):
-        if measured_force > 0.0:
+        if not measured_force <= 0.0:        # touched, or a reading that is not a number
             return -self.yield_speed
         return float(np.clip(0.25 * self.velocity_gain * (target - z3), -self.speed, self.speed))
 
@@ -315,13 +314,14 @@ class SupervisorLogic(LeafSystem):
         mode = state.get_vector(self._mode).GetAtIndex(0)
         p = self.parameters
         if mode == NORMAL:
-            if force > p.max_force:
+            # A reading that is not a number is no reading: the force is unknown, so stop.
+            if not force <= p.max_force:
                 memory = state.get_vector(self._memory).get_value().copy()
                 self._trip(context, state, memory, SAFE_MODES[p.safe_mode], "max_force", force)
             return EventStatus.Succeeded()
         memory = state.get_vector(self._memory).get_value().copy()
         if mode == FORCE_HOLD:
-            above = force > p.max_force
+            above = not force <= p.max_force
             memory[1] = memory[1] + self.period if above else 0.0
             # The force hold cannot hold the force: above the limit for escalate_after, or above
             # it again once it had fallen below (a box swinging back at the tool).

@@ -142,6 +142,14 @@ def test_late_frames_arrive_in_order_and_out_of_order_frames_after_the_next():
     assert all(np.isclose(t - stamp, 0.084) for t, stamp in overtaken)
 
 
+def test_no_frame_is_lost_when_late_ones_and_jittered_ones_meet():
+    seen = run_link(MeasurementFaults(0.04, seed=3, out_of_order_rate=0.5, jitter=0.02))
+    stamps = [stamp for _, stamp, *_ in seen]
+    reads = [t for t, *_ in seen]
+    assert len(set(stamps)) == len(stamps) >= 56
+    assert len(set(np.round(reads, 6))) == len(reads)      # one frame a read
+
+
 def test_the_true_camera_delay_is_the_one_asked_for():
     scenario = load_scenario("paper_synthetic", {
         **SYNTHETIC, "faults.camera_delay": 0.064,

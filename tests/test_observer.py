@@ -4,7 +4,7 @@ the environment and a synthetic delayed camera; the filter it wraps is tested in
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 import systems.delayed_filter
@@ -14,7 +14,7 @@ from systems.environment import LumpedMassEnvironment, MassSpringDamperEnvironme
 from systems.observer import MultiRateKalmanObserver
 from systems.position_sensor import position_sensor_system
 from test_kalman import (
-    CAMERA_COVARIANCE, DELAY_STEPS, MEASUREMENT_STEPS, NOMINAL_POSITION, PREDICTION_PERIOD, rms)
+    CAMERA_COVARIANCE, DELAY_STEPS, NOMINAL_POSITION, PREDICTION_PERIOD, rms)
 
 
 def test_the_filter_names_are_importable_from_the_observer_module():

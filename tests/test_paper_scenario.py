@@ -192,6 +192,8 @@ def test_cli_paper_run_writes_every_output(tmp_path, capsys):
     ({"faults.timestamp_offset": -0.1}, "faults.timestamp_offset: frames would be up to"),
     ({"faults.late_frame_rate": 0.1, "faults.late_frame_delay": 0.1}, "faults.late_frame_delay: frames would be up to"),
     ({"faults.latency_jitter": 0.1}, "faults.latency_jitter: frames would be up to"),
+    ({"faults.out_of_order_rate": 0.1, "sensing.observer.history": 0.08}, "faults.out_of_order_rate: frames would be up to"),
+    ({"faults.timestamp_offset": 0.05}, "faults.timestamp_offset: frames would be stamped after the observer reads them"),
     ({"faults.out_of_order_rate": 1.5}, "faults.out_of_order_rate: must be a fraction"),
     ({"sensing.observer.history": 0.02}, "sensing.observer.history: must be at least measurement_delay"),
     ({"sensing.force_tare.enabled": True, "controller.type": "hover"}, "sensing.force_tare.enabled: the tare needs free space"),

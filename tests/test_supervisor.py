@@ -240,3 +240,12 @@ def test_a_run_records_its_trips_and_logs_the_mode():
 def test_the_nominal_runs_never_trip():
     for name in ("paper_synthetic", "paper_undamped", "ideal", "arm_ideal"):
         assert simulate(load_scenario(name)).metrics()["supervisor_trips"] == [], name
+
+
+def test_a_force_reading_that_is_not_a_number_trips():
+    logic = SupervisorLogic(SupervisorParameters(), PERIOD, hold_force=15.0)
+    context = logic_context(logic, force=float("nan"))
+    Simulator(logic, context).AdvanceTo(0.01)
+    assert logic.mode(context) == FORCE_HOLD and logic.trips(context)[0]["cause"] == "max_force"
+    # With no force to go by, the force hold yields.
+    assert logic.get_safe_command_output_port().Eval(context)[0] == pytest.approx(-100.0)

@@ -40,11 +40,11 @@ sensing:
     # slower than the 40 ms expected (a loaded vision computer, a network hop), or frames late by
     # five periods.
     history: 0.24
-    # A re-acquisition is the sign of a disturbance the model does not know (a push): it moves
-    # the box, not its rest position or its parameters. So the re-acquired frame widens only the
-    # box's motion (z1, z2), and it and the next 10 frames (0.4 s, some three periods of the
-    # oscillation) leave the learned (m, k, d) as they are: without this, a 20 N push of 0.1 s
-    # drags the learned damping 68-84 % off and nothing brings it back.
+    # A re-acquired frame far from the estimate (NIS above 100) is a disturbance the model does
+    # not know (a push): it and the next 10 frames (0.4 s, some three periods of the oscillation)
+    # leave the learned (m, k, d) as they are, and after a steady track one along the contact
+    # normal widens only the box's motion (z1, z2), not its rest position: without this, a 20 N
+    # push of 0.1 s drags the learned damping 68-84 % off and nothing brings it back.
     adaptation_hold: 10
   # The force sensor's offset and its drift, fitted to the readings of the 2 s the tool hovers
   # in free space and subtracted from then on: a +0.2 N offset otherwise reads as contact to the
