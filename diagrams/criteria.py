@@ -85,7 +85,8 @@ def failures(metrics: dict) -> list[str]:
 
 
 _TRIP_VALUES = {"max_force": ("measured force", "N"), "max_force_in_safe_mode": ("measured force", "N"),
-                "innovation": ("fraction of recent frames far from the estimate", ""), "no_frames": ("newest fused frame", "s old")}
+                "innovation": ("fraction of recent frames far from the estimate", ""),
+                "max_speed": ("tool speed", "m/s"), "no_frames": ("newest fused frame", "s old")}
 
 
 def _trip_text(trip):

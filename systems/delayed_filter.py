@@ -549,7 +549,7 @@ class DelayedKalmanFilter:
             steady = new.steady >= STEADY or new.hold > 0
             held = self._held_states if far else None
             motion = far and steady and self.along_normal(update.innovation)
-            update, scale = self._reacquire(mean, covariance, position, R, held, motion)
+            update, scale, motion = self._reacquire(mean, covariance, position, R, held, motion)
             new.reacquired += 1
         if not update.accepted:
             new.rejected += 1
@@ -678,18 +678,23 @@ class DelayedKalmanFilter:
         until the measurement passes the gate, then fused (covariance inflation), so the gate can
         reject outliers but cannot lock the camera out of an estimate that has drifted. With the
         adaptation hold only the state's uncertainty is inflated and the parameters are held;
-        with ``motion``, only the box's motion. Returns the (accepted) update and the
-        inflation."""
+        with ``motion``, only the box's motion, or, when that cannot explain the frame within a
+        2^16-fold variance, its rest position too. Returns the (accepted) update, the inflation
+        and whether it was the motion's alone."""
         scale = 1.0
         while scale < 1e8:
             scale *= 2.0
+            if motion and scale > 2.0 ** 16:
+                # The box's motion cannot explain the frame (it is off across the normal): its
+                # rest position may, as for any re-acquisition.
+                return self._reacquire(mean, covariance, position, R, held, False)
             update = kalman_update(mean, self._inflated(covariance, scale, motion,
                                                         held is not None), position, R,
                                    self.model.H, self.gate_threshold, held)
             if update.accepted:
-                return update, scale
+                return update, scale, motion
         return kalman_update(mean, self._inflated(covariance, scale, motion, held is not None),
-                             position, R, self.model.H, None, held), scale
+                             position, R, self.model.H, None, held), scale, motion
 
     def run(self, state: FilterState, forces, measurements):
         """:meth:`step` over a sequence: ``forces[k]`` and ``measurements[k]`` (None: no frame)

@@ -32,7 +32,8 @@ from systems.parameters import (ParameterError, require_non_negative, require_op
 NORMAL, FORCE_HOLD, RETREAT = 0.0, 1.0, 2.0
 SAFE_MODES = {"force_hold": FORCE_HOLD, "retreat": RETREAT}
 # The causes of a trip, by code.
-CAUSES = {1: "max_force", 2: "innovation", 3: "no_frames", 4: "max_force_in_safe_mode"}
+CAUSES = {1: "max_force", 2: "innovation", 3: "no_frames", 4: "max_force_in_safe_mode",
+          5: "max_speed"}
 _CODES = {name: code for code, name in CAUSES.items()}
 # The trips the logic remembers: the first one and an escalation; where they start in its memory.
 _TRIPS = 2
@@ -43,7 +44,8 @@ _FIRST_TRIP = 3
 class SupervisorParameters:
     """The supervisor's limits, its estimator-health test and its safe modes.
 
-    ``max_force`` (N): a measured contact force above it trips the supervisor. ``safe_mode``: what
+    ``max_force`` (N): a measured contact force above it trips the supervisor; so does a tool
+    speed along the normal above ``max_speed`` (m/s; None: no limit). ``safe_mode``: what
     a trip switches to, ``force_hold`` (hold ``hold_force`` on the force sensor alone) or
     ``retreat`` (leave the surface by ``retreat_distance`` at ``retreat_speed`` at most, yielding
     at ``yield_speed`` to any contact on the way). The estimator's health, checked from the
@@ -61,6 +63,10 @@ class SupervisorParameters:
     # its criteria, so a run that meets them never trips on force, and well under the quasi-static
     # contact forces ISO/TS 15066 allows on the hands and arms (140 N and more).
     max_force: float = 60.0
+    # 0.75 m/s along the normal: 1.7 times the fastest nominal run (the paper as written, 0.44 m/s,
+    # the tool following the box's 0.28 m/s swing); a tool that fast is chasing an estimate
+    # that has lost the box, and its impact would be several hundred newtons.
+    max_speed: Optional[float] = 0.75
     safe_mode: str = "force_hold"
     nis_window: Optional[int] = 16
     # An innovation of ten standard deviations: the estimate far from a frame, by far more than it
@@ -89,6 +95,7 @@ class SupervisorParameters:
 
     def validate(self):
         require_positive("max_force", self.max_force)
+        require_optional_positive("max_speed", self.max_speed)
         if self.safe_mode not in SAFE_MODES:
             raise ParameterError("safe_mode", f"must be one of {', '.join(SAFE_MODES)}, got "
                                  f"{self.safe_mode!r}")
@@ -179,11 +186,11 @@ class SupervisorLogic(LeafSystem):
         - port_selector
 
     A periodic update every ``period`` (the force sensor's) reads ``measured_force`` (the sample
-    of that instant) and, in a safe mode, ``tool_state``; one every ``health_period`` (the
+    of that instant) and ``tool_state``; one every ``health_period`` (the
     camera's), from ``start_time`` on, reads the observer's ``recent_nis`` (newest first,
     NaN-padded) and ``last_fusion_time`` (the capture time of its newest fused frame, NaN before
     the first). The health ports exist only with ``health=True``. A trip (the force above
-    ``max_force``; ``nis_fraction`` of the last ``nis_window`` NIS above ``nis_threshold``; no
+    ``max_force``; the tool's speed above ``max_speed``; ``nis_fraction`` of the last ``nis_window`` NIS above ``nis_threshold``; no
     frame fused for ``max_frame_age``) switches ``port_selector`` from ``switch_ports[0]`` to
     ``switch_ports[1]`` (the InputPortIndex of a PortSwitch's command and safe-command ports)
     and sets ``safe_command`` to the safe mode's law, computed from then on at every update;
@@ -318,6 +325,12 @@ class SupervisorLogic(LeafSystem):
             if not force <= p.max_force:
                 memory = state.get_vector(self._memory).get_value().copy()
                 self._trip(context, state, memory, SAFE_MODES[p.safe_mode], "max_force", force)
+            elif p.max_speed is not None:
+                speed = abs(float(self._tool_state.Eval(context)[1]))
+                if not speed <= p.max_speed:
+                    memory = state.get_vector(self._memory).get_value().copy()
+                    self._trip(context, state, memory, SAFE_MODES[p.safe_mode], "max_speed",
+                               speed)
             return EventStatus.Succeeded()
         memory = state.get_vector(self._memory).get_value().copy()
         if mode == FORCE_HOLD:
