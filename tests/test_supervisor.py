@@ -249,3 +249,21 @@ def test_a_force_reading_that_is_not_a_number_trips():
     assert logic.mode(context) == FORCE_HOLD and logic.trips(context)[0]["cause"] == "max_force"
     # With no force to go by, the force hold yields.
     assert logic.get_safe_command_output_port().Eval(context)[0] == pytest.approx(-100.0)
+
+
+def test_a_tool_faster_than_max_speed_trips():
+    logic = SupervisorLogic(SupervisorParameters(max_speed=0.75), PERIOD, hold_force=15.0)
+    context = logic_context(logic, force=10.0, tool=(0.0, 0.7))
+    simulator = Simulator(logic, context)
+    simulator.AdvanceTo(0.01)
+    assert logic.mode(context) == NORMAL
+    logic.get_tool_state_input_port().FixValue(context, [0.0, -0.8])
+    simulator.AdvanceTo(0.02)
+    assert logic.mode(context) == FORCE_HOLD
+    assert logic.trips(context)[0]["cause"] == "max_speed"
+    assert logic.trips(context)[0]["value"] == pytest.approx(0.8)
+    # No limit: no trip.
+    free = SupervisorLogic(SupervisorParameters(max_speed=None), PERIOD, hold_force=15.0)
+    context = logic_context(free, force=10.0, tool=(0.0, 5.0))
+    Simulator(free, context).AdvanceTo(0.02)
+    assert free.mode(context) == NORMAL
