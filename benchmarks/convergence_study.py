@@ -5,13 +5,10 @@ the study behind the values in the shipped scenarios. One line per setting, the 
 """
 
 import sys
-from pathlib import Path
 
-REPOSITORY = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPOSITORY))
 
-from diagrams.contact_transition import simulate  # noqa: E402
-from diagrams.scenario import load_scenario  # noqa: E402
+from active_damping.diagrams.running.simulation import simulate
+from active_damping.diagrams.scenario.schema import load_scenario
 
 KEYS = ("peak_force", "first_contact_time", "contact_losses", "settling_after_contact",
         "residual_amplitude", "mean_final_force", "estimation_rms")

@@ -21,10 +21,8 @@ import math
 import sys
 from pathlib import Path
 
-REPOSITORY = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPOSITORY))
 
-from diagrams.metrics import worst_over_runs  # noqa: E402
+from active_damping.diagrams.running.metrics import worst_over_runs
 
 LIMITS = {"peak_force": 45.0, "contact_losses": 1, "residual_amplitude": 0.001,
           "stationary_force_error": 1.0, "estimation_rms": 0.0005}

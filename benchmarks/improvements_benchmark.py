@@ -6,17 +6,14 @@ chosen scenario's position measurement), on the same figures: one line each (the
 """
 
 import argparse
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-REPOSITORY = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPOSITORY))
 
-from diagrams.metrics import worst_over_runs  # noqa: E402
-from diagrams.scenario import load_scenario  # noqa: E402
-from diagrams.sweep import RunSpec, execute, local_executor  # noqa: E402
+from active_damping.diagrams.running.metrics import worst_over_runs
+from active_damping.diagrams.scenario.schema import load_scenario
+from active_damping.diagrams.commands.sweep import RunSpec, execute, local_executor
 
 # Each improvement of ours, as the overrides that switch it on in the paper scenario.
 IMPROVEMENTS = {

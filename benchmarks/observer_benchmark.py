@@ -1,4 +1,4 @@
-"""Figures of the multi-rate Kalman observer (systems/observer.py) with the paper's timing:
+"""Figures of the multi-rate Kalman observer (systems/estimation/observer.py) with the paper's timing:
 prediction every 4 ms, camera frames every 40 ms, each 40 ms old when read.
 
     .venv/bin/python benchmarks/observer_benchmark.py [--runs 200] [--seed 1]
@@ -11,20 +11,17 @@ the z1 RMS with the environment's damping modelled 100% too high, and the same i
 from __future__ import annotations
 
 import argparse
-import pathlib
-import sys
 import time
 
 import numpy as np
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
-from pydrake.systems.analysis import Simulator  # noqa: E402
-from pydrake.systems.framework import DiagramBuilder, LeafSystem  # noqa: E402
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput  # noqa: E402
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from systems.environment import MassSpringDamperEnvironment  # noqa: E402
-from systems.observer import (  # noqa: E402
+from active_damping.systems.plant.environment import MassSpringDamperEnvironment
+from active_damping.systems.estimation.observer import (
     DelayedKalmanFilter, ExtendedEnvironmentModel, Measurement, MultiRateKalmanObserver,
     chi_square_quantile, discretize)
 

@@ -6,16 +6,13 @@ controller starts, and the cost of a run.
 """
 
 import argparse
-import sys
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from diagrams.contact_transition import simulate  # noqa: E402
-from diagrams.metrics import worst_over_runs  # noqa: E402
-from diagrams.scenario import load_scenario  # noqa: E402
+from active_damping.diagrams.running.simulation import simulate
+from active_damping.diagrams.running.metrics import worst_over_runs
+from active_damping.diagrams.scenario.schema import load_scenario
 
 COLUMNS = (("peak_force", "peak N", 1.0), ("peak_force_time", "peak at s", 1.0),
            ("desired_force_near_peak", "desired N", 1.0), ("contact_losses", "losses", 1.0),

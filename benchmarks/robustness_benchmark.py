@@ -14,18 +14,15 @@ with the scenario's own criteria. Runs go through the sweep machinery (a local p
 
 import argparse
 import json
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-REPOSITORY = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPOSITORY))
 
-from diagrams.cli import parse_overrides  # noqa: E402
-from diagrams.metrics import worst_over_runs  # noqa: E402
-from diagrams.scenario import load_scenario  # noqa: E402
-from diagrams.sweep import RunSpec, execute, local_executor  # noqa: E402
+from active_damping.diagrams.scenario.documents import parse_overrides
+from active_damping.diagrams.running.metrics import worst_over_runs
+from active_damping.diagrams.scenario.schema import load_scenario
+from active_damping.diagrams.commands.sweep import RunSpec, execute, local_executor
 
 RELAXED = {"criteria.peak_force": 45.0, "criteria.estimation_rms": 0.0005}
 

@@ -10,12 +10,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from diagrams.sweep import RESULTS, finished_runs  # noqa: E402
+from active_damping.diagrams.commands.sweep import RESULTS, finished_runs
 
 
 def grid(folder):

@@ -18,24 +18,21 @@ Run: .venv/bin/python benchmarks/vision_benchmark.py [--frames N] [--sigma S]
 
 import argparse
 import ast
-import pathlib
-import sys
 import time
 
 import numpy as np
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent))
 
-from pydrake.geometry import SceneGraph  # noqa: E402
-from pydrake.systems.framework import DiagramBuilder  # noqa: E402
+from pydrake.geometry import SceneGraph
+from pydrake.systems.framework import DiagramBuilder
 
-from diagrams.camera import (  # noqa: E402
+from active_damping.diagrams.scenario.camera import (
     TEXTURE_FILTERINGS,
     CameraConfig,
     add_camera,
     make_tracker,
 )
-from systems.workpiece import WorkpieceGeometry  # noqa: E402
+from active_damping.systems.plant.workpiece import WorkpieceGeometry
 
 NOMINAL = np.array([1.0, 0.0, 0.2])
 NORMAL = np.array([0.0, 0.0, -1.0])

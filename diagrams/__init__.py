@@ -1,3 +1,3 @@
-"""Scenarios, the diagram builder, simulation, studies and the command line."""
-
-import systems  # noqa: F401  (sets the BLAS thread count before numpy is imported)
+"""Diagrams: :mod:`.scenario` (the scenario and its typed parts), :mod:`.builder` (one builder
+for every contact-transition scenario), :mod:`.running` (simulation, monitor, results, metrics,
+plots, run folders) and :mod:`.commands` (``run``, ``compare``, ``sweep``, ``bench``)."""

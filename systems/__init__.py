@@ -1,10 +1,7 @@
-"""The systems of a contact-transition diagram and the plain-Python models they wrap."""
-
-import os
-
-# The simulations multiply small matrices (at most 16 x 16), where BLAS threads only fight for the
-# cores: with two threads a run that solves a small matrix exponential every step (the parameter
-# estimator) took 25 % longer, and two simulations side by side four times as long. So one BLAS
-# thread, unless the environment says otherwise; read when numpy is first imported.
-for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_name, "1")
+"""The systems of a contact-transition diagram and the plain-Python models they wrap, by the
+paper's blocks: :mod:`.plant` (the environment, the contact, the workpiece, the ideal tool),
+:mod:`.arm` (the three-link arm's kinematics and inner loop), :mod:`.sensing` (the force sensor,
+the camera, the tracker and the faults of a real cell), :mod:`.estimation` (the observer and its
+filter) and :mod:`.control` (the damping laws, the controllers, the baselines and the safety
+supervisor); beside them the parameter checks, the C++ function helpers and the meshcat drawing.
+Importing any of them changes nothing in the process."""

@@ -1,7 +1,8 @@
 import os
-import sys
-from pathlib import Path
 
-# Tests import the project's packages from the checkout, installed or not.
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from active_damping.process import configure_process
+
+# The test process runs simulations as the command's does: one BLAS thread (see
+# active_damping.process), set before numpy is first imported.
+configure_process()
 os.environ.setdefault("MPLBACKEND", "Agg")

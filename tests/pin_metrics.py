@@ -11,14 +11,12 @@ move a figure or moves the steps:
 """
 
 import json
-import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from active_damping.diagrams.running.simulation import simulate
+from active_damping.diagrams.scenario.schema import SCENARIO_DIRECTORY, load_scenario
 
-from diagrams.contact_transition import simulate  # noqa: E402
-from diagrams.scenario import SCENARIO_DIRECTORY, load_scenario  # noqa: E402
+HERE = Path(__file__).resolve().parent
 
 KEYS = ("peak_force", "first_contact_time", "contact_losses", "residual_amplitude",
         "mean_final_force", "estimation_rms")
@@ -55,5 +53,5 @@ def pin(name):
 if __name__ == "__main__":
     names = sorted(path.stem for path in SCENARIO_DIRECTORY.glob("*.yaml"))
     pinned = {name: pin(name) for name in names}
-    (ROOT / "tests" / "pinned_metrics.json").write_text(json.dumps(pinned, indent=1) + "\n")
+    (HERE / "pinned_metrics.json").write_text(json.dumps(pinned, indent=1) + "\n")
     print(json.dumps(pinned, indent=1))

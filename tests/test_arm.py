@@ -1,4 +1,4 @@
-"""Tests of the three-link arm (models/arm.sdf, systems/arm.py, diagrams/arm.py).
+"""Tests of the three-link arm (models/arm.sdf, systems/arm/feedback_linearization.py, diagrams/scenario/arm.py).
 
 Tolerances, all measured in simulations of the continuous MultibodyPlant by Drake's Simulator:
 - continuous inner loop: the tip's acceleration along n equals u to 1e-7 m/s^2 at every sample
@@ -19,10 +19,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Sine
 
-from diagrams.arm import ArmConfig, add_arm, set_arm_initial_state
-from diagrams.contact_transition import build_diagram
-from diagrams.scenario import load_scenario
-from systems.arm import (
+from active_damping.diagrams.scenario.arm import ArmConfig, add_arm, set_arm_initial_state
+from active_damping.diagrams.builder.contact_transition import build_diagram
+from active_damping.diagrams.scenario.schema import load_scenario
+from active_damping.systems.arm.feedback_linearization import (
     PlanarToolTask,
     TaskSpaceFeedbackLinearization,
     ToolContactGeneralizedForce,
@@ -31,9 +31,9 @@ from systems.arm import (
     ToolNormalState,
     wrap_angle,
 )
-from systems.arm_loop import _planar_chain_expressions
-from systems.arm_task import OutOfReach, _solve3
-from systems.parameters import ParameterError
+from active_damping.systems.arm.loop import _planar_chain_expressions
+from active_damping.systems.arm.task import OutOfReach, _solve3
+from active_damping.systems.parameters import ParameterError
 
 NORMAL = np.array([0.0, 0.0, -1.0])
 ORIGIN = np.array([1.0, 0.0, 0.4])
@@ -621,12 +621,12 @@ def test_a_scenario_names_the_start_the_arm_cannot_reach_and_nothing_else():
 
 
 def test_another_fault_while_adding_the_arm_is_not_called_out_of_reach(monkeypatch):
-    import diagrams.tools
+    import active_damping.diagrams.scenario.tools
 
     def broken_add_arm(*args, **kwargs):
         raise ValueError("a fault that has nothing to do with reach")
 
-    monkeypatch.setattr(diagrams.tools, "add_arm", broken_add_arm)
+    monkeypatch.setattr(active_damping.diagrams.scenario.tools, "add_arm", broken_add_arm)
     with pytest.raises(ValueError, match="nothing to do with reach") as raised:
         build_diagram(load_scenario("arm_ideal"))
     assert not isinstance(raised.value, ParameterError)

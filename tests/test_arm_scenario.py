@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from pydrake.geometry import Meshcat, MeshcatParams
 
-from diagrams.contact_transition import simulate
-from diagrams.scenario import load_scenario
+from active_damping.diagrams.running.simulation import simulate
+from active_damping.diagrams.scenario.schema import load_scenario
 from test_visualization import animation_tracks
 
 
@@ -28,7 +28,7 @@ def test_arm_reproduces_the_ideal_double_integrator():
 
 def test_joint_limits_hold_along_the_paper_motion():
     scenario = load_scenario("paper_synthetic", {"simulation.duration": 3.5})
-    from diagrams.contact_transition import build_diagram
+    from active_damping.diagrams.builder.contact_transition import build_diagram
     built = build_diagram(scenario)
     plant = built.tool.handles.plant
     lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()

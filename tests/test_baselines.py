@@ -4,12 +4,14 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from diagrams.contact_transition import build_diagram, simulate
-from diagrams.scenario import load_scenario
-from systems.backstepping import SwitchedDampingLaw
-from systems.contact import LinearContact, SmoothLinearContact
-from systems.damping import DampingFunction, NoDamping
-from systems.impedance import ImpedanceController, ImpedanceLaw, ImpedanceParameters
+from active_damping.diagrams.builder.contact_transition import build_diagram
+
+from active_damping.diagrams.running.simulation import simulate
+from active_damping.diagrams.scenario.schema import load_scenario
+from active_damping.systems.control.backstepping import SwitchedDampingLaw
+from active_damping.systems.plant.contact import LinearContact, SmoothLinearContact
+from active_damping.systems.control.damping import DampingFunction, NoDamping
+from active_damping.systems.control.impedance import ImpedanceController, ImpedanceLaw, ImpedanceParameters
 
 
 def test_force_regulation_is_the_switched_law_without_damping():

@@ -5,7 +5,7 @@ import re
 
 import pytest
 
-from diagrams.cli import main
+from active_damping.diagrams.commands.cli import main
 
 SHORT_PAPER = ["--set", "simulation.duration=0.3", "--set", "simulation.approach_only=true"]
 

@@ -1,4 +1,4 @@
-"""Tests of diagrams/camera.py: the rendered camera, its capture timing, the tracker on its frames."""
+"""Tests of diagrams/scenario/camera.py: the rendered camera, its capture timing, the tracker on its frames."""
 
 import os
 import subprocess
@@ -25,7 +25,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from diagrams.camera import (
+from active_damping.diagrams.scenario.camera import (
     CameraConfig,
     add_camera,
     configure_texture_filtering,
@@ -33,10 +33,10 @@ from diagrams.camera import (
     make_tracker,
     tracker_intrinsics,
 )
-from systems.background_camera import BackgroundColorCamera, _Renderer, make_render_engine
-from systems.parameters import ParameterError
-from systems.vision import BoxEdgeTracker, EdgeTrackerSystem
-from systems.workpiece import WorkpieceGeometry
+from active_damping.systems.sensing.background_camera import BackgroundColorCamera, _Renderer, make_render_engine
+from active_damping.systems.parameters import ParameterError
+from active_damping.systems.sensing.vision.tracker_system import BoxEdgeTracker, EdgeTrackerSystem
+from active_damping.systems.plant.workpiece import WorkpieceGeometry
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 NOMINAL = np.array([1.0, 0.0, 0.2])
@@ -90,7 +90,7 @@ def test_gl_renderer_is_an_option_that_needs_a_display(monkeypatch):
 def test_gl_renderer_without_a_display_stops_the_command_with_one_line(tmp_path):
     environment = {key: value for key, value in os.environ.items() if key != "DISPLAY"}
     run = subprocess.run(
-        [sys.executable, "-m", "diagrams.cli", "run", "paper", "--out", str(tmp_path / "run"),
+        [sys.executable, "-m", "active_damping.diagrams.commands.cli", "run", "paper", "--out", str(tmp_path / "run"),
          "--set", "sensing.measurement.camera.renderer=gl"],
         capture_output=True, text=True, env=environment, cwd=REPOSITORY, timeout=120)
     assert run.returncode == 2
@@ -460,7 +460,7 @@ def test_background_camera_refuses_a_scene_that_changed_after_it_was_made():
 
 
 def test_texture_filtering_flags_are_read_as_mesa_reads_them(monkeypatch):
-    import diagrams.camera as camera_module
+    import active_damping.diagrams.scenario.camera as camera_module
 
     def configured(lp_perf, filtering):
         monkeypatch.setattr(camera_module, "_texture_filtering_in_use", None)
@@ -493,25 +493,24 @@ def test_texture_filtering_is_one_setting_per_process():
 _RENDER_IN_A_NEW_PROCESS = """
 import sys
 import numpy as np
-sys.path.insert(0, sys.argv[1])
 from pydrake.geometry import SceneGraph
 from pydrake.systems.framework import DiagramBuilder
-from diagrams.camera import CameraConfig, add_camera
-from systems.workpiece import WorkpieceGeometry
+from active_damping.diagrams.scenario.camera import CameraConfig, add_camera
+from active_damping.systems.plant.workpiece import WorkpieceGeometry
 builder = DiagramBuilder()
 scene_graph = builder.AddSystem(SceneGraph())
 workpiece = builder.AddSystem(WorkpieceGeometry(scene_graph, [1.0, 0.0, 0.2], [0.0, 0.0, -1.0]))
 builder.Connect(workpiece.get_geometry_pose_output_port(),
                 scene_graph.get_source_pose_port(workpiece.source_id()))
 builder.ExportInput(workpiece.get_environment_state_input_port(), "environment_state")
-camera = add_camera(builder, scene_graph, CameraConfig(texture_filtering=sys.argv[2],
+camera = add_camera(builder, scene_graph, CameraConfig(texture_filtering=sys.argv[1],
                                                       rendering="inline"))
 diagram = builder.Build()
 context = diagram.CreateDefaultContext()
 diagram.get_input_port(0).FixValue(context, [0.0, 0.0])
 frame = camera.get_clean_color_image_output_port().Eval(
     camera.sensor.GetMyContextFromRoot(context)).data
-np.save(sys.argv[3], frame)
+np.save(sys.argv[2], frame)
 """
 
 
@@ -522,8 +521,8 @@ def test_texture_filtering_changes_the_rendered_edges(tmp_path):
     for filtering in ("linear", "nearest"):
         path = tmp_path / f"{filtering}.npy"
         environment = {k: v for k, v in os.environ.items() if k != "LP_PERF"}
-        subprocess.run([sys.executable, "-c", _RENDER_IN_A_NEW_PROCESS, str(REPOSITORY),
-                        filtering, str(path)], check=True, env=environment, timeout=120)
+        subprocess.run([sys.executable, "-c", _RENDER_IN_A_NEW_PROCESS, filtering,
+                        str(path)], check=True, env=environment, timeout=120)
         frames[filtering] = np.load(path)[:, :, :3].astype(int)
     changed = np.any(frames["linear"] != frames["nearest"], axis=2)
     assert 0.001 < changed.mean() < 0.5

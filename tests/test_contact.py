@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from systems.contact import ContactForce, HertzContact, LinearContact, SmoothLinearContact
+from active_damping.systems.plant.contact import ContactForce, HertzContact, LinearContact, SmoothLinearContact
 
 MODELS = [LinearContact(10000.0), SmoothLinearContact(20000.0, 0.0005),
           SmoothLinearContact(5000.0, 0.003), HertzContact(2.0e6, 1.5), HertzContact(1.0e4, 1.0)]
@@ -100,7 +100,7 @@ def test_reference_stiffness():
 
 
 def test_the_linear_contact_in_cpp_gives_the_same_force():
-    from systems.contact import LinearContactForce
+    from active_damping.systems.plant.contact import LinearContactForce
     model = LinearContact(10000.0)
     fast, reference = LinearContactForce(model), ContactForce(model)
     rng = np.random.default_rng(7)
@@ -123,7 +123,7 @@ def test_the_smooth_and_hertz_contacts_in_cpp_give_the_same_force(model):
     """contact_force_system evaluates a law with a symbolic form in C++ (SymbolicContactForce):
     the same force as the Python ContactForce over the penetrations of DELTA, 0 out of contact
     (not -0)."""
-    from systems.contact import SymbolicContactForce, contact_force_system
+    from active_damping.systems.plant.contact import SymbolicContactForce, contact_force_system
     fast = contact_force_system(model)
     assert isinstance(fast, SymbolicContactForce)
     fast_context = fast.CreateDefaultContext()
@@ -139,7 +139,7 @@ def test_the_smooth_and_hertz_contacts_in_cpp_give_the_same_force(model):
 
 
 def test_a_law_without_a_symbolic_form_is_evaluated_in_python():
-    from systems.contact import ContactModel, contact_force_system
+    from active_damping.systems.plant.contact import ContactModel, contact_force_system
 
     class Cubic(ContactModel):
         def stiffness(self, delta):

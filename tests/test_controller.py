@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from systems.contact import HertzContact, LinearContact, SmoothLinearContact
-from systems.controller import BacksteppingLaw, FullStateBacksteppingController, HoverLaw
-from systems.damping import DampingFunction
+from active_damping.systems.plant.contact import HertzContact, LinearContact, SmoothLinearContact
+from active_damping.systems.control.controllers import BacksteppingLaw, FullStateBacksteppingController, HoverLaw
+from active_damping.systems.control.damping import DampingFunction
 
 
 def make_law(contact=None, damping_function=None, **gains):
@@ -112,7 +112,7 @@ def test_hover_law_before_start_time():
 def test_the_law_in_cpp_is_the_python_controller(contact, two_sided):
     """SymbolicFullStateController evaluates the law's own formulas in C++: the Python
     controller's output at random states, before start_time (hover) and after, to rounding."""
-    from systems.controller import SymbolicFullStateController
+    from active_damping.systems.control.controllers import SymbolicFullStateController
     hover = HoverLaw(position=-0.05, stiffness=400.0, damping=40.0)
     python = FullStateBacksteppingController(
         10.0, 2000.0, 3.0, contact, DampingFunction(10000.0, two_sided=two_sided),
@@ -132,7 +132,7 @@ def test_the_law_in_cpp_is_the_python_controller(contact, two_sided):
 
 
 def test_a_law_without_a_symbolic_form_stays_in_python():
-    from systems.controller import SymbolicFullStateController
+    from active_damping.systems.control.controllers import SymbolicFullStateController
 
     class PythonOnly:
         """A damping function with the three scalar methods only."""
@@ -147,6 +147,6 @@ def test_a_law_without_a_symbolic_form_stays_in_python():
                                                  PythonOnly())
     assert SymbolicFullStateController.from_controller(controller) is None
     # Its three scalar methods serve the Python law: the same u as NoDamping's at-once terms.
-    from systems.damping import NoDamping
+    from active_damping.systems.control.damping import NoDamping
     for z in random_states(np.random.default_rng(5), 20):
         assert controller.law.control(z) == make_law(LinearContact(1e4), NoDamping()).control(z)

@@ -5,10 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from diagrams.cli import main
-from diagrams.contact_transition import simulate
-from diagrams.criteria import CriteriaConfig, failures
-from diagrams.scenario import load_scenario
+from active_damping.diagrams.commands.cli import main
+from active_damping.diagrams.running.simulation import simulate
+from active_damping.diagrams.scenario.criteria import CriteriaConfig, failures
+from active_damping.diagrams.scenario.schema import load_scenario
 
 
 def test_criteria_judge_each_metric_against_its_limit():

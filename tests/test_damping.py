@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from systems.damping import DampingFunction
+from active_damping.systems.control.damping import DampingFunction
 
 KC = 20000.0
 
@@ -90,7 +90,7 @@ def test_two_sided_is_linear_through_zero_and_limits_the_release():
 
 @pytest.mark.parametrize("two_sided", [False, True])
 def test_value_and_derivatives_at_once_equal_the_three_calls(two_sided):
-    from systems.damping import NoDamping
+    from active_damping.systems.control.damping import NoDamping
     h = DampingFunction(KC, two_sided=two_sided)
     for v in np.linspace(-0.5, 0.5, 1001):
         v = float(v)

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from systems.environment import LumpedMassEnvironment, LumpedMassModel, MassSpringDamperEnvironment
+from active_damping.systems.plant.environment import LumpedMassEnvironment, LumpedMassModel, MassSpringDamperEnvironment
 
 
 def test_derivatives_by_hand():

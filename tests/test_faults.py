@@ -5,11 +5,11 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from diagrams.contact_transition import simulate
-from diagrams.scenario import ScenarioError, load_scenario
-from systems.faults import (DROPPED, LATE, NO_FAULT, OUT_OF_ORDER, OUTLIER, MeasurementFaults,
+from active_damping.diagrams.running.simulation import simulate
+from active_damping.diagrams.scenario.schema import ScenarioError, load_scenario
+from active_damping.systems.sensing.faults import (DROPPED, LATE, NO_FAULT, OUT_OF_ORDER, OUTLIER, MeasurementFaults,
                             PushForce)
-from systems.force_sensor import ForceSensor
+from active_damping.systems.sensing.force_sensor import ForceSensor
 
 SYNTHETIC = {"simulation.duration": 1.5, "simulation.approach_only": True}
 

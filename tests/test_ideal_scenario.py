@@ -3,9 +3,9 @@ import json
 import numpy as np
 import pytest
 
-from diagrams.cli import main
-from diagrams.contact_transition import simulate
-from diagrams.scenario import load_scenario
+from active_damping.diagrams.commands.cli import main
+from active_damping.diagrams.running.simulation import simulate
+from active_damping.diagrams.scenario.schema import load_scenario
 
 
 @pytest.mark.slow

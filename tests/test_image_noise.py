@@ -1,10 +1,10 @@
-"""Tests of systems/image_noise.py: ImageNoise on Drake images and on plain arrays."""
+"""Tests of systems/sensing/image_noise.py: ImageNoise on Drake images and on plain arrays."""
 
 import numpy as np
 import pytest
 from pydrake.systems.sensors import ImageRgba8U
 
-from systems.image_noise import GaussianImageNoise, ImageNoise
+from active_damping.systems.sensing.image_noise import GaussianImageNoise, ImageNoise
 
 
 def _grey_image(level=128):

@@ -1,4 +1,4 @@
-"""Tests of the observer's plain-Python maths (systems/kalman.py, systems/delayed_filter.py): the
+"""Tests of the observer's plain-Python maths (systems/estimation/kalman.py, systems/estimation/delayed_filter.py): the
 discretisation and the gate, consistency on data from the filter's own model, the exact fusion of
 delayed frames, missing and wild measurements, and a wrong damping in the model."""
 
@@ -8,11 +8,11 @@ from pydrake.systems.analysis import DiscreteTimeApproximation
 from pydrake.systems.primitives import LinearSystem
 from scipy.linalg import expm
 
-from systems.adaptive_model import AdaptiveEnvironmentModel
-from systems.delayed_filter import (
+from active_damping.systems.estimation.adaptive_model import AdaptiveEnvironmentModel
+from active_damping.systems.estimation.delayed_filter import (
     DelayedKalmanFilter, ExtendedEnvironmentModel, FilterState, Measurement)
-from systems.environment import LumpedMassModel
-from systems.kalman import chi_square_quantile, discretize, kalman_predict
+from active_damping.systems.plant.environment import LumpedMassModel
+from active_damping.systems.estimation.kalman import chi_square_quantile, discretize, kalman_predict
 
 PREDICTION_PERIOD = 0.004
 MEASUREMENT_STEPS = 10          # 40 ms camera period

@@ -6,9 +6,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from diagrams.contact_transition import build_diagram, simulate
-from diagrams.scenario import load_scenario
-from systems.controller import BacksteppingLaw
+from active_damping.diagrams.builder.contact_transition import build_diagram
+
+from active_damping.diagrams.running.simulation import simulate
+from active_damping.diagrams.scenario.schema import load_scenario
+from active_damping.systems.control.controllers import BacksteppingLaw
 
 TOLERANCE = 1e-6   # relative to V3(0)
 GAIN_SETS = [

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from diagrams import metrics
+from active_damping.diagrams.running import metrics
 
 
 def test_force_metrics():
@@ -58,10 +58,10 @@ def test_the_run_monitor_catches_a_1_ms_loss_and_a_peak_between_log_samples():
     from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
     from pydrake.trajectories import PiecewisePolynomial
 
-    from diagrams.monitor import RunMonitor
-    from diagrams.results import SimulationResult
-    from systems.contact import ContactForce, LinearContact
-    from systems.environment import LumpedMassEnvironment
+    from active_damping.diagrams.running.monitor import RunMonitor
+    from active_damping.diagrams.running.results import SimulationResult
+    from active_damping.systems.plant.contact import ContactForce, LinearContact
+    from active_damping.systems.plant.environment import LumpedMassEnvironment
 
     times = [0.0, 0.5005, 0.5006, 0.5014, 0.5015, 0.7011, 0.7012, 0.7029, 0.703, 1.0]
     depth = [1e-3, 1e-3, -1e-3, -1e-3, 1e-3, 1e-3, 5e-3, 5e-3, 1e-3, 1e-3]

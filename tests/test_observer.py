@@ -1,4 +1,4 @@
-"""Tests of the MultiRateKalmanObserver LeafSystem (systems/observer.py): alone and inside a diagram with
+"""Tests of the MultiRateKalmanObserver LeafSystem (systems/estimation/observer.py): alone and inside a diagram with
 the environment and a synthetic delayed camera; the filter it wraps is tested in test_kalman.py."""
 
 import numpy as np
@@ -7,22 +7,22 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-import systems.delayed_filter
-import systems.kalman
-import systems.observer
-from systems.environment import LumpedMassEnvironment, MassSpringDamperEnvironment
-from systems.observer import MultiRateKalmanObserver
-from systems.position_sensor import position_sensor_system
+import active_damping.systems.estimation.delayed_filter
+import active_damping.systems.estimation.kalman
+import active_damping.systems.estimation.observer
+from active_damping.systems.plant.environment import LumpedMassEnvironment, MassSpringDamperEnvironment
+from active_damping.systems.estimation.observer import MultiRateKalmanObserver
+from active_damping.systems.sensing.position_sensor import position_sensor_system
 from test_kalman import (
     CAMERA_COVARIANCE, DELAY_STEPS, NOMINAL_POSITION, PREDICTION_PERIOD, rms)
 
 
 def test_the_filter_names_are_importable_from_the_observer_module():
-    for module in (systems.kalman, systems.delayed_filter):
+    for module in (active_damping.systems.estimation.kalman, active_damping.systems.estimation.delayed_filter):
         for name in dir(module):
             value = getattr(module, name)
             if not name.startswith("_") and getattr(value, "__module__", None) == module.__name__:
-                assert getattr(systems.observer, name) is value, name
+                assert getattr(active_damping.systems.estimation.observer, name) is value, name
 
 
 # --- The LeafSystem -------------------------------------------------------------------------------

@@ -1,37 +1,76 @@
-"""The distribution carries what the code opens: the scenarios, the arm and the texture."""
+"""The distribution: one top-level package, ``active_damping``, that carries what the code opens
+(the scenarios, the arm and the texture) and works installed, away from the checkout."""
 
-import fnmatch
-import tomllib
+import os
+import subprocess
+import sys
+import zipfile
 from pathlib import Path
 
-from diagrams.arm import ArmConfig
-from diagrams.scenario import SCENARIO_DIRECTORY
-from systems.workpiece import DEFAULT_TEXTURE_PATH
+import pytest
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 
 
-def _packaged(path):
-    """True if pyproject.toml's packages and package data put ``path`` in the distribution."""
-    setuptools = tomllib.loads((REPOSITORY / "pyproject.toml").read_text())["tool"]["setuptools"]
-    relative = Path(path).resolve().relative_to(REPOSITORY)
-    package = ".".join(relative.parent.parts)
-    if package not in setuptools["packages"]:
-        return False
-    if relative.suffix == ".py":
-        return True
-    patterns = setuptools.get("package-data", {}).get(package, [])
-    return any(fnmatch.fnmatch(relative.name, pattern) for pattern in patterns)
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory):
+    out = tmp_path_factory.mktemp("wheel")
+    subprocess.run([sys.executable, "-m", "pip", "wheel", str(REPOSITORY), "--no-deps", "-q",
+                    "-w", str(out)], check=True, capture_output=True, timeout=300)
+    (path,) = out.glob("active_damping-*.whl")
+    return path
 
 
-def test_the_files_the_code_opens_are_in_the_distribution():
-    opened = [ArmConfig().model_path(), Path(DEFAULT_TEXTURE_PATH),
-              *sorted(SCENARIO_DIRECTORY.glob("*.yaml"))]
-    for path in opened:
-        assert Path(path).is_file(), path
-        assert _packaged(path), f"{path} is not installed by pyproject.toml"
+def test_the_wheel_installs_one_top_level_package(wheel):
+    names = zipfile.ZipFile(wheel).namelist()
+    top = {name.split("/")[0] for name in names if not name.split("/")[0].endswith(".dist-info")}
+    assert top == {"active_damping"}
+    for data in ("active_damping/models/arm.sdf", "active_damping/models/workpiece_texture.png",
+                 "active_damping/diagrams/scenarios/paper.yaml"):
+        assert data in names, data
+    shipped = {p.name for p in (REPOSITORY / "diagrams" / "scenarios").glob("*.yaml")}
+    packaged = {Path(n).name for n in names if n.startswith("active_damping/diagrams/scenarios/")
+                and n.endswith(".yaml")}
+    assert packaged == shipped
 
 
-def test_a_file_outside_the_packages_is_reported():
-    assert not _packaged(REPOSITORY / "README.md")
-    assert not _packaged(REPOSITORY / "benchmarks" / "paper_benchmark.py")
+_INSTALLED = """
+import importlib.util, sys
+from pathlib import Path
+import active_damping
+assert Path(active_damping.__file__).is_relative_to(sys.argv[1]), active_damping.__file__
+scenario = active_damping.load_scenario("paper_synthetic")
+from active_damping.diagrams.scenario.arm import ArmConfig
+from active_damping.systems.plant.workpiece import DEFAULT_TEXTURE_PATH
+for path in (ArmConfig().model_path(), Path(DEFAULT_TEXTURE_PATH)):
+    assert path.is_file() and path.is_relative_to(sys.argv[1]), path
+for name in ("systems", "diagrams", "models"):
+    assert importlib.util.find_spec(name) is None, name
+print("ok", scenario.name)
+"""
+
+
+def test_the_installed_package_works_away_from_the_checkout(wheel, tmp_path):
+    target = tmp_path / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target",
+                    str(target), str(wheel)], check=True, capture_output=True, timeout=300)
+    environment = dict(os.environ, PYTHONPATH=str(target))
+    done = subprocess.run([sys.executable, "-c", _INSTALLED, str(target)], cwd=tmp_path,
+                          env=environment, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "ok paper_synthetic"
+
+
+def test_importing_the_package_or_a_system_changes_nothing_in_the_process():
+    # The dependencies first (OpenCV's cv2 sets LD_LIBRARY_PATH for its own libraries when
+    # imported): what is measured is what the project's own modules add.
+    code = ("import os, json, numpy, scipy.linalg, cv2, matplotlib, pydrake.all; "
+            "before = dict(os.environ); import active_damping; "
+            "import active_damping.systems.control.controllers; "
+            "import active_damping.diagrams.builder.contact_transition; "
+            "print(json.dumps(sorted(set(os.environ.items()) ^ set(before.items()))))")
+    environment = {k: v for k, v in os.environ.items()
+                   if k not in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+    done = subprocess.run([sys.executable, "-c", code], cwd=REPOSITORY.parent, env=environment,
+                          capture_output=True, text=True, timeout=300, check=True)
+    assert done.stdout.strip() == "[]"

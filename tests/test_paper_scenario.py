@@ -6,12 +6,14 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from diagrams.cli import main
+from active_damping.diagrams.commands.cli import main
 from pydrake.systems.sensors import RgbdSensor
 
-from diagrams.contact_transition import build_diagram, simulate, tracking_prior
-from diagrams.scenario import ScenarioError, load_scenario
-from systems.background_camera import BackgroundColorCamera
+from active_damping.diagrams.builder.contact_transition import build_diagram, tracking_prior
+
+from active_damping.diagrams.running.simulation import simulate
+from active_damping.diagrams.scenario.schema import ScenarioError, load_scenario
+from active_damping.systems.sensing.background_camera import BackgroundColorCamera
 
 
 @pytest.fixture(scope="module")

@@ -6,8 +6,8 @@ seeds and values."""
 import numpy as np
 import pytest
 
-from diagrams.contact_transition import simulate
-from diagrams.scenario import load_scenario
+from active_damping.diagrams.running.simulation import simulate
+from active_damping.diagrams.scenario.schema import load_scenario
 
 OFF_NOMINAL = {"sensing.measurement": "synthetic", "criteria.peak_force": 45.0,
                "criteria.estimation_rms": 0.0005}

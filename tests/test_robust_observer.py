@@ -4,11 +4,11 @@ the gate with re-acquisition cannot lock the camera out, the NIS is logged."""
 import numpy as np
 import pytest
 
-from diagrams.contact_transition import simulate
-from diagrams.scenario import load_scenario
-from systems.adaptive_model import AdaptiveEnvironmentModel
-from systems.delayed_filter import DelayedKalmanFilter, ExtendedEnvironmentModel, Measurement
-from systems.kalman import chi_square_quantile
+from active_damping.diagrams.running.simulation import simulate
+from active_damping.diagrams.scenario.schema import load_scenario
+from active_damping.systems.estimation.adaptive_model import AdaptiveEnvironmentModel
+from active_damping.systems.estimation.delayed_filter import DelayedKalmanFilter, ExtendedEnvironmentModel, Measurement
+from active_damping.systems.estimation.kalman import chi_square_quantile
 from test_kalman import (CAMERA_COVARIANCE, DELAY_STEPS, NOMINAL_POSITION, PREDICTION_PERIOD,
                                PRIOR_COVARIANCE, camera_samples, simulate_truth)
 

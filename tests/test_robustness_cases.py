@@ -1,15 +1,10 @@
 """The robustness benchmark's model-error cases are taken off the scenario's own environment and
 contact, not off fixed numbers."""
 
-import sys
-from pathlib import Path
-
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-
-from diagrams.scenario import load_scenario  # noqa: E402
-from robustness_benchmark import cases  # noqa: E402
+from active_damping.diagrams.scenario.schema import load_scenario
+from benchmarks.robustness_benchmark import cases
 
 
 def test_the_cases_scale_the_scenarios_own_values():

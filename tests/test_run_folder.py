@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from diagrams import plots
-from diagrams.cli import main
-from diagrams.run_folder import MANIFEST, RunFolder
+from active_damping.diagrams.running import plots
+from active_damping.diagrams.commands.cli import main
+from active_damping.diagrams.running.run_folder import MANIFEST, RunFolder
 
 SHORT = ["--quiet", "--set", "simulation.duration=0.2"]
 
@@ -68,7 +68,7 @@ def test_sigterm_ends_a_run_with_one_line_and_the_earlier_outputs_intact(tmp_pat
     assert main(["run", "ideal", "--out", str(out), *SHORT]) == 0
     before = snapshot(out)
     process = subprocess.Popen(
-        [sys.executable, "-m", "diagrams.cli", "run", "ideal", "--out", str(out), "--quiet",
+        [sys.executable, "-m", "active_damping.diagrams.commands.cli", "run", "ideal", "--out", str(out), "--quiet",
          "--set", "simulation.duration=900"], cwd=Path(__file__).resolve().parents[1],
         stderr=subprocess.PIPE, text=True)
     time.sleep(4.0)   # the 900 s run is simulating

@@ -1,6 +1,6 @@
 import pytest
 
-from diagrams.scenario import SCENARIO_DIRECTORY, Scenario, ScenarioError, load_scenario
+from active_damping.diagrams.scenario.schema import SCENARIO_DIRECTORY, Scenario, ScenarioError, load_scenario
 
 
 @pytest.mark.parametrize("name", sorted(p.stem for p in SCENARIO_DIRECTORY.glob("*.yaml")))

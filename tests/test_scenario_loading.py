@@ -6,12 +6,12 @@ from dataclasses import dataclass
 
 import pytest
 
-from diagrams.contacts import CONTACT_MODELS, ContactModelConfig, LinearContactConfig
-from diagrams.controllers import HoverControllerConfig, SwitchedControllerConfig
-from diagrams.measurements import SyntheticMeasurementConfig
-from diagrams.scenario import ScenarioError, load_scenario, scenario_from_data
-from diagrams.scenario_yaml import dump_document
-from systems.contact import LinearContact
+from active_damping.diagrams.scenario.contacts import CONTACT_MODELS, ContactModelConfig, LinearContactConfig
+from active_damping.diagrams.scenario.controllers import HoverControllerConfig, SwitchedControllerConfig
+from active_damping.diagrams.scenario.measurements import SyntheticMeasurementConfig
+from active_damping.diagrams.scenario.schema import ScenarioError, load_scenario, scenario_from_data
+from active_damping.diagrams.scenario.documents import dump_document
+from active_damping.systems.plant.contact import LinearContact
 
 
 def test_a_variant_states_only_what_differs_from_its_base():
@@ -125,10 +125,10 @@ def test_a_registered_variant_is_usable_at_once():
 
 def test_the_system_defaults_are_the_scenario_defaults():
     """One source per parameter: a default config and a system made without arguments agree."""
-    from systems.backstepping import HoverLaw, HoverParameters, SwitchedDampingParameters
-    from systems.controller import SwitchedDampingController
-    from systems.damping import DampingFunction, DampingParameters
-    from systems.observer import MultiRateKalmanObserver, ObserverParameters
+    from active_damping.systems.control.backstepping import HoverLaw, HoverParameters, SwitchedDampingParameters
+    from active_damping.systems.control.controllers import SwitchedDampingController
+    from active_damping.systems.control.damping import DampingFunction, DampingParameters
+    from active_damping.systems.estimation.observer import MultiRateKalmanObserver, ObserverParameters
 
     h = DampingFunction(10000.0)
     assert dataclasses.asdict(h.parameters) == dataclasses.asdict(DampingParameters())

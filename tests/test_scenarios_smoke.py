@@ -3,8 +3,10 @@
 import numpy as np
 import pytest
 
-from diagrams.contact_transition import build_diagram, simulate
-from diagrams.scenario import SCENARIO_DIRECTORY, load_scenario
+from active_damping.diagrams.builder.contact_transition import build_diagram
+
+from active_damping.diagrams.running.simulation import simulate
+from active_damping.diagrams.scenario.schema import SCENARIO_DIRECTORY, load_scenario
 
 NAMES = sorted(p.stem for p in SCENARIO_DIRECTORY.glob("*.yaml"))
 

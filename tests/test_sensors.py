@@ -4,8 +4,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, Sine
 
-from systems.force_sensor import ForceSensor, ForceTare, IdealForceSensor, force_sensor_system
-from systems.position_sensor import (DelayedPositionSensor, SampledPositionSensor,
+from active_damping.systems.sensing.force_sensor import ForceSensor, ForceTare, IdealForceSensor, force_sensor_system
+from active_damping.systems.sensing.position_sensor import (DelayedPositionSensor, SampledPositionSensor,
                                      position_sensor_system)
 
 

@@ -1,4 +1,4 @@
-"""The safety supervisor (systems/supervisor.py): its laws, the logic alone (trips, causes, latching,
+"""The safety supervisor (systems/control/supervisor.py): its laws, the logic alone (trips, causes, latching,
 escalation, the health test), the diagram's switch (the controller's command exactly until a trip),
 and in a scenario: present everywhere, silent in the nominal runs, acting on a real fault."""
 
@@ -8,9 +8,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from diagrams.contact_transition import simulate
-from diagrams.scenario import ScenarioError, load_scenario
-from systems.supervisor import (FORCE_HOLD, NORMAL, RETREAT, ForceHoldLaw, RetreatLaw,
+from active_damping.diagrams.running.simulation import simulate
+from active_damping.diagrams.scenario.schema import ScenarioError, load_scenario
+from active_damping.systems.control.supervisor import (FORCE_HOLD, NORMAL, RETREAT, ForceHoldLaw, RetreatLaw,
                                 SafetySupervisor, SupervisorLogic, SupervisorParameters)
 
 PERIOD = 0.004

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from diagrams.cli import main
-from diagrams.sweep import finished_runs, plan_sweep
+from active_damping.diagrams.commands.cli import main
+from active_damping.diagrams.commands.sweep import finished_runs, plan_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 TIMES = ("wall_clock_time", "real_time_factor")
@@ -82,7 +82,7 @@ def test_a_killed_sweep_resumes_with_every_run_exactly_once(tmp_path):
                        seeds=2, duration=1.5)
     out = tmp_path / "out"
     process = subprocess.Popen(
-        [sys.executable, "-m", "diagrams.cli", "sweep", str(path), "--out", str(out),
+        [sys.executable, "-m", "active_damping.diagrams.commands.cli", "sweep", str(path), "--out", str(out),
          "--workers", "1", "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     results = out / "results.jsonl"
     deadline = time.time() + 120

@@ -4,10 +4,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from systems.contact import LinearContact, SmoothLinearContact
-from systems.controller import (BacksteppingLaw, HoverLaw, SwitchedDampingController,
+from active_damping.systems.plant.contact import LinearContact, SmoothLinearContact
+from active_damping.systems.control.controllers import (BacksteppingLaw, HoverLaw, SwitchedDampingController,
                                 SwitchedDampingLaw)
-from systems.damping import DampingFunction
+from active_damping.systems.control.damping import DampingFunction
 
 
 def exact_pair(two_sided=False):
@@ -122,9 +122,9 @@ def test_update_times_in_a_diagram():
 
 
 def test_a_contact_threshold_treats_small_forces_as_no_contact():
-    from systems.backstepping import SwitchedDampingLaw
-    from systems.contact import SmoothLinearContact
-    from systems.damping import DampingFunction
+    from active_damping.systems.control.backstepping import SwitchedDampingLaw
+    from active_damping.systems.plant.contact import SmoothLinearContact
+    from active_damping.systems.control.damping import DampingFunction
     contact = SmoothLinearContact(20000.0, 0.001)
     h = DampingFunction(20000.0)
     plain = SwitchedDampingLaw(10.0, 2000.0, 6.0, contact, h)

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from systems.tool import DoubleIntegratorTool
+from active_damping.systems.plant.tool import DoubleIntegratorTool
 
 
 def test_derivatives_and_output():

@@ -13,7 +13,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import ImageRgba8U
 
-from systems.vision import (
+from active_damping.systems.sensing.vision.tracker_system import (
     BoxEdgeTracker,
     EdgeTrackerSystem,
     TrackResult,

@@ -13,8 +13,8 @@ from pydrake.geometry import MeshcatVisualizer
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Sine
 
-from diagrams.arm import ArmConfig, add_arm, set_arm_initial_state
-from systems.visualization import ContactForceArrow
+from active_damping.diagrams.scenario.arm import ArmConfig, add_arm, set_arm_initial_state
+from active_damping.systems.visualization import ContactForceArrow
 
 NORMAL = np.array([0.0, 0.0, -1.0])
 ORIGIN = np.array([1.0, 0.0, 0.4])

@@ -1,4 +1,4 @@
-"""Tests of systems/workpiece.py (and of the texture in models/)."""
+"""Tests of systems/plant/workpiece.py (and of the texture in models/)."""
 
 import importlib.util
 import pathlib
@@ -9,7 +9,7 @@ import pytest
 from pydrake.geometry import Role, SceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
-from systems.workpiece import DEFAULT_TEXTURE_PATH, WorkpieceGeometry
+from active_damping.systems.plant.workpiece import DEFAULT_TEXTURE_PATH, WorkpieceGeometry
 
 MODELS = pathlib.Path(__file__).resolve().parent.parent / "models"
 

@@ -1,0 +1,1 @@
+"""The builder: a scenario in, a Drake Diagram with named ports out."""

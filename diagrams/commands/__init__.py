@@ -1,0 +1,1 @@
+"""The command line: ``active-damping run``, ``compare``, ``sweep`` and ``bench``."""

@@ -1,0 +1,171 @@
+"""The ``active-damping`` command line: ``active-damping run [SCENARIO] [--out DIR] [--meshcat]
+[--set key=value]...``. Bad input exits with status 2 and one line on stderr."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+
+from active_damping.diagrams.scenario.criteria import failures
+from active_damping.diagrams.running.results import write_atomically
+from active_damping.diagrams.running.run_folder import OutputFolderError, RunFolder
+from active_damping.diagrams.scenario.schema import ScenarioError, load_scenario
+from active_damping.diagrams.scenario.documents import parse_overrides
+from active_damping.diagrams.running.run import (
+    OUTPUT_NAMES, SimulationError, build, metrics_table, run_simulation, write_graph, write_plots,
+    write_scenario)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        self.exit(2, f"active-damping: {message}\n")
+
+
+def _parser():
+    parser = _Parser(prog="active-damping",
+                     description="Force/vision active damping of contact transitions (Drake).")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    run = commands.add_parser("run", help="simulate a scenario and write its figures and report")
+    run.add_argument("scenario", nargs="?", default="paper",
+                     help="a scenario name (paper, ideal, ...) or a YAML file (default: paper)")
+    run.add_argument("--out", default=None, help="output folder (default: out/<scenario>)")
+    run.add_argument("--meshcat", action="store_true",
+                     help="print the meshcat address, to watch the run live while it simulates")
+    run.add_argument("--set", dest="overrides", action="append", default=[],
+                     metavar="KEY=VALUE", help="override a scenario field, e.g. seed=3")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--check", action="store_true",
+                     help="exit 1 when a criterion of the scenario fails (one line each)")
+    compare = commands.add_parser("compare", help="the method and the baselines on one scenario")
+    compare.add_argument("scenario", nargs="?", default="paper",
+                         help="a scenario name or a YAML file (default: paper)")
+    compare.add_argument("--out", required=True, help="output folder")
+    compare.add_argument("--controllers", default=None,
+                         help="comma-separated controller types (default: switched, "
+                              "force_regulation, impedance, full_state)")
+    compare.add_argument("--set", dest="overrides", action="append", default=[],
+                         metavar="KEY=VALUE", help="override a scenario field for every run")
+    compare.add_argument("--quiet", action="store_true", help="print only the table")
+    bench = commands.add_parser("bench", help="where a run's time goes, by stage")
+    bench.add_argument("scenario", nargs="?", default="paper",
+                       help="a scenario name or a YAML file (default: paper)")
+    bench.add_argument("--repeat", type=int, default=2, help="plain runs (the fastest is kept)")
+    bench.add_argument("--set", dest="overrides", action="append", default=[],
+                       metavar="KEY=VALUE", help="override a scenario field")
+    sweep = commands.add_parser("sweep", help="run a sweep of scenario runs (local pool or Dask)")
+    sweep.add_argument("sweep", help="the sweep file (YAML: scenario, overrides, grid, seeds)")
+    sweep.add_argument("--out", required=True, help="output folder (results.jsonl, summary.md)")
+    where = sweep.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None,
+                       help="local worker processes (default: one per core)")
+    where.add_argument("--scheduler", default=None,
+                       help="a Dask scheduler's address (tcp://host:8786): run on that cluster")
+    sweep.add_argument("--resume", action="store_true",
+                       help="go on with the sweep in --out: skip the runs it holds")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    return parser
+
+
+def run(args) -> int:
+    from active_damping.diagrams.running import plots
+    from active_damping.diagrams.builder.contact_transition import vision_frame
+
+    scenario = load_scenario(args.scenario, parse_overrides(args.overrides))
+    folder = RunFolder(Path(args.out) if args.out else Path("out") / scenario.name, OUTPUT_NAMES)
+    out = folder.prepare()
+    try:
+        meshcat = _start_meshcat()
+        if args.meshcat and meshcat is not None:
+            print(f"meshcat: {meshcat.web_url()}")
+        built = build(scenario, meshcat=meshcat)
+        frames = {}
+        result = run_simulation(
+            scenario, built, progress=not args.quiet,
+            at_end=lambda b, context: frames.update(vision=vision_frame(b, context)))
+        result.save(out)
+        write_scenario(scenario, out / "scenario.yaml")
+        if frames.get("vision") is not None:
+            plots.save_image(frames["vision"], out / "vision.png")
+        if meshcat is not None:
+            html = meshcat.StaticHtml()
+            write_atomically(out / "recording.html", lambda p: Path(p).write_text(html))
+        else:
+            print("meshcat unavailable: no recording written", file=sys.stderr)
+        write_plots(result, scenario, out)
+        write_graph(built.diagram, out)
+        folder.commit()
+    finally:
+        folder.abandon()
+    metrics = result.metrics()
+    print(f"scenario {scenario.name}: {scenario.description}")
+    print(metrics_table({k: v for k, v in metrics.items() if k != "criteria"}))
+    print(f"outputs in {folder.path}/")
+    if args.meshcat and meshcat is not None and sys.stdin.isatty():
+        input(f"meshcat at {meshcat.web_url()} shows the recording; press Enter to quit ")
+    failed = failures(metrics)
+    for line in failed:
+        print(f"active-damping: {line}" if args.check else f"warning: {line}", file=sys.stderr)
+    return 1 if failed and args.check else 0
+
+
+def _start_meshcat():
+    """A headless Meshcat on a free localhost port, or None where it cannot start."""
+    import logging
+
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    # The address is printed by the CLI itself when asked for (--meshcat).
+    logging.getLogger("drake").setLevel(logging.WARNING)
+    try:
+        return Meshcat(MeshcatParams(host="localhost", port=0))
+    except Exception:  # e.g. DRAKE_ALLOW_NETWORK=none, or no free port
+        return None
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def main(argv=None) -> int:
+    # SIGTERM ends a run like Ctrl-C: one line, the earlier outputs left whole.
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        return _main(argv)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv) -> int:
+    try:
+        args = _parser().parse_args(argv)
+        if args.command == "run":
+            return run(args)
+        if args.command == "bench":
+            from active_damping.diagrams.commands.bench import bench_command
+            if args.repeat < 1:
+                raise ScenarioError(f"--repeat: must be at least 1, got {args.repeat}")
+            return bench_command(args)
+        if args.command == "compare":
+            from active_damping.diagrams.commands.compare import compare_command
+            return compare_command(args)
+        if args.command == "sweep":
+            from active_damping.diagrams.commands.sweep import sweep_command
+            if args.workers is not None and args.workers < 1:
+                raise ScenarioError(f"--workers: must be at least 1, got {args.workers}")
+            return sweep_command(args)
+    except (ScenarioError, SimulationError, OutputFolderError) as error:
+        print(f"active-damping: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:
+        print(f"active-damping: cannot write the outputs: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("active-damping: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

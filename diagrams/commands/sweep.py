@@ -1,0 +1,411 @@
+"""Sweeps: many independent runs of one scenario, on a local process pool or a Dask cluster.
+
+A sweep file (YAML) names a scenario and what varies::
+
+    scenario: paper_synthetic          # a name or a path, as for `run`
+    overrides:                         # applied to every run (dotted keys, as --set)
+      simulation.duration: 4.0
+    grid:                              # the Cartesian product of these
+      environment.masses: [[8.0], [10.0], [12.0]]
+      faults.frame_drop_rate: [0.0, 0.3]
+    seeds: 3                           # each grid point with seeds 0, 1, 2 (default 1)
+    random:                            # optional: points drawn uniformly in ranges
+      count: 20                        # ... this many, each with every seed
+      seed: 0                          # the draws' own seed
+      ranges:
+        environment.masses: [8.0, 12.0]   # a list-valued field gets a one-element list
+
+Each run is sent to a worker as plain data, the resolved scenario document (Drake objects do not
+pickle); the worker builds its own diagram and returns the metrics. The executor is a
+``concurrent.futures`` one either way: a local ``ProcessPoolExecutor`` (spawn start, workers
+recycled after a number of runs, because a Python system that declares ports is never freed in
+Drake 1.51) or a Dask ``Client``'s executor, so both go through the same code.
+
+Results stream to ``results.jsonl`` as runs finish, one JSON object a line: ``run``, ``overrides``,
+``seed``, ``status`` ("ok" or "failed"), ``error``, ``metrics``, ``passed``, ``wall_time``. A killed
+sweep loses nothing finished; ``resume`` skips the runs the file already holds.
+"""
+
+import concurrent.futures
+import dataclasses
+import hashlib
+import itertools
+import json
+import multiprocessing
+import os
+import threading
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from active_damping.diagrams.running.results import write_atomically
+from active_damping.diagrams.scenario.schema import Scenario, ScenarioError, scenario_document, scenario_from_data
+from active_damping.diagrams.scenario.documents import modern_name, parse_value, read_document, scenario_path
+
+RESULTS = "results.jsonl"
+SWEEP_COPY = "sweep.yaml"
+SWEEP_KEYS = ("scenario", "overrides", "grid", "seeds", "random")
+# Runs a local worker process does before it is replaced (Drake 1.51 keeps every Python system
+# alive: drake#22515).
+RUNS_PER_WORKER = 25
+
+
+@dataclass
+class RunSpec:
+    """One run of a sweep: its id, what it overrides, its seed, and the resolved scenario."""
+
+    run: str
+    overrides: dict
+    seed: int
+    document: dict = field(repr=False, default=None)
+
+
+@dataclass
+class SweepPlan:
+    scenario: str
+    overrides: dict
+    grid: dict
+    seeds: int
+    draws: list
+    runs: list
+
+
+def _list_valued(dotted):
+    """Whether the scenario field ``dotted`` holds a list (so a drawn number goes in a list)."""
+    node = Scenario()
+    for key in modern_name(dotted).split("."):
+        if not dataclasses.is_dataclass(node) or not hasattr(node, key):
+            return False
+        node = getattr(node, key)
+    return isinstance(node, list)
+
+
+def _run_id(overrides, seed):
+    text = json.dumps({"overrides": overrides, "seed": seed}, sort_keys=True)
+    return hashlib.sha1(text.encode()).hexdigest()[:12]
+
+
+def plan_sweep(path) -> SweepPlan:
+    """Reads a sweep file and resolves every run's scenario (errors name the field)."""
+    path = Path(path)
+    data = read_document(path)
+    unknown = sorted(set(data) - set(SWEEP_KEYS))
+    if unknown:
+        raise ScenarioError(f"{path.name}: {unknown[0]}: unknown sweep key (known: "
+                            f"{', '.join(SWEEP_KEYS)})")
+    if "scenario" not in data:
+        raise ScenarioError(f"{path.name}: scenario: missing (the scenario to sweep)")
+    overrides = {str(k): parse_value(v) for k, v in (data.get("overrides") or {}).items()}
+    grid = data.get("grid") or {}
+    if not isinstance(grid, dict) or not all(isinstance(v, list) and v for v in grid.values()):
+        raise ScenarioError(f"{path.name}: grid: each field needs a non-empty list of values")
+    seeds = data.get("seeds", 1)
+    if not isinstance(seeds, int) or isinstance(seeds, bool) or seeds < 1:
+        raise ScenarioError(f"{path.name}: seeds: must be a positive integer, got {seeds!r}")
+    draws = _draws(path, data.get("random"))
+    both = sorted(set(grid) & set(draws[0] if draws else {}))
+    if both:
+        raise ScenarioError(f"{path.name}: random.ranges.{both[0]}: also in grid; sweep a field "
+                            f"one way")
+    points = [dict(zip(grid, values)) for values in itertools.product(*grid.values())] or [{}]
+    if draws:
+        points = [{**point, **draw} for point in points for draw in draws]
+    base = data["scenario"]
+    # The scenario file (and its base chain) is read once; each run validates its own changes.
+    document = scenario_document(scenario_path(str(base), relative_to=path.parent))
+    runs = []
+    for point in points:
+        for seed in range(seeds):
+            changes = {**overrides, **point, "seed": seed}
+            try:
+                scenario = scenario_from_data(document, changes)
+            except ScenarioError as error:
+                raise ScenarioError(f"{path.name}: run {point} seed {seed}: {error}") from None
+            runs.append(RunSpec(_run_id(point, seed), point, seed, scenario.resolved_document()))
+    return SweepPlan(str(base), overrides, grid, seeds, draws, runs)
+
+
+def _draws(path, spec):
+    if not spec:
+        return []
+    if not isinstance(spec, dict) or set(spec) - {"count", "seed", "ranges"}:
+        raise ScenarioError(f"{path.name}: random: expected count, seed and ranges")
+    count, seed, ranges = spec.get("count"), spec.get("seed", 0), spec.get("ranges")
+    if not isinstance(count, int) or isinstance(count, bool) or count < 1:
+        raise ScenarioError(f"{path.name}: random.count: must be a positive integer")
+    if not isinstance(ranges, dict) or not ranges:
+        raise ScenarioError(f"{path.name}: random.ranges: expected the fields to draw, each "
+                            f"with [low, high]")
+    for name, bounds in ranges.items():
+        numbers = (isinstance(bounds, list) and len(bounds) == 2
+                   and all(isinstance(b, (int, float)) and not isinstance(b, bool)
+                           for b in bounds))
+        if not (numbers and bounds[0] < bounds[1]):
+            raise ScenarioError(f"{path.name}: random.ranges.{name}: expected [low, high]")
+    rng = np.random.default_rng(seed)
+    draws = []
+    for _ in range(count):
+        draw = {}
+        for name, (low, high) in ranges.items():
+            value = round(float(rng.uniform(low, high)), 9)
+            draw[name] = [value] if _list_valued(name) else value
+        draws.append(draw)
+    return draws
+
+
+def run_document(document) -> dict:
+    """Runs one resolved scenario document (in a worker process): the metrics, or the error."""
+    import warnings
+
+    from active_damping.diagrams.running.simulation import simulate
+    from active_damping.diagrams.running.results import plain
+    from active_damping.diagrams.scenario.schema import scenario_from_data
+
+    warnings.simplefilter("ignore", RuntimeWarning)
+    started = time.perf_counter()
+    try:
+        result = simulate(scenario_from_data(document))
+        metrics = result.metrics()
+        return {"status": "ok", "error": None, "metrics": plain(metrics, non_finite_as_none=True),
+                "passed": bool(metrics.get("passed", False)),
+                "wall_time": time.perf_counter() - started}
+    except Exception as error:  # a run that raises is a failed row; the sweep goes on
+        message = " ".join(str(error).split()) or type(error).__name__
+        return {"status": "failed", "error": f"{type(error).__name__}: {message}",
+                "metrics": None, "passed": False, "wall_time": time.perf_counter() - started,
+                "traceback": traceback.format_exc(limit=3)}
+
+
+def finished_runs(results_path: Path) -> dict:
+    """The rows of a results file by run id; a torn last line (a killed write) is left out."""
+    rows = {}
+    if not results_path.exists():
+        return rows
+    for line in results_path.read_text().splitlines():
+        try:
+            row = json.loads(line)
+        except ValueError:
+            continue
+        rows[row["run"]] = row
+    return rows
+
+
+def repair(results_path: Path, rows: dict):
+    """Rewrites the results file as ``rows`` (its :func:`finished_runs`) if it ends in a torn
+    line, so that rows appended after a killed sweep start on a line of their own."""
+    if not results_path.exists():
+        return
+    text = results_path.read_text()
+    if not text or text.endswith("\n"):
+        return
+    kept = "".join(json.dumps(row) + "\n" for row in rows.values())
+    write_atomically(results_path, lambda p: Path(p).write_text(kept))
+
+
+class RecyclingProcessPool(concurrent.futures.Executor):
+    """A local pool of spawned worker processes, replaced by a fresh one after every
+    ``workers * RUNS_PER_WORKER`` runs (Drake 1.51 never frees a Python system: a worker grows by
+    about 2 MB a run). ``ProcessPoolExecutor(max_tasks_per_child=...)`` would do this, but in
+    Python 3.11 it hangs once its first workers retire. Submissions are queued and fed to one pool
+    at a time by a dispatcher thread, so at most ``workers`` processes run."""
+
+    def __init__(self, workers):
+        # (The workers run one BLAS thread each: see systems/__init__.py.)
+        self.workers = workers
+        self._queue = []
+        self._lock = threading.Condition()
+        self._closing = False
+        self._pool = None
+        self._dispatcher = threading.Thread(target=self._dispatch, daemon=True,
+                                            name="sweep_dispatcher")
+        self._dispatcher.start()
+
+    def submit(self, fn, /, *args, **kwargs):
+        future = concurrent.futures.Future()
+        with self._lock:
+            if self._closing:
+                raise RuntimeError("cannot submit after shutdown")
+            self._queue.append((future, fn, args, kwargs))
+            self._lock.notify()
+        return future
+
+    def _dispatch(self):
+        while True:
+            with self._lock:
+                while not self._queue and not self._closing:
+                    self._lock.wait()
+                if not self._queue:
+                    return
+                batch = self._queue[:self.workers * RUNS_PER_WORKER]
+                del self._queue[:len(batch)]
+                self._pool = concurrent.futures.ProcessPoolExecutor(
+                    max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"))
+            inner = []
+            for future, fn, args, kwargs in batch:
+                if not future.set_running_or_notify_cancel():
+                    continue
+                task = self._pool.submit(fn, *args, **kwargs)
+                task.add_done_callback(lambda done, outer=future: _copy_outcome(done, outer))
+                inner.append(task)
+            concurrent.futures.wait(inner)
+            self._pool.shutdown(wait=True)
+
+    def processes(self):
+        pool = self._pool
+        return list((getattr(pool, "_processes", None) or {}).values()) if pool else []
+
+    def shutdown(self, wait=True, *, cancel_futures=False):
+        with self._lock:
+            self._closing = True
+            if cancel_futures:
+                for future, *_ in self._queue:
+                    future.cancel()
+                self._queue.clear()
+            self._lock.notify()
+        if cancel_futures and self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+        if wait:
+            self._dispatcher.join()
+
+
+def _copy_outcome(done, outer):
+    if outer.done():   # cancelled by a shutdown meanwhile
+        return
+    if done.cancelled():
+        outer.cancel()
+    elif done.exception() is not None:
+        outer.set_exception(done.exception())
+    else:
+        outer.set_result(done.result())
+
+
+def local_executor(workers):
+    return RecyclingProcessPool(workers)
+
+
+def execute(runs, executor, results_path: Path, progress=True):
+    """Submits every run, appends each row to ``results_path`` as it finishes; returns the rows."""
+    from tqdm import tqdm
+
+    rows = []
+    futures = {executor.submit(run_document, spec.document): spec for spec in runs}
+    bar = tqdm(total=len(futures), unit="run", disable=not progress, smoothing=0.1)
+    with open(results_path, "a") as stream:
+        for future in concurrent.futures.as_completed(futures):
+            spec = futures[future]
+            try:
+                outcome = future.result()
+            except Exception as error:  # the worker itself died
+                outcome = {"status": "failed", "error": f"{type(error).__name__}: {error}",
+                           "metrics": None, "passed": False, "wall_time": None}
+            outcome.pop("traceback", None)
+            row = {"run": spec.run, "overrides": spec.overrides, "seed": spec.seed, **outcome}
+            stream.write(json.dumps(row) + "\n")
+            stream.flush()
+            os.fsync(stream.fileno())
+            rows.append(row)
+            bar.update(1)
+    bar.close()
+    return rows
+
+
+def copy_sweep_file(source: Path, out: Path):
+    text = source.read_text()
+    target = out / SWEEP_COPY
+    if target.exists() and target.read_text() != text:
+        raise ScenarioError(f"--out {out}: holds the results of a different sweep file "
+                            f"({SWEEP_COPY} differs); choose another folder")
+    target.write_text(text)
+
+
+def sweep_axes(plan: SweepPlan) -> list:
+    axes = list(plan.grid)
+    for draw in plan.draws[:1]:
+        axes += [name for name in draw if name not in axes]
+    return axes
+
+
+def sweep_command(args) -> int:
+    """``active-damping sweep``: see the module docstring."""
+    from active_damping.diagrams.running.run_folder import RunFolder
+    from active_damping.diagrams.commands.sweep_report import report_names, write_report
+
+    source = Path(args.sweep)
+    if not source.is_file():
+        raise ScenarioError(f"sweep file {source}: not found")
+    plan = plan_sweep(source)
+    out = Path(args.out)
+    results = out / RESULTS
+    if results.exists() and not args.resume:
+        raise ScenarioError(f"--out {out}: holds the results of an earlier sweep; add --resume to "
+                            f"go on with it, or choose another folder")
+    axes = sweep_axes(plan)
+    folder = RunFolder(out, report_names(axes))
+    staging = folder.prepare()
+    try:
+        copy_sweep_file(source, out)
+        done = finished_runs(results)
+        repair(results, done)
+        pending = [spec for spec in plan.runs if spec.run not in done]
+        print(f"sweep of {plan.scenario}: {len(plan.runs)} runs, {len(plan.runs) - len(pending)} "
+              f"done already, {len(pending)} to run", flush=True)
+        started = time.perf_counter()
+        new_rows = []
+        if pending:
+            with _executor(args) as executor:
+                new_rows = execute(pending, executor, results, progress=not args.quiet)
+        wall_time = time.perf_counter() - started
+        ids = {spec.run for spec in plan.runs}
+        rows = [row for row in [*done.values(), *new_rows] if row["run"] in ids]
+        write_report(rows, plan, axes, staging, wall_time=wall_time)
+        folder.commit()
+    finally:
+        folder.abandon()
+    passed = sum(row["passed"] for row in rows)
+    failed = sum(row["status"] == "failed" for row in rows)
+    print(f"{len(rows)} runs: {passed} passed, {len(rows) - passed - failed} failed a criterion, "
+          f"{failed} raised; {wall_time:.1f} s; report in {out}/summary.md")
+    return 0
+
+
+class _executor:
+    """The local process pool (``--workers``) or a Dask cluster's executor (``--scheduler``)."""
+
+    def __init__(self, args):
+        self.args = args
+        self.client = None
+        self.executor = None
+
+    def __enter__(self):
+        if self.args.scheduler:
+            try:
+                from distributed import Client
+            except ImportError:
+                raise ScenarioError("--scheduler: the Dask 'distributed' package is not installed "
+                                    "(pip install distributed)") from None
+            try:
+                self.client = Client(self.args.scheduler, timeout="10s")
+            except OSError as error:
+                raise ScenarioError(f"--scheduler {self.args.scheduler}: cannot connect "
+                                    f"({error})") from None
+            self.executor = self.client.get_executor()
+        else:
+            workers = self.args.workers or os.cpu_count() or 1
+            self.executor = local_executor(workers)
+        return self.executor
+
+    def __exit__(self, kind, error, trace):
+        interrupted = kind is not None
+        if self.client is not None:
+            self.client.close()
+        else:
+            # The workers of an interrupted sweep are stopped, not waited for.
+            processes = self.executor.processes()
+            self.executor.shutdown(wait=not interrupted, cancel_futures=interrupted)
+            if interrupted:
+                for process in processes:
+                    process.terminate()
+        return False

@@ -1,0 +1,165 @@
+"""The logged outcome of one simulated contact transition."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from active_damping.diagrams.running import metrics as m
+from active_damping.diagrams.scenario.criteria import oscillation_energy
+
+SIGNALS = ("time", "z1", "z2", "z3", "z4", "contact_force", "measured_force", "z1_estimate",
+           "z2_estimate")
+
+
+def write_atomically(path, write):
+    """Calls ``write(temporary_path)`` and renames the result to ``path``: whole or not at all."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix,
+                                         dir=path.parent)
+    os.close(handle)
+    try:
+        write(temporary)
+        os.chmod(temporary, 0o644)
+        os.replace(temporary, path)
+    except BaseException:
+        if os.path.exists(temporary):
+            os.unlink(temporary)
+        raise
+
+
+def plain(value, non_finite_as_none=False):
+    """``value`` for JSON: numpy scalars as Python ones, through dicts, lists and tuples (tuples
+    become lists); with ``non_finite_as_none``, infinite and NaN floats as None (strict JSON)."""
+    if isinstance(value, dict):
+        return {k: plain(v, non_finite_as_none) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v, non_finite_as_none) for v in value]
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        value = value.item()
+    if non_finite_as_none and isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
+
+
+@dataclass
+class SimulationResult:
+    """Signals sampled every ``log_period``; z in m and m/s, forces in N, along contact_normal.
+
+    ``extra`` holds further named signals of the same length (``lyapunov``, V3 of Eq. 28, for the
+    full-state controller; ``q1``-``q3``, the joint angles in rad, for the arm); ``info`` holds figures of the run rather than of the transition
+    (wall-clock time, real-time factor, integrator steps), reported with the metrics.
+    ``z1_estimate`` and ``z2_estimate`` are what the controller used: the observer's estimate, or
+    the true state when the scenario has no observer (then ``estimation_rms`` is None).
+    """
+
+    time: np.ndarray
+    z1: np.ndarray
+    z2: np.ndarray
+    z3: np.ndarray
+    z4: np.ndarray
+    contact_force: np.ndarray
+    measured_force: np.ndarray
+    z1_estimate: np.ndarray
+    z2_estimate: np.ndarray
+    damping_start_time: float
+    stationary_force: float = 0.0
+    scenario_name: str = ""
+    has_observer: bool = True
+    extra: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+    # What the run monitor saw at every integrator step (active_damping.diagrams.running.monitor.ContactRecord).
+    contact: object = None
+    # The scenario's pass/fail limits (active_damping.diagrams.scenario.criteria.CriteriaConfig), if any.
+    criteria: object = None
+    # The true contact mass (kg) and its spring (N/m), for the oscillation's energy.
+    environment_mass: float = None
+    environment_stiffness: float = None
+    # The safety supervisor's trips: [{"time", "cause", "value"}] (None: no supervisor).
+    supervisor_trips: list = None
+
+    def metrics(self) -> dict:
+        """The figures of the transition. The peak force, the first contact and the losses of
+        contact come from the run monitor (every integrator step) when the run had one, so they
+        do not depend on the log's resolution; the rest from the log."""
+        t, f = self.time, self.contact_force
+        if self.contact is not None:
+            peak, peak_time = self.contact.peak_force, self.contact.peak_time
+            first, losses = self.contact.first_contact_time, self.contact.contact_losses
+        else:
+            peak, first, losses = m.peak_force(t, f), m.first_contact_time(t, f), m.contact_losses(t, f)
+            peak_time = float(t[np.argmax(f)]) if peak > 0 else None
+        settle = m.settling_time(t, self.z1)
+        result = {
+            "peak_force": peak,
+            "peak_force_time": peak_time,
+            "first_contact_time": first,
+            "contact_losses": losses,
+            "settling_time": settle,
+            "settling_after_contact": (None if settle is None or first is None
+                                       else max(0.0, settle - first)),
+            "residual_amplitude": m.residual_amplitude(t, self.z1, window=1.0),
+            "mean_final_force": m.stationary_force_error(t, f, 0.0, window=0.5),
+            "stationary_force_error": m.stationary_force_error(t, f, self.stationary_force, 0.5),
+            "estimation_rms": (m.estimation_rms(t, self.z1_estimate, self.z1, start=0.5)
+                               if self.has_observer else None),
+        }
+        if self.environment_mass is not None and np.isfinite(self.damping_start_time) \
+                and self.damping_start_time < t[-1]:
+            start, end = oscillation_energy(t, self.z1, self.z2, self.environment_mass,
+                                            self.environment_stiffness, self.damping_start_time)
+            result["oscillation_energy_at_start"] = start
+            result["oscillation_energy_at_end"] = end
+            result["energy_removed_fraction"] = 1.0 - end / start if start > 0 else None
+        if self.supervisor_trips is not None:
+            result["supervisor_trips"] = [dict(trip) for trip in self.supervisor_trips]
+        if self.contact is not None:
+            # Over every integrator step: how long the contact force spent above the
+            # supervisor's max_force (s).
+            result["time_above_max_force"] = self.contact.time_above_limit
+        record = self.contact
+        result["diverged"] = bool(record is not None and record.diverged)
+        if result["diverged"]:
+            result["diverged_signal"] = record.diverged_signal
+            result["diverged_time"] = record.diverged_time
+        desired = self.extra.get("desired_force")
+        if desired is not None:
+            result["peak_desired_force"] = float(np.max(desired))
+            # The damping law's desired force around the contact-force peak (+-0.1 s): where the
+            # paper sees it limited.
+            result["desired_force_near_peak"] = (
+                None if peak_time is None else
+                float(np.max(desired[np.abs(t - peak_time) <= 0.1], initial=0.0)))
+        if self.criteria is not None:
+            result["criteria"] = self.criteria.evaluate(result)
+            result["passed"] = (not result["diverged"]) and all(
+                check["passed"] is not False for check in result["criteria"].values())
+        result.update(self.info)
+        return result
+
+    def save(self, directory) -> dict:
+        """Writes ``log.csv`` (every signal), ``log.npz`` and ``metrics.json``; returns the paths."""
+        directory = Path(directory)
+        names = list(SIGNALS) + sorted(self.extra)
+        columns = np.column_stack([getattr(self, n) if n in SIGNALS else self.extra[n]
+                                   for n in names])
+        paths = {"log_csv": directory / "log.csv", "log_npz": directory / "log.npz",
+                 "metrics": directory / "metrics.json"}
+        write_atomically(paths["log_csv"], lambda p: np.savetxt(
+            p, columns, delimiter=",", header=",".join(names), comments="", fmt="%.9g"))
+        arrays = {n: (getattr(self, n) if n in SIGNALS else self.extra[n]) for n in names}
+
+        def write_npz(p):
+            with open(p, "wb") as stream:
+                np.savez_compressed(stream, damping_start_time=self.damping_start_time, **arrays)
+
+        write_atomically(paths["log_npz"], write_npz)
+        text = json.dumps({"scenario": self.scenario_name, **self.metrics()}, indent=2)
+        write_atomically(paths["metrics"], lambda p: Path(p).write_text(text + "\n"))
+        return paths

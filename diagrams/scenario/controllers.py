@@ -1,0 +1,208 @@
+"""Controller variants of a scenario (the ``controller`` block), by ``type``.
+
+Every controller has the same ports on the tool side (``tool_state`` in, ``tool_acceleration``
+out) and holds the tool with the hover law (:class:`active_damping.systems.control.backstepping.HoverParameters`) until
+its damping law starts. Its model of the environment is the scenario's ``model``; its damping
+function is built from ``damping`` and the model contact.
+
+To add a controller: write its LeafSystem in ``systems/``, then here one config dataclass derived
+from :class:`ControllerConfig` (its parameters with their defaults, ``validate`` and ``add_to``)
+registered with ``@CONTROLLERS.register("name")``.
+"""
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+from active_damping.diagrams.builder.signals import ControllerParts, Signals
+from active_damping.diagrams.scenario.variants import new_registry
+from active_damping.systems.control.backstepping import (FullStateParameters, HoverLaw, HoverParameters,
+                                  SwitchedDampingParameters)
+from active_damping.systems.control.controllers import (FullStateBacksteppingController, HoverController,
+                                SwitchedDampingController, SymbolicFullStateController)
+from active_damping.systems.control.damping import NoDamping, damping_function_for
+from active_damping.systems.control.impedance import ImpedanceController, ImpedanceParameters
+from active_damping.systems.parameters import ParameterError
+
+
+@dataclass
+class ControllerConfig(HoverParameters):
+    """A controller: the hover law's parameters, and how to add the controller to a diagram."""
+
+    def validate(self):
+        HoverParameters.validate(self)
+        return self
+
+    def add_to(self, builder, scenario, signals: Signals) -> ControllerParts:
+        raise NotImplementedError
+
+    def check_with(self, scenario):
+        """Checks what ties this controller to the rest of the scenario (its model, the damping
+        function); raises ParameterError with the full dotted name of the field."""
+
+    def hover_law(self):
+        return HoverLaw.from_parameters(self)
+
+
+CONTROLLERS = new_registry("controller", ControllerConfig)
+
+
+def _damping_for(scenario, model_contact, stationary_force):
+    try:
+        return damping_function_for(scenario.damping, model_contact, stationary_force)
+    except ParameterError as error:
+        raise error.within("damping") from None
+
+
+def _check_release(scenario, stationary_force):
+    """A two-sided damping function may release at most part of the stationary force, so that
+    contact is kept."""
+    d = scenario.damping
+    if d.two_sided:
+        release = d.max_force if d.release_force is None else d.release_force
+        if release >= stationary_force:
+            raise ParameterError("damping.release_force", (
+                f"must be below controller.stationary_force ({stationary_force:g}) with a "
+                f"two-sided damping function, got {release:g}"))
+
+
+@CONTROLLERS.register("switched")
+@dataclass
+class SwitchedControllerConfig(SwitchedDampingParameters, ControllerConfig):
+    """The switched force/vision damping law of Section IV-B (Eqs. 55-56), sampled every
+    ``control_period``, on the estimated environment state and the measured force."""
+
+    def validate(self):
+        ControllerConfig.validate(self)
+        SwitchedDampingParameters.validate(self)
+        return self
+
+    def check_with(self, scenario):
+        observer = scenario.sensing.observer
+        if self.use_estimated_parameters and not (scenario.sensing.estimate == "observer"
+                                                  and observer.estimate_parameters):
+            raise ParameterError("controller.use_estimated_parameters", (
+                "needs an observer that estimates them (sensing.estimate: observer, "
+                "sensing.observer.estimate_parameters: true)"))
+        if not self.stationary_force < scenario.damping.max_force:
+            raise ParameterError("controller.stationary_force", (
+                f"must be below damping.max_force ({scenario.damping.max_force:g}), got "
+                f"{self.stationary_force:g}"))
+        _check_release(scenario, self.stationary_force)
+        try:
+            self.make_system(scenario)
+        except ParameterError as error:
+            raise (error if error.field.startswith("damping.") else error.within("controller"))
+
+    def damping_function(self, scenario, model_contact):
+        """h of the law: the scenario's damping function for the model contact."""
+        return _damping_for(scenario, model_contact, self.stationary_force)
+
+    def make_system(self, scenario):
+        m = scenario.model
+        model_contact = scenario.model.contact.build()
+        damping_function = self.damping_function(scenario, model_contact)
+        return SwitchedDampingController(
+            m.mass, m.stiffness, m.damping, model_contact, damping_function, k3=self.k3,
+            k4=self.k4, p3=self.p3, stationary_force=self.stationary_force,
+            control_period=self.control_period, start_time=self.start_time,
+            hover=self.hover_law(), approach_speed=self.approach_speed,
+            estimated_parameters=self.use_estimated_parameters,
+            contact_threshold=self.contact_threshold)
+
+    def add_to(self, builder, scenario, signals):
+        controller = builder.AddNamedSystem("controller", self.make_system(scenario))
+        builder.Connect(signals.estimated_environment_state,
+                        controller.get_estimated_environment_state_input_port())
+        if self.use_estimated_parameters:
+            builder.Connect(signals.environment_parameters,
+                            controller.get_environment_parameters_input_port())
+        return _sampled_parts(builder, controller, self, signals)
+
+
+def _sampled_parts(builder, controller, config, signals):
+    """Connects a sampled law's force and tool inputs; its parts, with its desired force and
+    phase outputs."""
+    builder.Connect(signals.force_sample, controller.get_measured_force_input_port())
+    builder.Connect(signals.tool_state, controller.get_tool_state_input_port())
+    return ControllerParts(
+        controller, controller.get_tool_acceleration_output_port(), config.start_time,
+        config.stationary_force, desired_force=controller.get_desired_force_output_port(),
+        phase=controller.get_phase_output_port())
+
+
+@CONTROLLERS.register("full_state")
+@dataclass
+class FullStateControllerConfig(FullStateParameters, ControllerConfig):
+    """The full-state backstepping law of Section III-A (Eq. 30), continuous time, on the TRUE
+    environment state: the bound that perfect sensing gives."""
+
+    def validate(self):
+        ControllerConfig.validate(self)
+        FullStateParameters.validate(self)
+        return self
+
+    def add_to(self, builder, scenario, signals):
+        m = scenario.model
+        model_contact = scenario.model.contact.build()
+        damping_function = _damping_for(scenario, model_contact, 0.0)
+        python = FullStateBacksteppingController(
+            m.mass, m.stiffness, m.damping, model_contact, damping_function, k3=self.k3,
+            k4=self.k4, p3=self.p3, p4=self.p4, start_time=self.start_time,
+            hover=self.hover_law())
+        # The continuous law runs at every integrator stage: in C++ where it has a symbolic form.
+        controller = builder.AddNamedSystem(
+            "controller", SymbolicFullStateController.from_controller(python) or python)
+        # Section III-A assumes the full state is measured.
+        builder.Connect(signals.environment_state, controller.get_environment_state_input_port())
+        builder.Connect(signals.tool_state, controller.get_tool_state_input_port())
+        return ControllerParts(controller, controller.get_tool_acceleration_output_port(),
+                               self.start_time, 0.0, lyapunov=controller.lyapunov)
+
+
+@CONTROLLERS.register("hover")
+@dataclass
+class HoverControllerConfig(ControllerConfig):
+    """No damping law: the tool keeps hovering at ``hover_z3`` and the environment oscillates
+    on its own."""
+
+    def add_to(self, builder, scenario, signals):
+        controller = builder.AddNamedSystem("controller", HoverController(self.hover_law()))
+        builder.Connect(signals.tool_state, controller.get_tool_state_input_port())
+        return ControllerParts(controller, controller.get_tool_acceleration_output_port(),
+                               math.inf, 0.0)
+
+
+@CONTROLLERS.register("force_regulation")
+@dataclass
+class ForceRegulationControllerConfig(SwitchedControllerConfig):
+    """The switched law of Eqs. (55)-(56) with h = 0: the same approach and stationary force,
+    no active damping. The baseline of a force controller that ignores the environment's
+    dynamics."""
+
+    def damping_function(self, scenario, model_contact):
+        return NoDamping(scenario.damping.max_force)
+
+
+@CONTROLLERS.register("impedance")
+@dataclass
+class ImpedanceControllerConfig(ImpedanceParameters, ControllerConfig):
+    """A Cartesian impedance of the tool along the normal (:mod:`active_damping.systems.control.impedance`): a
+    spring-damper to a target inside the surface, set for the stationary force, as robot vendors'
+    impedance modes do. The defaults: 1000 N/m, a compliant vendor setting well below the
+    10000 N/m contact so that the impact is soft; 200 N s/m, the damping the method injects for
+    small speeds, so that both add the same damping once the tool moves with the box; 10 kg of
+    apparent mass, which makes the impedance critically damped (D = 2 sqrt(K M))."""
+
+    def validate(self):
+        ControllerConfig.validate(self)
+        ImpedanceParameters.validate(self)
+        return self
+
+    def add_to(self, builder, scenario, signals):
+        parameters = ImpedanceParameters(**{f.name: getattr(self, f.name)
+                                            for f in dataclasses.fields(ImpedanceParameters)})
+        controller = builder.AddNamedSystem("controller", ImpedanceController(
+            parameters, scenario.model.stiffness, scenario.model.contact.build(),
+            hover=self.hover_law()))
+        return _sampled_parts(builder, controller, self, signals)

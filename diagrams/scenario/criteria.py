@@ -1,0 +1,107 @@
+"""Pass/fail criteria of a run (the scenario's ``criteria`` block) and the energy figures.
+
+Each criterion is a limit on one metric; ``None`` leaves it unchecked. A metric that does not
+apply to the run (``estimation_rms`` without an observer) is not checked; one that applies but has
+no value (``settling_after_contact`` of a run that never settles) fails. A run that diverged fails
+whatever its figures.
+"""
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from active_damping.systems.parameters import require_non_negative
+
+UNITS = {"peak_force": "N", "contact_losses": "", "residual_amplitude": "m",
+         "stationary_force_error": "N", "estimation_rms": "m", "settling_after_contact": "s",
+         "supervisor_trips": ""}
+
+
+@dataclass
+class CriteriaConfig:
+    """Limits: the peak contact force (N: the paper's 35 N limit on the desired force plus 1 N
+    for the actual force's transient over it), the losses of contact after first contact, z1's
+    peak to peak over the last second (m), |mean force over the last 0.5 s - stationary force|
+    (N), the RMS of the z1 estimate from 0.5 s on (m), the time from first contact until z1 stays
+    within 1 mm of its final value (s), the safety supervisor's trips."""
+
+    peak_force: Optional[float] = 36.0
+    contact_losses: Optional[int] = 1
+    residual_amplitude: Optional[float] = 0.001
+    stationary_force_error: Optional[float] = 1.0
+    estimation_rms: Optional[float] = 0.0003
+    settling_after_contact: Optional[float] = None
+    supervisor_trips: Optional[int] = 0
+
+    def validate(self):
+        for name in UNITS:
+            value = getattr(self, name)
+            if value is not None:
+                require_non_negative(name, value)
+        return self
+
+    def evaluate(self, metrics: dict) -> dict:
+        """{name: {"limit", "value", "passed"}} for each checked criterion; ``passed`` is None
+        where the metric does not apply to the run."""
+        result = {}
+        for name in UNITS:
+            limit = getattr(self, name)
+            if limit is None:
+                continue
+            value = metrics.get(name)
+            if name == "supervisor_trips":
+                value = None if value is None else len(value)
+            if name in ("estimation_rms", "supervisor_trips") and value is None:
+                passed = None
+            elif value is None:
+                passed = False
+            elif name == "stationary_force_error":
+                passed = bool(abs(value) <= limit)
+            else:
+                passed = bool(value <= limit)
+            result[name] = {"limit": limit, "value": value, "passed": passed}
+        return result
+
+
+def failures(metrics: dict) -> list[str]:
+    """One line per failed criterion (and for a run that diverged)."""
+    lines = []
+    if metrics.get("diverged"):
+        lines.append(f"diverged: {metrics.get('diverged_signal')} left the sane envelope at "
+                     f"t = {metrics.get('diverged_time'):.3f} s")
+    for name, check in metrics.get("criteria", {}).items():
+        if check["passed"] is False and name == "supervisor_trips":
+            trips = "; ".join(_trip_text(trip) for trip in metrics.get("supervisor_trips", []))
+            lines.append(f"criterion supervisor_trips: {check['value']} trip(s) beyond the limit "
+                         f"{check['limit']:g} ({trips})")
+        elif check["passed"] is False:
+            unit = f" {UNITS[name]}" if UNITS[name] else ""
+            value = "none" if check["value"] is None else f"{check['value']:.4g}"
+            relation = "|value|" if name == "stationary_force_error" else "value"
+            lines.append(f"criterion {name}: {relation} {value}{unit} beyond the limit "
+                         f"{check['limit']:g}{unit}")
+    return lines
+
+
+_TRIP_VALUES = {"max_force": ("measured force", "N"), "max_force_in_safe_mode": ("measured force", "N"),
+                "innovation": ("fraction of recent frames far from the estimate", ""),
+                "max_speed": ("tool speed", "m/s"), "no_frames": ("newest fused frame", "s old")}
+
+
+def _trip_text(trip):
+    what, unit = _TRIP_VALUES.get(trip["cause"], ("value", ""))
+    return (f"{trip['cause']} at t = {trip['time']:.3f} s, {what} {trip['value']:.4g}"
+            + (f" {unit}" if unit else ""))
+
+
+def oscillation_energy(time, z1, z2, mass, stiffness, at, final_window=0.5):
+    """The environment's oscillation energy (J) about its final rest position at the time ``at``
+    and at the end: k (z1 - z1_rest)^2 / 2 + m z2^2 / 2 with z1_rest the mean of z1 over the last
+    ``final_window`` seconds."""
+    time, z1, z2 = (np.asarray(a) for a in (time, z1, z2))
+    rest = float(np.mean(z1[time >= time[-1] - final_window]))
+    energy = 0.5 * stiffness * (z1 - rest) ** 2 + 0.5 * mass * z2 ** 2
+    index = min(int(np.searchsorted(time, at)), time.size - 1)
+    end = float(np.mean(energy[time >= time[-1] - final_window]))
+    return float(energy[index]), end

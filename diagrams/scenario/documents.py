@@ -1,0 +1,376 @@
+"""Scenario documents: reading YAML, inheritance, overrides and the checks that name the field.
+
+A scenario file is a YAML mapping of the fields of :class:`active_damping.diagrams.scenario.schema.Scenario`. On top of
+what ``pydrake.common.yaml.yaml_load_typed`` does with it, this module
+
+- refuses duplicate keys (YAML's last-one-wins would hide a typo);
+- resolves ``base: NAME`` (a shipped scenario's name, or a path relative to the file): the file
+  states only what differs from its base, mappings merge field by field, lists and values replace;
+- applies ``--set dotted.field=value`` overrides as one more layer on top;
+- resolves typed variants: a part's block says ``type: name`` (or just ``name``) and may carry
+  only the fields of that type; changing the type keeps the fields both types have and drops the
+  others, so ``--set controller.type=impedance`` on the paper scenario works;
+- accepts the older spellings of a few fields (:data:`LEGACY_FIELDS`);
+- walks the result against the schema, so an unknown key, a wrong type or a non-finite number is
+  reported with its dotted path, and converts numbers YAML 1.1 reads as strings (``1e-6``).
+"""
+
+import dataclasses
+import math
+import typing
+from pathlib import Path
+
+import yaml
+from pydrake.common.yaml import yaml_load_data
+
+from active_damping.diagrams.scenario.variants import UnknownVariant, slot_registry
+
+SCENARIO_DIRECTORY = Path(__file__).resolve().parents[1] / "scenarios"
+
+# Older dotted names, still accepted in files and overrides: old -> new.
+LEGACY_FIELDS = {
+    "contact.model": "contact.type",
+    "model.contact.model": "model.contact.type",
+    "controller.kind": "controller.type",
+    "tool.robot": "tool.type",
+    "sensing.camera": "sensing.measurement.camera",
+    "sensing.tracking_offset": "sensing.measurement.tracking_offset",
+    "sensing.synthetic_noise_std": "sensing.measurement.noise_std",
+}
+# Older type names: (dotted field, old) -> new.
+LEGACY_TYPES = {("controller.type", "none"): "hover"}
+
+
+class ScenarioError(ValueError):
+    """An invalid scenario; the message names the offending field."""
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing a key given twice in one mapping."""
+
+
+def _construct_mapping(loader, node, deep=False):
+    loader.flatten_mapping(node)
+    seen = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key {key!r} (line {key_node.start_mark.line + 1})",
+                key_node.start_mark)
+        seen.add(key)
+    return loader.construct_mapping(node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def scenario_path(name_or_path, relative_to=None) -> Path:
+    """A bare name such as ``paper`` means ``diagrams/scenarios/paper.yaml``; a path is taken
+    relative to ``relative_to`` (a folder) when given and not absolute."""
+    candidate = Path(name_or_path)
+    if candidate.suffix in (".yaml", ".yml") or candidate.exists():
+        path = candidate if relative_to is None or candidate.is_absolute() else relative_to / candidate
+    else:
+        path = SCENARIO_DIRECTORY / f"{name_or_path}.yaml"
+    if not path.is_file():
+        known = ", ".join(sorted(p.stem for p in SCENARIO_DIRECTORY.glob("*.yaml")))
+        raise ScenarioError(f"scenario: no scenario named {str(name_or_path)!r} (known: {known})")
+    return path
+
+
+def read_document(path: Path) -> dict:
+    """One YAML file as a mapping; a clear error for invalid YAML, a duplicate key, or nothing."""
+    try:
+        with open(path) as stream:
+            data = yaml.load(stream, Loader=_UniqueKeyLoader)
+    except yaml.YAMLError as error:
+        message = " ".join(str(error).split())
+        raise ScenarioError(f"{path.name}: not valid YAML ({message})") from None
+    except OSError as error:
+        raise ScenarioError(f"{path}: cannot be read ({error.strerror})") from None
+    if data is None:
+        raise ScenarioError(f"{path.name}: the file is empty; state the scenario's fields, or "
+                            f"start from a shipped one with e.g. 'base: paper'")
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{path.name}: expected a mapping of fields at the top level")
+    return data
+
+
+# Schema walking.
+
+def _field_kind(schema, key):
+    """("variant", registry), ("group", dataclass), ("value", annotation) or None (unknown)."""
+    if not dataclasses.is_dataclass(schema):
+        return None
+    fields = {f.name: f for f in dataclasses.fields(schema)}
+    if key not in fields:
+        return None
+    registry = slot_registry(_owner(schema, key), key)
+    if registry is not None:
+        return "variant", registry
+    annotation = fields[key].type
+    if dataclasses.is_dataclass(annotation):
+        return "group", annotation
+    return "value", annotation
+
+
+def _owner(schema, key):
+    """The class in ``schema``'s MRO that declares the field ``key``."""
+    for cls in reversed(schema.__mro__):
+        if key in getattr(cls, "__annotations__", {}) and dataclasses.is_dataclass(cls):
+            return cls
+    return schema
+
+
+def _join(path, key):
+    return f"{path}.{key}" if path else str(key)
+
+
+# Legacy names and overrides.
+
+def _get_path(data, keys):
+    node = data
+    for key in keys:
+        if not isinstance(node, dict) or key not in node:
+            return None, False
+        node = node[key]
+    return node, True
+
+
+def _set_path(data, keys, value, dotted):
+    node = data
+    for key in keys[:-1]:
+        child = node.get(key)
+        if isinstance(child, str):  # a variant given by its type name alone
+            child = {"type": child}
+        elif child is None:
+            child = {}
+        if not isinstance(child, dict):
+            raise ScenarioError(f"{dotted}: {key} is not a group of fields")
+        node[key] = child
+        node = child
+    node[keys[-1]] = value
+
+
+def _pop_path(data, keys):
+    parent, _ = _get_path(data, keys[:-1])
+    return parent.pop(keys[-1])
+
+
+def modernize(data: dict, where: str) -> dict:
+    """The document with the :data:`LEGACY_FIELDS` moved to their present names."""
+    for old, new in LEGACY_FIELDS.items():
+        value, found = _get_path(data, old.split("."))
+        if not found:
+            continue
+        if _get_path(data, new.split("."))[1]:
+            raise ScenarioError(f"{where}: {old} and {new} are the same field; give one")
+        _pop_path(data, old.split("."))
+        _set_path(data, new.split("."), value, old)
+    return data
+
+
+def modern_name(dotted: str) -> str:
+    for old, new in LEGACY_FIELDS.items():
+        if dotted == old or dotted.startswith(old + "."):
+            return new + dotted[len(old):]
+    return dotted
+
+
+def parse_value(value):
+    """An override's value: YAML text (``[8.0]``, ``true``, ``null``, ``3``) is parsed, anything
+    else is taken as it is; numpy values become plain Python."""
+    if hasattr(value, "tolist"):   # numpy scalars and arrays
+        return value.tolist()
+    if isinstance(value, str):
+        try:
+            return _numbers(yaml_load_data(f"value: {value}")["value"])
+        except Exception:  # a string that is not YAML stays a string
+            return value
+    return value
+
+
+def override_document(overrides) -> dict:
+    """``{"dotted.field": value}`` as one nested document."""
+    document = {}
+    for dotted, value in (overrides or {}).items():
+        keys = modern_name(str(dotted)).split(".")
+        if not all(keys):
+            raise ScenarioError(f"{dotted}: not a dotted field name")
+        _set_path(document, keys, parse_value(value), dotted)
+    return document
+
+
+# Merging layers.
+
+def merge(base: dict, child: dict, schema, defaults, path="") -> dict:
+    """``child`` over ``base``: groups merge field by field, variants by type (see the module
+    docstring), everything else replaces."""
+    result = dict(base)
+    for key, value in child.items():
+        where = _join(path, key)
+        kind = _field_kind(schema, key)
+        if kind is None:
+            result[key] = value    # reported as unknown by the check
+            continue
+        if kind[0] == "variant":
+            result[key] = _merge_variant(result.get(key), value, kind[1],
+                                         getattr(defaults, key), where)
+        elif kind[0] == "group" and isinstance(value, dict):
+            old = result.get(key)
+            result[key] = merge(old if isinstance(old, dict) else {}, value, kind[1],
+                                getattr(defaults, key), where)
+        else:
+            result[key] = value
+    return result
+
+
+def _merge_variant(old, value, registry, default, where):
+    if isinstance(value, str):
+        value = {"type": value}
+    if not isinstance(value, dict):
+        raise ScenarioError(f"{where}: expected a {registry.kind} type name or a mapping of "
+                            f"fields, got {value!r}")
+    old = dict(old) if isinstance(old, dict) else {}
+    old_type = old.get("type", registry.name_of(default))
+    new_type = value.get("type", old_type)
+    new_type = LEGACY_TYPES.get((f"{where}.type", new_type), new_type)
+    try:
+        cls = registry.get(new_type)
+    except UnknownVariant as error:
+        raise ScenarioError(f"{where}.type: {error}") from None
+    if new_type != old_type:
+        known = {f.name for f in dataclasses.fields(cls)}
+        old = {k: v for k, v in old.items() if k in known}
+        default = cls()
+    elif type(default) is not cls:
+        default = cls()
+    merged = merge(old, {k: v for k, v in value.items() if k != "type"}, cls, default, where)
+    merged["type"] = new_type
+    return merged
+
+
+# The check, and the tagged document for yaml_load_typed.
+
+def check_and_tag(schema, data, defaults, path=""):
+    """Walks ``data`` against ``schema``: unknown keys, wrong types and non-finite numbers, with
+    dotted paths; numbers written as strings are converted. Returns a copy in which each variant's
+    ``type`` is Drake's ``_tag`` of its class."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{path or 'scenario'}: expected a mapping, got {data!r}")
+    result = {}
+    for key, value in data.items():
+        where = _join(path, key)
+        kind = _field_kind(schema, key)
+        if kind is None:
+            known = ", ".join(f.name for f in dataclasses.fields(schema))
+            raise ScenarioError(f"{where}: unknown field (known: {known})")
+        if kind[0] == "variant":
+            registry = kind[1]
+            if not isinstance(value, dict):
+                raise ScenarioError(f"{where}: expected a mapping, got {value!r}")
+            fields = dict(value)
+            try:
+                cls = registry.get(fields.pop("type", registry.name_of(getattr(defaults, key))))
+            except UnknownVariant as error:
+                raise ScenarioError(f"{where}.type: {error}") from None
+            tagged = check_and_tag(cls, fields, cls(), where)
+            tagged["_tag"] = "!" + cls.__name__
+            result[key] = tagged
+        elif kind[0] == "group":
+            result[key] = check_and_tag(kind[1], value, getattr(defaults, key), where)
+        else:
+            result[key] = _check_value(kind[1], value, where)
+    return result
+
+
+def _scalar_types(annotation):
+    if typing.get_origin(annotation) is typing.Union:
+        return tuple(a for a in typing.get_args(annotation) if a is not type(None))
+    return (annotation,)
+
+
+def _check_value(annotation, value, where):
+    if typing.get_origin(annotation) is list:
+        (item_type,) = typing.get_args(annotation)
+        if not isinstance(value, list):
+            raise ScenarioError(f"{where}: expected a list, got {value!r}")
+        return [_check_scalar(item_type, item, f"{where}[{index}]")
+                for index, item in enumerate(value)]
+    if value is None and type(None) in typing.get_args(annotation):
+        return None
+    (scalar_type,) = _scalar_types(annotation)
+    return _check_scalar(scalar_type, value, where)
+
+
+def _check_scalar(scalar_type, value, where):
+    """The value, checked against (and for numbers written as strings, converted to) its type."""
+    if scalar_type is float and isinstance(value, str):
+        try:
+            value = float(value)
+        except ValueError:
+            pass
+    if scalar_type is float:
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if ok and not math.isfinite(value):
+            raise ScenarioError(f"{where}: must be a finite number, got {value!r}")
+    elif scalar_type is int:
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif scalar_type is bool:
+        ok = isinstance(value, bool)
+    elif scalar_type is str:
+        ok = isinstance(value, str)
+    else:
+        ok = True
+    if not ok:
+        raise ScenarioError(f"{where}: expected {scalar_type.__name__}, got {value!r}")
+    return value
+
+
+def _numbers(value):
+    """YAML 1.1 reads 1e-6 as a string; numbers written that way are numbers all the same."""
+    if isinstance(value, list):
+        return [_numbers(item) for item in value]
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
+# Writing a resolved scenario back.
+
+def to_document(config) -> dict:
+    """Every field of a config tree as plain data, each variant with its ``type``: loading the
+    result gives the same tree."""
+    result = {}
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        registry = slot_registry(_owner(type(config), f.name), f.name)
+        if registry is not None:
+            result[f.name] = {"type": registry.name_of(value), **to_document(value)}
+        elif dataclasses.is_dataclass(value):
+            result[f.name] = to_document(value)
+        elif isinstance(value, (list, tuple)):
+            result[f.name] = list(value)
+        else:
+            result[f.name] = value
+    return result
+
+
+def dump_document(document: dict, header: str = "") -> str:
+    text = yaml.safe_dump(document, sort_keys=False, default_flow_style=None, width=100)
+    return header + text
+
+
+def parse_overrides(items):
+    """``--set KEY=VALUE`` items as a mapping of dotted fields to values (text, read as YAML later)."""
+    overrides = {}
+    for item in items:
+        key, separator, value = item.partition("=")
+        if not separator or not key.strip():
+            raise ScenarioError(f"--set {item!r}: expected KEY=VALUE")
+        overrides[key.strip()] = value.strip()
+    return overrides

@@ -1,0 +1,166 @@
+"""Position-measurement variants of a scenario (``sensing.measurement``), by ``type``: how the
+observer sees the workpiece centre. ``rendered`` renders camera frames of the scene and tracks the
+box's edges in them (Section IV-A); ``synthetic`` samples the true position with Gaussian noise,
+without rendering.
+
+Both give the observer the same four ports (``position_measurement``, ``measurement_covariance``,
+``measurement_valid`` and ``measurement_time``, the capture time). Each has a latency of its own
+(:meth:`PositionMeasurementConfig.own_latency`): what the true latency
+(``faults.camera_delay``, or the modelled ``sensing.observer.measurement_delay``) asks beyond it, the
+link to the observer adds (:func:`link_latency`). To add one: a config dataclass derived from
+:class:`PositionMeasurementConfig`, registered with ``@MEASUREMENTS.register("name")``.
+"""
+
+from dataclasses import dataclass, field
+
+from active_damping.diagrams.scenario.camera import CameraConfig, add_camera, make_tracker
+from active_damping.diagrams.builder.seeds import stream_seed
+from active_damping.diagrams.builder.signals import MeasurementParts
+from active_damping.diagrams.scenario.variants import new_registry
+from active_damping.systems.parameters import ParameterError, require_length, require_positive
+from active_damping.systems.sensing.position_sensor import position_sensor_system
+from active_damping.systems.sensing.vision.tracker_system import EdgeTrackerSystem
+
+PORT_NAMES = ("position_measurement", "measurement_covariance", "measurement_valid",
+              "measurement_time")
+
+
+@dataclass
+class PositionMeasurementConfig:
+    """A measurement of the workpiece centre for the observer."""
+
+    # Whether it renders the scene (the diagram then has a SceneGraph with the workpiece in it).
+    renders = False
+
+    def validate(self):
+        return self
+
+    def own_latency(self, scenario) -> float:
+        """The capture-to-observer latency this measurement gives by itself (s): the shortest
+        true latency it can stand for."""
+        raise NotImplementedError
+
+    def add_to(self, builder, scenario, signals, observer, scene_graph) -> MeasurementParts:
+        raise NotImplementedError
+
+
+MEASUREMENTS = new_registry("position measurement", PositionMeasurementConfig)
+
+
+def true_latency(scenario):
+    """Every frame's capture-to-observer latency (s): ``faults.camera_delay``, or the modelled
+    ``sensing.observer.measurement_delay``."""
+    return scenario.faults.true_latency(scenario.sensing.observer.measurement_delay)
+
+
+def link_latency(scenario):
+    """What the link between the measurement and the observer adds to the measurement's own
+    latency to make the true one (s)."""
+    return max(0.0, true_latency(scenario) - scenario.sensing.measurement.own_latency(scenario))
+
+
+def tracking_step(scenario):
+    """Which observer step of the camera period the edge tracker runs in: "first" for
+    ``tracking_offset`` in (0, prediction_period), "last" for (measurement_period -
+    prediction_period, measurement_period), None otherwise (refused by validation)."""
+    step = scenario.sensing.observer.prediction_period
+    period = scenario.sensing.measurement_period
+    offset = scenario.sensing.measurement.tracking_offset
+    if 0.0 < offset < step - 1e-9:
+        return "first"
+    if period - step + 1e-9 < offset < period:
+        return "last"
+    return None
+
+
+def tracking_prior(scenario, observer):
+    """The observer output the edge tracker starts from. The scenario puts the tracker inside the
+    first or the last observer step of a camera period (``tracking_offset`` in
+    (0, prediction_period) or (measurement_period - prediction_period, measurement_period)). In
+    the last step it reads ``capture_position_prediction``, the observer's estimate of the box
+    centre at exactly the capture instant; in the first, ``workpiece_position``, the prediction
+    for the end of the step that starts at the capture (one step after it)."""
+    if tracking_step(scenario) == "last":
+        return observer.get_capture_position_prediction_output_port()
+    return observer.get_workpiece_position_output_port()
+
+
+@MEASUREMENTS.register("rendered")
+@dataclass
+class RenderedMeasurementConfig(PositionMeasurementConfig):
+    """The camera (``camera``) renders the scene every period; the edge tracker
+    (:class:`active_damping.systems.sensing.vision.tracker_system.BoxEdgeTracker`) runs ``tracking_offset`` seconds after each capture,
+    from the observer's prediction of the box at the capture."""
+
+    renders = True
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    # The tracker runs this long after each capture (s), inside the first or the last observer
+    # step of the camera period (see tracking_prior). Late, the background camera renders while
+    # the simulation runs on.
+    tracking_offset: float = 0.038
+
+    def own_latency(self, scenario):
+        # The observer reads the tracker's result at its first update after the tracking: the
+        # next capture instant for a tracker in the last step, one step after it in the first.
+        if tracking_step(scenario) == "last":
+            return scenario.sensing.measurement_period
+        return scenario.sensing.observer.prediction_period
+
+    def validate(self):
+        try:
+            self.camera.validate()
+        except ParameterError as error:
+            raise error.within("camera") from None
+        if self.camera.offset != 0.0:
+            raise ParameterError("camera.offset", (
+                f"must be 0 (the tracker and the observer assume captures at multiples of the "
+                f"period), got {self.camera.offset}"))
+        require_positive("tracking_offset", self.tracking_offset)
+        return self
+
+    def add_to(self, builder, scenario, signals, observer, scene_graph):
+        period = scenario.sensing.measurement_period
+        faults = scenario.faults
+        camera_config = self.camera
+        camera = add_camera(builder, scene_graph, camera_config,
+                            seed=stream_seed(scenario.seed, "image_noise"))
+        tracker_pose = faults.tracker_camera_pose(camera_config.X_WC())
+        # Behind the background camera the tracking is deferred to the next capture's publish
+        # phase, where it runs while the worker renders that capture (the same measurements).
+        tracker = builder.AddNamedSystem("edge_tracker", EdgeTrackerSystem(
+            make_tracker(camera_config, box_size=scenario.environment.box_size, X_WC=tracker_pose),
+            period=period, offset=self.tracking_offset,
+            deferred=camera_config.rendering == "background", capture_offset=0.0))
+        builder.Connect(camera.get_color_image_output_port(),
+                        tracker.get_color_image_input_port())
+        builder.Connect(tracking_prior(scenario, observer),
+                        tracker.get_predicted_position_input_port())
+        return MeasurementParts({name: tracker.GetOutputPort(name) for name in PORT_NAMES},
+                                camera, tracker)
+
+
+@MEASUREMENTS.register("synthetic")
+@dataclass
+class SyntheticMeasurementConfig(PositionMeasurementConfig):
+    """The true workpiece centre sampled every period with Gaussian noise of per-axis standard
+    deviations ``noise_std`` (world frame, m): no rendering."""
+
+    noise_std: list[float] = field(default_factory=lambda: [0.0005, 0.0005, 0.0002])
+
+    def validate(self):
+        for index, value in enumerate(require_length("noise_std", self.noise_std, 3)):
+            require_positive(f"noise_std[{index}]", value)
+        return self
+
+    def own_latency(self, scenario):
+        # The sensor shows each sample after any latency up to a period; the link adds the rest.
+        return min(true_latency(scenario), scenario.sensing.measurement_period)
+
+    def add_to(self, builder, scenario, signals, observer, scene_graph):
+        sensor = builder.AddNamedSystem("position_sensor", position_sensor_system(
+            scenario.environment.nominal_position, scenario.contact_normal,
+            period=scenario.sensing.measurement_period, noise_std=self.noise_std,
+            seed=stream_seed(scenario.seed, "position_sensor"),
+            latency=self.own_latency(scenario), step=scenario.sensing.observer.prediction_period))
+        builder.Connect(signals.environment_state, sensor.get_environment_state_input_port())
+        return MeasurementParts({name: sensor.GetOutputPort(name) for name in PORT_NAMES})

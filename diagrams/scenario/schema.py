@@ -1,0 +1,418 @@
+"""Scenarios: everything that differs between runs, as a dataclass tree loaded from YAML.
+
+The tree embeds the systems' own parameter dataclasses (``damping`` is
+:class:`active_damping.systems.control.damping.DampingParameters`, ``sensing.observer`` extends
+:class:`active_damping.systems.estimation.observer.ObserverParameters`, ...), so each default and each check of a single
+parameter lives in one place, beside the system that uses it. The parts that come in kinds are
+typed variants chosen by ``type`` (:mod:`active_damping.diagrams.scenario.variants`): the contact models
+(:mod:`active_damping.diagrams.scenario.contacts`), the controller (:mod:`active_damping.diagrams.scenario.controllers`), the tool
+(:mod:`active_damping.diagrams.scenario.tools`) and the position measurement (:mod:`active_damping.diagrams.scenario.measurements`).
+
+:func:`load_scenario` reads a file (with ``base:`` inheritance and ``--set`` overrides, see
+:mod:`active_damping.diagrams.scenario.documents`), loads it with ``pydrake.common.yaml.yaml_load_typed`` and validates
+it: every part's own checks, then the rules that tie fields together (timings). Every error is a
+:class:`ScenarioError` with a one-line message naming the field.
+
+The simulated plant (``environment``, ``contact``) and what the controller and observer believe
+(``model``) are separate fields, so model errors are explicit.
+"""
+
+import copy
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pydrake.common.yaml import yaml_dump, yaml_load_typed
+from pydrake.systems.analysis import GetIntegrationSchemes
+
+from active_damping.diagrams.scenario.contacts import CONTACT_MODELS, ContactModelConfig, SmoothLinearContactConfig
+from active_damping.diagrams.scenario.controllers import CONTROLLERS, ControllerConfig
+from active_damping.diagrams.scenario.criteria import CriteriaConfig
+from active_damping.diagrams.scenario.faults import FaultsConfig
+from active_damping.diagrams.scenario.measurements import MEASUREMENTS, PositionMeasurementConfig, tracking_step
+from active_damping.diagrams.scenario.documents import (SCENARIO_DIRECTORY, ScenarioError, check_and_tag, merge,
+                                    modernize, override_document, read_document, scenario_path,
+                                    to_document)
+from active_damping.diagrams.scenario.tools import TOOLS, ToolConfig
+from active_damping.systems.control.damping import DampingParameters
+from active_damping.systems.sensing.force_sensor import ForceTareParameters
+from active_damping.systems.estimation.observer import ObserverParameters
+from active_damping.systems.control.supervisor import SupervisorParameters
+from active_damping.systems.parameters import ParameterError, require_length, require_non_negative, require_positive
+from active_damping.systems.plant.workpiece import DEFAULT_BOX_SIZE, DEFAULT_NOMINAL_POSITION
+
+__all__ = ["Scenario", "ScenarioError", "load_scenario", "scenario_from_data", "SCENARIO_DIRECTORY",
+           "scenario_path", "tracking_step"]
+
+
+@dataclass
+class EnvironmentConfig:
+    """The simulated environment: a chain of masses (kg), springs (N/m) and dampers (N s/m), the
+    contact acting on the first; the workpiece box on it."""
+
+    masses: list[float] = field(default_factory=lambda: [10.0])
+    stiffnesses: list[float] = field(default_factory=lambda: [2000.0])
+    dampings: list[float] = field(default_factory=lambda: [3.0])
+    # [z1, z2], or the whole chain state [x1, v1, x2, v2, ...].
+    initial_state: list[float] = field(default_factory=lambda: [0.02, 0.0])
+    # World position of the workpiece centre at rest (the box centre), m.
+    nominal_position: list[float] = field(default_factory=lambda: list(DEFAULT_NOMINAL_POSITION))
+    box_size: float = DEFAULT_BOX_SIZE
+
+    def validate(self):
+        n = len(self.masses)
+        if n == 0:
+            raise ParameterError("masses", "must not be empty")
+        for name in ("stiffnesses", "dampings"):
+            if len(getattr(self, name)) != n:
+                raise ParameterError(name, f"must have one entry per mass ({n}), got "
+                                     f"{len(getattr(self, name))}")
+        for i in range(n):
+            require_positive(f"masses[{i}]", self.masses[i])
+            require_positive(f"stiffnesses[{i}]", self.stiffnesses[i])
+            require_non_negative(f"dampings[{i}]", self.dampings[i])
+        if len(self.initial_state) not in (2, 2 * n):
+            lengths = "2" if n == 1 else f"2 or {2 * n}"
+            raise ParameterError("initial_state", f"must have {lengths} entries, got "
+                                 f"{len(self.initial_state)}")
+        require_length("nominal_position", self.nominal_position, 3)
+        require_positive("box_size", self.box_size)
+        return self
+
+
+@dataclass
+class ModelConfig:
+    """What the controller and the observer believe about the environment (kg, N/m, N s/m) and
+    the contact."""
+
+    mass: float = 10.0
+    stiffness: float = 2000.0
+    damping: float = 6.0
+    contact: ContactModelConfig = field(
+        default_factory=lambda: SmoothLinearContactConfig(stiffness=20000.0, transition=0.0005))
+
+    def validate(self):
+        require_positive("mass", self.mass)
+        require_positive("stiffness", self.stiffness)
+        require_non_negative("damping", self.damping)
+        return self
+
+
+@dataclass
+class ObserverConfig(ObserverParameters):
+    """The multi-rate Kalman observer (Section IV-A); its environment model is ``model``."""
+
+    # The observer's prior for the workpiece centre is the true nominal position plus this, m.
+    initial_position_error: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+    def validate(self):
+        ObserverParameters.validate(self)
+        require_length("initial_position_error", self.initial_position_error, 3)
+        return self
+
+
+ESTIMATES = ("truth", "observer")
+
+
+@dataclass
+class SensingConfig:
+    """How the controller learns the environment's state: ``estimate: truth`` (the simulated state
+    itself) or ``observer`` (the Kalman observer fed by the force sensor and the position
+    ``measurement``, every ``measurement_period`` seconds). The force sensor samples and holds
+    the contact force every ``force_period`` with Gaussian noise of ``force_noise`` N."""
+
+    estimate: str = "observer"
+    force_period: float = 0.004
+    force_noise: float = 0.0
+    measurement_period: float = 0.04
+    measurement: PositionMeasurementConfig = MEASUREMENTS.default("rendered")
+    observer: ObserverConfig = field(default_factory=ObserverConfig)
+    force_tare: ForceTareParameters = field(default_factory=ForceTareParameters)
+
+    def validate(self):
+        if self.estimate not in ESTIMATES:
+            raise ParameterError("estimate", f"must be one of {', '.join(ESTIMATES)}, got "
+                                 f"{self.estimate!r}")
+        require_positive("force_period", self.force_period)
+        require_non_negative("force_noise", self.force_noise)
+        require_positive("measurement_period", self.measurement_period)
+        return self
+
+
+@dataclass
+class SimulationConfig:
+    """How long and how finely to simulate: Drake's integrator ``integrator`` (a name of
+    ``pydrake.systems.analysis.GetIntegrationSchemes()``) at ``accuracy`` with steps of at most
+    ``max_step`` s; signals logged every ``log_period`` s. A run shorter than the controller's
+    start time needs ``approach_only: true``."""
+
+    duration: float = 6.0
+    log_period: float = 0.001
+    integrator: str = "runge_kutta3"
+    accuracy: float = 1.0e-6
+    max_step: float = 0.004
+    # A run that ends before the controller's damping law starts must say that it is meant.
+    approach_only: bool = False
+
+    def validate(self):
+        for name in ("duration", "log_period", "accuracy", "max_step"):
+            require_positive(name, getattr(self, name))
+        schemes = GetIntegrationSchemes()
+        if self.integrator not in schemes:
+            raise ParameterError("integrator", f"must be one of {', '.join(schemes)}, got "
+                                 f"{self.integrator!r}")
+        if self.log_period > self.duration:
+            raise ParameterError("log_period", f"must not exceed duration ({self.duration:g})")
+        return self
+
+
+@dataclass
+class Scenario:
+    name: str = "scenario"
+    description: str = ""
+    seed: int = 0
+    # Unit vector from the tool into the environment, world frame.
+    contact_normal: list[float] = field(default_factory=lambda: [0.0, 0.0, -1.0])
+    environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
+    contact: ContactModelConfig = CONTACT_MODELS.default("linear")
+    model: ModelConfig = field(default_factory=ModelConfig)
+    damping: DampingParameters = field(default_factory=DampingParameters)
+    controller: ControllerConfig = CONTROLLERS.default("switched")
+    tool: ToolConfig = TOOLS.default("ideal")
+    sensing: SensingConfig = field(default_factory=SensingConfig)
+    faults: FaultsConfig = field(default_factory=FaultsConfig)
+    supervisor: SupervisorParameters = field(default_factory=SupervisorParameters)
+    criteria: CriteriaConfig = field(default_factory=CriteriaConfig)
+    simulation: SimulationConfig = field(default_factory=SimulationConfig)
+
+    def resolved_document(self) -> dict:
+        """Every field as plain data (variants with their ``type``): what ``scenario.yaml`` of a
+        run holds, and loads back to this scenario."""
+        return to_document(self)
+
+
+CONTACT_MODELS.attach(Scenario, "contact")
+CONTACT_MODELS.attach(ModelConfig, "contact")
+CONTROLLERS.attach(Scenario, "controller")
+TOOLS.attach(Scenario, "tool")
+MEASUREMENTS.attach(SensingConfig, "measurement")
+
+
+def _resolved_layers(path: Path, seen=()) -> dict:
+    """The document of ``path`` with its ``base`` chain merged under it."""
+    if path.resolve() in seen:
+        chain = " -> ".join(p.name for p in seen + (path.resolve(),))
+        raise ScenarioError(f"{path.name}: base: the scenarios inherit in a circle ({chain})")
+    data = modernize(read_document(path), path.name)
+    base_name = data.pop("base", None)
+    if base_name is None:
+        return merge({}, data, Scenario, Scenario())
+    if not isinstance(base_name, str):
+        raise ScenarioError(f"{path.name}: base: expected a scenario name or path, got "
+                            f"{base_name!r}")
+    base = _resolved_layers(scenario_path(base_name, relative_to=path.parent),
+                            seen + (path.resolve(),))
+    base.pop("name", None)
+    base.pop("description", None)
+    return merge(base, data, Scenario, Scenario())
+
+
+def scenario_document(path: Path) -> dict:
+    """The document of the scenario file ``path`` with its ``base`` chain merged in and its name
+    (the file's stem unless it names itself): what :func:`scenario_from_data` takes."""
+    data = _resolved_layers(path)
+    data.setdefault("name", path.stem)
+    return data
+
+
+def load_scenario(name_or_path="paper", overrides=None) -> Scenario:
+    """Loads and validates a scenario; ``overrides`` maps dotted field names to values (values
+    given as text are read as YAML: ``"[8.0]"``, ``"true"``, ``"null"``)."""
+    return scenario_from_data(scenario_document(scenario_path(name_or_path)), overrides)
+
+
+def scenario_from_data(data, overrides=None, default_name="scenario") -> Scenario:
+    """A validated Scenario from a document (as a scenario file holds it) and overrides."""
+    # modernize moves old field names in place: it works on a copy, the caller's data is kept.
+    data = merge({}, modernize(copy.deepcopy(data), default_name), Scenario, Scenario())
+    data.setdefault("name", default_name)
+    data = merge(data, override_document(overrides), Scenario, Scenario())
+    tagged = check_and_tag(Scenario, data, Scenario())
+    try:
+        scenario = yaml_load_typed(schema=Scenario, data=yaml_dump(tagged), defaults=Scenario())
+    except (RuntimeError, ValueError, TypeError) as error:
+        raise ScenarioError(f"scenario: {error}") from None
+    validate(scenario)
+    return scenario
+
+
+def _validate_parts(config, path):
+    """Runs every part's own ``validate`` (depth first), naming the field of the first error."""
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        if dataclasses.is_dataclass(value):
+            _validate_parts(value, f"{path}.{f.name}" if path else f.name)
+    if path and hasattr(config, "validate"):
+        try:
+            config.validate()
+        except ParameterError as error:
+            raise ScenarioError(str(error.within(path))) from None
+
+
+def _is_multiple(value, period):
+    ratio = value / period
+    return abs(ratio - round(ratio)) < 1e-9 * max(1.0, ratio)
+
+
+def validate(s: Scenario) -> None:
+    """Checks values and their consistency; raises ScenarioError naming the field."""
+    if not s.name.replace("_", "").replace("-", "").isalnum():
+        raise ScenarioError(f"name: must be letters, digits, '_' or '-', got {s.name!r}")
+    if s.seed < 0:
+        raise ScenarioError(f"seed: must be non-negative, got {s.seed}")
+    if len(s.contact_normal) != 3:
+        raise ScenarioError("contact_normal: must have 3 entries")
+    norm = math.sqrt(sum(c * c for c in s.contact_normal))
+    if not abs(norm - 1.0) <= 1e-6:
+        raise ScenarioError(f"contact_normal: must be a unit vector, its norm is {norm:.6g}")
+    _validate_parts(s, "")
+    _validate_timings(s)
+    start = getattr(s.controller, "start_time", None)
+    if start is not None and not start < s.simulation.duration and not s.simulation.approach_only:
+        raise ScenarioError(
+            f"controller.start_time: the damping law would start at {start:g} s, after the end of "
+            f"the run (simulation.duration {s.simulation.duration:g} s); set "
+            f"simulation.approach_only: true for a run of the approach alone")
+    penetration = s.tool.initial_z3 - s.environment.initial_state[0]
+    if penetration >= 0 and not s.tool.start_in_contact:
+        raise ScenarioError(
+            f"tool.initial_z3: the tool would start {penetration * 1e3:.3g} mm inside the "
+            f"workpiece (z3 = {s.tool.initial_z3:g} m, z1 = {s.environment.initial_state[0]:g} m); "
+            f"start it outside, or set tool.start_in_contact: true")
+    tare = s.sensing.force_tare
+    if tare.enabled:
+        start = getattr(s.controller, "start_time", math.inf)
+        if s.tool.start_in_contact or not math.isfinite(start) or not tare.start < start:
+            raise ScenarioError(
+                f"sensing.force_tare.enabled: the tare needs free space before the damping law "
+                f"starts: a tool that starts outside the workpiece and a controller.start_time "
+                f"after sensing.force_tare.start ({tare.start:g} s), got "
+                f"{'a tool in contact' if s.tool.start_in_contact else f'start_time {start:g}'}")
+    stationary = getattr(s.controller, "stationary_force", 0.0)
+    if not s.supervisor.max_force > stationary:
+        raise ScenarioError(
+            f"supervisor.max_force: must be above the force the controller holds "
+            f"(controller.stationary_force {stationary:g} N), got {s.supervisor.max_force:g}")
+    # The controller's own consistency with the model and damping (e.g. the damping function's
+    # pieces, the stationary force below the limit) is checked by making its parts.
+    try:
+        s.controller.check_with(s)
+    except ParameterError as error:
+        raise ScenarioError(str(error)) from None
+
+
+def _validate_timings(s: Scenario):
+    """The rules that tie the sampling of the camera, observer, force sensor and controller."""
+    sensing = s.sensing
+    o = sensing.observer
+    measurement = sensing.measurement
+    if measurement.renders and not math.isclose(measurement.camera.period,
+                                                sensing.measurement_period):
+        raise ScenarioError(
+            f"sensing.measurement.camera.period: must equal sensing.measurement_period "
+            f"({sensing.measurement_period}), got {measurement.camera.period}")
+    if not _is_multiple(sensing.measurement_period, o.prediction_period):
+        raise ScenarioError(
+            f"sensing.measurement_period: must be a multiple of sensing.observer.prediction_period "
+            f"({o.prediction_period}), got {sensing.measurement_period}")
+    if measurement.renders and tracking_step(s) is None:
+        step, period = o.prediction_period, sensing.measurement_period
+        raise ScenarioError(
+            f"sensing.measurement.tracking_offset: must lie inside the first or the last "
+            f"observer step of the camera period, (0, {step:g}) or ({period - step:g}, "
+            f"{period:g}), got {measurement.tracking_offset}")
+    if (sensing.estimate == "observer" and measurement.renders and tracking_step(s) == "last"
+            and not math.isclose(o.measurement_delay, sensing.measurement_period)):
+        raise ScenarioError(
+            f"sensing.observer.measurement_delay: the edge tracker runs just before the next "
+            f"capture and searches from the estimate measurement_delay earlier, which must be its "
+            f"frame's capture: one sensing.measurement_period ({sensing.measurement_period}), got "
+            f"{o.measurement_delay}")
+    _validate_faults(s)
+    period = getattr(s.controller, "control_period", None)
+    if period is None:
+        return
+    if sensing.estimate == "observer" and not _is_multiple(period, o.prediction_period):
+        raise ScenarioError(
+            f"controller.control_period: must be a multiple of sensing.observer.prediction_period "
+            f"({o.prediction_period}), got {period}")
+    if not _is_multiple(sensing.measurement_period, period):
+        raise ScenarioError(
+            f"controller.control_period: must divide sensing.measurement_period "
+            f"({sensing.measurement_period}), got {period}")
+    if not _is_multiple(period, sensing.force_period):
+        raise ScenarioError(
+            f"controller.control_period: must be a multiple of sensing.force_period "
+            f"({sensing.force_period}), got {period}")
+
+
+def _validate_faults(s: Scenario):
+    """The faults that need a part of the scenario, and the delays the pipeline can give."""
+    f = s.faults
+    sensing = s.sensing
+    renders = sensing.estimate == "observer" and sensing.measurement.renders
+    if not f.calibrated and not renders:
+        raise ScenarioError("faults.calibration_translation: a camera calibration error needs a "
+                            "rendered measurement (sensing.measurement.type: rendered)")
+    if f.occlusion_window and not renders:
+        raise ScenarioError("faults.occlusion_window: an occluder needs a rendered measurement "
+                            "(sensing.measurement.type: rendered)")
+    if f.torque_limits and type(s.tool).type_name != "arm":
+        raise ScenarioError("faults.torque_limits: apply to the arm (tool.type: arm)")
+    if (f.measurement_faults or f.camera_delay is not None) and sensing.estimate != "observer":
+        raise ScenarioError("faults: frame faults and camera_delay need the observer "
+                            "(sensing.estimate: observer)")
+    if sensing.estimate != "observer":
+        return
+    observer = sensing.observer
+    step, period = observer.prediction_period, sensing.measurement_period
+    latency = f.true_latency(observer.measurement_delay)
+    where = "faults.camera_delay" if f.camera_delay is not None else \
+        "sensing.observer.measurement_delay"
+    own = sensing.measurement.own_latency(s)
+    if latency < max(own, step) - 1e-12:
+        reason = ("the edge tracker's result reaches the observer at the next capture" if renders
+                  and tracking_step(s) == "last" else "the observer reads a frame one step after "
+                  "it is shown at the earliest")
+        raise ScenarioError(f"{where}: the true capture-to-observer latency must be at least "
+                            f"{max(own, step):g} s ({reason}), got {latency:g}")
+    # The oldest a frame can be when the observer reads it: the true latency, the lateness and
+    # an early stamp, plus a wait for the observer's next update when they leave its step grid.
+    parts = {where: latency, "faults.late_frame_delay": f.lateness(period, step),
+             "faults.timestamp_offset": max(0.0, -f.timestamp_offset)}
+    age = sum(parts.values())
+    if f.latency_jitter or not all(_is_multiple(value, step) for value in parts.values() if value):
+        age += step
+    if f.timestamp_offset > latency + 1e-9:
+        raise ScenarioError(
+            f"faults.timestamp_offset: frames would be stamped after the observer reads them "
+            f"(the latency is {latency:g} s, the offset {f.timestamp_offset:g} s); at most "
+            f"{latency:g}")
+    history = observer.history_length()
+    if age > history + 1e-9:
+        culprit = max(parts, key=parts.get)
+        if culprit == "faults.late_frame_delay":
+            # The lateness is the largest of the late frames' delay, an overtaking's period
+            # and a step, plus the jitter: name the one that makes most of it.
+            late = (period if f.late_frame_delay is None else f.late_frame_delay) \
+                if f.late_frame_rate else 0.0
+            overtaken = period + step if f.out_of_order_rate else 0.0
+            culprit = max((("faults.late_frame_delay", late),
+                           ("faults.out_of_order_rate", overtaken),
+                           ("faults.latency_jitter", f.latency_jitter)), key=lambda x: x[1])[0]
+        raise ScenarioError(
+            f"{culprit}: frames would be up to {age:g} s old when the observer reads them "
+            f"(latency {latency:g} s, lateness {parts['faults.late_frame_delay']:g} s, early "
+            f"stamps {parts['faults.timestamp_offset']:g} s), beyond the observer's history of "
+            f"{history:g} s (sensing.observer.history)")

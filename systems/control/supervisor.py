@@ -1,0 +1,432 @@
+"""The safety supervisor: it sits between the controller and the tool, watches the measured contact
+force and the observer's health, and on a fault switches the command to a safe mode that needs
+neither the camera nor the environment's model.
+
+- :class:`SupervisorParameters`: the limits, the health test and the safe modes (a scenario's
+  ``supervisor`` block).
+- :class:`ForceHoldLaw`, :class:`RetreatLaw`: the safe modes' laws, plain Python.
+- :class:`SupervisorLogic`: the LeafSystem that decides, sampled on the force sensor's clock.
+- :class:`SafetySupervisor`: the Diagram to put between a controller and a tool: the logic, and
+  Drake's C++ PortSwitch that passes the controller's command on until a trip and the safe
+  mode's after, so that a run that never trips gets the controller's command exactly, and a
+  continuous-time law is not slowed by a Python call at every integrator stage.
+
+A trip latches, as a protective stop does: the safe mode holds until the end of the run, and each
+trip is recorded with its time and cause (:meth:`SupervisorLogic.trips`).
+"""
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import (Diagram, DiagramBuilder, EventStatus, InputPortIndex,
+                                       LeafSystem)
+from pydrake.systems.primitives import PortSwitch
+
+from active_damping.systems.estimation.delayed_filter import NIS_HISTORY
+from active_damping.systems.parameters import (ParameterError, require_non_negative, require_optional_positive,
+                                require_positive)
+
+# The modes, as the ``mode`` output gives them.
+NORMAL, FORCE_HOLD, RETREAT = 0.0, 1.0, 2.0
+SAFE_MODES = {"force_hold": FORCE_HOLD, "retreat": RETREAT}
+# The causes of a trip, by code.
+CAUSES = {1: "max_force", 2: "innovation", 3: "no_frames", 4: "max_force_in_safe_mode",
+          5: "max_speed"}
+_CODES = {name: code for code, name in CAUSES.items()}
+# The trips the logic remembers: the first one and an escalation; where they start in its memory.
+_TRIPS = 2
+_FIRST_TRIP = 3
+
+
+@dataclass
+class SupervisorParameters:
+    """The supervisor's limits, its estimator-health test and its safe modes.
+
+    ``max_force`` (N): a measured contact force above it trips the supervisor; so does a tool
+    speed along the normal above ``max_speed`` (m/s; None: no limit). ``safe_mode``: what
+    a trip switches to, ``force_hold`` (hold ``hold_force`` on the force sensor alone) or
+    ``retreat`` (leave the surface by ``retreat_distance`` at ``retreat_speed`` at most, yielding
+    at ``yield_speed`` to any contact on the way). The estimator's health, checked from the
+    damping law's start (nothing uses the estimate before): at least ``nis_fraction`` of the last
+    ``nis_window`` frames with a normalised innovation squared above ``nis_threshold`` (the recent
+    frames far from the estimate; None: no test), or no frame fused for ``max_frame_age`` s
+    (None: no test). In force hold the tool moves at ``hold_gain`` (m/s per N) times the force
+    error, closing in at ``hold_speed`` (m/s) and yielding at ``yield_speed`` at most (at once
+    above ``max_force``), through a velocity loop of ``velocity_gain`` (1/s); a force above
+    ``max_force`` for longer than ``escalate_after`` s in force hold, or above it again once it
+    had fallen below, escalates to the retreat.
+    """
+
+    # 60 N: a third above the 45 N that a run off its nominal model may peak at and still meet
+    # its criteria, so a run that meets them never trips on force, and well under the quasi-static
+    # contact forces ISO/TS 15066 allows on the hands and arms (140 N and more).
+    max_force: float = 60.0
+    # 0.75 m/s along the normal: 1.7 times the fastest nominal run (the paper as written, 0.44 m/s,
+    # the tool following the box's 0.28 m/s swing); a tool that fast is chasing an estimate
+    # that has lost the box, and its impact would be several hundred newtons.
+    max_speed: Optional[float] = 0.75
+    safe_mode: str = "force_hold"
+    nis_window: Optional[int] = 16
+    # An innovation of ten standard deviations: the estimate far from a frame, by far more than it
+    # believes (a 20 mm outlier against a 0.2 mm tracker is 10^4). Not the 0.999 gate (16.27): the
+    # rendered runs' filter is over-confident in contact, some frames at NIS 17-80 while its error
+    # stays under 0.2 mm, and a supervisor must not stop a task that works.
+    nis_threshold: float = 100.0
+    # A lost estimate is far from every frame; one that rejects outliers is far from some: with
+    # 30 % outliers, 13 or more of 16 frames beyond the threshold has a chance of about 1e-5.
+    nis_fraction: float = 0.8
+    max_frame_age: Optional[float] = 0.5
+    # None: the controller's stationary force.
+    hold_force: Optional[float] = None
+    # 0.002 m/s per N against a 10 kN/m contact: a force loop of 20 1/s under the 100 1/s
+    # velocity loop (damping ratio 1.1), both slow beside the 4 ms sampling (100 1/s * 4 ms = 0.4).
+    hold_gain: float = 0.002
+    # Closing in at 50 mm/s at most (an impact of about 0.05 m/s * sqrt(10 kN/m * 10 kg) = 16 N);
+    # yielding to a force above the hold force at up to 1 m/s, faster than the box moves even
+    # after a law has pumped it to a 60 mm swing (0.85 m/s at 14 rad/s).
+    hold_speed: float = 0.05
+    yield_speed: float = 1.0
+    velocity_gain: float = 100.0
+    retreat_speed: float = 0.05
+    retreat_distance: float = 0.05
+    escalate_after: float = 0.05
+
+    def validate(self):
+        require_positive("max_force", self.max_force)
+        require_optional_positive("max_speed", self.max_speed)
+        if self.safe_mode not in SAFE_MODES:
+            raise ParameterError("safe_mode", f"must be one of {', '.join(SAFE_MODES)}, got "
+                                 f"{self.safe_mode!r}")
+        if self.nis_window is not None and not (
+                isinstance(self.nis_window, int) and 1 <= self.nis_window <= NIS_HISTORY):
+            raise ParameterError("nis_window", f"must be an integer from 1 to {NIS_HISTORY} or "
+                                 f"None, got {self.nis_window}")
+        require_positive("nis_threshold", self.nis_threshold)
+        if not 0.0 < self.nis_fraction <= 1.0:
+            raise ParameterError("nis_fraction", f"must be in (0, 1], got {self.nis_fraction:g}")
+        require_optional_positive("max_frame_age", self.max_frame_age)
+        if self.hold_force is not None:
+            require_non_negative("hold_force", self.hold_force)
+            if not self.hold_force < self.max_force:
+                raise ParameterError("hold_force", f"must be below max_force "
+                                     f"({self.max_force:g}), got {self.hold_force:g}")
+        for name in ("hold_gain", "hold_speed", "yield_speed", "velocity_gain", "retreat_speed",
+                     "retreat_distance", "escalate_after"):
+            require_positive(name, getattr(self, name))
+        return self
+
+
+class ForceHoldLaw:
+    """Holds the contact force at ``force`` (N) on the force sensor alone: the tool's speed along
+    the normal follows ``gain * (force - f_m)`` (m/s per N), closing in at ``speed`` (m/s) and
+    yielding at ``yield_speed`` at most, through a velocity loop u = ``velocity_gain`` (v_d - z4);
+    above ``limit`` (N) it yields at ``yield_speed`` outright, faster than the workpiece can
+    follow. Out of contact (no force) it closes in at ``speed``; a push on the workpiece makes it
+    yield."""
+
+    def __init__(self, force, gain, speed, velocity_gain, yield_speed=None, limit=np.inf):
+        self.force = require_non_negative("hold_force", force)
+        self.gain = require_positive("hold_gain", gain)
+        self.speed = require_positive("hold_speed", speed)
+        self.yield_speed = require_positive("yield_speed",
+                                            speed if yield_speed is None else yield_speed)
+        self.velocity_gain = require_positive("velocity_gain", velocity_gain)
+        self.limit = float(limit)
+
+    def velocity(self, measured_force):
+        force = float(measured_force)
+        if force <= 0.0:
+            return self.speed if self.force > 0.0 else 0.0
+        if not force <= self.limit:          # above it, or not a number
+            return -self.yield_speed
+        return float(np.clip(self.gain * (self.force - force), -self.yield_speed, self.speed))
+
+    def control(self, z4, measured_force):
+        return self.velocity_gain * (self.velocity(measured_force) - z4)
+
+
+class RetreatLaw:
+    """Backs the tool away from the surface to ``target`` (a z3, m) at ``speed`` (m/s) at most and
+    holds it there: v_d = clip(velocity_gain / 4 (target - z3), -speed, speed) and u =
+    ``velocity_gain`` (v_d - z4) (critically damped about the target). Touched on the way or
+    there (a measured force above zero), it yields at ``yield_speed``: a box still swinging
+    cannot press on it."""
+
+    def __init__(self, speed, velocity_gain, yield_speed=None):
+        self.speed = require_positive("retreat_speed", speed)
+        self.velocity_gain = require_positive("velocity_gain", velocity_gain)
+        self.yield_speed = require_positive("yield_speed",
+                                            speed if yield_speed is None else yield_speed)
+
+    def velocity(self, z3, target, measured_force=0.0):
+        if not measured_force <= 0.0:        # touched, or a reading that is not a number
+            return -self.yield_speed
+        return float(np.clip(0.25 * self.velocity_gain * (target - z3), -self.speed, self.speed))
+
+    def control(self, z3, z4, target, measured_force=0.0):
+        return self.velocity_gain * (self.velocity(z3, target, measured_force) - z4)
+
+
+class SupervisorLogic(LeafSystem):
+    """Decides when the command must leave the controller, and what it becomes.
+
+    .. pydrake_system::
+
+        name: SupervisorLogic
+        input_ports:
+        - measured_force
+        - tool_state
+        - recent_nis
+        - last_fusion_time
+        output_ports:
+        - safe_command
+        - mode
+        - port_selector
+
+    A periodic update every ``period`` (the force sensor's) reads ``measured_force`` (the sample
+    of that instant) and ``tool_state``; one every ``health_period`` (the
+    camera's), from ``start_time`` on, reads the observer's ``recent_nis`` (newest first,
+    NaN-padded) and ``last_fusion_time`` (the capture time of its newest fused frame, NaN before
+    the first). The health ports exist only with ``health=True``. A trip (the force above
+    ``max_force``; the tool's speed above ``max_speed``; ``nis_fraction`` of the last ``nis_window`` NIS above ``nis_threshold``; no
+    frame fused for ``max_frame_age``) switches ``port_selector`` from ``switch_ports[0]`` to
+    ``switch_ports[1]`` (the InputPortIndex of a PortSwitch's command and safe-command ports)
+    and sets ``safe_command`` to the safe mode's law, computed from then on at every update;
+    ``mode`` is 0 (normal), 1 (force hold) or 2 (retreat). In force hold, a force above
+    ``max_force`` for ``escalate_after`` escalates to the retreat. ``safe_command`` and ``mode``
+    are the state itself (evaluated in C++); ``port_selector`` follows from the mode.
+    """
+
+    def __init__(self, parameters: SupervisorParameters, period, start_time=0.0, hold_force=0.0,
+                 health=False, health_period=0.04, switch_ports=(0, 1)):
+        super().__init__()
+        self.parameters = p = parameters.validate()
+        self.period = require_positive("period", period)
+        self.start_time = float(start_time)
+        self.hold = ForceHoldLaw(p.hold_force if p.hold_force is not None else hold_force,
+                                 p.hold_gain, p.hold_speed, p.velocity_gain, p.yield_speed,
+                                 limit=p.max_force)
+        self.retreat = RetreatLaw(p.retreat_speed, p.velocity_gain, p.yield_speed)
+        self._command_port, self._safe_port = (InputPortIndex(int(i)) for i in switch_ports)
+        self._force = self.DeclareVectorInputPort("measured_force", 1)
+        self._tool_state = self.DeclareVectorInputPort("tool_state", 2)
+        self._safe = self.DeclareDiscreteState([0.0])
+        self._mode = self.DeclareDiscreteState([NORMAL])
+        # [retreat target z3, time above max_force in force hold, 1 once the force has fallen
+        # below max_force in force hold, trips (time, cause, value)...]
+        self._memory = self.DeclareDiscreteState(np.concatenate([[np.nan, 0.0, 0.0],
+                                                                 np.full(3 * _TRIPS, np.nan)]))
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._watch_force)
+        self._health = bool(health) and (p.nis_window is not None or p.max_frame_age is not None)
+        if health:
+            self._recent_nis = self.DeclareVectorInputPort("recent_nis", NIS_HISTORY)
+            self._last_fusion_time = self.DeclareVectorInputPort("last_fusion_time", 1)
+        if self._health:
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                require_positive("health_period", health_period), 0.0, self._watch_health)
+        self._outputs = [self.DeclareStateOutputPort(name, index) for name, index in (
+            ("safe_command", self._safe), ("mode", self._mode))]
+        # The selector from the mode (a PortSwitch reads an InputPortIndex, which a vector cannot
+        # hold; abstract state would need unrestricted updates, which invalidate the whole
+        # diagram's caches at every update).
+        self._outputs.append(self.DeclareAbstractOutputPort(
+            "port_selector", lambda: AbstractValue.Make(self._command_port),
+            lambda context, output: output.set_value(
+                self._command_port if context.get_discrete_state(self._mode).GetAtIndex(0)
+                == NORMAL else self._safe_port),
+            prerequisites_of_calc={self.xd_ticket()}))
+
+    def get_measured_force_input_port(self):
+        return self._force
+
+    def get_tool_state_input_port(self):
+        return self._tool_state
+
+    def get_recent_nis_input_port(self):
+        return self._recent_nis
+
+    def get_last_fusion_time_input_port(self):
+        return self._last_fusion_time
+
+    def get_safe_command_output_port(self):
+        return self._outputs[0]
+
+    def get_mode_output_port(self):
+        return self._outputs[1]
+
+    def get_port_selector_output_port(self):
+        return self._outputs[2]
+
+    def mode(self, context):
+        return context.get_discrete_state(self._mode).GetAtIndex(0)
+
+    def trips(self, context):
+        """The trips so far: [{"time", "cause", "value"}] (value: the force in N, the fraction of
+        recent frames far from the estimate, or the age of the newest fused frame in s)."""
+        memory = context.get_discrete_state(self._memory).get_value()
+        out = []
+        for index in range(_TRIPS):
+            time, code, value = memory[_FIRST_TRIP + 3 * index:_FIRST_TRIP + 3 + 3 * index]
+            if np.isfinite(time):
+                out.append({"time": float(time), "cause": CAUSES[int(code)],
+                            "value": float(value)})
+        return out
+
+    def health_failure(self, time, recent_nis, last_fusion_time):
+        """(cause, value) of the health test failing at ``time``, or None."""
+        p = self.parameters
+        if p.nis_window is not None:
+            window = recent_nis[:p.nis_window].tolist()
+            # NaN: fewer frames than the window so far; no verdict until it is full.
+            if all(value == value for value in window):
+                fraction = sum(1 for value in window if value > p.nis_threshold) / len(window)
+                if fraction >= p.nis_fraction - 1e-12:
+                    return "innovation", fraction
+        if p.max_frame_age is not None:
+            newest = float(last_fusion_time)
+            age = time - (newest if newest == newest else 0.0)
+            if age > p.max_frame_age:
+                return "no_frames", age
+        return None
+
+    def _safe_command(self, context, mode, memory, force):
+        z3, z4 = self._tool_state.Eval(context).tolist()
+        if mode == RETREAT:
+            # The target: retreat_distance back from where the tool was when it tripped, or from
+            # where a swinging box pushed it since.
+            target = z3 - self.parameters.retreat_distance
+            if not np.isfinite(memory[0]) or (force > 0.0 and target < memory[0]):
+                memory[0] = target
+            return self.retreat.control(z3, z4, memory[0], force)
+        return self.hold.control(z4, force)
+
+    def _trip(self, context, state, memory, mode, cause, value):
+        index = next((i for i in range(_TRIPS)
+                      if not np.isfinite(memory[_FIRST_TRIP + 3 * i])), None)
+        if index is not None:
+            memory[_FIRST_TRIP + 3 * index:_FIRST_TRIP + 3 + 3 * index] = (
+                context.get_time(), _CODES[cause], value)
+        state.get_mutable_vector(self._mode).SetAtIndex(0, mode)
+        force = float(self._force.Eval(context)[0])
+        state.get_mutable_vector(self._safe).SetAtIndex(
+            0, self._safe_command(context, mode, memory, force))
+        state.get_mutable_vector(self._memory).SetFromVector(memory)
+
+    # Both watches read the mode and the memory from the update in progress: at an instant where
+    # both run, the second sees what the first decided.
+    def _watch_force(self, context, state):
+        force = float(self._force.Eval(context)[0])
+        mode = state.get_vector(self._mode).GetAtIndex(0)
+        p = self.parameters
+        if mode == NORMAL:
+            # A reading that is not a number is no reading: the force is unknown, so stop.
+            if not force <= p.max_force:
+                memory = state.get_vector(self._memory).get_value().copy()
+                self._trip(context, state, memory, SAFE_MODES[p.safe_mode], "max_force", force)
+            elif p.max_speed is not None:
+                speed = abs(float(self._tool_state.Eval(context)[1]))
+                if not speed <= p.max_speed:
+                    memory = state.get_vector(self._memory).get_value().copy()
+                    self._trip(context, state, memory, SAFE_MODES[p.safe_mode], "max_speed",
+                               speed)
+            return EventStatus.Succeeded()
+        memory = state.get_vector(self._memory).get_value().copy()
+        if mode == FORCE_HOLD:
+            above = not force <= p.max_force
+            memory[1] = memory[1] + self.period if above else 0.0
+            # The force hold cannot hold the force: above the limit for escalate_after, or above
+            # it again once it had fallen below (a box swinging back at the tool).
+            if memory[1] > p.escalate_after + 1e-9 or (above and memory[2]):
+                self._trip(context, state, memory, RETREAT, "max_force_in_safe_mode", force)
+                return EventStatus.Succeeded()
+            memory[2] = memory[2] or float(not above)
+        state.get_mutable_vector(self._safe).SetAtIndex(
+            0, self._safe_command(context, mode, memory, force))
+        state.get_mutable_vector(self._memory).SetFromVector(memory)
+        return EventStatus.Succeeded()
+
+    def _watch_health(self, context, state):
+        time = context.get_time()
+        if (time < self.start_time - 1e-9
+                or state.get_vector(self._mode).GetAtIndex(0) != NORMAL):
+            return EventStatus.Succeeded()
+        failure = self.health_failure(time, self._recent_nis.Eval(context),
+                                      self._last_fusion_time.Eval(context)[0])
+        if failure is not None:
+            memory = state.get_vector(self._memory).get_value().copy()
+            self._trip(context, state, memory, SAFE_MODES[self.parameters.safe_mode], *failure)
+        return EventStatus.Succeeded()
+
+
+class SafetySupervisor(Diagram):
+    """The supervisor between a controller and a tool: :class:`SupervisorLogic` and the switch of
+    the command, a C++ PortSwitch of (command, safe command) on the logic's ``port_selector``:
+    the controller's command exactly until a trip, the safe mode's after.
+
+    .. pydrake_system::
+
+        name: SafetySupervisor
+        input_ports:
+        - command
+        - measured_force
+        - tool_state
+        - recent_nis
+        - last_fusion_time
+        output_ports:
+        - tool_acceleration
+        - mode
+
+    The health ports exist with ``health=True`` (an observer to watch); see
+    :class:`SupervisorLogic` for the arguments.
+    """
+
+    def __init__(self, parameters: SupervisorParameters, period, start_time=0.0, hold_force=0.0,
+                 health=False, health_period=0.04):
+        super().__init__()
+        builder = DiagramBuilder()
+        switch = builder.AddNamedSystem("switch", PortSwitch(1))
+        command = switch.DeclareInputPort("command")
+        safe = switch.DeclareInputPort("safe_command")
+        logic = builder.AddNamedSystem("logic", SupervisorLogic(
+            parameters, period, start_time, hold_force, health, health_period,
+            switch_ports=(command.get_index(), safe.get_index())))
+        builder.ExportInput(command, "command")
+        builder.Connect(logic.get_safe_command_output_port(), safe)
+        builder.Connect(logic.get_port_selector_output_port(),
+                        switch.get_port_selector_input_port())
+        builder.ExportInput(logic.get_measured_force_input_port(), "measured_force")
+        builder.ExportInput(logic.get_tool_state_input_port(), "tool_state")
+        if health:
+            builder.ExportInput(logic.get_recent_nis_input_port(), "recent_nis")
+            builder.ExportInput(logic.get_last_fusion_time_input_port(), "last_fusion_time")
+        builder.ExportOutput(switch.get_output_port(), "tool_acceleration")
+        builder.ExportOutput(logic.get_mode_output_port(), "mode")
+        builder.BuildInto(self)
+        self.logic = logic
+
+    def trips(self, root_context):
+        """:meth:`SupervisorLogic.trips` in a root context of a diagram holding this one."""
+        return self.logic.trips(self.logic.GetMyContextFromRoot(root_context))
+
+    def get_command_input_port(self):
+        return self.GetInputPort("command")
+
+    def get_measured_force_input_port(self):
+        return self.GetInputPort("measured_force")
+
+    def get_tool_state_input_port(self):
+        return self.GetInputPort("tool_state")
+
+    def get_recent_nis_input_port(self):
+        return self.GetInputPort("recent_nis")
+
+    def get_last_fusion_time_input_port(self):
+        return self.GetInputPort("last_fusion_time")
+
+    def get_tool_acceleration_output_port(self):
+        return self.GetOutputPort("tool_acceleration")
+
+    def get_mode_output_port(self):
+        return self.GetOutputPort("mode")

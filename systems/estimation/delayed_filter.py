@@ -1,0 +1,754 @@
+"""The observer's model and its multi-rate filter with time-stamped camera measurements (paper Sec. IV-A).
+
+The observer estimates ``x = (x_s, z)``: the static nominal workpiece position ``x_s`` (3 states,
+``dx_s/dt = 0``, Eq. 53's extension) and the environment's lumped-mass state ``z = [x1, v1, x2, v2, ...]``
+(``[z1, z2] = z[:2]`` for the contact mass), driven by the measured contact force. The camera measures the
+workpiece centre ``y = x_s + n z1 + v`` with a covariance supplied per frame (Eq. 54).
+
+Plain Python, so that it can be tested without Drake:
+
+- :class:`ExtendedEnvironmentModel`: the continuous model ``dx/dt = F x + G f_c + w`` and ``y = H x + v``;
+- :class:`DelayedKalmanFilter` and :class:`FilterState`: the multi-rate filter with a history that
+  fuses each measurement exactly at its capture time (its stamp), whatever its latency or order of
+  arrival, and re-propagates the estimate to the present;
+- :class:`Measurement`, :class:`StepInfo`: a camera sample offered to the filter and what became of it.
+
+The prediction and correction steps themselves are those of :mod:`active_damping.systems.estimation.kalman`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from active_damping.systems.plant.environment import LumpedMassModel
+from active_damping.systems.estimation.kalman import KalmanUpdate, discretize, kalman_predict, kalman_update
+
+
+def _as_parameter_array(name, value):
+    array = np.atleast_1d(np.asarray(value, dtype=float))
+    if array.ndim != 1 or array.size == 0:
+        raise ValueError(f"{name} must be a number or a non-empty sequence of numbers")
+    return array
+
+
+class ExtendedEnvironmentModel:
+    """The observer's continuous model: static workpiece position plus a lumped-mass environment.
+
+    State ``x = [x_s (3), x1, v1, x2, v2, ...]``; ``dx/dt = F x + G (f_c + w_f) + [w_s; 0]`` with
+    ``E[w_f w_f^T] = (force_noise_density + velocity_noise_density v1^2) delta(t)`` (N^2 s, an
+    unmodelled force on the contact mass; the velocity-dependent part stands for an error in the
+    modelled damping, whose force grows with the speed) and
+    ``E[w_s w_s^T] = position_random_walk_density I_3 delta(t)`` (m^2/s, a slow drift of ``x_s``).
+    The camera sees ``y = H x = x_s + n x1``. ``mass``, ``stiffness`` and ``damping`` are scalars (the
+    paper's single mass) or equal-length sequences (a :class:`LumpedMassModel` chain).
+    """
+
+    def __init__(self, mass, stiffness, damping, contact_normal=(0.0, 0.0, -1.0),
+                 force_noise_density=0.03, position_random_walk_density=1e-8,
+                 velocity_noise_density=0.0):
+        masses = _as_parameter_array("mass", mass)
+        stiffnesses = _as_parameter_array("stiffness", stiffness)
+        dampings = _as_parameter_array("damping", damping)
+        for name, array, allow_zero in (("mass", masses, False), ("stiffness", stiffnesses, False),
+                                        ("damping", dampings, True)):
+            if not np.all(np.isfinite(array)) or np.any(array < 0) or (
+                    not allow_zero and np.any(array == 0)):
+                kind = "non-negative" if allow_zero else "positive"
+                raise ValueError(f"{name} must be finite and {kind}, got {array.tolist()}")
+        if not masses.size == stiffnesses.size == dampings.size:
+            raise ValueError(f"mass, stiffness and damping must have the same length, got "
+                             f"{masses.size}, {stiffnesses.size}, {dampings.size}")
+        normal = np.asarray(contact_normal, dtype=float).ravel()
+        if normal.size != 3 or not np.all(np.isfinite(normal)) or np.linalg.norm(normal) < 1e-9:
+            raise ValueError(f"contact_normal must be a non-zero 3-vector, got {normal.tolist()}")
+        for name, value in (("force_noise_density", force_noise_density),
+                            ("position_random_walk_density", position_random_walk_density),
+                            ("velocity_noise_density", velocity_noise_density)):
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"{name} must be finite and non-negative, got {value}")
+        self.environment = LumpedMassModel(masses, stiffnesses, dampings)
+        self.contact_normal = normal / np.linalg.norm(normal)
+        self.force_noise_density = float(force_noise_density)
+        self.position_random_walk_density = float(position_random_walk_density)
+        self.velocity_noise_density = float(velocity_noise_density)
+        n = self.num_states
+        self.F = np.zeros((n, n))
+        self.F[3:, 3:] = self.environment.A
+        self.G = np.zeros((n, 1))
+        self.G[3:, :] = self.environment.B
+        self.Qc_force = self.G @ self.G.T
+        self.Qc_walk = np.zeros((n, n))
+        self.Qc_walk[:3, :3] = self.position_random_walk_density * np.eye(3)
+        self.Qc = self.force_noise_density * self.Qc_force + self.Qc_walk
+        self.H = np.zeros((3, n))
+        self.H[:, :3] = np.eye(3)
+        self.H[:, 3] = self.contact_normal
+
+    @property
+    def num_states(self):
+        return 3 + self.environment.num_states
+
+    def workpiece_position(self, mean):
+        """``x_s + n z1`` for a state (mean) vector."""
+        return mean[:3] + self.contact_normal * mean[3]
+
+    def initial_mean(self, position, environment):
+        """The prior mean for the workpiece at ``position`` and the environment state."""
+        return np.concatenate([position, environment])
+
+    def initial_covariance(self, covariance):
+        return covariance
+
+    # No state of this model is a parameter (the adaptive model's are).
+    parameter_states = None
+
+    def constrain(self, means):
+        return means
+
+    def inflate_state(self, covariance, scale, motion_only=False):
+        """The covariance with the uncertainty of the state (not of parameters; with
+        ``motion_only`` of the environment's motion, not of x_s) scaled by ``scale``: all of it
+        here, which has no parameters."""
+        return covariance * scale
+
+    def environment_parameters(self, mean):
+        """(m, k, d) of the contact mass: the model's, which this filter does not learn."""
+        model = self.environment
+        return np.array([model.masses[0], model.stiffnesses[0], model.dampings[0]])
+
+    def force_noise_at(self, mean):
+        """The force noise density (N^2 s) at a state estimate: the constant part plus the
+        velocity-dependent one."""
+        return self.force_noise_density + self.velocity_noise_density * float(mean[4]) ** 2
+
+
+# A fused measurement as the filter keeps it for re-fusion: its capture time, position (3), the
+# 3x3 covariance (9), the inflation of the prior it was fused with (1: none), whether the
+# parameters were held (0 or 1) and whether the inflation was of the motion alone (0 or 1).
+_FUSED_WIDTH = 16
+# How many normalised innovations squared the state keeps (the last frames that reached the gate).
+NIS_HISTORY = 16
+# Offsets inside a prediction step closer than this fraction of the step to its start are its start.
+_SNAP = 1e-9
+# A frame this far from the estimate (its NIS; ten standard deviations) is more than the filter's
+# over-confidence: it is a disturbance, or an outlier.
+FAR = 100.0
+# A re-acquisition after this many frames accepted since the last one (1 s of the paper's camera)
+# comes from a disturbance of a box that was tracked; sooner (a start, a calibration error being
+# absorbed) the model itself may be what is still wrong.
+STEADY = 25
+
+
+@dataclass
+class FilterState:
+    """Everything the multi-rate filter remembers; packs into one flat vector for a Drake context.
+
+    After the update at step k, ``means[i]``, ``covariances[i]`` (i = 0..H) are the estimates at the
+    instants of steps ``k+1-H+i`` given every measurement fused so far whose capture time lies
+    before that instant: the last one is the prediction for the next instant, the earlier ones the
+    history kept for measurements that arrive late (H = the history in prediction steps).
+    ``forces[i]`` is the force applied from step ``k+1-H+i`` to the next. ``fused`` holds the
+    measurements fused with capture times inside the history, sorted by time (rows of capture
+    time, position, covariance, prior inflation, parameters held, motion alone inflated; unused
+    rows NaN), so that one
+    that arrives later but was captured earlier can be fused before them.
+
+    ``num_steps`` counts the updates done since initialisation; ``accepted``, ``rejected``
+    (gated), ``missing`` (invalid, malformed or captured before the first update) and ``outside``
+    (captured before the history starts, or after the next instant) count the measurements;
+    ``consecutive_rejected`` the gated ones since the last accepted, ``reacquired`` those fused
+    after re-acquisition, ``hold`` the accepted measurements still to be fused with the
+    parameters held. ``nis`` is the normalised innovation squared of the last measurement that
+    reached the gate (NaN before the first) and ``recent_nis`` those of the last NIS_HISTORY,
+    newest first (NaN-padded); ``last_rejection`` the innovation (m, world) of the last gated
+    measurement (NaN before the first). ``last_time`` and ``last_valid`` are the capture time and the
+    validity of the last measurement offered (a frame offered again is not taken twice) and
+    ``last_fusion_time`` the capture time of the newest accepted one; ``steady`` the frames
+    accepted since the last re-acquisition (or the start).
+    """
+    means: np.ndarray
+    covariances: np.ndarray
+    forces: np.ndarray
+    fused: np.ndarray
+    recent_nis: np.ndarray
+    last_rejection: np.ndarray
+    num_steps: int = 0
+    accepted: int = 0
+    rejected: int = 0
+    missing: int = 0
+    outside: int = 0
+    consecutive_rejected: int = 0
+    reacquired: int = 0
+    hold: int = 0
+    nis: float = float("nan")
+    last_time: float = float("nan")
+    last_valid: int = 0
+    last_fusion_time: float = float("nan")
+    steady: int = 0
+
+    @property
+    def mean(self):
+        """The prediction for the next instant (the value the observer outputs)."""
+        return self.means[-1]
+
+    @property
+    def covariance(self):
+        return self.covariances[-1]
+
+    # Packed after the history, the fused measurements, the recent NIS and the last rejection, in
+    # this order; the last four are the counts.
+    _SCALARS = ("steady", "last_valid", "hold", "last_fusion_time", "last_time", "nis",
+                "consecutive_rejected", "reacquired", "num_steps", "accepted", "rejected", "missing",
+                "outside")
+
+    @staticmethod
+    def vector_size(num_states, history_steps, measurement_slots):
+        return ((history_steps + 1) * (num_states + num_states**2) + history_steps
+                + measurement_slots * _FUSED_WIDTH + NIS_HISTORY + 3 + len(FilterState._SCALARS))
+
+    def scalars(self):
+        """The values of ``_SCALARS``, in that order."""
+        return [self.steady, self.last_valid, self.hold, self.last_fusion_time, self.last_time,
+                self.nis,
+                self.consecutive_rejected, self.reacquired, self.num_steps, self.accepted,
+                self.rejected, self.missing, self.outside]
+
+    def to_vector(self):
+        return np.concatenate((self.means.ravel(), self.covariances.ravel(), self.forces,
+                               self.fused.ravel(), self.recent_nis, self.last_rejection,
+                               self.scalars()))
+
+    @staticmethod
+    def packed_mean(vector, num_states, history_steps, index=-1):
+        """``means[index]`` (the prediction by default; 0: the oldest in the history) read from a
+        :meth:`to_vector` vector without unpacking the rest (for output ports)."""
+        row = index % (history_steps + 1)
+        return vector[row * num_states:(row + 1) * num_states]
+
+    @staticmethod
+    def _packed(vector, name):
+        return vector[FilterState._SCALARS.index(name) - len(FilterState._SCALARS)]
+
+    @staticmethod
+    def packed_nis(vector):
+        """``nis`` read from a :meth:`to_vector` vector."""
+        return FilterState._packed(vector, "nis")
+
+    @staticmethod
+    def packed_last_time(vector):
+        """``last_time`` read from a :meth:`to_vector` vector."""
+        return FilterState._packed(vector, "last_time")
+
+    @staticmethod
+    def packed_last_fusion_time(vector):
+        """``last_fusion_time`` read from a :meth:`to_vector` vector."""
+        return FilterState._packed(vector, "last_fusion_time")
+
+    @staticmethod
+    def packed_recent_nis(vector):
+        """``recent_nis`` read from a :meth:`to_vector` vector."""
+        end = len(vector) - len(FilterState._SCALARS) - 3
+        return vector[end - NIS_HISTORY:end]
+
+    @staticmethod
+    def packed_counts(vector):
+        """[accepted, rejected, missing, outside] read from a :meth:`to_vector` vector."""
+        return vector[-4:]
+
+    @classmethod
+    def from_vector(cls, vector, num_states, history_steps):
+        n, H = num_states, history_steps
+        vector = np.asarray(vector, dtype=float)
+        i = (H + 1) * n
+        j = i + (H + 1) * n * n
+        means = vector[:i].reshape(H + 1, n).copy()
+        covariances = vector[i:j].reshape(H + 1, n, n).copy()
+        forces = vector[j:j + H].copy()
+        tail = len(FilterState._SCALARS)
+        slots = (vector.size - (j + H) - NIS_HISTORY - 3 - tail) // _FUSED_WIDTH
+        fused_end = j + H + slots * _FUSED_WIDTH
+        fused = vector[j + H:fused_end].reshape(slots, _FUSED_WIDTH).copy()
+        recent = vector[fused_end:fused_end + NIS_HISTORY].copy()
+        rejection = vector[fused_end + NIS_HISTORY:fused_end + NIS_HISTORY + 3].copy()
+        values = dict(zip(FilterState._SCALARS, vector[-tail:].tolist()))
+        for name in FilterState._SCALARS:
+            if name not in ("nis", "last_time", "last_fusion_time"):
+                values[name] = int(round(values[name]))
+        return cls(means, covariances, forces, fused, recent, rejection, **values)
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """A camera sample: the workpiece centre position, its 3x3 covariance, the validity flag and
+    the capture time (s, the image's stamp; None: captured ``delay_steps`` prediction steps before
+    the step it is offered at)."""
+    position: np.ndarray
+    covariance: np.ndarray
+    valid: bool = True
+    time: float | None = None
+
+
+@dataclass(frozen=True)
+class StepInfo:
+    """What happened to the measurement offered to :meth:`DelayedKalmanFilter.step`.
+
+    ``status`` is None (no measurement offered, or one already fused offered again), "accepted",
+    "rejected" (gated), "missing" (invalid, malformed, or captured before the filter's first
+    update) or "outside" (captured before the history starts or after the next instant: dropped).
+    ``update`` holds the innovation for accepted and rejected measurements.
+    """
+    status: str | None
+    update: KalmanUpdate | None = None
+
+
+_NO_MEASUREMENT = StepInfo(None)
+
+
+class DelayedKalmanFilter:
+    """Kalman filter predicted every ``prediction_period`` with the applied force, corrected by
+    camera measurements at their capture times.
+
+    Each measurement carries its capture time (:class:`Measurement`); one without is taken as
+    captured ``delay_steps`` steps before the step it is offered at. The filter keeps the
+    estimates of the last ``history_steps`` instants, the forces applied since and the
+    measurements it fused in that window. A measurement captured inside the window is fused as a
+    measurement of the state at its capture time, exactly: the estimate is propagated from the
+    instant before the capture to it (the force held, through the fused measurements captured in
+    between), gated and fused there, and re-propagated to the present through the stored forces
+    and the later-captured measurements, which overwrites the history. So the result equals, to
+    rounding, a Kalman filter that had every measurement that has arrived at its capture time,
+    whatever the latency, the lateness or the order of arrival. A measurement captured before the
+    window (or after the next instant) is counted and dropped.
+
+    Args:
+        model: :class:`ExtendedEnvironmentModel` or a model that propagates itself (``predict``).
+        prediction_period: s.
+        delay_steps: the expected capture-to-arrival latency in steps (for measurements without a
+            capture time, and the default history).
+        gate_threshold: the NIS above which a measurement is rejected; None: no gate.
+        reacquire_after: after this many gated measurements in a row, fuse the next with the prior
+            inflated until it passes the gate; None: off.
+        history_steps: the window in steps (at least ``delay_steps``; default ``delay_steps``).
+        measurement_slots: how many fused measurements the window can hold (default one a step);
+            when full the oldest is forgotten for re-fusion (its effect stays in the history).
+        adaptation_hold: for a model with parameters among its states (the adaptive one): a
+            re-acquired measurement (the sign of a disturbance the model does not know, such as a
+            push: ``reacquire_after`` gated ones in a row) inflates the state's uncertainty, not
+            the parameters', and it and the next this many accepted measurements are fused with
+            the parameters held (their rows of the gain zero); so an unmodelled disturbance
+            cannot drag the learned parameters; this for a frame far from the estimate (NIS
+            above FAR), while a re-acquisition nearer it widens everything, parameters too (the
+            filter catching up with what it is still learning). A far frame after a steady track
+            (STEADY frames accepted since the last re-acquisition, or within a hold), along the
+            contact normal, widens the box's motion alone: a push moved the box, not its rest
+            position. None: off.
+        reacquire_alignment: with re-acquisition, take a frame far from the estimate (NIS above
+            FAR) only if its innovation points the way the last gated one did (a cosine at least
+            this): a disturbance moves the box one way for several frames, outliers scatter;
+            frames nearer are re-acquired as without it. None: any frame.
+    """
+
+    def __init__(self, model: ExtendedEnvironmentModel, prediction_period, delay_steps=0,
+                 gate_threshold=None, reacquire_after=None, history_steps=None,
+                 measurement_slots=None, adaptation_hold=None, reacquire_alignment=None):
+        if not np.isfinite(prediction_period) or prediction_period <= 0:
+            raise ValueError(f"prediction_period must be positive, got {prediction_period}")
+        if int(delay_steps) != delay_steps or delay_steps < 0:
+            raise ValueError(f"delay_steps must be a non-negative integer, got {delay_steps}")
+        if gate_threshold is not None and not gate_threshold > 0:
+            raise ValueError(f"gate_threshold must be positive or None, got {gate_threshold}")
+        self.model = model
+        self.prediction_period = float(prediction_period)
+        self.delay_steps = int(delay_steps)
+        self.gate_threshold = None if gate_threshold is None else float(gate_threshold)
+        if reacquire_after is not None and (int(reacquire_after) != reacquire_after
+                                            or reacquire_after < 1):
+            raise ValueError(f"reacquire_after must be a positive integer or None, got "
+                             f"{reacquire_after}")
+        self.reacquire_after = None if reacquire_after is None else int(reacquire_after)
+        history_steps = self.delay_steps if history_steps is None else history_steps
+        if int(history_steps) != history_steps or history_steps < self.delay_steps:
+            raise ValueError(f"history_steps must be an integer >= delay_steps "
+                             f"({self.delay_steps}), got {history_steps}")
+        self.history_steps = int(history_steps)
+        slots = self.history_steps + 1 if measurement_slots is None else measurement_slots
+        if int(slots) != slots or slots < 1:
+            raise ValueError(f"measurement_slots must be a positive integer, got {slots}")
+        self.measurement_slots = int(slots)
+        if adaptation_hold is not None:
+            if int(adaptation_hold) != adaptation_hold or adaptation_hold < 0:
+                raise ValueError(f"adaptation_hold must be a non-negative integer or None, got "
+                                 f"{adaptation_hold}")
+            if getattr(model, "parameter_states", None) is None:
+                raise ValueError("adaptation_hold needs a model that estimates parameters")
+            if self.gate_threshold is None or self.reacquire_after is None:
+                raise ValueError("adaptation_hold needs a gate and re-acquisition (it holds "
+                                 "after a re-acquisition)")
+        self.adaptation_hold = None if adaptation_hold is None else int(adaptation_hold)
+        if reacquire_alignment is not None and not -1.0 <= reacquire_alignment <= 1.0:
+            raise ValueError(f"reacquire_alignment must be a cosine in [-1, 1] or None, got "
+                             f"{reacquire_alignment}")
+        self.reacquire_alignment = (None if reacquire_alignment is None
+                                    else float(reacquire_alignment))
+        self._held_states = model.parameter_states if adaptation_hold is not None else None
+        self._partial = {}
+        # A model that propagates itself (the adaptive one) needs no precomputed transition.
+        self._model_predicts = hasattr(model, "predict")
+        if self._model_predicts:
+            return
+        self.Phi, self.Gamma, self.Qd = discretize(model.F, model.G, model.Qc, self.prediction_period)
+        # The discrete noise is linear in the continuous one: a unit force density and the drift.
+        self._Qd_force = discretize(model.F, model.G, model.Qc_force, self.prediction_period)[2]
+        self._Qd_walk = discretize(model.F, model.G, model.Qc_walk, self.prediction_period)[2]
+
+    @property
+    def num_states(self):
+        return self.model.num_states
+
+    def initial_state(self, mean, covariance):
+        """A FilterState whose prediction for the first instant is (mean, covariance)."""
+        n, H = self.num_states, self.history_steps
+        mean = np.asarray(mean, dtype=float).ravel()
+        covariance = np.asarray(covariance, dtype=float)
+        if mean.shape != (n,):
+            raise ValueError(f"mean must have {n} entries, got {mean.size}")
+        if covariance.shape != (n, n):
+            raise ValueError(f"covariance must be {n}x{n}, got shape {covariance.shape}")
+        return FilterState(np.tile(mean, (H + 1, 1)), np.tile(covariance, (H + 1, 1, 1)),
+                           np.zeros(H), np.full((self.measurement_slots, _FUSED_WIDTH), np.nan),
+                           np.full(NIS_HISTORY, np.nan), np.full(3, np.nan))
+
+    def predict(self, mean, covariance, force):
+        """One prediction step with the force held."""
+        if self._model_predicts:
+            return self.model.predict(mean, covariance, force, self.prediction_period)
+        if self.model.velocity_noise_density == 0.0:
+            Qd = self.Qd
+        else:
+            Qd = self.model.force_noise_at(mean) * self._Qd_force + self._Qd_walk
+        return kalman_predict(mean, covariance, force, self.Phi, self.Gamma, Qd)
+
+    def predict_over(self, mean, covariance, force, duration):
+        """A prediction over ``duration`` (s, up to a step) with the force held: the step's
+        own for a whole step."""
+        h = self.prediction_period
+        if abs(duration - h) <= _SNAP * h:
+            return self.predict(mean, covariance, force)
+        if self._model_predicts:
+            return self.model.predict(mean, covariance, force, duration)
+        key = round(duration / h, 12)
+        if key not in self._partial:
+            if len(self._partial) >= 256:        # stamps off the camera's grid: keep it bounded
+                self._partial.clear()
+            model = self.model
+            self._partial[key] = (discretize(model.F, model.G, model.Qc, duration),
+                                  discretize(model.F, model.G, model.Qc_force, duration)[2],
+                                  discretize(model.F, model.G, model.Qc_walk, duration)[2])
+        (Phi, Gamma, Qd), Qd_force, Qd_walk = self._partial[key]
+        if self.model.velocity_noise_density != 0.0:
+            Qd = self.model.force_noise_at(mean) * Qd_force + Qd_walk
+        return kalman_predict(mean, covariance, force, Phi, Gamma, Qd)
+
+    def locate(self, time):
+        """(j, offset): the prediction step ``j`` whose interval [j h, (j + 1) h) holds ``time``
+        and the offset into it (s)."""
+        h = self.prediction_period
+        j = int(np.floor(time / h + _SNAP))
+        offset = time - j * h
+        return j, (0.0 if offset < _SNAP * h else offset)
+
+    def step(self, state: FilterState, force, measurement: Measurement | None = None, step=None):
+        """One prediction period at step ``step`` (default: ``state.num_steps``, a filter started
+        at step 0): the measurement update if one is offered, then the prediction with ``force``.
+        Returns the new FilterState (the input is not modified) and a StepInfo."""
+        H, h = self.history_steps, self.prediction_period
+        k = state.num_steps if step is None else int(step)
+        force = float(force)
+        if force != force:
+            raise ValueError(f"the force at step {k} is not a number")
+        if measurement is not None:
+            stamped = measurement.time is not None
+            stamp = float(measurement.time) if stamped else (k - self.delay_steps) * h
+            # A frame offered again (the same capture time and validity) was taken already.
+            if (stamped and stamp == state.last_time
+                    and int(measurement.valid) == state.last_valid):
+                measurement = None
+        forces = np.concatenate((state.forces[1:], (force,))) if H > 0 else state.forces.copy()
+        if measurement is None:
+            # Only the newest prediction is new: the history is not copied.
+            next_mean, next_covariance = self.predict(state.means[-1], state.covariances[-1],
+                                                      force)
+            means = np.concatenate((state.means[1:], next_mean[None, :]))
+            covariances = np.concatenate((state.covariances[1:], next_covariance[None, :, :]))
+            return FilterState(
+                means, covariances, forces, self._forget_before(state.fused, (k + 1 - H) * h),
+                state.recent_nis, state.last_rejection, state.num_steps + 1, state.accepted,
+                state.rejected,
+                state.missing, state.outside, state.consecutive_rejected, state.reacquired,
+                state.hold, state.nis, state.last_time, state.last_valid,
+                state.last_fusion_time, state.steady), _NO_MEASUREMENT
+        new = _Tally(state)
+        if stamped:
+            new.last_time, new.last_valid = stamp, int(measurement.valid)
+        info, history = self._offer(state, new, force, k, measurement, stamp)
+        if history is None:
+            next_mean, next_covariance = self.predict(state.means[-1], state.covariances[-1],
+                                                      force)
+            means = np.concatenate((state.means[1:], next_mean[None, :]))
+            covariances = np.concatenate((state.covariances[1:], next_covariance[None, :, :]))
+        else:
+            means, covariances = history
+        fused = self._forget_before(new.fused, (k + 1 - H) * h)
+        return new.state(means, covariances, forces, fused), info
+
+    def _offer(self, state, new, force, k, measurement, stamp):
+        """The measurement captured at ``stamp``: checked, located in the history, gated against
+        the estimate at its capture time and, when accepted, fused there. Returns the StepInfo and,
+        when it was fused, the re-propagated history (means, covariances), else None."""
+        H = self.history_steps
+        R = _checked_covariance(measurement.covariance)
+        position = np.asarray(measurement.position, dtype=float).ravel()
+        usable = (measurement.valid and R is not None and position.size == 3
+                  and np.all(np.isfinite(position)) and np.isfinite(stamp))
+        j, offset = self.locate(stamp) if usable else (None, None)
+        if not usable or j < k - state.num_steps:
+            new.missing += 1
+            return StepInfo("missing"), None
+        if j < k - H or j > k:
+            new.outside += 1
+            return StepInfo("outside"), None
+        if np.any(new.fused[:, 0] == stamp):
+            return _NO_MEASUREMENT, None      # the same capture, fused already
+        # The fused measurements of the capture's step and later (usually none: frames in order).
+        rows = self._rows_by_step(new.fused, j)
+        i = j - (k - H)                       # the history index of the instant before the capture
+        step_force = state.forces[i] if i < H else force
+        here = rows.get(j, [])
+        before = [row for row in here if row[0] < offset]
+        after = [row for row in here if row[0] > offset]
+        mean, covariance = self._advance(state.means[i], state.covariances[i], step_force, before,
+                                         0.0, offset)
+        held = self._held_states if new.hold > 0 else None
+        update = kalman_update(mean, covariance, position, R, self.model.H, self.gate_threshold,
+                               held)
+        new.nis = update.nis
+        new.recent_nis = np.concatenate(([update.nis], new.recent_nis[:-1]))
+        scale, motion = 1.0, False
+        if (not update.accepted and self.reacquire_after is not None
+                and new.consecutive_rejected >= self.reacquire_after
+                and (update.nis <= FAR
+                     or self.aligned_with(update.innovation, new.last_rejection))):
+            # Far from the estimate: a disturbance the model does not know (or an outlier pair),
+            # which must not move the learned parameters; after a steady track and along the
+            # contact normal it moved the box (a push), not its rest position. A re-acquisition
+            # nearer the estimate is the filter catching up with what it is still learning: the
+            # parameters learn from it as from any frame.
+            far = self.adaptation_hold is not None and update.nis > FAR
+            steady = new.steady >= STEADY or new.hold > 0
+            held = self._held_states if far else None
+            motion = far and steady and self.along_normal(update.innovation)
+            update, scale, motion = self._reacquire(mean, covariance, position, R, held, motion)
+            new.reacquired += 1
+        if not update.accepted:
+            new.rejected += 1
+            new.consecutive_rejected += 1
+            new.last_rejection = np.array(update.innovation, dtype=float)
+            return StepInfo("rejected", update), None
+        new.accepted += 1
+        new.steady = 0 if scale != 1.0 else new.steady + 1
+        new.consecutive_rejected = 0
+        if held is not None and scale == 1.0:
+            new.hold -= 1
+        elif scale != 1.0 and held is not None:
+            new.hold = self.adaptation_hold
+        new.last_fusion_time = max(stamp, state.last_fusion_time) if np.isfinite(
+            state.last_fusion_time) else stamp
+        new.fused = _insert(new.fused, np.concatenate(
+            ([stamp], position, R.ravel(),
+             [scale, 0.0 if held is None else 1.0, 1.0 if scale != 1.0 and motion else 0.0])))
+        # Re-propagation: the rest of the capture's step, then every later step of the history.
+        n = self.num_states
+        means = np.empty((H + 2, n))
+        covariances = np.empty((H + 2, n, n))
+        means[:i + 1] = state.means[:i + 1]
+        covariances[:i + 1] = state.covariances[:i + 1]
+        means[i + 1], covariances[i + 1] = self._advance(
+            self.model.constrain(update.mean), update.covariance, step_force, after, offset,
+            self.prediction_period)
+        for index in range(i + 1, H + 1):
+            step_force = state.forces[index] if index < H else force
+            later = rows.get(k - H + index)
+            if later is None:
+                means[index + 1], covariances[index + 1] = self.predict(
+                    means[index], covariances[index], step_force)
+            else:
+                means[index + 1], covariances[index + 1] = self._advance(
+                    means[index], covariances[index], step_force, later, 0.0,
+                    self.prediction_period)
+        return StepInfo("accepted", update), (means[1:], covariances[1:])
+
+    def _rows_by_step(self, fused, first):
+        """The fused measurements captured in step ``first`` or later, by the step whose interval
+        holds their capture time: {step: [row with its capture time replaced by the offset into
+        the step, ...]} in time order."""
+        rows = {}
+        limit = (first - _SNAP) * self.prediction_period
+        for row in fused[::-1]:
+            if not row[0] >= limit:         # earlier, or an unused slot (NaN)
+                if row[0] == row[0]:
+                    break
+                continue
+            j, offset = self.locate(row[0])
+            entry = row.copy()
+            entry[0] = offset
+            rows.setdefault(j, []).insert(0, entry)
+        return rows
+
+    def _forget_before(self, fused, time):
+        """The fused measurements without those captured before ``time`` (an instant)."""
+        first = float(fused[0, 0])
+        limit = time - _SNAP * self.prediction_period
+        if not first >= limit:          # also when there is none (NaN)
+            if first != first:
+                return fused
+        else:
+            return fused
+        keep = [row for row in fused if row[0] >= limit]
+        out = np.full_like(fused, np.nan)
+        if keep:
+            out[:len(keep)] = keep
+        return out
+
+    def _advance(self, mean, covariance, force, rows, begin, end):
+        """(mean, covariance) propagated from the offset ``begin`` to ``end`` inside one step (s)
+        with ``force`` held, fusing on the way the stored ``rows`` (offsets in [begin, end),
+        in order)."""
+        at = begin
+        for row in rows:
+            if row[0] > at:
+                mean, covariance = self.predict_over(mean, covariance, force, row[0] - at)
+            mean, covariance = self._fuse_again(mean, covariance, row)
+            at = row[0]
+        if end > at:
+            mean, covariance = self.predict_over(mean, covariance, force, end - at)
+        return mean, covariance
+
+    def along_normal(self, innovation):
+        """Whether an innovation lies within about 15 degrees of the contact normal (its part
+        across the normal at most a quarter of it): the box moved, as a push moves it; a tracker
+        outlier points anywhere (3 % of random directions pass)."""
+        normal = self.model.contact_normal
+        along = float(innovation @ normal)
+        across = np.linalg.norm(innovation - along * normal)
+        return bool(across <= 0.25 * abs(along))
+
+    def aligned_with(self, innovation, previous):
+        """Whether a re-acquisition may take a frame far from the estimate (NIS above FAR):
+        always, or with ``reacquire_alignment`` only when its innovation points the way the last
+        gated one did (the cosine of the angle between them at least that), as the frames after
+        a push do, and random outliers rarely (5 % of pairs at 0.9)."""
+        if self.reacquire_alignment is None:
+            return True
+        if not np.all(np.isfinite(previous)):
+            return False
+        norms = np.linalg.norm(innovation) * np.linalg.norm(previous)
+        return bool(norms > 0.0 and float(innovation @ previous) >= self.reacquire_alignment
+                    * norms)
+
+    def _fuse_again(self, mean, covariance, row):
+        """A stored measurement fused again (no gate: it passed when it arrived), with the prior
+        inflation and the parameters' hold it was fused with."""
+        scale = row[13]
+        held = self.model.parameter_states if row[14] else None
+        if scale != 1.0:
+            covariance = self._inflated(covariance, scale, bool(row[15]), held is not None)
+        update = kalman_update(mean, covariance, row[1:4], row[4:13].reshape(3, 3),
+                               self.model.H, None, held)
+        return self.model.constrain(update.mean), update.covariance
+
+    def _inflated(self, covariance, scale, motion=False, held=True):
+        if self.adaptation_hold is not None and held:
+            return self.model.inflate_state(covariance, scale, motion)
+        return covariance * scale
+
+    def _reacquire(self, mean, covariance, position, R, held=None, motion=False):
+        """After ``reacquire_after`` gated measurements in a row: the prior covariance doubled
+        until the measurement passes the gate, then fused (covariance inflation), so the gate can
+        reject outliers but cannot lock the camera out of an estimate that has drifted. With the
+        adaptation hold only the state's uncertainty is inflated and the parameters are held;
+        with ``motion``, only the box's motion, or, when that cannot explain the frame within a
+        2^16-fold variance, its rest position too. Returns the (accepted) update, the inflation
+        and whether it was the motion's alone."""
+        scale = 1.0
+        while scale < 1e8:
+            scale *= 2.0
+            if motion and scale > 2.0 ** 16:
+                # The box's motion cannot explain the frame (it is off across the normal): its
+                # rest position may, as for any re-acquisition.
+                return self._reacquire(mean, covariance, position, R, held, False)
+            update = kalman_update(mean, self._inflated(covariance, scale, motion,
+                                                        held is not None), position, R,
+                                   self.model.H, self.gate_threshold, held)
+            if update.accepted:
+                return update, scale, motion
+        return kalman_update(mean, self._inflated(covariance, scale, motion, held is not None),
+                             position, R, self.model.H, None, held), scale, motion
+
+    def run(self, state: FilterState, forces, measurements):
+        """:meth:`step` over a sequence: ``forces[k]`` and ``measurements[k]`` (None: no frame)
+        at step k. Returns the predictions' means (K x n) and covariances (K x n x n), the
+        StepInfos and the final FilterState."""
+        means, covariances, infos = [], [], []
+        for force, measurement in zip(forces, measurements):
+            state, info = self.step(state, force, measurement)
+            means.append(state.mean)
+            covariances.append(state.covariance)
+            infos.append(info)
+        return np.array(means), np.array(covariances), infos, state
+
+
+class _Tally:
+    """The scalar parts of a FilterState (and the fused measurements and recent NIS) while a step
+    changes them."""
+
+    def __init__(self, state: FilterState):
+        self.__dict__.update(state.__dict__)
+
+    def state(self, means, covariances, forces, fused):
+        values = dict(self.__dict__)
+        values.update(means=means, covariances=covariances, forces=forces, fused=fused,
+                      num_steps=self.num_steps + 1)
+        return FilterState(**values)
+
+
+def _insert(fused, row):
+    """The fused rows with ``row`` inserted in time order (the oldest forgotten when full)."""
+    times = fused[:, 0]
+    used = int(np.count_nonzero(times == times))
+    if used < fused.shape[0] and (used == 0 or row[0] > times[used - 1]):
+        out = fused.copy()
+        out[used] = row
+        return out
+    rows = np.vstack([fused[:used], row[None, :]])
+    rows = rows[np.argsort(rows[:, 0], kind="stable")]
+    out = np.full_like(fused, np.nan)
+    if rows.shape[0] > fused.shape[0]:
+        rows = rows[1:]
+    out[:rows.shape[0]] = rows
+    return out
+
+
+def _checked_covariance(covariance):
+    """The symmetrised 3x3 covariance, or None when it is not finite and positive definite."""
+    R = np.asarray(covariance, dtype=float)
+    if R.size != 9 or not np.all(np.isfinite(R)):
+        return None
+    R = R.reshape(3, 3)
+    R = 0.5 * (R + R.T)
+    try:
+        np.linalg.cholesky(R)
+    except np.linalg.LinAlgError:
+        return None
+    return R

@@ -1,0 +1,548 @@
+"""Multi-rate Kalman observer of the environment with time-stamped camera measurements (paper Sec. IV-A).
+
+:class:`MultiRateKalmanObserver` is the Drake LeafSystem. The maths it wraps lives in plain functions
+and classes so that it can be tested without Drake; their names are importable from here too:
+
+- :mod:`active_damping.systems.estimation.kalman`: :func:`discretize` (exact zero-order hold, Van Loan's process noise),
+  :func:`kalman_predict`, :func:`kalman_update` (gated, Joseph form) and :func:`chi_square_quantile`;
+- :mod:`active_damping.systems.estimation.delayed_filter`: :class:`ExtendedEnvironmentModel` (the static workpiece position
+  ``x_s`` and the environment's state ``z``, seen by the camera as ``x_s + n z1``) and
+  :class:`DelayedKalmanFilter`, which fuses each camera measurement exactly at its capture time
+  (with :class:`FilterState`, :class:`Measurement` and :class:`StepInfo`).
+"""
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+
+from active_damping.systems.estimation.adaptive_model import AdaptiveEnvironmentModel
+from active_damping.systems.parameters import (ParameterError, require_length, require_non_negative,
+                                require_positive)
+
+from active_damping.systems.estimation.delayed_filter import (
+    NIS_HISTORY, DelayedKalmanFilter, ExtendedEnvironmentModel, FilterState, Measurement, StepInfo)
+from active_damping.systems.estimation.kalman import KalmanUpdate, chi_square_quantile, discretize, kalman_predict, kalman_update
+
+__all__ = [
+    "DelayedKalmanFilter", "ExtendedEnvironmentModel", "FilterState", "KalmanUpdate", "Measurement",
+    "MultiRateKalmanObserver", "ObserverParameters", "StepInfo", "chi_square_quantile", "discretize", "kalman_predict",
+    "kalman_update"]
+
+
+@dataclass
+class ObserverParameters:
+    """The observer's sampling, noise model, prior and gate, with their defaults (the arguments of
+    :class:`MultiRateKalmanObserver` of the same names; a scenario's ``sensing.observer`` block).
+    Periods and the delay in s, densities in N^2 s (force) and m^2/s (drift), the velocity noise
+    in N^2 s^3/m^2, prior standard deviations in m and m/s."""
+
+    prediction_period: float = 0.004
+    # The expected latency of a camera frame (s): when frames are expected (the tracker's search
+    # prior is the estimate at t - measurement_delay) and the default history. Each frame is
+    # fused at its own capture time, whatever its true latency.
+    measurement_delay: float = 0.04
+    # How old a frame's capture time may be and still be fused (s); older frames are counted and
+    # dropped. None: measurement_delay + DEFAULT_LATENESS.
+    history: Optional[float] = None
+    force_noise_density: float = 0.03
+    velocity_noise_density: float = 0.0
+    position_random_walk_density: float = 1.0e-8
+    initial_position_std: float = 0.01
+    initial_displacement_std: float = 0.03
+    initial_velocity_std: float = 0.3
+    # Chi-square(3) gate on the normalised innovation; None: no gating.
+    gate_probability: Optional[float] = 0.999
+    # After this many gated frames in a row, fuse the next with an inflated covariance; None: off.
+    reacquire_after: Optional[int] = None
+    # With re-acquisition: a frame far from the estimate (NIS above 100) is re-acquired only if its
+    # innovation points the way the last gated one did (the cosine of their angle at least this);
+    # None: any frame.
+    reacquire_alignment: Optional[float] = None
+    # Learn (k/m, d/m, 1/m) online (active_damping.systems.estimation.adaptive_model); their prior relative deviations.
+    estimate_parameters: bool = False
+    parameter_std: list[float] = field(default_factory=lambda: [0.3, 1.0, 0.2])
+    # With estimate_parameters and re-acquisition: a re-acquired frame far from the estimate (a
+    # disturbance the model does not know, such as a push) and the next this many accepted
+    # frames leave the learned parameters as they are, and after a steady track one along the
+    # contact normal widens the box's motion alone; so that an unmodelled push cannot drag
+    # them (see DelayedKalmanFilter). None: off.
+    adaptation_hold: Optional[int] = None
+
+    def history_length(self):
+        """The history in s: ``history``, or the expected latency plus DEFAULT_LATENESS."""
+        return self.measurement_delay + DEFAULT_LATENESS if self.history is None else self.history
+
+    def validate(self):
+        require_positive("prediction_period", self.prediction_period)
+        require_non_negative("measurement_delay", self.measurement_delay)
+        if _integer_ratio(self.measurement_delay, self.prediction_period) is None:
+            raise ParameterError("measurement_delay", (
+                f"must be a multiple of prediction_period ({self.prediction_period:g}), "
+                f"got {self.measurement_delay:g}"))
+        if self.history is not None:
+            require_positive("history", self.history)
+            if _integer_ratio(self.history, self.prediction_period) is None:
+                raise ParameterError("history", (
+                    f"must be a multiple of prediction_period ({self.prediction_period:g}), "
+                    f"got {self.history:g}"))
+            if self.history < self.measurement_delay - 1e-12:
+                raise ParameterError("history", (
+                    f"must be at least measurement_delay ({self.measurement_delay:g}), got "
+                    f"{self.history:g}"))
+        if self.reacquire_alignment is not None:
+            if self.reacquire_after is None:
+                raise ParameterError("reacquire_alignment", "applies to re-acquisition: needs "
+                                     "reacquire_after")
+            if not -1.0 <= self.reacquire_alignment <= 1.0:
+                raise ParameterError("reacquire_alignment", f"must be a cosine in [-1, 1], got "
+                                     f"{self.reacquire_alignment:g}")
+        if self.adaptation_hold is not None:
+            if not (isinstance(self.adaptation_hold, int) and self.adaptation_hold >= 0):
+                raise ParameterError("adaptation_hold", f"must be a non-negative integer or "
+                                     f"None, got {self.adaptation_hold}")
+            if not self.estimate_parameters:
+                raise ParameterError("adaptation_hold", "holds learned parameters: needs "
+                                     "estimate_parameters: true")
+            if self.gate_probability is None or self.reacquire_after is None:
+                raise ParameterError("adaptation_hold", "holds after a re-acquisition: needs a "
+                                     "gate and reacquire_after")
+        for name in ("force_noise_density", "initial_position_std", "initial_displacement_std",
+                     "initial_velocity_std"):
+            require_positive(name, getattr(self, name))
+        # 0: the paper's static nominal position (dx_s/dt = 0).
+        require_non_negative("position_random_walk_density", self.position_random_walk_density)
+        require_non_negative("velocity_noise_density", self.velocity_noise_density)
+        if self.reacquire_after is not None and not (
+                isinstance(self.reacquire_after, int) and self.reacquire_after >= 1):
+            raise ParameterError("reacquire_after",
+                                 f"must be a positive integer or None, got {self.reacquire_after}")
+        std = require_length("parameter_std", self.parameter_std, 3)
+        for index, value in enumerate(std):
+            require_positive(f"parameter_std[{index}]", value)
+        if self.estimate_parameters and self.velocity_noise_density:
+            raise ParameterError("velocity_noise_density", "applies to the linear filter only "
+                                 "(estimate_parameters: false)")
+        if self.gate_probability is not None and not 0.0 < self.gate_probability < 1.0:
+            raise ParameterError("gate_probability",
+                                 f"must be in (0, 1) or None, got {self.gate_probability}")
+        return self
+
+
+# How much later than expected a frame may arrive by default (s): two of the paper's 40 ms camera
+# periods (a frame one or two periods late). A longer true latency asks for a longer history.
+DEFAULT_LATENESS = 0.08
+
+
+def _integer_ratio(numerator, denominator):
+    """numerator / denominator when it is an integer (to 1e-9 relative), else None."""
+    ratio = numerator / denominator
+    nearest = round(ratio)
+    return int(nearest) if abs(ratio - nearest) <= 1e-9 * max(1.0, abs(ratio)) else None
+
+
+def _std_vector(name, value, size):
+    array = np.atleast_1d(np.asarray(value, dtype=float)).ravel()
+    if array.size == 1:
+        array = np.full(size, array[0])
+    if array.size != size or not np.all(np.isfinite(array)) or np.any(array <= 0):
+        raise ValueError(f"{name} must be a positive number or {size} positive numbers")
+    return array
+
+
+class MultiRateKalmanObserver(LeafSystem):
+    """Multi-rate Kalman observer of the workpiece and its environment mode (paper Eqs. 53-54).
+
+    The model (Sec. IV-A) extends the environment ``m dz2/dt = -k z1 - d z2 + f_c`` (or a lumped-mass
+    chain) with the static nominal workpiece position ``x_s``; the camera measures the workpiece centre
+    ``x_s + contact_normal * z1`` with the covariance it reports (Eq. 54). The environment parameters
+    are those the controller believes (they may be wrong); model errors are covered by the process
+    noise: a white force disturbance on the contact mass (``force_noise_density``, N^2 s) and a slow
+    random walk of ``x_s`` (``position_random_walk_density``, m^2/s per axis). The discretisation is
+    exact for the linear model (zero-order hold on the force, matrix exponential; Van Loan for the noise).
+
+    .. pydrake_system::
+
+        name: MultiRateKalmanObserver
+        input_ports:
+        - measured_force
+        - position_measurement
+        - measurement_covariance
+        - measurement_valid
+        - measurement_time
+        output_ports:
+        - environment_state
+        - workpiece_position
+        - estimated_state
+        - measurement_counts
+        - capture_position_prediction
+        - environment_parameters
+        - innovation_nis
+        - recent_nis
+        - last_fusion_time
+
+    With ``estimate_parameters`` the model is :class:`active_damping.systems.estimation.adaptive_model.AdaptiveEnvironmentModel`
+    (the single mass with k/m, d/m and 1/m as states, an extended Kalman filter: an option beyond
+    the paper); ``environment_parameters`` is then the estimated (m, k, d) (kg, N/m, N s/m), else the
+    model's. ``innovation_nis`` is the normalised innovation squared of the last measurement that
+    reached the gate (about 3 on average for a consistent filter; NaN before the first): the filter's
+    health at a glance; ``recent_nis`` those of the last 16, newest first (NaN-padded), for a
+    health test over a window; ``last_fusion_time`` the capture time of the newest accepted frame
+    (NaN before the first). With ``reacquire_after`` N, the N+1-th gated measurement in a row is
+    fused with the prior covariance inflated until it passes the gate, so that a drifted estimate
+    cannot lock the camera out. With ``adaptation_hold`` (and ``estimate_parameters``), the
+    parameters are held while the innovations say a disturbance is at work (see
+    :class:`~active_damping.systems.estimation.delayed_filter.DelayedKalmanFilter`).
+
+    Timing (one periodic discrete update every ``prediction_period``, at t_k = k * prediction_period):
+
+    - Every update reads ``measurement_time`` (1, s): the capture time of the frame on the
+      measurement ports (NaN: none yet), and ``measurement_valid`` (1). When the capture time
+      differs from the last frame read, or the same frame has become valid, the frame is new and
+      the update reads ``position_measurement`` (3, m)
+      and ``measurement_covariance`` (9, the row-major 3x3 covariance, m^2), and fuses the frame as a
+      measurement of the workpiece centre at its capture time, exactly (see
+      :class:`~active_damping.systems.estimation.delayed_filter.DelayedKalmanFilter`): whatever its latency (up to
+      ``history``), lateness or order of arrival. It is counted as missing when
+      ``measurement_valid < 0.5``, when the covariance is not finite and positive definite, or when
+      it was captured before the observer's first update; as outside when it was captured more
+      than ``history`` ago (or after the next instant: a wrong stamp), and dropped; as rejected when
+      its normalised innovation squared exceeds the chi-square(3) ``gate_probability`` quantile.
+      Rejected measurements do not shrink the covariance, so the gate widens during a run of
+      rejections.
+    - Then every update predicts one step ahead with the ``measured_force`` (1, N) read at t, held over
+      the step.
+    - The outputs held over [t_k, t_{k+1}) are the PREDICTION for t_{k+1}: a controller whose discrete
+      update also runs at t_{k+1} (and, as Drake's simultaneous updates do, reads the values from before
+      the instant) sees the estimate for its own instant. ``environment_state`` is the estimated
+      ``[z1, z2]``, ``workpiece_position`` is ``x_s + contact_normal * z1``, ``estimated_state`` the
+      whole mean ``[x_s, x1, v1, ...]`` and ``measurement_counts`` ``[accepted, rejected, missing,
+      outside]``.
+    - ``capture_position_prediction`` is the predicted workpiece centre at ``t_{k+1} -
+      measurement_delay``, given every frame captured before that instant: the estimate at the
+      capture instant of the frame expected next, the search prior for an edge tracker that runs
+      just before that frame is due. A tracker that runs just after the capture wants
+      ``workpiece_position`` instead (the prediction for its next step).
+
+    A camera that is sampled and held every ``measurement_period`` (a ZeroOrderHold, RgbdSensorDiscrete)
+    and read by this observer at the same instants is seen one measurement period after its capture,
+    because the observer reads the value from before the instant: with the paper's 40 ms camera period
+    that is the expected 40 ms delay, ``measurement_delay = measurement_period``.
+
+    Everything (the mean and covariance of the last ``history / prediction_period + 1`` instants,
+    the forces applied since, the frames fused in that window, the counters) lives in the discrete
+    state vector, so contexts copy and simulations are deterministic.
+
+    Args:
+        mass, stiffness, damping: the environment as modelled: scalars, or equal-length sequences for a
+            chain (see :class:`~active_damping.systems.plant.environment.LumpedMassModel`).
+        initial_position: the nominal workpiece centre, the prior mean of ``x_s`` (m).
+        contact_normal: unit vector from the tool into the environment (normalised here).
+        prediction_period, measurement_period, measurement_delay: s; the measurement period and the
+            expected delay must be integer multiples of the prediction period (the delay may be
+            zero).
+        history: how old a frame's capture time may be and still be fused (s, a multiple of the
+            prediction period, at least the delay; default the delay plus ``DEFAULT_LATENESS``).
+        force_noise_density: spectral density of the unmodelled force on the contact mass (N^2 s);
+            the default 0.03 minimises the z1 error of the paper's oscillation with d 100% too high
+            and 0.2 mm camera noise (a force-sensor noise sigma_f sampled every h adds sigma_f^2 h).
+        position_random_walk_density: spectral density of the drift of ``x_s`` (m^2/s per axis).
+        velocity_noise_density: adds ``velocity_noise_density * v1^2`` to the force noise density,
+            v1 the estimated contact-mass velocity (N^2 s^3 / m^2): an unmodelled damping error
+            acts through the velocity, so the filter can trust the model in slow motion (in
+            contact) and not in fast motion. 0 keeps the filter linear and time-invariant.
+        initial_environment_state: prior mean of the environment state ([z1, z2] or the chain's full
+            state; default at rest).
+        initial_position_std, initial_displacement_std, initial_velocity_std: prior standard
+            deviations of ``x_s`` (per axis, m), of the masses' displacements (m) and velocities (m/s);
+            scalars or one value per entry.
+        initial_covariance: a full prior covariance that replaces the standard deviations.
+        gate_probability: probability of the chi-square(3) gate on the normalised innovation squared
+            (0.999: threshold 16.27); None disables gating.
+        reacquire_after: gated measurements in a row after which the next is re-acquired; None: off.
+        estimate_parameters, parameter_std: learn (k/m, d/m, 1/m) online, with these prior relative
+            standard deviations (see :class:`~active_damping.systems.estimation.adaptive_model.AdaptiveEnvironmentModel`).
+        adaptation_hold: accepted frames after a re-acquisition during which the parameters are
+            held (None: off).
+        reacquire_alignment: re-acquire only a frame whose innovation points the way the last
+            gated one did (a cosine; None: any frame).
+    """
+
+    def __init__(self, mass, stiffness, damping, initial_position, contact_normal=(0.0, 0.0, -1.0),
+                 prediction_period=ObserverParameters.prediction_period, measurement_period=0.04,
+                 measurement_delay=ObserverParameters.measurement_delay,
+                 force_noise_density=ObserverParameters.force_noise_density,
+                 position_random_walk_density=ObserverParameters.position_random_walk_density,
+                 velocity_noise_density=ObserverParameters.velocity_noise_density,
+                 initial_environment_state=None,
+                 initial_position_std=ObserverParameters.initial_position_std,
+                 initial_displacement_std=ObserverParameters.initial_displacement_std,
+                 initial_velocity_std=ObserverParameters.initial_velocity_std,
+                 initial_covariance=None, gate_probability=ObserverParameters.gate_probability,
+                 reacquire_after=ObserverParameters.reacquire_after,
+                 estimate_parameters=ObserverParameters.estimate_parameters, parameter_std=None,
+                 history=ObserverParameters.history,
+                 adaptation_hold=ObserverParameters.adaptation_hold,
+                 reacquire_alignment=ObserverParameters.reacquire_alignment):
+        super().__init__()
+        for name, value in (("prediction_period", prediction_period),
+                            ("measurement_period", measurement_period)):
+            if not np.isfinite(value) or value <= 0:
+                raise ValueError(f"{name} must be positive, got {value}")
+        if not np.isfinite(measurement_delay) or measurement_delay < 0:
+            raise ValueError(f"measurement_delay must be non-negative, got {measurement_delay}")
+        measurement_steps = _integer_ratio(measurement_period, prediction_period)
+        if measurement_steps is None or measurement_steps < 1:
+            raise ValueError(f"measurement_period must be an integer multiple of prediction_period, "
+                             f"got {measurement_period} and {prediction_period}")
+        delay_steps = _integer_ratio(measurement_delay, prediction_period)
+        if delay_steps is None:
+            raise ValueError(f"measurement_delay must be an integer multiple of prediction_period, "
+                             f"got {measurement_delay} and {prediction_period}")
+        if history is None:
+            history = measurement_delay + DEFAULT_LATENESS
+        history_steps = _integer_ratio(history, prediction_period) if np.isfinite(history) else None
+        if history_steps is None or history_steps < delay_steps:
+            raise ValueError(f"history must be an integer multiple of prediction_period and at "
+                             f"least measurement_delay, got {history}")
+        if gate_probability is None:
+            gate_threshold = None
+        elif not 0.0 < gate_probability < 1.0:
+            raise ValueError(f"gate_probability must be in (0, 1) or None, got {gate_probability}")
+        else:
+            gate_threshold = chi_square_quantile(gate_probability, 3)
+        position = np.asarray(initial_position, dtype=float).ravel()
+        if position.size != 3 or not np.all(np.isfinite(position)):
+            raise ValueError(f"initial_position must be a finite 3-vector, got {position.tolist()}")
+        if estimate_parameters:
+            if np.size(mass) != 1:
+                raise ValueError("estimate_parameters needs the single-mass model")
+            if velocity_noise_density:
+                raise ValueError("velocity_noise_density applies to the linear filter only")
+            model = AdaptiveEnvironmentModel(
+                float(np.ravel(mass)[0]), float(np.ravel(stiffness)[0]),
+                float(np.ravel(damping)[0]), contact_normal, force_noise_density,
+                position_random_walk_density,
+                ObserverParameters().parameter_std if parameter_std is None else parameter_std)
+            n_environment = 2
+        else:
+            model = ExtendedEnvironmentModel(mass, stiffness, damping, contact_normal,
+                                             force_noise_density, position_random_walk_density,
+                                             velocity_noise_density)
+            n_environment = model.environment.num_states
+        # Frames come one a camera period: the window holds at most this many captures.
+        slots = history_steps // measurement_steps + 2
+        self._filter = DelayedKalmanFilter(model, prediction_period, delay_steps, gate_threshold,
+                                           reacquire_after, history_steps, slots, adaptation_hold,
+                                           reacquire_alignment)
+        self._prediction_period = float(prediction_period)
+        self._measurement_steps = measurement_steps
+        n = model.num_states
+
+        environment = np.zeros(n_environment)
+        if initial_environment_state is not None:
+            given = np.asarray(initial_environment_state, dtype=float).ravel()
+            if given.size not in (2, n_environment) or not np.all(np.isfinite(given)):
+                raise ValueError(f"initial_environment_state must have 2 or {n_environment} finite "
+                                 f"entries, got {given.tolist()}")
+            environment[:given.size] = given
+        mean = model.initial_mean(position, environment)
+        if initial_covariance is None:
+            displacement = _std_vector("initial_displacement_std", initial_displacement_std,
+                                       n_environment // 2)
+            velocity = _std_vector("initial_velocity_std", initial_velocity_std, n_environment // 2)
+            std = np.concatenate([_std_vector("initial_position_std", initial_position_std, 3),
+                                  np.column_stack([displacement, velocity]).ravel()])
+            covariance = model.initial_covariance(np.diag(std**2))
+        else:
+            covariance = np.asarray(initial_covariance, dtype=float)
+            if covariance.shape != (n, n) or not np.all(np.isfinite(covariance)):
+                raise ValueError(f"initial_covariance must be a finite {n}x{n} matrix")
+            if not np.allclose(covariance, covariance.T) or np.any(np.linalg.eigvalsh(covariance) <= 0):
+                raise ValueError("initial_covariance must be symmetric positive definite")
+        self._initial = self._filter.initial_state(mean, covariance)
+
+        self._state_index = self.DeclareDiscreteState(self._initial.to_vector())
+        # The three outputs read at every 4 ms step (by the controller, the torque loop and the
+        # log) are also held as state groups of their own, written with the filter state, so that
+        # they are the state itself (evaluated in C++, no Python callback).
+        self._held = [self.DeclareDiscreteState(value) for value in self._held_values(self._initial)]
+        self._last_written = (None, None)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._prediction_period, 0.0, self._update)
+        self._measured_force = self.DeclareVectorInputPort("measured_force", 1)
+        self._position_measurement = self.DeclareVectorInputPort("position_measurement", 3)
+        self._measurement_covariance = self.DeclareVectorInputPort("measurement_covariance", 9)
+        self._measurement_valid = self.DeclareVectorInputPort("measurement_valid", 1)
+        self._measurement_time = self.DeclareVectorInputPort("measurement_time", 1)
+        state_only = {self.xd_ticket()}
+        self._environment_state = self.DeclareStateOutputPort("environment_state", self._held[0])
+        self._workpiece_position = self.DeclareStateOutputPort("workpiece_position", self._held[1])
+        self._estimated_state = self.DeclareVectorOutputPort(
+            "estimated_state", n, self._calc_estimated_state, prerequisites_of_calc=state_only)
+        self._measurement_counts = self.DeclareVectorOutputPort(
+            "measurement_counts", 4, self._calc_measurement_counts, prerequisites_of_calc=state_only)
+        self._capture_position_prediction = self.DeclareVectorOutputPort(
+            "capture_position_prediction", 3, self._calc_capture_position_prediction,
+            prerequisites_of_calc=state_only)
+        self._environment_parameters = self.DeclareVectorOutputPort(
+            "environment_parameters", 3, self._calc_environment_parameters,
+            prerequisites_of_calc=state_only)
+        self._innovation = self.DeclareStateOutputPort("innovation_nis", self._held[2])
+        self._recent_nis = self.DeclareVectorOutputPort(
+            "recent_nis", NIS_HISTORY, lambda context, output: output.SetFromVector(
+                FilterState.packed_recent_nis(self._packed(context))),
+            prerequisites_of_calc=state_only)
+        self._last_fusion_time = self.DeclareVectorOutputPort(
+            "last_fusion_time", 1, lambda context, output: output.SetAtIndex(
+                0, FilterState.packed_last_fusion_time(self._packed(context))),
+            prerequisites_of_calc=state_only)
+
+    # Ports.
+    def get_measured_force_input_port(self):
+        return self._measured_force
+
+    def get_position_measurement_input_port(self):
+        return self._position_measurement
+
+    def get_measurement_covariance_input_port(self):
+        return self._measurement_covariance
+
+    def get_measurement_valid_input_port(self):
+        return self._measurement_valid
+
+    def get_measurement_time_input_port(self):
+        return self._measurement_time
+
+    def get_environment_state_output_port(self):
+        return self._environment_state
+
+    def get_workpiece_position_output_port(self):
+        return self._workpiece_position
+
+    def get_estimated_state_output_port(self):
+        return self._estimated_state
+
+    def get_measurement_counts_output_port(self):
+        return self._measurement_counts
+
+    def get_capture_position_prediction_output_port(self):
+        return self._capture_position_prediction
+
+    def get_environment_parameters_output_port(self):
+        return self._environment_parameters
+
+    def get_innovation_nis_output_port(self):
+        return self._innovation
+
+    def get_recent_nis_output_port(self):
+        return self._recent_nis
+
+    def get_last_fusion_time_output_port(self):
+        return self._last_fusion_time
+
+    # Plain-Python pieces and context accessors.
+    @property
+    def filter(self) -> DelayedKalmanFilter:
+        return self._filter
+
+    @property
+    def model(self) -> ExtendedEnvironmentModel:
+        return self._filter.model
+
+    def filter_state(self, context) -> FilterState:
+        return FilterState.from_vector(self._packed(context), self._filter.num_states,
+                                       self._filter.history_steps)
+
+    def estimate(self, context):
+        """(mean, covariance) of the held prediction, state ``[x_s, x1, v1, ...]``."""
+        state = self.filter_state(context)
+        return state.mean.copy(), state.covariance.copy()
+
+    def accepted_measurements(self, context):
+        return self.filter_state(context).accepted
+
+    def rejected_measurements(self, context):
+        return self.filter_state(context).rejected
+
+    def missing_measurements(self, context):
+        return self.filter_state(context).missing
+
+    def outside_measurements(self, context):
+        return self.filter_state(context).outside
+
+    def set_initial_estimate(self, context, mean, covariance=None):
+        """Restarts the filter in ``context`` from a prior (full state ``[x_s, x1, v1, ...]``); the
+        covariance defaults to the constructor's prior. Clears the history and the counters (frames
+        captured before the next update are then missing)."""
+        if covariance is None:
+            covariance = self._initial.covariance
+        self.set_filter_state(context, self._filter.initial_state(mean, covariance))
+
+    def set_filter_state(self, context, state: FilterState):
+        """Puts ``state`` (a FilterState, e.g. one saved with :meth:`filter_state`) in
+        ``context``: the packed filter state and the outputs held from it. (Write the state
+        through here, not into the packed group alone: the held outputs would go stale.)"""
+        context.SetDiscreteState(self._state_index, state.to_vector())
+        for group, value in zip(self._held, self._held_values(state)):
+            context.SetDiscreteState(group, value)
+
+    def _update(self, context, discrete_state):
+        vector = context.get_discrete_state(self._state_index).get_value()
+        # The state the last update wrote is usually the one read now: reuse its unpacked form
+        # (a cache keyed by the vector's bytes, so a context set any other way is unpacked).
+        key = vector.tobytes()
+        cached_key, cached_state = self._last_written
+        state = cached_state if key == cached_key else FilterState.from_vector(
+            vector, self._filter.num_states, self._filter.history_steps)
+        step = int(round(context.get_time() / self._prediction_period))
+        measurement = None
+        stamp = float(self._measurement_time.Eval(context)[0])
+        # A new frame: one whose capture time (NaN: none yet) or validity differs from the last
+        # one read.
+        if stamp == stamp and (stamp != state.last_time or not state.last_valid):
+            valid = bool(self._measurement_valid.Eval(context)[0] >= 0.5)
+            if stamp != state.last_time or valid:
+                measurement = Measurement(self._position_measurement.Eval(context),
+                                          self._measurement_covariance.Eval(context), valid,
+                                          stamp)
+        force = float(self._measured_force.Eval(context)[0])
+        state, _ = self._filter.step(state, force, measurement, step)
+        written = state.to_vector()
+        discrete_state.set_value(self._state_index, written)
+        # The last innovation's NIS changes only with a measurement (the update starts from the
+        # current state, so a group not written keeps its value).
+        held = self._held_values(state)
+        for group, value in zip(self._held if measurement is not None else self._held[:2],
+                                held):
+            discrete_state.set_value(group, value)
+        self._last_written = (written.tobytes(), state)
+        return EventStatus.Succeeded()
+
+    def _held_values(self, state: FilterState):
+        """The values of the held outputs for a filter state: environment_state [z1, z2] and
+        workpiece_position of the prediction, and the last innovation's NIS."""
+        mean = state.mean
+        return mean[3:5], self.model.workpiece_position(mean), [state.nis]
+
+    def _packed(self, context):
+        return context.get_discrete_state(self._state_index).get_value()
+
+    def _packed_mean(self, context, index=-1):
+        return FilterState.packed_mean(self._packed(context), self._filter.num_states,
+                                       self._filter.history_steps, index)
+
+    def _calc_estimated_state(self, context, output: BasicVector):
+        output.SetFromVector(self._packed_mean(context))
+
+    def _calc_measurement_counts(self, context, output: BasicVector):
+        output.SetFromVector(FilterState.packed_counts(self._packed(context)))
+
+    def _calc_environment_parameters(self, context, output: BasicVector):
+        output.SetFromVector(self.model.environment_parameters(self._packed_mean(context)))
+
+    def _calc_capture_position_prediction(self, context, output: BasicVector):
+        # The estimate measurement_delay before the next instant: that of the expected capture.
+        filter = self._filter
+        index = filter.history_steps - filter.delay_steps
+        output.SetFromVector(self.model.workpiece_position(self._packed_mean(context, index)))

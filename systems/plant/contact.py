@@ -1,0 +1,417 @@
+"""Contact models f_c = Psi(delta) = K(delta) delta (paper Eqs. 6-11) and the ContactForce system.
+
+``delta = z3 - z1`` is the penetration of the tool into the environment along ``contact_normal``. Every
+model satisfies properties (8)-(11): K >= 0, K = 0 for delta < 0, K bounded (Hertz: on any bounded
+range of delta), and a force that increases with delta in contact, so Psi has an inverse there.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.symbolic import MakeVectorVariable, if_then_else
+from pydrake.symbolic import max as symbolic_max
+from pydrake.symbolic import min as symbolic_min
+from pydrake.symbolic import pow as symbolic_pow
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Adder, MatrixGain, Saturation
+
+from active_damping.systems.parameters import ParameterError, require_positive
+from active_damping.systems.symbolic import build_state_function
+
+
+class ContactModel:
+    """Interface of a scalar contact law. ``delta`` may be a float or a numpy array."""
+
+    def stiffness(self, delta):
+        """K(delta), in N/m."""
+        raise NotImplementedError
+
+    def stiffness_derivative(self, delta):
+        """K'(delta), in N/m^2."""
+        raise NotImplementedError
+
+    def force(self, delta):
+        """Psi(delta) = K(delta) delta, in N (zero out of contact)."""
+        # "+ 0.0" turns the -0.0 of a negative penetration times zero stiffness into 0.0.
+        if isinstance(delta, (float, int)):
+            return self.stiffness(delta) * float(delta) + 0.0
+        return self.stiffness(delta) * np.asarray(delta, dtype=float) + 0.0
+
+    def force_derivative(self, delta):
+        """dPsi/ddelta = K'(delta) delta + K(delta), positive in contact by property (11)."""
+        if isinstance(delta, (float, int)):
+            return self.stiffness_derivative(delta) * float(delta) + self.stiffness(delta)
+        delta = np.asarray(delta, dtype=float)
+        return self.stiffness_derivative(delta) * delta + self.stiffness(delta)
+
+    def inverse(self, force):
+        """Psi^-1(force): the penetration that produces ``force``; 0 for force <= 0."""
+        raise NotImplementedError
+
+    def scalar_terms(self, delta):
+        """(K, K', Psi) at one penetration (a float): what :meth:`stiffness`,
+        :meth:`stiffness_derivative` and :meth:`force` give, together (a law may compute them
+        at once)."""
+        delta = float(delta)
+        return self.stiffness(delta), self.stiffness_derivative(delta), self.force(delta)
+
+    def reference_stiffness(self):
+        """One stiffness (N/m) that stands for the law, to turn forces into penetrations where a
+        number is needed (the damping function's slope): the spring's stiffness."""
+        raise NotImplementedError
+
+    def symbolic_terms(self, delta):
+        """(K, K', Psi) as Drake symbolic expressions of ``delta`` (a symbolic Variable or
+        Expression), the same formulas as :meth:`scalar_terms`, so that the law can be evaluated
+        in C++; None (the default) when the law has no such form."""
+        return None
+
+    def symbolic_force(self, delta):
+        """Psi(delta) as a symbolic expression (see :meth:`symbolic_terms`), or None; with it,
+        :func:`contact_force_system` evaluates the law in C++, without it the Python
+        :class:`ContactForce` does."""
+        terms = self.symbolic_terms(delta)
+        return None if terms is None else terms[2]
+
+
+class LinearContact(ContactModel):
+    """K(delta) = stiffness for delta > 0, else 0: the paper's true contact of Section V."""
+
+    def __init__(self, stiffness):
+        self.stiffness_value = require_positive("stiffness", stiffness)
+
+    def stiffness(self, delta):
+        if isinstance(delta, (float, int)):
+            return self.stiffness_value if delta > 0 else 0.0
+        return np.where(np.asarray(delta) > 0, self.stiffness_value, 0.0) * 1.0
+
+    def stiffness_derivative(self, delta):
+        if isinstance(delta, (float, int)):
+            return 0.0
+        return np.zeros_like(np.asarray(delta, dtype=float))
+
+    def inverse(self, force):
+        if isinstance(force, (float, int)):
+            return max(float(force), 0.0) / self.stiffness_value
+        return np.maximum(np.asarray(force, dtype=float), 0.0) / self.stiffness_value
+
+    def reference_stiffness(self):
+        return self.stiffness_value
+
+    def symbolic_terms(self, delta):
+        touching = delta > 0.0
+        return (if_then_else(touching, self.stiffness_value, 0.0), 0.0 * delta,
+                if_then_else(touching, self.stiffness_value * delta, 0.0))
+
+    def __repr__(self):
+        return f"LinearContact(stiffness={self.stiffness_value})"
+
+
+def _smootherstep(x):
+    """6x^5 - 15x^4 + 10x^3 on [0, 1], clamped outside; C2 at both ends."""
+    x = np.clip(x, 0.0, 1.0)
+    return x**3 * (x * (6.0 * x - 15.0) + 10.0)
+
+
+def _smootherstep_derivative(x):
+    inside = (x > 0.0) & (x < 1.0)
+    x = np.clip(x, 0.0, 1.0)
+    return np.where(inside, 30.0 * x**2 * (x - 1.0) ** 2, 0.0)
+
+
+class SmoothLinearContact(ContactModel):
+    """A linear spring whose stiffness rises smoothly from 0 to ``stiffness`` over ``transition``.
+
+    K(delta) = stiffness * s(delta / transition) with the quintic smootherstep s, so K is twice
+    continuously differentiable and K' >= 0: properties (8)-(11) hold with K-bar = stiffness.
+    """
+
+    def __init__(self, stiffness, transition):
+        self.stiffness_value = require_positive("stiffness", stiffness)
+        self.transition = require_positive("transition", transition)
+
+    def stiffness(self, delta):
+        if isinstance(delta, (float, int)):
+            x = min(max(float(delta) / self.transition, 0.0), 1.0)
+            return self.stiffness_value * x**3 * (x * (6.0 * x - 15.0) + 10.0)
+        return self.stiffness_value * _smootherstep(np.asarray(delta, dtype=float) / self.transition)
+
+    def scalar_terms(self, delta):
+        # The formulas of stiffness, stiffness_derivative and force, x computed once.
+        delta = float(delta)
+        ratio = delta / self.transition
+        x = min(max(ratio, 0.0), 1.0)
+        K = self.stiffness_value * x**3 * (x * (6.0 * x - 15.0) + 10.0)
+        if ratio <= 0.0 or ratio >= 1.0:
+            K_prime = 0.0
+        else:
+            K_prime = self.stiffness_value / self.transition * 30.0 * ratio**2 * (ratio - 1.0) ** 2
+        return K, K_prime, K * delta + 0.0
+
+    def stiffness_derivative(self, delta):
+        if isinstance(delta, (float, int)):
+            x = float(delta) / self.transition
+            if x <= 0.0 or x >= 1.0:
+                return 0.0
+            return self.stiffness_value / self.transition * 30.0 * x**2 * (x - 1.0) ** 2
+        x = np.asarray(delta, dtype=float) / self.transition
+        return self.stiffness_value / self.transition * _smootherstep_derivative(x)
+
+    def _inverse_scalar(self, force):
+        if force <= 0.0:
+            return 0.0
+        k, transition = self.stiffness_value, self.transition
+        if force >= k * transition:
+            return force / k
+        # Psi is strictly increasing on (0, transition): Newton iterations kept inside a bracket.
+        low, high = 0.0, transition
+        delta = min(transition, (force / k * transition * transition) ** (1.0 / 3.0) * 0.9)
+        for _ in range(60):
+            residual = self.force(delta) - force
+            if abs(residual) <= 1e-13 * force:
+                break
+            if residual < 0:
+                low = delta
+            else:
+                high = delta
+            slope = self.force_derivative(delta)
+            step = delta - residual / slope if slope > 0 else -1.0
+            delta = step if low <= step <= high else 0.5 * (low + high)
+        return delta
+
+    def inverse(self, force):
+        if isinstance(force, (float, int)):
+            return self._inverse_scalar(float(force))
+        force = np.asarray(force, dtype=float)
+        result = np.maximum(force, 0.0) / self.stiffness_value
+        inside = (force > 0) & (force < self.stiffness_value * self.transition)
+        if np.any(inside):
+            target = force[inside]
+            # Psi is strictly increasing on (0, transition): bracketed Newton iterations.
+            low = np.zeros_like(target)
+            high = np.full_like(target, self.transition)
+            delta = np.full_like(target, 0.5 * self.transition)
+            for _ in range(60):
+                residual = self.force(delta) - target
+                low = np.where(residual < 0, delta, low)
+                high = np.where(residual >= 0, delta, high)
+                slope = self.force_derivative(delta)
+                step = np.where(slope > 0, delta - residual / np.where(slope > 0, slope, 1.0), -1.0)
+                bisect = 0.5 * (low + high)
+                converged = np.abs(residual) <= 1e-13 * target
+                if np.all(converged):
+                    break
+                newton_ok = (step >= low) & (step <= high)
+                delta = np.where(converged, delta, np.where(newton_ok, step, bisect))
+            result[inside] = delta
+        return result
+
+    def reference_stiffness(self):
+        return self.stiffness_value
+
+    def symbolic_terms(self, delta):
+        ratio = delta / self.transition
+        x = symbolic_min(symbolic_max(ratio, 0.0), 1.0)
+        K = self.stiffness_value * x**3 * (x * (6.0 * x - 15.0) + 10.0)
+        K_prime = if_then_else(
+            ratio > 0.0, if_then_else(ratio < 1.0, self.stiffness_value / self.transition * 30.0
+                                      * ratio**2 * (ratio - 1.0) ** 2, 0.0), 0.0)
+        return K, K_prime, if_then_else(delta > 0.0, K * delta, 0.0)
+
+    def __repr__(self):
+        return f"SmoothLinearContact(stiffness={self.stiffness_value}, transition={self.transition})"
+
+
+class HertzContact(ContactModel):
+    """f_c = coefficient * delta^exponent for delta > 0 (elastic contact, exponent >= 1).
+
+    K(delta) = coefficient * delta^(exponent - 1) is bounded on any bounded range of delta, which is
+    the local sense in which the paper uses this model (Section II).
+    """
+
+    def __init__(self, coefficient, exponent):
+        self.coefficient = require_positive("coefficient", coefficient)
+        exponent = float(exponent)
+        if not np.isfinite(exponent) or exponent < 1.0:
+            raise ParameterError("exponent", f"must be >= 1 (property 11), got {exponent:g}")
+        self.exponent = exponent
+
+    def stiffness(self, delta):
+        if isinstance(delta, (float, int)):
+            return self.coefficient * float(delta) ** (self.exponent - 1.0) if delta > 0 else 0.0
+        delta = np.asarray(delta, dtype=float)
+        positive = np.maximum(delta, 0.0)
+        return np.where(delta > 0, self.coefficient * positive ** (self.exponent - 1.0), 0.0)
+
+    def stiffness_derivative(self, delta):
+        if isinstance(delta, (float, int)):
+            if delta <= 0 or self.exponent == 1.0:
+                return 0.0
+            return self.coefficient * (self.exponent - 1.0) * float(delta) ** (self.exponent - 2.0)
+        delta = np.asarray(delta, dtype=float)
+        if self.exponent == 1.0:
+            return np.zeros_like(delta)
+        positive = np.where(delta > 0, delta, 1.0)
+        value = self.coefficient * (self.exponent - 1.0) * positive ** (self.exponent - 2.0)
+        return np.where(delta > 0, value, 0.0)
+
+    def inverse(self, force):
+        if isinstance(force, (float, int)):
+            return (max(float(force), 0.0) / self.coefficient) ** (1.0 / self.exponent)
+        force = np.maximum(np.asarray(force, dtype=float), 0.0)
+        return (force / self.coefficient) ** (1.0 / self.exponent)
+
+    # The penetration at which reference_stiffness takes the secant.
+    REFERENCE_PENETRATION = 1e-3
+
+    def reference_stiffness(self):
+        """The secant stiffness Psi(delta) / delta at 1 mm of penetration."""
+        return self.coefficient * self.REFERENCE_PENETRATION ** (self.exponent - 1.0)
+
+    def symbolic_terms(self, delta):
+        # As the scalar formulas: K = c delta^(e - 1), K' = c (e - 1) delta^(e - 2), Psi = K delta.
+        touching = delta > 0.0
+        penetration = symbolic_max(delta, 1e-300)
+        K = if_then_else(touching, self.coefficient * symbolic_pow(penetration, self.exponent - 1.0),
+                         0.0)
+        if self.exponent == 1.0:
+            K_prime = 0.0 * delta
+        else:
+            K_prime = if_then_else(touching, self.coefficient * (self.exponent - 1.0)
+                                   * symbolic_pow(penetration, self.exponent - 2.0), 0.0)
+        return K, K_prime, if_then_else(touching, K * delta, 0.0)
+
+    def __repr__(self):
+        return f"HertzContact(coefficient={self.coefficient}, exponent={self.exponent})"
+
+
+class ContactForce(LeafSystem):
+    """The scalar contact force f_c = Psi(z3 - z1) between the tool and the environment (Eq. 6).
+
+    .. pydrake_system::
+
+        name: ContactForce
+        input_ports:
+        - environment_state
+        - tool_state
+        output_ports:
+        - contact_force
+
+    ``environment_state`` is [z1, z2], ``tool_state`` is [z3, z4]; ``contact_force`` (N) pushes the
+    environment along +contact_normal and the tool along -contact_normal.
+    """
+
+    def __init__(self, contact_model: ContactModel):
+        super().__init__()
+        self.contact_model = contact_model
+        self._environment_state = self.DeclareVectorInputPort("environment_state", 2)
+        self._tool_state = self.DeclareVectorInputPort("tool_state", 2)
+        self._contact_force = self.DeclareVectorOutputPort(
+            "contact_force", 1, self._calc_contact_force)
+
+    def get_environment_state_input_port(self):
+        return self._environment_state
+
+    def get_tool_state_input_port(self):
+        return self._tool_state
+
+    def get_contact_force_output_port(self):
+        return self._contact_force
+
+    def _calc_contact_force(self, context, output: BasicVector):
+        # Plain floats: the models' scalar paths are several times slower on numpy scalars.
+        z1 = float(self._environment_state.Eval(context)[0])
+        z3 = float(self._tool_state.Eval(context)[0])
+        output.SetAtIndex(0, float(self.contact_model.force(z3 - z1)))
+
+
+class _ContactForceDiagram(Diagram):
+    """The ports of a contact force built as a Diagram, named as :class:`ContactForce`'s."""
+
+    def get_environment_state_input_port(self):
+        return self.GetInputPort("environment_state")
+
+    def get_tool_state_input_port(self):
+        return self.GetInputPort("tool_state")
+
+    def get_contact_force_output_port(self):
+        return self.GetOutputPort("contact_force")
+
+
+class LinearContactForce(_ContactForceDiagram):
+    """The contact force of a :class:`LinearContact`, f_c = K max(z3 - z1, 0), from Drake's C++
+    primitives (two gains, an adder and a saturation): the same ports and values as
+    ``ContactForce(LinearContact(K))``, with no Python in the loop.
+
+    .. pydrake_system::
+
+        name: LinearContactForce
+        input_ports:
+        - environment_state
+        - tool_state
+        output_ports:
+        - contact_force
+    """
+
+    def __init__(self, contact_model: LinearContact):
+        super().__init__()
+        self.contact_model = contact_model
+        stiffness = contact_model.stiffness_value
+        builder = DiagramBuilder()
+        environment = builder.AddNamedSystem("environment_gain", MatrixGain(
+            np.array([[-stiffness, 0.0]])))
+        tool = builder.AddNamedSystem("tool_gain", MatrixGain(np.array([[stiffness, 0.0]])))
+        total = builder.AddNamedSystem("spring", Adder(2, 1))
+        # Only compression pushes: the force is never negative.
+        pushing = builder.AddNamedSystem("compression_only", Saturation([0.0], [np.inf]))
+        builder.Connect(environment.get_output_port(), total.get_input_port(0))
+        builder.Connect(tool.get_output_port(), total.get_input_port(1))
+        builder.Connect(total.get_output_port(), pushing.get_input_port())
+        builder.ExportInput(environment.get_input_port(), "environment_state")
+        builder.ExportInput(tool.get_input_port(), "tool_state")
+        builder.ExportOutput(pushing.get_output_port(), "contact_force")
+        builder.BuildInto(self)
+
+
+class SymbolicContactForce(_ContactForceDiagram):
+    """The contact force of a model with a :meth:`ContactModel.symbolic_force`, f_c =
+    Psi(z3 - z1) evaluated in C++ by a SymbolicVectorSystem: the same ports and values (to
+    rounding) as ``ContactForce(contact_model)``, with no Python in the loop.
+
+    .. pydrake_system::
+
+        name: SymbolicContactForce
+        input_ports:
+        - environment_state
+        - tool_state
+        output_ports:
+        - contact_force
+    """
+
+    def __init__(self, contact_model: ContactModel, _law=None):
+        super().__init__()
+        self.contact_model = contact_model
+        z, force = _law or self._law(contact_model)
+        if force is None:
+            raise ValueError(f"{contact_model!r} has no symbolic form (symbolic_force)")
+        build_state_function(self, z, [force], "contact_force")
+
+    @staticmethod
+    def _law(contact_model):
+        z = MakeVectorVariable(4, "z")
+        return z, contact_model.symbolic_force(z[2] - z[0])
+
+    @classmethod
+    def from_model(cls, contact_model: ContactModel):
+        """The system for ``contact_model``, or None when the law has no symbolic form."""
+        z, force = cls._law(contact_model)
+        return None if force is None else cls(contact_model, (z, force))
+
+
+def contact_force_system(contact_model: ContactModel):
+    """The system that computes f_c = Psi(z3 - z1) for ``contact_model``: Drake's C++ primitives
+    for a linear law, a SymbolicVectorSystem for a law with a symbolic form, the Python
+    :class:`ContactForce` for the others."""
+    if type(contact_model) is LinearContact:
+        return LinearContactForce(contact_model)
+    return SymbolicContactForce.from_model(contact_model) or ContactForce(contact_model)
