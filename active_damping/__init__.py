@@ -21,8 +21,8 @@ _PUBLIC = {
     "load_scenario": "active_damping.diagrams.scenario.schema",
     "Scenario": "active_damping.diagrams.scenario.schema",
     "ScenarioError": "active_damping.diagrams.scenario.documents",
-    "build_diagram": "active_damping.diagrams.builder.contact_transition",
-    "ContactTransitionDiagram": "active_damping.diagrams.builder.contact_transition",
+    "build_diagram": "active_damping.diagrams.builder",
+    "ContactTransitionDiagram": "active_damping.diagrams.builder",
     "simulate": "active_damping.diagrams.running.simulation",
     "SimulationResult": "active_damping.diagrams.running.results",
 }

@@ -20,7 +20,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Sine
 
 from active_damping.diagrams.scenario.arm import ArmConfig, add_arm, set_arm_initial_state
-from active_damping.diagrams.builder.contact_transition import build_diagram
+from active_damping.diagrams.builder import build_diagram
 from active_damping.diagrams.scenario.schema import load_scenario
 from active_damping.systems.arm.feedback_linearization import (
     PlanarToolTask,

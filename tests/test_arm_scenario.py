@@ -28,7 +28,7 @@ def test_arm_reproduces_the_ideal_double_integrator():
 
 def test_joint_limits_hold_along_the_paper_motion():
     scenario = load_scenario("paper_synthetic", {"simulation.duration": 3.5})
-    from active_damping.diagrams.builder.contact_transition import build_diagram
+    from active_damping.diagrams.builder import build_diagram
     built = build_diagram(scenario)
     plant = built.tool.handles.plant
     lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()

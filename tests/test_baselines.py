@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from active_damping.diagrams.builder.contact_transition import build_diagram
+from active_damping.diagrams.builder import build_diagram
 
 from active_damping.diagrams.running.simulation import simulate
 from active_damping.diagrams.scenario.schema import load_scenario

@@ -67,7 +67,7 @@ def test_importing_the_package_or_a_system_changes_nothing_in_the_process():
     code = ("import os, json, numpy, scipy.linalg, cv2, matplotlib, pydrake.all; "
             "before = dict(os.environ); import active_damping; "
             "import active_damping.systems.control.controllers; "
-            "import active_damping.diagrams.builder.contact_transition; "
+            "import active_damping.diagrams.builder; "
             "print(json.dumps(sorted(set(os.environ.items()) ^ set(before.items()))))")
     environment = {k: v for k, v in os.environ.items()
                    if k not in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}

@@ -9,7 +9,7 @@ from pydrake.systems.analysis import Simulator
 from active_damping.diagrams.commands.cli import main
 from pydrake.systems.sensors import RgbdSensor
 
-from active_damping.diagrams.builder.contact_transition import build_diagram, tracking_prior
+from active_damping.diagrams.builder import build_diagram, tracking_prior
 
 from active_damping.diagrams.running.simulation import simulate
 from active_damping.diagrams.scenario.schema import ScenarioError, load_scenario

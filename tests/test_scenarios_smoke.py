@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from active_damping.diagrams.builder.contact_transition import build_diagram
+from active_damping.diagrams.builder import build_diagram
 
 from active_damping.diagrams.running.simulation import simulate
 from active_damping.diagrams.scenario.schema import SCENARIO_DIRECTORY, load_scenario

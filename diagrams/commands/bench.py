@@ -55,7 +55,7 @@ def timed_run(scenario):
     """(result, times, built): the run's wall time, the CPU time of its main thread and of the
     process, and, for a background camera, its captures (the poses of every frame the run
     rendered); ``built`` is the run's diagram."""
-    from active_damping.diagrams.builder.contact_transition import build_diagram
+    from active_damping.diagrams.builder import build_diagram
     from active_damping.diagrams.running.simulation import simulate
     from active_damping.systems.sensing.background_camera import BackgroundColorCamera
     built = build_diagram(scenario)
@@ -73,7 +73,7 @@ def timed_run(scenario):
 
 def stage_split(scenario):
     """Main-thread wall seconds by stage from a profiled run (profiler time included)."""
-    from active_damping.diagrams.builder.contact_transition import build_diagram
+    from active_damping.diagrams.builder import build_diagram
     from active_damping.diagrams.running.simulation import simulate
     built = build_diagram(scenario)
     profile = cProfile.Profile()

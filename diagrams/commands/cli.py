@@ -70,7 +70,7 @@ def _parser():
 
 def run(args) -> int:
     from active_damping.diagrams.running import plots
-    from active_damping.diagrams.builder.contact_transition import vision_frame
+    from active_damping.diagrams.builder import vision_frame
 
     scenario = load_scenario(args.scenario, parse_overrides(args.overrides))
     folder = RunFolder(Path(args.out) if args.out else Path("out") / scenario.name, OUTPUT_NAMES)

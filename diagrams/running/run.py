@@ -13,7 +13,7 @@ from pathlib import Path
 from active_damping.diagrams.running.results import write_atomically
 from active_damping.diagrams.scenario.documents import ScenarioError, dump_document
 from active_damping.systems.parameters import ParameterError
-from active_damping.diagrams.builder.contact_transition import build_diagram
+from active_damping.diagrams.builder import build_diagram
 from active_damping.diagrams.running import plots
 from active_damping.diagrams.running.simulation import simulate
 

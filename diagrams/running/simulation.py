@@ -6,7 +6,7 @@ import time as wall_clock
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 
-from active_damping.diagrams.builder.contact_transition import (
+from active_damping.diagrams.builder import (
     ContactTransitionDiagram, build_diagram)
 from active_damping.diagrams.running.monitor import RunMonitor
 from active_damping.diagrams.running.results import SimulationResult

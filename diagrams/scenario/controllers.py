@@ -14,7 +14,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from active_damping.diagrams.builder.signals import ControllerParts, Signals
+from active_damping.diagrams.scenario.parts import ControllerParts, Signals
 from active_damping.diagrams.scenario.variants import new_registry
 from active_damping.systems.control.backstepping import (FullStateParameters, HoverLaw, HoverParameters,
                                   SwitchedDampingParameters)

@@ -14,8 +14,8 @@ link to the observer adds (:func:`link_latency`). To add one: a config dataclass
 from dataclasses import dataclass, field
 
 from active_damping.diagrams.scenario.camera import CameraConfig, add_camera, make_tracker
-from active_damping.diagrams.builder.seeds import stream_seed
-from active_damping.diagrams.builder.signals import MeasurementParts
+from active_damping.diagrams.scenario.seeds import stream_seed
+from active_damping.diagrams.scenario.parts import MeasurementParts
 from active_damping.diagrams.scenario.variants import new_registry
 from active_damping.systems.parameters import ParameterError, require_length, require_positive
 from active_damping.systems.sensing.position_sensor import position_sensor_system

@@ -2,7 +2,7 @@
 Section III or the feedback-linearised three-link arm of Section V.
 
 To add a tool: one config dataclass derived from :class:`ToolConfig` whose ``add_to`` adds the
-systems and returns their :class:`active_damping.diagrams.builder.signals.ToolParts`, registered with
+systems and returns their :class:`active_damping.diagrams.scenario.parts.ToolParts`, registered with
 ``@TOOLS.register("name")``.
 """
 
@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from active_damping.diagrams.scenario.arm import ArmConfig, add_arm, set_arm_initial_state
-from active_damping.diagrams.builder.signals import ToolParts
+from active_damping.diagrams.scenario.parts import ToolParts
 from active_damping.diagrams.scenario.variants import new_registry
 from active_damping.systems.arm.task import OutOfReach
 from active_damping.systems.parameters import ParameterError, require_finite

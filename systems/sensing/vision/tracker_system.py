@@ -48,7 +48,7 @@ class EdgeTrackerSystem(LeafSystem):
     which leaves the background camera the time to render), or its
     ``workpiece_position`` for one in the first step (e.g. 0.002 s: the
     prediction for the end of the step that starts at the capture); see
-    ``active_damping.diagrams.builder.contact_transition.tracking_prior``.
+    ``active_damping.diagrams.builder.tracking_prior``.
 
     The covariance is Eq. (54) (m^2, row-major 3x3). On an invalid frame the
     stored position is the tracker's last iterate (or the prediction) and the

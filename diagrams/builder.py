@@ -1,4 +1,4 @@
-"""One builder for every contact-transition scenario.
+"""The builder: one for every contact-transition scenario.
 
 ``build_diagram(scenario)`` wires the systems into a Diagram and returns it with handles to the
 parts that simulation needs (:func:`active_damping.diagrams.running.simulation.simulate` runs
@@ -21,8 +21,8 @@ from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOut
 
 from active_damping.diagrams.scenario.measurements import link_latency, tracking_prior
 from active_damping.diagrams.scenario.schema import Scenario
-from active_damping.diagrams.builder.seeds import stream_seed
-from active_damping.diagrams.builder.signals import ControllerParts, MeasurementParts, Signals, ToolParts
+from active_damping.diagrams.scenario.seeds import stream_seed
+from active_damping.diagrams.scenario.parts import ControllerParts, MeasurementParts, Signals, ToolParts
 from active_damping.systems.plant.contact import contact_force_system
 from active_damping.systems.sensing.faults import MeasurementFaults, Occluder, PushForce
 from active_damping.systems.plant.environment import LumpedMassEnvironment

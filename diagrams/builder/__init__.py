@@ -1,1 +1,0 @@
-"""The builder: a scenario in, a Drake Diagram with named ports out."""
