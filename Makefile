@@ -1,4 +1,5 @@
-# `make demo` runs the paper scenario; `make test` runs the test suite.
+# `make demo` runs the paper scenario; `make test` runs the test suite; `make docs` makes the
+# generated tables and figures of docs/ again (long: it runs every study, not part of make test).
 # Each target bootstraps ./.venv with pip when it is missing.
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
@@ -6,7 +7,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 OUT ?= out/paper
 
-.PHONY: demo test venv clean
+.PHONY: demo test docs venv clean
 
 venv: $(STAMP)
 
@@ -21,6 +22,9 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+docs: $(STAMP)
+	$(BIN)/python benchmarks/make_docs.py
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

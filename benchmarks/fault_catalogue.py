@@ -4,7 +4,7 @@ each fault's breaking point.
 Run the sweeps first (``active-damping sweep benchmarks/sweeps/fault_NAME.yaml --out DIR/fault_NAME``),
 then
 
-    .venv/bin/python benchmarks/fault_catalogue.py DIR [--markdown] [--before OLD_DIR]
+    .venv/bin/python benchmarks/fault_catalogue.py DIR [--markdown | --summary] [--before OLD_DIR]
 
 Every run is judged with the scenario's criteria, the peak force allowed up to 45 N and the
 estimate RMS up to 0.5 mm (a fault costs something), from the figures in ``results.jsonl``, so
@@ -141,12 +141,37 @@ def markdown(name, rows, before=None):
     return "\n".join(lines) + "\n"
 
 
+def _points(rows):
+    holds, fails = breaking_point(rows)
+    def text(values):
+        return ", ".join(str(value) for value in values) or "-"
+    return f"{text(holds)} / {text(fails)}"
+
+
+def summary(folder, before_folder=None):
+    """One Markdown table: each sweep's breaking point, before and now."""
+    lines = ["| sweep | before: holds up to / first fails at | now: holds up to / first fails at |",
+             "|---|---|---|"]
+    for sweep in sorted(folder.glob("fault_*")):
+        if not (sweep / "results.jsonl").is_file():
+            continue
+        old = before_folder / sweep.name / "results.jsonl" if before_folder else None
+        before = _points(table(old.parent)) if old is not None and old.is_file() else "-"
+        lines.append(f"| {sweep.name.removeprefix('fault_')} | {before} | {_points(table(sweep))} |")
+    return "\n".join(lines)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("folder", type=Path, help="a folder holding the fault_* sweep folders")
     parser.add_argument("--before", type=Path, help="the same sweeps run by an earlier version")
     parser.add_argument("--markdown", action="store_true", help="markdown tables")
+    parser.add_argument("--summary", action="store_true",
+                        help="one markdown table of the breaking points, before and now")
     arguments = parser.parse_args(argv)
+    if arguments.summary:
+        print(summary(arguments.folder, arguments.before))
+        return 0
     for sweep in sorted(arguments.folder.glob("fault_*")):
         if not (sweep / "results.jsonl").is_file():
             continue

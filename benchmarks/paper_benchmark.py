@@ -1,8 +1,10 @@
 """The paper scenario's figures over several phases of the oscillation at which the damping
-controller starts, and the cost of a run.
+controller starts, and the cost of a run; with ``--table``, the paper's figures beside the
+scenario's over seeds 0 to N-1, as a Markdown table.
 
     .venv/bin/python benchmarks/paper_benchmark.py [--scenario paper] [--starts 2.0 2.1 ...]
                                                    [--set key=value ...]
+    .venv/bin/python benchmarks/paper_benchmark.py --table [--scenario paper] [--seeds 3]
 """
 
 import argparse
@@ -21,14 +23,50 @@ COLUMNS = (("peak_force", "peak N", 1.0), ("peak_force_time", "peak at s", 1.0),
            ("real_time_factor", "x real time", 1.0))
 
 
+# (metric, the figure, what the paper reaches, scale, unit, the paper's check of one run)
+PAPER = (
+    ("peak_force", "peak contact force, between 2.25 and 2.55 s", "30-36 N", 1.0, "N",
+     lambda m: 30.0 <= m["peak_force"] <= 36.0),
+    ("peak_desired_force", "desired force around the peak", ">= 34 N, never above 35 N", 1.0, "N",
+     lambda m: 34.0 <= m["desired_force_near_peak"] and m["peak_desired_force"] <= 35.0 + 1e-9),
+    ("contact_losses", "losses of contact after first contact", "<= 1", 1.0, "",
+     lambda m: m["contact_losses"] <= 1),
+    ("residual_amplitude", "z1 peak to peak over the last 1 s", "<= 1 mm", 1e3, "mm",
+     lambda m: m["residual_amplitude"] <= 1e-3),
+    ("mean_final_force", "mean force over the last 0.5 s", "15 +- 1 N", 1.0, "N",
+     lambda m: abs(m["mean_final_force"] - 15.0) <= 1.0),
+    ("estimation_rms", "z1 estimate RMS from 0.5 s", "<= 0.3 mm", 1e3, "mm",
+     lambda m: m["estimation_rms"] is not None and m["estimation_rms"] <= 3e-4),
+)
+
+
+def paper_table(scenario_name, seeds, overrides):
+    """The Markdown table: each figure, the paper's, and the scenario's on every seed."""
+    runs = [simulate(load_scenario(scenario_name, {**overrides, "seed": seed})).metrics()
+            for seed in range(seeds)]
+    print(f"| figure (`{scenario_name}`, seeds 0-{seeds - 1}) | the paper | measured, seed by seed "
+          f"| reached on |")
+    print("|---|---|---|---|")
+    for key, title, target, scale, unit, check in PAPER:
+        values = ", ".join("-" if m[key] is None else f"{scale * m[key]:.3g}" for m in runs)
+        reached = sum(1 for m in runs if check(m))
+        print(f"| {title} | {target} | {values} {unit} | {reached}/{len(runs)} |")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="paper")
     parser.add_argument("--starts", type=float, nargs="+",
                         default=list(np.round(np.linspace(2.0, 2.4, 5), 3)))
     parser.add_argument("--set", dest="overrides", action="append", default=[])
+    parser.add_argument("--table", action="store_true",
+                        help="the paper's figures beside the scenario's, over --seeds seeds")
+    parser.add_argument("--seeds", type=int, default=3)
     args = parser.parse_args()
     overrides = dict(item.split("=", 1) for item in args.overrides)
+    if args.table:
+        paper_table(args.scenario, args.seeds, overrides)
+        return
     print(f"scenario {args.scenario}, overrides {overrides}")
     print("start s  " + "  ".join(f"{title:>11}" for _, title, _ in COLUMNS))
     rows = []

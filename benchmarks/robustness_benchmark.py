@@ -8,8 +8,8 @@ and, with ``--wide``, mass and stiffness +-30/40/50 %. Off-nominal runs are judg
 allowed up to 45 N and the estimate RMS up to 0.5 mm (a wrong model costs something); the nominal
 with the scenario's own criteria. Runs go through the sweep machinery (a local process pool).
 
-    .venv/bin/python benchmarks/robustness_benchmark.py [SCENARIO] [--seeds 3] [--workers 2]
-        [--wide] [--set key=value ...]
+    .venv/bin/python benchmarks/robustness_benchmark.py [SCENARIO ...] [--seeds 3] [--workers 2]
+        [--wide] [--set key=value ...] [--markdown]
 """
 
 import argparse
@@ -71,51 +71,85 @@ def failed_criteria(row):
     return (["diverged"] if m.get("diverged") else []) + names
 
 
+def _runs(name, common, wide, seeds):
+    nominal = load_scenario(name, common)
+    for label, changes in cases(nominal, wide):
+        relaxed = {} if label == "nominal" else RELAXED
+        for seed in range(seeds):
+            scenario = load_scenario(name, {**common, **changes, **relaxed, "seed": seed})
+            yield RunSpec(f"{name}|{label}|{seed}", {"scenario": name, "case": label, **changes},
+                          seed, scenario.resolved_document())
+
+
+def _worst(group, key, scale=1.0):
+    value = worst_over_runs([r["metrics"] for r in group if r["status"] == "ok"], key)
+    return float("nan") if value is None else scale * value
+
+
+def _text(name, labels, by_case):
+    print(f"{'case':15s} {'passed':>6s} {'peak N':>7s} {'losses':>6s} {'resid mm':>8s} "
+          f"{'|dF| N':>7s} {'est mm':>7s}  failed criteria (worst seed)")
+    total = count = 0
+    for label in labels:
+        group = by_case[name, label]
+        passed = sum(r["passed"] for r in group)
+        total, count = total + passed, count + len(group)
+        failures = sorted({failure for r in group for failure in failed_criteria(r)})
+        print(f"{label:15s} {passed:>3d}/{len(group):<2d} {_worst(group, 'peak_force'):7.1f} "
+              f"{_worst(group, 'contact_losses'):6.0f} "
+              f"{_worst(group, 'residual_amplitude', 1e3):8.2f} "
+              f"{_worst(group, 'stationary_force_error'):7.2f} "
+              f"{_worst(group, 'estimation_rms', 1e3):7.2f}  {', '.join(failures)}")
+    print(f"{name}: {total}/{count} runs passed")
+
+
+def _markdown(names, labels, by_case):
+    """One table: each scenario's passes per case, and the last scenario's worst figures."""
+    last = names[-1]
+    print("| case | " + " | ".join(f"`{name}` passes" for name in names)
+          + f" | `{last}`, worst peak N / residual mm / force error N / estimate mm |")
+    print("|---" * (len(names) + 2) + "|")
+    for label in labels:
+        passes = [f"{sum(r['passed'] for r in by_case[n, label])}/{len(by_case[n, label])}"
+                  for n in names]
+        group = by_case[last, label]
+        worst = (f"{_worst(group, 'peak_force'):.1f} / "
+                 f"{_worst(group, 'residual_amplitude', 1e3):.2f} / "
+                 f"{_worst(group, 'stationary_force_error'):.2f} / "
+                 f"{_worst(group, 'estimation_rms', 1e3):.2f}")
+        print(f"| {label} | " + " | ".join(passes) + f" | {worst} |")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("scenario", nargs="?", default="paper_synthetic")
+    parser.add_argument("scenarios", nargs="*", default=["paper_synthetic"],
+                        help="one or more scenarios (default paper_synthetic)")
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--wide", action="store_true", help="also +-30/40/50 % in mass and stiffness")
+    parser.add_argument("--wide", action="store_true", help="also +-30/40/50 %% in mass and stiffness")
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     parser.add_argument("--json", default=None, help="also write every run's row to this file")
+    parser.add_argument("--markdown", action="store_true",
+                        help="one Markdown table for all the scenarios given")
     args = parser.parse_args()
     common = parse_overrides(args.overrides)
-    nominal = load_scenario(args.scenario, common)
-    runs = []
-    for label, changes in cases(nominal, args.wide):
-        relaxed = {} if label == "nominal" else RELAXED
-        for seed in range(args.seeds):
-            scenario = load_scenario(args.scenario, {**common, **changes, **relaxed, "seed": seed})
-            runs.append(RunSpec(f"{label}|{seed}", {"case": label, **changes}, seed,
-                                scenario.resolved_document()))
-    print(f"{args.scenario} {common or ''}: {len(runs)} runs on {args.workers} workers", flush=True)
+    runs = [run for name in args.scenarios for run in _runs(name, common, args.wide, args.seeds)]
+    labels = [label for label, _ in cases(load_scenario(args.scenarios[-1], common), args.wide)]
+    print(f"{', '.join(args.scenarios)} {common or ''}: {len(runs)} runs on {args.workers} "
+          f"workers", flush=True)
     started = time.perf_counter()
     with tempfile.TemporaryDirectory() as folder, local_executor(args.workers) as executor:
         rows = execute(runs, executor, Path(folder) / "results.jsonl", progress=False)
     by_case = {}
     for row in rows:
-        by_case.setdefault(row["overrides"]["case"], []).append(row)
-    header = (f"{'case':15s} {'passed':>6s} {'peak N':>7s} {'losses':>6s} {'resid mm':>8s} "
-              f"{'|dF| N':>7s} {'est mm':>7s}  failed criteria (worst seed)")
-    print(header)
-    total = 0
-    for label, _ in cases(nominal, args.wide):
-        group = by_case[label]
-        ok = [r["metrics"] for r in group if r["status"] == "ok"]
-        passed = sum(r["passed"] for r in group)
-        total += passed
-
-        def worst(key, scale=1.0):
-            value = worst_over_runs(ok, key)
-            return float("nan") if value is None else scale * value
-
-        failures = sorted({name for r in group for name in failed_criteria(r)})
-        print(f"{label:15s} {passed:>3d}/{len(group):<2d} {worst('peak_force'):7.1f} "
-              f"{worst('contact_losses'):6.0f} {worst('residual_amplitude', 1e3):8.2f} "
-              f"{worst('stationary_force_error'):7.2f} "
-              f"{worst('estimation_rms', 1e3):7.2f}  {', '.join(failures)}")
-    print(f"{total}/{len(rows)} runs passed; {time.perf_counter() - started:.0f} s")
+        by_case.setdefault((row["overrides"]["scenario"], row["overrides"]["case"]), []).append(row)
+    if args.markdown:
+        _markdown(args.scenarios, labels, by_case)
+    else:
+        for name in args.scenarios:
+            _text(name, [label for label, _ in cases(load_scenario(name, common), args.wide)],
+                  by_case)
+    print(f"{time.perf_counter() - started:.0f} s")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1))
 

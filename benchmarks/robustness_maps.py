@@ -4,7 +4,7 @@ sweep folder given (made by `active-damping sweep benchmarks/sweeps/mass_stiffne
     .venv/bin/python benchmarks/robustness_maps.py OUT.png LABEL=FOLDER [LABEL=FOLDER ...]
 """
 
-import sys
+import argparse
 from pathlib import Path
 
 import matplotlib
@@ -34,7 +34,12 @@ def grid(folder):
 
 
 def main():
-    out, panels = Path(sys.argv[1]), [item.split("=", 1) for item in sys.argv[2:]]
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("out", type=Path, help="the figure to write (PNG)")
+    parser.add_argument("panels", nargs="+", metavar="LABEL=FOLDER",
+                        help="a panel's title and the sweep folder it draws")
+    args = parser.parse_args()
+    out, panels = args.out, [item.split("=", 1) for item in args.panels]
     figure, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 4.2), squeeze=False)
     for axis, (label, folder) in zip(axes[0], panels):
         masses, stiffnesses, rate, peak, count = grid(folder)

@@ -1,70 +1,57 @@
 """``active-damping bench``: the stage split, the render floor from the run's own frames, the CPU
-floor, and its refusals."""
-
-import re
+floor (checked on the structure :func:`bench` returns), and the command's refusals."""
 
 import pytest
 
+from active_damping.diagrams.commands.bench import DRAKE_STAGE, BenchReport, bench
 from active_damping.diagrams.commands.cli import main
+from active_damping.diagrams.scenario.schema import load_scenario
 
-SHORT_PAPER = ["--set", "simulation.duration=0.3", "--set", "simulation.approach_only=true"]
-
-
-def _stages(text):
-    return {name.strip(): float(seconds) for name, seconds in
-            re.findall(r"^ {4}(\S.*?)\s+([0-9.]+) s\s+\d+%$", text, flags=re.MULTILINE)}
+SHORT_PAPER = {"simulation.duration": 0.3, "simulation.approach_only": True}
 
 
-def test_bench_splits_a_run_without_a_camera_by_stage(capsys):
-    assert main(["bench", "ideal", "--repeat", "1"]) == 0
-    text = capsys.readouterr().out
-    wall = float(re.search(r"wall ([0-9.]+) s, ([0-9.]+)x real time", text).group(1))
-    stages = _stages(text)
+def test_bench_splits_a_run_without_a_camera_by_stage():
+    report = bench(load_scenario("ideal"), repeat=1)
+    assert isinstance(report, BenchReport) and report.scenario == "ideal"
+    assert report.walls == [report.wall] and report.duration == 4.0
+    assert report.real_time_factor == pytest.approx(4.0 / report.wall)
     # The full-state law and the contact run in C++ (no Python stage of theirs); no camera, so
     # no frames to wait for.
+    stages = report.stages
     assert "controller" not in stages and "contact and sensors" not in stages
-    assert stages["Drake C++: integration, plant, events, logging"] > 0.0
+    assert stages[DRAKE_STAGE] > 0.0 and stages["run monitor"] > 0.0
     assert "waiting for frames" not in stages and "image noise" not in stages
-    assert sum(stages.values()) == pytest.approx(wall, rel=0.05, abs=0.01)
-    assert "render floor" not in text and "edge tracker" not in text
-    assert "runs: wall" not in text
+    assert sum(stages.values()) == pytest.approx(report.wall, rel=1e-9)
+    assert report.floor is None
+    assert 0.0 < report.main_cpu <= report.cpu + 1e-3 and report.outputs > 0.0
 
 
-def test_bench_gives_the_spread_of_several_runs(capsys):
-    assert main(["bench", "ideal", "--repeat", "3"]) == 0
-    text = capsys.readouterr().out
-    best = re.search(r"wall ([0-9.]+) s, ([0-9.]+)x real time \(best of 3\)", text)
-    spread = re.search(r"the 3 runs: wall ([0-9.]+) / ([0-9.]+) / ([0-9.]+) s \(fastest / median "
-                       r"/ slowest\), ([0-9.]+)x / ([0-9.]+)x / ([0-9.]+)x real time", text)
-    assert best is not None and spread is not None
-    low, median, high = (float(spread.group(i)) for i in (1, 2, 3))
-    assert low <= median <= high
-    # The best is printed to 10 ms, the spread to 1 ms.
-    assert low == pytest.approx(float(best.group(1)), abs=0.0051)
-    factors = [float(spread.group(i)) for i in (4, 5, 6)]
-    assert factors[0] >= factors[1] >= factors[2]
-    assert factors[1] == pytest.approx(4.0 / median, rel=0.02)
+def test_bench_keeps_the_fastest_of_several_runs():
+    report = bench(load_scenario("ideal"), repeat=3)
+    assert len(report.walls) == 3 and report.wall == min(report.walls)
 
 
-def test_bench_renders_the_runs_own_frames_for_the_floor(capsys):
-    assert main(["bench", "paper", "--repeat", "1", *SHORT_PAPER]) == 0
-    text = capsys.readouterr().out
-    stages = _stages(text)
-    assert stages["tracking"] > 0.0 and stages["image noise"] > 0.0
+def test_bench_renders_the_runs_own_frames_for_the_floor():
+    report = bench(load_scenario("paper", SHORT_PAPER), repeat=1)
+    assert report.stages["tracking"] > 0.0 and report.stages["image noise"] > 0.0
+    floor = report.floor
     # Captures at the camera phase, every 40 ms, in 0.3 s: the floor renders that many frames.
-    floor = re.search(r"render floor: the run's (\d+) frames one after the other, ([0-9.]+) s "
-                      r"wall \(([0-9.]+) s CPU\)", text)
-    assert floor is not None and 7 <= int(floor.group(1)) <= 8
-    empty = re.search(r"of which fixed: the same camera over an empty scene, ([0-9.]+) ms wall "
-                      r"\(([0-9.]+) ms CPU\) a frame, (\d+) % of the frames' CPU", text)
-    assert empty is not None and 0 < float(empty.group(2))
-    cpu_floor = re.search(r"CPU floor: .* ([0-9.]+) s over (\d+) cores, overlapping perfectly: "
-                          r"([0-9.]+) s wall, at best ([0-9.]+)x real time", text)
-    assert cpu_floor is not None
-    # No run beats its floors: the best wall is at least the frames' own wall time.
-    assert float(cpu_floor.group(3)) >= float(floor.group(2)) - 0.005
-    assert float(cpu_floor.group(4)) == pytest.approx(0.3 / float(cpu_floor.group(3)), rel=0.05)
-    assert re.search(r"edge tracker alone: \d+ frames/s", text)
+    assert floor is not None and 7 <= floor.frames <= 8
+    assert 0.0 < floor.empty_cpu and 0.0 < floor.empty_wall
+    assert floor.cores >= 1
+    # No run beats its floors: the best wall is at least the frames' own wall time and the main
+    # thread's CPU.
+    assert floor.best_wall >= floor.wall and floor.best_wall >= report.main_cpu
+    assert floor.best_wall == pytest.approx(
+        max(floor.wall, report.main_cpu, (floor.cpu + report.main_cpu) / floor.cores))
+    assert floor.tracker_rate > 0.0
+
+
+def test_the_command_prints_the_report(capsys):
+    assert main(["bench", "ideal", "--repeat", "2"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("scenario ideal: 4 s simulated")
+    assert DRAKE_STAGE in out and "the 2 runs: wall" in out
 
 
 def test_bench_refuses_bad_input(capsys):

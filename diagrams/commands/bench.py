@@ -146,59 +146,112 @@ def tracker_rate(scenario, repeats=200):
     return repeats / (time.perf_counter() - started)
 
 
+@dataclasses.dataclass
+class RenderFloor:
+    """A rendering scenario's floors (seconds): its frames rendered one after the other, the same
+    camera over an empty scene, and the CPU floor over the machine's cores."""
+    frames: int
+    wall: float
+    cpu: float
+    empty_wall: float
+    empty_cpu: float
+    cores: int
+    best_wall: float            # the CPU floor: the best wall time a run could have here
+    tracker_rate: float         # frames per second of the edge tracker alone
+
+
+@dataclasses.dataclass
+class BenchReport:
+    """What ``active-damping bench`` measures (seconds): the plain runs' wall times, the fastest
+    run's CPU split, the main thread's time by stage (the last, "Drake C++: ...", is what the
+    profiled callbacks leave), the outputs' time and, for a rendering scenario, its floors."""
+    scenario: str
+    duration: float
+    walls: list
+    wall: float
+    cpu: float
+    main_cpu: float
+    stages: dict
+    outputs: float
+    floor: RenderFloor | None = None
+
+    @property
+    def real_time_factor(self):
+        return self.duration / self.wall
+
+    @property
+    def other_cpu(self):
+        """The CPU time of the threads other than the simulation's (camera worker, rasteriser)."""
+        return max(self.cpu - self.main_cpu, 0.0)
+
+
+DRAKE_STAGE = "Drake C++: integration, plant, events, logging"
+
+
+def bench(scenario, repeat=1) -> BenchReport:
+    """Measures ``scenario`` as the module docstring says; ``repeat`` plain runs."""
+    runs = [timed_run(scenario) for _ in range(repeat)]
+    result, plain, built = min(runs, key=lambda item: item[1]["wall"])
+    split, profiled_wall = stage_split(scenario)
+    scale = plain["wall"] / profiled_wall if profiled_wall > 0 else 0.0
+    stages = {stage: seconds * scale for stage, seconds in split.items() if seconds > 0}
+    stages[DRAKE_STAGE] = max(plain["wall"] - sum(stages.values()), 0.0)
+    report = BenchReport(scenario.name, scenario.simulation.duration,
+                         [times["wall"] for _, times, _ in runs], plain["wall"], plain["cpu"],
+                         plain["main"], stages, _time_outputs(result, scenario))
+    if built.camera is not None:
+        floor = render_floor(built, plain["captures"])
+        if floor is not None:
+            wall, cpu = floor
+            frames = len(plain["captures"])
+            empty_wall, empty_cpu = empty_frame_floor(built, frames)
+            cores = os.cpu_count() or 1
+            best = max(wall, plain["main"], (cpu + plain["main"]) / cores)
+            report.floor = RenderFloor(frames, wall, cpu, empty_wall, empty_cpu, cores, best,
+                                       tracker_rate(scenario))
+    return report
+
+
+def print_report(report: BenchReport):
+    duration = report.duration
+    print(f"  wall {report.wall:.2f} s, {report.real_time_factor:.2f}x real time (best of "
+          f"{len(report.walls)}); CPU {report.cpu:.2f} s: main thread {report.main_cpu:.2f} s, "
+          f"other threads (camera worker, rasteriser) {report.other_cpu:.2f} s")
+    if len(report.walls) > 1:
+        walls = sorted(report.walls)
+        low, median, high = walls[0], statistics.median(walls), walls[-1]
+        print(f"  the {len(walls)} runs: wall {low:.3f} / {median:.3f} / {high:.3f} s (fastest / "
+              f"median / slowest), {duration / low:.2f}x / {duration / median:.2f}x / "
+              f"{duration / high:.2f}x real time")
+    print("  the main thread's wall time by stage (profiled, scaled to the plain run):")
+    for stage, seconds in report.stages.items():
+        print(f"    {stage:48s} {seconds:6.3f} s {100 * seconds / report.wall:4.0f}%")
+    print(f"  outputs (log, metrics, figures), after the run: {report.outputs:.3f} s")
+    floor = report.floor
+    if floor is not None:
+        print(f"  render floor: the run's {floor.frames} frames one after the other, "
+              f"{floor.wall:.2f} s wall ({floor.cpu:.2f} s CPU), "
+              f"{1e3 * floor.wall / floor.frames:.1f} ms a frame; the run takes "
+              f"{report.wall / floor.wall:.2f}x the floor")
+        print(f"  of which fixed: the same camera over an empty scene, "
+              f"{1e3 * floor.empty_wall / floor.frames:.1f} ms wall "
+              f"({1e3 * floor.empty_cpu / floor.frames:.1f} ms CPU) a frame, "
+              f"{100 * floor.empty_cpu / floor.cpu:.0f} % of the frames' CPU")
+        print(f"  CPU floor: the frames' CPU and the main thread's, "
+              f"{floor.cpu + report.main_cpu:.2f} s over {floor.cores} cores, overlapping "
+              f"perfectly: {floor.best_wall:.2f} s wall, at best "
+              f"{duration / floor.best_wall:.2f}x real time")
+        print(f"  edge tracker alone: {floor.tracker_rate:.0f} frames/s "
+              f"({1e3 / floor.tracker_rate:.2f} ms a frame)")
+
+
 def bench_command(args) -> int:
     from active_damping.diagrams.scenario.documents import parse_overrides
     from active_damping.diagrams.scenario.schema import load_scenario
 
     scenario = load_scenario(args.scenario, parse_overrides(args.overrides))
     print(f"scenario {scenario.name}: {scenario.simulation.duration:g} s simulated", flush=True)
-    runs = [timed_run(scenario) for _ in range(args.repeat)]
-    result, plain, built = min(runs, key=lambda item: item[1]["wall"])
-    split, profiled_wall = stage_split(scenario)
-    scale = plain["wall"] / profiled_wall if profiled_wall > 0 else 0.0
-    others = max(plain["cpu"] - plain["main"], 0.0)
-    print(f"  wall {plain['wall']:.2f} s, {scenario.simulation.duration / plain['wall']:.2f}x "
-          f"real time (best of {args.repeat}); CPU {plain['cpu']:.2f} s: main thread "
-          f"{plain['main']:.2f} s, other threads (camera worker, rasteriser) {others:.2f} s")
-    if len(runs) > 1:
-        walls = sorted(times["wall"] for _, times, _ in runs)
-        duration = scenario.simulation.duration
-        low, median, high = walls[0], statistics.median(walls), walls[-1]
-        print(f"  the {len(runs)} runs: wall {low:.3f} / {median:.3f} / {high:.3f} s (fastest / "
-              f"median / slowest), {duration / low:.2f}x / {duration / median:.2f}x / "
-              f"{duration / high:.2f}x real time")
-    print(f"  the main thread's wall time by stage (profiled, scaled to the plain run):")
-    rows = []
-    accounted = 0.0
-    for stage, seconds in split.items():
-        if seconds > 0:
-            rows.append((stage, seconds * scale))
-            accounted += seconds * scale
-    rows.append(("Drake C++: integration, plant, events, logging",
-                 max(plain["wall"] - accounted, 0.0)))
-    for stage, seconds in rows:
-        print(f"    {stage:48s} {seconds:6.3f} s {100 * seconds / plain['wall']:4.0f}%")
-    print(f"  outputs (log, metrics, figures), after the run: "
-          f"{_time_outputs(result, scenario):.3f} s")
-    if built.camera is not None:
-        floor = render_floor(built, plain["captures"])
-        if floor is not None:
-            wall, cpu = floor
-            frames = len(plain["captures"])
-            print(f"  render floor: the run's {frames} frames one after the other, {wall:.2f} s "
-                  f"wall ({cpu:.2f} s CPU), {1e3 * wall / frames:.1f} ms a frame; the run takes "
-                  f"{plain['wall'] / wall:.2f}x the floor")
-            empty_wall, empty_cpu = empty_frame_floor(built, frames)
-            print(f"  of which fixed: the same camera over an empty scene, "
-                  f"{1e3 * empty_wall / frames:.1f} ms wall ({1e3 * empty_cpu / frames:.1f} ms CPU) "
-                  f"a frame, {100 * empty_cpu / cpu:.0f} % of the frames' CPU")
-            cores = os.cpu_count() or 1
-            best = max(wall, plain["main"], (cpu + plain["main"]) / cores)
-            print(f"  CPU floor: the frames' CPU and the main thread's, {cpu + plain['main']:.2f} s"
-                  f" over {cores} cores, overlapping perfectly: {best:.2f} s wall, at best "
-                  f"{scenario.simulation.duration / best:.2f}x real time")
-        rate = tracker_rate(scenario)
-        print(f"  edge tracker alone: {rate:.0f} frames/s ({1e3 / rate:.2f} ms a frame)")
+    print_report(bench(scenario, args.repeat))
     return 0
 
 

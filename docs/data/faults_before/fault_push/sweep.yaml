@@ -1,0 +1,13 @@
+# A push on the workpiece along the contact normal (N; positive: away from the tool), 0.1 s from
+# t = 4 s.
+scenario: paper_improved
+overrides:
+  sensing.measurement: synthetic
+  # Off-nominal runs are judged with the peak allowed to 45 N and the estimate to 0.5 mm.
+  criteria.peak_force: 45.0
+  criteria.estimation_rms: 0.0005
+  faults.push_time: 4.0
+  faults.push_duration: 0.1
+grid:
+  faults.push_force: [-80.0, -40.0, -30.0, -20.0, -10.0, 0.0, 10.0, 20.0, 30.0, 40.0, 80.0, 160.0]
+seeds: 3
