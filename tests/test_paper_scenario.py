@@ -87,8 +87,8 @@ def test_the_paper_diagram_renders_in_the_background_and_tracks_from_the_capture
     source_system, source_index = built.diagram.connection_map()[
         (built.tracker, tracker_input.get_index())]
     assert source_system is built.observer and source_index == prior.get_index()
-    early = load_scenario("paper", {"sensing.tracking_offset": 0.002,
-                                    "sensing.camera.rendering": "inline"})
+    early = load_scenario("paper", {"sensing.measurement.tracking_offset": 0.002,
+                                    "sensing.measurement.camera.rendering": "inline"})
     built_early = build_diagram(early)
     assert isinstance(built_early.camera.sensor, RgbdSensor)
     assert tracking_prior(early, built_early.observer).get_name() == "workpiece_position"
@@ -139,8 +139,8 @@ def test_the_tracker_measures_the_capture_in_both_arrangements():
     the inline camera tracked 2 ms after it both keep the z1 estimate within 0.3 mm RMS."""
     errors = {}
     for rendering, offset in (("background", 0.038), ("inline", 0.002)):
-        scenario = load_scenario("paper", {"simulation.duration": 3.2, "sensing.tracking_offset":
-                                           offset, "sensing.camera.rendering": rendering})
+        scenario = load_scenario("paper", {"simulation.duration": 3.2, "sensing.measurement.tracking_offset":
+                                           offset, "sensing.measurement.camera.rendering": rendering})
         errors[rendering] = simulate(scenario).metrics()["estimation_rms"]
     assert errors["background"] < 0.3e-3 and errors["inline"] < 0.3e-3
 
@@ -170,7 +170,7 @@ def test_cli_paper_run_writes_every_output(tmp_path, capsys):
      "controller.control_period: must be a multiple of sensing.observer.prediction_period"),
     ({"controller.control_period": 0.012}, "controller.control_period: must divide"),
     ({"sensing.observer.measurement_delay": 0.08}, "sensing.observer.measurement_delay: the edge tracker"),
-    ({"sensing.camera.offset": 0.01}, "sensing.measurement.camera.offset: must be 0"),
+    ({"sensing.measurement.camera.offset": 0.01}, "sensing.measurement.camera.offset: must be 0"),
     ({"seed": -1}, "seed: must be non-negative"),
     ({"tool.initial_z3": "nan"}, "tool.initial_z3: must be a finite number"),
     ({"contact_normal": "[.nan, 0, -1]"}, "contact_normal[0]: must be a finite number"),
@@ -178,16 +178,16 @@ def test_cli_paper_run_writes_every_output(tmp_path, capsys):
     ({"name": "../x"}, "name: must be letters"),
     ({"sensing.observer.measurement_delay": -0.04}, "sensing.observer.measurement_delay"),
     ({"sensing.observer.measurement_delay": 0.041}, "sensing.observer.measurement_delay: must be a multiple"),
-    ({"sensing.measurement_period": 0.042, "sensing.camera.period": 0.042},
+    ({"sensing.measurement_period": 0.042, "sensing.measurement.camera.period": 0.042},
      "sensing.measurement_period: must be a multiple"),
-    ({"sensing.camera.period": 0.05}, "sensing.measurement.camera.period: must equal"),
-    ({"sensing.camera.noise_sigma": -1.0}, "sensing.measurement.camera.noise_sigma: must be >= 0"),
+    ({"sensing.measurement.camera.period": 0.05}, "sensing.measurement.camera.period: must equal"),
+    ({"sensing.measurement.camera.noise_sigma": -1.0}, "sensing.measurement.camera.noise_sigma: must be >= 0"),
     ({"tool.arm.control_period": -0.001}, "tool.arm.control_period: must be None or positive"),
     ({"damping.release_force": 20.0}, "damping.release_force: applies to a two-sided"),
     ({"damping.two_sided": True, "damping.release_force": 20.0}, "damping.release_force: must be below"),
-    ({"sensing.tracking_offset": 0.05}, "sensing.measurement.tracking_offset"),
-    ({"sensing.tracking_offset": 0.036}, "sensing.measurement.tracking_offset: must lie inside the first or"),
-    ({"sensing.tracking_offset": 0.02}, "sensing.measurement.tracking_offset: must lie inside the first or"),
+    ({"sensing.measurement.tracking_offset": 0.05}, "sensing.measurement.tracking_offset"),
+    ({"sensing.measurement.tracking_offset": 0.036}, "sensing.measurement.tracking_offset: must lie inside the first or"),
+    ({"sensing.measurement.tracking_offset": 0.02}, "sensing.measurement.tracking_offset: must lie inside the first or"),
     # The real cell's timing: what the history can hold, what the pipeline can give.
     ({"faults.camera_delay": 0.2}, "faults.camera_delay: frames would be up to 0.2 s old"),
     ({"faults.camera_delay": 0.02}, "faults.camera_delay: the true capture-to-observer latency must be at least 0.04"),

@@ -1,16 +1,22 @@
-"""Scenario files: inheritance, typed variants, older field names, the resolved scenario."""
+"""Scenario files: inheritance, typed variants (their unions written out, one of one's own), the
+old field names refused, the resolved scenario."""
 
 import copy
 import dataclasses
-from dataclasses import dataclass
+import typing
+from dataclasses import dataclass, field
 
 import pytest
 
-from active_damping.diagrams.scenario.contacts import CONTACT_MODELS, ContactModelConfig, LinearContactConfig
-from active_damping.diagrams.scenario.controllers import HoverControllerConfig, SwitchedControllerConfig
+from active_damping.diagrams.scenario.contacts import (
+    ContactModelConfig, HertzContactConfig, LinearContactConfig, SmoothLinearContactConfig)
+from active_damping.diagrams.scenario.controllers import (
+    ForceRegulationControllerConfig, FullStateControllerConfig, HoverControllerConfig,
+    ImpedanceControllerConfig, SwitchedControllerConfig)
+from active_damping.diagrams.scenario.documents import dump_document, variant_names
 from active_damping.diagrams.scenario.measurements import SyntheticMeasurementConfig
-from active_damping.diagrams.scenario.schema import ScenarioError, load_scenario, scenario_from_data
-from active_damping.diagrams.scenario.documents import dump_document
+from active_damping.diagrams.scenario.schema import (
+    Scenario, ScenarioError, load_scenario, scenario_from_data)
 from active_damping.systems.plant.contact import LinearContact
 
 
@@ -71,26 +77,16 @@ def test_a_field_of_another_variant_is_unknown():
         load_scenario("paper", {"contact.transition": 0.001})
 
 
-@pytest.mark.parametrize("old, new, value, read", [
-    ("controller.kind", "controller.type", "hover", lambda s: type(s.controller).type_name),
-    ("contact.model", "contact.type", "hertz", lambda s: type(s.contact).type_name),
-    ("sensing.camera.noise_sigma", "sensing.measurement.camera.noise_sigma", 4.0,
-     lambda s: s.sensing.measurement.camera.noise_sigma),
-    ("sensing.tracking_offset", "sensing.measurement.tracking_offset", 0.002,
-     lambda s: s.sensing.measurement.tracking_offset),
+@pytest.mark.parametrize("old, message", [
+    ("controller.kind", "controller.kind: unknown field"),
+    ("contact.model", "contact.model: unknown field"),
+    ("sensing.camera.noise_sigma", "sensing.camera: unknown field"),
+    ("sensing.tracking_offset", "sensing.tracking_offset: unknown field"),
+    ("tool.robot", "tool.robot: unknown field"),
 ])
-def test_older_field_names_still_work(old, new, value, read):
-    assert read(load_scenario("paper", {old: value})) == read(load_scenario("paper", {new: value}))
-    assert read(load_scenario("paper", {old: value})) == value
-
-
-def test_older_names_in_a_file(tmp_path):
-    old = tmp_path / "old.yaml"
-    old.write_text("base: paper\nsensing:\n  measurement: synthetic\n"
-                   "  synthetic_noise_std: [0.001, 0.001, 0.0003]\ncontroller:\n  kind: none\n")
-    scenario = load_scenario(old)
-    assert scenario.sensing.measurement.noise_std == [0.001, 0.001, 0.0003]
-    assert isinstance(scenario.controller, HoverControllerConfig)
+def test_the_old_field_names_are_unknown(old, message):
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario("paper", {old: "hover" if old == "controller.kind" else 1.0})
 
 
 def test_the_resolved_scenario_loads_back_to_the_same_tree(tmp_path):
@@ -102,25 +98,42 @@ def test_the_resolved_scenario_loads_back_to_the_same_tree(tmp_path):
         assert load_scenario(path) == scenario
 
 
-def test_a_registered_variant_is_usable_at_once():
-    """Adding a contact model is one config class and one registration."""
+def test_a_variant_of_ones_own_is_one_class_and_one_line_of_the_union():
+    """Adding a contact model: a config class with its ``type_name``, listed in the field's
+    Union (here in a schema derived from Scenario, as a user's package would do)."""
 
-    @CONTACT_MODELS.register("doubled_linear")
     @dataclass
     class DoubledLinearConfig(ContactModelConfig):
+        type_name = "doubled_linear"
         stiffness: float = 5000.0
 
         def build(self):
             return LinearContact(2.0 * self.stiffness)
 
-    scenario = load_scenario("ideal", {"contact.type": "doubled_linear", "contact.stiffness": 4e3})
-    assert isinstance(scenario.contact, DoubledLinearConfig)
+    @dataclass
+    class MyScenario(Scenario):
+        contact: typing.Union[LinearContactConfig, SmoothLinearContactConfig,
+                              HertzContactConfig, DoubledLinearConfig] = field(
+            default_factory=LinearContactConfig)
+
+    scenario = load_scenario("ideal", {"contact.type": "doubled_linear", "contact.stiffness": 4e3},
+                             schema=MyScenario)
+    assert isinstance(scenario, MyScenario) and isinstance(scenario.contact, DoubledLinearConfig)
     assert scenario.contact.build().stiffness(0.001) == 8000.0
-    # An unknown type is never a fallback.
+    # The shipped schema does not know it, and an unknown type is never a fallback.
+    with pytest.raises(ScenarioError, match="contact.type: unknown contact model type "
+                                            "'doubled_linear'"):
+        load_scenario("ideal", {"contact.type": "doubled_linear"})
     with pytest.raises(ScenarioError, match="unknown contact model type 'quadratic'"):
-        load_scenario("ideal", {"contact.type": "quadratic"})
-    CONTACT_MODELS._classes.pop("doubled_linear")
-    CONTACT_MODELS._retype_slots()
+        load_scenario("ideal", {"contact.type": "quadratic"}, schema=MyScenario)
+
+
+def test_the_variant_fields_write_their_unions_out():
+    hints = typing.get_type_hints(Scenario)
+    assert typing.get_args(hints["controller"]) == (
+        SwitchedControllerConfig, FullStateControllerConfig, HoverControllerConfig,
+        ForceRegulationControllerConfig, ImpedanceControllerConfig)
+    assert variant_names(Scenario, "tool") == ["ideal", "arm"]
 
 
 def test_the_system_defaults_are_the_scenario_defaults():
@@ -153,10 +166,12 @@ def test_scenario_from_data_names_the_field():
 
 
 def test_scenario_from_data_leaves_the_callers_data_as_it_was():
-    """Older field names are moved on a copy: the same data loads again, to the same scenario."""
-    data = {"sensing": {"camera": {"noise_sigma": 4.0}}, "contact": {"model": "linear"}}
+    """Merging and overrides work on copies: the same data loads again, to the same scenario."""
+    data = {"sensing": {"measurement": {"camera": {"noise_sigma": 4.0}}},
+            "contact": {"type": "linear"}}
     original = copy.deepcopy(data)
-    first = scenario_from_data(data)
+    first = scenario_from_data(data, {"sensing.measurement.camera.seed": 3})
     assert data == original
-    assert scenario_from_data(data).resolved_document() == first.resolved_document()
+    again = scenario_from_data(data, {"sensing.measurement.camera.seed": 3})
+    assert again.resolved_document() == first.resolved_document()
     assert first.sensing.measurement.camera.noise_sigma == 4.0

@@ -69,17 +69,18 @@ def figure(results, path, title):
 def compare_command(args) -> int:
     from active_damping.diagrams.scenario.documents import parse_overrides
     from active_damping.diagrams.running.run import build, run_simulation, write_scenario
-    from active_damping.diagrams.scenario.controllers import CONTROLLERS
+    from active_damping.diagrams.scenario.documents import variant_names
     from active_damping.diagrams.scenario.criteria import failures
     from active_damping.diagrams.running.run_folder import RunFolder
-    from active_damping.diagrams.scenario.schema import ScenarioError, load_scenario
+    from active_damping.diagrams.scenario.schema import Scenario, ScenarioError, load_scenario
 
     controllers = ([c.strip() for c in args.controllers.split(",") if c.strip()]
                    if args.controllers else list(DEFAULT_CONTROLLERS))
+    known = variant_names(Scenario, "controller")
     for name in controllers:
-        if name not in CONTROLLERS.names():
+        if name not in known:
             raise ScenarioError(f"--controllers: unknown controller type {name!r} (known: "
-                                f"{', '.join(CONTROLLERS.names())})")
+                                f"{', '.join(known)})")
     overrides = parse_overrides(args.overrides)
     scenarios = [(name, load_scenario(args.scenario, {**overrides, "controller.type": name}))
                  for name in controllers]

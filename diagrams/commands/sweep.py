@@ -42,8 +42,9 @@ from pathlib import Path
 import numpy as np
 
 from active_damping.diagrams.running.results import write_atomically
-from active_damping.diagrams.scenario.schema import Scenario, ScenarioError, scenario_document, scenario_from_data
-from active_damping.diagrams.scenario.documents import modern_name, parse_value, read_document, scenario_path
+from active_damping.diagrams.scenario.schema import Scenario, ScenarioError, scenario_from_data
+from active_damping.diagrams.scenario.documents import scenario_document
+from active_damping.diagrams.scenario.documents import parse_value, read_document, scenario_path
 
 RESULTS = "results.jsonl"
 SWEEP_COPY = "sweep.yaml"
@@ -76,7 +77,7 @@ class SweepPlan:
 def _list_valued(dotted):
     """Whether the scenario field ``dotted`` holds a list (so a drawn number goes in a list)."""
     node = Scenario()
-    for key in modern_name(dotted).split("."):
+    for key in dotted.split("."):
         if not dataclasses.is_dataclass(node) or not hasattr(node, key):
             return False
         node = getattr(node, key)
@@ -115,7 +116,7 @@ def plan_sweep(path) -> SweepPlan:
         points = [{**point, **draw} for point in points for draw in draws]
     base = data["scenario"]
     # The scenario file (and its base chain) is read once; each run validates its own changes.
-    document = scenario_document(scenario_path(str(base), relative_to=path.parent))
+    document = scenario_document(scenario_path(str(base), relative_to=path.parent), Scenario)
     runs = []
     for point in points:
         for seed in range(seeds):

@@ -6,13 +6,15 @@ Each config holds one contact law's parameters, with their defaults, and builds 
 
 from dataclasses import dataclass
 
-from active_damping.diagrams.scenario.variants import new_registry
 from active_damping.systems.plant.contact import ContactModel, HertzContact, LinearContact, SmoothLinearContact
 
 
 @dataclass
 class ContactModelConfig:
     """A contact law f_c = Psi(delta) = K(delta) delta (paper Eqs. 6-11)."""
+
+    # What one of these is called in messages; each variant's ``type_name`` is its ``type``.
+    variant_kind = "contact model"
 
     def build(self) -> ContactModel:
         raise NotImplementedError
@@ -22,13 +24,11 @@ class ContactModelConfig:
         return self
 
 
-CONTACT_MODELS = new_registry("contact model", ContactModelConfig)
-
-
-@CONTACT_MODELS.register("linear")
 @dataclass
 class LinearContactConfig(ContactModelConfig):
     """K(delta) = stiffness (N/m) for delta > 0: the paper's true contact of Section V."""
+
+    type_name = "linear"
 
     stiffness: float = 10000.0
 
@@ -36,11 +36,12 @@ class LinearContactConfig(ContactModelConfig):
         return LinearContact(self.stiffness)
 
 
-@CONTACT_MODELS.register("smooth_linear")
 @dataclass
 class SmoothLinearContactConfig(ContactModelConfig):
     """A linear spring whose stiffness (N/m) rises smoothly from 0 over ``transition`` (m): twice
     continuously differentiable, as the controller's model of Section V."""
+
+    type_name = "smooth_linear"
 
     stiffness: float = 10000.0
     transition: float = 0.0005
@@ -49,10 +50,11 @@ class SmoothLinearContactConfig(ContactModelConfig):
         return SmoothLinearContact(self.stiffness, self.transition)
 
 
-@CONTACT_MODELS.register("hertz")
 @dataclass
 class HertzContactConfig(ContactModelConfig):
     """f_c = coefficient delta^exponent (N, m; exponent >= 1): elastic contact (Section II)."""
+
+    type_name = "hertz"
 
     coefficient: float = 1.0e6
     exponent: float = 1.5

@@ -7,7 +7,7 @@ function is built from ``damping`` and the model contact.
 
 To add a controller: write its LeafSystem in ``systems/``, then here one config dataclass derived
 from :class:`ControllerConfig` (its parameters with their defaults, ``validate`` and ``add_to``)
-registered with ``@CONTROLLERS.register("name")``.
+named by a ``type_name`` and listed in the field's ``typing.Union`` in :mod:`active_damping.diagrams.scenario.schema`.
 """
 
 import dataclasses
@@ -15,9 +15,8 @@ import math
 from dataclasses import dataclass
 
 from active_damping.diagrams.scenario.parts import ControllerParts, Signals
-from active_damping.diagrams.scenario.variants import new_registry
-from active_damping.systems.control.backstepping import (FullStateParameters, HoverLaw, HoverParameters,
-                                  SwitchedDampingParameters)
+from active_damping.systems.control.backstepping import (
+    FullStateParameters, HoverLaw, HoverParameters, SwitchedDampingLaw, SwitchedDampingParameters)
 from active_damping.systems.control.controllers import (FullStateBacksteppingController, HoverController,
                                 SwitchedDampingController, SymbolicFullStateController)
 from active_damping.systems.control.damping import NoDamping, damping_function_for
@@ -28,6 +27,9 @@ from active_damping.systems.parameters import ParameterError
 @dataclass
 class ControllerConfig(HoverParameters):
     """A controller: the hover law's parameters, and how to add the controller to a diagram."""
+
+    # What one of these is called in messages; each variant's ``type_name`` is its ``type``.
+    variant_kind = "controller"
 
     def validate(self):
         HoverParameters.validate(self)
@@ -42,9 +44,6 @@ class ControllerConfig(HoverParameters):
 
     def hover_law(self):
         return HoverLaw.from_parameters(self)
-
-
-CONTROLLERS = new_registry("controller", ControllerConfig)
 
 
 def _damping_for(scenario, model_contact, stationary_force):
@@ -66,11 +65,12 @@ def _check_release(scenario, stationary_force):
                 f"two-sided damping function, got {release:g}"))
 
 
-@CONTROLLERS.register("switched")
 @dataclass
 class SwitchedControllerConfig(SwitchedDampingParameters, ControllerConfig):
     """The switched force/vision damping law of Section IV-B (Eqs. 55-56), sampled every
     ``control_period``, on the estimated environment state and the measured force."""
+
+    type_name = "switched"
 
     def validate(self):
         ControllerConfig.validate(self)
@@ -89,8 +89,9 @@ class SwitchedControllerConfig(SwitchedDampingParameters, ControllerConfig):
                 f"must be below damping.max_force ({scenario.damping.max_force:g}), got "
                 f"{self.stationary_force:g}"))
         _check_release(scenario, self.stationary_force)
+        # The law's own checks, on the plain law (no system is built to check a scenario).
         try:
-            self.make_system(scenario)
+            self.make_law(scenario)
         except ParameterError as error:
             raise (error if error.field.startswith("damping.") else error.within("controller"))
 
@@ -98,17 +99,26 @@ class SwitchedControllerConfig(SwitchedDampingParameters, ControllerConfig):
         """h of the law: the scenario's damping function for the model contact."""
         return _damping_for(scenario, model_contact, self.stationary_force)
 
-    def make_system(self, scenario):
+    def _law_arguments(self, scenario):
         m = scenario.model
         model_contact = scenario.model.contact.build()
-        damping_function = self.damping_function(scenario, model_contact)
+        return ((m.mass, m.stiffness, m.damping, model_contact,
+                 self.damping_function(scenario, model_contact)),
+                dict(k3=self.k3, k4=self.k4, p3=self.p3, stationary_force=self.stationary_force,
+                     approach_speed=self.approach_speed,
+                     contact_threshold=self.contact_threshold))
+
+    def make_law(self, scenario) -> SwitchedDampingLaw:
+        """The plain law (Eqs. 55-56) with this scenario's model and damping function."""
+        arguments, keywords = self._law_arguments(scenario)
+        return SwitchedDampingLaw(*arguments, **keywords)
+
+    def make_system(self, scenario):
+        arguments, keywords = self._law_arguments(scenario)
         return SwitchedDampingController(
-            m.mass, m.stiffness, m.damping, model_contact, damping_function, k3=self.k3,
-            k4=self.k4, p3=self.p3, stationary_force=self.stationary_force,
-            control_period=self.control_period, start_time=self.start_time,
-            hover=self.hover_law(), approach_speed=self.approach_speed,
-            estimated_parameters=self.use_estimated_parameters,
-            contact_threshold=self.contact_threshold)
+            *arguments, **keywords, control_period=self.control_period,
+            start_time=self.start_time, hover=self.hover_law(),
+            estimated_parameters=self.use_estimated_parameters)
 
     def add_to(self, builder, scenario, signals):
         controller = builder.AddNamedSystem("controller", self.make_system(scenario))
@@ -131,11 +141,12 @@ def _sampled_parts(builder, controller, config, signals):
         phase=controller.get_phase_output_port())
 
 
-@CONTROLLERS.register("full_state")
 @dataclass
 class FullStateControllerConfig(FullStateParameters, ControllerConfig):
     """The full-state backstepping law of Section III-A (Eq. 30), continuous time, on the TRUE
     environment state: the bound that perfect sensing gives."""
+
+    type_name = "full_state"
 
     def validate(self):
         ControllerConfig.validate(self)
@@ -160,11 +171,12 @@ class FullStateControllerConfig(FullStateParameters, ControllerConfig):
                                self.start_time, 0.0, lyapunov=controller.lyapunov)
 
 
-@CONTROLLERS.register("hover")
 @dataclass
 class HoverControllerConfig(ControllerConfig):
     """No damping law: the tool keeps hovering at ``hover_z3`` and the environment oscillates
     on its own."""
+
+    type_name = "hover"
 
     def add_to(self, builder, scenario, signals):
         controller = builder.AddNamedSystem("controller", HoverController(self.hover_law()))
@@ -173,18 +185,18 @@ class HoverControllerConfig(ControllerConfig):
                                math.inf, 0.0)
 
 
-@CONTROLLERS.register("force_regulation")
 @dataclass
 class ForceRegulationControllerConfig(SwitchedControllerConfig):
     """The switched law of Eqs. (55)-(56) with h = 0: the same approach and stationary force,
     no active damping. The baseline of a force controller that ignores the environment's
     dynamics."""
 
+    type_name = "force_regulation"
+
     def damping_function(self, scenario, model_contact):
         return NoDamping(scenario.damping.max_force)
 
 
-@CONTROLLERS.register("impedance")
 @dataclass
 class ImpedanceControllerConfig(ImpedanceParameters, ControllerConfig):
     """A Cartesian impedance of the tool along the normal (:mod:`active_damping.systems.control.impedance`): a
@@ -193,6 +205,8 @@ class ImpedanceControllerConfig(ImpedanceParameters, ControllerConfig):
     10000 N/m contact so that the impact is soft; 200 N s/m, the damping the method injects for
     small speeds, so that both add the same damping once the tool moves with the box; 10 kg of
     apparent mass, which makes the impedance critically damped (D = 2 sqrt(K M))."""
+
+    type_name = "impedance"
 
     def validate(self):
         ControllerConfig.validate(self)

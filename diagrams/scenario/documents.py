@@ -7,15 +7,16 @@ what ``pydrake.common.yaml.yaml_load_typed`` does with it, this module
 - resolves ``base: NAME`` (a shipped scenario's name, or a path relative to the file): the file
   states only what differs from its base, mappings merge field by field, lists and values replace;
 - applies ``--set dotted.field=value`` overrides as one more layer on top;
-- resolves typed variants: a part's block says ``type: name`` (or just ``name``) and may carry
-  only the fields of that type; changing the type keeps the fields both types have and drops the
-  others, so ``--set controller.type=impedance`` on the paper scenario works;
-- accepts the older spellings of a few fields (:data:`LEGACY_FIELDS`);
+- resolves typed variants (a field typed as a ``typing.Union`` of config dataclasses, each with
+  its ``type_name``): a part's block says ``type: name`` (or just ``name``) and may carry only the
+  fields of that type; changing the type keeps the fields both types have and drops the others,
+  so ``--set controller.type=impedance`` on the paper scenario works;
 - walks the result against the schema, so an unknown key, a wrong type or a non-finite number is
   reported with its dotted path, and converts numbers YAML 1.1 reads as strings (``1e-6``).
 """
 
 import dataclasses
+import functools
 import math
 import typing
 from pathlib import Path
@@ -23,26 +24,43 @@ from pathlib import Path
 import yaml
 from pydrake.common.yaml import yaml_load_data
 
-from active_damping.diagrams.scenario.variants import UnknownVariant, slot_registry
-
 SCENARIO_DIRECTORY = Path(__file__).resolve().parents[1] / "scenarios"
-
-# Older dotted names, still accepted in files and overrides: old -> new.
-LEGACY_FIELDS = {
-    "contact.model": "contact.type",
-    "model.contact.model": "model.contact.type",
-    "controller.kind": "controller.type",
-    "tool.robot": "tool.type",
-    "sensing.camera": "sensing.measurement.camera",
-    "sensing.tracking_offset": "sensing.measurement.tracking_offset",
-    "sensing.synthetic_noise_std": "sensing.measurement.noise_std",
-}
-# Older type names: (dotted field, old) -> new.
-LEGACY_TYPES = {("controller.type", "none"): "hover"}
 
 
 class ScenarioError(ValueError):
     """An invalid scenario; the message names the offending field."""
+
+
+# Typed variants.
+
+def variant_classes(annotation) -> dict | None:
+    """{type name: class} of a field typed as a ``typing.Union`` of config dataclasses (a typed
+    variant), else None."""
+    if typing.get_origin(annotation) is not typing.Union:
+        return None
+    members = typing.get_args(annotation)
+    if not all(dataclasses.is_dataclass(member) for member in members):
+        return None
+    return {member.type_name: member for member in members}
+
+
+def variant_names(schema, field_name) -> list[str]:
+    """The type names a variant field of ``schema`` takes (e.g. ``Scenario``, ``"controller"``)."""
+    return list(variant_classes(_hints(schema)[field_name]))
+
+
+def _variant(classes: dict, name, where):
+    """The class of type ``name``; a ScenarioError naming ``where.type`` otherwise."""
+    if not isinstance(name, str) or name not in classes:
+        kind = next(iter(classes.values())).variant_kind
+        raise ScenarioError(f"{where}.type: unknown {kind} type {name!r} (known: "
+                            f"{', '.join(classes)})")
+    return classes[name]
+
+
+@functools.cache
+def _hints(schema) -> dict:
+    return typing.get_type_hints(schema)
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):
@@ -97,46 +115,65 @@ def read_document(path: Path) -> dict:
     return data
 
 
+# A scenario file, and the document yaml_load_typed reads.
+
+def scenario_document(path: Path, schema) -> dict:
+    """The document of the scenario file ``path`` with its ``base`` chain merged under it and its
+    name (the file's stem unless it names itself)."""
+    data = _layers(path, schema, ())
+    data.setdefault("name", path.stem)
+    return data
+
+
+def _layers(path: Path, schema, seen) -> dict:
+    if path.resolve() in seen:
+        chain = " -> ".join(p.name for p in seen + (path.resolve(),))
+        raise ScenarioError(f"{path.name}: base: the scenarios inherit in a circle ({chain})")
+    data = read_document(path)
+    base_name = data.pop("base", None)
+    if base_name is None:
+        return merge({}, data, schema, schema())
+    if not isinstance(base_name, str):
+        raise ScenarioError(f"{path.name}: base: expected a scenario name or path, got "
+                            f"{base_name!r}")
+    base = _layers(scenario_path(base_name, relative_to=path.parent), schema,
+                   seen + (path.resolve(),))
+    base.pop("name", None)
+    base.pop("description", None)
+    return merge(base, data, schema, schema())
+
+
+def checked_document(schema, data, overrides=None, default_name="scenario") -> dict:
+    """``data`` (a document as a scenario file holds it) with ``overrides`` on top, checked
+    against ``schema`` and with each variant tagged by its class, as ``yaml_load_typed`` reads it.
+    The caller's ``data`` is left as it was."""
+    data = merge({}, data, schema, schema())
+    data.setdefault("name", default_name)
+    data = merge(data, override_document(overrides), schema, schema())
+    return check_and_tag(schema, data, schema())
+
+
 # Schema walking.
 
 def _field_kind(schema, key):
-    """("variant", registry), ("group", dataclass), ("value", annotation) or None (unknown)."""
-    if not dataclasses.is_dataclass(schema):
+    """("variant", {name: class}), ("group", dataclass), ("value", annotation) or None
+    (unknown)."""
+    if not dataclasses.is_dataclass(schema) or key not in {f.name for f in dataclasses.fields(schema)}:
         return None
-    fields = {f.name: f for f in dataclasses.fields(schema)}
-    if key not in fields:
-        return None
-    registry = slot_registry(_owner(schema, key), key)
-    if registry is not None:
-        return "variant", registry
-    annotation = fields[key].type
+    annotation = _hints(schema)[key]
+    classes = variant_classes(annotation)
+    if classes is not None:
+        return "variant", classes
     if dataclasses.is_dataclass(annotation):
         return "group", annotation
     return "value", annotation
-
-
-def _owner(schema, key):
-    """The class in ``schema``'s MRO that declares the field ``key``."""
-    for cls in reversed(schema.__mro__):
-        if key in getattr(cls, "__annotations__", {}) and dataclasses.is_dataclass(cls):
-            return cls
-    return schema
 
 
 def _join(path, key):
     return f"{path}.{key}" if path else str(key)
 
 
-# Legacy names and overrides.
-
-def _get_path(data, keys):
-    node = data
-    for key in keys:
-        if not isinstance(node, dict) or key not in node:
-            return None, False
-        node = node[key]
-    return node, True
-
+# Overrides.
 
 def _set_path(data, keys, value, dotted):
     node = data
@@ -151,31 +188,6 @@ def _set_path(data, keys, value, dotted):
         node[key] = child
         node = child
     node[keys[-1]] = value
-
-
-def _pop_path(data, keys):
-    parent, _ = _get_path(data, keys[:-1])
-    return parent.pop(keys[-1])
-
-
-def modernize(data: dict, where: str) -> dict:
-    """The document with the :data:`LEGACY_FIELDS` moved to their present names."""
-    for old, new in LEGACY_FIELDS.items():
-        value, found = _get_path(data, old.split("."))
-        if not found:
-            continue
-        if _get_path(data, new.split("."))[1]:
-            raise ScenarioError(f"{where}: {old} and {new} are the same field; give one")
-        _pop_path(data, old.split("."))
-        _set_path(data, new.split("."), value, old)
-    return data
-
-
-def modern_name(dotted: str) -> str:
-    for old, new in LEGACY_FIELDS.items():
-        if dotted == old or dotted.startswith(old + "."):
-            return new + dotted[len(old):]
-    return dotted
 
 
 def parse_value(value):
@@ -195,7 +207,7 @@ def override_document(overrides) -> dict:
     """``{"dotted.field": value}`` as one nested document."""
     document = {}
     for dotted, value in (overrides or {}).items():
-        keys = modern_name(str(dotted)).split(".")
+        keys = str(dotted).split(".")
         if not all(keys):
             raise ScenarioError(f"{dotted}: not a dotted field name")
         _set_path(document, keys, parse_value(value), dotted)
@@ -226,20 +238,17 @@ def merge(base: dict, child: dict, schema, defaults, path="") -> dict:
     return result
 
 
-def _merge_variant(old, value, registry, default, where):
+def _merge_variant(old, value, classes, default, where):
     if isinstance(value, str):
         value = {"type": value}
     if not isinstance(value, dict):
-        raise ScenarioError(f"{where}: expected a {registry.kind} type name or a mapping of "
-                            f"fields, got {value!r}")
+        kind = next(iter(classes.values())).variant_kind
+        raise ScenarioError(f"{where}: expected a {kind} type name or a mapping of fields, got "
+                            f"{value!r}")
     old = dict(old) if isinstance(old, dict) else {}
-    old_type = old.get("type", registry.name_of(default))
+    old_type = old.get("type", type(default).type_name)
     new_type = value.get("type", old_type)
-    new_type = LEGACY_TYPES.get((f"{where}.type", new_type), new_type)
-    try:
-        cls = registry.get(new_type)
-    except UnknownVariant as error:
-        raise ScenarioError(f"{where}.type: {error}") from None
+    cls = _variant(classes, new_type, where)
     if new_type != old_type:
         known = {f.name for f in dataclasses.fields(cls)}
         old = {k: v for k, v in old.items() if k in known}
@@ -267,14 +276,11 @@ def check_and_tag(schema, data, defaults, path=""):
             known = ", ".join(f.name for f in dataclasses.fields(schema))
             raise ScenarioError(f"{where}: unknown field (known: {known})")
         if kind[0] == "variant":
-            registry = kind[1]
             if not isinstance(value, dict):
                 raise ScenarioError(f"{where}: expected a mapping, got {value!r}")
             fields = dict(value)
-            try:
-                cls = registry.get(fields.pop("type", registry.name_of(getattr(defaults, key))))
-            except UnknownVariant as error:
-                raise ScenarioError(f"{where}.type: {error}") from None
+            cls = _variant(kind[1], fields.pop("type", type(getattr(defaults, key)).type_name),
+                           where)
             tagged = check_and_tag(cls, fields, cls(), where)
             tagged["_tag"] = "!" + cls.__name__
             result[key] = tagged
@@ -348,9 +354,8 @@ def to_document(config) -> dict:
     result = {}
     for f in dataclasses.fields(config):
         value = getattr(config, f.name)
-        registry = slot_registry(_owner(type(config), f.name), f.name)
-        if registry is not None:
-            result[f.name] = {"type": registry.name_of(value), **to_document(value)}
+        if variant_classes(_hints(type(config))[f.name]) is not None:
+            result[f.name] = {"type": type(value).type_name, **to_document(value)}
         elif dataclasses.is_dataclass(value):
             result[f.name] = to_document(value)
         elif isinstance(value, (list, tuple)):

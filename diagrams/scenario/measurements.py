@@ -8,7 +8,7 @@ Both give the observer the same four ports (``position_measurement``, ``measurem
 (:meth:`PositionMeasurementConfig.own_latency`): what the true latency
 (``faults.camera_delay``, or the modelled ``sensing.observer.measurement_delay``) asks beyond it, the
 link to the observer adds (:func:`link_latency`). To add one: a config dataclass derived from
-:class:`PositionMeasurementConfig`, registered with ``@MEASUREMENTS.register("name")``.
+:class:`PositionMeasurementConfig`, named by a ``type_name`` and listed in the field's ``typing.Union`` in :mod:`active_damping.diagrams.scenario.schema`.
 """
 
 from dataclasses import dataclass, field
@@ -16,7 +16,6 @@ from dataclasses import dataclass, field
 from active_damping.diagrams.scenario.camera import CameraConfig, add_camera, make_tracker
 from active_damping.diagrams.scenario.seeds import stream_seed
 from active_damping.diagrams.scenario.parts import MeasurementParts
-from active_damping.diagrams.scenario.variants import new_registry
 from active_damping.systems.parameters import ParameterError, require_length, require_positive
 from active_damping.systems.sensing.position_sensor import position_sensor_system
 from active_damping.systems.sensing.vision.tracker_system import EdgeTrackerSystem
@@ -28,6 +27,9 @@ PORT_NAMES = ("position_measurement", "measurement_covariance", "measurement_val
 @dataclass
 class PositionMeasurementConfig:
     """A measurement of the workpiece centre for the observer."""
+
+    # What one of these is called in messages; each variant's ``type_name`` is its ``type``.
+    variant_kind = "position measurement"
 
     # Whether it renders the scene (the diagram then has a SceneGraph with the workpiece in it).
     renders = False
@@ -42,9 +44,6 @@ class PositionMeasurementConfig:
 
     def add_to(self, builder, scenario, signals, observer, scene_graph) -> MeasurementParts:
         raise NotImplementedError
-
-
-MEASUREMENTS = new_registry("position measurement", PositionMeasurementConfig)
 
 
 def true_latency(scenario):
@@ -85,12 +84,13 @@ def tracking_prior(scenario, observer):
     return observer.get_workpiece_position_output_port()
 
 
-@MEASUREMENTS.register("rendered")
 @dataclass
 class RenderedMeasurementConfig(PositionMeasurementConfig):
     """The camera (``camera``) renders the scene every period; the edge tracker
     (:class:`active_damping.systems.sensing.vision.tracker_system.BoxEdgeTracker`) runs ``tracking_offset`` seconds after each capture,
     from the observer's prediction of the box at the capture."""
+
+    type_name = "rendered"
 
     renders = True
     camera: CameraConfig = field(default_factory=CameraConfig)
@@ -139,11 +139,12 @@ class RenderedMeasurementConfig(PositionMeasurementConfig):
                                 camera, tracker)
 
 
-@MEASUREMENTS.register("synthetic")
 @dataclass
 class SyntheticMeasurementConfig(PositionMeasurementConfig):
     """The true workpiece centre sampled every period with Gaussian noise of per-axis standard
     deviations ``noise_std`` (world frame, m): no rendering."""
+
+    type_name = "synthetic"
 
     noise_std: list[float] = field(default_factory=lambda: [0.0005, 0.0005, 0.0002])
 

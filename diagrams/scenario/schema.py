@@ -17,24 +17,26 @@ The simulated plant (``environment``, ``contact``) and what the controller and o
 (``model``) are separate fields, so model errors are explicit.
 """
 
-import copy
 import dataclasses
 import math
+import typing
 from dataclasses import dataclass, field
-from pathlib import Path
-
 from pydrake.common.yaml import yaml_dump, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes
 
-from active_damping.diagrams.scenario.contacts import CONTACT_MODELS, ContactModelConfig, SmoothLinearContactConfig
-from active_damping.diagrams.scenario.controllers import CONTROLLERS, ControllerConfig
+from active_damping.diagrams.scenario.contacts import (
+    HertzContactConfig, LinearContactConfig, SmoothLinearContactConfig)
+from active_damping.diagrams.scenario.controllers import (
+    ForceRegulationControllerConfig, FullStateControllerConfig, HoverControllerConfig,
+    ImpedanceControllerConfig, SwitchedControllerConfig)
 from active_damping.diagrams.scenario.criteria import CriteriaConfig
 from active_damping.diagrams.scenario.faults import FaultsConfig
-from active_damping.diagrams.scenario.measurements import MEASUREMENTS, PositionMeasurementConfig, tracking_step
-from active_damping.diagrams.scenario.documents import (SCENARIO_DIRECTORY, ScenarioError, check_and_tag, merge,
-                                    modernize, override_document, read_document, scenario_path,
-                                    to_document)
-from active_damping.diagrams.scenario.tools import TOOLS, ToolConfig
+from active_damping.diagrams.scenario.measurements import (
+    RenderedMeasurementConfig, SyntheticMeasurementConfig, tracking_step)
+from active_damping.diagrams.scenario.documents import (
+    SCENARIO_DIRECTORY, ScenarioError, checked_document, scenario_document, scenario_path,
+    to_document)
+from active_damping.diagrams.scenario.tools import ArmToolConfig, IdealToolConfig
 from active_damping.systems.control.damping import DampingParameters
 from active_damping.systems.sensing.force_sensor import ForceTareParameters
 from active_damping.systems.estimation.observer import ObserverParameters
@@ -89,7 +91,7 @@ class ModelConfig:
     mass: float = 10.0
     stiffness: float = 2000.0
     damping: float = 6.0
-    contact: ContactModelConfig = field(
+    contact: typing.Union[LinearContactConfig, SmoothLinearContactConfig, HertzContactConfig] = field(
         default_factory=lambda: SmoothLinearContactConfig(stiffness=20000.0, transition=0.0005))
 
     def validate(self):
@@ -126,7 +128,8 @@ class SensingConfig:
     force_period: float = 0.004
     force_noise: float = 0.0
     measurement_period: float = 0.04
-    measurement: PositionMeasurementConfig = MEASUREMENTS.default("rendered")
+    measurement: typing.Union[RenderedMeasurementConfig, SyntheticMeasurementConfig] = field(
+        default_factory=RenderedMeasurementConfig)
     observer: ObserverConfig = field(default_factory=ObserverConfig)
     force_tare: ForceTareParameters = field(default_factory=ForceTareParameters)
 
@@ -175,11 +178,14 @@ class Scenario:
     # Unit vector from the tool into the environment, world frame.
     contact_normal: list[float] = field(default_factory=lambda: [0.0, 0.0, -1.0])
     environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
-    contact: ContactModelConfig = CONTACT_MODELS.default("linear")
+    contact: typing.Union[LinearContactConfig, SmoothLinearContactConfig, HertzContactConfig] = field(
+        default_factory=LinearContactConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
     damping: DampingParameters = field(default_factory=DampingParameters)
-    controller: ControllerConfig = CONTROLLERS.default("switched")
-    tool: ToolConfig = TOOLS.default("ideal")
+    controller: typing.Union[SwitchedControllerConfig, FullStateControllerConfig,
+                             HoverControllerConfig, ForceRegulationControllerConfig,
+                             ImpedanceControllerConfig] = field(default_factory=SwitchedControllerConfig)
+    tool: typing.Union[IdealToolConfig, ArmToolConfig] = field(default_factory=IdealToolConfig)
     sensing: SensingConfig = field(default_factory=SensingConfig)
     faults: FaultsConfig = field(default_factory=FaultsConfig)
     supervisor: SupervisorParameters = field(default_factory=SupervisorParameters)
@@ -192,55 +198,22 @@ class Scenario:
         return to_document(self)
 
 
-CONTACT_MODELS.attach(Scenario, "contact")
-CONTACT_MODELS.attach(ModelConfig, "contact")
-CONTROLLERS.attach(Scenario, "controller")
-TOOLS.attach(Scenario, "tool")
-MEASUREMENTS.attach(SensingConfig, "measurement")
+def load_scenario(name_or_path="paper", overrides=None, schema=None) -> "Scenario":
+    """Loads and validates a scenario: a shipped scenario's name or a path, ``overrides`` mapping
+    dotted field names to values (text is read as YAML: ``"[8.0]"``, ``"true"``, ``"null"``).
+    ``schema`` is :class:`Scenario` or a dataclass derived from it (one whose variant fields take
+    more types, say)."""
+    schema = schema or Scenario
+    path = scenario_path(name_or_path)
+    return scenario_from_data(scenario_document(path, schema), overrides, schema=schema)
 
 
-def _resolved_layers(path: Path, seen=()) -> dict:
-    """The document of ``path`` with its ``base`` chain merged under it."""
-    if path.resolve() in seen:
-        chain = " -> ".join(p.name for p in seen + (path.resolve(),))
-        raise ScenarioError(f"{path.name}: base: the scenarios inherit in a circle ({chain})")
-    data = modernize(read_document(path), path.name)
-    base_name = data.pop("base", None)
-    if base_name is None:
-        return merge({}, data, Scenario, Scenario())
-    if not isinstance(base_name, str):
-        raise ScenarioError(f"{path.name}: base: expected a scenario name or path, got "
-                            f"{base_name!r}")
-    base = _resolved_layers(scenario_path(base_name, relative_to=path.parent),
-                            seen + (path.resolve(),))
-    base.pop("name", None)
-    base.pop("description", None)
-    return merge(base, data, Scenario, Scenario())
-
-
-def scenario_document(path: Path) -> dict:
-    """The document of the scenario file ``path`` with its ``base`` chain merged in and its name
-    (the file's stem unless it names itself): what :func:`scenario_from_data` takes."""
-    data = _resolved_layers(path)
-    data.setdefault("name", path.stem)
-    return data
-
-
-def load_scenario(name_or_path="paper", overrides=None) -> Scenario:
-    """Loads and validates a scenario; ``overrides`` maps dotted field names to values (values
-    given as text are read as YAML: ``"[8.0]"``, ``"true"``, ``"null"``)."""
-    return scenario_from_data(scenario_document(scenario_path(name_or_path)), overrides)
-
-
-def scenario_from_data(data, overrides=None, default_name="scenario") -> Scenario:
-    """A validated Scenario from a document (as a scenario file holds it) and overrides."""
-    # modernize moves old field names in place: it works on a copy, the caller's data is kept.
-    data = merge({}, modernize(copy.deepcopy(data), default_name), Scenario, Scenario())
-    data.setdefault("name", default_name)
-    data = merge(data, override_document(overrides), Scenario, Scenario())
-    tagged = check_and_tag(Scenario, data, Scenario())
+def scenario_from_data(data, overrides=None, default_name="scenario", schema=None) -> "Scenario":
+    """A validated scenario from a document (as a scenario file holds it) and overrides."""
+    schema = schema or Scenario
+    tagged = checked_document(schema, data, overrides, default_name)
     try:
-        scenario = yaml_load_typed(schema=Scenario, data=yaml_dump(tagged), defaults=Scenario())
+        scenario = yaml_load_typed(schema=schema, data=yaml_dump(tagged), defaults=schema())
     except (RuntimeError, ValueError, TypeError) as error:
         raise ScenarioError(f"scenario: {error}") from None
     validate(scenario)

@@ -3,7 +3,7 @@ Section III or the feedback-linearised three-link arm of Section V.
 
 To add a tool: one config dataclass derived from :class:`ToolConfig` whose ``add_to`` adds the
 systems and returns their :class:`active_damping.diagrams.scenario.parts.ToolParts`, registered with
-``@TOOLS.register("name")``.
+a ``type_name``, listed in the field's ``typing.Union`` in :mod:`active_damping.diagrams.scenario.schema`.
 """
 
 from dataclasses import dataclass, field
@@ -12,7 +12,6 @@ import numpy as np
 
 from active_damping.diagrams.scenario.arm import ArmConfig, add_arm, set_arm_initial_state
 from active_damping.diagrams.scenario.parts import ToolParts
-from active_damping.diagrams.scenario.variants import new_registry
 from active_damping.systems.arm.task import OutOfReach
 from active_damping.systems.parameters import ParameterError, require_finite
 from active_damping.systems.plant.tool import DoubleIntegratorTool
@@ -22,6 +21,9 @@ from active_damping.systems.plant.tool import DoubleIntegratorTool
 class ToolConfig:
     """A tool whose tip starts at z3 = ``initial_z3`` (m) moving at ``initial_z4`` (m/s) along the
     contact normal; outside the workpiece (z3 < z1) unless ``start_in_contact``."""
+
+    # What one of these is called in messages; each variant's ``type_name`` is its ``type``.
+    variant_kind = "tool"
 
     initial_z3: float = -0.05
     initial_z4: float = 0.0
@@ -37,13 +39,11 @@ class ToolConfig:
         raise NotImplementedError
 
 
-TOOLS = new_registry("tool", ToolConfig)
-
-
-@TOOLS.register("ideal")
 @dataclass
 class IdealToolConfig(ToolConfig):
     """The ideal robot of Section III: z3'' = u (a double integrator)."""
+
+    type_name = "ideal"
 
     def add_to(self, builder, scenario, scene_graph):
         tool = builder.AddNamedSystem("tool", DoubleIntegratorTool())
@@ -55,11 +55,12 @@ class IdealToolConfig(ToolConfig):
                          set_initial_state, handles=tool)
 
 
-@TOOLS.register("arm")
 @dataclass
 class ArmToolConfig(ToolConfig):
     """The three-link arm of Section V (``arm``: its model, placement and inner loop), its tip
     made a double integrator along the normal by task-space feedback linearisation."""
+
+    type_name = "arm"
 
     arm: ArmConfig = field(default_factory=ArmConfig)
 
