@@ -100,21 +100,23 @@ def test_reference_stiffness():
 
 
 def test_the_linear_contact_in_cpp_gives_the_same_force():
+    """LinearContactForce (Drake's primitives) is the law's fast path: equal to the law over the
+    grid of penetrations DELTA, at several environment states, never negative."""
     from active_damping.systems.plant.contact import LinearContactForce
     model = LinearContact(10000.0)
     fast, reference = LinearContactForce(model), ContactForce(model)
-    rng = np.random.default_rng(7)
     for system in (fast, reference):
         system.context = system.CreateDefaultContext()
-    for _ in range(50):
-        environment, tool = rng.normal(0.0, 0.01, 2), rng.normal(0.0, 0.01, 2)
-        values = []
-        for system in (fast, reference):
-            system.get_environment_state_input_port().FixValue(system.context, environment)
-            system.get_tool_state_input_port().FixValue(system.context, tool)
-            values.append(system.get_contact_force_output_port().Eval(system.context)[0])
-        assert values[0] == pytest.approx(values[1], abs=1e-12)
-        assert values[0] >= 0.0
+    for z1, z2 in ((0.0, 0.0), (0.004, 0.2), (-0.018, -0.3)):
+        for delta in DELTA[::10]:
+            values = []
+            for system in (fast, reference):
+                system.get_environment_state_input_port().FixValue(system.context, [z1, z2])
+                system.get_tool_state_input_port().FixValue(system.context, [z1 + delta, -0.1])
+                values.append(system.get_contact_force_output_port().Eval(system.context)[0])
+            assert values[0] == pytest.approx(values[1], abs=1e-12)
+            assert values[0] == pytest.approx(float(model.force((z1 + delta) - z1)), abs=1e-12)
+            assert values[0] >= 0.0
 
 
 @pytest.mark.parametrize("model", [m for m in MODELS if not isinstance(m, LinearContact)],

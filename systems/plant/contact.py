@@ -19,19 +19,82 @@ from active_damping.systems.parameters import ParameterError, require_positive
 from active_damping.systems.symbolic import build_state_function
 
 
+class FloatOps:
+    """The operations a contact law needs beyond arithmetic, on Python floats."""
+
+    @staticmethod
+    def where(condition, if_true, if_false):
+        return if_true if condition else if_false
+
+    @staticmethod
+    def clip(x, low, high):
+        return min(max(x, low), high)
+
+    @staticmethod
+    def at_least(x, low):
+        return max(x, low)
+
+    @staticmethod
+    def pow(x, exponent):
+        return x ** exponent
+
+
+class ArrayOps:
+    """The same on numpy arrays, element by element."""
+
+    where = staticmethod(np.where)
+    clip = staticmethod(np.clip)
+    at_least = staticmethod(np.maximum)
+    pow = staticmethod(np.power)
+
+
+class SymbolicOps:
+    """The same on Drake symbolic expressions, so that a law can be evaluated in C++."""
+
+    where = staticmethod(if_then_else)
+    at_least = staticmethod(symbolic_max)
+    pow = staticmethod(symbolic_pow)
+
+    @staticmethod
+    def clip(x, low, high):
+        return symbolic_min(symbolic_max(x, low), high)
+
+
 class ContactModel:
-    """Interface of a scalar contact law. ``delta`` may be a float or a numpy array."""
+    """Interface of a scalar contact law. ``delta`` may be a float or a numpy array.
+
+    A law is written once, in :meth:`terms`: K, K' and Psi as formulas of ``delta`` in terms of
+    ``ops`` (:class:`FloatOps`, :class:`ArrayOps` or :class:`SymbolicOps`), so that the floats a
+    controller computes with, the arrays of a plot and the symbolic expressions evaluated in C++
+    (:meth:`symbolic_terms`) are one definition. A law of one's own may instead define
+    :meth:`stiffness` and :meth:`stiffness_derivative` alone; it then has no symbolic form and is
+    evaluated in Python."""
+
+    def terms(self, delta, ops):
+        """(K, K', Psi) at ``delta`` with the operations ``ops``; None for a law that defines
+        :meth:`stiffness` and :meth:`stiffness_derivative` instead."""
+        return None
+
+    def _written_once(self):
+        return type(self).terms is not ContactModel.terms
+
+    def _evaluate(self, delta):
+        if isinstance(delta, (float, int)):
+            return self.terms(float(delta), FloatOps)
+        return self.terms(np.asarray(delta, dtype=float), ArrayOps)
 
     def stiffness(self, delta):
         """K(delta), in N/m."""
-        raise NotImplementedError
+        return self._evaluate(delta)[0]
 
     def stiffness_derivative(self, delta):
         """K'(delta), in N/m^2."""
-        raise NotImplementedError
+        return self._evaluate(delta)[1]
 
     def force(self, delta):
         """Psi(delta) = K(delta) delta, in N (zero out of contact)."""
+        if self._written_once():
+            return self._evaluate(delta)[2]
         # "+ 0.0" turns the -0.0 of a negative penetration times zero stiffness into 0.0.
         if isinstance(delta, (float, int)):
             return self.stiffness(delta) * float(delta) + 0.0
@@ -49,10 +112,10 @@ class ContactModel:
         raise NotImplementedError
 
     def scalar_terms(self, delta):
-        """(K, K', Psi) at one penetration (a float): what :meth:`stiffness`,
-        :meth:`stiffness_derivative` and :meth:`force` give, together (a law may compute them
-        at once)."""
+        """(K, K', Psi) at one penetration (a float), at once."""
         delta = float(delta)
+        if self._written_once():
+            return self.terms(delta, FloatOps)
         return self.stiffness(delta), self.stiffness_derivative(delta), self.force(delta)
 
     def reference_stiffness(self):
@@ -62,9 +125,9 @@ class ContactModel:
 
     def symbolic_terms(self, delta):
         """(K, K', Psi) as Drake symbolic expressions of ``delta`` (a symbolic Variable or
-        Expression), the same formulas as :meth:`scalar_terms`, so that the law can be evaluated
-        in C++; None (the default) when the law has no such form."""
-        return None
+        Expression): :meth:`terms` with :class:`SymbolicOps`; None when the law has no such
+        form."""
+        return self.terms(delta, SymbolicOps) if self._written_once() else None
 
     def symbolic_force(self, delta):
         """Psi(delta) as a symbolic expression (see :meth:`symbolic_terms`), or None; with it,
@@ -80,15 +143,10 @@ class LinearContact(ContactModel):
     def __init__(self, stiffness):
         self.stiffness_value = require_positive("stiffness", stiffness)
 
-    def stiffness(self, delta):
-        if isinstance(delta, (float, int)):
-            return self.stiffness_value if delta > 0 else 0.0
-        return np.where(np.asarray(delta) > 0, self.stiffness_value, 0.0) * 1.0
-
-    def stiffness_derivative(self, delta):
-        if isinstance(delta, (float, int)):
-            return 0.0
-        return np.zeros_like(np.asarray(delta, dtype=float))
+    def terms(self, delta, ops):
+        touching = delta > 0.0
+        K = ops.where(touching, self.stiffness_value, 0.0)
+        return K, 0.0 * delta + 0.0, ops.where(touching, K * delta, 0.0)
 
     def inverse(self, force):
         if isinstance(force, (float, int)):
@@ -98,64 +156,29 @@ class LinearContact(ContactModel):
     def reference_stiffness(self):
         return self.stiffness_value
 
-    def symbolic_terms(self, delta):
-        touching = delta > 0.0
-        return (if_then_else(touching, self.stiffness_value, 0.0), 0.0 * delta,
-                if_then_else(touching, self.stiffness_value * delta, 0.0))
-
     def __repr__(self):
         return f"LinearContact(stiffness={self.stiffness_value})"
-
-
-def _smootherstep(x):
-    """6x^5 - 15x^4 + 10x^3 on [0, 1], clamped outside; C2 at both ends."""
-    x = np.clip(x, 0.0, 1.0)
-    return x**3 * (x * (6.0 * x - 15.0) + 10.0)
-
-
-def _smootherstep_derivative(x):
-    inside = (x > 0.0) & (x < 1.0)
-    x = np.clip(x, 0.0, 1.0)
-    return np.where(inside, 30.0 * x**2 * (x - 1.0) ** 2, 0.0)
 
 
 class SmoothLinearContact(ContactModel):
     """A linear spring whose stiffness rises smoothly from 0 to ``stiffness`` over ``transition``.
 
-    K(delta) = stiffness * s(delta / transition) with the quintic smootherstep s, so K is twice
-    continuously differentiable and K' >= 0: properties (8)-(11) hold with K-bar = stiffness.
+    K(delta) = stiffness * s(delta / transition) with the quintic smootherstep
+    s(x) = 6x^5 - 15x^4 + 10x^3 on [0, 1] (clamped outside), so K is twice continuously
+    differentiable and K' >= 0: properties (8)-(11) hold with K-bar = stiffness.
     """
 
     def __init__(self, stiffness, transition):
         self.stiffness_value = require_positive("stiffness", stiffness)
         self.transition = require_positive("transition", transition)
 
-    def stiffness(self, delta):
-        if isinstance(delta, (float, int)):
-            x = min(max(float(delta) / self.transition, 0.0), 1.0)
-            return self.stiffness_value * x**3 * (x * (6.0 * x - 15.0) + 10.0)
-        return self.stiffness_value * _smootherstep(np.asarray(delta, dtype=float) / self.transition)
-
-    def scalar_terms(self, delta):
-        # The formulas of stiffness, stiffness_derivative and force, x computed once.
-        delta = float(delta)
-        ratio = delta / self.transition
-        x = min(max(ratio, 0.0), 1.0)
-        K = self.stiffness_value * x**3 * (x * (6.0 * x - 15.0) + 10.0)
-        if ratio <= 0.0 or ratio >= 1.0:
-            K_prime = 0.0
-        else:
-            K_prime = self.stiffness_value / self.transition * 30.0 * ratio**2 * (ratio - 1.0) ** 2
-        return K, K_prime, K * delta + 0.0
-
-    def stiffness_derivative(self, delta):
-        if isinstance(delta, (float, int)):
-            x = float(delta) / self.transition
-            if x <= 0.0 or x >= 1.0:
-                return 0.0
-            return self.stiffness_value / self.transition * 30.0 * x**2 * (x - 1.0) ** 2
-        x = np.asarray(delta, dtype=float) / self.transition
-        return self.stiffness_value / self.transition * _smootherstep_derivative(x)
+    def terms(self, delta, ops):
+        k, ratio = self.stiffness_value, delta / self.transition
+        x = ops.clip(ratio, 0.0, 1.0)
+        K = k * x**3 * (x * (6.0 * x - 15.0) + 10.0)
+        K_prime = ops.where(ratio > 0.0, ops.where(
+            ratio < 1.0, k / self.transition * 30.0 * ratio**2 * (ratio - 1.0) ** 2, 0.0), 0.0)
+        return K, K_prime, ops.where(delta > 0.0, K * delta, 0.0)
 
     def _inverse_scalar(self, force):
         if force <= 0.0:
@@ -209,15 +232,6 @@ class SmoothLinearContact(ContactModel):
     def reference_stiffness(self):
         return self.stiffness_value
 
-    def symbolic_terms(self, delta):
-        ratio = delta / self.transition
-        x = symbolic_min(symbolic_max(ratio, 0.0), 1.0)
-        K = self.stiffness_value * x**3 * (x * (6.0 * x - 15.0) + 10.0)
-        K_prime = if_then_else(
-            ratio > 0.0, if_then_else(ratio < 1.0, self.stiffness_value / self.transition * 30.0
-                                      * ratio**2 * (ratio - 1.0) ** 2, 0.0), 0.0)
-        return K, K_prime, if_then_else(delta > 0.0, K * delta, 0.0)
-
     def __repr__(self):
         return f"SmoothLinearContact(stiffness={self.stiffness_value}, transition={self.transition})"
 
@@ -236,24 +250,17 @@ class HertzContact(ContactModel):
             raise ParameterError("exponent", f"must be >= 1 (property 11), got {exponent:g}")
         self.exponent = exponent
 
-    def stiffness(self, delta):
-        if isinstance(delta, (float, int)):
-            return self.coefficient * float(delta) ** (self.exponent - 1.0) if delta > 0 else 0.0
-        delta = np.asarray(delta, dtype=float)
-        positive = np.maximum(delta, 0.0)
-        return np.where(delta > 0, self.coefficient * positive ** (self.exponent - 1.0), 0.0)
-
-    def stiffness_derivative(self, delta):
-        if isinstance(delta, (float, int)):
-            if delta <= 0 or self.exponent == 1.0:
-                return 0.0
-            return self.coefficient * (self.exponent - 1.0) * float(delta) ** (self.exponent - 2.0)
-        delta = np.asarray(delta, dtype=float)
-        if self.exponent == 1.0:
-            return np.zeros_like(delta)
-        positive = np.where(delta > 0, delta, 1.0)
-        value = self.coefficient * (self.exponent - 1.0) * positive ** (self.exponent - 2.0)
-        return np.where(delta > 0, value, 0.0)
+    def terms(self, delta, ops):
+        # K = c delta^(e - 1), K' = c (e - 1) delta^(e - 2), Psi = K delta, in contact.
+        c, e = self.coefficient, self.exponent
+        touching = delta > 0.0
+        penetration = ops.at_least(delta, 1e-300)
+        K = ops.where(touching, c * ops.pow(penetration, e - 1.0), 0.0)
+        if e == 1.0:
+            K_prime = 0.0 * delta + 0.0
+        else:
+            K_prime = ops.where(touching, c * (e - 1.0) * ops.pow(penetration, e - 2.0), 0.0)
+        return K, K_prime, ops.where(touching, K * delta, 0.0)
 
     def inverse(self, force):
         if isinstance(force, (float, int)):
@@ -267,19 +274,6 @@ class HertzContact(ContactModel):
     def reference_stiffness(self):
         """The secant stiffness Psi(delta) / delta at 1 mm of penetration."""
         return self.coefficient * self.REFERENCE_PENETRATION ** (self.exponent - 1.0)
-
-    def symbolic_terms(self, delta):
-        # As the scalar formulas: K = c delta^(e - 1), K' = c (e - 1) delta^(e - 2), Psi = K delta.
-        touching = delta > 0.0
-        penetration = symbolic_max(delta, 1e-300)
-        K = if_then_else(touching, self.coefficient * symbolic_pow(penetration, self.exponent - 1.0),
-                         0.0)
-        if self.exponent == 1.0:
-            K_prime = 0.0 * delta
-        else:
-            K_prime = if_then_else(touching, self.coefficient * (self.exponent - 1.0)
-                                   * symbolic_pow(penetration, self.exponent - 2.0), 0.0)
-        return K, K_prime, if_then_else(touching, K * delta, 0.0)
 
     def __repr__(self):
         return f"HertzContact(coefficient={self.coefficient}, exponent={self.exponent})"
