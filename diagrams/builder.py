@@ -68,10 +68,10 @@ class ContactTransitionDiagram:
         return self.measurement.tracker
 
     def close(self):
-        """Releases what the diagram holds outside its Context: the background camera's worker
-        thread and renderer (a later run starts them again)."""
-        if self.camera is not None and hasattr(self.camera.sensor, "close"):
-            self.camera.sensor.close()
+        """Releases what the diagram holds outside its Context (the camera's renderer); a later
+        run takes it again."""
+        if self.camera is not None:
+            self.camera.close()
 
     def set_initial_conditions(self, context):
         """Puts the scenario's initial environment and tool states into a diagram context."""

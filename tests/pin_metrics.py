@@ -1,11 +1,12 @@
-"""Writes tests/pinned_metrics.json: the figures of every shipped scenario, which
-test_pinned_metrics.py holds the code to (within the convergence study's tolerances), and each
-figure's spread under perturbations far below anything physical (the environment's initial
-displacement moved by 1 pm to 1 nm either way), shown when the test fails. The rendered scenarios
-amplify such perturbations (the tracker's pixel decisions): their residual and mean force spread
-over tenths of a millimetre and of a newton, so a change that moves the integration steps moves
-them that much. Rewrite the file, with the reason in the commit, only when a change is meant to
-move a figure or moves the steps:
+"""Writes tests/pinned_metrics.json: the figures of the deterministic scenarios (those without a
+rendered camera), which test_pinned_metrics.py holds the code to (within the convergence study's
+tolerances), and each figure's spread under perturbations far below anything physical (the
+environment's initial displacement moved by 1 pm to 1 nm either way), shown when the test fails.
+The rendered scenarios are not pinned: they amplify such perturbations (the tracker's pixel
+decisions turn 1 pm into tenths of a millimetre of residual), and another build of the
+rasteriser moves their pixels, so test_pinned_metrics.py judges them by bands over seeds instead
+(``spread`` below measures that amplification for them). Rewrite the file, with the reason in
+the commit, only when a change is meant to move a figure or moves the steps:
 
     .venv/bin/python tests/pin_metrics.py
 """
@@ -14,13 +15,16 @@ import json
 from pathlib import Path
 
 from active_damping.diagrams.running.simulation import simulate
-from active_damping.diagrams.scenario.schema import SCENARIO_DIRECTORY, load_scenario
+from active_damping.diagrams.scenario.schema import load_scenario
 
 HERE = Path(__file__).resolve().parent
 
 KEYS = ("peak_force", "first_contact_time", "contact_losses", "residual_amplitude",
         "mean_final_force", "estimation_rms")
 
+
+# The shipped scenarios whose runs are the same on every machine (no rendered camera).
+DETERMINISTIC = ("arm_ideal", "ideal", "paper_synthetic", "paper_undamped")
 
 # Initial displacements added to the scenario's (m): far below anything physical.
 PERTURBATIONS = (1e-12, -1e-12, 1e-11, -1e-11, 1e-10, -1e-10, 1e-9, -1e-9)
@@ -51,7 +55,6 @@ def pin(name):
 
 
 if __name__ == "__main__":
-    names = sorted(path.stem for path in SCENARIO_DIRECTORY.glob("*.yaml"))
-    pinned = {name: pin(name) for name in names}
+    pinned = {name: pin(name) for name in DETERMINISTIC}
     (HERE / "pinned_metrics.json").write_text(json.dumps(pinned, indent=1) + "\n")
     print(json.dumps(pinned, indent=1))

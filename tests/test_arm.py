@@ -31,8 +31,8 @@ from active_damping.systems.arm.feedback_linearization import (
     ToolNormalState,
     wrap_angle,
 )
-from active_damping.systems.arm.loop import _planar_chain_expressions
-from active_damping.systems.arm.task import OutOfReach, _solve3
+from active_damping.systems.arm.loop import planar_chain_expressions
+from active_damping.systems.arm.task import OutOfReach, solve3
 from active_damping.systems.parameters import ParameterError
 
 NORMAL = np.array([0.0, 0.0, -1.0])
@@ -389,7 +389,7 @@ def test_normal_kinematics_of_other_chains(chain, planar):
     plant = _chain(**chain)
     normal = np.array([0.6, 0.0, -0.8])
     task = PlanarToolTask(plant, normal, "tool")
-    assert (_planar_chain_expressions(plant, task, ORIGIN, np.zeros(3)) is not None) == planar
+    assert (planar_chain_expressions(plant, task, ORIGIN, np.zeros(3)) is not None) == planar
     cpp = ToolNormalState(plant, normal, ORIGIN)
     python = ToolKinematics(plant, normal, ORIGIN)
     cpp_context, python_context = cpp.CreateDefaultContext(), python.CreateDefaultContext()
@@ -449,10 +449,10 @@ def test_three_by_three_solve_matches_numpy_and_refuses_a_singular_matrix():
     rng = np.random.default_rng(3)
     for _ in range(200):
         A, b = rng.normal(size=(3, 3)), rng.normal(size=3)
-        np.testing.assert_allclose(_solve3(A.tolist(), b.tolist()), np.linalg.solve(A, b),
+        np.testing.assert_allclose(solve3(A.tolist(), b.tolist()), np.linalg.solve(A, b),
                                    rtol=1e-9, atol=1e-9)
     with pytest.raises(np.linalg.LinAlgError):
-        _solve3([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 1.0, 1.0]], [1.0, 2.0, 3.0])
+        solve3([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 1.0, 1.0]], [1.0, 2.0, 3.0])
 
 
 @pytest.mark.parametrize("force", [0.0, 40.0])

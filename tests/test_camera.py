@@ -33,7 +33,7 @@ from active_damping.diagrams.scenario.camera import (
     make_tracker,
     tracker_intrinsics,
 )
-from active_damping.systems.sensing.background_camera import BackgroundColorCamera, _Renderer, make_render_engine
+from active_damping.systems.sensing.background_camera import BackgroundColorCamera, SceneRenderer, make_render_engine
 from active_damping.systems.parameters import ParameterError
 from active_damping.systems.sensing.vision.tracker_system import BoxEdgeTracker, EdgeTrackerSystem
 from active_damping.systems.plant.workpiece import WorkpieceGeometry
@@ -290,7 +290,7 @@ def test_recorded_captures_render_again_to_the_same_frames():
         simulator.AdvanceTo(0.04 * k + 0.03)
         frames.append(clean.Eval(background_context).data.copy())
     captures = sensor.recorded_captures()
-    count = len(sensor._scene.entries)
+    count = sensor.geometry_count()
     assert captures.shape == (3, 1 + 12 * count)
     np.testing.assert_allclose(captures[:, 0], [0.0, 0.04, 0.08])
     renderer = sensor.make_renderer()
@@ -309,13 +309,13 @@ def test_recorded_captures_render_again_to_the_same_frames():
 def render_threads(monkeypatch):
     """The thread of every frame the background cameras render, in order."""
     threads = []
-    render = _Renderer.render
+    render = SceneRenderer.render
 
     def recording_render(self, poses):
         threads.append(threading.current_thread())
         return render(self, poses)
 
-    monkeypatch.setattr(_Renderer, "render", recording_render)
+    monkeypatch.setattr(SceneRenderer, "render", recording_render)
     return threads
 
 
@@ -370,7 +370,7 @@ def test_a_deferred_tracker_holds_the_same_measurements_and_tracks_while_the_nex
         events = []
         track = tracker.track
         tracker.track = lambda image, prediction, track=track, events=events: (
-            events.append(("track", len(camera.sensor._frames))), track(image, prediction))[1]
+            events.append(("track", camera.sensor.frames_held())), track(image, prediction))[1]
         context = simulator.get_mutable_context()
         tracker_context = tracker_system.GetMyContextFromRoot(context)
         samples = []
@@ -459,17 +459,8 @@ def test_background_camera_refuses_a_scene_that_changed_after_it_was_made():
         camera.sensor.GetMyContextFromRoot(context)).width() == 640
 
 
-def test_texture_filtering_flags_are_read_as_mesa_reads_them(monkeypatch):
-    import active_damping.diagrams.scenario.camera as camera_module
-
-    def configured(lp_perf, filtering):
-        monkeypatch.setattr(camera_module, "_texture_filtering_in_use", None)
-        if lp_perf is None:
-            monkeypatch.delenv("LP_PERF", raising=False)
-        else:
-            monkeypatch.setenv("LP_PERF", lp_perf)
-        configure_texture_filtering(filtering)
-        return os.environ.get("LP_PERF")
+def test_texture_filtering_flags_are_read_as_mesa_reads_them():
+    from active_damping.diagrams.scenario.camera import lp_perf_for as configured
 
     assert configured("no_mipmap no_linear", "linear") == "no_mipmap"
     assert configured("no_linear", "linear") is None

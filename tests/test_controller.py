@@ -150,3 +150,23 @@ def test_a_law_without_a_symbolic_form_stays_in_python():
     from active_damping.systems.control.damping import NoDamping
     for z in random_states(np.random.default_rng(5), 20):
         assert controller.law.control(z) == make_law(LinearContact(1e4), NoDamping()).control(z)
+
+
+def test_the_hover_controller_is_the_hover_law_on_the_tool_state():
+    """HoverController: tool_acceleration = -k (z3 - z3_ref) - d z4 at every state, no damping law
+    and no other input."""
+    from active_damping.systems.control.controllers import HoverController
+    law = HoverLaw(position=-0.04, stiffness=300.0, damping=30.0)
+    controller = HoverController(law)
+    assert controller.num_input_ports() == 1 and controller.num_output_ports() == 1
+    context = controller.CreateDefaultContext()
+    for z3, z4 in ((-0.04, 0.0), (-0.05, 0.1), (0.01, -0.3)):
+        controller.get_tool_state_input_port().FixValue(context, [z3, z4])
+        value = controller.get_tool_acceleration_output_port().Eval(context)[0]
+        assert value == pytest.approx(-300.0 * (z3 + 0.04) - 30.0 * z4, abs=1e-12)
+    # Without a law it holds the tool with the default hover law.
+    default = HoverController()
+    default_context = default.CreateDefaultContext()
+    z3 = HoverLaw().position
+    default.get_tool_state_input_port().FixValue(default_context, [z3, 0.0])
+    assert default.get_tool_acceleration_output_port().Eval(default_context)[0] == 0.0

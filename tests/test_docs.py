@@ -76,13 +76,13 @@ def test_every_command_starts_as_written(command, page):
                               capture_output=True, text=True, timeout=120)
         assert done.returncode == 0, f"{page}: {command}: {done.stderr}"
         return
-    from active_damping.diagrams.commands.cli import _parser
+    from active_damping.diagrams.commands.cli import build_parser
     arguments = [{"SWEEP.yaml": "benchmarks/sweeps/mass_stiffness.yaml", "DIR": "out/x",
                   "SCENARIO": "paper", "ADDRESS": "tcp://127.0.0.1:8786", "N": "2"}.get(w, w)
                  for w in words[1:] if not (w.startswith("[") or w.endswith("]")
                                             or w in ("|", "...", "]..."))]
     try:
-        _parser().parse_args(arguments)
+        build_parser().parse_args(arguments)
     except SystemExit as error:
         pytest.fail(f"{page}: {command} does not parse ({error})")
 

@@ -230,3 +230,39 @@ def test_calibration_error_and_occlusion_act_on_the_rendered_camera():
     window = (occluded.time > 0.25) & (occluded.time <= 0.5)
     assert np.mean(np.isnan(occluded.extra["z1_measured"][window])) > 0.3
     assert not np.any(np.isnan(clean.extra["z1_measured"][window]))
+
+
+def test_the_occluder_covers_the_box_for_its_window_only():
+    """Occluder: perception geometry at its position (and ``occluded`` 1) from start for duration,
+    far below the scene (and 0) before and after; the window is checked."""
+    from pydrake.geometry import Role, SceneGraph
+    from pydrake.math import RotationMatrix
+
+    from active_damping.systems.sensing.faults import Occluder
+
+    builder = DiagramBuilder()
+    scene_graph = builder.AddSystem(SceneGraph())
+    occluder = builder.AddSystem(Occluder(scene_graph, [1.0, 0.0, 0.6], RotationMatrix(),
+                                          [0.2, 0.2, 0.005], start=0.3, duration=0.2))
+    builder.Connect(occluder.get_geometry_pose_output_port(),
+                    scene_graph.get_source_pose_port(occluder.source_id()))
+    diagram = builder.Build()
+    inspector = scene_graph.model_inspector()
+    assert len(inspector.GetAllGeometryIds(Role.kPerception)) == 1
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    occluder_context = occluder.GetMyContextFromRoot(context)
+    seen = []
+    for t in (0.1, 0.35, 0.45, 0.55, 0.8):
+        simulator.AdvanceTo(t)
+        covered = occluder.get_occluded_output_port().Eval(occluder_context)[0]
+        (pose,) = [occluder.get_geometry_pose_output_port().Eval(occluder_context).value(frame)
+                   for frame in occluder.get_geometry_pose_output_port().Eval(
+                       occluder_context).ids()]
+        seen.append((covered, pose.translation()[2]))
+    assert [covered for covered, _ in seen] == [0.0, 1.0, 1.0, 0.0, 0.0]
+    assert [z for _, z in seen] == [-100.0, 0.6, 0.6, -100.0, -100.0]
+    for start, duration in ((-0.1, 0.2), (0.3, 0.0)):
+        with pytest.raises(Exception, match="occlusion_window"):
+            Occluder(SceneGraph(), [1.0, 0.0, 0.6], RotationMatrix(), [0.2, 0.2, 0.005],
+                     start=start, duration=duration)

@@ -2,6 +2,7 @@
 (the scenarios, the arm and the texture) and works installed, away from the checkout."""
 
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -14,8 +15,12 @@ REPOSITORY = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory):
+    # Built from a copy, so that setuptools' build/ folder lands there, not in the checkout.
+    source = tmp_path_factory.mktemp("source") / "active-damping"
+    shutil.copytree(REPOSITORY, source, ignore=shutil.ignore_patterns(
+        ".venv", ".git", "out", "build", "*.egg-info", "__pycache__", ".pytest_cache"))
     out = tmp_path_factory.mktemp("wheel")
-    subprocess.run([sys.executable, "-m", "pip", "wheel", str(REPOSITORY), "--no-deps", "-q",
+    subprocess.run([sys.executable, "-m", "pip", "wheel", str(source), "--no-deps", "-q",
                     "-w", str(out)], check=True, capture_output=True, timeout=300)
     (path,) = out.glob("active_damping-*.whl")
     return path

@@ -101,7 +101,7 @@ def test_a_built_paper_diagram_runs_twice_with_the_same_result():
     built = build_diagram(scenario)
     first = simulate(scenario, built=built)
     second = simulate(scenario, built=built)
-    assert built.camera.sensor._executor is None
+    assert not built.camera.sensor.has_worker()
     np.testing.assert_array_equal(first.z1_estimate, second.z1_estimate)
     np.testing.assert_array_equal(first.z3, second.z3)
 

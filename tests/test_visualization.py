@@ -14,7 +14,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Sine
 
 from active_damping.diagrams.scenario.arm import ArmConfig, add_arm, set_arm_initial_state
-from active_damping.systems.visualization import ContactForceArrow
+from active_damping.systems.visualization import ContactForceArrow, ToolMarker
 
 NORMAL = np.array([0.0, 0.0, -1.0])
 ORIGIN = np.array([1.0, 0.0, 0.4])
@@ -153,3 +153,26 @@ class Saturation1D(LeafSystem):
 
     def _calc(self, context, output):
         output.SetFromVector([max(self._input.Eval(context)[0], 0.0)])
+
+
+def test_the_tool_marker_puts_its_sphere_on_the_tool_tip():
+    """ToolMarker: tool_position = surface_origin + n z3, and the sphere's centre one radius back
+    along n, so that its lowest point is the tip; its parameters are checked."""
+    from pydrake.geometry import Role, SceneGraph
+    scene_graph = SceneGraph()
+    marker = ToolMarker(scene_graph, contact_normal=(0.0, 0.0, -1.0),
+                        surface_origin=(1.0, 0.0, 0.4), radius=0.02)
+    assert len(scene_graph.model_inspector().GetAllGeometryIds(Role.kIllustration)) == 1
+    context = marker.CreateDefaultContext()
+    for z3 in (-0.05, 0.0, 0.003):
+        marker.get_tool_state_input_port().FixValue(context, [z3, 0.1])
+        tip = marker.get_tool_position_output_port().Eval(context)
+        np.testing.assert_allclose(tip, [1.0, 0.0, 0.4 - z3], atol=1e-15)
+        poses = marker.get_geometry_pose_output_port().Eval(context)
+        (frame,) = poses.ids()
+        np.testing.assert_allclose(poses.value(frame).translation(), [1.0, 0.0, 0.42 - z3],
+                                   atol=1e-15)
+    with pytest.raises(ValueError, match="contact_normal"):
+        ToolMarker(SceneGraph(), contact_normal=(0.0, 0.0, -2.0))
+    with pytest.raises(ValueError, match="radius"):
+        ToolMarker(SceneGraph(), radius=0.0)

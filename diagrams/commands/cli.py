@@ -23,7 +23,7 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"active-damping: {message}\n")
 
 
-def _parser():
+def build_parser():
     parser = _Parser(prog="active-damping",
                      description="Force/vision active damping of contact transitions (Drake).")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -139,7 +139,7 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     try:
-        args = _parser().parse_args(argv)
+        args = build_parser().parse_args(argv)
         if args.command == "run":
             return run(args)
         if args.command == "bench":

@@ -53,8 +53,7 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
             at_end(built, context)
     finally:
         monitor.close()
-        # Frees the background camera's thread and renderer, also when the run fails; another run
-        # starts them again.
+        # Releases what the diagram holds outside its Context, also when the run fails.
         built.close()
     log = built.logger.FindLog(context)
     time = log.sample_times()

@@ -176,6 +176,21 @@ def look_at(position, target, up=(0.0, 0.0, 1.0)):
 _texture_filtering_in_use = None
 
 
+def lp_perf_for(lp_perf, texture_filtering):
+    """The value of Mesa's ``LP_PERF`` (None: unset) that gives ``texture_filtering`` on top of
+    the current value ``lp_perf``: ``no_linear`` added for "nearest", taken away for "linear",
+    the other flags kept (Mesa splits its flag lists at any character that cannot be part of a
+    flag name); ValueError for "linear" under ``all``, which forces nearest filtering."""
+    flags = [flag for flag in re.split(r"[^A-Za-z0-9_]+", lp_perf or "") if flag]
+    if texture_filtering == "linear" and "all" in flags:
+        raise ValueError("texture_filtering: 'linear' asked for, but LP_PERF=all in the "
+                         "environment forces nearest filtering")
+    flags = [flag for flag in flags if flag != "no_linear"]
+    if texture_filtering == "nearest" and "all" not in flags:
+        flags.append("no_linear")
+    return ",".join(flags) if flags else None
+
+
 def configure_texture_filtering(texture_filtering):
     """Sets how Mesa's llvmpipe filters textures: ``LP_PERF`` gets ``no_linear`` for "nearest"
     and loses it for "linear" (other flags are kept).
@@ -198,18 +213,11 @@ def configure_texture_filtering(texture_filtering):
                 f"{_texture_filtering_in_use!r} (the software rasteriser reads it once); run "
                 f"{texture_filtering!r} in a new process")
         return
-    # Mesa splits its flag lists at any character that cannot be part of a flag name.
-    flags = [flag for flag in re.split(r"[^A-Za-z0-9_]+", os.environ.get("LP_PERF", "")) if flag]
-    if texture_filtering == "linear" and "all" in flags:
-        raise ValueError("texture_filtering: 'linear' asked for, but LP_PERF=all in the "
-                         "environment forces nearest filtering")
-    flags = [flag for flag in flags if flag != "no_linear"]
-    if texture_filtering == "nearest" and "all" not in flags:
-        flags.append("no_linear")
-    if flags:
-        os.environ["LP_PERF"] = ",".join(flags)
-    else:
+    value = lp_perf_for(os.environ.get("LP_PERF"), texture_filtering)
+    if value is None:
         os.environ.pop("LP_PERF", None)
+    else:
+        os.environ["LP_PERF"] = value
     _texture_filtering_in_use = texture_filtering
 
 
@@ -241,6 +249,13 @@ class Camera:
         if self.hold is None:
             return self.sensor.get_clean_color_image_output_port()
         return self.sensor.color_image_output_port()
+
+    def close(self):
+        """Releases what the camera holds outside the Context (see
+        :mod:`active_damping.systems.sensing.background_camera`: its worker and renderer); the
+        inline arrangement holds nothing."""
+        if isinstance(self.sensor, BackgroundColorCamera):
+            self.sensor.close()
 
 
 def add_camera(builder, scene_graph, config=None, name="camera", seed=0):

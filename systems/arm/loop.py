@@ -35,7 +35,7 @@ def _normal_expressions(plant, contact_normal, surface_origin, tool_frame_name):
     origin = _vector3(surface_origin, "surface_origin")
     x = MakeVectorVariable(plant.num_multibody_states(), "x")
     q, v = x[:plant.num_positions()], x[plant.num_positions():]
-    planar = _planar_chain_expressions(plant, task, origin, q)
+    planar = planar_chain_expressions(plant, task, origin, q)
     if planar is not None:
         z3, g = planar
     else:
@@ -54,7 +54,7 @@ def _normal_expressions(plant, contact_normal, surface_origin, tool_frame_name):
     return x, z3, sum(gj * vj for gj, vj in zip(g, v)), g
 
 
-def _planar_chain_expressions(plant, task, origin, q, samples=24, tolerance=1e-10):
+def planar_chain_expressions(plant, task, origin, q, samples=24, tolerance=1e-10):
     """(z3, g) as expressions of q for a planar chain, or None when the plant is not one (see
     :func:`_normal_expressions`)."""
     # The joints from the base to the tool, each with its position index and axis sign.

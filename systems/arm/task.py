@@ -50,7 +50,7 @@ def wrap_angle(angle):
     return (angle + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def _solve3(rows, rhs):
+def solve3(rows, rhs):
     """x with A x = rhs for a 3x3 A given by its rows, by Cramer's rule in floats (the task
     Jacobian away from singular configurations); raises LinAlgError when A is singular."""
     (a, b, c), (d, e, f), (g, h, i) = rows
@@ -239,7 +239,7 @@ class PlanarToolTask:
         force of the contact, ``contact_torque`` = -Jv^T F (3 floats or an array)."""
         b0, b1, b2 = self._task_bias_terms(context)
         a0, a1, a2 = task_acceleration_desired
-        vdot = _solve3(rows, (a0 - b0, a1 - b1, a2 - b2))
+        vdot = solve3(rows, (a0 - b0, a1 - b1, a2 - b2))
         self.plant.CalcForceElementsContribution(context, self._force_elements)
         tau = (self.plant.CalcInverseDynamics(context, np.array(vdot), self._force_elements)
                + np.asarray(contact_torque, dtype=float))

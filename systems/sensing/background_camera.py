@@ -23,6 +23,16 @@ ImageNoise behind a capture hold gives). The noise is added by the thread that f
 pixels, that thread draws it before waiting for a frame that is not ready yet, so that the draw
 fills the wait.
 
+Lifetime. Everything the camera holds outside the Context lives here, in the camera: the worker
+thread (a one-thread executor) and its renderer are made by the first capture that needs a render
+and released by :meth:`BackgroundColorCamera.close`, which lets the frames asked for finish,
+releases the renderer on the worker (its OpenGL context belongs to that thread) and ends the
+thread; the frames rendered stay readable, and a later capture starts a new worker. A run calls
+``close`` when it ends, also when it fails (the built diagram's ``close``, through the scenario's
+:class:`Camera`); a camera that is never closed keeps its one idle thread until the process ends.
+The last few frames (keyed by their capture) are cached for a Context that is evaluated again,
+and :meth:`record_captures` keeps every capture's poses for a bench that renders them again.
+
 The scene copy is made from the perception geometry registered when the camera is constructed;
 a capture raises if the scene's set of perception geometries has changed since (geometry added
 or removed, or given or stripped of its perception role); changed properties of a geometry that
@@ -89,7 +99,7 @@ def make_render_engine(params):
                      f"got {type(params).__name__}")
 
 
-class _Renderer:
+class SceneRenderer:
     """A private diagram that renders a _SceneCopy: SceneGraph (with its renderer) -> RgbdSensor
     -> ZeroOrderHold, advanced by its own Simulator one sample per frame, so that the render happens
     inside ``AdvanceTo`` (C++, without the GIL). Built and used on the worker thread only."""
@@ -252,6 +262,19 @@ class BackgroundColorCamera(LeafSystem):
         """(width, height) of the rendered images."""
         return self._size
 
+    def geometry_count(self):
+        """How many perception geometries the camera sees (a capture row holds 12 numbers for
+        each)."""
+        return len(self._scene.entries)
+
+    def frames_held(self):
+        """How many frames the camera holds now (asked for or rendered, at most a few)."""
+        return len(self._frames)
+
+    def has_worker(self):
+        """Whether the worker thread is alive: from the first capture until :meth:`close`."""
+        return self._executor is not None
+
     def record_captures(self):
         """From now on, keeps every capture (time and poses) for :meth:`recorded_captures`: to
         render a run's frames again, one after the other (as ``active-damping bench`` does)."""
@@ -275,7 +298,7 @@ class BackgroundColorCamera(LeafSystem):
         if empty:
             scene = copy.copy(scene)
             scene.entries = []
-        return _Renderer(scene, self._X_WC, self._color_camera, self._renderer_params)
+        return SceneRenderer(scene, self._X_WC, self._color_camera, self._renderer_params)
 
     def close(self):
         """Releases the worker thread and its renderer (after the frames already asked for).
@@ -298,7 +321,7 @@ class BackgroundColorCamera(LeafSystem):
             return image
         try:
             if self._renderer is None:
-                self._renderer = _Renderer(self._scene, self._X_WC, self._color_camera,
+                self._renderer = SceneRenderer(self._scene, self._X_WC, self._color_camera,
                                            self._renderer_params)
             image = self._renderer.render(poses.reshape(-1, 3, 4))
         except BaseException:
