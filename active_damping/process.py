@@ -5,7 +5,8 @@ cores: with two threads a run that solves a small matrix exponential every step 
 estimator) took 25 % longer, and two simulations side by side four times as long. So a process
 that runs them asks for one BLAS thread, unless its environment says otherwise. The variables are
 read when numpy is first imported: :func:`main` (the ``active-damping`` command) applies them
-before it imports anything else, and the sweep's worker processes inherit them. A script or a
+before it imports anything else, and a local sweep pool applies them before it spawns its workers,
+which start with its environment. A script or a
 notebook that wants the same calls :func:`configure_process` before it imports numpy; a program
 that only imports a system changes nothing.
 

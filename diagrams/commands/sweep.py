@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from active_damping.diagrams.running.results import write_atomically
+from active_damping.process import configure_process
 from active_damping.diagrams.scenario.schema import Scenario, ScenarioError, scenario_from_data
 from active_damping.diagrams.scenario.documents import scenario_document
 from active_damping.diagrams.scenario.documents import parse_value, read_document, scenario_path
@@ -214,7 +215,9 @@ class RecyclingProcessPool(concurrent.futures.Executor):
     at a time by a dispatcher thread, so at most ``workers`` processes run."""
 
     def __init__(self, workers):
-        # (The workers run one BLAS thread each: see systems/__init__.py.)
+        # The workers start with this process's environment: one BLAS thread each unless it says
+        # otherwise (active_damping.process), whatever imported numpy here first.
+        configure_process()
         self.workers = workers
         self._queue = []
         self._lock = threading.Condition()
