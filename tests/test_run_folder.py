@@ -74,8 +74,8 @@ def test_sigterm_ends_a_run_with_one_line_and_the_earlier_outputs_intact(tmp_pat
     time.sleep(4.0)   # the 900 s run is simulating
     process.send_signal(signal.SIGTERM)
     _, err = process.communicate(timeout=60)
-    assert process.returncode == 130
-    assert err.strip() == "active-damping: interrupted"
+    assert process.returncode == 143
+    assert err.strip() == "active-damping: terminated"
     assert snapshot(out) == before
 
 

@@ -92,7 +92,7 @@ def test_a_killed_sweep_resumes_with_every_run_exactly_once(tmp_path):
         time.sleep(0.2)
     process.send_signal(signal.SIGTERM)
     process.communicate(timeout=60)
-    assert process.returncode == 130
+    assert process.returncode == 143
     partial = len(finished_runs(results))
     assert 2 <= partial < 12
     assert main(["sweep", str(path), "--out", str(out), "--workers", "2", "--quiet"]) == 2

@@ -18,6 +18,14 @@ from active_damping.diagrams.running.run import (
     write_scenario)
 
 
+# Exit status: bad input or usage; a run that failed at run time (or its --check); Ctrl-C; SIGTERM.
+EXIT_USAGE, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_TERMINATED = 2, 1, 130, 143
+EXIT_STATUS_HELP = ("exit status: 0 done; 1 a run that failed at run time (diverged, the "
+                    "integrator, writing its outputs) or failed its --check; 2 bad input or usage "
+                    "(one line naming the field); 130 interrupted (Ctrl-C); 143 terminated "
+                    "(SIGTERM). An interrupted run leaves the earlier outputs as they were.")
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
         self.exit(2, f"active-damping: {message}\n")
@@ -25,7 +33,8 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser():
     parser = _Parser(prog="active-damping",
-                     description="Force/vision active damping of contact transitions (Drake).")
+                     description="Force/vision active damping of contact transitions (Drake).",
+                     epilog=EXIT_STATUS_HELP)
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     run = commands.add_parser("run", help="simulate a scenario and write its figures and report")
     run.add_argument("scenario", nargs="?", default="paper",
@@ -73,7 +82,8 @@ def run(args) -> int:
     from active_damping.diagrams.builder import vision_frame
 
     scenario = load_scenario(args.scenario, parse_overrides(args.overrides))
-    folder = RunFolder(Path(args.out) if args.out else Path("out") / scenario.name, OUTPUT_NAMES)
+    folder = RunFolder(Path(args.out) if args.out else Path("out") / scenario.name, OUTPUT_NAMES,
+                       command="run")
     out = folder.prepare()
     try:
         meshcat = _start_meshcat()
@@ -107,7 +117,7 @@ def run(args) -> int:
     failed = failures(metrics)
     for line in failed:
         print(f"active-damping: {line}" if args.check else f"warning: {line}", file=sys.stderr)
-    return 1 if failed and args.check else 0
+    return EXIT_FAILED if failed and args.check else 0
 
 
 def _start_meshcat():
@@ -124,8 +134,12 @@ def _start_meshcat():
         return None
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM: ends a run as Ctrl-C does, with its own exit status."""
+
+
 def _interrupt(signum, frame):
-    raise KeyboardInterrupt
+    raise Terminated
 
 
 def main(argv=None) -> int:
@@ -155,15 +169,21 @@ def _main(argv) -> int:
             if args.workers is not None and args.workers < 1:
                 raise ScenarioError(f"--workers: must be at least 1, got {args.workers}")
             return sweep_command(args)
-    except (ScenarioError, SimulationError, OutputFolderError) as error:
+    except (ScenarioError, OutputFolderError) as error:
         print(f"active-damping: {error}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
+    except SimulationError as error:
+        print(f"active-damping: {error}", file=sys.stderr)
+        return EXIT_FAILED
     except OSError as error:
         print(f"active-damping: cannot write the outputs: {error}", file=sys.stderr)
-        return 2
+        return EXIT_FAILED
+    except Terminated:
+        print("active-damping: terminated", file=sys.stderr)
+        return EXIT_TERMINATED
     except KeyboardInterrupt:
         print("active-damping: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     return 0
 
 

@@ -74,18 +74,30 @@ def compare_command(args) -> int:
     from active_damping.diagrams.running.run_folder import RunFolder
     from active_damping.diagrams.scenario.schema import Scenario, ScenarioError, load_scenario
 
-    controllers = ([c.strip() for c in args.controllers.split(",") if c.strip()]
-                   if args.controllers else list(DEFAULT_CONTROLLERS))
+    if args.controllers is None:
+        controllers = list(DEFAULT_CONTROLLERS)
+    else:
+        controllers = [c.strip() for c in args.controllers.split(",")]
+        if not all(controllers):
+            raise ScenarioError(f"--controllers {args.controllers!r}: expected controller types "
+                                f"separated by commas, e.g. switched,impedance")
+        repeated = sorted({c for c in controllers if controllers.count(c) > 1})
+        if repeated:
+            raise ScenarioError(f"--controllers: {repeated[0]} is given twice (each controller "
+                                f"runs once)")
     known = variant_names(Scenario, "controller")
     for name in controllers:
         if name not in known:
             raise ScenarioError(f"--controllers: unknown controller type {name!r} (known: "
                                 f"{', '.join(known)})")
     overrides = parse_overrides(args.overrides)
+    if "controller.type" in overrides:
+        raise ScenarioError("--set controller.type: compare runs each controller of "
+                            "--controllers; name them there")
     scenarios = [(name, load_scenario(args.scenario, {**overrides, "controller.type": name}))
                  for name in controllers]
     base = load_scenario(args.scenario, overrides)
-    folder = RunFolder(Path(args.out), OUTPUT_NAMES)
+    folder = RunFolder(Path(args.out), OUTPUT_NAMES, command="compare")
     out = folder.prepare()
     results, entries = [], []
     try:

@@ -27,6 +27,7 @@ sweep loses nothing finished; ``resume`` skips the runs the file already holds.
 """
 
 import concurrent.futures
+import contextlib
 import dataclasses
 import hashlib
 import itertools
@@ -100,10 +101,25 @@ def plan_sweep(path) -> SweepPlan:
                             f"{', '.join(SWEEP_KEYS)})")
     if "scenario" not in data:
         raise ScenarioError(f"{path.name}: scenario: missing (the scenario to sweep)")
-    overrides = {str(k): parse_value(v) for k, v in (data.get("overrides") or {}).items()}
+    raw_overrides = data.get("overrides") or {}
+    if not isinstance(raw_overrides, dict):
+        raise ScenarioError(f"{path.name}: overrides: expected a mapping of dotted fields to "
+                            f"values, got {raw_overrides!r}")
+    overrides = {str(k): parse_value(v) for k, v in raw_overrides.items()}
     grid = data.get("grid") or {}
     if not isinstance(grid, dict) or not all(isinstance(v, list) and v for v in grid.values()):
         raise ScenarioError(f"{path.name}: grid: each field needs a non-empty list of values")
+    for key, values in grid.items():
+        seen = []
+        for value in values:
+            if value in seen:
+                raise ScenarioError(f"{path.name}: grid.{key}: the value {value!r} is given twice "
+                                    f"(each run once)")
+            seen.append(value)
+    both = sorted(set(grid) & set(overrides))
+    if both:
+        raise ScenarioError(f"{path.name}: grid.{both[0]}: also in overrides; give a field "
+                            f"in one of them")
     seeds = data.get("seeds", 1)
     if not isinstance(seeds, int) or isinstance(seeds, bool) or seeds < 1:
         raise ScenarioError(f"{path.name}: seeds: must be a positive integer, got {seeds!r}")
@@ -207,6 +223,17 @@ def repair(results_path: Path, rows: dict):
     write_atomically(results_path, lambda p: Path(p).write_text(kept))
 
 
+def end_with_parent(parent, period=0.5):
+    """A worker's initializer: a watcher thread that ends the worker once ``parent`` (the sweep's
+    process) is gone, even when it was killed outright (SIGKILL leaves no time to stop its
+    workers): the worker is then adopted by another process, and its parent id changes."""
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(period)
+        os._exit(1)
+    threading.Thread(target=watch, name="end-with-parent", daemon=True).start()
+
+
 class RecyclingProcessPool(concurrent.futures.Executor):
     """A local pool of spawned worker processes, replaced by a fresh one after every
     ``workers * RUNS_PER_WORKER`` runs (Drake 1.51 never frees a Python system: a worker grows by
@@ -246,7 +273,8 @@ class RecyclingProcessPool(concurrent.futures.Executor):
                 batch = self._queue[:self.workers * RUNS_PER_WORKER]
                 del self._queue[:len(batch)]
                 self._pool = concurrent.futures.ProcessPoolExecutor(
-                    max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"))
+                    max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
+                    initializer=end_with_parent, initargs=(os.getpid(),))
             inner = []
             for future, fn, args, kwargs in batch:
                 if not future.set_running_or_notify_cancel():
@@ -346,28 +374,32 @@ def sweep_command(args) -> int:
     if results.exists() and not args.resume:
         raise ScenarioError(f"--out {out}: holds the results of an earlier sweep; add --resume to "
                             f"go on with it, or choose another folder")
+    if args.resume and not results.exists():
+        raise ScenarioError(f"--resume: {out} holds no sweep to resume ({RESULTS} not found); "
+                            f"leave out --resume to start one")
     axes = sweep_axes(plan)
-    folder = RunFolder(out, report_names(axes))
-    staging = folder.prepare()
-    try:
-        copy_sweep_file(source, out)
-        done = finished_runs(results)
-        repair(results, done)
-        pending = [spec for spec in plan.runs if spec.run not in done]
-        print(f"sweep of {plan.scenario}: {len(plan.runs)} runs, {len(plan.runs) - len(pending)} "
-              f"done already, {len(pending)} to run", flush=True)
-        started = time.perf_counter()
-        new_rows = []
-        if pending:
-            with _executor(args) as executor:
-                new_rows = execute(pending, executor, results, progress=not args.quiet)
-        wall_time = time.perf_counter() - started
-        ids = {spec.run for spec in plan.runs}
-        rows = [row for row in [*done.values(), *new_rows] if row["run"] in ids]
-        write_report(rows, plan, axes, staging, wall_time=wall_time)
-        folder.commit()
-    finally:
-        folder.abandon()
+    done = finished_runs(results)
+    pending = [spec for spec in plan.runs if spec.run not in done]
+    # The workers (or the cluster) first: a sweep that cannot have them writes nothing.
+    with _executor(args) if pending else contextlib.nullcontext() as executor:
+        folder = RunFolder(out, report_names(axes), command="sweep")
+        staging = folder.prepare()
+        try:
+            copy_sweep_file(source, out)
+            repair(results, done)
+            print(f"sweep of {plan.scenario}: {len(plan.runs)} runs, "
+                  f"{len(plan.runs) - len(pending)} done already, {len(pending)} to run",
+                  flush=True)
+            started = time.perf_counter()
+            new_rows = execute(pending, executor, results, progress=not args.quiet) \
+                if pending else []
+            wall_time = time.perf_counter() - started
+            ids = {spec.run for spec in plan.runs}
+            rows = [row for row in [*done.values(), *new_rows] if row["run"] in ids]
+            write_report(rows, plan, axes, staging, wall_time=wall_time)
+            folder.commit()
+        finally:
+            folder.abandon()
     passed = sum(row["passed"] for row in rows)
     failed = sum(row["status"] == "failed" for row in rows)
     print(f"{len(rows)} runs: {passed} passed, {len(rows) - passed - failed} failed a criterion, "
@@ -392,6 +424,9 @@ class _executor:
                                     "(pip install distributed)") from None
             try:
                 self.client = Client(self.args.scheduler, timeout="10s")
+            except ValueError as error:    # not an address Dask can read
+                raise ScenarioError(f"--scheduler {self.args.scheduler}: not a scheduler address "
+                                    f"({error}); give one as tcp://HOST:PORT") from None
             except OSError as error:
                 raise ScenarioError(f"--scheduler {self.args.scheduler}: cannot connect "
                                     f"({error})") from None

@@ -5,7 +5,10 @@ are written moves them into place (:meth:`RunFolder.commit`), with SIGINT and SI
 the few renames, so an interrupted run leaves the earlier run's files as they were. The folder
 keeps a manifest (``.active-damping-run.json``) of the files the last run wrote: those, and only
 those, may be replaced or removed by the next run. A file of the same name that the manifest does
-not list (a user's own ``force.png``) stops the run before it simulates.
+not list (a user's own ``force.png``) stops the run before it simulates. A folder belongs to the
+command that wrote it (``run``, ``compare`` or ``sweep``, in the manifest, and known by the files
+only that command writes): another command is refused there before it does anything, so the
+outputs of two commands never mix.
 """
 
 import json
@@ -47,21 +50,45 @@ def signals_held():
             signal.raise_signal(number)
 
 
-class RunFolder:
-    """The output folder ``path`` of a command that may write the files named ``names``."""
+# The files only one command writes: a folder that holds one is that command's.
+COMMAND_FILES = {"run": ("metrics.json", "log.npz"),
+                 "compare": ("comparison.json", "comparison.md"),
+                 "sweep": ("results.jsonl", "sweep.yaml", "summary.md")}
 
-    def __init__(self, path, names):
+
+class RunFolder:
+    """The output folder ``path`` of the command ``command`` (``run``, ``compare`` or
+    ``sweep``), which may write the files named ``names``."""
+
+    def __init__(self, path, names, command="run"):
+        if command not in COMMAND_FILES:
+            raise ValueError(f"command must be one of {', '.join(COMMAND_FILES)}, got {command!r}")
         self.path = Path(path)
         self.names = tuple(names)
+        self.command = command
         self.staging = None
+
+    def _manifest(self) -> dict:
+        try:
+            manifest = json.loads((self.path / MANIFEST).read_text())
+            return manifest if isinstance(manifest, dict) else {}
+        except (OSError, ValueError):
+            return {}
 
     def previous_files(self) -> set:
         """The files the last run into this folder wrote (from its manifest)."""
-        try:
-            manifest = json.loads((self.path / MANIFEST).read_text())
-            return set(manifest.get("files", []))
-        except (OSError, ValueError, AttributeError):
-            return set()
+        files = self._manifest().get("files", [])
+        return set(files) if isinstance(files, list) else set()
+
+    def owner(self):
+        """The command whose outputs the folder holds, or None (a new or a user's folder)."""
+        recorded = self._manifest().get("command")
+        if recorded in COMMAND_FILES:
+            return recorded
+        for command, names in COMMAND_FILES.items():
+            if any((self.path / name).exists() for name in names):
+                return command
+        return None
 
     def prepare(self) -> Path:
         """Checks that the folder can take the run and makes the staging folder; call before the
@@ -71,6 +98,11 @@ class RunFolder:
         except OSError as error:
             raise OutputFolderError(f"--out {self.path}: cannot create the folder "
                                     f"({error.strerror})") from None
+        owner = self.owner()
+        if owner is not None and owner != self.command:
+            raise OutputFolderError(
+                f"--out {self.path}: holds the outputs of `active-damping {owner}`; give "
+                f"`active-damping {self.command}` a folder of its own")
         ours = self.previous_files()
         foreign = [name for name in self.names
                    if (self.path / name).exists() and name not in ours]
@@ -95,7 +127,8 @@ class RunFolder:
         if unexpected:
             raise OutputFolderError(f"internal: a run wrote undeclared outputs {unexpected}")
         previous = self.previous_files()
-        manifest = json.dumps({"files": written, "written": time.strftime("%Y-%m-%dT%H:%M:%S")})
+        manifest = json.dumps({"command": self.command, "files": written,
+                               "written": time.strftime("%Y-%m-%dT%H:%M:%S")})
         staged_manifest = self.staging / MANIFEST
         staged_manifest.write_text(manifest + "\n")
         with signals_held():

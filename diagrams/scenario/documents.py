@@ -18,6 +18,7 @@ what ``pydrake.common.yaml.yaml_load_typed`` does with it, this module
 import dataclasses
 import functools
 import math
+import re
 import typing
 from pathlib import Path
 
@@ -84,27 +85,44 @@ _UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
 
 
 def scenario_path(name_or_path, relative_to=None) -> Path:
-    """A bare name such as ``paper`` means ``diagrams/scenarios/paper.yaml``; a path is taken
-    relative to ``relative_to`` (a folder) when given and not absolute."""
-    candidate = Path(name_or_path)
-    if candidate.suffix in (".yaml", ".yml") or candidate.exists():
-        path = candidate if relative_to is None or candidate.is_absolute() else relative_to / candidate
-    else:
-        path = SCENARIO_DIRECTORY / f"{name_or_path}.yaml"
+    """A bare name such as ``paper`` means ``diagrams/scenarios/paper.yaml``; a path (anything
+    with a folder or a ``.yaml`` suffix, or that exists) is taken relative to ``relative_to`` (a
+    folder) when given and not absolute."""
+    text = str(name_or_path)
+    candidate = Path(text)
+    as_path = (candidate.suffix in (".yaml", ".yml") or "/" in text or "\\" in text
+               or (candidate if relative_to is None else relative_to / candidate).exists())
+    if not as_path:
+        path = SCENARIO_DIRECTORY / f"{text}.yaml"
+        if not path.is_file():
+            known = ", ".join(sorted(p.stem for p in SCENARIO_DIRECTORY.glob("*.yaml")))
+            raise ScenarioError(f"scenario: no scenario named {text!r} (known: {known})")
+        return path
+    path = candidate if relative_to is None or candidate.is_absolute() else relative_to / candidate
+    if path.is_dir():
+        raise ScenarioError(f"scenario: {path} is a folder, not a scenario file")
     if not path.is_file():
-        known = ", ".join(sorted(p.stem for p in SCENARIO_DIRECTORY.glob("*.yaml")))
-        raise ScenarioError(f"scenario: no scenario named {str(name_or_path)!r} (known: {known})")
+        raise ScenarioError(f"scenario: {path}: no such file")
     return path
+
+
+def default_name(path: Path) -> str:
+    """The name of a scenario file that does not give one: its stem, with any character a
+    scenario's name cannot hold (a space, say) as ``_``."""
+    return re.sub(r"[^\w-]", "_", path.stem)
 
 
 def read_document(path: Path) -> dict:
     """One YAML file as a mapping; a clear error for invalid YAML, a duplicate key, or nothing."""
     try:
-        with open(path) as stream:
+        with open(path, encoding="utf-8") as stream:
             data = yaml.load(stream, Loader=_UniqueKeyLoader)
     except yaml.YAMLError as error:
         message = " ".join(str(error).split())
         raise ScenarioError(f"{path.name}: not valid YAML ({message})") from None
+    except UnicodeDecodeError as error:
+        raise ScenarioError(f"{path.name}: not UTF-8 text (byte {error.start} is "
+                            f"{error.object[error.start]:#04x})") from None
     except OSError as error:
         raise ScenarioError(f"{path}: cannot be read ({error.strerror})") from None
     if data is None:
@@ -121,7 +139,7 @@ def scenario_document(path: Path, schema) -> dict:
     """The document of the scenario file ``path`` with its ``base`` chain merged under it and its
     name (the file's stem unless it names itself)."""
     data = _layers(path, schema, ())
-    data.setdefault("name", path.stem)
+    data.setdefault("name", default_name(path))
     return data
 
 
@@ -136,8 +154,11 @@ def _layers(path: Path, schema, seen) -> dict:
     if not isinstance(base_name, str):
         raise ScenarioError(f"{path.name}: base: expected a scenario name or path, got "
                             f"{base_name!r}")
-    base = _layers(scenario_path(base_name, relative_to=path.parent), schema,
-                   seen + (path.resolve(),))
+    try:
+        base_path = scenario_path(base_name, relative_to=path.parent)
+    except ScenarioError as error:
+        raise ScenarioError(f"{path.name}: base: {str(error).removeprefix('scenario: ')}") from None
+    base = _layers(base_path, schema, seen + (path.resolve(),))
     base.pop("name", None)
     base.pop("description", None)
     return merge(base, data, schema, schema())

@@ -1,0 +1,189 @@
+"""What a new user hits: each bad input is one line naming what is wrong and exit status 2, never a
+traceback; the folders of two commands never mix; a killed sweep's workers end with it."""
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from active_damping.diagrams.commands.cli import main
+from active_damping.diagrams.scenario.schema import ScenarioError, load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+SHORT = ["--set", "simulation.duration=0.3", "--set", "simulation.approach_only=true", "--quiet"]
+
+
+def refused(capsys, argv, *words):
+    """``argv`` exits with 2 and one line on stderr holding every one of ``words``."""
+    assert main(argv) == 2
+    error = capsys.readouterr().err.strip()
+    assert len(error.splitlines()) == 1 and error.startswith("active-damping: "), error
+    for word in words:
+        assert word in error, (word, error)
+    return error
+
+
+def write_sweep(folder, text, name="sweep.in.yaml"):
+    path = folder / name
+    path.write_text(text)
+    return path
+
+
+def test_a_scenario_file_that_is_not_utf8(tmp_path, capsys):
+    path = tmp_path / "latin.yaml"
+    path.write_bytes("base: ideal\ndescription: caf\xe9\n".encode("latin-1"))
+    refused(capsys, ["run", str(path), "--out", str(tmp_path / "out")], "latin.yaml",
+            "not UTF-8")
+
+
+def test_a_sweep_whose_overrides_are_not_a_mapping(tmp_path, capsys):
+    path = write_sweep(tmp_path, "scenario: ideal\noverrides: [1, 2]\ngrid:\n  seed: [0]\n")
+    refused(capsys, ["sweep", str(path), "--out", str(tmp_path / "out")], "overrides",
+            "expected a mapping")
+
+
+@pytest.mark.parametrize("address", ["notanaddress", "tcp://127.0.0.1"])
+def test_a_scheduler_that_is_not_an_address(tmp_path, capsys, address):
+    path = write_sweep(tmp_path, "scenario: ideal\ngrid:\n  controller.k3: [20.0]\n")
+    out = tmp_path / "out"
+    refused(capsys, ["sweep", str(path), "--out", str(out), "--scheduler", address],
+            "--scheduler", "not a scheduler address")
+    assert not out.exists()
+
+
+def test_a_sweep_refused_for_a_closed_port_writes_nothing(tmp_path, capsys):
+    with socket.socket() as probe:     # a port nobody listens on
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    path = write_sweep(tmp_path, "scenario: ideal\ngrid:\n  controller.k3: [20.0]\n")
+    out = tmp_path / "out"
+    refused(capsys, ["sweep", str(path), "--out", str(out), "--scheduler",
+                     f"tcp://127.0.0.1:{port}"], "cannot connect")
+    assert not out.exists() or list(out.iterdir()) == []
+
+
+def test_a_grid_value_given_twice_and_a_key_in_both_overrides_and_grid(tmp_path, capsys):
+    path = write_sweep(tmp_path, "scenario: ideal\ngrid:\n  controller.k3: [20.0, 20.0]\n")
+    refused(capsys, ["sweep", str(path), "--out", str(tmp_path / "a")], "grid.controller.k3",
+            "given twice")
+    path = write_sweep(tmp_path, "scenario: ideal\noverrides:\n  controller.k3: 30.0\n"
+                                 "grid:\n  controller.k3: [20.0, 25.0]\n")
+    refused(capsys, ["sweep", str(path), "--out", str(tmp_path / "b")], "grid.controller.k3",
+            "also in overrides")
+
+
+def test_resume_needs_a_sweep_to_resume(tmp_path, capsys):
+    path = write_sweep(tmp_path, "scenario: ideal\ngrid:\n  controller.k3: [20.0]\n")
+    refused(capsys, ["sweep", str(path), "--out", str(tmp_path / "none"), "--resume"],
+            "--resume", "no sweep to resume")
+    assert not (tmp_path / "none").exists()
+
+
+def test_compare_refuses_what_it_would_drop_or_repeat(tmp_path, capsys):
+    out = str(tmp_path / "cmp")
+    refused(capsys, ["compare", "ideal", "--out", out, "--set", "controller.type=impedance"],
+            "controller.type", "--controllers")
+    refused(capsys, ["compare", "ideal", "--out", out, "--controllers", "switched,switched"],
+            "switched is given twice")
+    refused(capsys, ["compare", "ideal", "--out", out, "--controllers", ""], "--controllers")
+    assert not (tmp_path / "cmp").exists()
+
+
+def test_the_folders_of_two_commands_never_mix(tmp_path, capsys):
+    compared, ran = tmp_path / "compared", tmp_path / "ran"
+    assert main(["compare", "paper_synthetic", "--out", str(compared), "--controllers",
+                 "switched,force_regulation", *SHORT]) == 0
+    assert main(["run", "paper_synthetic", "--out", str(ran), *SHORT]) == 0
+    capsys.readouterr()
+    before = {p.name: p.read_bytes() for p in compared.iterdir() if p.is_file()}
+    refused(capsys, ["run", "paper_synthetic", "--out", str(compared), *SHORT],
+            "outputs of `active-damping compare`", "a folder of its own")
+    assert {p.name: p.read_bytes() for p in compared.iterdir() if p.is_file()} == before
+    # The compare folder is not stuck: compare goes on writing there.
+    assert main(["compare", "paper_synthetic", "--out", str(compared), "--controllers",
+                 "switched", *SHORT]) == 0
+    capsys.readouterr()
+    refused(capsys, ["compare", "paper_synthetic", "--out", str(ran), *SHORT],
+            "outputs of `active-damping run`")
+    sweep = write_sweep(tmp_path, "scenario: ideal\noverrides:\n  simulation.duration: 0.3\n"
+                                  "grid:\n  controller.k3: [20.0]\n")
+    refused(capsys, ["sweep", str(sweep), "--out", str(ran)], "outputs of `active-damping run`")
+    swept = tmp_path / "swept"
+    assert main(["sweep", str(sweep), "--out", str(swept), "--workers", "1", "--quiet"]) == 0
+    capsys.readouterr()
+    refused(capsys, ["run", "ideal", "--out", str(swept), *SHORT],
+            "outputs of `active-damping sweep`")
+
+
+def test_a_missing_file_a_folder_and_a_missing_base_say_what_they_are(tmp_path):
+    with pytest.raises(ScenarioError, match="no such file"):
+        load_scenario(str(tmp_path / "nothing" / "here"))
+    with pytest.raises(ScenarioError, match="is a folder, not a scenario file"):
+        load_scenario(str(tmp_path))
+    child = tmp_path / "child.yaml"
+    child.write_text("base: no_such_base\n")
+    with pytest.raises(ScenarioError, match=r"^child.yaml: base: no scenario named "
+                                            r"'no_such_base'"):
+        load_scenario(child)
+    # A bare name is still a shipped scenario.
+    assert load_scenario("ideal").name == "ideal"
+
+
+def test_a_file_name_a_scenario_name_cannot_hold(tmp_path):
+    path = tmp_path / "sp ace é.yaml"
+    path.write_text("base: ideal\n")
+    assert load_scenario(path).name == "sp_ace_é"
+
+
+def _children(pid):
+    # The process table, from Linux's /proc.
+    children = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                children.append(int(entry.name))
+    return children
+
+
+def _alive(pid):
+    try:
+        state = (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_the_workers_of_a_killed_sweep_end_with_it(tmp_path):
+    sweep = write_sweep(tmp_path, "scenario: ideal\noverrides:\n  simulation.duration: 30.0\n"
+                                  "grid:\n  controller.k3: [16.0, 18.0, 20.0, 22.0]\n")
+    process = subprocess.Popen(
+        [sys.executable, "-m", "active_damping.diagrams.commands.cli", "sweep", str(sweep),
+         "--out", str(tmp_path / "out"), "--workers", "2", "--quiet"], cwd=ROOT,
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 120
+        workers = []
+        while time.time() < deadline and len(workers) < 2:
+            time.sleep(0.5)
+            workers = [pid for pid in _children(process.pid)
+                       if b"spawn" in (Path("/proc") / str(pid) / "cmdline").read_bytes()]
+        assert len(workers) >= 2, "the sweep did not start its workers"
+        others = [pid for pid in _children(process.pid) if pid not in workers]
+        os.kill(process.pid, signal.SIGKILL)
+        process.wait(timeout=10)
+        deadline = time.time() + 10
+        while time.time() < deadline and any(_alive(pid) for pid in workers + others):
+            time.sleep(0.2)
+        assert not [pid for pid in workers + others if _alive(pid)]
+    finally:
+        if process.poll() is None:
+            process.kill()
