@@ -75,3 +75,23 @@ def test_one_seed_drives_every_random_source():
     # Another seed changes the position measurement noise and the force noise at once.
     assert not np.array_equal(first.extra["z1_measured"], other.extra["z1_measured"])
     assert not np.array_equal(first.measured_force, other.measured_force)
+
+
+def test_every_printed_figure_has_its_unit_and_metrics_json_names_them_once(tmp_path, capsys):
+    """The run's table and a criterion's warning speak in mm, N, s and mJ; metrics.json keeps SI
+    and says which unit once, under "units"."""
+    assert main(["run", "ideal", "--out", str(tmp_path / "a"), "--quiet",
+                 "--set", "criteria.residual_amplitude=0.0005"]) == 0
+    captured = capsys.readouterr()
+    table = dict(line.split(None, 1) for line in captured.out.splitlines()
+                 if line.startswith("  "))
+    assert table["residual_amplitude"].endswith(" mm") and table["peak_force"].endswith(" N")
+    assert table["oscillation_energy_at_start"].endswith(" mJ")
+    assert table["settling_after_contact"].endswith(" s")
+    assert table["real_time_factor"].endswith("x real time")
+    saved = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    assert saved["units"]["residual_amplitude"] == "m" and saved["units"]["peak_force"] == "N"
+    residual_mm = float(table["residual_amplitude"].split()[0])
+    assert residual_mm == pytest.approx(1e3 * saved["residual_amplitude"], rel=1e-3)
+    warning = [line for line in captured.err.splitlines() if "residual_amplitude" in line]
+    assert warning and "mm beyond the limit 0.5 mm" in warning[0]

@@ -13,6 +13,7 @@ import numpy as np  # noqa: E402
 
 from active_damping.diagrams.running.metrics import worst_over_runs  # noqa: E402
 from active_damping.diagrams.running.results import write_atomically  # noqa: E402
+from active_damping.diagrams.scenario.criteria import METRIC_UNITS  # noqa: E402
 
 METRICS = ("peak_force", "contact_losses", "residual_amplitude", "stationary_force_error",
            "estimation_rms", "settling_after_contact")
@@ -94,13 +95,15 @@ def metric_plots(rows, axis_name, path):
     figure, axes = plt.subplots(2, 3, figsize=(10, 5.5))
     for plot, metric in zip(axes.ravel(), METRICS):
         x = [_number(r["overrides"][axis_name]) for r in ok]
-        y = [r["metrics"].get(metric) for r in ok]
+        _, unit, scale = METRIC_UNITS.get(metric, ("", "", 1.0))
+        y = [None if r["metrics"].get(metric) is None else scale * r["metrics"][metric]
+             for r in ok]
         colour = ["tab:green" if r["passed"] else "tab:red" for r in ok]
         points = [(xi, yi, c) for xi, yi, c in zip(x, y, colour) if yi is not None]
         if points:
             xs, ys, cs = zip(*points)
             plot.scatter(xs, ys, c=cs, s=14)
-        plot.set_title(metric, fontsize=9)
+        plot.set_title(f"{metric} ({unit})" if unit else metric, fontsize=9)
         plot.set_xlabel(axis_name, fontsize=8)
         plot.grid(True, alpha=0.3)
     figure.tight_layout()

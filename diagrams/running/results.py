@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from active_damping.diagrams.running import metrics as m
-from active_damping.diagrams.scenario.criteria import oscillation_energy
+from active_damping.diagrams.scenario.criteria import oscillation_energy, si_units
 
 SIGNALS = ("time", "z1", "z2", "z3", "z4", "contact_force", "measured_force", "z1_estimate",
            "z2_estimate")
@@ -160,6 +160,7 @@ class SimulationResult:
                 np.savez_compressed(stream, damping_start_time=self.damping_start_time, **arrays)
 
         write_atomically(paths["log_npz"], write_npz)
-        text = json.dumps({"scenario": self.scenario_name, **self.metrics()}, indent=2)
+        text = json.dumps({"scenario": self.scenario_name, **self.metrics(),
+                           "units": si_units()}, indent=2)
         write_atomically(paths["metrics"], lambda p: Path(p).write_text(text + "\n"))
         return paths

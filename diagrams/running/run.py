@@ -22,17 +22,11 @@ class SimulationError(RuntimeError):
     """A simulation that could not run to its end (diverged, integrator failure)."""
 
 
-def _format_metric(value):
-    if value is None:
-        return "-"
-    if isinstance(value, float):
-        return f"{value:.6g}"
-    return str(value)
-
-
 def metrics_table(metrics: dict) -> str:
+    """The metrics, one a line, each in the units the docs use (mm, N, s, mJ)."""
+    from active_damping.diagrams.scenario.criteria import shown
     width = max(len(k) for k in metrics)
-    return "\n".join(f"  {key.ljust(width)}  {_format_metric(value)}"
+    return "\n".join(f"  {key.ljust(width)}  {shown(key, value)}"
                      for key, value in metrics.items())
 
 

@@ -13,6 +13,39 @@ import numpy as np
 
 from active_damping.systems.parameters import require_non_negative
 
+# Each metric's unit: as metrics.json holds it (SI), and as the commands print it (the units the
+# docs use), with the factor from the one to the other. A metric not listed has no unit.
+METRIC_UNITS = {
+    "peak_force": ("N", "N", 1.0), "peak_force_time": ("s", "s", 1.0),
+    "first_contact_time": ("s", "s", 1.0), "settling_time": ("s", "s", 1.0),
+    "settling_after_contact": ("s", "s", 1.0), "residual_amplitude": ("m", "mm", 1e3),
+    "mean_final_force": ("N", "N", 1.0), "stationary_force_error": ("N", "N", 1.0),
+    "estimation_rms": ("m", "mm", 1e3), "oscillation_energy_at_start": ("J", "mJ", 1e3),
+    "oscillation_energy_at_end": ("J", "mJ", 1e3), "time_above_max_force": ("s", "ms", 1e3),
+    "peak_desired_force": ("N", "N", 1.0), "desired_force_near_peak": ("N", "N", 1.0),
+    "wall_clock_time": ("s", "s", 1.0), "real_time_factor": ("", "x real time", 1.0),
+}
+
+
+def si_units() -> dict:
+    """{metric: its SI unit} of the metrics that have one: what metrics.json names once."""
+    return {name: si for name, (si, _, _) in METRIC_UNITS.items() if si}
+
+
+def shown(name, value) -> str:
+    """A metric's value in the units the docs use, with its unit (``0.773 mm``)."""
+    if value is None:
+        return "-"
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return str(value)
+    if name not in METRIC_UNITS:
+        return f"{value:.6g}" if isinstance(value, float) else str(value)
+    _, unit, scale = METRIC_UNITS[name]
+    return f"{value * scale:.4g}{'' if unit.startswith('x') else ' '}{unit}"
+
+
+
+# The criteria's metrics and their SI units ("" for a count).
 UNITS = {"peak_force": "N", "contact_losses": "", "residual_amplitude": "m",
          "stationary_force_error": "N", "estimation_rms": "m", "settling_after_contact": "s",
          "supervisor_trips": ""}
@@ -76,11 +109,10 @@ def failures(metrics: dict) -> list[str]:
             lines.append(f"criterion supervisor_trips: {check['value']} trip(s) beyond the limit "
                          f"{check['limit']:g} ({trips})")
         elif check["passed"] is False:
-            unit = f" {UNITS[name]}" if UNITS[name] else ""
-            value = "none" if check["value"] is None else f"{check['value']:.4g}"
+            value = "none" if check["value"] is None else shown(name, check["value"])
             relation = "|value|" if name == "stationary_force_error" else "value"
-            lines.append(f"criterion {name}: {relation} {value}{unit} beyond the limit "
-                         f"{check['limit']:g}{unit}")
+            lines.append(f"criterion {name}: {relation} {value} beyond the limit "
+                         f"{shown(name, check['limit'])}")
     return lines
 
 
