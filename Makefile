@@ -1,4 +1,4 @@
-# `make demo` runs the paper scenario; `make test` runs the test suite; `make docs` makes the
+# `make demo` runs the paper scenario as written, then with our improvements; `make test` runs the test suite; `make docs` makes the
 # generated tables and figures of docs/ again (long: it runs every study, not part of make test).
 # Each target bootstraps ./.venv with pip when it is missing.
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
@@ -19,6 +19,7 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(BIN)/active-damping run paper --out $(OUT)
+	$(BIN)/active-damping run paper_improved --out $(OUT)_improved
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

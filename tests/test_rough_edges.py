@@ -187,3 +187,14 @@ def test_the_workers_of_a_killed_sweep_end_with_it(tmp_path):
     finally:
         if process.poll() is None:
             process.kill()
+
+
+def test_the_paper_scenarios_print_the_papers_figures_beside_their_own(tmp_path, capsys):
+    assert main(["run", "paper_synthetic", "--out", str(tmp_path / "p"), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "the paper's figures (Section V) beside this run's:" in out
+    peak = next(line for line in out.splitlines() if "peak contact force" in line)
+    assert "30-36 N" in peak and peak.endswith("missed")       # 39.3 N on this proxy
+    assert "docs/paper.md" in out and "run paper_improved" in out
+    assert main(["run", "ideal", "--out", str(tmp_path / "i"), "--quiet"]) == 0
+    assert "the paper's figures" not in capsys.readouterr().out

@@ -8,7 +8,7 @@ import signal
 import sys
 from pathlib import Path
 
-from active_damping.diagrams.scenario.criteria import failures
+from active_damping.diagrams.scenario.criteria import failures, paper_comparison
 from active_damping.diagrams.running.results import write_atomically
 from active_damping.diagrams.running.run_folder import OutputFolderError, RunFolder
 from active_damping.diagrams.scenario.schema import ScenarioError, load_scenario
@@ -111,6 +111,16 @@ def run(args) -> int:
     metrics = result.metrics()
     print(f"scenario {scenario.name}: {scenario.description}")
     print(metrics_table({k: v for k, v in metrics.items() if k != "criteria"}))
+    if scenario.compare_with_paper:
+        comparison = paper_comparison(metrics)
+        print("the paper's figures (Section V) beside this run's:")
+        print("\n".join(comparison))
+        if any(line.endswith("missed") for line in comparison):
+            print("what the paper as written misses, and why, over seeds and start phases: "
+                  "docs/paper.md")
+            if scenario.name != "paper_improved":
+                print("the method with our named improvements: "
+                      ".venv/bin/active-damping run paper_improved (make demo runs it too)")
     print(f"outputs in {folder.path}/")
     if args.meshcat and meshcat is not None and sys.stdin.isatty():
         input(f"meshcat at {meshcat.web_url()} shows the recording; press Enter to quit ")

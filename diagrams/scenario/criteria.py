@@ -97,6 +97,39 @@ class CriteriaConfig:
         return result
 
 
+# The figures of the paper's Section V experiment (its Figs. 3 and 4 and text): (metric, the
+# figure, what the paper reaches, the check of one run). A scenario with compare_with_paper: true
+# prints them beside its own.
+PAPER_FIGURES = (
+    ("peak_force", "peak contact force", "30-36 N (just below 35 N)",
+     lambda m: 30.0 <= m["peak_force"] <= 36.0),
+    ("desired_force_near_peak", "desired force around the peak", ">= 34 N, never above 35 N",
+     lambda m: 34.0 <= m["desired_force_near_peak"] and m["peak_desired_force"] <= 35.0 + 1e-9),
+    ("contact_losses", "losses of contact", "<= 1", lambda m: m["contact_losses"] <= 1),
+    ("residual_amplitude", "z1 peak to peak, last 1 s", "<= 1 mm (damped out)",
+     lambda m: m["residual_amplitude"] <= 1e-3),
+    ("mean_final_force", "mean force, last 0.5 s", "15 +- 1 N",
+     lambda m: abs(m["mean_final_force"] - 15.0) <= 1.0),
+    ("estimation_rms", "z1 estimate RMS from 0.5 s", "<= 0.3 mm",
+     lambda m: m["estimation_rms"] is not None and m["estimation_rms"] <= 3e-4),
+)
+
+
+def paper_comparison(metrics: dict) -> list[str]:
+    """The paper's figures beside the run's, a line each, with "reached" or "missed"."""
+    width = max(len(title) for _, title, _, _ in PAPER_FIGURES)
+    target = max(len(paper) for _, _, paper, _ in PAPER_FIGURES)
+    lines = []
+    for key, title, paper, check in PAPER_FIGURES:
+        try:
+            verdict = "reached" if check(metrics) else "missed"
+        except TypeError:      # no such figure in this run (no contact, say)
+            verdict = "missed"
+        lines.append(f"  {title.ljust(width)}  paper {paper.ljust(target)}  this run "
+                     f"{shown(key, metrics[key]):>9}  {verdict}")
+    return lines
+
+
 def failures(metrics: dict) -> list[str]:
     """One line per failed criterion (and for a run that diverged)."""
     lines = []

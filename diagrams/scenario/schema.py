@@ -174,6 +174,8 @@ class SimulationConfig:
 class Scenario:
     name: str = "scenario"
     description: str = ""
+    # Whether a run prints the paper's Section V figures beside its own (the paper's scenarios).
+    compare_with_paper: bool = False
     seed: int = 0
     # Unit vector from the tool into the environment, world frame.
     contact_normal: list[float] = field(default_factory=lambda: [0.0, 0.0, -1.0])

@@ -9,6 +9,8 @@
 # Nothing here is a mechanism the paper does not describe (paper_improved.yaml adds ours, each a
 # named option). Where the paper leaves a choice open, the comment beside it says how it was made.
 description: The paper's Section V experiment as written (arm, vision, force, model errors)
+# A run prints the paper's figures beside its own (the scenarios built on this one too).
+compare_with_paper: true
 seed: 0
 contact_normal: [0.0, 0.0, -1.0]
 environment:
