@@ -198,3 +198,22 @@ def test_the_paper_scenarios_print_the_papers_figures_beside_their_own(tmp_path,
     assert "docs/paper.md" in out and "run paper_improved" in out
     assert main(["run", "ideal", "--out", str(tmp_path / "i"), "--quiet"]) == 0
     assert "the paper's figures" not in capsys.readouterr().out
+
+
+def test_list_shows_the_scenarios_the_types_and_the_fault_fields_with_units(capsys):
+    import dataclasses
+
+    from active_damping.diagrams.scenario.documents import SCENARIO_DIRECTORY, variant_names
+    from active_damping.diagrams.scenario.faults import FaultsConfig
+    from active_damping.diagrams.scenario.schema import Scenario
+
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    for path in SCENARIO_DIRECTORY.glob("*.yaml"):
+        line = next(line for line in out.splitlines() if line.split()[:1] == [path.stem])
+        assert load_scenario(path.stem).description in line
+    controllers = next(line for line in out.splitlines() if line.split()[:1] == ["controller"])
+    assert controllers.split(None, 1)[1] == ", ".join(variant_names(Scenario, "controller"))
+    for field in dataclasses.fields(FaultsConfig):
+        line = next(line for line in out.splitlines() if line.split()[:1] == [field.name])
+        assert "(" in line and ")" in line, line       # its unit

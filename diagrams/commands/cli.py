@@ -63,6 +63,8 @@ def build_parser():
     bench.add_argument("--repeat", type=int, default=2, help="plain runs (the fastest is kept)")
     bench.add_argument("--set", dest="overrides", action="append", default=[],
                        metavar="KEY=VALUE", help="override a scenario field")
+    commands.add_parser("list", help="the shipped scenarios, the types of each part and the "
+                                     "fault fields with their units")
     sweep = commands.add_parser("sweep", help="run a sweep of scenario runs (local pool or Dask)")
     sweep.add_argument("sweep", help="the sweep file (YAML: scenario, overrides, grid, seeds)")
     sweep.add_argument("--out", required=True, help="output folder (results.jsonl, summary.md)")
@@ -130,6 +132,34 @@ def run(args) -> int:
     return EXIT_FAILED if failed and args.check else 0
 
 
+def list_command() -> int:
+    """``active-damping list``: what a scenario can be made of."""
+    import dataclasses
+
+    from active_damping.diagrams.scenario.documents import SCENARIO_DIRECTORY, variant_names
+    from active_damping.diagrams.scenario.faults import FAULT_FIELDS, FaultsConfig
+    from active_damping.diagrams.scenario.schema import ModelConfig, Scenario, SensingConfig
+
+    names = sorted(path.stem for path in SCENARIO_DIRECTORY.glob("*.yaml"))
+    width = max(len(name) for name in names)
+    print("scenarios (a name, or a YAML file of your own with `base: NAME`):")
+    for name in names:
+        print(f"  {name.ljust(width)}  {load_scenario(name).description}")
+    print("types (a part's `type`):")
+    kinds = (("contact", Scenario, "contact"), ("model.contact", ModelConfig, "contact"),
+             ("controller", Scenario, "controller"), ("tool", Scenario, "tool"),
+             ("sensing.measurement", SensingConfig, "measurement"))
+    for label, schema, field_name in kinds:
+        print(f"  {label.ljust(19)}  {', '.join(variant_names(schema, field_name))}")
+    print("faults (faults.FIELD, all off by default):")
+    fields = [f.name for f in dataclasses.fields(FaultsConfig)]
+    width = max(len(name) for name in fields)
+    for name in fields:
+        unit, what = FAULT_FIELDS[name]
+        print(f"  {name.ljust(width)}  ({unit}) {what}")
+    return 0
+
+
 def _start_meshcat():
     """A headless Meshcat on a free localhost port, or None where it cannot start."""
     import logging
@@ -166,6 +196,8 @@ def _main(argv) -> int:
         args = build_parser().parse_args(argv)
         if args.command == "run":
             return run(args)
+        if args.command == "list":
+            return list_command()
         if args.command == "bench":
             from active_damping.diagrams.commands.bench import bench_command
             if args.repeat < 1:

@@ -30,6 +30,32 @@ from active_damping.systems.parameters import (ParameterError, require_finite, r
                                 require_positive)
 
 
+# Each field's unit and what it does, for `active-damping list`.
+FAULT_FIELDS = {
+    "frame_drop_rate": ("fraction", "frames lost at random"),
+    "frame_drop_window": ("s, [start, end]", "every frame lost in the window"),
+    "outlier_rate": ("fraction", "frames displaced by outlier_magnitude"),
+    "outlier_magnitude": ("m", "an outlier's displacement, in a random direction"),
+    "late_frame_rate": ("fraction", "frames that arrive late, in order, stamped truly"),
+    "late_frame_delay": ("s", "how late (default: one camera period)"),
+    "out_of_order_rate": ("fraction", "frames that arrive after the next one"),
+    "latency_jitter": ("s", "every frame up to this much later (uniform)"),
+    "camera_delay": ("s", "the true capture-to-observer latency (default: the one expected)"),
+    "timestamp_offset": ("s", "every stamp wrong by this: the fault a stamp cannot fix"),
+    "force_bias": ("N", "the force sensor's offset"),
+    "force_drift": ("N/s", "the force sensor's drift"),
+    "force_scale_error": ("fraction", "the force sensor's scale error"),
+    "calibration_translation": ("m, world", "the tracker's camera pose off by this"),
+    "calibration_rotation": ("rad, roll-pitch-yaw", "the tracker's camera orientation off"),
+    "occlusion_window": ("s, [start, end]", "a plate in front of the box (rendered only)"),
+    "occlusion_fraction": ("fraction", "how much of the box the plate covers"),
+    "push_force": ("N, along the normal", "a push on the workpiece"),
+    "push_time": ("s", "when the push starts"),
+    "push_duration": ("s", "how long it lasts"),
+    "torque_limits": ("N m, per joint", "the arm's joint torques saturated (arm only)"),
+}
+
+
 @dataclass
 class FaultsConfig:
     frame_drop_rate: float = 0.0
