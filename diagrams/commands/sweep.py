@@ -421,7 +421,7 @@ class _executor:
                 from distributed import Client
             except ImportError:
                 raise ScenarioError("--scheduler: the Dask 'distributed' package is not installed "
-                                    "(pip install distributed)") from None
+                                    "(pip install 'active-damping[cluster]')") from None
             try:
                 self.client = Client(self.args.scheduler, timeout="10s")
             except ValueError as error:    # not an address Dask can read
