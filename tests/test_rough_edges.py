@@ -217,3 +217,18 @@ def test_list_shows_the_scenarios_the_types_and_the_fault_fields_with_units(caps
     for field in dataclasses.fields(FaultsConfig):
         line = next(line for line in out.splitlines() if line.split()[:1] == [field.name])
         assert "(" in line and ")" in line, line       # its unit
+
+
+def test_one_clean_bar_that_ends_at_its_total(tmp_path, capsys):
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")      # a TqdmWarning (a clamped bar) fails the test
+        assert main(["run", "paper_synthetic", "--out", str(tmp_path / "r")]) == 0
+    frames = [f for f in capsys.readouterr().err.replace("\r", "\n").splitlines() if "s sim" in f]
+    assert frames and frames[-1].startswith("100%") and "6.00/6.00 s sim" in frames[-1]
+    assert all("<-" not in frame for frame in frames)
+    assert main(["compare", "paper_synthetic", "--out", str(tmp_path / "c"), "--controllers",
+                 "switched,force_regulation", "--set", "simulation.duration=0.3",
+                 "--set", "simulation.approach_only=true"]) == 0
+    frames = capsys.readouterr().err.replace("\r", "\n").splitlines()
+    assert any("2/2 controllers" in frame for frame in frames)

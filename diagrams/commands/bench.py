@@ -188,10 +188,16 @@ class BenchReport:
 DRAKE_STAGE = "Drake C++: integration, plant, events, logging"
 
 
-def bench(scenario, repeat=1) -> BenchReport:
-    """Measures ``scenario`` as the module docstring says; ``repeat`` plain runs."""
-    runs = [timed_run(scenario) for _ in range(repeat)]
+def bench(scenario, repeat=1, step=None) -> BenchReport:
+    """Measures ``scenario`` as the module docstring says; ``repeat`` plain runs. ``step``, if
+    given, is called with the name of each measurement as it starts (a progress bar)."""
+    step = step or (lambda name: None)
+    runs = []
+    for index in range(repeat):
+        step(f"plain run {index + 1} of {repeat}")
+        runs.append(timed_run(scenario))
     result, plain, built = min(runs, key=lambda item: item[1]["wall"])
+    step("profiled run")
     split, profiled_wall = stage_split(scenario)
     scale = plain["wall"] / profiled_wall if profiled_wall > 0 else 0.0
     stages = {stage: seconds * scale for stage, seconds in split.items() if seconds > 0}
@@ -200,6 +206,7 @@ def bench(scenario, repeat=1) -> BenchReport:
                          [times["wall"] for _, times, _ in runs], plain["wall"], plain["cpu"],
                          plain["main"], stages, _time_outputs(result, scenario))
     if built.camera is not None:
+        step("render floor")
         floor = render_floor(built, plain["captures"])
         if floor is not None:
             wall, cpu = floor
@@ -249,9 +256,20 @@ def bench_command(args) -> int:
     from active_damping.diagrams.scenario.documents import parse_overrides
     from active_damping.diagrams.scenario.schema import load_scenario
 
+    from tqdm import tqdm
+
     scenario = load_scenario(args.scenario, parse_overrides(args.overrides))
     print(f"scenario {scenario.name}: {scenario.simulation.duration:g} s simulated", flush=True)
-    print_report(bench(scenario, args.repeat))
+    steps = args.repeat + 1 + (1 if scenario.sensing.measurement.renders else 0)
+    with tqdm(total=steps, leave=False, bar_format="{l_bar}{bar}| {n}/{total} "
+              "[{elapsed}<{remaining}]") as bar:
+        def step(name):
+            if bar.n or bar.desc:
+                bar.update(1)
+            bar.set_description(name)
+        report = bench(scenario, args.repeat, step)
+        bar.update(steps - bar.n)
+    print_report(report)
     return 0
 
 

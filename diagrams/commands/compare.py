@@ -101,14 +101,23 @@ def compare_command(args) -> int:
     out = folder.prepare()
     results, entries = [], []
     try:
+        bar = None
+        if not args.quiet:
+            from tqdm import tqdm
+            bar = tqdm(total=len(scenarios), unit="controller", leave=True,
+                       bar_format="{l_bar}{bar}| {n}/{total} controllers [{elapsed}<{remaining}]")
         for name, scenario in scenarios:
-            if not args.quiet:
-                print(f"{name} ...", flush=True)
+            if bar is not None:
+                bar.set_description(name)
             result = run_simulation(scenario, build(scenario))
+            if bar is not None:
+                bar.update(1)
             metrics = result.metrics()
             results.append((name, result))
             entries.append({"controller": name, "metrics": plain(metrics),
                             "passed": bool(metrics.get("passed", False))})
+        if bar is not None:
+            bar.close()
         text = json.dumps(entries, indent=2)
         write_atomically(out / "comparison.json", lambda p: Path(p).write_text(text + "\n"))
         markdown = (f"# {base.name}: the controllers compared\n\n{base.description}\n\n"

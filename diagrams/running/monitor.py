@@ -87,7 +87,10 @@ class RunMonitor:
         record.in_contact = touching
         if self._bar is not None and (t - self._shown >= 0.01 * self.duration
                                       or t >= self.duration):
-            self._bar.update(round(t - self._shown, 6))
+            # The bar is set to the simulated time, not stepped by increments that round: it ends
+            # at its total, never past it.
+            self._bar.n = min(round(t, 6), self._bar.total)
+            self._bar.refresh()
             self._shown = t
         signal = self._left_envelope(force, z1, z2)
         if signal is not None:
@@ -111,5 +114,8 @@ class RunMonitor:
 
     def close(self):
         if self._bar is not None:
+            if self.record.last_time is not None and self.record.last_time >= self.duration - 1e-9:
+                self._bar.n = self._bar.total
+                self._bar.refresh()
             self._bar.close()
             self._bar = None
