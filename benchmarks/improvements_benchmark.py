@@ -17,7 +17,7 @@ from active_damping.diagrams.commands.sweep import RunSpec, execute, local_execu
 
 # Each improvement of ours, as the overrides that switch it on in the paper scenario.
 IMPROVEMENTS = {
-    "approach speed limit": {"controller.approach_speed": 0.075},
+    "approach speed limit 75 mm/s": {"controller.approach_speed": 0.075},
     "two-sided h, 7 N release": {"damping.two_sided": True, "damping.release_force": 7.0},
     "velocity-dependent noise": {"sensing.observer.velocity_noise_density": 0.3},
     "nominal drift": {"sensing.observer.position_random_walk_density": 3.0e-7},
@@ -85,8 +85,9 @@ def main():
     print(f"{args.scenario}: {len(rows)} runs, {time.perf_counter() - started:.0f} s, "
           f"seeds 0-{args.seeds - 1} (worst of the seeds)")
     if args.markdown:
-        print("| configuration | " + " | ".join(title for _, title, _ in FIGURES)
-              + " | seeds passing |")
+        # A "|" inside a cell is escaped, or it would split the cell.
+        titles = [title.replace("|", "\\|") for _, title, _ in FIGURES]
+        print("| configuration | " + " | ".join(titles) + " | seeds passing |")
         print("|---" * (len(FIGURES) + 2) + "|")
     else:
         print(f"{'configuration':30s}" + "".join(f"{title:>10s}" for _, title, _ in FIGURES)

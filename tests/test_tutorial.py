@@ -1,4 +1,4 @@
-"""The tutorial notebook runs from top to bottom, so it cannot rot."""
+"""The tutorial notebook runs from top to bottom, so it cannot rot, and its plots show inline."""
 
 from pathlib import Path
 
@@ -15,3 +15,8 @@ def test_the_tutorial_runs():
     outputs = "".join(output.get("text", "") for cell in notebook.cells
                       if cell.cell_type == "code" for output in cell.get("outputs", []))
     assert "peak_force" in outputs and "largest increase" in outputs
+    plot_cells = [cell for cell in notebook.cells
+                  if cell.cell_type == "code" and "plt.subplots" in cell.source]
+    assert plot_cells
+    for cell in plot_cells:
+        assert any("image/png" in output.get("data", {}) for output in cell.outputs), cell.source
