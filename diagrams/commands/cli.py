@@ -10,6 +10,7 @@ from pathlib import Path
 
 from active_damping.diagrams.scenario.criteria import failures, paper_comparison
 from active_damping.diagrams.running.results import write_atomically
+from active_damping.diagrams.running.report import write_run_report
 from active_damping.diagrams.running.run_folder import OutputFolderError, RunFolder
 from active_damping.diagrams.scenario.schema import ScenarioError, load_scenario
 from active_damping.diagrams.scenario.documents import parse_overrides
@@ -107,6 +108,7 @@ def run(args) -> int:
             print("meshcat unavailable: no recording written", file=sys.stderr)
         write_plots(result, scenario, out)
         write_graph(built.diagram, out)
+        write_run_report(out, scenario, result.metrics())
         folder.commit()
     finally:
         folder.abandon()

@@ -14,6 +14,7 @@ import numpy as np  # noqa: E402
 from active_damping.diagrams.running.metrics import worst_over_runs  # noqa: E402
 from active_damping.diagrams.running.results import write_atomically  # noqa: E402
 from active_damping.diagrams.scenario.criteria import METRIC_UNITS  # noqa: E402
+from active_damping.diagrams.running.report import write_sweep_report  # noqa: E402
 
 METRICS = ("peak_force", "contact_losses", "residual_amplitude", "stationary_force_error",
            "estimation_rms", "settling_after_contact")
@@ -57,7 +58,8 @@ def _metrics_name(a):
 
 def report_names(axes) -> list:
     """The files the report writes for these swept fields."""
-    return (["summary.md"] + [_pass_rate_name(a, b) for a, b in itertools.combinations(axes, 2)]
+    return (["summary.md", "report.html"]
+            + [_pass_rate_name(a, b) for a, b in itertools.combinations(axes, 2)]
             + [_metrics_name(a) for a in axes])
 
 
@@ -145,9 +147,11 @@ def summary(rows, plan, axes, wall_time) -> str:
 
 
 def write_report(rows, plan, axes, folder: Path, wall_time=None):
-    write_atomically(folder / "summary.md",
-                     lambda p: Path(p).write_text(summary(rows, plan, axes, wall_time)))
+    text = summary(rows, plan, axes, wall_time)
+    write_atomically(folder / "summary.md", lambda p: Path(p).write_text(text))
     for a, b in itertools.combinations(axes, 2):
         pass_rate_map(rows, a, b, folder / _pass_rate_name(a, b))
     for name in axes:
         metric_plots(rows, name, folder / _metrics_name(name))
+    write_sweep_report(folder, text, [name for name in report_names(axes)
+                                      if name.endswith(".png")], f"sweep of {plan.scenario}")

@@ -50,7 +50,7 @@ def write_graph(diagram, directory: Path):
 # What a run may write into its folder.
 OUTPUT_NAMES = ("positions.png", "force.png", "lyapunov.png", "vision.png", "metrics.json",
                 "log.csv", "log.npz", "recording.html", "diagram.dot", "diagram.png",
-                "scenario.yaml")
+                "scenario.yaml", "report.html")
 
 
 def build(scenario, meshcat=None):
