@@ -4,6 +4,10 @@ the study behind the values in the shipped scenarios. One line per setting, the 
     .venv/bin/python benchmarks/convergence_study.py [ideal|paper_synthetic|...] [--markdown]
 """
 
+from active_damping.process import configure_process
+
+configure_process()  # one BLAS thread, set before numpy is first imported
+
 import argparse
 
 

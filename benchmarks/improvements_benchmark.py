@@ -5,6 +5,10 @@ chosen scenario's position measurement), on the same figures: one line each (the
         [--workers 2] [--markdown]
 """
 
+from active_damping.process import configure_process
+
+configure_process()  # one BLAS thread, set before numpy is first imported
+
 import argparse
 import tempfile
 import time

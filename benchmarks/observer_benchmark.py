@@ -10,6 +10,10 @@ the z1 RMS with the environment's damping modelled 100% too high, and the same i
 
 from __future__ import annotations
 
+from active_damping.process import configure_process
+
+configure_process()  # one BLAS thread, set before numpy is first imported
+
 import argparse
 import time
 

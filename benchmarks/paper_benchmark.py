@@ -7,6 +7,10 @@ scenario's over seeds 0 to N-1, as a Markdown table.
     .venv/bin/python benchmarks/paper_benchmark.py --table [--scenario paper] [--seeds 3]
 """
 
+from active_damping.process import configure_process
+
+configure_process()  # one BLAS thread, set before numpy is first imported
+
 import argparse
 
 import numpy as np

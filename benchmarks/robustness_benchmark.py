@@ -12,6 +12,10 @@ with the scenario's own criteria. Runs go through the sweep machinery (a local p
         [--wide] [--set key=value ...] [--markdown]
 """
 
+from active_damping.process import configure_process
+
+configure_process()  # one BLAS thread, set before numpy is first imported
+
 import argparse
 import json
 import tempfile

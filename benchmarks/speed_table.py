@@ -5,6 +5,10 @@ stages, the largest first; for a rendering scenario its CPU floor too).
     .venv/bin/python benchmarks/speed_table.py [SCENARIO ...] [--repeat 3]
 """
 
+from active_damping.process import configure_process
+
+configure_process()  # one BLAS thread, set before numpy is first imported
+
 import argparse
 
 from active_damping.diagrams.commands.bench import bench

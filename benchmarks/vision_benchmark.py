@@ -16,6 +16,10 @@ Run: .venv/bin/python benchmarks/vision_benchmark.py [--frames N] [--sigma S]
      [--texture-filtering linear|nearest]
 """
 
+from active_damping.process import configure_process
+
+configure_process()  # one BLAS thread, set before numpy is first imported
+
 import argparse
 import ast
 import time

@@ -11,6 +11,10 @@ the commit, only when a change is meant to move a figure or moves the steps:
     .venv/bin/python tests/pin_metrics.py
 """
 
+from active_damping.process import configure_process
+
+configure_process()  # one BLAS thread, set before numpy is first imported
+
 import json
 from pathlib import Path
 
