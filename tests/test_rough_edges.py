@@ -232,3 +232,19 @@ def test_one_clean_bar_that_ends_at_its_total(tmp_path, capsys):
                  "--set", "simulation.approach_only=true"]) == 0
     frames = capsys.readouterr().err.replace("\r", "\n").splitlines()
     assert any("2/2 controllers" in frame for frame in frames)
+
+
+def test_a_fault_of_the_toolkit_is_one_line_not_a_traceback(tmp_path, capsys, monkeypatch):
+    import active_damping.diagrams.commands.cli as cli
+
+    def broken(args):
+        raise ZeroDivisionError("float division by zero")
+
+    monkeypatch.setattr(cli, "run", broken)
+    monkeypatch.delenv("ACTIVE_DAMPING_TRACEBACK", raising=False)
+    assert main(["run", "ideal"]) == 1
+    error = capsys.readouterr().err.strip()
+    assert error.splitlines() == [error] and "internal error: ZeroDivisionError" in error
+    monkeypatch.setenv("ACTIVE_DAMPING_TRACEBACK", "1")
+    with pytest.raises(ZeroDivisionError):
+        main(["run", "ideal"])

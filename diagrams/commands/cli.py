@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from pathlib import Path
@@ -228,6 +229,13 @@ def _main(argv) -> int:
     except KeyboardInterrupt:
         print("active-damping: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except Exception as error:     # a fault of the toolkit itself: one line, not a traceback
+        if os.environ.get("ACTIVE_DAMPING_TRACEBACK"):
+            raise
+        message = " ".join(str(error).split())
+        print(f"active-damping: internal error: {type(error).__name__}: {message} (set "
+              f"ACTIVE_DAMPING_TRACEBACK=1 for the traceback)", file=sys.stderr)
+        return EXIT_FAILED
     return 0
 
 

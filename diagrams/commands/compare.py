@@ -31,6 +31,11 @@ _ROWS = (("peak_force", "peak force (N)", 1.0), ("contact_losses", "losses", Non
          ("estimation_rms", "estimate RMS (mm)", 1e3))
 
 
+ENERGY_NOTE = ("\nThe energies are the box's oscillation energy when the law starts and at the end, "
+               "both about the rest position the run ends at; that rest depends on the force "
+               "each law holds, so the energy at start differs by controller.\n")
+
+
 def _cell(value, scale):
     if value is None:
         return "-"
@@ -121,7 +126,7 @@ def compare_command(args) -> int:
         text = json.dumps(entries, indent=2)
         write_atomically(out / "comparison.json", lambda p: Path(p).write_text(text + "\n"))
         markdown = (f"# {base.name}: the controllers compared\n\n{base.description}\n\n"
-                    + table(entries))
+                    + table(entries) + ENERGY_NOTE)
         write_atomically(out / "comparison.md", lambda p: Path(p).write_text(markdown))
         figure(results, out / "comparison.png", f"{base.name}: controllers compared")
         write_scenario(base, out / "scenario.yaml")
