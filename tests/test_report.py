@@ -67,3 +67,11 @@ def test_a_sweep_folder_has_its_report_with_its_maps(tmp_path):
     assert len(page.images) == 3               # one pass-rate map, two metric plots
     assert "results.jsonl" in page.links
     assert any("Sweep of" in text for text in page.text)
+
+
+def test_a_paper_scenarios_report_sets_the_papers_figures_beside_its_own(tmp_path):
+    out = tmp_path / "paper"
+    assert main(["run", "paper_synthetic", "--out", str(out), "--quiet"]) == 0
+    text = " ".join(_parsed(out / "report.html").text)
+    assert "The paper's figures (Section V) beside this run's" in text
+    assert "30-36 N (just below 35 N)" in text and "missed" in text

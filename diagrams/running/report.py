@@ -14,7 +14,7 @@ import html
 from pathlib import Path
 
 from active_damping.diagrams.running.results import write_atomically
-from active_damping.diagrams.scenario.criteria import shown
+from active_damping.diagrams.scenario.criteria import paper_verdicts, shown
 
 STYLE = """
 body { font-family: sans-serif; margin: 2em auto; max-width: 60em; color: #222; }
@@ -81,6 +81,17 @@ def write_run_report(folder: Path, scenario, metrics: dict):
     for name, title in RUN_FIGURES:
         if (folder / name).exists():
             body.append(_image(folder / name, title))
+    if getattr(scenario, "compare_with_paper", False):
+        paper_rows = []
+        for key, title, paper, reached in paper_verdicts(metrics):
+            state = "passed" if reached else "failed"
+            paper_rows.append(
+                f"<tr><td>{html.escape(title)}</td><td>{html.escape(paper)}</td>"
+                f"<td class=\"number\">{html.escape(shown(key, metrics.get(key)))}</td>"
+                f"<td><span class=\"{state}\">{'reached' if reached else 'missed'}</span></td></tr>")
+        body.append("<h2>The paper's figures (Section V) beside this run's</h2><table><tr>"
+                    "<th>figure</th><th>the paper</th><th>this run</th><th></th></tr>"
+                    + "".join(paper_rows) + "</table>")
     body.append("<h2>Metrics</h2><table><tr><th>metric</th><th>value</th><th>criterion</th></tr>"
                 + "".join(rows) + "</table>")
     body.append(_links([name for name in RUN_FILES if (folder / name).exists()]))

@@ -115,19 +115,25 @@ PAPER_FIGURES = (
 )
 
 
+def paper_verdicts(metrics: dict) -> list:
+    """[(metric, the figure, what the paper reaches, whether this run reaches it)]."""
+    verdicts = []
+    for key, title, paper, check in PAPER_FIGURES:
+        try:
+            reached = bool(check(metrics))
+        except TypeError:      # no such figure in this run (no contact, say)
+            reached = False
+        verdicts.append((key, title, paper, reached))
+    return verdicts
+
+
 def paper_comparison(metrics: dict) -> list[str]:
     """The paper's figures beside the run's, a line each, with "reached" or "missed"."""
     width = max(len(title) for _, title, _, _ in PAPER_FIGURES)
     target = max(len(paper) for _, _, paper, _ in PAPER_FIGURES)
-    lines = []
-    for key, title, paper, check in PAPER_FIGURES:
-        try:
-            verdict = "reached" if check(metrics) else "missed"
-        except TypeError:      # no such figure in this run (no contact, say)
-            verdict = "missed"
-        lines.append(f"  {title.ljust(width)}  paper {paper.ljust(target)}  this run "
-                     f"{shown(key, metrics[key]):>9}  {verdict}")
-    return lines
+    return [f"  {title.ljust(width)}  paper {paper.ljust(target)}  this run "
+            f"{shown(key, metrics[key]):>9}  {'reached' if reached else 'missed'}"
+            for key, title, paper, reached in paper_verdicts(metrics)]
 
 
 def failures(metrics: dict) -> list[str]:
