@@ -18,6 +18,7 @@ import numpy as np
 
 from active_damping.diagrams.running.simulation import simulate
 from active_damping.diagrams.running.metrics import worst_over_runs
+from active_damping.diagrams.scenario.criteria import PAPER_FIGURES, paper_verdicts, shown
 from active_damping.diagrams.scenario.schema import load_scenario
 
 COLUMNS = (("peak_force", "peak N", 1.0), ("peak_force_time", "peak at s", 1.0),
@@ -27,34 +28,20 @@ COLUMNS = (("peak_force", "peak N", 1.0), ("peak_force_time", "peak at s", 1.0),
            ("real_time_factor", "x real time", 1.0))
 
 
-# (metric, the figure, what the paper reaches, scale, unit, the paper's check of one run)
-PAPER = (
-    ("peak_force", "peak contact force, between 2.25 and 2.55 s", "30-36 N", 1.0, "N",
-     lambda m: 30.0 <= m["peak_force"] <= 36.0),
-    ("peak_desired_force", "desired force around the peak", ">= 34 N, never above 35 N", 1.0, "N",
-     lambda m: 34.0 <= m["desired_force_near_peak"] and m["peak_desired_force"] <= 35.0 + 1e-9),
-    ("contact_losses", "losses of contact after first contact", "<= 1", 1.0, "",
-     lambda m: m["contact_losses"] <= 1),
-    ("residual_amplitude", "z1 peak to peak over the last 1 s", "<= 1 mm", 1e3, "mm",
-     lambda m: m["residual_amplitude"] <= 1e-3),
-    ("mean_final_force", "mean force over the last 0.5 s", "15 +- 1 N", 1.0, "N",
-     lambda m: abs(m["mean_final_force"] - 15.0) <= 1.0),
-    ("estimation_rms", "z1 estimate RMS from 0.5 s", "<= 0.3 mm", 1e3, "mm",
-     lambda m: m["estimation_rms"] is not None and m["estimation_rms"] <= 3e-4),
-)
-
-
 def paper_table(scenario_name, seeds, overrides):
-    """The Markdown table: each figure, the paper's, and the scenario's on every seed."""
+    """The Markdown table: each figure, the paper's, and the scenario's on every seed
+    (``PAPER_FIGURES``, the figures a paper scenario's run prints beside its own)."""
     runs = [simulate(load_scenario(scenario_name, {**overrides, "seed": seed})).metrics()
             for seed in range(seeds)]
+    verdicts = [paper_verdicts(metrics) for metrics in runs]
     print(f"| figure (`{scenario_name}`, seeds 0-{seeds - 1}) | the paper | measured, seed by seed "
-          f"| reached on |")
-    print("|---|---|---|---|")
-    for key, title, target, scale, unit, check in PAPER:
-        values = ", ".join("-" if m[key] is None else f"{scale * m[key]:.3g}" for m in runs)
-        reached = sum(1 for m in runs if check(m))
-        print(f"| {title} | {target} | {values} {unit} | {reached}/{len(runs)} |")
+          f"| reached on | below the paper's on |")
+    print("|---|---|---|---|---|")
+    for index, (key, title, paper, *_) in enumerate(PAPER_FIGURES):
+        values = ", ".join(shown(key, m[key]) for m in runs)
+        reached = sum(1 for v in verdicts if v[index][3] == "reached")
+        below = sum(1 for v in verdicts if v[index][3] == "below the paper's")
+        print(f"| {title} | {paper} | {values} | {reached}/{len(runs)} | {below}/{len(runs)} |")
 
 
 def main():

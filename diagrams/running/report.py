@@ -83,12 +83,12 @@ def write_run_report(folder: Path, scenario, metrics: dict):
             body.append(_image(folder / name, title))
     if getattr(scenario, "compare_with_paper", False):
         paper_rows = []
-        for key, title, paper, reached in paper_verdicts(metrics):
-            state = "passed" if reached else "failed"
+        for key, title, paper, verdict in paper_verdicts(metrics):
+            state = "failed" if verdict == "missed" else "passed"
             paper_rows.append(
                 f"<tr><td>{html.escape(title)}</td><td>{html.escape(paper)}</td>"
                 f"<td class=\"number\">{html.escape(shown(key, metrics.get(key)))}</td>"
-                f"<td><span class=\"{state}\">{'reached' if reached else 'missed'}</span></td></tr>")
+                f"<td><span class=\"{state}\">{html.escape(verdict)}</span></td></tr>")
         body.append("<h2>The paper's figures (Section V) beside this run's</h2><table><tr>"
                     "<th>figure</th><th>the paper</th><th>this run</th><th></th></tr>"
                     + "".join(paper_rows) + "</table>")

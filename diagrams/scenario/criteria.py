@@ -98,42 +98,46 @@ class CriteriaConfig:
 
 
 # The figures of the paper's Section V experiment (its Figs. 3 and 4 and text): (metric, the
-# figure, what the paper reaches, the check of one run). A scenario with compare_with_paper: true
-# prints them beside its own.
+# figure, what the paper reaches, the check of one run, and for a force the check of one that
+# stays below the paper's, which is no miss). A scenario with compare_with_paper: true prints them
+# beside its own.
 PAPER_FIGURES = (
     ("peak_force", "peak contact force", "30-36 N (just below 35 N)",
-     lambda m: 30.0 <= m["peak_force"] <= 36.0),
+     lambda m: 30.0 <= m["peak_force"] <= 36.0, lambda m: m["peak_force"] < 30.0),
     ("desired_force_near_peak", "desired force around the peak", ">= 34 N, never above 35 N",
-     lambda m: 34.0 <= m["desired_force_near_peak"] and m["peak_desired_force"] <= 35.0 + 1e-9),
-    ("contact_losses", "losses of contact", "<= 1", lambda m: m["contact_losses"] <= 1),
+     lambda m: 34.0 <= m["desired_force_near_peak"] and m["peak_desired_force"] <= 35.0 + 1e-9,
+     lambda m: m["desired_force_near_peak"] < 34.0 and m["peak_desired_force"] <= 35.0 + 1e-9),
+    ("contact_losses", "losses of contact", "<= 1", lambda m: m["contact_losses"] <= 1, None),
     ("residual_amplitude", "z1 peak to peak, last 1 s", "<= 1 mm (damped out)",
-     lambda m: m["residual_amplitude"] <= 1e-3),
+     lambda m: m["residual_amplitude"] <= 1e-3, None),
     ("mean_final_force", "mean force, last 0.5 s", "15 +- 1 N",
-     lambda m: abs(m["mean_final_force"] - 15.0) <= 1.0),
+     lambda m: abs(m["mean_final_force"] - 15.0) <= 1.0, None),
     ("estimation_rms", "z1 estimate RMS from 0.5 s", "<= 0.3 mm",
-     lambda m: m["estimation_rms"] is not None and m["estimation_rms"] <= 3e-4),
+     lambda m: m["estimation_rms"] is not None and m["estimation_rms"] <= 3e-4, None),
 )
 
 
 def paper_verdicts(metrics: dict) -> list:
-    """[(metric, the figure, what the paper reaches, whether this run reaches it)]."""
+    """[(metric, the figure, what the paper reaches, the verdict)]: "reached", "below the
+    paper's" (a force lower than the paper's, no miss) or "missed"."""
     verdicts = []
-    for key, title, paper, check in PAPER_FIGURES:
+    for key, title, paper, check, below in PAPER_FIGURES:
         try:
-            reached = bool(check(metrics))
+            verdict = ("reached" if check(metrics) else
+                       "below the paper's" if below is not None and below(metrics) else "missed")
         except TypeError:      # no such figure in this run (no contact, say)
-            reached = False
-        verdicts.append((key, title, paper, reached))
+            verdict = "missed"
+        verdicts.append((key, title, paper, verdict))
     return verdicts
 
 
 def paper_comparison(metrics: dict) -> list[str]:
-    """The paper's figures beside the run's, a line each, with "reached" or "missed"."""
-    width = max(len(title) for _, title, _, _ in PAPER_FIGURES)
-    target = max(len(paper) for _, _, paper, _ in PAPER_FIGURES)
+    """The paper's figures beside the run's, a line each, with its verdict."""
+    width = max(len(figure[1]) for figure in PAPER_FIGURES)
+    target = max(len(figure[2]) for figure in PAPER_FIGURES)
     return [f"  {title.ljust(width)}  paper {paper.ljust(target)}  this run "
-            f"{shown(key, metrics[key]):>9}  {'reached' if reached else 'missed'}"
-            for key, title, paper, reached in paper_verdicts(metrics)]
+            f"{shown(key, metrics[key]):>9}  {verdict}"
+            for key, title, paper, verdict in paper_verdicts(metrics)]
 
 
 def failures(metrics: dict) -> list[str]:
