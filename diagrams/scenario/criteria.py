@@ -136,7 +136,7 @@ def paper_comparison(metrics: dict) -> list[str]:
     width = max(len(figure[1]) for figure in PAPER_FIGURES)
     target = max(len(figure[2]) for figure in PAPER_FIGURES)
     return [f"  {title.ljust(width)}  paper {paper.ljust(target)}  this run "
-            f"{shown(key, metrics[key]):>9}  {verdict}"
+            f"{shown(key, metrics[key]):>10}  {verdict}"
             for key, title, paper, verdict in paper_verdicts(metrics)]
 
 
