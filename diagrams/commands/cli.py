@@ -58,6 +58,9 @@ def build_parser():
                               "force_regulation, impedance, full_state)")
     compare.add_argument("--set", dest="overrides", action="append", default=[],
                          metavar="KEY=VALUE", help="override a scenario field for every run")
+    compare.add_argument("--seeds", type=int, default=1,
+                         help="run each controller on seeds 0 to N-1: median [min, max] of each "
+                              "metric; a controller passes when every seed passes")
     compare.add_argument("--quiet", action="store_true", help="print only the table")
     bench = commands.add_parser("bench", help="where a run's time goes, by stage")
     bench.add_argument("scenario", nargs="?", default="paper",

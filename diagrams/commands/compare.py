@@ -1,14 +1,18 @@
 """``active-damping compare``: the method and the baselines on the same scenario.
 
-Every controller runs on the same scenario, seed and faults; only ``controller.type`` changes
-(the fields the types share, such as the start time and the stationary force, carry over). The
-outputs: ``comparison.png`` (z1 and f_c of each, overlaid), ``comparison.md`` (a table) and
-``comparison.json``, a list with one ``{"controller", "metrics", "passed"}`` per controller; the
-metrics include the oscillation energy removed between the start of the damping law and the end.
+Every controller runs on the same scenario, seeds and faults; only ``controller.type`` changes
+(the fields the types share, such as the start time and the stationary force, carry over). With
+``--seeds N`` each runs on seeds 0 to N-1: the table gives each metric's median [min, max] over
+them, and a controller passes only when every seed passes. The outputs: ``comparison.png`` (z1
+and f_c of each on seed 0, overlaid), ``comparison.md`` (the table) and ``comparison.json``, a list
+with one ``{"controller", "passed", "seeds": [{"seed", "metrics", "passed"}, ...]}`` per
+controller. The energy columns say where the environment's energy goes from first contact on: the
+tool's share and its damper's.
 """
 
 import itertools
 import json
+import statistics
 from pathlib import Path
 
 import matplotlib
@@ -26,31 +30,46 @@ _ROWS = (("peak_force", "peak force (N)", 1.0), ("contact_losses", "losses", Non
          ("residual_amplitude", "residual (mm)", 1e3),
          ("mean_final_force", "final force (N)", 1.0),
          ("settling_after_contact", "settling after contact (s)", 1.0),
-         ("oscillation_energy_at_start", "energy at start (mJ)", 1e3),
-         ("oscillation_energy_at_end", "energy left (mJ)", 1e3),
+         ("energy_at_first_contact", "energy at first contact (mJ)", 1e3),
+         ("energy_removed_by_tool", "removed by the tool (mJ)", 1e3),
+         ("energy_removed_by_damper", "removed by its damper (mJ)", 1e3),
+         ("oscillation_energy_at_end", "oscillation left (mJ)", 1e3),
          ("estimation_rms", "estimate RMS (mm)", 1e3))
 
 
-ENERGY_NOTE = ("\nThe energies are the box's oscillation energy when the law starts and at the end, "
-               "both about the rest position the run ends at; that rest depends on the force "
-               "each law holds, so the energy at start differs by controller.\n")
+ENERGY_NOTE = ("\nThe energy account runs from first contact to the end: the environment's energy "
+               "then (kinetic and elastic, about the spring's rest), and what the tool (minus the "
+               "contact force's work) and the environment's damper took out of it since. The "
+               "oscillation left is the energy about the rest position the run ends at.\n")
 
 
-def _cell(value, scale):
-    if value is None:
+def _cell(values, scale):
+    """One metric over the seeds: the value for one seed, the median [min, max] for several."""
+    values = [v for v in values if v is not None]
+    if not values:
         return "-"
     if scale is None:
-        return str(value)
-    return f"{scale * value:.3g}"
+        numbers = sorted(values)
+        if len(numbers) == 1:
+            return str(numbers[0])
+        return f"{statistics.median(numbers):g} [{numbers[0]}, {numbers[-1]}]"
+    numbers = sorted(scale * float(v) for v in values)
+    if len(numbers) == 1:
+        return f"{numbers[0]:.3g}"
+    return f"{statistics.median(numbers):.3g} [{numbers[0]:.3g}, {numbers[-1]:.3g}]"
 
 
 def table(entries) -> str:
     header = "| controller | " + " | ".join(label for _, label, _ in _ROWS) + " | passed |"
     lines = [header, "|" + "---|" * (len(_ROWS) + 2)]
     for entry in entries:
-        m = entry["metrics"]
-        cells = " | ".join(_cell(m.get(key), scale) for key, _, scale in _ROWS)
-        lines.append(f"| {entry['controller']} | {cells} | {'yes' if entry['passed'] else 'no'} |")
+        runs = entry["seeds"]
+        cells = " | ".join(_cell([run["metrics"].get(key) for run in runs], scale)
+                           for key, _, scale in _ROWS)
+        passed = sum(run["passed"] for run in runs)
+        verdict = ("yes" if entry["passed"] else "no") + (
+            f" ({passed}/{len(runs)} seeds)" if len(runs) > 1 else "")
+        lines.append(f"| {entry['controller']} | {cells} | {verdict} |")
     return "\n".join(lines) + "\n"
 
 
@@ -99,30 +118,40 @@ def compare_command(args) -> int:
     if "controller.type" in overrides:
         raise ScenarioError("--set controller.type: compare runs each controller of "
                             "--controllers; name them there")
-    scenarios = [(name, load_scenario(args.scenario, {**overrides, "controller.type": name}))
-                 for name in controllers]
+    if args.seeds < 1:
+        raise ScenarioError(f"--seeds: must be at least 1, got {args.seeds}")
+    if args.seeds > 1 and "seed" in overrides:
+        raise ScenarioError("--set seed: --seeds runs seeds 0 to N-1; give one or the other")
+    seeds = [int(overrides.get("seed", 0))] if args.seeds == 1 else list(range(args.seeds))
+    scenarios = [(name, seed, load_scenario(args.scenario, {**overrides, "seed": seed,
+                                                            "controller.type": name}))
+                 for name in controllers for seed in seeds]
     base = load_scenario(args.scenario, overrides)
     folder = RunFolder(Path(args.out), OUTPUT_NAMES, command="compare")
     out = folder.prepare()
-    results, entries = [], []
+    results, entries = [], {name: {"controller": name, "seeds": []} for name in controllers}
     try:
         bar = None
         if not args.quiet:
             from tqdm import tqdm
-            bar = tqdm(total=len(scenarios), unit="controller", leave=True,
-                       bar_format="{l_bar}{bar}| {n}/{total} controllers [{elapsed}<{remaining}]")
-        for name, scenario in scenarios:
+            bar = tqdm(total=len(scenarios), unit="run", leave=True,
+                       bar_format="{l_bar}{bar}| {n}/{total} runs [{elapsed}<{remaining}]")
+        for name, seed, scenario in scenarios:
             if bar is not None:
-                bar.set_description(name)
+                bar.set_description(f"{name} seed {seed}")
             result = run_simulation(scenario, build(scenario))
             if bar is not None:
                 bar.update(1)
             metrics = result.metrics()
-            results.append((name, result))
-            entries.append({"controller": name, "metrics": plain(metrics),
-                            "passed": bool(metrics.get("passed", False))})
+            if seed == seeds[0]:
+                results.append((name, result))
+            entries[name]["seeds"].append({"seed": seed, "metrics": plain(metrics),
+                                           "passed": bool(metrics.get("passed", False))})
         if bar is not None:
             bar.close()
+        entries = list(entries.values())
+        for entry in entries:
+            entry["passed"] = all(run["passed"] for run in entry["seeds"])
         text = json.dumps(entries, indent=2)
         write_atomically(out / "comparison.json", lambda p: Path(p).write_text(text + "\n"))
         markdown = (f"# {base.name}: the controllers compared\n\n{base.description}\n\n"
@@ -135,7 +164,8 @@ def compare_command(args) -> int:
         folder.abandon()
     print(table(entries), end="")
     for entry in entries:
-        for line in failures(entry["metrics"]):
-            print(f"{entry['controller']}: {line}")
+        for run in entry["seeds"]:
+            for line in failures(run["metrics"]):
+                print(f"{entry['controller']} seed {run['seed']}: {line}")
     print(f"outputs in {folder.path}/")
     return 0

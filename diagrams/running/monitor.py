@@ -13,6 +13,10 @@ after every integration step. It reads the diagram's exported ``contact_force`` 
   or a number that is not finite (in the force or the box's state: the force depends on the
   tool's) stops the run early (``EventStatus.ReachedTermination``) and
   says which signal left the envelope;
+- the energy account of the environment (:class:`EnergyLedger`), when given its chain: its
+  mechanical energy, the work the contact force does on it and the energy its dampers take out,
+  integrated over every step (the trapezoidal rule on the step's ends; a continuous state would
+  join the integrator's error control and move every step of the run);
 - a progress bar (tqdm) while the run advances, when asked for.
 """
 
@@ -44,11 +48,63 @@ class ContactRecord:
     last_time: float = None
 
 
+class EnergyLedger:
+    """The environment's energy at every integrator step: E (kinetic and elastic, J), the work
+    the contact force has done on it and the energy its dampers have taken out (J, from the start;
+    the trapezoidal rule over the steps), and the work of any other force on it (a push: the
+    diagram's ``push_force`` output, piecewise constant between events; the Simulator applies an
+    event's update at the start of the next step and calls the monitor at a step's end, so the
+    value seen at a step's end is the one that acted during it, and its work over the step is
+    that value times the step's displacement: exact)."""
+
+    def __init__(self, diagram, environment):
+        self.model = environment.model
+        self._environment = environment
+        self._state = environment.get_state_output_port()
+        self._push = diagram.GetOutputPort("push_force") if diagram.HasOutputPort(
+            "push_force") else None
+        # One mass (the usual case): the contact point's state is the whole state, in floats.
+        self._single = None
+        if self.model.num_masses == 1:
+            self._single = (float(self.model.masses[0]), float(self.model.stiffnesses[0]),
+                            float(self.model.dampings[0]))
+        self.time, self.energy, self.contact_work, self.damper_loss, self.other_work = \
+            [], [], [], [], []
+        self._last = None
+
+    def __call__(self, root_context, t, z1, z2, contact_force):
+        if self._single is not None:
+            m, k, d = self._single
+            energy, damper, v1 = 0.5 * m * z2 * z2 + 0.5 * k * z1 * z1, d * z2 * z2, z2
+        else:
+            state = self._state.Eval(self._environment.GetMyContextFromRoot(root_context))
+            energy, damper, v1 = (self.model.energy(state), self.model.damper_power(state),
+                                  float(state[1]))
+        other = 0.0 if self._push is None else float(self._push.Eval(root_context)[0])
+        powers = (contact_force * v1, damper, other, z1)
+        if self._last is None:
+            sums = (0.0, 0.0, 0.0)
+        else:
+            last_t, last_powers, last_sums = self._last
+            if t <= last_t:
+                return
+            step = 0.5 * (t - last_t)
+            sums = (last_sums[0] + step * (powers[0] + last_powers[0]),
+                    last_sums[1] + step * (powers[1] + last_powers[1]),
+                    last_sums[2] + powers[2] * (z1 - last_powers[3]))
+        self._last = (t, powers, sums)
+        self.time.append(t)
+        self.energy.append(energy)
+        self.contact_work.append(sums[0])
+        self.damper_loss.append(sums[1])
+        self.other_work.append(sums[2])
+
+
 class RunMonitor:
     """Called by the Simulator after every step; see the module docstring."""
 
     def __init__(self, diagram, duration, progress=False, max_displacement=MAX_DISPLACEMENT,
-                 max_force=MAX_FORCE, force_limit=math.inf):
+                 max_force=MAX_FORCE, force_limit=math.inf, environment=None):
         self._diagram = diagram
         self._force = diagram.GetOutputPort("contact_force")
         self._environment = diagram.GetOutputPort("environment_state")
@@ -57,6 +113,7 @@ class RunMonitor:
         self.max_force = float(max_force)
         self.force_limit = float(force_limit)
         self.record = ContactRecord()
+        self.energy = None if environment is None else EnergyLedger(diagram, environment)
         self._bar = None
         if progress:
             from tqdm import tqdm
@@ -85,6 +142,8 @@ class RunMonitor:
             record.contact_losses += 1
             record.contact_intervals[-1][1] = t
         record.in_contact = touching
+        if self.energy is not None:
+            self.energy(context, t, z1, z2, force)
         if self._bar is not None and (t - self._shown >= 0.01 * self.duration
                                       or t >= self.duration):
             # The bar is set to the simulated time, not stepped by increments that round: it ends

@@ -97,6 +97,23 @@ def plot_lyapunov(result: SimulationResult, path):
             grid="both")
 
 
+def plot_energy(result: SimulationResult, path):
+    """The environment's energy account: its mechanical energy, what the tool and the dampers
+    have taken out of it since the start, and the two together with the energy left (the
+    account closes when that sum stays at the initial energy)."""
+    extra = result.extra
+    energy = 1e3 * extra["box_energy"]
+    tool, damper = 1e3 * extra["energy_removed_by_tool"], 1e3 * extra["energy_removed_by_damper"]
+    figure, axis = plt.subplots(figsize=(7, 3.6))
+    axis.plot(result.time, energy, "k-", linewidth=1.0, label="environment's energy")
+    axis.plot(result.time, tool, color="tab:red", linewidth=1.0, label="removed by the tool")
+    axis.plot(result.time, damper, color="tab:blue", linewidth=1.0, label="removed by its damper")
+    axis.plot(result.time, energy + tool + damper, color="0.6", linestyle="--", linewidth=0.8,
+              label="energy + removed (the initial energy)")
+    _finish(figure, axis, result, path, "energy (mJ)", "Where the environment's energy goes",
+            legend="center right")
+
+
 def save_image(rgb, path):
     """Writes an HxWx3 uint8 RGB array as a PNG."""
     import cv2

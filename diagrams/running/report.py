@@ -49,6 +49,7 @@ def _links(names) -> str:
 # A run's figures, in the order they are shown, with their captions.
 RUN_FIGURES = (("positions.png", "positions: the box z1, the tool z3 and the estimate"),
                ("force.png", "contact force, the law's desired force and its phases"),
+               ("energy.png", "where the environment's energy goes: the tool and its damper"),
                ("vision.png", "the last camera frame with the tracked edges"),
                ("lyapunov.png", "the Lyapunov function V3 of the full-state law"))
 RUN_FILES = ("recording.html", "metrics.json", "log.csv", "log.npz", "scenario.yaml",

@@ -48,6 +48,27 @@ def plain(value, non_finite_as_none=False):
     return value
 
 
+def energy_account(ledger, first_contact) -> dict:
+    """From first contact to the end (from the start without contact): the environment's energy
+    then and at the end, the energy the tool took out of it (minus the contact force's work), the
+    energy its dampers took out, that of any other force (a push), and how far the account is
+    from closing, as a fraction of the energy at its start (E_start - E_end = the removed ones)."""
+    time = np.asarray(ledger.time)
+    start = 0 if first_contact is None else min(int(np.searchsorted(time, first_contact)),
+                                                time.size - 1)
+    def over(values):
+        values = np.asarray(values)
+        return float(values[-1] - values[start])
+    energy_start, energy_end = ledger.energy[start], ledger.energy[-1]
+    by_tool, by_damper, by_others = -over(ledger.contact_work), over(ledger.damper_loss), \
+        -over(ledger.other_work)
+    error = (energy_start - energy_end) - (by_tool + by_damper + by_others)
+    return {"energy_at_first_contact": energy_start, "energy_at_end": energy_end,
+            "energy_removed_by_tool": by_tool, "energy_removed_by_damper": by_damper,
+            "energy_removed_by_other_forces": by_others,
+            "energy_account_error": error / energy_start if energy_start > 0 else None}
+
+
 @dataclass
 class SimulationResult:
     """Signals sampled every ``log_period``; z in m and m/s, forces in N, along contact_normal.
@@ -83,6 +104,9 @@ class SimulationResult:
     environment_stiffness: float = None
     # The safety supervisor's trips: [{"time", "cause", "value"}] (None: no supervisor).
     supervisor_trips: list = None
+    # The environment's energy account at every integrator step
+    # (active_damping.diagrams.running.monitor.EnergyLedger), if the run kept one.
+    energy: object = None
 
     def metrics(self) -> dict:
         """The figures of the transition. The peak force, the first contact and the losses of
@@ -117,6 +141,8 @@ class SimulationResult:
             result["oscillation_energy_at_start"] = start
             result["oscillation_energy_at_end"] = end
             result["energy_removed_fraction"] = 1.0 - end / start if start > 0 else None
+        if self.energy is not None and self.energy.time:
+            result.update(energy_account(self.energy, first))
         if self.supervisor_trips is not None:
             result["supervisor_trips"] = [dict(trip) for trip in self.supervisor_trips]
         if self.contact is not None:

@@ -48,9 +48,9 @@ def write_graph(diagram, directory: Path):
 
 
 # What a run may write into its folder.
-OUTPUT_NAMES = ("positions.png", "force.png", "lyapunov.png", "vision.png", "metrics.json",
-                "log.csv", "log.npz", "recording.html", "diagram.dot", "diagram.png",
-                "scenario.yaml", "report.html")
+OUTPUT_NAMES = ("positions.png", "force.png", "energy.png", "lyapunov.png", "vision.png",
+                "metrics.json", "log.csv", "log.npz", "recording.html", "diagram.dot",
+                "diagram.png", "scenario.yaml", "report.html")
 
 
 def build(scenario, meshcat=None):
@@ -90,3 +90,5 @@ def write_plots(result, scenario, out):
                      stationary_force=result.stationary_force or None)
     if "lyapunov" in result.extra:
         plots.plot_lyapunov(result, out / "lyapunov.png")
+    if "box_energy" in result.extra:
+        plots.plot_energy(result, out / "energy.png")

@@ -37,7 +37,7 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
     context = simulator.get_mutable_context()
     built.set_initial_conditions(context)
     monitor = RunMonitor(built.diagram, s.simulation.duration, progress=progress,
-                         force_limit=s.supervisor.max_force)
+                         force_limit=s.supervisor.max_force, environment=built.environment)
     simulator.set_monitor(monitor)
     if built.visualizer is not None:
         built.visualizer.StartRecording(True)
@@ -81,6 +81,13 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
         offset = normal @ (data["position_measurement"]
                            - np.asarray(s.environment.nominal_position)[:, None])
         extra["z1_measured"] = np.where(data["measurement_valid"][0] >= 0.5, offset, np.nan)
+    ledger = monitor.energy
+    if ledger is not None and ledger.time:
+        # The energy account on the log's samples (J, from the start of the run).
+        for name, values in (("box_energy", ledger.energy),
+                             ("energy_removed_by_tool", -np.asarray(ledger.contact_work)),
+                             ("energy_removed_by_damper", ledger.damper_loss)):
+            extra[name] = np.interp(time, ledger.time, values)
     environment, tool = data["environment_state"], data["tool_state"]
     if built.controller.lyapunov is not None:
         z = np.vstack([environment[:2], tool[:2]])
@@ -96,7 +103,7 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
         stationary_force=built.controller.stationary_force,
         scenario_name=s.name, has_observer=built.observer is not None, extra=extra,
         contact=monitor.record, criteria=s.criteria,
-        supervisor_trips=built.supervisor.trips(context),
+        supervisor_trips=built.supervisor.trips(context), energy=monitor.energy,
         environment_mass=s.environment.masses[0], environment_stiffness=s.environment.stiffnesses[0],
         info={"wall_clock_time": elapsed, "real_time_factor": duration / elapsed,
               "integrator_steps": int(simulator.get_integrator().get_num_steps_taken())})

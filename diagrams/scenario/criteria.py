@@ -23,6 +23,9 @@ METRIC_UNITS = {
     "estimation_rms": ("m", "mm", 1e3), "oscillation_energy_at_start": ("J", "mJ", 1e3),
     "oscillation_energy_at_end": ("J", "mJ", 1e3), "time_above_max_force": ("s", "ms", 1e3),
     "peak_desired_force": ("N", "N", 1.0), "desired_force_near_peak": ("N", "N", 1.0),
+    "energy_at_first_contact": ("J", "mJ", 1e3), "energy_at_end": ("J", "mJ", 1e3),
+    "energy_removed_by_tool": ("J", "mJ", 1e3), "energy_removed_by_damper": ("J", "mJ", 1e3),
+    "energy_removed_by_other_forces": ("J", "mJ", 1e3),
     "wall_clock_time": ("s", "s", 1.0), "real_time_factor": ("", "x real time", 1.0),
 }
 

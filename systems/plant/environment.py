@@ -83,6 +83,13 @@ class LumpedMassModel:
         stretch = x - np.append(x[1:], 0.0)
         return 0.5 * float(self.masses @ v**2) + 0.5 * float(self.stiffnesses @ stretch**2)
 
+    def damper_power(self, state):
+        """The power the dampers take out of the chain (W): d_i times the square of the relative
+        speed across damper i, summed; with the contact force f_c, dE/dt = f_c v1 - this."""
+        v = np.asarray(state, dtype=float)[1::2]
+        relative = v - np.append(v[1:], 0.0)
+        return float(self.dampings @ relative**2)
+
 
 class LumpedMassEnvironment(Diagram):
     """A passive lumped-mass chain in continuous time, driven by the contact force on its first mass.
