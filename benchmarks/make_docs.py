@@ -35,7 +35,7 @@ FIGURES = (
      [("out/docs/paper/positions.png", "figures/paper_positions.png"),
       ("out/docs/paper/force.png", "figures/paper_force.png"),
       ("out/docs/paper/vision.png", "figures/paper_vision.png")]),
-    ("comparison", f"{CLI} compare paper_improved --out out/docs/comparison --quiet",
+    ("comparison", f"{CLI} compare paper_improved --out out/docs/comparison --seeds 10 --quiet",
      [("out/docs/comparison/comparison.png", "figures/comparison.png")]),
     ("robustness", ".venv/bin/python benchmarks/robustness_maps.py docs/figures/robustness_maps.png"
      " paper_improved=out/docs/maps/mass_stiffness paper=out/docs/maps/mass_stiffness_paper"
