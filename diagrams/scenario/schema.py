@@ -2,11 +2,14 @@
 
 The tree embeds the systems' own parameter dataclasses (``damping`` is
 :class:`active_damping.systems.control.damping.DampingParameters`, ``sensing.observer`` extends
-:class:`active_damping.systems.estimation.observer.ObserverParameters`, ...), so each default and each check of a single
-parameter lives in one place, beside the system that uses it. The parts that come in kinds are
-typed variants chosen by ``type`` (:mod:`active_damping.diagrams.scenario.variants`): the contact models
-(:mod:`active_damping.diagrams.scenario.contacts`), the controller (:mod:`active_damping.diagrams.scenario.controllers`), the tool
-(:mod:`active_damping.diagrams.scenario.tools`) and the position measurement (:mod:`active_damping.diagrams.scenario.measurements`).
+:class:`active_damping.systems.estimation.observer.ObserverParameters`, ...), so each default and
+each check of a single parameter lives in one place, beside the system that uses it. The parts
+that come in kinds are typed variants chosen by ``type``: each such field is the ``typing.Union``
+of its config classes, written out below (as Drake's ``hardware_sim`` types its drivers), each
+class naming its ``type_name``: the contact models (:mod:`.contacts`), the controller
+(:mod:`.controllers`), the tool (:mod:`.tools`) and the position measurement
+(:mod:`.measurements`). A dataclass derived from :class:`Scenario` whose field takes a wider
+Union, passed as ``load_scenario(..., schema=...)``, loads a variant of one's own.
 
 :func:`load_scenario` reads a file (with ``base:`` inheritance and ``--set`` overrides, see
 :mod:`active_damping.diagrams.scenario.documents`), loads it with ``pydrake.common.yaml.yaml_load_typed`` and validates

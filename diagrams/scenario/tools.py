@@ -1,9 +1,9 @@
 """Tool variants of a scenario (the ``tool`` block), by ``type``: the ideal double integrator of
 Section III or the feedback-linearised three-link arm of Section V.
 
-To add a tool: one config dataclass derived from :class:`ToolConfig` whose ``add_to`` adds the
-systems and returns their :class:`active_damping.diagrams.scenario.parts.ToolParts`, registered with
-a ``type_name``, listed in the field's ``typing.Union`` in :mod:`active_damping.diagrams.scenario.schema`.
+To add a tool: one config dataclass derived from :class:`ToolConfig` with a ``type_name``, whose
+``add_to`` adds the systems and returns their :class:`active_damping.diagrams.scenario.parts.ToolParts`,
+listed in ``Scenario.tool``'s ``typing.Union`` in :mod:`active_damping.diagrams.scenario.schema`.
 """
 
 from dataclasses import dataclass, field
