@@ -231,7 +231,7 @@ def test_one_clean_bar_that_ends_at_its_total(tmp_path, capsys):
                  "switched,force_regulation", "--set", "simulation.duration=0.3",
                  "--set", "simulation.approach_only=true"]) == 0
     frames = capsys.readouterr().err.replace("\r", "\n").splitlines()
-    assert any("2/2 controllers" in frame for frame in frames)
+    assert any("2/2 runs" in frame for frame in frames)
 
 
 def test_a_fault_of_the_toolkit_is_one_line_not_a_traceback(tmp_path, capsys, monkeypatch):
