@@ -4,8 +4,8 @@ The simulations multiply small matrices (at most 16 x 16), where BLAS threads on
 cores: with two threads a run that solves a small matrix exponential every step (the parameter
 estimator) took 25 % longer, and two simulations side by side four times as long. So a process
 that runs them asks for one BLAS thread, unless its environment says otherwise. The variables are
-read when numpy is first imported: :func:`main` (the ``active-damping`` command) applies them
-before it imports anything else, and a local sweep pool applies them before it spawns its workers,
+read when numpy is first imported: the ``active-damping`` command (:mod:`active_damping.__main__`)
+applies them before it imports anything else, and a local sweep pool applies them before it spawns its workers,
 which start with its environment. A script or a
 notebook that wants the same calls :func:`configure_process` before it imports numpy; a program
 that only imports a system changes nothing.
@@ -23,10 +23,3 @@ def configure_process():
     """One BLAS thread, unless the environment already says how many."""
     for name in BLAS_THREAD_VARIABLES:
         os.environ.setdefault(name, "1")
-
-
-def main(argv=None) -> int:
-    """The ``active-damping`` command: the process settings, then the command line."""
-    configure_process()
-    from active_damping.diagrams.commands.cli import main as cli_main
-    return cli_main(argv)
