@@ -223,6 +223,10 @@ def _main(argv) -> int:
     except SimulationError as error:
         print(f"active-damping: {error}", file=sys.stderr)
         return EXIT_FAILED
+    except BrokenPipeError:
+        # The reader of the output went away (``| head``): stop quietly, as a shell command does.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
     except OSError as error:
         print(f"active-damping: cannot write the outputs: {error}", file=sys.stderr)
         return EXIT_FAILED
