@@ -10,12 +10,12 @@ from active_damping.process import configure_process
 configure_process()  # one BLAS thread, set before numpy is first imported
 
 import argparse
+import statistics
 import tempfile
 import time
 from pathlib import Path
 
 
-from active_damping.diagrams.running.metrics import worst_over_runs
 from active_damping.diagrams.scenario.schema import load_scenario
 from active_damping.diagrams.commands.sweep import RunSpec, execute, local_executor
 
@@ -69,6 +69,16 @@ def configurations(scenario):
             "sensing.measurement": measurement, **changes}
 
 
+def _distribution(values, scale, size=False):
+    """A figure over the seeds: its value for one, its median [min, max] for several."""
+    values = sorted(scale * (abs(v) if size else v) for v in values if v is not None)
+    if not values:
+        return "-"
+    if len(values) == 1:
+        return f"{values[0]:.3g}"
+    return f"{statistics.median(values):.3g} [{values[0]:.3g}, {values[-1]:.3g}]"
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="paper")
@@ -86,8 +96,9 @@ def main():
     started = time.perf_counter()
     with tempfile.TemporaryDirectory() as folder, local_executor(args.workers) as executor:
         rows = execute(runs, executor, Path(folder) / "results.jsonl", progress=False)
+    summary = "median [min, max]" if args.seeds > 1 else "one seed"
     print(f"{args.scenario}: {len(rows)} runs, {time.perf_counter() - started:.0f} s, "
-          f"seeds 0-{args.seeds - 1} (worst of the seeds)")
+          f"seeds 0-{args.seeds - 1} ({summary} of each figure; |dF| as its size)")
     if args.markdown:
         # A "|" inside a cell is escaped, or it would split the cell.
         titles = [title.replace("|", "\\|") for _, title, _ in FIGURES]
@@ -99,10 +110,8 @@ def main():
     for label in labels:
         group = [row for row in rows if row["overrides"]["label"] == label]
         metrics = [row["metrics"] for row in group if row["status"] == "ok"]
-        cells = []
-        for key, _, scale in FIGURES:
-            value = worst_over_runs(metrics, key)
-            cells.append("-" if value is None else f"{scale * value:.3g}")
+        cells = [_distribution([m.get(key) for m in metrics], scale,
+                               key == "stationary_force_error") for key, _, scale in FIGURES]
         passed = f"{sum(row['passed'] for row in group)}/{len(group)}"
         if args.markdown:
             print(f"| {label} | " + " | ".join(cells) + f" | {passed} |")

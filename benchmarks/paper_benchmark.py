@@ -12,6 +12,7 @@ from active_damping.process import configure_process
 configure_process()  # one BLAS thread, set before numpy is first imported
 
 import argparse
+import statistics
 
 import numpy as np
 
@@ -34,11 +35,14 @@ def paper_table(scenario_name, seeds, overrides):
     runs = [simulate(load_scenario(scenario_name, {**overrides, "seed": seed})).metrics()
             for seed in range(seeds)]
     verdicts = [paper_verdicts(metrics) for metrics in runs]
-    print(f"| figure (`{scenario_name}`, seeds 0-{seeds - 1}) | the paper | measured, seed by seed "
+    print(f"| figure (`{scenario_name}`, seeds 0-{seeds - 1}) | the paper | median [min, max] "
           f"| reached on | below the paper's on |")
     print("|---|---|---|---|---|")
     for index, (key, title, paper, *_) in enumerate(PAPER_FIGURES):
-        values = ", ".join(shown(key, m[key]) for m in runs)
+        numbers = sorted(m[key] for m in runs if m[key] is not None)
+        values = "-" if not numbers else (
+            f"{shown(key, statistics.median(numbers))} [{shown(key, numbers[0])}, "
+            f"{shown(key, numbers[-1])}]")
         reached = sum(1 for v in verdicts if v[index][3] == "reached")
         below = sum(1 for v in verdicts if v[index][3] == "below the paper's")
         print(f"| {title} | {paper} | {values} | {reached}/{len(runs)} | {below}/{len(runs)} |")
