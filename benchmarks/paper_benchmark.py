@@ -5,6 +5,7 @@ scenario's over seeds 0 to N-1, as a Markdown table.
     .venv/bin/python benchmarks/paper_benchmark.py [--scenario paper] [--starts 2.0 2.1 ...]
                                                    [--set key=value ...]
     .venv/bin/python benchmarks/paper_benchmark.py --table [--scenario paper] [--seeds 3]
+                                                   [--readings]
 """
 
 from active_damping.process import configure_process
@@ -48,6 +49,45 @@ def paper_table(scenario_name, seeds, overrides):
         print(f"| {title} | {paper} | {values} | {reached}/{len(runs)} | {below}/{len(runs)} |")
 
 
+# The paper's two open readings, both ways each: where the 100 % error in d sits, and what the
+# 35 N limit bounds.
+READINGS = (
+    ("d error in law and observer, 35 N on the desired force (paper.yaml)", {}),
+    ("d error in the law only", {"model.observer_damping": 3.0}),
+    ("35 N on the damping term alone", {"damping.limit": "damping_force"}),
+    ("both other readings", {"model.observer_damping": 3.0, "damping.limit": "damping_force"}),
+)
+
+
+def readings_table(scenario_name, seeds, overrides, workers=2):
+    """One Markdown table: each of the paper's figures under each reading, as median [min, max]
+    over the seeds with the seeds that reach it (runs on a local pool)."""
+    import tempfile
+    from pathlib import Path
+
+    from active_damping.diagrams.commands.sweep import RunSpec, execute, local_executor
+
+    runs = [RunSpec(f"{index}|{seed}", {"reading": index}, seed, load_scenario(
+        scenario_name, {**overrides, **changes, "seed": seed}).resolved_document())
+        for index, (_, changes) in enumerate(READINGS) for seed in range(seeds)]
+    with tempfile.TemporaryDirectory() as folder, local_executor(workers) as executor:
+        rows = execute(runs, executor, Path(folder) / "results.jsonl", progress=False)
+    by_reading = [[row["metrics"] for row in rows if row["overrides"]["reading"] == index]
+                  for index in range(len(READINGS))]
+    print(f"| figure (`{scenario_name}`, seeds 0-{seeds - 1}: median [min, max], seeds reaching "
+          f"it) | the paper | " + " | ".join(label for label, _ in READINGS) + " |")
+    print("|---" * (len(READINGS) + 2) + "|")
+    for index, (key, title, paper, *_) in enumerate(PAPER_FIGURES):
+        cells = []
+        for runs_of_reading in by_reading:
+            numbers = sorted(m[key] for m in runs_of_reading if m.get(key) is not None)
+            reached = sum(1 for m in runs_of_reading if paper_verdicts(m)[index][3] != "missed")
+            value = "-" if not numbers else (f"{shown(key, statistics.median(numbers))} "
+                                             f"[{shown(key, numbers[0])}, {shown(key, numbers[-1])}]")
+            cells.append(f"{value} ({reached}/{len(runs_of_reading)})")
+        print(f"| {title} | {paper} | " + " | ".join(cells) + " |")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="paper")
@@ -57,8 +97,14 @@ def main():
     parser.add_argument("--table", action="store_true",
                         help="the paper's figures beside the scenario's, over --seeds seeds")
     parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--readings", action="store_true",
+                        help="with --table: the paper's figures under both readings of the d "
+                             "error and of the 35 N limit")
     args = parser.parse_args()
     overrides = dict(item.split("=", 1) for item in args.overrides)
+    if args.table and args.readings:
+        readings_table(args.scenario, args.seeds, overrides)
+        return
     if args.table:
         paper_table(args.scenario, args.seeds, overrides)
         return

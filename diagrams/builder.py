@@ -86,7 +86,7 @@ def _add_observer(builder, s: Scenario, measured_force):
     m = s.model
     prior = np.asarray(s.environment.nominal_position) + np.asarray(o.initial_position_error)
     observer = builder.AddNamedSystem("observer", MultiRateKalmanObserver(
-        m.mass, m.stiffness, m.damping, prior, contact_normal=s.contact_normal,
+        m.mass, m.stiffness, m.damping_of_observer(), prior, contact_normal=s.contact_normal,
         prediction_period=o.prediction_period, measurement_period=s.sensing.measurement_period,
         measurement_delay=o.measurement_delay, history=o.history_length(),
         force_noise_density=o.force_noise_density,

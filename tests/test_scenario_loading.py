@@ -175,3 +175,18 @@ def test_scenario_from_data_leaves_the_callers_data_as_it_was():
     again = scenario_from_data(data, {"sensing.measurement.camera.seed": 3})
     assert again.resolved_document() == first.resolved_document()
     assert first.sensing.measurement.camera.noise_sigma == 4.0
+
+
+def test_the_d_error_can_sit_in_the_law_only():
+    """model.observer_damping: the observer's damping apart from the law's (None: the law's)."""
+    from active_damping.diagrams.builder import build_diagram
+    both = load_scenario("paper_synthetic")
+    law_only = load_scenario("paper_synthetic", {"model.observer_damping": 3.0})
+    assert both.model.damping_of_observer() == both.model.damping == 6.0
+    assert law_only.model.damping_of_observer() == 3.0 and law_only.model.damping == 6.0
+    for scenario, expected in ((both, 6.0), (law_only, 3.0)):
+        built = build_diagram(scenario)
+        assert list(built.observer.model.environment.dampings) == [expected]
+        assert built.controller.system.law.damping == 6.0
+    with pytest.raises(ScenarioError, match="model.observer_damping: must be non-negative"):
+        load_scenario("paper_synthetic", {"model.observer_damping": -1.0})

@@ -96,12 +96,21 @@ class ModelConfig:
     damping: float = 6.0
     contact: typing.Union[LinearContactConfig, SmoothLinearContactConfig, HertzContactConfig] = field(
         default_factory=lambda: SmoothLinearContactConfig(stiffness=20000.0, transition=0.0005))
+    # The damping the observer believes (N s/m); None: ``damping``, the law's. The paper's "the
+    # estimated value of parameter d in the controller was 100 % higher" reads both ways: the
+    # error in the law and the observer (None), or in the law only (the true damping here).
+    observer_damping: typing.Optional[float] = None
 
     def validate(self):
         require_positive("mass", self.mass)
         require_positive("stiffness", self.stiffness)
         require_non_negative("damping", self.damping)
+        if self.observer_damping is not None:
+            require_non_negative("observer_damping", self.observer_damping)
         return self
+
+    def damping_of_observer(self) -> float:
+        return self.damping if self.observer_damping is None else self.observer_damping
 
 
 @dataclass

@@ -31,6 +31,11 @@ model:
   mass: 10.0
   stiffness: 2000.0
   damping: 6.0
+  # "The estimated value of parameter d in the controller was 100 % higher": in the law, and, in
+  # this reading, in the observer too (it shares the controller's model). The other reading, the
+  # error in the law only, is observer_damping: 3.0; docs/paper.md gives both side by side. This
+  # one is kept: the paper's observer is the controller's, and nothing says it had its own d.
+  observer_damping: null
   contact:
     # "a smoothed version of the true stiffness function ... 100 % higher than the true value".
     # The smoothing spans the first 1 mm of penetration: the model's K rises over two thirds of
