@@ -7,9 +7,10 @@ controller:
   # stiffness 20 % off, even the true state leaves the stationary force 8-17 N off (the law's
   # feed-forward of the model's acceleration), which no observer can correct.
   use_estimated_parameters: true
-  # The vision-based gap term of e_p limited to a relative approach speed of 75 mm/s: the impact
-  # force grows with the speed at first contact, and the paper's law leaves that speed to the gap.
-  # The value comes from a sweep over the model-error matrix (README: 0.05 m/s passes 26 of 33
+  # The vision-based gap term of e_p limited to a relative approach speed of 75 mm/s: it halves
+  # the closing speed at first contact and delays the contact (docs/improvements.md), and the
+  # peak falls from 39 to 26 N on paper_synthetic.
+  # The value comes from a sweep over the model-error matrix (docs: 0.05 m/s passes 26 of 33
   # runs, 0.075 and 0.1 m/s all 33, 0.15 m/s 18, 0.2 m/s 21); 0.075 m/s keeps every contact.
   approach_speed: 0.075
   # Measured forces up to 2 N count as no contact: the paper's step at 0 N takes any sensor bias

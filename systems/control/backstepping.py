@@ -281,9 +281,8 @@ class SwitchedDampingLaw(_DesignParameters):
 
     ``approach_speed`` (m/s, optional) limits the vision-based gap term of e_p to
     -approach_speed (k3 + k4) / (k3 k4), so that far from the surface the tool closes in on it at
-    about ``approach_speed`` relative to the environment instead of in proportion to the gap: the
-    impact force grows with the speed at first contact (about speed * sqrt(K m)), and the paper's
-    law leaves the approach speed to the initial gap.
+    about ``approach_speed`` relative to the environment instead of in proportion to the gap (it
+    lowers the closing speed at first contact and delays the contact).
     """
 
     def __init__(self, mass, stiffness, damping, contact_model: ContactModel,
