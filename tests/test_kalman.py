@@ -1,4 +1,4 @@
-"""Tests of the observer's plain-Python maths (systems/estimation/kalman.py, systems/estimation/delayed_filter.py): the
+"""Tests of the observer's plain-Python maths (systems/estimation/kalman.py, environment_model.py, filter_state.py, delayed_filter.py): the
 discretisation and the gate, consistency on data from the filter's own model, the exact fusion of
 delayed frames, missing and wild measurements, and a wrong damping in the model."""
 
@@ -9,8 +9,9 @@ from pydrake.systems.primitives import LinearSystem
 from scipy.linalg import expm
 
 from active_damping.systems.estimation.adaptive_model import AdaptiveEnvironmentModel
-from active_damping.systems.estimation.delayed_filter import (
-    DelayedKalmanFilter, ExtendedEnvironmentModel, FilterState, Measurement)
+from active_damping.systems.estimation.delayed_filter import DelayedKalmanFilter
+from active_damping.systems.estimation.environment_model import ExtendedEnvironmentModel
+from active_damping.systems.estimation.filter_state import FilterState, Measurement
 from active_damping.systems.plant.environment import LumpedMassModel
 from active_damping.systems.estimation.kalman import chi_square_quantile, discretize, kalman_predict
 

@@ -8,6 +8,8 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 import active_damping.systems.estimation.delayed_filter
+import active_damping.systems.estimation.environment_model
+import active_damping.systems.estimation.filter_state
 import active_damping.systems.estimation.kalman
 import active_damping.systems.estimation.observer
 from active_damping.systems.plant.environment import LumpedMassEnvironment, MassSpringDamperEnvironment
@@ -18,7 +20,10 @@ from test_kalman import (
 
 
 def test_the_filter_names_are_importable_from_the_observer_module():
-    for module in (active_damping.systems.estimation.kalman, active_damping.systems.estimation.delayed_filter):
+    for module in (active_damping.systems.estimation.kalman,
+                   active_damping.systems.estimation.environment_model,
+                   active_damping.systems.estimation.filter_state,
+                   active_damping.systems.estimation.delayed_filter):
         for name in dir(module):
             value = getattr(module, name)
             if not name.startswith("_") and getattr(value, "__module__", None) == module.__name__:

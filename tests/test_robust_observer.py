@@ -7,7 +7,9 @@ import pytest
 from active_damping.diagrams.running.simulation import simulate
 from active_damping.diagrams.scenario.schema import load_scenario
 from active_damping.systems.estimation.adaptive_model import AdaptiveEnvironmentModel
-from active_damping.systems.estimation.delayed_filter import DelayedKalmanFilter, ExtendedEnvironmentModel, Measurement
+from active_damping.systems.estimation.delayed_filter import DelayedKalmanFilter
+from active_damping.systems.estimation.environment_model import ExtendedEnvironmentModel
+from active_damping.systems.estimation.filter_state import Measurement
 from active_damping.systems.estimation.kalman import chi_square_quantile
 from test_kalman import (CAMERA_COVARIANCE, DELAY_STEPS, NOMINAL_POSITION, PREDICTION_PERIOD,
                                PRIOR_COVARIANCE, camera_samples, simulate_truth)

@@ -42,7 +42,7 @@ from active_damping.diagrams.scenario.documents import (
 from active_damping.diagrams.scenario.tools import ArmToolConfig, IdealToolConfig
 from active_damping.systems.control.damping import DampingParameters
 from active_damping.systems.sensing.force_sensor import ForceTareParameters
-from active_damping.systems.estimation.observer import ObserverParameters
+from active_damping.systems.estimation.observer_parameters import ObserverParameters
 from active_damping.systems.control.supervisor import SupervisorParameters
 from active_damping.systems.parameters import ParameterError, require_length, require_non_negative, require_positive
 from active_damping.systems.plant.workpiece import DEFAULT_BOX_SIZE, DEFAULT_NOMINAL_POSITION

@@ -24,7 +24,7 @@ from pydrake.systems.framework import (Diagram, DiagramBuilder, EventStatus, Inp
                                        LeafSystem)
 from pydrake.systems.primitives import PortSwitch
 
-from active_damping.systems.estimation.delayed_filter import NIS_HISTORY
+from active_damping.systems.estimation.filter_state import NIS_HISTORY
 from active_damping.systems.parameters import (ParameterError, require_non_negative, require_optional_positive,
                                 require_positive)
 

@@ -1,135 +1,22 @@
-"""The observer's model and its multi-rate filter with time-stamped camera measurements (paper Sec. IV-A).
-
-The observer estimates ``x = (x_s, z)``: the static nominal workpiece position ``x_s`` (3 states,
-``dx_s/dt = 0``, Eq. 53's extension) and the environment's lumped-mass state ``z = [x1, v1, x2, v2, ...]``
-(``[z1, z2] = z[:2]`` for the contact mass), driven by the measured contact force. The camera measures the
-workpiece centre ``y = x_s + n z1 + v`` with a covariance supplied per frame (Eq. 54).
-
-Plain Python, so that it can be tested without Drake:
-
-- :class:`ExtendedEnvironmentModel`: the continuous model ``dx/dt = F x + G f_c + w`` and ``y = H x + v``;
-- :class:`DelayedKalmanFilter` and :class:`FilterState`: the multi-rate filter with a history that
-  fuses each measurement exactly at its capture time (its stamp), whatever its latency or order of
-  arrival, and re-propagates the estimate to the present;
-- :class:`Measurement`, :class:`StepInfo`: a camera sample offered to the filter and what became of it.
-
-The prediction and correction steps themselves are those of :mod:`active_damping.systems.estimation.kalman`.
+"""The observer's multi-rate filter with time-stamped camera measurements (paper Sec. IV-A), plain
+Python, so that it can be tested without Drake: :class:`DelayedKalmanFilter` keeps a history of
+predictions and fuses each measurement exactly at its capture time (its stamp), whatever its
+latency or order of arrival, then re-propagates the estimate to the present. Its model is an
+:class:`~active_damping.systems.estimation.environment_model.ExtendedEnvironmentModel` (or the
+adaptive one), its state a :class:`~active_damping.systems.estimation.filter_state.FilterState`;
+the prediction and correction steps are those of :mod:`active_damping.systems.estimation.kalman`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from active_damping.systems.plant.environment import LumpedMassModel
-from active_damping.systems.estimation.kalman import KalmanUpdate, discretize, kalman_predict, kalman_update
+from active_damping.systems.estimation.environment_model import ExtendedEnvironmentModel
+from active_damping.systems.estimation.filter_state import (
+    _FUSED_WIDTH, _NO_MEASUREMENT, NIS_HISTORY, FilterState, Measurement, StepInfo, _insert,
+    _Tally)
+from active_damping.systems.estimation.kalman import discretize, kalman_predict, kalman_update
 
-
-def _as_parameter_array(name, value):
-    array = np.atleast_1d(np.asarray(value, dtype=float))
-    if array.ndim != 1 or array.size == 0:
-        raise ValueError(f"{name} must be a number or a non-empty sequence of numbers")
-    return array
-
-
-class ExtendedEnvironmentModel:
-    """The observer's continuous model: static workpiece position plus a lumped-mass environment.
-
-    State ``x = [x_s (3), x1, v1, x2, v2, ...]``; ``dx/dt = F x + G (f_c + w_f) + [w_s; 0]`` with
-    ``E[w_f w_f^T] = (force_noise_density + velocity_noise_density v1^2) delta(t)`` (N^2 s, an
-    unmodelled force on the contact mass; the velocity-dependent part stands for an error in the
-    modelled damping, whose force grows with the speed) and
-    ``E[w_s w_s^T] = position_random_walk_density I_3 delta(t)`` (m^2/s, a slow drift of ``x_s``).
-    The camera sees ``y = H x = x_s + n x1``. ``mass``, ``stiffness`` and ``damping`` are scalars (the
-    paper's single mass) or equal-length sequences (a :class:`LumpedMassModel` chain).
-    """
-
-    def __init__(self, mass, stiffness, damping, contact_normal=(0.0, 0.0, -1.0),
-                 force_noise_density=0.03, position_random_walk_density=1e-8,
-                 velocity_noise_density=0.0):
-        masses = _as_parameter_array("mass", mass)
-        stiffnesses = _as_parameter_array("stiffness", stiffness)
-        dampings = _as_parameter_array("damping", damping)
-        for name, array, allow_zero in (("mass", masses, False), ("stiffness", stiffnesses, False),
-                                        ("damping", dampings, True)):
-            if not np.all(np.isfinite(array)) or np.any(array < 0) or (
-                    not allow_zero and np.any(array == 0)):
-                kind = "non-negative" if allow_zero else "positive"
-                raise ValueError(f"{name} must be finite and {kind}, got {array.tolist()}")
-        if not masses.size == stiffnesses.size == dampings.size:
-            raise ValueError(f"mass, stiffness and damping must have the same length, got "
-                             f"{masses.size}, {stiffnesses.size}, {dampings.size}")
-        normal = np.asarray(contact_normal, dtype=float).ravel()
-        if normal.size != 3 or not np.all(np.isfinite(normal)) or np.linalg.norm(normal) < 1e-9:
-            raise ValueError(f"contact_normal must be a non-zero 3-vector, got {normal.tolist()}")
-        for name, value in (("force_noise_density", force_noise_density),
-                            ("position_random_walk_density", position_random_walk_density),
-                            ("velocity_noise_density", velocity_noise_density)):
-            if not np.isfinite(value) or value < 0:
-                raise ValueError(f"{name} must be finite and non-negative, got {value}")
-        self.environment = LumpedMassModel(masses, stiffnesses, dampings)
-        self.contact_normal = normal / np.linalg.norm(normal)
-        self.force_noise_density = float(force_noise_density)
-        self.position_random_walk_density = float(position_random_walk_density)
-        self.velocity_noise_density = float(velocity_noise_density)
-        n = self.num_states
-        self.F = np.zeros((n, n))
-        self.F[3:, 3:] = self.environment.A
-        self.G = np.zeros((n, 1))
-        self.G[3:, :] = self.environment.B
-        self.Qc_force = self.G @ self.G.T
-        self.Qc_walk = np.zeros((n, n))
-        self.Qc_walk[:3, :3] = self.position_random_walk_density * np.eye(3)
-        self.Qc = self.force_noise_density * self.Qc_force + self.Qc_walk
-        self.H = np.zeros((3, n))
-        self.H[:, :3] = np.eye(3)
-        self.H[:, 3] = self.contact_normal
-
-    @property
-    def num_states(self):
-        return 3 + self.environment.num_states
-
-    def workpiece_position(self, mean):
-        """``x_s + n z1`` for a state (mean) vector."""
-        return mean[:3] + self.contact_normal * mean[3]
-
-    def initial_mean(self, position, environment):
-        """The prior mean for the workpiece at ``position`` and the environment state."""
-        return np.concatenate([position, environment])
-
-    def initial_covariance(self, covariance):
-        return covariance
-
-    # No state of this model is a parameter (the adaptive model's are).
-    parameter_states = None
-
-    def constrain(self, means):
-        return means
-
-    def inflate_state(self, covariance, scale, motion_only=False):
-        """The covariance with the uncertainty of the state (not of parameters; with
-        ``motion_only`` of the environment's motion, not of x_s) scaled by ``scale``: all of it
-        here, which has no parameters."""
-        return covariance * scale
-
-    def environment_parameters(self, mean):
-        """(m, k, d) of the contact mass: the model's, which this filter does not learn."""
-        model = self.environment
-        return np.array([model.masses[0], model.stiffnesses[0], model.dampings[0]])
-
-    def force_noise_at(self, mean):
-        """The force noise density (N^2 s) at a state estimate: the constant part plus the
-        velocity-dependent one."""
-        return self.force_noise_density + self.velocity_noise_density * float(mean[4]) ** 2
-
-
-# A fused measurement as the filter keeps it for re-fusion: its capture time, position (3), the
-# 3x3 covariance (9), the inflation of the prior it was fused with (1: none), whether the
-# parameters were held (0 or 1) and whether the inflation was of the motion alone (0 or 1).
-_FUSED_WIDTH = 16
-# How many normalised innovations squared the state keeps (the last frames that reached the gate).
-NIS_HISTORY = 16
 # Offsets inside a prediction step closer than this fraction of the step to its start are its start.
 _SNAP = 1e-9
 # A frame this far from the estimate (its NIS; ten standard deviations) is more than the filter's
@@ -140,170 +27,6 @@ FAR = 100.0
 # absorbed) the model itself may be what is still wrong.
 STEADY = 25
 
-
-@dataclass
-class FilterState:
-    """Everything the multi-rate filter remembers; packs into one flat vector for a Drake context.
-
-    After the update at step k, ``means[i]``, ``covariances[i]`` (i = 0..H) are the estimates at the
-    instants of steps ``k+1-H+i`` given every measurement fused so far whose capture time lies
-    before that instant: the last one is the prediction for the next instant, the earlier ones the
-    history kept for measurements that arrive late (H = the history in prediction steps).
-    ``forces[i]`` is the force applied from step ``k+1-H+i`` to the next. ``fused`` holds the
-    measurements fused with capture times inside the history, sorted by time (rows of capture
-    time, position, covariance, prior inflation, parameters held, motion alone inflated; unused
-    rows NaN), so that one
-    that arrives later but was captured earlier can be fused before them.
-
-    ``num_steps`` counts the updates done since initialisation; ``accepted``, ``rejected``
-    (gated), ``missing`` (invalid, malformed or captured before the first update) and ``outside``
-    (captured before the history starts, or after the next instant) count the measurements;
-    ``consecutive_rejected`` the gated ones since the last accepted, ``reacquired`` those fused
-    after re-acquisition, ``hold`` the accepted measurements still to be fused with the
-    parameters held. ``nis`` is the normalised innovation squared of the last measurement that
-    reached the gate (NaN before the first) and ``recent_nis`` those of the last NIS_HISTORY,
-    newest first (NaN-padded); ``last_rejection`` the innovation (m, world) of the last gated
-    measurement (NaN before the first). ``last_time`` and ``last_valid`` are the capture time and the
-    validity of the last measurement offered (a frame offered again is not taken twice) and
-    ``last_fusion_time`` the capture time of the newest accepted one; ``steady`` the frames
-    accepted since the last re-acquisition (or the start).
-    """
-    means: np.ndarray
-    covariances: np.ndarray
-    forces: np.ndarray
-    fused: np.ndarray
-    recent_nis: np.ndarray
-    last_rejection: np.ndarray
-    num_steps: int = 0
-    accepted: int = 0
-    rejected: int = 0
-    missing: int = 0
-    outside: int = 0
-    consecutive_rejected: int = 0
-    reacquired: int = 0
-    hold: int = 0
-    nis: float = float("nan")
-    last_time: float = float("nan")
-    last_valid: int = 0
-    last_fusion_time: float = float("nan")
-    steady: int = 0
-
-    @property
-    def mean(self):
-        """The prediction for the next instant (the value the observer outputs)."""
-        return self.means[-1]
-
-    @property
-    def covariance(self):
-        return self.covariances[-1]
-
-    # Packed after the history, the fused measurements, the recent NIS and the last rejection, in
-    # this order; the last four are the counts.
-    _SCALARS = ("steady", "last_valid", "hold", "last_fusion_time", "last_time", "nis",
-                "consecutive_rejected", "reacquired", "num_steps", "accepted", "rejected", "missing",
-                "outside")
-
-    @staticmethod
-    def vector_size(num_states, history_steps, measurement_slots):
-        return ((history_steps + 1) * (num_states + num_states**2) + history_steps
-                + measurement_slots * _FUSED_WIDTH + NIS_HISTORY + 3 + len(FilterState._SCALARS))
-
-    def scalars(self):
-        """The values of ``_SCALARS``, in that order."""
-        return [self.steady, self.last_valid, self.hold, self.last_fusion_time, self.last_time,
-                self.nis,
-                self.consecutive_rejected, self.reacquired, self.num_steps, self.accepted,
-                self.rejected, self.missing, self.outside]
-
-    def to_vector(self):
-        return np.concatenate((self.means.ravel(), self.covariances.ravel(), self.forces,
-                               self.fused.ravel(), self.recent_nis, self.last_rejection,
-                               self.scalars()))
-
-    @staticmethod
-    def packed_mean(vector, num_states, history_steps, index=-1):
-        """``means[index]`` (the prediction by default; 0: the oldest in the history) read from a
-        :meth:`to_vector` vector without unpacking the rest (for output ports)."""
-        row = index % (history_steps + 1)
-        return vector[row * num_states:(row + 1) * num_states]
-
-    @staticmethod
-    def _packed(vector, name):
-        return vector[FilterState._SCALARS.index(name) - len(FilterState._SCALARS)]
-
-    @staticmethod
-    def packed_nis(vector):
-        """``nis`` read from a :meth:`to_vector` vector."""
-        return FilterState._packed(vector, "nis")
-
-    @staticmethod
-    def packed_last_time(vector):
-        """``last_time`` read from a :meth:`to_vector` vector."""
-        return FilterState._packed(vector, "last_time")
-
-    @staticmethod
-    def packed_last_fusion_time(vector):
-        """``last_fusion_time`` read from a :meth:`to_vector` vector."""
-        return FilterState._packed(vector, "last_fusion_time")
-
-    @staticmethod
-    def packed_recent_nis(vector):
-        """``recent_nis`` read from a :meth:`to_vector` vector."""
-        end = len(vector) - len(FilterState._SCALARS) - 3
-        return vector[end - NIS_HISTORY:end]
-
-    @staticmethod
-    def packed_counts(vector):
-        """[accepted, rejected, missing, outside] read from a :meth:`to_vector` vector."""
-        return vector[-4:]
-
-    @classmethod
-    def from_vector(cls, vector, num_states, history_steps):
-        n, H = num_states, history_steps
-        vector = np.asarray(vector, dtype=float)
-        i = (H + 1) * n
-        j = i + (H + 1) * n * n
-        means = vector[:i].reshape(H + 1, n).copy()
-        covariances = vector[i:j].reshape(H + 1, n, n).copy()
-        forces = vector[j:j + H].copy()
-        tail = len(FilterState._SCALARS)
-        slots = (vector.size - (j + H) - NIS_HISTORY - 3 - tail) // _FUSED_WIDTH
-        fused_end = j + H + slots * _FUSED_WIDTH
-        fused = vector[j + H:fused_end].reshape(slots, _FUSED_WIDTH).copy()
-        recent = vector[fused_end:fused_end + NIS_HISTORY].copy()
-        rejection = vector[fused_end + NIS_HISTORY:fused_end + NIS_HISTORY + 3].copy()
-        values = dict(zip(FilterState._SCALARS, vector[-tail:].tolist()))
-        for name in FilterState._SCALARS:
-            if name not in ("nis", "last_time", "last_fusion_time"):
-                values[name] = int(round(values[name]))
-        return cls(means, covariances, forces, fused, recent, rejection, **values)
-
-
-@dataclass(frozen=True)
-class Measurement:
-    """A camera sample: the workpiece centre position, its 3x3 covariance, the validity flag and
-    the capture time (s, the image's stamp; None: captured ``delay_steps`` prediction steps before
-    the step it is offered at)."""
-    position: np.ndarray
-    covariance: np.ndarray
-    valid: bool = True
-    time: float | None = None
-
-
-@dataclass(frozen=True)
-class StepInfo:
-    """What happened to the measurement offered to :meth:`DelayedKalmanFilter.step`.
-
-    ``status`` is None (no measurement offered, or one already fused offered again), "accepted",
-    "rejected" (gated), "missing" (invalid, malformed, or captured before the filter's first
-    update) or "outside" (captured before the history starts or after the next instant: dropped).
-    ``update`` holds the innovation for accepted and rejected measurements.
-    """
-    status: str | None
-    update: KalmanUpdate | None = None
-
-
-_NO_MEASUREMENT = StepInfo(None)
 
 
 class DelayedKalmanFilter:
@@ -707,37 +430,6 @@ class DelayedKalmanFilter:
             covariances.append(state.covariance)
             infos.append(info)
         return np.array(means), np.array(covariances), infos, state
-
-
-class _Tally:
-    """The scalar parts of a FilterState (and the fused measurements and recent NIS) while a step
-    changes them."""
-
-    def __init__(self, state: FilterState):
-        self.__dict__.update(state.__dict__)
-
-    def state(self, means, covariances, forces, fused):
-        values = dict(self.__dict__)
-        values.update(means=means, covariances=covariances, forces=forces, fused=fused,
-                      num_steps=self.num_steps + 1)
-        return FilterState(**values)
-
-
-def _insert(fused, row):
-    """The fused rows with ``row`` inserted in time order (the oldest forgotten when full)."""
-    times = fused[:, 0]
-    used = int(np.count_nonzero(times == times))
-    if used < fused.shape[0] and (used == 0 or row[0] > times[used - 1]):
-        out = fused.copy()
-        out[used] = row
-        return out
-    rows = np.vstack([fused[:used], row[None, :]])
-    rows = rows[np.argsort(rows[:, 0], kind="stable")]
-    out = np.full_like(fused, np.nan)
-    if rows.shape[0] > fused.shape[0]:
-        rows = rows[1:]
-    out[:rows.shape[0]] = rows
-    return out
 
 
 def _checked_covariance(covariance):
