@@ -10,12 +10,12 @@ from active_damping.process import configure_process
 configure_process()  # one BLAS thread, set before numpy is first imported
 
 import argparse
-import statistics
 import tempfile
 import time
 from pathlib import Path
 
 
+from active_damping.diagrams.running.metrics import spread_text
 from active_damping.diagrams.scenario.schema import load_scenario
 from active_damping.diagrams.commands.sweep import RunSpec, execute, local_executor
 
@@ -71,12 +71,7 @@ def configurations(scenario):
 
 def _distribution(values, scale, size=False):
     """A figure over the seeds: its value for one, its median [min, max] for several."""
-    values = sorted(scale * (abs(v) if size else v) for v in values if v is not None)
-    if not values:
-        return "-"
-    if len(values) == 1:
-        return f"{values[0]:.3g}"
-    return f"{statistics.median(values):.3g} [{values[0]:.3g}, {values[-1]:.3g}]"
+    return spread_text([None if v is None else scale * (abs(v) if size else v) for v in values])
 
 
 def main():

@@ -13,13 +13,12 @@ from active_damping.process import configure_process
 configure_process()  # one BLAS thread, set before numpy is first imported
 
 import argparse
-import statistics
 
 import numpy as np
 
 
 from active_damping.diagrams.running.simulation import simulate
-from active_damping.diagrams.running.metrics import worst_over_runs
+from active_damping.diagrams.running.metrics import spread_text, worst_over_runs
 from active_damping.diagrams.scenario.criteria import PAPER_FIGURES, paper_verdicts, shown
 from active_damping.diagrams.scenario.schema import load_scenario
 
@@ -40,10 +39,7 @@ def paper_table(scenario_name, seeds, overrides):
           f"| reached on | below the paper's on |")
     print("|---|---|---|---|---|")
     for index, (key, title, paper, *_) in enumerate(PAPER_FIGURES):
-        numbers = sorted(m[key] for m in runs if m[key] is not None)
-        values = "-" if not numbers else (
-            f"{shown(key, statistics.median(numbers))} [{shown(key, numbers[0])}, "
-            f"{shown(key, numbers[-1])}]")
+        values = spread_text([m[key] for m in runs], lambda value: shown(key, value))
         reached = sum(1 for v in verdicts if v[index][3] == "reached")
         below = sum(1 for v in verdicts if v[index][3] == "below the paper's")
         print(f"| {title} | {paper} | {values} | {reached}/{len(runs)} | {below}/{len(runs)} |")
@@ -80,10 +76,9 @@ def readings_table(scenario_name, seeds, overrides, workers=2):
     for index, (key, title, paper, *_) in enumerate(PAPER_FIGURES):
         cells = []
         for runs_of_reading in by_reading:
-            numbers = sorted(m[key] for m in runs_of_reading if m.get(key) is not None)
             reached = sum(1 for m in runs_of_reading if paper_verdicts(m)[index][3] != "missed")
-            value = "-" if not numbers else (f"{shown(key, statistics.median(numbers))} "
-                                             f"[{shown(key, numbers[0])}, {shown(key, numbers[-1])}]")
+            value = spread_text([m.get(key) for m in runs_of_reading],
+                                lambda value: shown(key, value))
             cells.append(f"{value} ({reached}/{len(runs_of_reading)})")
         print(f"| {title} | {paper} | " + " | ".join(cells) + " |")
 

@@ -12,7 +12,6 @@ tool's share and its damper's.
 
 import itertools
 import json
-import statistics
 from pathlib import Path
 
 import matplotlib
@@ -20,6 +19,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from active_damping.diagrams.running.metrics import spread_text  # noqa: E402
 from active_damping.diagrams.running.results import plain, write_atomically  # noqa: E402
 
 DEFAULT_CONTROLLERS = ("switched", "force_regulation", "impedance", "full_state")
@@ -45,18 +45,9 @@ ENERGY_NOTE = ("\nThe energy account runs from first contact to the end: the env
 
 def _cell(values, scale):
     """One metric over the seeds: the value for one seed, the median [min, max] for several."""
-    values = [v for v in values if v is not None]
-    if not values:
-        return "-"
     if scale is None:
-        numbers = sorted(values)
-        if len(numbers) == 1:
-            return str(numbers[0])
-        return f"{statistics.median(numbers):g} [{numbers[0]}, {numbers[-1]}]"
-    numbers = sorted(scale * float(v) for v in values)
-    if len(numbers) == 1:
-        return f"{numbers[0]:.3g}"
-    return f"{statistics.median(numbers):.3g} [{numbers[0]:.3g}, {numbers[-1]:.3g}]"
+        return spread_text(values, lambda value: f"{value:g}")
+    return spread_text([None if v is None else scale * float(v) for v in values])
 
 
 def table(entries) -> str:

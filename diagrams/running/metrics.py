@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import statistics
 
 import numpy as np
 
@@ -71,6 +72,17 @@ def estimation_rms(time, estimate, truth, start=0.5):
 
 # Figures with a sign, whose worst is their largest magnitude.
 SIGNED_FIGURES = ("stationary_force_error",)
+
+
+def spread_text(values, show=lambda value: f"{value:.3g}") -> str:
+    """A figure over several runs as text: its value for one run, its median [min, max] for
+    several (each number through ``show``); "-" when no run has it (None)."""
+    values = sorted(value for value in values if value is not None)
+    if not values:
+        return "-"
+    if len(values) == 1:
+        return show(values[0])
+    return f"{show(statistics.median(values))} [{show(values[0])}, {show(values[-1])}]"
 
 
 def worst_over_runs(metrics, key, higher_is_better=False):

@@ -49,9 +49,9 @@ def shown(name, value) -> str:
 
 
 # The criteria's metrics and their SI units ("" for a count).
-UNITS = {"peak_force": "N", "contact_losses": "", "residual_amplitude": "m",
-         "stationary_force_error": "N", "estimation_rms": "m", "settling_after_contact": "s",
-         "supervisor_trips": ""}
+UNITS = {name: METRIC_UNITS.get(name, ("",))[0] for name in (
+    "peak_force", "contact_losses", "residual_amplitude", "stationary_force_error",
+    "estimation_rms", "settling_after_contact", "supervisor_trips")}
 
 
 @dataclass
