@@ -73,8 +73,9 @@ def table(folder):
     """[(value, seeds passing / seeds, worst figures, fails, trips, time above 60 N)] of a
     sweep, by value."""
     out = []
-    for label in sorted(rows_of(folder), key=_sort_key):
-        runs = [row["metrics"] for row in rows_of(folder)[label]]
+    by_value = rows_of(folder)
+    for label in sorted(by_value, key=_sort_key):
+        runs = [row["metrics"] for row in by_value[label]]
         passing = sum(1 for metrics in runs if not failed(metrics))
         fails = sorted({name for metrics in runs for name in failed(metrics)})
         trips = sorted({trip["cause"] for metrics in runs
