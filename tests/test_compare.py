@@ -22,6 +22,8 @@ def test_compare_over_seeds_keeps_each_seed_and_passes_only_when_every_seed_does
     assert [entry["controller"] for entry in entries] == ["switched", "impedance"]
     for entry in entries:
         assert [run["seed"] for run in entry["seeds"]] == [0, 1]
+        assert set(entry) >= {"controller", "metrics", "passed"}      # the public shape
+        assert entry["metrics"] == entry["seeds"][0]["metrics"]
         assert entry["passed"] == all(run["passed"] for run in entry["seeds"])
         peaks = sorted(run["metrics"]["peak_force"] for run in entry["seeds"])
         row = next(line for line in table.splitlines() if line.startswith(f"| {entry['controller']} |"))

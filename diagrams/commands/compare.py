@@ -5,8 +5,8 @@ Every controller runs on the same scenario, seeds and faults; only ``controller.
 ``--seeds N`` each runs on seeds 0 to N-1: the table gives each metric's median [min, max] over
 them, and a controller passes only when every seed passes. The outputs: ``comparison.png`` (z1
 and f_c of each on seed 0, overlaid), ``comparison.md`` (the table) and ``comparison.json``, a list
-with one ``{"controller", "passed", "seeds": [{"seed", "metrics", "passed"}, ...]}`` per
-controller. The energy columns say where the environment's energy goes from first contact on: the
+with one ``{"controller", "metrics", "passed", "seeds": [{"seed", "metrics", "passed"}, ...]}``
+per controller (``metrics``: the first seed's). The energy columns say where the environment's energy goes from first contact on: the
 tool's share and its damper's.
 """
 
@@ -142,6 +142,9 @@ def compare_command(args) -> int:
             bar.close()
         entries = list(entries.values())
         for entry in entries:
+            # The public shape {"controller", "metrics", "passed"} holds (the first seed's
+            # metrics); "seeds" keeps every seed's, and "passed" asks every seed to pass.
+            entry["metrics"] = entry["seeds"][0]["metrics"]
             entry["passed"] = all(run["passed"] for run in entry["seeds"])
         text = json.dumps(entries, indent=2)
         write_atomically(out / "comparison.json", lambda p: Path(p).write_text(text + "\n"))
