@@ -294,6 +294,8 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
         outputs["desired_force"] = controller.desired_force
     if controller.phase is not None:
         outputs["controller_phase"] = controller.phase
+    if controller.law_terms is not None:
+        outputs["law_terms"] = controller.law_terms
     outputs["supervisor_mode"] = supervisor.get_mode_output_port()
     if tool.joint_state is not None:
         outputs["joint_state"] = tool.joint_state

@@ -57,6 +57,13 @@ def test_the_energy_account_closes_for_every_controller(tmp_path, controller):
         assert abs((start - end) - removed) <= 0.01 * start, (controller, run["seed"], metrics)
         assert abs(metrics["energy_account_error"]) <= 0.01
         assert metrics["energy_removed_by_damper"] > 0.0
+        if "energy_removed_by_force_error" in metrics:     # a law with a desired force
+            parts = (metrics["energy_removed_by_stationary_force"]
+                     + metrics["energy_removed_by_desired_force_variation"]
+                     + metrics["energy_removed_by_force_error"])
+            assert parts == pytest.approx(metrics["energy_removed_by_tool"], abs=1e-12)
+        else:
+            assert controller in ("full_state", "hover")      # no desired force
 
 
 def test_the_energy_account_counts_a_push_as_another_force():

@@ -11,8 +11,8 @@ import pytest
 from active_damping.diagrams.scenario.contacts import (
     ContactModelConfig, HertzContactConfig, LinearContactConfig, SmoothLinearContactConfig)
 from active_damping.diagrams.scenario.controllers import (
-    ForceRegulationControllerConfig, FullStateControllerConfig, HoverControllerConfig,
-    ImpedanceControllerConfig, SwitchedControllerConfig)
+    ForcePIControllerConfig, ForceRegulationControllerConfig, FullStateControllerConfig,
+    HoverControllerConfig, ImpedanceControllerConfig, SwitchedControllerConfig)
 from active_damping.diagrams.scenario.documents import dump_document, variant_names
 from active_damping.diagrams.scenario.measurements import SyntheticMeasurementConfig
 from active_damping.diagrams.scenario.schema import (
@@ -132,7 +132,7 @@ def test_the_variant_fields_write_their_unions_out():
     hints = typing.get_type_hints(Scenario)
     assert typing.get_args(hints["controller"]) == (
         SwitchedControllerConfig, FullStateControllerConfig, HoverControllerConfig,
-        ForceRegulationControllerConfig, ImpedanceControllerConfig)
+        ForceRegulationControllerConfig, ImpedanceControllerConfig, ForcePIControllerConfig)
     assert variant_names(Scenario, "tool") == ["ideal", "arm"]
 
 

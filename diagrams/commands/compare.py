@@ -22,7 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from active_damping.diagrams.running.metrics import spread_text  # noqa: E402
 from active_damping.diagrams.running.results import plain, write_atomically  # noqa: E402
 
-DEFAULT_CONTROLLERS = ("switched", "force_regulation", "impedance", "full_state")
+DEFAULT_CONTROLLERS = ("switched", "force_regulation", "force_pi", "impedance", "full_state")
 OUTPUT_NAMES = ("comparison.png", "comparison.md", "comparison.json", "scenario.yaml")
 COLOURS = ("k", "tab:orange", "tab:blue", "tab:green", "tab:red", "tab:purple")
 
@@ -32,6 +32,9 @@ _ROWS = (("peak_force", "peak force (N)", 1.0), ("contact_losses", "losses", Non
          ("settling_after_contact", "settling after contact (s)", 1.0),
          ("energy_at_first_contact", "energy at first contact (mJ)", 1e3),
          ("energy_removed_by_tool", "removed by the tool (mJ)", 1e3),
+         ("energy_removed_by_desired_force_variation",
+          "of it by the desired force's variation (mJ)", 1e3),
+         ("energy_removed_by_force_error", "of it by the force error (mJ)", 1e3),
          ("energy_removed_by_damper", "removed by its damper (mJ)", 1e3),
          ("oscillation_energy_at_end", "oscillation left (mJ)", 1e3),
          ("estimation_rms", "estimate RMS (mm)", 1e3))
@@ -39,8 +42,13 @@ _ROWS = (("peak_force", "peak force (N)", 1.0), ("contact_losses", "losses", Non
 
 ENERGY_NOTE = ("\nThe energy account runs from first contact to the end: the environment's energy "
                "then (kinetic and elastic, about the spring's rest), and what the tool (minus the "
-               "contact force's work) and the environment's damper took out of it since. The "
-               "oscillation left is the energy about the rest position the run ends at.\n")
+               "contact force's work) and the environment's damper took out of it since. Of the "
+               "tool's share, the desired force's variation about the stationary force (for the "
+               "switched law, the damping function h) and the force error (the contact force less "
+               "the desired one: the impact, the lag) are given; the rest is the stationary "
+               "force's, f_s times the box's displacement, which moves the rest position and "
+               "removes no oscillation. The oscillation left is the energy about the rest position "
+               "the run ends at.\n")
 
 
 def _cell(values, scale):

@@ -71,6 +71,10 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
                  "force_offset"):
         if name in data:
             extra[name] = data[name][0]
+    if "law_terms" in data:
+        # The terms of the law's u (m/s^2), each as law_term_<name>.
+        for index, name in enumerate(built.controller.law_term_names):
+            extra[f"law_term_{name}"] = data["law_terms"][index]
     if "joint_torque" in data:
         for joint in range(3):
             extra[f"tau{joint + 1}"] = data["joint_torque"][joint]

@@ -20,6 +20,7 @@ from active_damping.systems.control.backstepping import (
 from active_damping.systems.control.controllers import (FullStateBacksteppingController, HoverController,
                                 SwitchedDampingController, SymbolicFullStateController)
 from active_damping.systems.control.damping import NoDamping, damping_function_for
+from active_damping.systems.control.force_pi import ForcePIController, ForcePIParameters
 from active_damping.systems.control.impedance import ImpedanceController, ImpedanceParameters
 from active_damping.systems.parameters import ParameterError
 
@@ -138,7 +139,8 @@ def _sampled_parts(builder, controller, config, signals):
     return ControllerParts(
         controller, controller.get_tool_acceleration_output_port(), config.start_time,
         config.stationary_force, desired_force=controller.get_desired_force_output_port(),
-        phase=controller.get_phase_output_port())
+        phase=controller.get_phase_output_port(),
+        law_terms=controller.get_law_terms_output_port(), law_term_names=controller.law_terms)
 
 
 @dataclass
@@ -219,4 +221,37 @@ class ImpedanceControllerConfig(ImpedanceParameters, ControllerConfig):
         controller = builder.AddNamedSystem("controller", ImpedanceController(
             parameters, scenario.model.stiffness, scenario.model.contact.build(),
             hover=self.hover_law()))
+        return _sampled_parts(builder, controller, self, signals)
+
+
+@dataclass
+class ForcePIControllerConfig(ForcePIParameters, ControllerConfig):
+    """A PI loop on the measured force alone, through a velocity loop, with no environment model
+    (:mod:`active_damping.systems.control.force_pi`): the baseline that isolates what the
+    switched law's model-based feed-forward adds. The defaults: k_p = 0.003 m/s per N, a force
+    loop of 30 1/s on the true 10000 N/m contact (60 1/s on the model's 20000 N/m), twice the box's
+    14 rad/s and below the 100 1/s velocity loop; k_i = 0.03 m/s^2 per N puts the integral's
+    corner at k_i / k_p = 10 1/s, below the force loop; out of contact the tool closes at
+    k_p f_s = 0.045 m/s, the closing speed the switched law meets the box with."""
+
+    type_name = "force_pi"
+
+    def validate(self):
+        ControllerConfig.validate(self)
+        ForcePIParameters.validate(self)
+        return self
+
+    def check_with(self, scenario):
+        contact = scenario.model.contact.build()
+        stiffness = float(contact.stiffness(contact.inverse(self.stationary_force)))
+        try:
+            self.check_contact(stiffness)
+        except ParameterError as error:
+            raise error.within("controller") from None
+
+    def add_to(self, builder, scenario, signals):
+        parameters = ForcePIParameters(**{f.name: getattr(self, f.name)
+                                          for f in dataclasses.fields(ForcePIParameters)})
+        controller = builder.AddNamedSystem(
+            "controller", ForcePIController(parameters, hover=self.hover_law()))
         return _sampled_parts(builder, controller, self, signals)

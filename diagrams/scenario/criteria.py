@@ -26,6 +26,9 @@ METRIC_UNITS = {
     "energy_at_first_contact": ("J", "mJ", 1e3), "energy_at_end": ("J", "mJ", 1e3),
     "energy_removed_by_tool": ("J", "mJ", 1e3), "energy_removed_by_damper": ("J", "mJ", 1e3),
     "energy_removed_by_other_forces": ("J", "mJ", 1e3),
+    "energy_removed_by_stationary_force": ("J", "mJ", 1e3),
+    "energy_removed_by_desired_force_variation": ("J", "mJ", 1e3),
+    "energy_removed_by_force_error": ("J", "mJ", 1e3),
     "wall_clock_time": ("s", "s", 1.0), "real_time_factor": ("", "x real time", 1.0),
 }
 

@@ -34,7 +34,8 @@ class ControllerParts:
 
     ``start_time`` is when its damping law starts (inf: never); ``stationary_force`` the contact
     force it holds at rest (N; 0 when it holds none); ``desired_force`` and ``phase`` its desired
-    contact force and phase outputs where it has them; ``lyapunov(z)`` V3 of Eq. (28) at
+    contact force and phase outputs where it has them; ``law_terms`` the terms of its u, named by
+    ``law_term_names``, where it gives them; ``lyapunov(z)`` V3 of Eq. (28) at
     z = [z1, z2, z3, z4] where it has one.
     """
 
@@ -45,6 +46,9 @@ class ControllerParts:
     desired_force: Optional[OutputPort] = None
     phase: Optional[OutputPort] = None
     lyapunov: Optional[Callable] = None
+    # The terms of u where the law gives them (``law_terms`` output), and their names.
+    law_terms: Optional[OutputPort] = None
+    law_term_names: tuple = ()
 
 
 @dataclass

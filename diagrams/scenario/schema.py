@@ -30,8 +30,8 @@ from pydrake.systems.analysis import GetIntegrationSchemes
 from active_damping.diagrams.scenario.contacts import (
     HertzContactConfig, LinearContactConfig, SmoothLinearContactConfig)
 from active_damping.diagrams.scenario.controllers import (
-    ForceRegulationControllerConfig, FullStateControllerConfig, HoverControllerConfig,
-    ImpedanceControllerConfig, SwitchedControllerConfig)
+    ForcePIControllerConfig, ForceRegulationControllerConfig, FullStateControllerConfig,
+    HoverControllerConfig, ImpedanceControllerConfig, SwitchedControllerConfig)
 from active_damping.diagrams.scenario.criteria import CriteriaConfig
 from active_damping.diagrams.scenario.faults import FaultsConfig
 from active_damping.diagrams.scenario.measurements import (
@@ -198,7 +198,8 @@ class Scenario:
     damping: DampingParameters = field(default_factory=DampingParameters)
     controller: typing.Union[SwitchedControllerConfig, FullStateControllerConfig,
                              HoverControllerConfig, ForceRegulationControllerConfig,
-                             ImpedanceControllerConfig] = field(default_factory=SwitchedControllerConfig)
+                             ImpedanceControllerConfig, ForcePIControllerConfig] = field(
+        default_factory=SwitchedControllerConfig)
     tool: typing.Union[IdealToolConfig, ArmToolConfig] = field(default_factory=IdealToolConfig)
     sensing: SensingConfig = field(default_factory=SensingConfig)
     faults: FaultsConfig = field(default_factory=FaultsConfig)

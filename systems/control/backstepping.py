@@ -260,6 +260,10 @@ class BacksteppingLaw(_DesignParameters):
                 + self.p3 * t.eps3 * t.eps4)
 
 
+# The terms of the switched law's u (Eq. 55), as SwitchedDampingLaw.control_terms gives them.
+LAW_TERMS = ("velocity", "position", "feed_forward", "cross", "cross_rate")
+
+
 class SwitchedDampingLaw(_DesignParameters):
     """The observer-based damping law of Eq. (55) with the position error replaced by e_p (Eq. 56).
 
@@ -333,6 +337,18 @@ class SwitchedDampingLaw(_DesignParameters):
     def control(self, z1_hat, z2_hat, z3, z4, measured_force, parameters=None):
         """u of Eq. (55) with e_p of Eq. (56); ``parameters`` (m, k, d), when given, replace the
         model's (an observer that learns them online)."""
+        return sum(self.control_terms(z1_hat, z2_hat, z3, z4, measured_force, parameters))
+
+    def control_terms(self, z1_hat, z2_hat, z3, z4, measured_force, parameters=None):
+        """The five terms of u in Eq. (55), in ``LAW_TERMS``' order (m/s^2; their sum, in this
+        order, is :meth:`control` to the last bit):
+
+        - ``velocity``: -(k3 + k4) (z4 - alpha1_dot),
+        - ``position``: -k3 k4 e_p (e_p of Eq. 56, the force and gap error),
+        - ``feed_forward``: alpha1_ddot (the model's acceleration of alpha1, K' included),
+        - ``cross``: -k4 K z2_hat / p3,
+        - ``cross_rate``: -d/dt[K z2_hat] / p3 (K' included).
+        """
         m, k, d = parameters or (self.mass, self.stiffness, self.damping)
         f_m = self.contact_force(measured_force)
         # The penetration: from the force in contact; out of contact the estimated gap, which is
@@ -352,8 +368,9 @@ class SwitchedDampingLaw(_DesignParameters):
             (m, k, d))
         force_term_rate = K_prime * delta_rate * z2_hat + K * f2
         e_p = self.position_error(z1_hat, z2_hat, z3, f_m, measured_penetration)
-        return (-(self.k3 + self.k4) * (z4 - alpha1_dot) - self.k3 * self.k4 * e_p + alpha1_ddot
-                - self.k4 * K * z2_hat / self.p3 - force_term_rate / self.p3)
+        # a - b is a + (-b) in IEEE arithmetic: the sum of these is the law's expression bit for bit.
+        return (-(self.k3 + self.k4) * (z4 - alpha1_dot), -(self.k3 * self.k4 * e_p), alpha1_ddot,
+                -(self.k4 * K * z2_hat / self.p3), -(force_term_rate / self.p3))
 
 
 class HoverLaw:

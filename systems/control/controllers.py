@@ -9,12 +9,14 @@ from pydrake.systems.framework import BasicVector, Diagram, LeafSystem
 
 from active_damping.systems.control.backstepping import (BacksteppingGains, BacksteppingLaw, BacksteppingTerms,
                                   FullStateParameters, HoverLaw, HoverParameters,
-                                  SwitchedDampingLaw, SwitchedDampingParameters, _start_time)
+                                  LAW_TERMS, SwitchedDampingLaw, SwitchedDampingParameters,
+                                  _start_time)
 from active_damping.systems.parameters import require_positive
 from active_damping.systems.symbolic import build_state_function
 
 __all__ = ["BacksteppingGains", "BacksteppingLaw", "BacksteppingTerms", "FullStateParameters",
-           "HoverLaw", "HoverParameters", "SwitchedDampingLaw", "SwitchedDampingParameters",
+           "HoverLaw", "HoverParameters", "LAW_TERMS", "SwitchedDampingLaw",
+           "SwitchedDampingParameters",
            "FullStateBacksteppingController", "SwitchedDampingController", "HoverController",
            "SampledController", "HOVER", "APPROACH", "CONTACT"]
 
@@ -135,11 +137,12 @@ class SampledController(LeafSystem):
     :class:`HoverLaw`). Subclasses declare their other inputs and :meth:`law`.
     """
 
-    def __init__(self, control_period, start_time, hover=None):
+    def __init__(self, control_period, start_time, hover=None, law_terms=()):
         super().__init__()
         self.control_period = require_positive("control_period", control_period)
         self.start_time = _start_time(start_time)
         self.hover = hover if hover is not None else HoverLaw()
+        self.law_terms = tuple(law_terms)
         self._tool_state = self.DeclareVectorInputPort("tool_state", 2)
         self._measured_force = self.DeclareVectorInputPort("measured_force", 1)
         # u, the desired force and the phase, each a state group of its own so that each output
@@ -149,6 +152,10 @@ class SampledController(LeafSystem):
         self._tool_acceleration, self._desired_force, self._phase = (
             self.DeclareStateOutputPort(name, group)
             for name, group in zip(("tool_acceleration", "desired_force", "phase"), self._command))
+        self._terms = self._law_terms = None
+        if self.law_terms:
+            self._terms = self.DeclareDiscreteState(len(self.law_terms))
+            self._law_terms = self.DeclareStateOutputPort("law_terms", self._terms)
 
     def get_tool_state_input_port(self):
         return self._tool_state
@@ -165,22 +172,32 @@ class SampledController(LeafSystem):
     def get_phase_output_port(self):
         return self._phase
 
+    def get_law_terms_output_port(self):
+        """The terms of u named by ``law_terms`` (m/s^2; zero while hovering), held like u;
+        None for a law without them."""
+        return self._law_terms
+
     def evaluate(self, context, time):
-        """(u, desired force, phase) at ``time`` from the inputs in ``context``."""
+        """(u, desired force, phase) at ``time`` from the inputs in ``context``, and, for a law
+        with ``law_terms``, the terms of u as a fourth element."""
         # Plain floats: the laws' scalar arithmetic is several times slower on numpy scalars.
         z3, z4 = self._tool_state.Eval(context).tolist()
         # A small tolerance so that the update at exactly start_time already runs the law.
         if time < self.start_time - 1e-9:
-            return self.hover.control(z3, z4), 0.0, HOVER
+            return self.hover.control(z3, z4), 0.0, HOVER, (0.0,) * len(self.law_terms)
         return self.law_output(context, z3, z4, float(self._measured_force.Eval(context)[0]))
 
     def law_output(self, context, z3, z4, force):
-        """(u, desired force, phase) of the law itself, from the tool state and the force."""
+        """(u, desired force, phase) of the law itself, from the tool state and the force, and
+        the terms of u for a law with ``law_terms``."""
         raise NotImplementedError
 
     def _update(self, context, discrete_state):
-        for group, value in zip(self._command, self.evaluate(context, context.get_time())):
+        values = self.evaluate(context, context.get_time())
+        for group, value in zip(self._command, values[:3]):
             discrete_state.get_mutable_vector(group).SetAtIndex(0, value)
+        if self._terms is not None:
+            discrete_state.get_mutable_vector(self._terms).SetFromVector(values[3])
 
 
 class SwitchedDampingController(SampledController):
@@ -197,12 +214,15 @@ class SwitchedDampingController(SampledController):
         - tool_acceleration
         - desired_force
         - phase
+        - law_terms
 
     A periodic discrete update every ``control_period`` samples the inputs and computes u, which the
     output holds until the next update (zero-order hold; the output depends on the state only).
     ``desired_force`` holds the law's desired contact force Psi(Psi^-1(f_s) + h(z2_hat)) (N; 0
     while hovering) and ``phase`` the law's phase at the same update: 0 hover (before
-    ``start_time``), 1 approach (no measured force), 2 contact. With ``estimated_parameters`` it
+    ``start_time``), 1 approach (no measured force), 2 contact. ``law_terms`` holds the five
+    terms of u (``LAW_TERMS``: velocity, position, feed_forward, cross, cross_rate; m/s^2, zero
+    while hovering), whose sum is u. With ``estimated_parameters`` it
     has an ``environment_parameters`` input (m, k, d), read at every update in place of the model's
     (from an observer that learns them).
     Before ``start_time`` the ``hover`` law holds the tool clear of the surface; from it on, the law
@@ -225,7 +245,7 @@ class SwitchedDampingController(SampledController):
                                       k3=k3, k4=k4, p3=p3, stationary_force=stationary_force,
                                       approach_speed=approach_speed,
                                       contact_threshold=contact_threshold)
-        super().__init__(control_period, start_time, hover)
+        super().__init__(control_period, start_time, hover, law_terms=LAW_TERMS)
         self._estimated_environment_state = self.DeclareVectorInputPort(
             "estimated_environment_state", 2)
         self._environment_parameters = (self.DeclareVectorInputPort("environment_parameters", 3)
@@ -243,8 +263,10 @@ class SwitchedDampingController(SampledController):
         if self._environment_parameters is not None:
             parameters = tuple(float(value) for value in self._environment_parameters.Eval(context))
         touching = self.law.contact_force(force) > 0.0
-        return (self.law.control(z1_hat, z2_hat, z3, z4, force, parameters),
-                self.law.desired_force(z2_hat), CONTACT if touching else APPROACH)
+        terms = self.law.control_terms(z1_hat, z2_hat, z3, z4, force, parameters)
+        return (sum(terms), self.law.desired_force(z2_hat), CONTACT if touching else APPROACH,
+                terms)
+
 
 class HoverController(LeafSystem):
     """The hover law alone (a :class:`HoverLaw`): the tool is held clear of the surface and no

@@ -1,0 +1,235 @@
+"""What sets the peak contact force of a paper scenario: the law's terms, the time of first contact
+against the box's turnaround, and the peak's sensitivity to the paper's open choices.
+
+    .venv/bin/python benchmarks/peak_study.py --terms [--scenario paper] [--seeds 10]
+    .venv/bin/python benchmarks/peak_study.py --contact-times [--scenario paper]
+    .venv/bin/python benchmarks/peak_study.py --gaps 0.03 0.04 0.05 0.06 [--scenario paper]
+    .venv/bin/python benchmarks/peak_study.py --bands [--scenario paper] [--seeds 5]
+
+``--terms`` splits the penetration at the peak (the true contact is linear, so the peak force is
+its stiffness times it) into what made it between the first contact t_c and the peak t_p:
+
+    delta(t_p) = (z4 - z2)(t_c) (t_p - t_c)                          the closing speed at contact
+               + sum over the law's terms i of  int (t_p - s) u_i(s) ds     (each term of Eq. 55)
+               - [z1(t_p) - z1(t_c) - z2(t_c) (t_p - t_c)]          the box's own acceleration
+               + the rest (the arm's tracking of u, the sampling, the supervisor)
+
+each as a force (N), median [min, max] over the seeds. ``--contact-times`` runs the start time
+and the hover gap over a range and gives the peak against the time of first contact less the
+box's nearest turnaround (z2 from + to -: the box at its farthest from the tool, turning back
+towards it). ``--bands`` gives the peak's range over each open choice, one at a time.
+"""
+
+from active_damping.process import configure_process
+
+configure_process()  # one BLAS thread, set before numpy is first imported
+
+import argparse
+import concurrent.futures
+import multiprocessing
+
+import numpy as np
+
+from active_damping.diagrams.running.metrics import spread_text
+from active_damping.diagrams.running.simulation import simulate
+from active_damping.diagrams.scenario.schema import load_scenario
+from active_damping.systems.control.backstepping import LAW_TERMS
+
+WORKERS = 2
+
+TERM_TITLES = {"velocity": "-(k3 + k4)(z4 - alpha1')", "position": "-k3 k4 e_p",
+               "feed_forward": "alpha1''", "cross": "-k4 K z2_hat / p3",
+               "cross_rate": "-d/dt(K z2_hat) / p3"}
+
+
+def nearest_turnaround(time, z2, moment):
+    """The time nearest ``moment`` at which z2 goes from + to - (s; interpolated): the box at its
+    farthest from the tool, turning back towards it."""
+    crossings = np.where((z2[:-1] > 0) & (z2[1:] <= 0))[0]
+    if not len(crossings):
+        return float("nan")
+    times = time[crossings] + (time[crossings + 1] - time[crossings]) * z2[crossings] / (
+        z2[crossings] - z2[crossings + 1])
+    return float(times[np.argmin(np.abs(times - moment))])
+
+
+def contact_facts(result):
+    """(first contact s, turnaround s, closing speed at contact m/s, peak N, peak time s, the
+    box's speed at contact m/s)."""
+    metrics = result.metrics()
+    first = metrics["first_contact_time"]
+    index = int(np.searchsorted(result.time, first))
+    closing = float(result.z4[index] - result.z2[index])
+    return (first, nearest_turnaround(result.time, result.z2, first), closing,
+            metrics["peak_force"], metrics["peak_force_time"], float(result.z2[index]))
+
+
+def peak_shares(result, stiffness):
+    """The peak force split as the module docstring says: {source: N}, with ``peak`` itself."""
+    t = result.time
+    first = result.metrics()["first_contact_time"]
+    # From the last logged sample out of contact to the logged sample of the largest force.
+    c = int(np.searchsorted(t, first)) - 1
+    p = int(np.argmax(result.contact_force))
+    span = t[p] - t[c]
+    shares = {"closing speed at first contact": (result.z4[c] - result.z2[c]) * span
+              + (result.z3[c] - result.z1[c])}
+    steps = np.diff(t[c:p + 1])
+    # A held term u_i over [t_k, t_k+1) moves z3(t_p) by u_i (t_p - s) integrated over the step.
+    weights = steps * (t[p] - t[c:p]) - 0.5 * steps**2
+    law_total = 0.0
+    for name in LAW_TERMS:
+        value = float(np.dot(result.extra[f"law_term_{name}"][c:p], weights))
+        shares[f"law: {name}, {TERM_TITLES[name]}"] = value
+        law_total += value
+    tool_moved = result.z3[p] - result.z3[c] - result.z4[c] * span
+    box_moved = result.z1[p] - result.z1[c] - result.z2[c] * span
+    shares["the box's own acceleration"] = -box_moved
+    shares["the rest (arm tracking, sampling)"] = tool_moved - law_total
+    shares = {key: stiffness * value for key, value in shares.items()}
+    shares["peak (sum)"] = float(result.contact_force[p])
+    return shares
+
+
+def _shares_of(args):
+    scenario_name, overrides, seed = args
+    scenario = load_scenario(scenario_name, {**overrides, "seed": seed})
+    if scenario.contact.type_name != "linear":
+        raise SystemExit("--terms needs a linear true contact (the peak is K times delta)")
+    result = simulate(scenario)
+    return peak_shares(result, scenario.contact.stiffness), contact_facts(result)
+
+
+def _facts_of(args):
+    scenario_name, overrides = args
+    return contact_facts(simulate(load_scenario(scenario_name, overrides)))
+
+
+def _pool():
+    return concurrent.futures.ProcessPoolExecutor(
+        WORKERS, mp_context=multiprocessing.get_context("spawn"), max_tasks_per_child=10)
+
+
+def terms_table(scenario_name, seeds, overrides):
+    with _pool() as pool:
+        runs = list(pool.map(_shares_of, [(scenario_name, overrides, s) for s in range(seeds)]))
+    print(f"| what made the peak (`{scenario_name}`, seeds 0-{seeds - 1}) | N, median [min, max] |")
+    print("|---|---|")
+    for key in runs[0][0]:
+        print(f"| {key} | {spread_text([shares[key] for shares, _ in runs], _newtons)} |")
+    facts = np.array([facts for _, facts in runs])
+    print(f"| first contact less turnaround, ms | "
+          f"{spread_text(1e3 * (facts[:, 0] - facts[:, 1]), lambda v: f'{v:.1f}')} |")
+    print(f"| peak less first contact, ms | "
+          f"{spread_text(1e3 * (facts[:, 4] - facts[:, 0]), lambda v: f'{v:.1f}')} |")
+
+
+def _newtons(value):
+    return f"{value:+.1f}"
+
+
+def contact_time_table(scenario_name, starts, gaps, overrides):
+    """The peak against the first contact's time less the turnaround, over start times (at the
+    scenario's gap) and hover gaps (at its start time)."""
+    cases = [(f"start {start:g} s", {**overrides, "controller.start_time": start})
+             for start in starts]
+    cases += [(f"gap {1e3 * gap:g} mm", {**overrides, "controller.hover_z3": -gap,
+                                          "tool.initial_z3": -gap}) for gap in gaps]
+    with _pool() as pool:
+        facts = list(pool.map(_facts_of, [(scenario_name, case) for _, case in cases]))
+    rows = sorted(zip(cases, facts), key=lambda row: row[1][0] - row[1][1])
+    print(f"| varied (`{scenario_name}`, seed 0) | first contact less turnaround | closing speed "
+          f"at contact | the box's speed at contact | peak |")
+    print("|---|---|---|---|---|")
+    for (label, _), (first, turn, closing, peak, _, box) in rows:
+        print(f"| {label} | {1e3 * (first - turn):+.1f} ms | {closing:.3f} m/s | {box:+.3f} m/s "
+              f"| {peak:.1f} N |")
+
+
+def gap_table(scenario_name, gaps, overrides):
+    """The peak against the hover gap, with the closing speed (z4 - z2) and the time at first
+    contact: one Markdown table (seed 0)."""
+    print("| hover gap | closing speed at first contact | first contact | peak |")
+    print("|---|---|---|---|")
+    cases = [(scenario_name, {**overrides, "controller.hover_z3": -gap, "tool.initial_z3": -gap})
+             for gap in gaps]
+    with _pool() as pool:
+        for gap, (first, _, closing, peak, *_) in zip(gaps, pool.map(_facts_of, cases)):
+            print(f"| {1e3 * gap:g} mm | {closing:.3f} m/s | {first:.4f} s | {peak:.1f} N |")
+
+
+# The open choices the peak depends on, each over a range; the scenario's value first.
+BANDS = (
+    ("hover gap", "mm", 1e3, [{"controller.hover_z3": -g, "tool.initial_z3": -g}
+                              for g in (0.05, 0.03, 0.04, 0.06)]),
+    ("model contact's smoothing width", "mm", 1e3,
+     [{"model.contact.transition": w} for w in (0.001, 0.0005, 0.0015, 0.002)]),
+    ("start of the law (phase of the oscillation)", "s", 1.0,
+     [{"controller.start_time": s} for s in (2.0, 2.088, 2.176, 2.264, 2.352)]),
+    ("d reading", "", 1.0, [{}, {"model.observer_damping": 3.0}]),
+)
+
+
+def _peak_of(args):
+    scenario_name, overrides = args
+    return simulate(load_scenario(scenario_name, overrides)).metrics()["peak_force"]
+
+
+def _band_value(changes):
+    if not changes:
+        return "error in law and observer"
+    if "model.observer_damping" in changes:
+        return "error in the law only"
+    value = next(iter(changes.values()))
+    return value
+
+
+def bands_table(scenario_name, seeds, overrides):
+    cases = [(band, index, seed) for band, (_, _, _, values) in enumerate(BANDS)
+             for index in range(len(values)) for seed in range(seeds)]
+    with _pool() as pool:
+        peaks = list(pool.map(_peak_of, [
+            (scenario_name, {**overrides, **BANDS[band][3][index], "seed": seed})
+            for band, index, seed in cases]))
+    print(f"| open choice (`{scenario_name}`, seeds 0-{seeds - 1}) | value | peak, median [min, "
+          f"max] | band over the choice |")
+    print("|---|---|---|---|")
+    for band, (title, unit, scale, values) in enumerate(BANDS):
+        of_band = [peak for (b, _, _), peak in zip(cases, peaks) if b == band]
+        for index, changes in enumerate(values):
+            of_value = [peak for (b, i, _), peak in zip(cases, peaks) if (b, i) == (band, index)]
+            value = _band_value(changes)
+            shown = f"{value * scale:g} {unit}".strip() if isinstance(value, float) else value
+            mark = " (scenario)" if index == 0 else ""
+            band_text = f"{min(of_band):.1f}-{max(of_band):.1f} N" if index == 0 else ""
+            print(f"| {title if index == 0 else ''} | {shown}{mark} | "
+                  f"{spread_text(of_value, lambda v: f'{v:.1f} N')} | {band_text} |")
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="paper")
+    parser.add_argument("--set", dest="overrides", action="append", default=[])
+    parser.add_argument("--seeds", type=int, default=None,
+                        help="seeds 0 to N-1 (default: 10 with --terms, 5 with --bands)")
+    what = parser.add_mutually_exclusive_group(required=True)
+    what.add_argument("--terms", action="store_true", help="what made the peak, over the seeds")
+    what.add_argument("--contact-times", action="store_true",
+                      help="the peak against the first contact less the turnaround")
+    what.add_argument("--gaps", type=float, nargs="+", help="hover gaps (m): the peak against them")
+    what.add_argument("--bands", action="store_true", help="the peak over each open choice")
+    args = parser.parse_args()
+    overrides = dict(item.split("=", 1) for item in args.overrides)
+    if args.terms:
+        terms_table(args.scenario, args.seeds or 10, overrides)
+    elif args.contact_times:
+        contact_time_table(args.scenario, np.round(np.arange(1.90, 2.0501, 0.01), 3),
+                           (0.03, 0.04, 0.06), overrides)
+    elif args.gaps:
+        gap_table(args.scenario, args.gaps, overrides)
+    else:
+        bands_table(args.scenario, args.seeds or 5, overrides)
+
+
+if __name__ == "__main__":
+    main()
