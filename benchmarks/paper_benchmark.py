@@ -1,6 +1,6 @@
 """The paper scenario's figures over several phases of the oscillation at which the damping
 controller starts, and the cost of a run; with ``--table``, the paper's figures beside the
-scenario's over seeds 0 to N-1, as a Markdown table.
+scenario's over seeds 0 to N-1, as a Markdown table (what sets the peak: peak_study.py).
 
     .venv/bin/python benchmarks/paper_benchmark.py [--scenario paper] [--starts 2.0 2.1 ...]
                                                    [--set key=value ...]
@@ -83,22 +83,6 @@ def readings_table(scenario_name, seeds, overrides, workers=2):
         print(f"| {title} | {paper} | " + " | ".join(cells) + " |")
 
 
-def gap_table(scenario_name, gaps, overrides):
-    """The peak against the hover gap, with the closing speed (z4 - z2) and the time at first
-    contact: one Markdown table (seed 0)."""
-    print("| hover gap | closing speed at first contact | first contact | peak |")
-    print("|---|---|---|---|")
-    for gap in gaps:
-        result = simulate(load_scenario(scenario_name, {**overrides, "controller.hover_z3": -gap,
-                                                        "tool.initial_z3": -gap}))
-        metrics = result.metrics()
-        first = metrics["first_contact_time"]
-        index = int(np.searchsorted(result.time, first))
-        closing = float(result.z4[index] - result.z2[index])
-        print(f"| {1e3 * gap:g} mm | {closing:.3f} m/s | {first:.4f} s | "
-              f"{metrics['peak_force']:.1f} N |")
-
-
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="paper")
@@ -108,16 +92,11 @@ def main():
     parser.add_argument("--table", action="store_true",
                         help="the paper's figures beside the scenario's, over --seeds seeds")
     parser.add_argument("--seeds", type=int, default=3)
-    parser.add_argument("--gaps", type=float, nargs="+", default=None,
-                        help="hover gaps (m): the peak against the gap, one table")
     parser.add_argument("--readings", action="store_true",
                         help="with --table: the paper's figures under both readings of the d "
                              "error and of the 35 N limit")
     args = parser.parse_args()
     overrides = dict(item.split("=", 1) for item in args.overrides)
-    if args.gaps:
-        gap_table(args.scenario, args.gaps, overrides)
-        return
     if args.table and args.readings:
         readings_table(args.scenario, args.seeds, overrides)
         return

@@ -25,11 +25,9 @@ from active_damping.process import configure_process
 configure_process()  # one BLAS thread, set before numpy is first imported
 
 import argparse
-import concurrent.futures
-import multiprocessing
-
 import numpy as np
 
+from active_damping.diagrams.commands.sweep import local_executor
 from active_damping.diagrams.running.metrics import spread_text
 from active_damping.diagrams.running.simulation import simulate
 from active_damping.diagrams.scenario.schema import load_scenario
@@ -106,8 +104,8 @@ def _facts_of(args):
 
 
 def _pool():
-    return concurrent.futures.ProcessPoolExecutor(
-        WORKERS, mp_context=multiprocessing.get_context("spawn"), max_tasks_per_child=10)
+    """The sweeps' local pool (spawned workers, recycled: Drake keeps every Python system)."""
+    return local_executor(WORKERS)
 
 
 def terms_table(scenario_name, seeds, overrides):
@@ -130,11 +128,12 @@ def _newtons(value):
 
 def contact_time_table(scenario_name, starts, gaps, overrides):
     """The peak against the first contact's time less the turnaround, over start times (at the
-    scenario's gap) and hover gaps (at its start time)."""
+    scenario's gap), hover gaps (at its start time) and the other reading of the d error."""
     cases = [(f"start {start:g} s", {**overrides, "controller.start_time": start})
              for start in starts]
     cases += [(f"gap {1e3 * gap:g} mm", {**overrides, "controller.hover_z3": -gap,
                                           "tool.initial_z3": -gap}) for gap in gaps]
+    cases.append(("d error in the law only", {**overrides, "model.observer_damping": 3.0}))
     with _pool() as pool:
         facts = list(pool.map(_facts_of, [(scenario_name, case) for _, case in cases]))
     rows = sorted(zip(cases, facts), key=lambda row: row[1][0] - row[1][1])
@@ -158,15 +157,17 @@ def gap_table(scenario_name, gaps, overrides):
             print(f"| {1e3 * gap:g} mm | {closing:.3f} m/s | {first:.4f} s | {peak:.1f} N |")
 
 
-# The open choices the peak depends on, each over a range; the scenario's value first.
+# The open choices the peak depends on, each over a range: (title, [(value shown, overrides)]),
+# the scenario's value first. The starts are a fifth of the box's 0.444 s period apart.
 BANDS = (
-    ("hover gap", "mm", 1e3, [{"controller.hover_z3": -g, "tool.initial_z3": -g}
-                              for g in (0.05, 0.03, 0.04, 0.06)]),
-    ("model contact's smoothing width", "mm", 1e3,
-     [{"model.contact.transition": w} for w in (0.001, 0.0005, 0.0015, 0.002)]),
-    ("start of the law (phase of the oscillation)", "s", 1.0,
-     [{"controller.start_time": s} for s in (2.0, 2.088, 2.176, 2.264, 2.352)]),
-    ("d reading", "", 1.0, [{}, {"model.observer_damping": 3.0}]),
+    ("hover gap", [(f"{1e3 * g:g} mm", {"controller.hover_z3": -g, "tool.initial_z3": -g})
+                   for g in (0.05, 0.03, 0.04, 0.06)]),
+    ("model contact's smoothing width", [(f"{1e3 * w:g} mm", {"model.contact.transition": w})
+                                         for w in (0.001, 0.0005, 0.0015, 0.002)]),
+    ("start of the law (phase of the oscillation)",
+     [(f"{s:g} s", {"controller.start_time": s}) for s in (2.0, 2.089, 2.178, 2.266, 2.355)]),
+    ("d reading", [("error in law and observer", {}),
+                   ("error in the law only", {"model.observer_damping": 3.0})]),
 )
 
 
@@ -175,31 +176,20 @@ def _peak_of(args):
     return simulate(load_scenario(scenario_name, overrides)).metrics()["peak_force"]
 
 
-def _band_value(changes):
-    if not changes:
-        return "error in law and observer"
-    if "model.observer_damping" in changes:
-        return "error in the law only"
-    value = next(iter(changes.values()))
-    return value
-
-
 def bands_table(scenario_name, seeds, overrides):
-    cases = [(band, index, seed) for band, (_, _, _, values) in enumerate(BANDS)
+    cases = [(band, index, seed) for band, (_, values) in enumerate(BANDS)
              for index in range(len(values)) for seed in range(seeds)]
     with _pool() as pool:
         peaks = list(pool.map(_peak_of, [
-            (scenario_name, {**overrides, **BANDS[band][3][index], "seed": seed})
+            (scenario_name, {**overrides, **BANDS[band][1][index][1], "seed": seed})
             for band, index, seed in cases]))
     print(f"| open choice (`{scenario_name}`, seeds 0-{seeds - 1}) | value | peak, median [min, "
           f"max] | band over the choice |")
     print("|---|---|---|---|")
-    for band, (title, unit, scale, values) in enumerate(BANDS):
+    for band, (title, values) in enumerate(BANDS):
         of_band = [peak for (b, _, _), peak in zip(cases, peaks) if b == band]
-        for index, changes in enumerate(values):
+        for index, (shown, _) in enumerate(values):
             of_value = [peak for (b, i, _), peak in zip(cases, peaks) if (b, i) == (band, index)]
-            value = _band_value(changes)
-            shown = f"{value * scale:g} {unit}".strip() if isinstance(value, float) else value
             mark = " (scenario)" if index == 0 else ""
             band_text = f"{min(of_band):.1f}-{max(of_band):.1f} N" if index == 0 else ""
             print(f"| {title if index == 0 else ''} | {shown}{mark} | "

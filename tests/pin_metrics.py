@@ -28,7 +28,8 @@ KEYS = ("peak_force", "first_contact_time", "contact_losses", "residual_amplitud
 
 
 # The shipped scenarios whose runs are the same on every machine (no rendered camera).
-DETERMINISTIC = ("arm_ideal", "ideal", "paper_synthetic", "paper_undamped")
+DETERMINISTIC = ("arm_ideal", "ideal", "paper_synthetic", "paper_improved_synthetic",
+                 "paper_undamped")
 
 # Initial displacements added to the scenario's (m): far below anything physical.
 PERTURBATIONS = (1e-12, -1e-12, 1e-11, -1e-11, 1e-10, -1e-10, 1e-9, -1e-9)

@@ -1,8 +1,7 @@
 # The true capture-to-observer latency, stamped truly (the observer expects 40 ms); 88 and 132 ms
 # are two and three times the 44 ms at which the unstamped observer first failed.
-scenario: paper_improved
+scenario: paper_improved_synthetic
 overrides:
-  sensing.measurement: synthetic
   # Off-nominal runs are judged with the peak allowed to 45 N and the estimate to 0.5 mm.
   criteria.peak_force: 45.0
   criteria.estimation_rms: 0.0005

@@ -1,8 +1,7 @@
 # A force sensor that drifts (N/s from t = 0, on top of a 2 N bias); the tare fits the offset and
 # its rate in free space.
-scenario: paper_improved
+scenario: paper_improved_synthetic
 overrides:
-  sensing.measurement: synthetic
   # Off-nominal runs are judged with the peak allowed to 45 N and the estimate to 0.5 mm.
   criteria.peak_force: 45.0
   criteria.estimation_rms: 0.0005

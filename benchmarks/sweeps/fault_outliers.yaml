@@ -1,7 +1,6 @@
 # Tracker outliers: a fraction of frames displaced by 20 mm in a random direction.
-scenario: paper_improved
+scenario: paper_improved_synthetic
 overrides:
-  sensing.measurement: synthetic
   # Off-nominal runs are judged with the peak allowed to 45 N and the estimate to 0.5 mm.
   criteria.peak_force: 45.0
   criteria.estimation_rms: 0.0005

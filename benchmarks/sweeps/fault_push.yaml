@@ -1,8 +1,7 @@
 # A push on the workpiece along the contact normal (N; positive: away from the tool), 0.1 s from
 # t = 4 s.
-scenario: paper_improved
+scenario: paper_improved_synthetic
 overrides:
-  sensing.measurement: synthetic
   # Off-nominal runs are judged with the peak allowed to 45 N and the estimate to 0.5 mm.
   criteria.peak_force: 45.0
   criteria.estimation_rms: 0.0005

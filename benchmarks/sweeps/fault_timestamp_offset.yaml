@@ -1,8 +1,7 @@
 # Every frame's stamp wrong by a constant (s; negative: stamped earlier than captured): the one
 # fault a stamp cannot fix.
-scenario: paper_improved
+scenario: paper_improved_synthetic
 overrides:
-  sensing.measurement: synthetic
   # Off-nominal runs are judged with the peak allowed to 45 N and the estimate to 0.5 mm.
   criteria.peak_force: 45.0
   criteria.estimation_rms: 0.0005

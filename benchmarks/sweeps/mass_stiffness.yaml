@@ -1,9 +1,8 @@
 # The robustness map: the true mass and stiffness of the environment off, the controller's and
 # observer's model (10 kg, 2000 N/m) unchanged; judged with the off-nominal limits (peak 45 N,
 # estimate 0.5 mm). Run with --set-free overrides below; swap the scenario for another method.
-scenario: paper_improved
+scenario: paper_improved_synthetic
 overrides:
-  sensing.measurement: synthetic
   criteria.peak_force: 45.0
   criteria.estimation_rms: 0.0005
 grid:

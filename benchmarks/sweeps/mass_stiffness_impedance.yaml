@@ -1,7 +1,6 @@
 # The same map for the impedance baseline (controller.type: impedance), on the same scenario.
-scenario: paper_improved
+scenario: paper_improved_synthetic
 overrides:
-  sensing.measurement: synthetic
   controller.type: impedance
   criteria.peak_force: 45.0
   criteria.estimation_rms: 0.0005

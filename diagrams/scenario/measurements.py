@@ -16,7 +16,8 @@ from dataclasses import dataclass, field
 from active_damping.diagrams.scenario.camera import CameraConfig, add_camera, make_tracker
 from active_damping.diagrams.scenario.seeds import stream_seed
 from active_damping.diagrams.scenario.parts import MeasurementParts
-from active_damping.systems.parameters import ParameterError, require_length, require_positive
+from active_damping.systems.parameters import (ParameterError, require_finite, require_length,
+                                               require_positive)
 from active_damping.systems.sensing.position_sensor import position_sensor_system
 from active_damping.systems.sensing.vision.tracker_system import EdgeTrackerSystem
 
@@ -142,15 +143,22 @@ class RenderedMeasurementConfig(PositionMeasurementConfig):
 @dataclass
 class SyntheticMeasurementConfig(PositionMeasurementConfig):
     """The true workpiece centre sampled every period with Gaussian noise of per-axis standard
-    deviations ``noise_std`` (world frame, m): no rendering."""
+    deviations ``noise_std`` (world frame, m): no rendering. ``noise_correlation`` (0 to below 1)
+    is the correlation of one frame's noise with the next's (a first-order autoregression of the
+    same standard deviation; 0: white), as a tracker's error has."""
 
     type_name = "synthetic"
 
     noise_std: list[float] = field(default_factory=lambda: [0.0005, 0.0005, 0.0002])
+    noise_correlation: float = 0.0
 
     def validate(self):
         for index, value in enumerate(require_length("noise_std", self.noise_std, 3)):
             require_positive(f"noise_std[{index}]", value)
+        require_finite("noise_correlation", self.noise_correlation)
+        if not 0.0 <= self.noise_correlation < 1.0:
+            raise ParameterError("noise_correlation",
+                                 f"must be in [0, 1), got {self.noise_correlation:g}")
         return self
 
     def own_latency(self, scenario):
@@ -161,6 +169,7 @@ class SyntheticMeasurementConfig(PositionMeasurementConfig):
         sensor = builder.AddNamedSystem("position_sensor", position_sensor_system(
             scenario.environment.nominal_position, scenario.contact_normal,
             period=scenario.sensing.measurement_period, noise_std=self.noise_std,
+            noise_correlation=self.noise_correlation,
             seed=stream_seed(scenario.seed, "position_sensor"),
             latency=self.own_latency(scenario), step=scenario.sensing.observer.prediction_period))
         builder.Connect(signals.environment_state, sensor.get_environment_state_input_port())

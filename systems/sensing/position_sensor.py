@@ -21,7 +21,10 @@ class SampledPositionSensor(LeafSystem):
     """Measures the workpiece centre ``nominal_position + contact_normal * z1`` every ``period``,
     with zero-mean Gaussian noise of per-axis standard deviations ``noise_std`` (world frame, m), and
     reports the covariance of that noise and the capture time: the same ports as the vision
-    pipeline's tracker.
+    pipeline's tracker. With ``noise_correlation`` rho the noise is a first-order autoregression
+    from frame to frame, e_k = rho e_(k-1) + sqrt(1 - rho^2) noise_std w_k (stationary: every
+    frame's standard deviation is ``noise_std``, the first frame's drawn as such), the
+    frame-to-frame correlation of a tracker's error; 0 (the default) gives white noise.
 
     .. pydrake_system::
 
@@ -38,12 +41,12 @@ class SampledPositionSensor(LeafSystem):
     ``measurement_time`` that instant; a reader with discrete updates on the same clock reads it at
     its next update after the capture (Drake's simultaneous updates read pre-instant values): an
     observer that updates every ``step`` a step after it, one that updates every ``period`` a
-    period after it. The noise of sample k comes from a generator seeded by (seed, k). Before the
+    period after it. The noise w_k of sample k comes from a generator seeded by (seed, k). Before the
     first sample the outputs say invalid, captured at NaN.
     """
 
     def __init__(self, nominal_position, contact_normal=(0.0, 0.0, -1.0), period=0.04,
-                 noise_std=(0.0005, 0.0005, 0.0002), seed=0, offset=0.0):
+                 noise_std=(0.0005, 0.0005, 0.0002), seed=0, offset=0.0, noise_correlation=0.0):
         super().__init__()
         self.nominal_position = np.asarray(nominal_position, dtype=float).ravel()
         if self.nominal_position.size != 3 or not np.all(np.isfinite(self.nominal_position)):
@@ -59,6 +62,9 @@ class SampledPositionSensor(LeafSystem):
         if not np.all(np.isfinite(noise_std)) or np.any(noise_std <= 0):
             raise ValueError(f"noise_std must be positive, got {noise_std.tolist()}")
         self.noise_std = noise_std
+        if not (np.isfinite(noise_correlation) and 0.0 <= noise_correlation < 1.0):
+            raise ValueError(f"noise_correlation must be in [0, 1), got {noise_correlation}")
+        self.noise_correlation = float(noise_correlation)
         self.seed = int(seed)
         if not (np.isfinite(offset) and 0.0 <= offset < self.period):
             raise ValueError(f"offset must be in [0, period), got {offset}")
@@ -67,6 +73,8 @@ class SampledPositionSensor(LeafSystem):
         # What the outputs show: [position (3), valid (1)], and the capture time.
         self._sample = self.DeclareDiscreteState(_NOTHING)
         self._time = self.DeclareDiscreteState(np.array([np.nan]))
+        # The last frame's noise (NaN before the first), for a correlated noise.
+        self._noise = self.DeclareDiscreteState(np.full(3, np.nan))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.offset, self._update)
         ticket = {self.xd_ticket()}
         self._position = self.DeclareVectorOutputPort(
@@ -105,6 +113,12 @@ class SampledPositionSensor(LeafSystem):
         time = context.get_time()
         index = int(round((time - self.offset) / self.period))
         noise = self.noise_std * np.random.default_rng([self.seed, index]).standard_normal(3)
+        rho = self.noise_correlation
+        if rho > 0.0:
+            last = context.get_discrete_state(self._noise).value()
+            if np.all(np.isfinite(last)):
+                noise = rho * last + np.sqrt(1.0 - rho * rho) * noise
+            discrete_state.get_mutable_vector(self._noise).SetFromVector(noise)
         discrete_state.get_mutable_vector(self._sample).SetFromVector(
             np.append(self.nominal_position + self.contact_normal * z1 + noise, 1.0))
         discrete_state.get_mutable_vector(self._time).SetAtIndex(0, time)
@@ -132,14 +146,15 @@ class DelayedPositionSensor(Diagram):
 
     def __init__(self, nominal_position, contact_normal=(0.0, 0.0, -1.0), period=0.04,
                  noise_std=(0.0005, 0.0005, 0.0002), seed=0, offset=0.0, latency=0.04,
-                 step=0.004):
+                 step=0.004, noise_correlation=0.0):
         super().__init__()
         steps = delay_steps(latency, step)
         if steps < 2:
             raise ValueError(f"latency must be at least two steps ({2 * step:g} s), got {latency}")
         builder = DiagramBuilder()
         sensor = builder.AddNamedSystem("sampler", SampledPositionSensor(
-            nominal_position, contact_normal, period, noise_std, seed, offset))
+            nominal_position, contact_normal, period, noise_std, seed, offset,
+            noise_correlation))
         pack = builder.AddNamedSystem("pack", Multiplexer([3, 1, 1]))
         # A reader one step after an update of the delay sees the sample the delay took then;
         # the sampler's sample reaches the delay one step after the capture.
@@ -186,11 +201,13 @@ def delay_steps(latency, step):
 
 
 def position_sensor_system(nominal_position, contact_normal=(0.0, 0.0, -1.0), period=0.04,
-                           noise_std=(0.0005, 0.0005, 0.0002), seed=0, latency=0.04, step=0.004):
+                           noise_std=(0.0005, 0.0005, 0.0002), seed=0, latency=0.04, step=0.004,
+                           noise_correlation=0.0):
     """The synthetic position measurement that a reader updating every ``step`` sees ``latency``
     after each capture: :class:`SampledPositionSensor` for one step, :class:`DelayedPositionSensor`
     for more."""
     if delay_steps(latency, step) <= 1:
-        return SampledPositionSensor(nominal_position, contact_normal, period, noise_std, seed)
+        return SampledPositionSensor(nominal_position, contact_normal, period, noise_std, seed,
+                                     noise_correlation=noise_correlation)
     return DelayedPositionSensor(nominal_position, contact_normal, period, noise_std, seed,
-                                 latency=latency, step=step)
+                                 latency=latency, step=step, noise_correlation=noise_correlation)

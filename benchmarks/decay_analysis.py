@@ -1,0 +1,171 @@
+"""Each controller's decay rate of the box's oscillation: predicted by the closed loop linearised
+about the stationary point, and measured on a run.
+
+    .venv/bin/python benchmarks/decay_analysis.py [--scenario paper_synthetic] [--duration 8]
+                                                  [--controllers switched,force_regulation,...]
+
+The model: the box (the scenario's true m, k, d) on the true linear contact, the tool a double
+integrator z3'' = u (the arm's feedback linearisation taken as exact), and the controller's law
+on the true state and the true force (as ``sensing.estimate: truth`` runs it), with the
+controller's own model of the environment. The stationary point has the contact force at f_s, the
+box at rest at f_s / k. The law is linearised there by central differences (scipy's expm gives
+the 4 ms zero-order-hold version, the law sampled as it runs); the decay rate of a mode is minus
+the real part of its eigenvalue (1/s; for the sampled loop, -ln|mu| / T), and the box's
+oscillation decays at the slowest oscillating mode's.
+
+The measured rate comes from a run of the same scenario with ``sensing.estimate: truth``: the
+slope of the logarithm of the oscillation's peaks about the final rest position, fitted over the
+peaks from 1 s after first contact until they fall below 1 um.
+"""
+
+from active_damping.process import configure_process
+
+configure_process()  # one BLAS thread, set before numpy is first imported
+
+import argparse
+
+import numpy as np
+from scipy.linalg import expm
+
+from active_damping.diagrams.running.simulation import simulate
+from active_damping.diagrams.scenario.schema import load_scenario
+from active_damping.systems.control.force_pi import ForcePIParameters
+from active_damping.systems.control.impedance import ImpedanceLaw, ImpedanceParameters
+
+CONTROLLERS = ("switched", "force_regulation", "force_pi", "impedance")
+# The envelope the measured rate is fitted to: the largest distance from rest in windows of
+# WINDOW (s, half the period of the slowest oscillation here, force_pi's 6.5 rad/s), from
+# FIT_START after first contact (s), down to FIT_FLOOR (m).
+WINDOW, FIT_START, FIT_FLOOR = 0.5, 1.0, 1e-6
+
+
+def _parameters(config, cls):
+    import dataclasses
+    return cls(**{f.name: getattr(config, f.name) for f in dataclasses.fields(cls)})
+
+
+def closed_loop(scenario):
+    """(x_star, f(x) -> dx/dt, u(x)) of the linearisable closed loop: x = [z1, z2, z3, z4] (and
+    the force error's integral for force_pi)."""
+    e = scenario.environment
+    m, k, d = e.masses[0], e.stiffnesses[0], e.dampings[0]
+    if scenario.contact.type_name != "linear":
+        raise SystemExit("the analysis needs the true contact linear")
+    stiffness = scenario.contact.stiffness
+    c = scenario.controller
+    f_s = c.stationary_force
+    z1 = f_s / k
+    star = [z1, 0.0, z1 + f_s / stiffness, 0.0]
+    if c.type_name in ("switched", "force_regulation"):
+        law = c.make_law(scenario)
+
+        def control(x):
+            return law.control(x[0], x[1], x[2], x[3], stiffness * max(x[2] - x[0], 0.0))
+    elif c.type_name == "impedance":
+        law = ImpedanceLaw(_parameters(c, ImpedanceParameters), scenario.model.stiffness,
+                           scenario.model.contact.build())
+
+        def control(x):
+            return law.control(x[2], x[3], stiffness * max(x[2] - x[0], 0.0))
+    elif c.type_name == "force_pi":
+        p = _parameters(c, ForcePIParameters)
+        star.append(0.0)
+
+        def control(x):
+            f_m = stiffness * max(x[2] - x[0], 0.0)
+            return p.velocity_gain * (p.proportional_gain * (f_s - f_m)
+                                      + p.integral_gain * x[4] - x[3])
+    else:
+        raise SystemExit(f"no linear analysis for controller type {c.type_name!r}")
+
+    def dynamics(x, u):
+        force = stiffness * max(x[2] - x[0], 0.0)
+        rates = [x[1], (-k * x[0] - d * x[1] + force) / m, x[3], u]
+        if len(x) == 5:
+            rates.append(f_s - force)
+        return np.array(rates)
+
+    return np.array(star), dynamics, control
+
+
+def jacobians(star, dynamics, control, step=1e-7):
+    """(A, B, K): dx/dt = A dx + B du, du = K dx, by central differences at ``star``."""
+    n = len(star)
+    u0 = control(star)
+    A, K = np.zeros((n, n)), np.zeros(n)
+    for i in range(n):
+        dx = np.zeros(n)
+        dx[i] = step
+        A[:, i] = (dynamics(star + dx, u0) - dynamics(star - dx, u0)) / (2 * step)
+        K[i] = (control(star + dx) - control(star - dx)) / (2 * step)
+    B = (dynamics(star, u0 + step) - dynamics(star, u0 - step)) / (2 * step)
+    return A, B, K
+
+
+def predicted_rates(scenario):
+    """(continuous-time rate, sampled rate, the mode's frequency rad/s) of the slowest oscillating
+    mode."""
+    star, dynamics, control = closed_loop(scenario)
+    A, B, K = jacobians(star, dynamics, control)
+    n = len(star)
+    continuous = np.linalg.eigvals(A + np.outer(B, K))
+    period = scenario.controller.control_period
+    # Zero-order hold: [x; u] over one period, then u = K x at the samples.
+    block = np.zeros((n + 1, n + 1))
+    block[:n, :n], block[:n, n] = A, B
+    phi = expm(block * period)
+    sampled = np.linalg.eigvals(phi[:n, :n] + np.outer(phi[:n, n], K))
+
+    def slowest(rates, frequencies):
+        return min(zip(rates, frequencies))
+
+    rate_c, frequency = slowest(-continuous.real, np.abs(continuous.imag))
+    rate_s, _ = slowest(-np.log(np.abs(sampled)) / period, np.abs(np.angle(sampled)) / period)
+    return rate_c, rate_s, frequency
+
+
+def measured_rate(result):
+    """The fitted decay rate (1/s) of the oscillation about the final rest, and the number of
+    windows fitted: the largest |z1 - rest| in each ``WINDOW`` from ``FIT_START`` after first
+    contact on, while it is above ``FIT_FLOOR``, against the window's middle."""
+    t, z1 = result.time, result.z1
+    rest = float(np.mean(z1[t >= t[-1] - 0.5]))
+    distance = np.abs(z1 - rest)
+    start = result.metrics()["first_contact_time"] + FIT_START
+    middles, largest = [], []
+    for left in np.arange(start, t[-1] - 0.5 - WINDOW, WINDOW):
+        inside = (t >= left) & (t < left + WINDOW)
+        value = float(np.max(distance[inside]))
+        if value < FIT_FLOOR:
+            break
+        middles.append(left + WINDOW / 2)
+        largest.append(value)
+    if len(largest) < 3:
+        return None, len(largest)
+    return -float(np.polyfit(middles, np.log(largest), 1)[0]), len(largest)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="paper_synthetic")
+    parser.add_argument("--duration", type=float, default=8.0)
+    parser.add_argument("--controllers", default=",".join(CONTROLLERS))
+    args = parser.parse_args()
+    print(f"| controller (`{args.scenario}`, true state) | predicted, continuous (1/s) | "
+          f"predicted, sampled at 4 ms (1/s) | measured (1/s), windows fitted | sampled prediction "
+          f"against the measurement | mode frequency (rad/s) |")
+    print("|---|---|---|---|---|---|")
+    for name in args.controllers.split(","):
+        scenario = load_scenario(args.scenario, {"controller.type": name,
+                                                 "sensing.estimate": "truth",
+                                                 "simulation.duration": args.duration})
+        rate_c, rate_s, frequency = predicted_rates(scenario)
+        measured, count = measured_rate(simulate(scenario))
+        error = "-" if measured is None else f"{100 * (rate_s - measured) / measured:+.0f} %"
+        shown = "-" if measured is None else f"{measured:.2f}"
+        print(f"| {name} | {rate_c:.2f} | {rate_s:.2f} | {shown} ({count}) | {error} | "
+              f"{frequency:.1f} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,134 @@
+"""How faithful ``paper_synthetic`` is to ``paper``: the tracker's error as measured in the paper
+scenario (what the proxy's noise comes from), and both scenarios' figures over the same seeds.
+
+    .venv/bin/python benchmarks/proxy_benchmark.py --noise [--seeds 10]
+    .venv/bin/python benchmarks/proxy_benchmark.py --table [--seeds 10]
+
+``--noise`` runs ``paper`` (rendered camera, edge tracker) on each seed and compares every frame
+the observer fuses with the true workpiece position at the frame's capture time: along the
+contact normal (mm) and across it, the error's mean, its standard deviation, the correlation of
+one frame's error with the next's (lag 1) and its frame-to-frame part, over the whole run, before
+first contact (where the camera alone informs the estimate; what ``paper_synthetic``'s noise is)
+and from first contact on.
+``--table`` gives the paper's figures of both scenarios as median [min, max] over the seeds, and
+whether the proxy's median falls inside the paper's range.
+"""
+
+from active_damping.process import configure_process
+
+configure_process()  # one BLAS thread, set before numpy is first imported
+
+import argparse
+
+import numpy as np
+
+from active_damping.diagrams.commands.sweep import local_executor
+from active_damping.diagrams.running.metrics import spread_text
+from active_damping.diagrams.running.simulation import simulate
+from active_damping.diagrams.scenario.criteria import shown
+from active_damping.diagrams.scenario.schema import load_scenario
+
+WORKERS = 2
+FIGURES = (("peak_force", "peak contact force"), ("residual_amplitude", "z1 peak to peak, last 1 s"),
+           ("mean_final_force", "mean force, last 0.5 s"),
+           ("estimation_rms", "z1 estimate RMS from 0.5 s"),
+           ("first_contact_time", "first contact"))
+
+
+def frame_errors(scenario):
+    """Runs the scenario; (its result, capture times s, errors m: (n, 3) along the normal and the
+    two world axes across it, first contact s) of every frame the observer read, against the true
+    workpiece position at its capture time."""
+    logged = {}
+
+    def keep_log(built, context):
+        log = built.logger.FindLog(context)
+        logged["position"] = log.data()[built.log_rows["position_measurement"]]
+
+    result = simulate(scenario, at_end=keep_log)
+    stamps, valid = result.extra["measurement_time"], np.isfinite(result.extra["z1_measured"])
+    fresh = valid & np.concatenate([[True], np.diff(stamps) != 0])
+    captured = stamps[fresh]
+    along = result.extra["z1_measured"][fresh] - np.interp(captured, result.time, result.z1)
+    normal = np.asarray(scenario.contact_normal, dtype=float)
+    across_axes = [axis for axis in range(3) if abs(normal[axis]) < 0.5]
+    nominal = np.asarray(scenario.environment.nominal_position, dtype=float)
+    across = (logged["position"][across_axes][:, fresh].T - nominal[across_axes])
+    return captured, np.column_stack([along, across]), result.metrics()["first_contact_time"]
+
+
+def error_figures(errors):
+    """(mean, standard deviation, lag-1 correlation, white part) of one axis's frame errors; the
+    white part is the frame-to-frame one, the standard deviation of successive differences over
+    sqrt(2) (what is left of a slowly varying error once it is differenced away)."""
+    centred = errors - errors.mean()
+    lag_one = float(np.dot(centred[:-1], centred[1:]) / np.dot(centred, centred))
+    return (float(errors.mean()), float(errors.std()), lag_one,
+            float(np.std(np.diff(errors)) / np.sqrt(2.0)))
+
+
+def _noise_of(seed):
+    captured, errors, first = frame_errors(load_scenario("paper", {"seed": seed}))
+    contact = captured >= first
+    return [[error_figures(errors[rows, axis]) for axis in range(3)]
+            for rows in (slice(None), ~contact, contact)]
+
+
+PHASES = ("every frame", "before first contact (the camera alone)", "from first contact on")
+
+
+def noise_table(seeds):
+    with local_executor(WORKERS) as pool:
+        runs = list(pool.map(_noise_of, range(seeds)))
+    print(f"| the tracker's error (`paper`, seeds 0-{seeds - 1}: median [min, max]) | frames | "
+          f"mean, mm | standard deviation, mm | lag-1 correlation | frame-to-frame (white) part, "
+          f"mm |")
+    print("|---|---|---|---|---|---|")
+    for axis, axis_name in enumerate(("along the normal", "across it (x)", "across it (y)")):
+        for index, label in enumerate(PHASES):
+            figures = [run[index][axis] for run in runs]
+            cells = [spread_text([1e3 * f[0] for f in figures], lambda v: f"{v:+.3f}"),
+                     spread_text([1e3 * f[1] for f in figures], lambda v: f"{v:.3f}"),
+                     spread_text([f[2] for f in figures], lambda v: f"{v:.2f}"),
+                     spread_text([1e3 * f[3] for f in figures], lambda v: f"{v:.3f}")]
+            print(f"| {axis_name if index == 0 else ''} | {label} | " + " | ".join(cells) + " |")
+
+
+def _figures_of(args):
+    name, seed = args
+    metrics = simulate(load_scenario(name, {"seed": seed})).metrics()
+    return {key: metrics[key] for key, _ in FIGURES}
+
+
+def proxy_table(seeds):
+    names = ("paper", "paper_synthetic")
+    with local_executor(WORKERS) as pool:
+        runs = list(pool.map(_figures_of, [(name, seed) for name in names
+                                           for seed in range(seeds)]))
+    by_name = {name: runs[index * seeds:(index + 1) * seeds] for index, name in enumerate(names)}
+    print(f"| figure (seeds 0-{seeds - 1}: median [min, max]) | `paper` | `paper_synthetic` | "
+          f"proxy's median inside paper's range |")
+    print("|---|---|---|---|")
+    for key, title in FIGURES:
+        paper = [run[key] for run in by_name["paper"]]
+        proxy = [run[key] for run in by_name["paper_synthetic"]]
+        inside = min(paper) <= float(np.median(proxy)) <= max(paper)
+        print(f"| {title} | {spread_text(paper, lambda v: shown(key, v))} | "
+              f"{spread_text(proxy, lambda v: shown(key, v))} | {'yes' if inside else 'no'} |")
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=10)
+    what = parser.add_mutually_exclusive_group(required=True)
+    what.add_argument("--noise", action="store_true", help="the tracker's error in `paper`")
+    what.add_argument("--table", action="store_true", help="paper and paper_synthetic side by side")
+    args = parser.parse_args()
+    if args.noise:
+        noise_table(args.seeds)
+    else:
+        proxy_table(args.seeds)
+
+
+if __name__ == "__main__":
+    main()
