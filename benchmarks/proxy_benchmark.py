@@ -67,11 +67,26 @@ def error_figures(errors):
             float(np.std(np.diff(errors)) / np.sqrt(2.0)))
 
 
+def axis_figures(errors, normal):
+    """(r_xy, r_xz, r_yz, the standard deviation along the normal that the three axes together
+    give, (n^T C^-1 n)^-1/2, m) of frame errors given as [along the normal, x, y] with the normal
+    along world z."""
+    world = np.column_stack([errors[:, 1], errors[:, 2], normal[2] * errors[:, 0]])
+    covariance = np.cov(world.T)
+    scale = np.sqrt(np.diag(covariance))
+    correlation = covariance / np.outer(scale, scale)
+    together = 1.0 / np.sqrt(normal @ np.linalg.solve(covariance, normal))
+    return correlation[0, 1], correlation[0, 2], correlation[1, 2], float(together)
+
+
 def _noise_of(seed):
-    captured, errors, first = frame_errors(load_scenario("paper", {"seed": seed}))
+    scenario = load_scenario("paper", {"seed": seed})
+    captured, errors, first = frame_errors(scenario)
     contact = captured >= first
-    return [[error_figures(errors[rows, axis]) for axis in range(3)]
-            for rows in (slice(None), ~contact, contact)]
+    normal = np.asarray(scenario.contact_normal, dtype=float)
+    return ([[error_figures(errors[rows, axis]) for axis in range(3)]
+             for rows in (slice(None), ~contact, contact)],
+            [axis_figures(errors[rows], normal) for rows in (slice(None), ~contact, contact)])
 
 
 PHASES = ("every frame", "before first contact (the camera alone)", "from first contact on")
@@ -86,12 +101,21 @@ def noise_table(seeds):
     print("|---|---|---|---|---|---|")
     for axis, axis_name in enumerate(("along the normal", "across it (x)", "across it (y)")):
         for index, label in enumerate(PHASES):
-            figures = [run[index][axis] for run in runs]
+            figures = [run[0][index][axis] for run in runs]
             cells = [spread_text([1e3 * f[0] for f in figures], lambda v: f"{v:+.3f}"),
                      spread_text([1e3 * f[1] for f in figures], lambda v: f"{v:.3f}"),
                      spread_text([f[2] for f in figures], lambda v: f"{v:.2f}"),
                      spread_text([1e3 * f[3] for f in figures], lambda v: f"{v:.3f}")]
             print(f"| {axis_name if index == 0 else ''} | {label} | " + " | ".join(cells) + " |")
+    print()
+    print(f"| the tracker's error across axes (`paper`, seeds 0-{seeds - 1}: median [min, max]) | "
+          f"r_xy | r_xz | r_yz | along the normal, from all three axes, mm |")
+    print("|---|---|---|---|---|")
+    for index, label in enumerate(PHASES):
+        figures = [run[1][index] for run in runs]
+        cells = [spread_text([f[i] for f in figures], lambda v: f"{v:+.2f}") for i in range(3)]
+        cells.append(spread_text([1e3 * f[3] for f in figures], lambda v: f"{v:.3f}"))
+        print(f"| {label} | " + " | ".join(cells) + " |")
 
 
 def _figures_of(args):

@@ -13,6 +13,8 @@ link to the observer adds (:func:`link_latency`). To add one: a config dataclass
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from active_damping.diagrams.scenario.camera import CameraConfig, add_camera, make_tracker
 from active_damping.diagrams.scenario.seeds import stream_seed
 from active_damping.diagrams.scenario.parts import MeasurementParts
@@ -145,12 +147,15 @@ class SyntheticMeasurementConfig(PositionMeasurementConfig):
     """The true workpiece centre sampled every period with Gaussian noise of per-axis standard
     deviations ``noise_std`` (world frame, m): no rendering. ``noise_correlation`` (0 to below 1)
     is the correlation of one frame's noise with the next's (a first-order autoregression of the
-    same standard deviation; 0: white), as a tracker's error has."""
+    same standard deviation; 0: white), as a tracker's error has. ``axis_correlation``
+    [r_xy, r_xz, r_yz] correlates the three axes' noise (the sensor then reports the full
+    covariance), as a tracker's pose error along its line of sight does."""
 
     type_name = "synthetic"
 
     noise_std: list[float] = field(default_factory=lambda: [0.0005, 0.0005, 0.0002])
     noise_correlation: float = 0.0
+    axis_correlation: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
 
     def validate(self):
         for index, value in enumerate(require_length("noise_std", self.noise_std, 3)):
@@ -159,6 +164,14 @@ class SyntheticMeasurementConfig(PositionMeasurementConfig):
         if not 0.0 <= self.noise_correlation < 1.0:
             raise ParameterError("noise_correlation",
                                  f"must be in [0, 1), got {self.noise_correlation:g}")
+        for index, value in enumerate(require_length("axis_correlation", self.axis_correlation, 3)):
+            require_finite(f"axis_correlation[{index}]", value)
+        r_xy, r_xz, r_yz = self.axis_correlation
+        matrix = np.array([[1.0, r_xy, r_xz], [r_xy, 1.0, r_yz], [r_xz, r_yz, 1.0]])
+        if np.min(np.linalg.eigvalsh(matrix)) <= 0.0:
+            raise ParameterError("axis_correlation", (
+                f"{list(self.axis_correlation)} is not a correlation of three axes (its matrix "
+                f"must be positive definite)"))
         return self
 
     def own_latency(self, scenario):
@@ -169,7 +182,7 @@ class SyntheticMeasurementConfig(PositionMeasurementConfig):
         sensor = builder.AddNamedSystem("position_sensor", position_sensor_system(
             scenario.environment.nominal_position, scenario.contact_normal,
             period=scenario.sensing.measurement_period, noise_std=self.noise_std,
-            noise_correlation=self.noise_correlation,
+            noise_correlation=self.noise_correlation, axis_correlation=self.axis_correlation,
             seed=stream_seed(scenario.seed, "position_sensor"),
             latency=self.own_latency(scenario), step=scenario.sensing.observer.prediction_period))
         builder.Connect(signals.environment_state, sensor.get_environment_state_input_port())

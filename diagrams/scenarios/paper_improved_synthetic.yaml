@@ -8,3 +8,4 @@ sensing:
   measurement:
     type: synthetic
     noise_std: [0.000075, 0.000098, 0.000101]
+    axis_correlation: [-0.90, 0.88, -0.92]

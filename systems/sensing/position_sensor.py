@@ -24,7 +24,10 @@ class SampledPositionSensor(LeafSystem):
     pipeline's tracker. With ``noise_correlation`` rho the noise is a first-order autoregression
     from frame to frame, e_k = rho e_(k-1) + sqrt(1 - rho^2) noise_std w_k (stationary: every
     frame's standard deviation is ``noise_std``, the first frame's drawn as such), the
-    frame-to-frame correlation of a tracker's error; 0 (the default) gives white noise.
+    frame-to-frame correlation of a tracker's error; 0 (the default) gives white noise. With
+    ``axis_correlation`` [r_xy, r_xz, r_yz] the three axes' noises are correlated with these
+    coefficients (a tracker's pose error along the line of sight moves all three at once) and the
+    reported covariance is the full one; zeros (the default) give independent axes.
 
     .. pydrake_system::
 
@@ -46,7 +49,8 @@ class SampledPositionSensor(LeafSystem):
     """
 
     def __init__(self, nominal_position, contact_normal=(0.0, 0.0, -1.0), period=0.04,
-                 noise_std=(0.0005, 0.0005, 0.0002), seed=0, offset=0.0, noise_correlation=0.0):
+                 noise_std=(0.0005, 0.0005, 0.0002), seed=0, offset=0.0, noise_correlation=0.0,
+                 axis_correlation=(0.0, 0.0, 0.0)):
         super().__init__()
         self.nominal_position = np.asarray(nominal_position, dtype=float).ravel()
         if self.nominal_position.size != 3 or not np.all(np.isfinite(self.nominal_position)):
@@ -62,6 +66,7 @@ class SampledPositionSensor(LeafSystem):
         if not np.all(np.isfinite(noise_std)) or np.any(noise_std <= 0):
             raise ValueError(f"noise_std must be positive, got {noise_std.tolist()}")
         self.noise_std = noise_std
+        self.noise_factor = _noise_factor(noise_std, axis_correlation)
         if not (np.isfinite(noise_correlation) and 0.0 <= noise_correlation < 1.0):
             raise ValueError(f"noise_correlation must be in [0, 1), got {noise_correlation}")
         self.noise_correlation = float(noise_correlation)
@@ -82,7 +87,8 @@ class SampledPositionSensor(LeafSystem):
             lambda context, output: output.SetFromVector(
                 context.get_discrete_state(self._sample).value()[:3]),
             prerequisites_of_calc=ticket)
-        covariance = np.diag(self.noise_std**2).ravel()
+        covariance = (np.diag(self.noise_std**2) if self.noise_factor is None
+                      else self.noise_factor @ self.noise_factor.T).ravel()
         self._covariance = self.DeclareVectorOutputPort(
             "measurement_covariance", 9, lambda context, output: output.SetFromVector(covariance),
             prerequisites_of_calc={self.nothing_ticket()})
@@ -112,7 +118,8 @@ class SampledPositionSensor(LeafSystem):
         z1 = self._environment_state.Eval(context)[0]
         time = context.get_time()
         index = int(round((time - self.offset) / self.period))
-        noise = self.noise_std * np.random.default_rng([self.seed, index]).standard_normal(3)
+        draw = np.random.default_rng([self.seed, index]).standard_normal(3)
+        noise = self.noise_std * draw if self.noise_factor is None else self.noise_factor @ draw
         rho = self.noise_correlation
         if rho > 0.0:
             last = context.get_discrete_state(self._noise).value()
@@ -122,6 +129,20 @@ class SampledPositionSensor(LeafSystem):
         discrete_state.get_mutable_vector(self._sample).SetFromVector(
             np.append(self.nominal_position + self.contact_normal * z1 + noise, 1.0))
         discrete_state.get_mutable_vector(self._time).SetAtIndex(0, time)
+
+
+def _noise_factor(noise_std, axis_correlation):
+    """The Cholesky factor L (L L^T the covariance) of noise with per-axis ``noise_std`` and the
+    correlations ``axis_correlation`` [r_xy, r_xz, r_yz]; None for independent axes."""
+    r_xy, r_xz, r_yz = (float(value) for value in axis_correlation)
+    if r_xy == r_xz == r_yz == 0.0:
+        return None
+    correlation = np.array([[1.0, r_xy, r_xz], [r_xy, 1.0, r_yz], [r_xz, r_yz, 1.0]])
+    try:
+        return np.diag(noise_std) @ np.linalg.cholesky(correlation)
+    except np.linalg.LinAlgError:
+        raise ValueError(f"axis_correlation {list(axis_correlation)} is not a correlation "
+                         f"(its matrix is not positive definite)") from None
 
 
 class DelayedPositionSensor(Diagram):
@@ -146,7 +167,7 @@ class DelayedPositionSensor(Diagram):
 
     def __init__(self, nominal_position, contact_normal=(0.0, 0.0, -1.0), period=0.04,
                  noise_std=(0.0005, 0.0005, 0.0002), seed=0, offset=0.0, latency=0.04,
-                 step=0.004, noise_correlation=0.0):
+                 step=0.004, noise_correlation=0.0, axis_correlation=(0.0, 0.0, 0.0)):
         super().__init__()
         steps = delay_steps(latency, step)
         if steps < 2:
@@ -154,7 +175,7 @@ class DelayedPositionSensor(Diagram):
         builder = DiagramBuilder()
         sensor = builder.AddNamedSystem("sampler", SampledPositionSensor(
             nominal_position, contact_normal, period, noise_std, seed, offset,
-            noise_correlation))
+            noise_correlation, axis_correlation))
         pack = builder.AddNamedSystem("pack", Multiplexer([3, 1, 1]))
         # A reader one step after an update of the delay sees the sample the delay took then;
         # the sampler's sample reaches the delay one step after the capture.
@@ -202,12 +223,14 @@ def delay_steps(latency, step):
 
 def position_sensor_system(nominal_position, contact_normal=(0.0, 0.0, -1.0), period=0.04,
                            noise_std=(0.0005, 0.0005, 0.0002), seed=0, latency=0.04, step=0.004,
-                           noise_correlation=0.0):
+                           noise_correlation=0.0, axis_correlation=(0.0, 0.0, 0.0)):
     """The synthetic position measurement that a reader updating every ``step`` sees ``latency``
     after each capture: :class:`SampledPositionSensor` for one step, :class:`DelayedPositionSensor`
     for more."""
     if delay_steps(latency, step) <= 1:
         return SampledPositionSensor(nominal_position, contact_normal, period, noise_std, seed,
-                                     noise_correlation=noise_correlation)
+                                     noise_correlation=noise_correlation,
+                                     axis_correlation=axis_correlation)
     return DelayedPositionSensor(nominal_position, contact_normal, period, noise_std, seed,
-                                 latency=latency, step=step, noise_correlation=noise_correlation)
+                                 latency=latency, step=step, noise_correlation=noise_correlation,
+                                 axis_correlation=axis_correlation)
