@@ -5,17 +5,19 @@ about the stationary point, and measured on a run.
                                                   [--controllers switched,force_regulation,...]
 
 The model: the box (the scenario's true m, k, d) on the true linear contact, the tool a double
-integrator z3'' = u (the arm's feedback linearisation taken as exact), and the controller's law
+integrator z3'' = u (the ideal tool; the arm is not modelled), and the controller's law
 on the true state and the true force (as ``sensing.estimate: truth`` runs it), with the
-controller's own model of the environment. The stationary point has the contact force at f_s, the
-box at rest at f_s / k. The law is linearised there by central differences (scipy's expm gives
-the 4 ms zero-order-hold version, the law sampled as it runs); the decay rate of a mode is minus
-the real part of its eigenvalue (1/s; for the sampled loop, -ln|mu| / T), and the box's
-oscillation decays at the slowest oscillating mode's.
+controller's own model of the environment. The stationary point is where the loop rests (the
+contact force at f_s for the switched laws and the force PI, near it for the impedance, whose
+target comes from its model). The law is linearised there by central differences; scipy's expm
+gives the version sampled as it runs (u held over each 4 ms period). The decay
+rate of a mode is minus the real part of its eigenvalue (1/s; for the sampled loop,
+-ln|mu| / T), and the box's motion decays at the slowest mode's (its frequency 0 when that mode
+does not oscillate).
 
-The measured rate comes from a run of the same scenario with ``sensing.estimate: truth``: the
-slope of the logarithm of the oscillation's peaks about the final rest position, fitted over the
-peaks from 1 s after first contact until they fall below 1 um.
+The measured rate comes from runs of the same scenario with ``sensing.estimate: truth``, on the
+ideal tool (the model's) and on the arm: the slope of the logarithm of the largest distance from
+the final rest in 0.5 s windows, from 1 s after first contact until it falls below 1 um.
 """
 
 from active_damping.process import configure_process
@@ -26,6 +28,7 @@ import argparse
 
 import numpy as np
 from scipy.linalg import expm
+from scipy.optimize import fsolve
 
 from active_damping.diagrams.running.simulation import simulate
 from active_damping.diagrams.scenario.schema import load_scenario
@@ -45,8 +48,8 @@ def _parameters(config, cls):
 
 
 def closed_loop(scenario):
-    """(x_star, f(x) -> dx/dt, u(x)) of the linearisable closed loop: x = [z1, z2, z3, z4] (and
-    the force error's integral for force_pi)."""
+    """(a guess of the stationary point, f(x, u) -> dx/dt, u(x)) of the linearisable closed loop:
+    x = [z1, z2, z3, z4] (and the force error's integral for force_pi)."""
     e = scenario.environment
     m, k, d = e.masses[0], e.stiffnesses[0], e.dampings[0]
     if scenario.contact.type_name != "linear":
@@ -102,10 +105,24 @@ def jacobians(star, dynamics, control, step=1e-7):
     return A, B, K
 
 
+def stationary_point(guess, dynamics, control):
+    """Where the closed loop rests: dx/dt = 0 from ``guess`` (the controller's own model may put
+    it off f_s, as the impedance's does)."""
+    def rates(x):
+        return dynamics(x, control(x))
+
+    point = fsolve(rates, guess, xtol=1e-12)
+    if np.max(np.abs(rates(point))) > 1e-9:
+        raise SystemExit(f"no stationary point found near {list(guess)}")
+    return point
+
+
 def predicted_rates(scenario):
-    """(continuous-time rate, sampled rate, the mode's frequency rad/s) of the slowest oscillating
-    mode."""
-    star, dynamics, control = closed_loop(scenario)
+    """(continuous-time rate, sampled rate, the slowest mode's frequency rad/s): the decay rates
+    of the slowest mode (oscillating or not; frequency 0 when it does not oscillate). The sampled
+    loop holds u over each period."""
+    guess, dynamics, control = closed_loop(scenario)
+    star = stationary_point(guess, dynamics, control)
     A, B, K = jacobians(star, dynamics, control)
     n = len(star)
     continuous = np.linalg.eigvals(A + np.outer(B, K))
@@ -152,19 +169,27 @@ def main():
     parser.add_argument("--controllers", default=",".join(CONTROLLERS))
     args = parser.parse_args()
     print(f"| controller (`{args.scenario}`, true state) | predicted, continuous (1/s) | "
-          f"predicted, sampled at 4 ms (1/s) | measured (1/s), windows fitted | sampled prediction "
-          f"against the measurement | mode frequency (rad/s) |")
-    print("|---|---|---|---|---|---|")
+          f"predicted, sampled as it runs (1/s) | measured, ideal tool (1/s), windows fitted | "
+          f"prediction against it | slowest mode's frequency (rad/s) | measured on the arm "
+          f"(1/s) |")
+    print("|---|---|---|---|---|---|---|")
     for name in args.controllers.split(","):
-        scenario = load_scenario(args.scenario, {"controller.type": name,
-                                                 "sensing.estimate": "truth",
-                                                 "simulation.duration": args.duration})
-        rate_c, rate_s, frequency = predicted_rates(scenario)
-        measured, count = measured_rate(simulate(scenario))
-        error = "-" if measured is None else f"{100 * (rate_s - measured) / measured:+.0f} %"
-        shown = "-" if measured is None else f"{measured:.2f}"
-        print(f"| {name} | {rate_c:.2f} | {rate_s:.2f} | {shown} ({count}) | {error} | "
-              f"{frequency:.1f} |")
+        measured = {}
+        for tool in ("ideal", "arm"):
+            scenario = load_scenario(args.scenario, {
+                "controller.type": name, "sensing.estimate": "truth", "tool.type": tool,
+                "simulation.duration": args.duration})
+            measured[tool] = measured_rate(simulate(scenario))
+            if tool == "ideal":
+                rate_c, rate_s, frequency = predicted_rates(scenario)
+        ideal, count = measured["ideal"]
+        error = "-" if ideal is None else f"{100 * (rate_s - ideal) / ideal:+.0f} %"
+        print(f"| {name} | {rate_c:.2f} | {rate_s:.2f} | {_rate(ideal)} ({count}) | {error} | "
+              f"{frequency:.1f} | {_rate(measured['arm'][0])} |")
+
+
+def _rate(value):
+    return "-" if value is None else f"{value:.2f}"
 
 
 if __name__ == "__main__":

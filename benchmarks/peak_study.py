@@ -12,7 +12,7 @@ its stiffness times it) into what made it between the first contact t_c and the 
     delta(t_p) = (z4 - z2)(t_c) (t_p - t_c)                          the closing speed at contact
                + sum over the law's terms i of  int (t_p - s) u_i(s) ds     (each term of Eq. 55)
                - [z1(t_p) - z1(t_c) - z2(t_c) (t_p - t_c)]          the box's own acceleration
-               + the rest (the arm's tracking of u, the sampling, the supervisor)
+               + the rest (the arm's tracking of u, the supervisor)
 
 each as a force (N), median [min, max] over the seeds. ``--contact-times`` runs the start time
 and the hover gap over a range and gives the peak against the time of first contact less the
@@ -62,8 +62,19 @@ def contact_facts(result):
             metrics["peak_force"], metrics["peak_force_time"], float(result.z2[index]))
 
 
-def peak_shares(result, stiffness):
-    """The peak force split as the module docstring says: {source: N}, with ``peak`` itself."""
+def applied_lag(scenario):
+    """Log samples from the start of a step to the sample that holds the law's term the tool
+    applies over that step. The log at t_k holds the law's output from before its update at t_k
+    (the term of the step ending there): an ideal tool applies the update at t_k over
+    [t_k, t_k+1), logged at t_k+1 (1); the arm's sampled loop reads it a period late, so it
+    applies over [t_k, t_k+1) the term logged at t_k (0)."""
+    tool = scenario.tool
+    return 0 if tool.type_name == "arm" and tool.arm.control_period is not None else 1
+
+
+def peak_shares(result, stiffness, lag=1):
+    """The peak force split as the module docstring says: {source: N}, with ``peak`` itself;
+    ``lag`` as :func:`applied_lag` gives it."""
     t = result.time
     first = result.metrics()["first_contact_time"]
     # From the last logged sample out of contact to the logged sample of the largest force.
@@ -73,17 +84,18 @@ def peak_shares(result, stiffness):
     shares = {"closing speed at first contact": (result.z4[c] - result.z2[c]) * span
               + (result.z3[c] - result.z1[c])}
     steps = np.diff(t[c:p + 1])
-    # A held term u_i over [t_k, t_k+1) moves z3(t_p) by u_i (t_p - s) integrated over the step.
+    # A term u_i held over [t_k, t_k+1) moves z3(t_p) by u_i (t_p - s) integrated over the step.
     weights = steps * (t[p] - t[c:p]) - 0.5 * steps**2
     law_total = 0.0
     for name in LAW_TERMS:
-        value = float(np.dot(result.extra[f"law_term_{name}"][c:p], weights))
+        held = result.extra[f"law_term_{name}"][c + lag:p + lag]
+        value = float(np.dot(held, weights))
         shares[f"law: {name}, {TERM_TITLES[name]}"] = value
         law_total += value
     tool_moved = result.z3[p] - result.z3[c] - result.z4[c] * span
     box_moved = result.z1[p] - result.z1[c] - result.z2[c] * span
     shares["the box's own acceleration"] = -box_moved
-    shares["the rest (arm tracking, sampling)"] = tool_moved - law_total
+    shares["the rest (the arm's tracking)"] = tool_moved - law_total
     shares = {key: stiffness * value for key, value in shares.items()}
     shares["peak (sum)"] = float(result.contact_force[p])
     return shares
@@ -95,7 +107,8 @@ def _shares_of(args):
     if scenario.contact.type_name != "linear":
         raise SystemExit("--terms needs a linear true contact (the peak is K times delta)")
     result = simulate(scenario)
-    return peak_shares(result, scenario.contact.stiffness), contact_facts(result)
+    return (peak_shares(result, scenario.contact.stiffness, applied_lag(scenario)),
+            contact_facts(result))
 
 
 def _facts_of(args):

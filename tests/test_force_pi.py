@@ -63,6 +63,7 @@ def test_before_its_start_it_hovers_and_does_not_integrate():
     ({"controller.proportional_gain": 0.01}, "controller.proportional_gain"),
     ({"controller.integral_gain": -1.0}, "controller.integral_gain"),
     ({"controller.approach_speed": 0.0}, "controller.approach_speed"),
+    ({"controller.stationary_force": 0.0}, "controller.approach_speed"),
 ])
 def test_inconsistent_gains_are_refused_naming_the_field(overrides, field):
     with pytest.raises(ScenarioError) as error:

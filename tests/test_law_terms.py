@@ -64,13 +64,26 @@ def test_a_run_logs_each_term():
 def test_the_tool_work_splits_into_stationary_variation_and_error():
     time = np.arange(6) * 0.004
     z1 = np.array([0.0, 0.001, 0.003, 0.002, 0.0, -0.001])
-    force = np.array([0.0, 0.0, 10.0, 20.0, 15.0, 15.0])
-    desired = np.array([0.0, 15.0, 18.0, 25.0, 15.0, 15.0])
-    split = tool_work_split(time, z1, force, desired, 15.0, 0.006, removed_by_tool=0.5)
-    # From the last step out of contact (1 -> 2) on: dz1 = 0.002, -0.001, -0.002, -0.001.
-    moved = np.array([0.002, -0.001, -0.002, -0.001])
+    # In contact from the middle of the second step (the penetration crosses 0 halfway) on.
+    penetration = np.array([-0.002, -0.001, 0.001, 0.002, 0.001, 0.001])
+    # Logged at t_k: the value held over the step that ends at t_k.
+    desired = np.array([0.0, 0.0, 15.0, 18.0, 25.0, 15.0])
+    split = tool_work_split(time, z1, penetration, desired, 15.0, 0.006, removed_by_tool=0.5)
+    moved = np.array([0.0, 0.5 * 0.002, -0.001, -0.002, -0.001])
     assert split["energy_removed_by_stationary_force"] == pytest.approx(-15.0 * moved.sum())
     assert split["energy_removed_by_desired_force_variation"] == pytest.approx(
-        -np.dot([0.0, 3.0, 10.0, 0.0], moved))
+        -np.dot([0.0, 0.0, 3.0, 10.0, 0.0], moved))
     assert sum(split.values()) == pytest.approx(0.5)
-    assert tool_work_split(time, z1, force, desired, 15.0, None, 0.5) == {}
+    assert tool_work_split(time, z1, penetration, desired, 15.0, None, 0.5) == {}
+
+
+def test_the_logged_desired_force_is_the_one_held_over_the_step_that_ends_there():
+    """What tool_work_split assumes of the log: at t_k a periodic log sees the sampled law's
+    output from before its update at t_k."""
+    result = simulate(load_scenario("paper_synthetic", {"simulation.duration": 2.4}))
+    controller_updates = np.round(result.time / 0.004)
+    assert np.allclose(controller_updates * 0.004, result.time)    # the log is on the law's clock
+    phase = result.extra["controller_phase"]
+    # The law's first update (at 2 s) shows in the log one sample later.
+    start = int(np.argmax(phase > 0))
+    assert result.time[start] == pytest.approx(2.004)

@@ -69,27 +69,30 @@ def energy_account(ledger, first_contact) -> dict:
             "energy_account_error": error / energy_start if energy_start > 0 else None}
 
 
-def tool_work_split(time, z1, contact_force, desired_force, stationary_force, first_contact,
+def tool_work_split(time, z1, penetration, desired_force, stationary_force, first_contact,
                     removed_by_tool) -> dict:
     """The energy the tool removed (``removed_by_tool``, J, from the ledger) split by the parts of
     the contact force f_c = f_s + (f_d - f_s) + (f_c - f_d): the stationary force f_s, the law's
     desired force's variation about it (for the switched law, the damping function h's share) and
     the force error, what the contact did that the law did not ask for (the impact, the lag).
-    The first two are summed over the log's steps where the box is in contact, with the desired
-    force held over each step (exact when the log is on the law's clock); the error is the rest,
-    so the three add up to ``removed_by_tool``."""
-    if first_contact is None:
+    The first two are summed over the log's steps, each step weighted by the part of it the box
+    spends in contact (the penetration z3 - z1 taken linear over the step), with the desired
+    force held over each step as the law held it (a periodic log at t_k sees the value from before
+    the update at t_k: the one held over the step that ends there); the error is the rest, so the
+    three add up to ``removed_by_tool``."""
+    if first_contact is None or time.size < 2:
         return {}
-    start = int(np.searchsorted(time, first_contact))
-    if start >= time.size - 1:
-        return {}
-    moved = np.diff(z1[start - 1 if start else 0:])
-    touching = contact_force[start - 1 if start else 0:] > 0.0
-    steps = touching[:-1] | touching[1:]
-    desired = desired_force[start - 1 if start else 0:-1]
+    before, after = penetration[:-1], penetration[1:]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        crossing = np.clip(before / (before - after), 0.0, 1.0)
+    # The part of each step in contact: whole, none, or up to / from the crossing.
+    inside = np.where((before > 0) & (after > 0), 1.0,
+                      np.where(before > 0, crossing,
+                               np.where(after > 0, 1.0 - crossing, 0.0)))
+    moved = np.diff(z1) * inside
     # The work f dz of each part on the box, minus: the energy it took out.
-    by_stationary = -stationary_force * float(np.sum(moved[steps]))
-    by_variation = -float(np.sum((desired[steps] - stationary_force) * moved[steps]))
+    by_stationary = -stationary_force * float(np.sum(moved))
+    by_variation = -float(np.sum((desired_force[1:] - stationary_force) * moved))
     return {"energy_removed_by_stationary_force": by_stationary,
             "energy_removed_by_desired_force_variation": by_variation,
             "energy_removed_by_force_error": removed_by_tool - by_stationary - by_variation}
@@ -171,7 +174,8 @@ class SimulationResult:
             result.update(energy_account(self.energy, first))
         desired = self.extra.get("desired_force")
         if desired is not None and "energy_removed_by_tool" in result:
-            result.update(tool_work_split(t, self.z1, f, desired, self.stationary_force, first,
+            result.update(tool_work_split(t, self.z1, self.z3 - self.z1, desired,
+                                          self.stationary_force, first,
                                           result["energy_removed_by_tool"]))
         if self.supervisor_trips is not None:
             result["supervisor_trips"] = [dict(trip) for trip in self.supervisor_trips]

@@ -42,6 +42,10 @@ class ForcePIParameters:
         for name in ("integral_gain", "stationary_force", "start_time"):
             require_non_negative(name, getattr(self, name))
         require_optional_positive("approach_speed", self.approach_speed)
+        if self.approach_speed is None and self.stationary_force == 0.0:
+            raise ParameterError("approach_speed", (
+                "must be given when stationary_force is 0 (the default, k_p f_s, would be 0: the "
+                "tool would never reach the surface)"))
         # The sampled velocity loop z4(k+1) = z4(k) + T k_v (v_d - z4(k)) is stable for k_v T < 2.
         if self.velocity_gain * self.control_period >= 2.0:
             raise ParameterError("velocity_gain", (
