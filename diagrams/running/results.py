@@ -91,8 +91,11 @@ def tool_work_split(time, z1, penetration, desired_force, stationary_force, firs
                                np.where(after > 0, 1.0 - crossing, 0.0)))
     moved = np.diff(z1) * inside
     # The work f dz of each part on the box, minus: the energy it took out.
-    by_stationary = -stationary_force * float(np.sum(moved))
-    by_variation = -float(np.sum((desired_force[1:] - stationary_force) * moved))
+    by_stationary = 0.0 - stationary_force * float(np.sum(moved))
+    # A law that asks for f_s alone gives f_s back to within rounding: that is no variation.
+    variation = desired_force[1:] - stationary_force
+    variation[np.abs(variation) < 1e-9] = 0.0
+    by_variation = 0.0 - float(np.sum(variation * moved))
     return {"energy_removed_by_stationary_force": by_stationary,
             "energy_removed_by_desired_force_variation": by_variation,
             "energy_removed_by_force_error": removed_by_tool - by_stationary - by_variation}
