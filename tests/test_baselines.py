@@ -2,16 +2,15 @@
 
 import numpy as np
 import pytest
-from pydrake.systems.analysis import Simulator
 
 from active_damping.diagrams.builder import build_diagram
-
 from active_damping.diagrams.running.simulation import simulate
 from active_damping.diagrams.scenario.schema import load_scenario
 from active_damping.systems.control.backstepping import SwitchedDampingLaw
 from active_damping.systems.plant.contact import LinearContact, SmoothLinearContact
-from active_damping.systems.control.damping import DampingFunction, NoDamping
-from active_damping.systems.control.impedance import ImpedanceController, ImpedanceLaw, ImpedanceParameters
+from active_damping.systems.control.damping import NoDamping
+from active_damping.systems.control.impedance import (ImpedanceController, ImpedanceLaw,
+                                                      ImpedanceParameters)
 
 
 def test_force_regulation_is_the_switched_law_without_damping():
