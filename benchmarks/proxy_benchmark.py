@@ -3,6 +3,7 @@ scenario (what the proxy's noise comes from), and both scenarios' figures over t
 
     .venv/bin/python benchmarks/proxy_benchmark.py --noise [--seeds 10]
     .venv/bin/python benchmarks/proxy_benchmark.py --table [--seeds 10]
+    .venv/bin/python benchmarks/proxy_benchmark.py --replay [--seeds 3]
 
 ``--noise`` runs ``paper`` (rendered camera, edge tracker) on each seed and compares every frame
 the observer fuses with the true workpiece position at the frame's capture time: along the
@@ -11,7 +12,10 @@ one frame's error with the next's (lag 1) and its frame-to-frame part, over the 
 first contact (where the camera alone informs the estimate; what ``paper_synthetic``'s noise is)
 and from first contact on.
 ``--table`` gives the paper's figures of both scenarios as median [min, max] over the seeds, and
-whether the proxy's median falls inside the paper's range.
+whether the proxy's median falls inside the paper's range. ``--replay`` feeds each seed's recorded
+frame errors of ``paper`` back into ``paper_synthetic``'s sensor (``sensing.measurement.replay``)
+and sets the figures of both side by side: what is left of the difference once the noise is the
+tracker's own is the pipeline's.
 """
 
 from active_damping.process import configure_process
@@ -33,6 +37,51 @@ FIGURES = (("peak_force", "peak contact force"), ("residual_amplitude", "z1 peak
            ("mean_final_force", "mean force, last 0.5 s"),
            ("estimation_rms", "z1 estimate RMS from 0.5 s"),
            ("first_contact_time", "first contact"))
+
+
+def world_frame_errors(scenario):
+    """Runs the scenario; (its metrics, {frame index: world-frame error m}) of every frame the
+    observer read."""
+    logged = {}
+
+    def keep_log(built, context):
+        log = built.logger.FindLog(context)
+        logged["position"] = log.data()[built.log_rows["position_measurement"]]
+
+    result = simulate(scenario, at_end=keep_log)
+    stamps, valid = result.extra["measurement_time"], np.isfinite(result.extra["z1_measured"])
+    fresh = valid & np.concatenate([[True], np.diff(stamps) != 0])
+    captured = stamps[fresh]
+    normal = np.asarray(scenario.contact_normal, dtype=float)
+    truth = (np.asarray(scenario.environment.nominal_position, dtype=float)[:, None]
+             + normal[:, None] * np.interp(captured, result.time, result.z1))
+    errors = logged["position"][:, fresh] - truth
+    frames = np.round(captured / scenario.sensing.measurement_period).astype(int)
+    return result.metrics(), dict(zip(frames.tolist(), errors.T))
+
+
+def _replayed(seed):
+    import tempfile
+    from pathlib import Path
+
+    paper, errors = world_frame_errors(load_scenario("paper", {"seed": seed}))
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "errors.npz"
+        np.savez(path, frames=np.array(list(errors)), errors=np.array(list(errors.values())))
+        replayed = simulate(load_scenario("paper_synthetic", {
+            "seed": seed, "sensing.measurement.replay": str(path)})).metrics()
+    return {key: paper[key] for key, _ in FIGURES}, {key: replayed[key] for key, _ in FIGURES}
+
+
+def replay_table(seeds):
+    with local_executor(WORKERS) as pool:
+        runs = list(pool.map(_replayed, range(seeds)))
+    print("| seed | " + " | ".join(f"{title}: `paper` / replayed" for _, title in FIGURES[:4])
+          + " |")
+    print("|---" * 5 + "|")
+    for seed, (paper, replayed) in enumerate(runs):
+        cells = [f"{shown(key, paper[key])} / {shown(key, replayed[key])}" for key, _ in FIGURES[:4]]
+        print(f"| {seed} | " + " | ".join(cells) + " |")
 
 
 def frame_errors(scenario):
@@ -147,9 +196,13 @@ def main():
     what = parser.add_mutually_exclusive_group(required=True)
     what.add_argument("--noise", action="store_true", help="the tracker's error in `paper`")
     what.add_argument("--table", action="store_true", help="paper and paper_synthetic side by side")
+    what.add_argument("--replay", action="store_true",
+                      help="paper's own frame errors replayed into paper_synthetic, per seed")
     args = parser.parse_args()
     if args.noise:
         noise_table(args.seeds)
+    elif args.replay:
+        replay_table(args.seeds)
     else:
         proxy_table(args.seeds)
 

@@ -75,3 +75,25 @@ def test_both_proxies_carry_the_same_measured_noise():
                for name in ("paper_synthetic", "paper_improved_synthetic")]
     assert proxies[0] == proxies[1]
     assert proxies[0].type_name == "synthetic" and any(proxies[0].axis_correlation)
+
+
+def test_recorded_errors_are_replayed_frame_by_frame():
+    errors = {1: [1e-4, -2e-4, 3e-4], 3: [0.0, 0.0, -5e-4]}
+    noise, covariance = frame_noise(5, frame_errors=errors)
+    for frame in range(5):
+        np.testing.assert_allclose(noise[frame], errors.get(frame, [0.0, 0.0, 0.0]), atol=1e-15)
+    np.testing.assert_array_equal(covariance, np.diag(STD**2))    # still the stated noise's
+
+
+def test_a_replay_file_is_read_and_a_bad_one_refused_naming_the_field(tmp_path):
+    good = tmp_path / "errors.npz"
+    np.savez(good, frames=np.array([0, 1, 2]), errors=np.full((3, 3), 1e-4))
+    scenario = load_scenario("paper_synthetic", {"sensing.measurement.replay": str(good)})
+    assert sorted(scenario.sensing.measurement.frame_errors()) == [0, 1, 2]
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, frames=np.array([0, 1]), errors=np.zeros((3, 3)))
+    for path in (bad, tmp_path / "missing.npz"):
+        with pytest.raises(ScenarioError) as error:
+            load_scenario("paper_synthetic", {"sensing.measurement.replay": str(path)})
+        assert "sensing.measurement.replay" in str(error.value)
+        assert "\n" not in str(error.value)

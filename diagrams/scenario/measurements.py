@@ -11,6 +11,7 @@ link to the observer adds (:func:`link_latency`). To add one: a config dataclass
 :class:`PositionMeasurementConfig`, named by a ``type_name`` and listed in the field's ``typing.Union`` in :mod:`active_damping.diagrams.scenario.schema`.
 """
 
+import typing
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -149,13 +150,18 @@ class SyntheticMeasurementConfig(PositionMeasurementConfig):
     is the correlation of one frame's noise with the next's (a first-order autoregression of the
     same standard deviation; 0: white), as a tracker's error has. ``axis_correlation``
     [r_xy, r_xz, r_yz] correlates the three axes' noise (the sensor then reports the full
-    covariance), as a tracker's pose error along its line of sight does."""
+    covariance), as a tracker's pose error along its line of sight does. ``replay`` names a .npz
+    file (``frames``: frame indices k, the captures at k periods; ``errors``: their world-frame
+    errors, m, one row each) whose errors the sensor adds instead of drawing noise: a tracker's
+    recorded errors, replayed (the reported covariance still from ``noise_std`` and
+    ``axis_correlation``)."""
 
     type_name = "synthetic"
 
     noise_std: list[float] = field(default_factory=lambda: [0.0005, 0.0005, 0.0002])
     noise_correlation: float = 0.0
     axis_correlation: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    replay: typing.Optional[str] = None
 
     def validate(self):
         for index, value in enumerate(require_length("noise_std", self.noise_std, 3)):
@@ -172,7 +178,26 @@ class SyntheticMeasurementConfig(PositionMeasurementConfig):
             raise ParameterError("axis_correlation", (
                 f"{list(self.axis_correlation)} is not a correlation of three axes (its matrix "
                 f"must be positive definite)"))
+        if self.replay is not None:
+            self.frame_errors()
         return self
+
+    def frame_errors(self):
+        """{frame index: world-frame error (m)} of the ``replay`` file; None without one."""
+        if self.replay is None:
+            return None
+        try:
+            with np.load(self.replay) as data:
+                frames, errors = np.asarray(data["frames"]), np.asarray(data["errors"], float)
+        except (OSError, ValueError, KeyError) as error:
+            raise ParameterError("replay", (
+                f"cannot read {self.replay!r} as a .npz with 'frames' and 'errors': "
+                f"{error}".splitlines()[0])) from None
+        if frames.ndim != 1 or errors.shape != (frames.size, 3) or not np.all(np.isfinite(errors)):
+            raise ParameterError("replay", (
+                f"{self.replay!r}: 'errors' must be finite, one row of 3 per frame of 'frames', "
+                f"got {errors.shape} for {frames.shape}"))
+        return dict(zip(frames.astype(int).tolist(), errors))
 
     def own_latency(self, scenario):
         # The sensor shows each sample after any latency up to a period; the link adds the rest.
@@ -183,6 +208,7 @@ class SyntheticMeasurementConfig(PositionMeasurementConfig):
             scenario.environment.nominal_position, scenario.contact_normal,
             period=scenario.sensing.measurement_period, noise_std=self.noise_std,
             noise_correlation=self.noise_correlation, axis_correlation=self.axis_correlation,
+            frame_errors=self.frame_errors(),
             seed=stream_seed(scenario.seed, "position_sensor"),
             latency=self.own_latency(scenario), step=scenario.sensing.observer.prediction_period))
         builder.Connect(signals.environment_state, sensor.get_environment_state_input_port())

@@ -15,6 +15,7 @@ from pydrake.systems.primitives import Demultiplexer, DiscreteTimeDelay, Multipl
 
 # What the position and validity outputs show before the first sample.
 _NOTHING = np.zeros(4)
+_NO_ERROR = np.zeros(3)
 
 
 class SampledPositionSensor(LeafSystem):
@@ -27,7 +28,11 @@ class SampledPositionSensor(LeafSystem):
     frame-to-frame correlation of a tracker's error; 0 (the default) gives white noise. With
     ``axis_correlation`` [r_xy, r_xz, r_yz] the three axes' noises are correlated with these
     coefficients (a tracker's pose error along the line of sight moves all three at once) and the
-    reported covariance is the full one; zeros (the default) give independent axes.
+    reported covariance is the full one; zeros (the default) give independent axes. With
+    ``frame_errors`` (a mapping from the frame index k to a world-frame error, m) the sensor replays
+    a recorded error instead of drawing one: frame k is the true centre plus ``frame_errors[k]``
+    (nothing for a frame the mapping lacks), the reported covariance still that of ``noise_std``
+    and ``axis_correlation``.
 
     .. pydrake_system::
 
@@ -50,7 +55,7 @@ class SampledPositionSensor(LeafSystem):
 
     def __init__(self, nominal_position, contact_normal=(0.0, 0.0, -1.0), period=0.04,
                  noise_std=(0.0005, 0.0005, 0.0002), seed=0, offset=0.0, noise_correlation=0.0,
-                 axis_correlation=(0.0, 0.0, 0.0)):
+                 axis_correlation=(0.0, 0.0, 0.0), frame_errors=None):
         super().__init__()
         self.nominal_position = np.asarray(nominal_position, dtype=float).ravel()
         if self.nominal_position.size != 3 or not np.all(np.isfinite(self.nominal_position)):
@@ -67,6 +72,12 @@ class SampledPositionSensor(LeafSystem):
             raise ValueError(f"noise_std must be positive, got {noise_std.tolist()}")
         self.noise_std = noise_std
         self.noise_factor = _noise_factor(noise_std, axis_correlation)
+        self.frame_errors = None
+        if frame_errors is not None:
+            self.frame_errors = {int(k): np.asarray(e, dtype=float).reshape(3)
+                                 for k, e in frame_errors.items()}
+            if not all(np.all(np.isfinite(e)) for e in self.frame_errors.values()):
+                raise ValueError("frame_errors must be finite")
         if not (np.isfinite(noise_correlation) and 0.0 <= noise_correlation < 1.0):
             raise ValueError(f"noise_correlation must be in [0, 1), got {noise_correlation}")
         self.noise_correlation = float(noise_correlation)
@@ -118,6 +129,12 @@ class SampledPositionSensor(LeafSystem):
         z1 = self._environment_state.Eval(context)[0]
         time = context.get_time()
         index = int(round((time - self.offset) / self.period))
+        if self.frame_errors is not None:
+            noise = self.frame_errors.get(index, _NO_ERROR)
+            discrete_state.get_mutable_vector(self._sample).SetFromVector(
+                np.append(self.nominal_position + self.contact_normal * z1 + noise, 1.0))
+            discrete_state.get_mutable_vector(self._time).SetAtIndex(0, time)
+            return
         draw = np.random.default_rng([self.seed, index]).standard_normal(3)
         noise = self.noise_std * draw if self.noise_factor is None else self.noise_factor @ draw
         rho = self.noise_correlation
@@ -167,7 +184,8 @@ class DelayedPositionSensor(Diagram):
 
     def __init__(self, nominal_position, contact_normal=(0.0, 0.0, -1.0), period=0.04,
                  noise_std=(0.0005, 0.0005, 0.0002), seed=0, offset=0.0, latency=0.04,
-                 step=0.004, noise_correlation=0.0, axis_correlation=(0.0, 0.0, 0.0)):
+                 step=0.004, noise_correlation=0.0, axis_correlation=(0.0, 0.0, 0.0),
+                 frame_errors=None):
         super().__init__()
         steps = delay_steps(latency, step)
         if steps < 2:
@@ -175,7 +193,7 @@ class DelayedPositionSensor(Diagram):
         builder = DiagramBuilder()
         sensor = builder.AddNamedSystem("sampler", SampledPositionSensor(
             nominal_position, contact_normal, period, noise_std, seed, offset,
-            noise_correlation, axis_correlation))
+            noise_correlation, axis_correlation, frame_errors))
         pack = builder.AddNamedSystem("pack", Multiplexer([3, 1, 1]))
         # A reader one step after an update of the delay sees the sample the delay took then;
         # the sampler's sample reaches the delay one step after the capture.
@@ -223,14 +241,15 @@ def delay_steps(latency, step):
 
 def position_sensor_system(nominal_position, contact_normal=(0.0, 0.0, -1.0), period=0.04,
                            noise_std=(0.0005, 0.0005, 0.0002), seed=0, latency=0.04, step=0.004,
-                           noise_correlation=0.0, axis_correlation=(0.0, 0.0, 0.0)):
+                           noise_correlation=0.0, axis_correlation=(0.0, 0.0, 0.0),
+                           frame_errors=None):
     """The synthetic position measurement that a reader updating every ``step`` sees ``latency``
     after each capture: :class:`SampledPositionSensor` for one step, :class:`DelayedPositionSensor`
     for more."""
     if delay_steps(latency, step) <= 1:
         return SampledPositionSensor(nominal_position, contact_normal, period, noise_std, seed,
                                      noise_correlation=noise_correlation,
-                                     axis_correlation=axis_correlation)
+                                     axis_correlation=axis_correlation, frame_errors=frame_errors)
     return DelayedPositionSensor(nominal_position, contact_normal, period, noise_std, seed,
                                  latency=latency, step=step, noise_correlation=noise_correlation,
-                                 axis_correlation=axis_correlation)
+                                 axis_correlation=axis_correlation, frame_errors=frame_errors)
