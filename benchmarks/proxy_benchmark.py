@@ -4,6 +4,7 @@ scenario (what the proxy's noise comes from), and both scenarios' figures over t
     .venv/bin/python benchmarks/proxy_benchmark.py --noise [--seeds 10]
     .venv/bin/python benchmarks/proxy_benchmark.py --table [--seeds 10]
     .venv/bin/python benchmarks/proxy_benchmark.py --replay [--seeds 3]
+    .venv/bin/python benchmarks/proxy_benchmark.py --replay-others [--seeds 10]
 
 ``--noise`` runs ``paper`` (rendered camera, edge tracker) on each seed and compares every frame
 the observer fuses with the true workpiece position at the frame's capture time: along the
@@ -15,7 +16,9 @@ and from first contact on.
 whether the proxy's median falls inside the paper's range. ``--replay`` feeds each seed's recorded
 frame errors of ``paper`` back into ``paper_synthetic``'s sensor (``sensing.measurement.replay``)
 and sets the figures of both side by side: what is left of the difference once the noise is the
-tracker's own is the pipeline's.
+tracker's own is the pipeline's. ``--replay-others`` is the same with the errors of other seeds
+(seed k of the proxy replays seed k + N of ``paper``, N the number of seeds), no longer the run's
+own, against ``paper`` on seeds 0 to N-1, as ``--table`` sets the proxy.
 """
 
 from active_damping.process import configure_process
@@ -60,11 +63,15 @@ def world_frame_errors(scenario):
     return result.metrics(), dict(zip(frames.tolist(), errors.T))
 
 
-def _replayed(seed):
+def _replayed(seed, source=None):
+    """(paper's figures on ``seed``, the proxy's on ``seed`` replaying paper's errors of
+    ``source``, the same seed by default)."""
     import tempfile
     from pathlib import Path
 
     paper, errors = world_frame_errors(load_scenario("paper", {"seed": seed}))
+    if source is not None:
+        _, errors = world_frame_errors(load_scenario("paper", {"seed": source}))
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "errors.npz"
         np.savez(path, frames=np.array(list(errors)), errors=np.array(list(errors.values())))
@@ -82,6 +89,25 @@ def replay_table(seeds):
     for seed, (paper, replayed) in enumerate(runs):
         cells = [f"{shown(key, paper[key])} / {shown(key, replayed[key])}" for key, _ in FIGURES[:4]]
         print(f"| {seed} | " + " | ".join(cells) + " |")
+
+
+def _replayed_other(args):
+    return _replayed(*args)
+
+
+def replay_others_table(seeds):
+    with local_executor(WORKERS) as pool:
+        runs = list(pool.map(_replayed_other, [(seed, seed + seeds) for seed in range(seeds)]))
+    print(f"| figure (seeds 0-{seeds - 1}: median [min, max]) | `paper` | `paper_synthetic` "
+          f"replaying `paper`'s errors of seeds {seeds}-{2 * seeds - 1} | its median inside "
+          f"paper's range |")
+    print("|---|---|---|---|")
+    for key, title in FIGURES[:4]:
+        paper = [run[0][key] for run in runs]
+        proxy = [run[1][key] for run in runs]
+        inside = min(paper) <= float(np.median(proxy)) <= max(paper)
+        print(f"| {title} | {spread_text(paper, lambda v: shown(key, v))} | "
+              f"{spread_text(proxy, lambda v: shown(key, v))} | {'yes' if inside else 'no'} |")
 
 
 def frame_errors(scenario):
@@ -198,11 +224,15 @@ def main():
     what.add_argument("--table", action="store_true", help="paper and paper_synthetic side by side")
     what.add_argument("--replay", action="store_true",
                       help="paper's own frame errors replayed into paper_synthetic, per seed")
+    what.add_argument("--replay-others", action="store_true",
+                      help="paper's frame errors of other seeds replayed into paper_synthetic")
     args = parser.parse_args()
     if args.noise:
         noise_table(args.seeds)
     elif args.replay:
         replay_table(args.seeds)
+    elif args.replay_others:
+        replay_others_table(args.seeds)
     else:
         proxy_table(args.seeds)
 
