@@ -32,19 +32,14 @@ from scipy.optimize import fsolve
 
 from active_damping.diagrams.running.simulation import simulate
 from active_damping.diagrams.scenario.schema import load_scenario
-from active_damping.systems.control.force_pi import ForcePIParameters
-from active_damping.systems.control.impedance import ImpedanceLaw, ImpedanceParameters
+from active_damping.systems.control.force_pi import ForcePILaw
+from active_damping.systems.control.impedance import ImpedanceLaw
 
 CONTROLLERS = ("switched", "force_regulation", "force_pi", "impedance")
 # The envelope the measured rate is fitted to: the largest distance from rest in windows of
 # WINDOW (s, half the period of the slowest oscillation here, force_pi's 6.5 rad/s), from
 # FIT_START after first contact (s), down to FIT_FLOOR (m).
 WINDOW, FIT_START, FIT_FLOOR = 0.5, 1.0, 1e-6
-
-
-def _parameters(config, cls):
-    import dataclasses
-    return cls(**{f.name: getattr(config, f.name) for f in dataclasses.fields(cls)})
 
 
 def closed_loop(scenario):
@@ -65,19 +60,18 @@ def closed_loop(scenario):
         def control(x):
             return law.control(x[0], x[1], x[2], x[3], stiffness * max(x[2] - x[0], 0.0))
     elif c.type_name == "impedance":
-        law = ImpedanceLaw(_parameters(c, ImpedanceParameters), scenario.model.stiffness,
+        law = ImpedanceLaw(c.parameters(), scenario.model.stiffness,
                            scenario.model.contact.build())
 
         def control(x):
             return law.control(x[2], x[3], stiffness * max(x[2] - x[0], 0.0))
     elif c.type_name == "force_pi":
-        p = _parameters(c, ForcePIParameters)
+        law = ForcePILaw(c.parameters())
         star.append(0.0)
 
         def control(x):
-            f_m = stiffness * max(x[2] - x[0], 0.0)
-            return p.velocity_gain * (p.proportional_gain * (f_s - f_m)
-                                      + p.integral_gain * x[4] - x[3])
+            # The law's integral as a state: x[4], the integral of f_s - f_m.
+            return law.control(x[3], stiffness * max(x[2] - x[0], 0.0), x[4])
     else:
         raise SystemExit(f"no linear analysis for controller type {c.type_name!r}")
 

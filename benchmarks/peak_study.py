@@ -121,6 +121,12 @@ def _pool():
     return local_executor(WORKERS)
 
 
+def hover_gap(gap):
+    """The overrides that hover the tool ``gap`` (m) short of the resting surface and start it
+    there."""
+    return {"controller.hover_z3": -gap, "tool.initial_z3": -gap}
+
+
 def terms_table(scenario_name, seeds, overrides):
     with _pool() as pool:
         runs = list(pool.map(_shares_of, [(scenario_name, overrides, s) for s in range(seeds)]))
@@ -144,8 +150,7 @@ def contact_time_table(scenario_name, starts, gaps, overrides):
     scenario's gap), hover gaps (at its start time) and the other reading of the d error."""
     cases = [(f"start {start:g} s", {**overrides, "controller.start_time": start})
              for start in starts]
-    cases += [(f"gap {1e3 * gap:g} mm", {**overrides, "controller.hover_z3": -gap,
-                                          "tool.initial_z3": -gap}) for gap in gaps]
+    cases += [(f"gap {1e3 * gap:g} mm", {**overrides, **hover_gap(gap)}) for gap in gaps]
     cases.append(("d error in the law only", {**overrides, "model.observer_damping": 3.0}))
     with _pool() as pool:
         facts = list(pool.map(_facts_of, [(scenario_name, case) for _, case in cases]))
@@ -163,8 +168,7 @@ def gap_table(scenario_name, gaps, overrides):
     contact: one Markdown table (seed 0)."""
     print("| hover gap | closing speed at first contact | first contact | peak |")
     print("|---|---|---|---|")
-    cases = [(scenario_name, {**overrides, "controller.hover_z3": -gap, "tool.initial_z3": -gap})
-             for gap in gaps]
+    cases = [(scenario_name, {**overrides, **hover_gap(gap)}) for gap in gaps]
     with _pool() as pool:
         for gap, (first, _, closing, peak, *_) in zip(gaps, pool.map(_facts_of, cases)):
             print(f"| {1e3 * gap:g} mm | {closing:.3f} m/s | {first:.4f} s | {peak:.1f} N |")
@@ -173,8 +177,7 @@ def gap_table(scenario_name, gaps, overrides):
 # The open choices the peak depends on, each over a range: (title, [(value shown, overrides)]),
 # the scenario's value first. The starts are a fifth of the box's 0.444 s period apart.
 BANDS = (
-    ("hover gap", [(f"{1e3 * g:g} mm", {"controller.hover_z3": -g, "tool.initial_z3": -g})
-                   for g in (0.05, 0.03, 0.04, 0.06)]),
+    ("hover gap", [(f"{1e3 * g:g} mm", hover_gap(g)) for g in (0.05, 0.03, 0.04, 0.06)]),
     ("model contact's smoothing width", [(f"{1e3 * w:g} mm", {"model.contact.transition": w})
                                          for w in (0.001, 0.0005, 0.0015, 0.002)]),
     ("start of the law (phase of the oscillation)",

@@ -42,9 +42,10 @@ FIGURES = (("peak_force", "peak contact force"), ("residual_amplitude", "z1 peak
            ("first_contact_time", "first contact"))
 
 
-def world_frame_errors(scenario):
-    """Runs the scenario; (its metrics, {frame index: world-frame error m}) of every frame the
-    observer read."""
+def frame_errors(scenario):
+    """Runs the scenario; (its metrics, capture times s, world-frame errors m (n, 3), frame
+    indices) of every frame the observer read, against the true workpiece position at its capture
+    time."""
     logged = {}
 
     def keep_log(built, context):
@@ -58,9 +59,15 @@ def world_frame_errors(scenario):
     normal = np.asarray(scenario.contact_normal, dtype=float)
     truth = (np.asarray(scenario.environment.nominal_position, dtype=float)[:, None]
              + normal[:, None] * np.interp(captured, result.time, result.z1))
-    errors = logged["position"][:, fresh] - truth
+    errors = (logged["position"][:, fresh] - truth).T
     frames = np.round(captured / scenario.sensing.measurement_period).astype(int)
-    return result.metrics(), dict(zip(frames.tolist(), errors.T))
+    return result.metrics(), captured, errors, frames
+
+
+def world_frame_errors(scenario):
+    """Runs the scenario; (its metrics, {frame index: world-frame error m})."""
+    metrics, _, errors, frames = frame_errors(scenario)
+    return metrics, dict(zip(frames.tolist(), errors))
 
 
 def _replayed(seed, source=None):
@@ -110,28 +117,6 @@ def replay_others_table(seeds):
               f"{spread_text(proxy, lambda v: shown(key, v))} | {'yes' if inside else 'no'} |")
 
 
-def frame_errors(scenario):
-    """Runs the scenario; (its result, capture times s, errors m: (n, 3) along the normal and the
-    two world axes across it, first contact s) of every frame the observer read, against the true
-    workpiece position at its capture time."""
-    logged = {}
-
-    def keep_log(built, context):
-        log = built.logger.FindLog(context)
-        logged["position"] = log.data()[built.log_rows["position_measurement"]]
-
-    result = simulate(scenario, at_end=keep_log)
-    stamps, valid = result.extra["measurement_time"], np.isfinite(result.extra["z1_measured"])
-    fresh = valid & np.concatenate([[True], np.diff(stamps) != 0])
-    captured = stamps[fresh]
-    along = result.extra["z1_measured"][fresh] - np.interp(captured, result.time, result.z1)
-    normal = np.asarray(scenario.contact_normal, dtype=float)
-    across_axes = [axis for axis in range(3) if abs(normal[axis]) < 0.5]
-    nominal = np.asarray(scenario.environment.nominal_position, dtype=float)
-    across = (logged["position"][across_axes][:, fresh].T - nominal[across_axes])
-    return captured, np.column_stack([along, across]), result.metrics()["first_contact_time"]
-
-
 def error_figures(errors):
     """(mean, standard deviation, lag-1 correlation, white part) of one axis's frame errors; the
     white part is the frame-to-frame one, the standard deviation of successive differences over
@@ -144,10 +129,8 @@ def error_figures(errors):
 
 def axis_figures(errors, normal):
     """(r_xy, r_xz, r_yz, the standard deviation along the normal that the three axes together
-    give, (n^T C^-1 n)^-1/2, m) of frame errors given as [along the normal, x, y] with the normal
-    along world z."""
-    world = np.column_stack([errors[:, 1], errors[:, 2], normal[2] * errors[:, 0]])
-    covariance = np.cov(world.T)
+    give, (n^T C^-1 n)^-1/2, m) of world-frame frame errors (n, 3)."""
+    covariance = np.cov(errors.T)
     scale = np.sqrt(np.diag(covariance))
     correlation = covariance / np.outer(scale, scale)
     together = 1.0 / np.sqrt(normal @ np.linalg.solve(covariance, normal))
@@ -156,10 +139,12 @@ def axis_figures(errors, normal):
 
 def _noise_of(seed):
     scenario = load_scenario("paper", {"seed": seed})
-    captured, errors, first = frame_errors(scenario)
-    contact = captured >= first
+    metrics, captured, errors, _ = frame_errors(scenario)
+    contact = captured >= metrics["first_contact_time"]
     normal = np.asarray(scenario.contact_normal, dtype=float)
-    return ([[error_figures(errors[rows, axis]) for axis in range(3)]
+    # Along the normal, then the two world axes across it.
+    axes = [errors @ normal] + [errors[:, axis] for axis in range(3) if abs(normal[axis]) < 0.5]
+    return ([[error_figures(axis[rows]) for axis in axes]
              for rows in (slice(None), ~contact, contact)],
             [axis_figures(errors[rows], normal) for rows in (slice(None), ~contact, contact)])
 

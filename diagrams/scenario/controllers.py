@@ -46,6 +46,12 @@ class ControllerConfig(HoverParameters):
     def hover_law(self):
         return HoverLaw.from_parameters(self)
 
+    def parameters(self, cls=None):
+        """This config's fields as the system's own parameter dataclass ``cls`` (one of its
+        bases; by default its ``parameters_class``)."""
+        cls = cls or self.parameters_class
+        return cls(**{f.name: getattr(self, f.name) for f in dataclasses.fields(cls)})
+
 
 def _damping_for(scenario, model_contact, stationary_force):
     try:
@@ -209,6 +215,7 @@ class ImpedanceControllerConfig(ImpedanceParameters, ControllerConfig):
     apparent mass, which makes the impedance critically damped (D = 2 sqrt(K M))."""
 
     type_name = "impedance"
+    parameters_class = ImpedanceParameters
 
     def validate(self):
         ControllerConfig.validate(self)
@@ -216,8 +223,7 @@ class ImpedanceControllerConfig(ImpedanceParameters, ControllerConfig):
         return self
 
     def add_to(self, builder, scenario, signals):
-        parameters = ImpedanceParameters(**{f.name: getattr(self, f.name)
-                                            for f in dataclasses.fields(ImpedanceParameters)})
+        parameters = self.parameters()
         controller = builder.AddNamedSystem("controller", ImpedanceController(
             parameters, scenario.model.stiffness, scenario.model.contact.build(),
             hover=self.hover_law()))
@@ -235,6 +241,7 @@ class ForcePIControllerConfig(ForcePIParameters, ControllerConfig):
     k_p f_s = 0.045 m/s, the closing speed the switched law meets the box with."""
 
     type_name = "force_pi"
+    parameters_class = ForcePIParameters
 
     def validate(self):
         ControllerConfig.validate(self)
@@ -250,8 +257,7 @@ class ForcePIControllerConfig(ForcePIParameters, ControllerConfig):
             raise error.within("controller") from None
 
     def add_to(self, builder, scenario, signals):
-        parameters = ForcePIParameters(**{f.name: getattr(self, f.name)
-                                          for f in dataclasses.fields(ForcePIParameters)})
+        parameters = self.parameters()
         controller = builder.AddNamedSystem(
             "controller", ForcePIController(parameters, hover=self.hover_law()))
         return _sampled_parts(builder, controller, self, signals)

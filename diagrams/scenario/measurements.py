@@ -21,7 +21,7 @@ from active_damping.diagrams.scenario.seeds import stream_seed
 from active_damping.diagrams.scenario.parts import MeasurementParts
 from active_damping.systems.parameters import (ParameterError, require_finite, require_length,
                                                require_positive)
-from active_damping.systems.sensing.position_sensor import position_sensor_system
+from active_damping.systems.sensing.position_sensor import noise_factor, position_sensor_system
 from active_damping.systems.sensing.vision.tracker_system import EdgeTrackerSystem
 
 PORT_NAMES = ("position_measurement", "measurement_covariance", "measurement_valid",
@@ -172,12 +172,7 @@ class SyntheticMeasurementConfig(PositionMeasurementConfig):
                                  f"must be in [0, 1), got {self.noise_correlation:g}")
         for index, value in enumerate(require_length("axis_correlation", self.axis_correlation, 3)):
             require_finite(f"axis_correlation[{index}]", value)
-        r_xy, r_xz, r_yz = self.axis_correlation
-        matrix = np.array([[1.0, r_xy, r_xz], [r_xy, 1.0, r_yz], [r_xz, r_yz, 1.0]])
-        if np.min(np.linalg.eigvalsh(matrix)) <= 0.0:
-            raise ParameterError("axis_correlation", (
-                f"{list(self.axis_correlation)} is not a correlation of three axes (its matrix "
-                f"must be positive definite)"))
+        noise_factor(self.noise_std, self.axis_correlation)
         if self.replay is not None:
             self.frame_errors()
         return self

@@ -13,6 +13,8 @@ import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Demultiplexer, DiscreteTimeDelay, Multiplexer
 
+from active_damping.systems.parameters import ParameterError
+
 # What the position and validity outputs show before the first sample.
 _NOTHING = np.zeros(4)
 _NO_ERROR = np.zeros(3)
@@ -71,7 +73,7 @@ class SampledPositionSensor(LeafSystem):
         if not np.all(np.isfinite(noise_std)) or np.any(noise_std <= 0):
             raise ValueError(f"noise_std must be positive, got {noise_std.tolist()}")
         self.noise_std = noise_std
-        self.noise_factor = _noise_factor(noise_std, axis_correlation)
+        self.noise_factor = noise_factor(noise_std, axis_correlation)
         self.frame_errors = None
         if frame_errors is not None:
             self.frame_errors = {int(k): np.asarray(e, dtype=float).reshape(3)
@@ -129,12 +131,16 @@ class SampledPositionSensor(LeafSystem):
         z1 = self._environment_state.Eval(context)[0]
         time = context.get_time()
         index = int(round((time - self.offset) / self.period))
+        noise = self._frame_noise(context, discrete_state, index)
+        discrete_state.get_mutable_vector(self._sample).SetFromVector(
+            np.append(self.nominal_position + self.contact_normal * z1 + noise, 1.0))
+        discrete_state.get_mutable_vector(self._time).SetAtIndex(0, time)
+
+    def _frame_noise(self, context, discrete_state, index):
+        """Frame ``index``'s error: the replayed one, or a draw (correlated with the last frame's
+        with ``noise_correlation``, whose state it updates)."""
         if self.frame_errors is not None:
-            noise = self.frame_errors.get(index, _NO_ERROR)
-            discrete_state.get_mutable_vector(self._sample).SetFromVector(
-                np.append(self.nominal_position + self.contact_normal * z1 + noise, 1.0))
-            discrete_state.get_mutable_vector(self._time).SetAtIndex(0, time)
-            return
+            return self.frame_errors.get(index, _NO_ERROR)
         draw = np.random.default_rng([self.seed, index]).standard_normal(3)
         noise = self.noise_std * draw if self.noise_factor is None else self.noise_factor @ draw
         rho = self.noise_correlation
@@ -143,12 +149,10 @@ class SampledPositionSensor(LeafSystem):
             if np.all(np.isfinite(last)):
                 noise = rho * last + np.sqrt(1.0 - rho * rho) * noise
             discrete_state.get_mutable_vector(self._noise).SetFromVector(noise)
-        discrete_state.get_mutable_vector(self._sample).SetFromVector(
-            np.append(self.nominal_position + self.contact_normal * z1 + noise, 1.0))
-        discrete_state.get_mutable_vector(self._time).SetAtIndex(0, time)
+        return noise
 
 
-def _noise_factor(noise_std, axis_correlation):
+def noise_factor(noise_std, axis_correlation):
     """The Cholesky factor L (L L^T the covariance) of noise with per-axis ``noise_std`` and the
     correlations ``axis_correlation`` [r_xy, r_xz, r_yz]; None for independent axes."""
     r_xy, r_xz, r_yz = (float(value) for value in axis_correlation)
@@ -158,8 +162,9 @@ def _noise_factor(noise_std, axis_correlation):
     try:
         return np.diag(noise_std) @ np.linalg.cholesky(correlation)
     except np.linalg.LinAlgError:
-        raise ValueError(f"axis_correlation {list(axis_correlation)} is not a correlation "
-                         f"(its matrix is not positive definite)") from None
+        raise ParameterError("axis_correlation", (
+            f"{list(axis_correlation)} is not a correlation of three axes (its matrix must be "
+            f"positive definite)")) from None
 
 
 class DelayedPositionSensor(Diagram):
