@@ -87,17 +87,7 @@ def _add_observer(builder, s: Scenario, measured_force):
     prior = np.asarray(s.environment.nominal_position) + np.asarray(o.initial_position_error)
     observer = builder.AddNamedSystem("observer", MultiRateKalmanObserver(
         m.mass, m.stiffness, m.damping_of_observer(), prior, contact_normal=s.contact_normal,
-        prediction_period=o.prediction_period, measurement_period=s.sensing.measurement_period,
-        measurement_delay=o.measurement_delay, history=o.history_length(),
-        force_noise_density=o.force_noise_density,
-        velocity_noise_density=o.velocity_noise_density,
-        position_random_walk_density=o.position_random_walk_density,
-        initial_position_std=o.initial_position_std,
-        initial_displacement_std=o.initial_displacement_std,
-        initial_velocity_std=o.initial_velocity_std, gate_probability=o.gate_probability,
-        reacquire_after=o.reacquire_after, estimate_parameters=o.estimate_parameters,
-        parameter_std=o.parameter_std, adaptation_hold=o.adaptation_hold,
-        reacquire_alignment=o.reacquire_alignment))
+        measurement_period=s.sensing.measurement_period, parameters=o))
     builder.Connect(measured_force, observer.get_measured_force_input_port())
     return observer
 

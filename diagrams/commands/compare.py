@@ -14,13 +14,9 @@ import itertools
 import json
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from active_damping.diagrams.running.metrics import spread_text  # noqa: E402
-from active_damping.diagrams.running.results import plain, write_atomically  # noqa: E402
+from active_damping.diagrams.running.metrics import spread_text
+from active_damping.diagrams.running.plots import subplots
+from active_damping.diagrams.running.results import plain, write_atomically
 
 DEFAULT_CONTROLLERS = ("switched", "force_regulation", "force_pi", "impedance", "full_state")
 OUTPUT_NAMES = ("comparison.png", "comparison.md", "comparison.json", "scenario.yaml")
@@ -73,7 +69,7 @@ def table(entries) -> str:
 
 
 def figure(results, path, title):
-    plot, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    plot, (top, bottom) = subplots(2, 1, figsize=(8, 6), sharex=True)
     for (name, result), colour in zip(results, itertools.cycle(COLOURS)):
         top.plot(result.time, 1e3 * result.z1, color=colour, linewidth=1.0, label=name)
         bottom.plot(result.time, result.contact_force, color=colour, linewidth=0.9, label=name)
@@ -86,7 +82,6 @@ def figure(results, path, title):
         axis.legend(fontsize=8, loc="upper right")
     plot.tight_layout()
     write_atomically(path, lambda p: plot.savefig(p, dpi=120, format="png"))
-    plt.close(plot)
 
 
 def compare_command(args) -> int:

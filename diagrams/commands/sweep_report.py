@@ -5,16 +5,13 @@ import itertools
 import json
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from active_damping.diagrams.running.metrics import worst_over_runs  # noqa: E402
-from active_damping.diagrams.running.results import write_atomically  # noqa: E402
-from active_damping.diagrams.scenario.criteria import METRIC_UNITS  # noqa: E402
-from active_damping.diagrams.running.report import write_sweep_report  # noqa: E402
+from active_damping.diagrams.running.metrics import worst_over_runs
+from active_damping.diagrams.running.plots import subplots
+from active_damping.diagrams.running.results import write_atomically
+from active_damping.diagrams.scenario.criteria import METRIC_UNITS
+from active_damping.diagrams.running.report import write_sweep_report
 
 METRICS = ("peak_force", "contact_losses", "residual_amplitude", "stationary_force_error",
            "estimation_rms", "settling_after_contact")
@@ -74,7 +71,7 @@ def pass_rate_map(rows, a, b, path):
                     and _label(r["overrides"].get(b)) == vb]
             if cell:
                 rate[i, j] = np.mean(cell)
-    figure, axis = plt.subplots(figsize=(1.2 + 0.9 * len(values_a), 1.0 + 0.6 * len(values_b)))
+    figure, axis = subplots(figsize=(1.2 + 0.9 * len(values_a), 1.0 + 0.6 * len(values_b)))
     image = axis.imshow(rate, origin="lower", cmap="RdYlGn", vmin=0.0, vmax=1.0, aspect="auto")
     for (i, j), value in np.ndenumerate(rate):
         if np.isfinite(value):
@@ -87,14 +84,13 @@ def pass_rate_map(rows, a, b, path):
     figure.colorbar(image, ax=axis, fraction=0.05)
     figure.tight_layout()
     write_atomically(path, lambda p: figure.savefig(p, dpi=110, format="png"))
-    plt.close(figure)
 
 
 def metric_plots(rows, axis_name, path):
     """Each metric against one swept field (a point a run; red where the run failed)."""
     ok = [r for r in rows if r["status"] == "ok" and _number(r["overrides"].get(axis_name))
           is not None]
-    figure, axes = plt.subplots(2, 3, figsize=(10, 5.5))
+    figure, axes = subplots(2, 3, figsize=(10, 5.5))
     for plot, metric in zip(axes.ravel(), METRICS):
         x = [_number(r["overrides"][axis_name]) for r in ok]
         _, unit, scale = METRIC_UNITS.get(metric, ("", "", 1.0))
@@ -110,7 +106,6 @@ def metric_plots(rows, axis_name, path):
         plot.grid(True, alpha=0.3)
     figure.tight_layout()
     write_atomically(path, lambda p: figure.savefig(p, dpi=100, format="png"))
-    plt.close(figure)
 
 
 def summary(rows, plan, axes, wall_time) -> str:

@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from active_damping.diagrams.running.results import SimulationResult, write_atomically
+from active_damping.systems.control.controllers import APPROACH, CONTACT
 
-from active_damping.diagrams.running.results import SimulationResult, write_atomically  # noqa: E402
-from active_damping.systems.control.controllers import APPROACH, CONTACT  # noqa: E402
+
+def subplots(nrows=1, ncols=1, figsize=None, **keywords):
+    """A figure and its axes, as ``pyplot.subplots`` gives them, without pyplot: no backend is
+    chosen and no global figure is kept (saving a Figure needs neither)."""
+    figure = Figure(figsize=figsize)
+    return figure, figure.subplots(nrows, ncols, **keywords)
 
 
 def _mark_start(axis, result: SimulationResult):
@@ -29,12 +33,11 @@ def _finish(figure, axis, result: SimulationResult, path, ylabel, title, legend=
         axis.legend(loc=legend, fontsize=8)
     figure.tight_layout()
     write_atomically(path, lambda p: figure.savefig(p, dpi=120, format="png"))
-    plt.close(figure)
 
 
 def plot_positions(result: SimulationResult, path, show_estimate=False):
     """Fig. 3: environment position z1 (dashed) and tool tip position z3 (solid), mm."""
-    figure, axis = plt.subplots(figsize=(7, 3.6))
+    figure, axis = subplots(figsize=(7, 3.6))
     axis.plot(result.time, 1e3 * result.z3, "k-", linewidth=1.2, label="tool tip $z_3$")
     axis.plot(result.time, 1e3 * result.z1, "k--", linewidth=1.2, label="environment $z_1$")
     if show_estimate:
@@ -69,7 +72,7 @@ def _shade_phases(axis, result: SimulationResult):
 def plot_force(result: SimulationResult, path, max_force=None, stationary_force=None):
     """Fig. 4: the contact force f_c and the damping law's desired force Psi(delta_d), N, over
     the law's phases."""
-    figure, axis = plt.subplots(figsize=(7, 3.4))
+    figure, axis = subplots(figsize=(7, 3.4))
     _shade_phases(axis, result)
     axis.plot(result.time, result.contact_force, "k-", linewidth=1.0, label="contact force $f_c$")
     desired = result.extra.get("desired_force")
@@ -91,7 +94,7 @@ def plot_force(result: SimulationResult, path, max_force=None, stationary_force=
 def plot_lyapunov(result: SimulationResult, path):
     """V3(t) along the trajectory (Eq. 28), log scale."""
     values = result.extra["lyapunov"]
-    figure, axis = plt.subplots(figsize=(7, 3.2))
+    figure, axis = subplots(figsize=(7, 3.2))
     axis.semilogy(result.time, np.maximum(values, 1e-12), "k-", linewidth=1.0)
     _finish(figure, axis, result, path, "$V_3$ (J)", "Lyapunov function along the trajectory",
             grid="both")
@@ -104,7 +107,7 @@ def plot_energy(result: SimulationResult, path):
     extra = result.extra
     energy = 1e3 * extra["box_energy"]
     tool, damper = 1e3 * extra["energy_removed_by_tool"], 1e3 * extra["energy_removed_by_damper"]
-    figure, axis = plt.subplots(figsize=(7, 3.6))
+    figure, axis = subplots(figsize=(7, 3.6))
     axis.plot(result.time, energy, "k-", linewidth=1.0, label="environment's energy")
     axis.plot(result.time, tool, color="tab:red", linewidth=1.0, label="removed by the tool")
     axis.plot(result.time, damper, color="tab:blue", linewidth=1.0, label="removed by its damper")

@@ -182,10 +182,6 @@ class PlanarToolTask:
         return (self._nx * ax + self._nz * az, self._tx * ax + self._tz * az,
                 float(A.rotational()[1]))
 
-    def task_acceleration(self, context, vdot):
-        """Task acceleration for generalized acceleration vdot."""
-        return self.task_jacobian(context) @ np.asarray(vdot) + self.task_bias(context)
-
     def effective_inertia_along_normal(self, context):
         """The tip's effective mass along n, two ways.
 

@@ -14,17 +14,20 @@ and classes so that it can be tested without Drake; their names are importable f
   :class:`Measurement` and :class:`StepInfo`).
 """
 
+import dataclasses
+
 import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from active_damping.systems.estimation.adaptive_model import AdaptiveEnvironmentModel
-from active_damping.systems.estimation.observer_parameters import (
-    DEFAULT_LATENESS, ObserverParameters, integer_ratio)
+from active_damping.systems.estimation.observer_parameters import ObserverParameters, integer_ratio
 from active_damping.systems.estimation.delayed_filter import DelayedKalmanFilter
 from active_damping.systems.estimation.environment_model import ExtendedEnvironmentModel
 from active_damping.systems.estimation.filter_state import (
     NIS_HISTORY, FilterState, Measurement, StepInfo)
-from active_damping.systems.estimation.kalman import KalmanUpdate, chi_square_quantile, discretize, kalman_predict, kalman_update
+from active_damping.systems.estimation.kalman import (
+    KalmanUpdate, chi_square_quantile, discretize, kalman_predict, kalman_update)
+from active_damping.systems.parameters import ParameterError
 
 __all__ = [
     "DelayedKalmanFilter", "ExtendedEnvironmentModel", "FilterState", "KalmanUpdate", "Measurement",
@@ -32,12 +35,14 @@ __all__ = [
     "kalman_update"]
 
 
-def _std_vector(name, value, size):
+def _per_entry(name, value, size):
+    """A prior standard deviation (validated positive by ObserverParameters) for ``size``
+    entries: one number for all, or one each."""
     array = np.atleast_1d(np.asarray(value, dtype=float)).ravel()
     if array.size == 1:
-        array = np.full(size, array[0])
-    if array.size != size or not np.all(np.isfinite(array)) or np.any(array <= 0):
-        raise ValueError(f"{name} must be a positive number or {size} positive numbers")
+        return np.full(size, array[0])
+    if array.size != size:
+        raise ParameterError(name, f"must be one number or {size}, got {array.size}")
     return array
 
 
@@ -129,103 +134,67 @@ class MultiRateKalmanObserver(LeafSystem):
             chain (see :class:`~active_damping.systems.plant.environment.LumpedMassModel`).
         initial_position: the nominal workpiece centre, the prior mean of ``x_s`` (m).
         contact_normal: unit vector from the tool into the environment (normalised here).
-        prediction_period, measurement_period, measurement_delay: s; the measurement period and the
-            expected delay must be integer multiples of the prediction period (the delay may be
-            zero).
-        history: how old a frame's capture time may be and still be fused (s, a multiple of the
-            prediction period, at least the delay; default the delay plus ``DEFAULT_LATENESS``).
-        force_noise_density: spectral density of the unmodelled force on the contact mass (N^2 s);
-            the default 0.03 minimises the z1 error of the paper's oscillation with d 100% too high
-            and 0.2 mm camera noise (a force-sensor noise sigma_f sampled every h adds sigma_f^2 h).
-        position_random_walk_density: spectral density of the drift of ``x_s`` (m^2/s per axis).
-        velocity_noise_density: adds ``velocity_noise_density * v1^2`` to the force noise density,
-            v1 the estimated contact-mass velocity (N^2 s^3 / m^2): an unmodelled damping error
-            acts through the velocity, so the filter can trust the model in slow motion (in
-            contact) and not in fast motion. 0 keeps the filter linear and time-invariant.
+        measurement_period: the camera's period (s), an integer multiple of the prediction period.
+        parameters: the sampling, noise model, prior and gate as one
+            :class:`~active_damping.systems.estimation.observer_parameters.ObserverParameters` (or a
+            dataclass derived from it, such as a scenario's ``sensing.observer`` block), taken whole
+            and validated once (:meth:`ObserverParameters.validate` says what each field means);
+            default its defaults.
         initial_environment_state: prior mean of the environment state ([z1, z2] or the chain's full
             state; default at rest).
-        initial_position_std, initial_displacement_std, initial_velocity_std: prior standard
-            deviations of ``x_s`` (per axis, m), of the masses' displacements (m) and velocities (m/s);
-            scalars or one value per entry.
-        initial_covariance: a full prior covariance that replaces the standard deviations.
-        gate_probability: probability of the chi-square(3) gate on the normalised innovation squared
-            (0.999: threshold 16.27); None disables gating.
-        reacquire_after: gated measurements in a row after which the next is re-acquired; None: off.
-        estimate_parameters, parameter_std: learn (k/m, d/m, 1/m) online, with these prior relative
-            standard deviations (see :class:`~active_damping.systems.estimation.adaptive_model.AdaptiveEnvironmentModel`).
-        adaptation_hold: accepted frames after a re-acquisition during which the parameters are
-            held (None: off).
-        reacquire_alignment: re-acquire only a frame whose innovation points the way the last
-            gated one did (a cosine; None: any frame).
+        initial_covariance: a full prior covariance that replaces the prior standard deviations.
+        **options: any field of ``parameters`` by name (``history=0.24``), replacing its value: the
+            keyword constructor. The prior standard deviations may be given per entry for a chain.
     """
 
     def __init__(self, mass, stiffness, damping, initial_position, contact_normal=(0.0, 0.0, -1.0),
-                 prediction_period=ObserverParameters.prediction_period, measurement_period=0.04,
-                 measurement_delay=ObserverParameters.measurement_delay,
-                 force_noise_density=ObserverParameters.force_noise_density,
-                 position_random_walk_density=ObserverParameters.position_random_walk_density,
-                 velocity_noise_density=ObserverParameters.velocity_noise_density,
-                 initial_environment_state=None,
-                 initial_position_std=ObserverParameters.initial_position_std,
-                 initial_displacement_std=ObserverParameters.initial_displacement_std,
-                 initial_velocity_std=ObserverParameters.initial_velocity_std,
-                 initial_covariance=None, gate_probability=ObserverParameters.gate_probability,
-                 reacquire_after=ObserverParameters.reacquire_after,
-                 estimate_parameters=ObserverParameters.estimate_parameters, parameter_std=None,
-                 history=ObserverParameters.history,
-                 adaptation_hold=ObserverParameters.adaptation_hold,
-                 reacquire_alignment=ObserverParameters.reacquire_alignment):
+                 *, measurement_period=0.04, parameters: ObserverParameters | None = None,
+                 initial_environment_state=None, initial_covariance=None, **options):
         super().__init__()
-        for name, value in (("prediction_period", prediction_period),
-                            ("measurement_period", measurement_period)):
-            if not np.isfinite(value) or value <= 0:
-                raise ValueError(f"{name} must be positive, got {value}")
-        if not np.isfinite(measurement_delay) or measurement_delay < 0:
-            raise ValueError(f"measurement_delay must be non-negative, got {measurement_delay}")
+        parameters = parameters if parameters is not None else ObserverParameters()
+        if options:
+            try:
+                parameters = dataclasses.replace(parameters, **options)
+            except TypeError:
+                known = ", ".join(f.name for f in dataclasses.fields(parameters))
+                unknown = ", ".join(sorted(set(options) - {f.name for f in
+                                                            dataclasses.fields(parameters)}))
+                raise TypeError(f"MultiRateKalmanObserver: unknown option(s) {unknown} "
+                                f"(known: {known})") from None
+        self.parameters = p = parameters.validate()
+        prediction_period = p.prediction_period
+        if not np.isfinite(measurement_period) or measurement_period <= 0:
+            raise ParameterError("measurement_period", f"must be positive, got {measurement_period}")
         measurement_steps = integer_ratio(measurement_period, prediction_period)
         if measurement_steps is None or measurement_steps < 1:
-            raise ValueError(f"measurement_period must be an integer multiple of prediction_period, "
-                             f"got {measurement_period} and {prediction_period}")
-        delay_steps = integer_ratio(measurement_delay, prediction_period)
-        if delay_steps is None:
-            raise ValueError(f"measurement_delay must be an integer multiple of prediction_period, "
-                             f"got {measurement_delay} and {prediction_period}")
-        if history is None:
-            history = measurement_delay + DEFAULT_LATENESS
-        history_steps = integer_ratio(history, prediction_period) if np.isfinite(history) else None
-        if history_steps is None or history_steps < delay_steps:
-            raise ValueError(f"history must be an integer multiple of prediction_period and at "
-                             f"least measurement_delay, got {history}")
-        if gate_probability is None:
-            gate_threshold = None
-        elif not 0.0 < gate_probability < 1.0:
-            raise ValueError(f"gate_probability must be in (0, 1) or None, got {gate_probability}")
-        else:
-            gate_threshold = chi_square_quantile(gate_probability, 3)
+            raise ParameterError("measurement_period", (
+                f"must be an integer multiple of prediction_period, got {measurement_period} and "
+                f"{prediction_period}"))
+        delay_steps = integer_ratio(p.measurement_delay, prediction_period)
+        history_steps = integer_ratio(p.history_length(), prediction_period)
+        gate_threshold = (None if p.gate_probability is None
+                          else chi_square_quantile(p.gate_probability, 3))
         position = np.asarray(initial_position, dtype=float).ravel()
         if position.size != 3 or not np.all(np.isfinite(position)):
             raise ValueError(f"initial_position must be a finite 3-vector, got {position.tolist()}")
-        if estimate_parameters:
+        if p.estimate_parameters:
             if np.size(mass) != 1:
                 raise ValueError("estimate_parameters needs the single-mass model")
-            if velocity_noise_density:
-                raise ValueError("velocity_noise_density applies to the linear filter only")
             model = AdaptiveEnvironmentModel(
                 float(np.ravel(mass)[0]), float(np.ravel(stiffness)[0]),
-                float(np.ravel(damping)[0]), contact_normal, force_noise_density,
-                position_random_walk_density,
-                ObserverParameters().parameter_std if parameter_std is None else parameter_std)
+                float(np.ravel(damping)[0]), contact_normal, p.force_noise_density,
+                p.position_random_walk_density, p.parameter_std)
             n_environment = 2
         else:
             model = ExtendedEnvironmentModel(mass, stiffness, damping, contact_normal,
-                                             force_noise_density, position_random_walk_density,
-                                             velocity_noise_density)
+                                             p.force_noise_density, p.position_random_walk_density,
+                                             p.velocity_noise_density)
             n_environment = model.environment.num_states
         # Frames come one a camera period: the window holds at most this many captures.
         slots = history_steps // measurement_steps + 2
         self._filter = DelayedKalmanFilter(model, prediction_period, delay_steps, gate_threshold,
-                                           reacquire_after, history_steps, slots, adaptation_hold,
-                                           reacquire_alignment)
+                                           p.reacquire_after, history_steps, slots,
+                                           p.adaptation_hold, p.reacquire_alignment)
         self._prediction_period = float(prediction_period)
         self._measurement_steps = measurement_steps
         n = model.num_states
@@ -239,10 +208,10 @@ class MultiRateKalmanObserver(LeafSystem):
             environment[:given.size] = given
         mean = model.initial_mean(position, environment)
         if initial_covariance is None:
-            displacement = _std_vector("initial_displacement_std", initial_displacement_std,
-                                       n_environment // 2)
-            velocity = _std_vector("initial_velocity_std", initial_velocity_std, n_environment // 2)
-            std = np.concatenate([_std_vector("initial_position_std", initial_position_std, 3),
+            masses = n_environment // 2
+            displacement = _per_entry("initial_displacement_std", p.initial_displacement_std, masses)
+            velocity = _per_entry("initial_velocity_std", p.initial_velocity_std, masses)
+            std = np.concatenate([_per_entry("initial_position_std", p.initial_position_std, 3),
                                   np.column_stack([displacement, velocity]).ravel()])
             covariance = model.initial_covariance(np.diag(std**2))
         else:
@@ -354,9 +323,6 @@ class MultiRateKalmanObserver(LeafSystem):
 
     def rejected_measurements(self, context):
         return self.filter_state(context).rejected
-
-    def missing_measurements(self, context):
-        return self.filter_state(context).missing
 
     def outside_measurements(self, context):
         return self.filter_state(context).outside

@@ -5,6 +5,8 @@ same names), with their defaults and checks."""
 from dataclasses import dataclass, field
 from typing import Optional
 
+import numpy as np
+
 from active_damping.systems.parameters import (ParameterError, require_length, require_non_negative,
                                                require_positive)
 
@@ -59,7 +61,12 @@ class ObserverParameters:
             raise ParameterError("measurement_delay", (
                 f"must be a multiple of prediction_period ({self.prediction_period:g}), "
                 f"got {self.measurement_delay:g}"))
-        if self.history is not None:
+        if self.history is None:
+            if integer_ratio(self.history_length(), self.prediction_period) is None:
+                raise ParameterError("history", (
+                    f"the default, measurement_delay + {DEFAULT_LATENESS:g} s, is not a multiple "
+                    f"of prediction_period ({self.prediction_period:g}): give one"))
+        else:
             require_positive("history", self.history)
             if integer_ratio(self.history, self.prediction_period) is None:
                 raise ParameterError("history", (
@@ -86,9 +93,15 @@ class ObserverParameters:
             if self.gate_probability is None or self.reacquire_after is None:
                 raise ParameterError("adaptation_hold", "holds after a re-acquisition: needs a "
                                      "gate and reacquire_after")
-        for name in ("force_noise_density", "initial_position_std", "initial_displacement_std",
-                     "initial_velocity_std"):
-            require_positive(name, getattr(self, name))
+        require_positive("force_noise_density", self.force_noise_density)
+        for name in ("initial_position_std", "initial_displacement_std", "initial_velocity_std"):
+            # One number, or (through the observer's keyword constructor) one per entry.
+            value = getattr(self, name)
+            if isinstance(value, (list, tuple, np.ndarray)):
+                for index, entry in enumerate(value):
+                    require_positive(f"{name}[{index}]", entry)
+            else:
+                require_positive(name, value)
         # 0: the paper's static nominal position (dx_s/dt = 0).
         require_non_negative("position_random_walk_density", self.position_random_walk_density)
         require_non_negative("velocity_noise_density", self.velocity_noise_density)

@@ -258,10 +258,6 @@ class BackgroundColorCamera(LeafSystem):
     def get_clean_color_image_output_port(self):
         return self._clean_color_image
 
-    def image_size(self):
-        """(width, height) of the rendered images."""
-        return self._size
-
     def geometry_count(self):
         """How many perception geometries the camera sees (a capture row holds 12 numbers for
         each)."""
