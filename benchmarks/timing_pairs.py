@@ -76,6 +76,36 @@ def run_once(site, scenario):
     return whole, figures["simulation"]
 
 
+# Both sides in one process, simulated in turn (the older layout's names beside the one
+# package's): the pairs share the process's state and the machine's moment.
+IN_PROCESS = """
+import json, sys, time
+import os
+os.environ.setdefault('OMP_NUM_THREADS', '1')
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+from active_damping import load_scenario, simulate
+from diagrams.scenario import load_scenario as old_load
+from diagrams.contact_transition import simulate as old_simulate
+name, pairs = sys.argv[1], int(sys.argv[2])
+simulate(load_scenario(name)); old_simulate(old_load(name))   # warm-up
+for _ in range(pairs):
+    after = simulate(load_scenario(name)).info["wall_clock_time"]
+    before = old_simulate(old_load(name)).info["wall_clock_time"]
+    print(json.dumps([after, before]), flush=True)
+"""
+
+
+def in_process_pairs(site, scenario, pairs):
+    """[(after, before)] simulation times of ``pairs`` in-process pairs (the working tree
+    against an installed revision of the older layout)."""
+    environment = dict(os.environ)
+    environment["PYTHONPATH"] = str(site)
+    output = subprocess.run([sys.executable, "-c", IN_PROCESS, scenario, str(pairs)],
+                            env=environment, check=True, capture_output=True, text=True,
+                            cwd=tempfile.gettempdir())
+    return [json.loads(line) for line in output.stdout.strip().splitlines()]
+
+
 def spread(values):
     return (f"{statistics.median(values):.3f} [{min(values):.3f}, {max(values):.3f}]")
 
@@ -86,6 +116,9 @@ def main():
     parser.add_argument("--against", required=True, help="the earlier revision")
     parser.add_argument("--current", default=None, help="a revision in place of the working tree")
     parser.add_argument("--pairs", type=int, default=5)
+    parser.add_argument("--in-process", type=int, default=0, metavar="N",
+                        help="also N pairs of simulations in one process (against the older "
+                             "layout only)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as folder:
         scratch = Path(folder)
@@ -104,6 +137,13 @@ def main():
                       f"{a_simulation:.3f} / {b_simulation:.3f} s", flush=True)
             print(f"{scenario} against {args.against}: process {spread(whole)}x, simulation "
                   f"{spread(simulation)}x ({args.pairs} pairs, median [min, max])", flush=True)
+            if args.in_process:
+                pairs = in_process_pairs(before, scenario, args.in_process)
+                ratios = [a / b for a, b in pairs]
+                fastest = min(a for a, _ in pairs) / min(b for _, b in pairs)
+                print(f"{scenario} against {args.against}, in one process: simulation "
+                      f"{spread(ratios)}x ({args.in_process} pairs; fastest against fastest "
+                      f"{fastest:.3f}x)", flush=True)
 
 
 if __name__ == "__main__":

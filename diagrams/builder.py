@@ -29,7 +29,7 @@ from active_damping.systems.plant.environment import LumpedMassEnvironment
 from active_damping.systems.sensing.force_sensor import ForceTare, force_sensor_system
 from active_damping.systems.estimation.observer import MultiRateKalmanObserver
 from active_damping.systems.parameters import ParameterError
-from active_damping.systems.control.supervisor import SafetySupervisor
+from active_damping.systems.control.supervisor import add_safety_supervisor
 from active_damping.systems.sensing.vision.tracker_system import draw_tracking
 from active_damping.systems.visualization import ContactForceArrow, ToolMarker
 from active_damping.systems.plant.workpiece import WorkpieceGeometry
@@ -250,19 +250,17 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     with _named("controller"):
         controller = s.controller.add_to(builder, s, signals)
     # Between the controller and the tool, in every scenario: the safety supervisor.
-    supervisor = builder.AddNamedSystem("supervisor", SafetySupervisor(
-        s.supervisor, s.sensing.force_period, start_time=controller.start_time,
+    supervisor = add_safety_supervisor(
+        builder, s.supervisor, s.sensing.force_period, start_time=controller.start_time,
         hold_force=controller.stationary_force, health=with_observer,
-        health_period=s.sensing.measurement_period))
-    builder.Connect(controller.tool_acceleration, supervisor.get_command_input_port())
-    builder.Connect(signals.force_sample, supervisor.get_measured_force_input_port())
-    builder.Connect(tool.tool_state, supervisor.get_tool_state_input_port())
+        health_period=s.sensing.measurement_period)
+    builder.Connect(controller.tool_acceleration, supervisor.command)
+    builder.Connect(signals.force_sample, supervisor.measured_force)
+    builder.Connect(tool.tool_state, supervisor.tool_state)
     if with_observer:
-        builder.Connect(observer.get_recent_nis_output_port(),
-                        supervisor.get_recent_nis_input_port())
-        builder.Connect(observer.get_last_fusion_time_output_port(),
-                        supervisor.get_last_fusion_time_input_port())
-    builder.Connect(supervisor.get_tool_acceleration_output_port(), tool.tool_acceleration)
+        builder.Connect(observer.get_recent_nis_output_port(), supervisor.recent_nis)
+        builder.Connect(observer.get_last_fusion_time_output_port(), supervisor.last_fusion_time)
+    builder.Connect(supervisor.tool_acceleration, tool.tool_acceleration)
     if tool.measured_force is not None:
         # Force feed-forward from the sensor.
         builder.Connect(measured_force, tool.measured_force)
@@ -286,7 +284,7 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
         outputs["controller_phase"] = controller.phase
     if controller.law_terms is not None:
         outputs["law_terms"] = controller.law_terms
-    outputs["supervisor_mode"] = supervisor.get_mode_output_port()
+    outputs["supervisor_mode"] = supervisor.mode
     if tool.joint_state is not None:
         outputs["joint_state"] = tool.joint_state
     if with_observer:

@@ -59,12 +59,16 @@ def test_diagram_wiring(name):
     tool_input = built.tool.tool_acceleration
     command = controller.GetOutputPort("tool_acceleration")
     supervisor = built.supervisor
+    switched = supervisor.tool_acceleration
     assert connections[(tool_input.get_system(), tool_input.get_index())] == (
-        supervisor, supervisor.get_tool_acceleration_output_port().get_index())
-    assert source(supervisor, "command") == (controller, command.get_index())
-    assert source(supervisor, "measured_force") == source(controller, "measured_force") \
-        if controller.HasInputPort("measured_force") else True
-    assert supervisor.HasInputPort("recent_nis") == (built.observer is not None)
+        switched.get_system(), switched.get_index())
+    assert connections[(supervisor.command.get_system(), supervisor.command.get_index())] == (
+        controller, command.get_index())
+    watched = supervisor.measured_force
+    if controller.HasInputPort("measured_force"):
+        assert connections[(watched.get_system(), watched.get_index())] == \
+            source(controller, "measured_force")
+    assert (supervisor.recent_nis is not None) == (built.observer is not None)
     # Logging and the run monitor read these exported outputs.
     for output in ("environment_state", "tool_state", "contact_force", "measured_force",
                    "estimated_environment_state"):

@@ -10,8 +10,8 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from active_damping.diagrams.running.simulation import simulate
 from active_damping.diagrams.scenario.schema import ScenarioError, load_scenario
-from active_damping.systems.control.supervisor import (FORCE_HOLD, NORMAL, RETREAT, ForceHoldLaw, RetreatLaw,
-                                SafetySupervisor, SupervisorLogic, SupervisorParameters)
+from active_damping.systems.control.supervisor import (
+    FORCE_HOLD, NORMAL, RETREAT, ForceHoldLaw, RetreatLaw, SafetySupervisor, SupervisorParameters)
 
 PERIOD = 0.004
 
@@ -54,7 +54,10 @@ def test_retreat_backs_off_at_a_bounded_speed_and_stops_at_its_target():
 # --- The logic alone --------------------------------------------------------------------------------
 
 def logic_context(logic, force=0.0, tool=(0.0, 0.0), nis=None, fusion=0.0):
+    """A context of ``logic`` (a SafetySupervisor: the logic with its inputs wired) with its
+    inputs fixed."""
     context = logic.CreateDefaultContext()
+    logic.get_command_input_port().FixValue(context, [0.0])
     logic.get_measured_force_input_port().FixValue(context, [force])
     logic.get_tool_state_input_port().FixValue(context, list(tool))
     if nis is not None:
@@ -63,33 +66,42 @@ def logic_context(logic, force=0.0, tool=(0.0, 0.0), nis=None, fusion=0.0):
     return context
 
 
+def safe_command(supervisor, context):
+    logic = supervisor.logic
+    return logic.get_safe_command_output_port().Eval(logic.GetMyContextFromRoot(context))[0]
+
+
+def selector(supervisor, context):
+    logic = supervisor.logic
+    return logic.get_port_selector_output_port().Eval(logic.GetMyContextFromRoot(context))
+
+
 def test_a_force_above_the_limit_trips_once_and_latches():
-    logic = SupervisorLogic(SupervisorParameters(max_force=60.0), PERIOD, hold_force=15.0,
-                            switch_ports=(1, 2))
+    logic = SafetySupervisor(SupervisorParameters(max_force=60.0), PERIOD, hold_force=15.0)
     context = logic_context(logic, force=59.0)
     simulator = Simulator(logic, context)
     simulator.AdvanceTo(0.1)
     assert logic.mode(context) == NORMAL and logic.trips(context) == []
-    assert int(logic.get_port_selector_output_port().Eval(context)) == 1   # the command port
+    assert int(selector(logic, context)) == 1   # the PortSwitch's command port
     logic.get_measured_force_input_port().FixValue(context, [61.0])
     simulator.AdvanceTo(0.105)                 # the update at 0.1 (AdvanceTo(0.1) stopped before it)
     assert logic.mode(context) == FORCE_HOLD
     trips = logic.trips(context)
     assert len(trips) == 1 and trips[0]["cause"] == "max_force"
     assert trips[0]["time"] == pytest.approx(0.1) and trips[0]["value"] == 61.0
-    assert int(logic.get_port_selector_output_port().Eval(context)) == 2   # the safe port
+    assert int(selector(logic, context)) == 2   # its safe-command port
     # Above the limit the force hold yields at once: u = 100 (-1 - 0).
-    assert logic.get_safe_command_output_port().Eval(context)[0] == pytest.approx(-100.0)
+    assert safe_command(logic, context) == pytest.approx(-100.0)
     # The force back to normal: still in force hold (latched), holding 15 N.
     logic.get_measured_force_input_port().FixValue(context, [15.0])
     logic.get_tool_state_input_port().FixValue(context, [0.0, 0.01])
     simulator.AdvanceTo(0.2)
     assert logic.mode(context) == FORCE_HOLD and len(logic.trips(context)) == 1
-    assert logic.get_safe_command_output_port().Eval(context)[0] == pytest.approx(-1.0)
+    assert safe_command(logic, context) == pytest.approx(-1.0)
 
 
 def test_a_force_above_the_limit_again_in_force_hold_escalates_to_the_retreat():
-    logic = SupervisorLogic(SupervisorParameters(max_force=60.0), PERIOD, hold_force=15.0)
+    logic = SafetySupervisor(SupervisorParameters(max_force=60.0), PERIOD, hold_force=15.0)
     context = logic_context(logic, force=70.0)
     simulator = Simulator(logic, context)
     simulator.AdvanceTo(0.01)
@@ -101,12 +113,12 @@ def test_a_force_above_the_limit_again_in_force_hold_escalates_to_the_retreat():
     simulator.AdvanceTo(0.06)
     assert logic.mode(context) == RETREAT
     # Touched in the retreat, the tool yields outright: u = 100 (-1 - 0).
-    assert logic.get_safe_command_output_port().Eval(context)[0] == pytest.approx(-100.0)
+    assert safe_command(logic, context) == pytest.approx(-100.0)
 
 
 def test_a_force_that_stays_above_the_limit_in_force_hold_escalates_to_the_retreat():
     parameters = SupervisorParameters(max_force=60.0, escalate_after=0.02, retreat_distance=0.05)
-    logic = SupervisorLogic(parameters, PERIOD, hold_force=15.0)
+    logic = SafetySupervisor(parameters, PERIOD, hold_force=15.0)
     context = logic_context(logic, force=70.0, tool=(0.003, 0.0))
     simulator = Simulator(logic, context)
     simulator.AdvanceTo(0.03)
@@ -115,14 +127,14 @@ def test_a_force_that_stays_above_the_limit_in_force_hold_escalates_to_the_retre
                                                                  "max_force_in_safe_mode"]
     # Pressed in the retreat (70 N), it yields at 1 m/s; let go, it heads for 50 mm short of
     # where the tool was.
-    assert logic.get_safe_command_output_port().Eval(context)[0] == pytest.approx(-100.0)
+    assert safe_command(logic, context) == pytest.approx(-100.0)
     logic.get_measured_force_input_port().FixValue(context, [0.0])
     simulator.AdvanceTo(0.04)
-    assert logic.get_safe_command_output_port().Eval(context)[0] == pytest.approx(100.0 * -0.05)
+    assert safe_command(logic, context) == pytest.approx(100.0 * -0.05)
 
 
 def test_the_safe_mode_is_the_one_asked_for():
-    logic = SupervisorLogic(SupervisorParameters(safe_mode="retreat"), PERIOD, hold_force=15.0)
+    logic = SafetySupervisor(SupervisorParameters(safe_mode="retreat"), PERIOD, hold_force=15.0)
     context = logic_context(logic, force=100.0)
     Simulator(logic, context).AdvanceTo(0.01)
     assert logic.mode(context) == RETREAT
@@ -131,22 +143,22 @@ def test_the_safe_mode_is_the_one_asked_for():
 def test_the_health_test_trips_on_innovations_and_on_a_lost_camera_from_the_start_time():
     parameters = SupervisorParameters(nis_window=16, nis_threshold=100.0, nis_fraction=0.8,
                                       max_frame_age=0.5)
-    logic = SupervisorLogic(parameters, PERIOD, start_time=1.0, hold_force=15.0, health=True)
-    assert logic.health_failure(2.0, np.full(16, 3.0), 1.9) is None
+    logic = SafetySupervisor(parameters, PERIOD, start_time=1.0, hold_force=15.0, health=True)
+    assert logic.logic.health_failure(2.0, np.full(16, 3.0), 1.9) is None
     # 13 of the last 16 frames far off (0.81): lost; 12 (0.75), as outliers can be: not.
     nis = np.full(16, 3.0)
     nis[:13] = 500.0
-    assert logic.health_failure(2.0, nis, 1.9) == ("innovation", 13 / 16)
+    assert logic.logic.health_failure(2.0, nis, 1.9) == ("innovation", 13 / 16)
     nis[12] = 3.0
-    assert logic.health_failure(2.0, nis, 1.9) is None
+    assert logic.logic.health_failure(2.0, nis, 1.9) is None
     nis[12] = 100.0                       # at the threshold is not beyond it
-    assert logic.health_failure(2.0, nis, 1.9) is None
+    assert logic.logic.health_failure(2.0, nis, 1.9) is None
     # Fewer frames than the window so far: no verdict on the innovations.
     partial = np.full(16, np.nan)
     partial[:14] = 1e4
-    assert logic.health_failure(2.0, partial, 1.9) is None
-    assert logic.health_failure(2.0, np.full(16, 3.0), 1.4) == ("no_frames", pytest.approx(0.6))
-    assert logic.health_failure(0.6, np.full(16, np.nan), np.nan) == ("no_frames", 0.6)
+    assert logic.logic.health_failure(2.0, partial, 1.9) is None
+    assert logic.logic.health_failure(2.0, np.full(16, 3.0), 1.4) == ("no_frames", pytest.approx(0.6))
+    assert logic.logic.health_failure(0.6, np.full(16, np.nan), np.nan) == ("no_frames", 0.6)
     # In a context: nothing before the start time, then the trip.
     nis[12] = 500.0
     context = logic_context(logic, force=10.0, nis=nis, fusion=0.0)
@@ -243,16 +255,16 @@ def test_the_nominal_runs_never_trip():
 
 
 def test_a_force_reading_that_is_not_a_number_trips():
-    logic = SupervisorLogic(SupervisorParameters(), PERIOD, hold_force=15.0)
+    logic = SafetySupervisor(SupervisorParameters(), PERIOD, hold_force=15.0)
     context = logic_context(logic, force=float("nan"))
     Simulator(logic, context).AdvanceTo(0.01)
     assert logic.mode(context) == FORCE_HOLD and logic.trips(context)[0]["cause"] == "max_force"
     # With no force to go by, the force hold yields.
-    assert logic.get_safe_command_output_port().Eval(context)[0] == pytest.approx(-100.0)
+    assert safe_command(logic, context) == pytest.approx(-100.0)
 
 
 def test_a_tool_faster_than_max_speed_trips():
-    logic = SupervisorLogic(SupervisorParameters(max_speed=0.75), PERIOD, hold_force=15.0)
+    logic = SafetySupervisor(SupervisorParameters(max_speed=0.75), PERIOD, hold_force=15.0)
     context = logic_context(logic, force=10.0, tool=(0.0, 0.7))
     simulator = Simulator(logic, context)
     simulator.AdvanceTo(0.01)
@@ -263,7 +275,7 @@ def test_a_tool_faster_than_max_speed_trips():
     assert logic.trips(context)[0]["cause"] == "max_speed"
     assert logic.trips(context)[0]["value"] == pytest.approx(0.8)
     # No limit: no trip.
-    free = SupervisorLogic(SupervisorParameters(max_speed=None), PERIOD, hold_force=15.0)
+    free = SafetySupervisor(SupervisorParameters(max_speed=None), PERIOD, hold_force=15.0)
     context = logic_context(free, force=10.0, tool=(0.0, 5.0))
     Simulator(free, context).AdvanceTo(0.02)
     assert free.mode(context) == NORMAL

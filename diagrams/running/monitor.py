@@ -23,6 +23,7 @@ after every integration step. It reads the diagram's exported ``contact_force`` 
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
 from pydrake.systems.framework import EventStatus
 
 # The sane envelope of a contact transition: beyond it the run has diverged.
@@ -55,65 +56,108 @@ class EnergyLedger:
     diagram's ``push_force`` output, piecewise constant between events; the Simulator applies an
     event's update at the start of the next step and calls the monitor at a step's end, so the
     value seen at a step's end is the one that acted during it, and its work over the step is
-    that value times the step's displacement: exact)."""
+    that value times the step's displacement: exact).
 
-    def __init__(self, diagram, environment):
-        self.model = environment.model
+    The monitor hands it each step's values (:meth:`add`); the account is summed once, when it
+    is first read (``time``, ``energy``, ``contact_work``, ``damper_loss``, ``other_work``: one
+    entry per step, a step at the time of the one before left out), in the same order of
+    operations as a sum kept step by step."""
+
+    def __init__(self, model, environment=None):
+        self.model = model
         self._environment = environment
-        self._state = environment.get_state_output_port()
-        self._push = diagram.GetOutputPort("push_force") if diagram.HasOutputPort(
-            "push_force") else None
-        # One mass (the usual case): the contact point's state is the whole state, in floats.
+        self._state = None if environment is None else environment.get_state_output_port()
+        # One mass (the usual case): the contact point's state is the whole state.
         self._single = None
         if self.model.num_masses == 1:
             self._single = (float(self.model.masses[0]), float(self.model.stiffnesses[0]),
                             float(self.model.dampings[0]))
-        self.time, self.energy, self.contact_work, self.damper_loss, self.other_work = \
-            [], [], [], [], []
-        self._last = None
+        self._steps = []        # (t, z1, z2, contact force, other force) per step
+        self._states = []       # the chain's state per step, with more than one mass
+        self._summed = None
 
-    def __call__(self, root_context, t, z1, z2, contact_force):
+    def add(self, root_context, t, z1, z2, contact_force, other_force):
+        self._steps.append((t, z1, z2, contact_force, other_force))
+        if self._single is None:
+            self._states.append(np.array(self._state.Eval(
+                self._environment.GetMyContextFromRoot(root_context))))
+        self._summed = None
+
+    def _account(self):
+        if self._summed is not None and self._summed[0] == len(self._steps):
+            return self._summed[1]
+        if not self._steps:
+            account = {name: [] for name in ("time", "energy", "contact_work", "damper_loss",
+                                             "other_work")}
+            self._summed = (0, account)
+            return account
+        t, z1, z2, force, other = (np.array(column) for column in zip(*self._steps))
         if self._single is not None:
             m, k, d = self._single
-            energy, damper, v1 = 0.5 * m * z2 * z2 + 0.5 * k * z1 * z1, d * z2 * z2, z2
+            energy = 0.5 * m * z2 * z2 + 0.5 * k * z1 * z1
+            damper, v1 = d * z2 * z2, z2
         else:
-            state = self._state.Eval(self._environment.GetMyContextFromRoot(root_context))
-            energy, damper, v1 = (self.model.energy(state), self.model.damper_power(state),
-                                  float(state[1]))
-        other = 0.0 if self._push is None else float(self._push.Eval(root_context)[0])
-        powers = (contact_force * v1, damper, other, z1)
-        if self._last is None:
-            sums = (0.0, 0.0, 0.0)
-        else:
-            last_t, last_powers, last_sums = self._last
-            if t <= last_t:
-                return
-            step = 0.5 * (t - last_t)
-            sums = (last_sums[0] + step * (powers[0] + last_powers[0]),
-                    last_sums[1] + step * (powers[1] + last_powers[1]),
-                    last_sums[2] + powers[2] * (z1 - last_powers[3]))
-        self._last = (t, powers, sums)
-        self.time.append(t)
-        self.energy.append(energy)
-        self.contact_work.append(sums[0])
-        self.damper_loss.append(sums[1])
-        self.other_work.append(sums[2])
+            energy = np.array([self.model.energy(state) for state in self._states])
+            damper = np.array([self.model.damper_power(state) for state in self._states])
+            v1 = np.array([float(state[1]) for state in self._states])
+        # A step at the time of the one before adds nothing: left out.
+        keep = np.concatenate([[True], t[1:] > t[:-1]])
+        t, z1, energy, damper, v1, force, other = (
+            values[keep] for values in (t, z1, energy, damper, v1, force, other))
+        contact = force * v1
+        step = 0.5 * (t[1:] - t[:-1])
+        # Sequential sums from 0 (np.cumsum adds in order), as the step-by-step account did.
+        def running(increments):
+            return np.concatenate([[0.0], np.cumsum(increments)]).tolist()
+        account = {"time": t.tolist(), "energy": energy.tolist(),
+                   "contact_work": running(step * (contact[1:] + contact[:-1])),
+                   "damper_loss": running(step * (damper[1:] + damper[:-1])),
+                   "other_work": running(other[1:] * (z1[1:] - z1[:-1]))}
+        self._summed = (len(self._steps), account)
+        return account
+
+    @property
+    def time(self):
+        return self._account()["time"]
+
+    @property
+    def energy(self):
+        return self._account()["energy"]
+
+    @property
+    def contact_work(self):
+        return self._account()["contact_work"]
+
+    @property
+    def damper_loss(self):
+        return self._account()["damper_loss"]
+
+    @property
+    def other_work(self):
+        return self._account()["other_work"]
 
 
 class RunMonitor:
-    """Called by the Simulator after every step; see the module docstring."""
+    """Called by the Simulator after every step; see the module docstring. Each step it reads
+    the signals once and checks the envelope; the contact record (``record``) and the energy
+    account (``energy``) are made from the steps' values when first read."""
 
     def __init__(self, diagram, duration, progress=False, max_displacement=MAX_DISPLACEMENT,
                  max_force=MAX_FORCE, force_limit=math.inf, environment=None):
         self._diagram = diagram
         self._force = diagram.GetOutputPort("contact_force")
         self._environment = diagram.GetOutputPort("environment_state")
+        self._push = diagram.GetOutputPort("push_force") if diagram.HasOutputPort(
+            "push_force") else None
         self.duration = float(duration)
         self.max_displacement = float(max_displacement)
         self.max_force = float(max_force)
         self.force_limit = float(force_limit)
-        self.record = ContactRecord()
-        self.energy = None if environment is None else EnergyLedger(diagram, environment)
+        self._record = ContactRecord()
+        self._steps = []          # (t, force) per step
+        self._counted = 0
+        self._energy = None if environment is None else EnergyLedger(environment.model,
+                                                                      environment)
         self._bar = None
         if progress:
             from tqdm import tqdm
@@ -123,27 +167,13 @@ class RunMonitor:
         self._shown = 0.0
 
     def __call__(self, context):
-        record = self.record
         t = context.get_time()
-        force = float(self._force.Eval(context)[0])
+        (force,) = self._force.Eval(context).tolist()
         z1, z2 = self._environment.Eval(context).tolist()
-        record.steps += 1
-        if force > self.force_limit and record.last_time is not None:
-            record.time_above_limit += t - record.last_time
-        record.last_time = t
-        if force > record.peak_force:
-            record.peak_force, record.peak_time = force, t
-        touching = force > 0.0
-        if touching and not record.in_contact:
-            if record.first_contact_time is None:
-                record.first_contact_time = t
-            record.contact_intervals.append([t, None])
-        elif record.in_contact and not touching:
-            record.contact_losses += 1
-            record.contact_intervals[-1][1] = t
-        record.in_contact = touching
-        if self.energy is not None:
-            self.energy(context, t, z1, z2, force)
+        other = 0.0 if self._push is None else self._push.Eval(context).tolist()[0]
+        self._steps.append((t, force))
+        if self._energy is not None:
+            self._energy.add(context, t, z1, z2, force, other)
         if self._bar is not None and (t - self._shown >= 0.01 * self.duration
                                       or t >= self.duration):
             # The bar is set to the simulated time, not stepped by increments that round: it ends
@@ -151,12 +181,57 @@ class RunMonitor:
             self._bar.n = min(round(t, 6), self._bar.total)
             self._bar.refresh()
             self._shown = t
+        # Inside the envelope (every comparison with a number that is not one is false):
+        if (force <= self.max_force and force > -math.inf and abs(z1) <= self.max_displacement
+                and z2 - z2 == 0.0):
+            return EventStatus.Succeeded()
         signal = self._left_envelope(force, z1, z2)
-        if signal is not None:
-            record.diverged, record.diverged_signal, record.diverged_time = True, signal, t
-            return EventStatus.ReachedTermination(
-                self._diagram, f"{signal} left the sane envelope at t = {t:.4f} s")
-        return EventStatus.Succeeded()
+        record = self._record
+        record.diverged, record.diverged_signal, record.diverged_time = True, signal, t
+        return EventStatus.ReachedTermination(
+            self._diagram, f"{signal} left the sane envelope at t = {t:.4f} s")
+
+    @property
+    def record(self) -> ContactRecord:
+        """The contact as seen at every step so far."""
+        if self._counted != len(self._steps):
+            self._count()
+        return self._record
+
+    @property
+    def energy(self):
+        """The energy account (:class:`EnergyLedger`), or None without the environment."""
+        return self._energy
+
+    def _count(self):
+        record = self._record
+        if not self._steps:
+            return
+        t, force = (np.array(column) for column in zip(*self._steps))
+        record.steps = t.size
+        record.last_time = float(t[-1])
+        touching = force > 0.0
+        if touching.any():
+            peak = force[touching].max()
+            index = int(np.flatnonzero(touching & (force == peak))[0])
+            record.peak_force, record.peak_time = float(peak), float(t[index])
+        else:
+            record.peak_force, record.peak_time = 0.0, None
+        before = np.concatenate([[False], touching[:-1]])
+        starts = np.flatnonzero(touching & ~before)
+        ends = np.flatnonzero(~touching & before)
+        record.contact_intervals = [[float(t[i]), None] for i in starts]
+        for interval, end in zip(record.contact_intervals, ends):
+            interval[1] = float(t[end])
+        record.first_contact_time = float(t[starts[0]]) if starts.size else None
+        record.contact_losses = int(ends.size)
+        record.in_contact = bool(touching[-1])
+        # Summed step by step, in order, as the steps came.
+        above = 0.0
+        for index in np.flatnonzero(force[1:] > self.force_limit) + 1:
+            above += t[index] - t[index - 1]
+        record.time_above_limit = float(above)
+        self._counted = t.size
 
     def _left_envelope(self, force, z1, z2):
         if not math.isfinite(force):

@@ -22,7 +22,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import (Diagram, DiagramBuilder, EventStatus, InputPortIndex,
                                        LeafSystem)
-from pydrake.systems.primitives import PortSwitch
+from pydrake.systems.primitives import Multiplexer, PortSwitch
 
 from active_damping.systems.estimation.filter_state import NIS_HISTORY
 from active_damping.systems.parameters import (ParameterError, require_non_negative, require_optional_positive,
@@ -38,6 +38,8 @@ _CODES = {name: code for code, name in CAUSES.items()}
 # The trips the logic remembers: the first one and an escalation; where they start in its memory.
 _TRIPS = 2
 _FIRST_TRIP = 3
+# What an update that changes nothing returns (one object for all of them).
+_NOTHING = EventStatus.DidNothing()
 
 
 @dataclass
@@ -176,8 +178,7 @@ class SupervisorLogic(LeafSystem):
 
         name: SupervisorLogic
         input_ports:
-        - measured_force
-        - tool_state
+        - watched
         - recent_nis
         - last_fusion_time
         output_ports:
@@ -185,8 +186,10 @@ class SupervisorLogic(LeafSystem):
         - mode
         - port_selector
 
-    A periodic update every ``period`` (the force sensor's) reads ``measured_force`` (the sample
-    of that instant) and ``tool_state``; one every ``health_period`` (the
+    A periodic update every ``period`` (the force sensor's) reads ``watched``: [measured force
+    (the sample of that instant), z3, z4, mode], the mode being its own ``mode`` output fed back
+    (:func:`add_safety_supervisor` wires it), so an update that finds nothing wrong reads one
+    port and leaves the state as it is; one every ``health_period`` (the
     camera's), from ``start_time`` on, reads the observer's ``recent_nis`` (newest first,
     NaN-padded) and ``last_fusion_time`` (the capture time of its newest fused frame, NaN before
     the first). The health ports exist only with ``health=True``. A trip (the force above
@@ -210,8 +213,10 @@ class SupervisorLogic(LeafSystem):
                                  limit=p.max_force)
         self.retreat = RetreatLaw(p.retreat_speed, p.velocity_gain, p.yield_speed)
         self._command_port, self._safe_port = (InputPortIndex(int(i)) for i in switch_ports)
-        self._force = self.DeclareVectorInputPort("measured_force", 1)
-        self._tool_state = self.DeclareVectorInputPort("tool_state", 2)
+        # One input read once per update: [measured force, z3, z4, mode], the mode its own
+        # output fed back (see add_safety_supervisor), so that an update that finds nothing
+        # wrong costs one read.
+        self._watched = self.DeclareVectorInputPort("watched", 4)
         self._safe = self.DeclareDiscreteState([0.0])
         self._mode = self.DeclareDiscreteState([NORMAL])
         # [retreat target z3, time above max_force in force hold, 1 once the force has fallen
@@ -238,11 +243,8 @@ class SupervisorLogic(LeafSystem):
                 == NORMAL else self._safe_port),
             prerequisites_of_calc={self.xd_ticket()}))
 
-    def get_measured_force_input_port(self):
-        return self._force
-
-    def get_tool_state_input_port(self):
-        return self._tool_state
+    def get_watched_input_port(self):
+        return self._watched
 
     def get_recent_nis_input_port(self):
         return self._recent_nis
@@ -292,7 +294,7 @@ class SupervisorLogic(LeafSystem):
         return None
 
     def _safe_command(self, context, mode, memory, force):
-        z3, z4 = self._tool_state.Eval(context).tolist()
+        z3, z4 = self._watched.Eval(context).tolist()[1:3]
         if mode == RETREAT:
             # The target: retreat_distance back from where the tool was when it tripped, or from
             # where a swinging box pushed it since.
@@ -309,29 +311,30 @@ class SupervisorLogic(LeafSystem):
             memory[_FIRST_TRIP + 3 * index:_FIRST_TRIP + 3 + 3 * index] = (
                 context.get_time(), _CODES[cause], value)
         state.get_mutable_vector(self._mode).SetAtIndex(0, mode)
-        force = float(self._force.Eval(context)[0])
+        force = float(self._watched.Eval(context)[0])
         state.get_mutable_vector(self._safe).SetAtIndex(
             0, self._safe_command(context, mode, memory, force))
         state.get_mutable_vector(self._memory).SetFromVector(memory)
 
-    # Both watches read the mode and the memory from the update in progress: at an instant where
-    # both run, the second sees what the first decided.
+    # At an instant where both run, the force watch (declared first) runs first, on the mode
+    # before the update; the health watch reads the mode and the memory from the update in
+    # progress, so it sees what the force watch decided.
     def _watch_force(self, context, state):
-        force = float(self._force.Eval(context)[0])
-        mode = state.get_vector(self._mode).GetAtIndex(0)
+        force, _, z4, mode = self._watched.Eval(context).tolist()
         p = self.parameters
         if mode == NORMAL:
             # A reading that is not a number is no reading: the force is unknown, so stop.
             if not force <= p.max_force:
                 memory = state.get_vector(self._memory).get_value().copy()
                 self._trip(context, state, memory, SAFE_MODES[p.safe_mode], "max_force", force)
-            elif p.max_speed is not None:
-                speed = abs(float(self._tool_state.Eval(context)[1]))
-                if not speed <= p.max_speed:
-                    memory = state.get_vector(self._memory).get_value().copy()
-                    self._trip(context, state, memory, SAFE_MODES[p.safe_mode], "max_speed",
-                               speed)
-            return EventStatus.Succeeded()
+                return EventStatus.Succeeded()
+            if p.max_speed is not None and not abs(z4) <= p.max_speed:
+                memory = state.get_vector(self._memory).get_value().copy()
+                self._trip(context, state, memory, SAFE_MODES[p.safe_mode], "max_speed",
+                           abs(z4))
+                return EventStatus.Succeeded()
+            # Nothing changed: the state stays as it is.
+            return _NOTHING
         memory = state.get_vector(self._memory).get_value().copy()
         if mode == FORCE_HOLD:
             above = not force <= p.max_force
@@ -351,19 +354,68 @@ class SupervisorLogic(LeafSystem):
         time = context.get_time()
         if (time < self.start_time - 1e-9
                 or state.get_vector(self._mode).GetAtIndex(0) != NORMAL):
-            return EventStatus.Succeeded()
+            return _NOTHING
         failure = self.health_failure(time, self._recent_nis.Eval(context),
                                       self._last_fusion_time.Eval(context)[0])
-        if failure is not None:
-            memory = state.get_vector(self._memory).get_value().copy()
-            self._trip(context, state, memory, SAFE_MODES[self.parameters.safe_mode], *failure)
+        if failure is None:
+            return _NOTHING
+        memory = state.get_vector(self._memory).get_value().copy()
+        self._trip(context, state, memory, SAFE_MODES[self.parameters.safe_mode], *failure)
         return EventStatus.Succeeded()
 
 
+@dataclass
+class SupervisorPorts:
+    """What :func:`add_safety_supervisor` added: the logic, and the ports to connect (the inputs
+    ``command``, ``measured_force``, ``tool_state`` and, with health, ``recent_nis`` and
+    ``last_fusion_time``; the outputs ``tool_acceleration`` and ``mode``)."""
+
+    logic: SupervisorLogic
+    command: object
+    measured_force: object
+    tool_state: object
+    tool_acceleration: object
+    mode: object
+    recent_nis: object = None
+    last_fusion_time: object = None
+
+    def trips(self, root_context):
+        """:meth:`SupervisorLogic.trips` in the root context of the diagram holding it."""
+        return self.logic.trips(self.logic.GetMyContextFromRoot(root_context))
+
+
+def add_safety_supervisor(builder, parameters: SupervisorParameters, period, start_time=0.0,
+                          hold_force=0.0, health=False, health_period=0.04,
+                          prefix="supervisor") -> SupervisorPorts:
+    """Adds the supervisor's two systems to ``builder`` itself (``prefix``_logic and
+    ``prefix``_switch, no Diagram of their own: each level of Diagram costs every integrator
+    stage a little): :class:`SupervisorLogic` and the switch of the command, a C++ PortSwitch of
+    (command, safe command) on the logic's ``port_selector``."""
+    def named(part):
+        return f"{prefix}_{part}" if prefix else part
+    switch = builder.AddNamedSystem(named("switch"), PortSwitch(1))
+    command = switch.DeclareInputPort("command")
+    safe = switch.DeclareInputPort("safe_command")
+    logic = builder.AddNamedSystem(named("logic"), SupervisorLogic(
+        parameters, period, start_time, hold_force, health, health_period,
+        switch_ports=(command.get_index(), safe.get_index())))
+    watched = builder.AddNamedSystem(named("watched"), Multiplexer([1, 2, 1]))
+    builder.Connect(logic.get_mode_output_port(), watched.get_input_port(2))
+    builder.Connect(watched.get_output_port(), logic.get_watched_input_port())
+    builder.Connect(logic.get_safe_command_output_port(), safe)
+    builder.Connect(logic.get_port_selector_output_port(), switch.get_port_selector_input_port())
+    return SupervisorPorts(
+        logic, command, watched.get_input_port(0), watched.get_input_port(1),
+        switch.get_output_port(), logic.get_mode_output_port(),
+        logic.get_recent_nis_input_port() if health else None,
+        logic.get_last_fusion_time_input_port() if health else None)
+
+
 class SafetySupervisor(Diagram):
-    """The supervisor between a controller and a tool: :class:`SupervisorLogic` and the switch of
-    the command, a C++ PortSwitch of (command, safe command) on the logic's ``port_selector``:
-    the controller's command exactly until a trip, the safe mode's after.
+    """The supervisor between a controller and a tool as one Diagram (what
+    :func:`add_safety_supervisor` adds, with its ports exported): :class:`SupervisorLogic` and the
+    switch of the command, a C++ PortSwitch of (command, safe command) on the logic's
+    ``port_selector``: the controller's command exactly until a trip, the safe mode's after.
 
     .. pydrake_system::
 
@@ -386,25 +438,15 @@ class SafetySupervisor(Diagram):
                  health=False, health_period=0.04):
         super().__init__()
         builder = DiagramBuilder()
-        switch = builder.AddNamedSystem("switch", PortSwitch(1))
-        command = switch.DeclareInputPort("command")
-        safe = switch.DeclareInputPort("safe_command")
-        logic = builder.AddNamedSystem("logic", SupervisorLogic(
-            parameters, period, start_time, hold_force, health, health_period,
-            switch_ports=(command.get_index(), safe.get_index())))
-        builder.ExportInput(command, "command")
-        builder.Connect(logic.get_safe_command_output_port(), safe)
-        builder.Connect(logic.get_port_selector_output_port(),
-                        switch.get_port_selector_input_port())
-        builder.ExportInput(logic.get_measured_force_input_port(), "measured_force")
-        builder.ExportInput(logic.get_tool_state_input_port(), "tool_state")
-        if health:
-            builder.ExportInput(logic.get_recent_nis_input_port(), "recent_nis")
-            builder.ExportInput(logic.get_last_fusion_time_input_port(), "last_fusion_time")
-        builder.ExportOutput(switch.get_output_port(), "tool_acceleration")
-        builder.ExportOutput(logic.get_mode_output_port(), "mode")
+        ports = add_safety_supervisor(builder, parameters, period, start_time, hold_force,
+                                      health, health_period, prefix="")
+        for name in ("command", "measured_force", "tool_state") + (
+                ("recent_nis", "last_fusion_time") if health else ()):
+            builder.ExportInput(getattr(ports, name), name)
+        builder.ExportOutput(ports.tool_acceleration, "tool_acceleration")
+        builder.ExportOutput(ports.mode, "mode")
         builder.BuildInto(self)
-        self.logic = logic
+        self.logic = ports.logic
 
     def trips(self, root_context):
         """:meth:`SupervisorLogic.trips` in a root context of a diagram holding this one."""
@@ -424,6 +466,10 @@ class SafetySupervisor(Diagram):
 
     def get_last_fusion_time_input_port(self):
         return self.GetInputPort("last_fusion_time")
+
+    def mode(self, root_context):
+        """The mode (0 normal, 1 force hold, 2 retreat) in a root context holding this one."""
+        return self.logic.mode(self.logic.GetMyContextFromRoot(root_context))
 
     def get_tool_acceleration_output_port(self):
         return self.GetOutputPort("tool_acceleration")
