@@ -23,10 +23,11 @@ from active_damping.diagrams.scenario.measurements import link_latency, tracking
 from active_damping.diagrams.scenario.schema import Scenario
 from active_damping.diagrams.scenario.seeds import stream_seed
 from active_damping.diagrams.scenario.parts import ControllerParts, MeasurementParts, Signals, ToolParts
-from active_damping.systems.plant.contact import contact_force_system
+from active_damping.systems.plant.contact import add_contact_force
 from active_damping.systems.sensing.faults import MeasurementFaults, Occluder, PushForce
-from active_damping.systems.plant.environment import LumpedMassEnvironment
-from active_damping.systems.sensing.force_sensor import ForceTare, force_sensor_system
+from active_damping.systems.parts import Ports
+from active_damping.systems.plant.environment import LumpedMassEnvironment, full_state
+from active_damping.systems.sensing.force_sensor import ForceTare, add_force_sensor
 from active_damping.systems.estimation.observer import MultiRateKalmanObserver
 from active_damping.systems.parameters import ParameterError
 from active_damping.systems.control.supervisor import add_safety_supervisor
@@ -47,7 +48,10 @@ class ContactTransitionDiagram:
 
     scenario: Scenario
     diagram: Diagram
-    environment: LumpedMassEnvironment
+    # The environment's ports (environment.outputs["state"], ...), chain and model.
+    environment: Ports
+    # The contact's ports (inputs environment_state and tool_state, output contact_force).
+    contact: Ports
     tool: ToolParts
     controller: ControllerParts
     # One log of every signal (one publish event per sample instead of one per signal): the
@@ -76,8 +80,9 @@ class ContactTransitionDiagram:
     def set_initial_conditions(self, context):
         """Puts the scenario's initial environment and tool states into a diagram context."""
         s = self.scenario
-        self.environment.set_initial_state(
-            self.environment.GetMyMutableContextFromRoot(context), s.environment.initial_state)
+        chain = self.environment.systems["chain"]
+        chain.GetMyMutableContextFromRoot(context).SetContinuousState(
+            full_state(self.environment.model, s.environment.initial_state))
         self.tool.set_initial_state(context, s.tool.initial_z3, s.tool.initial_z4)
 
 
@@ -156,15 +161,15 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     s = scenario
     builder = DiagramBuilder()
     e = s.environment
-    environment = builder.AddNamedSystem(
-        "environment", LumpedMassEnvironment(e.masses, e.stiffnesses, e.dampings))
-    contact = builder.AddNamedSystem("contact", contact_force_system(s.contact.build()))
-    environment_state = environment.get_contact_point_state_output_port()
-    contact_force = contact.get_contact_force_output_port()
+    environment = LumpedMassEnvironment.add_to(builder, e.masses, e.stiffnesses, e.dampings,
+                                               prefix="environment")
+    contact = add_contact_force(builder, s.contact.build())
+    environment_state = environment.outputs["contact_point_state"]
+    contact_force = contact.outputs["contact_force"]
     with _named("tool"):
         tool = s.tool.add_to(builder, s, None)
-    builder.Connect(environment_state, contact.get_environment_state_input_port())
-    builder.Connect(tool.tool_state, contact.get_tool_state_input_port())
+    contact.connect(builder, environment_state, "environment_state")
+    contact.connect(builder, tool.tool_state, "tool_state")
     faults = s.faults
     push = None
     if faults.push_force:
@@ -174,19 +179,18 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
         total = builder.AddNamedSystem("environment_force", Adder(2, 1))
         builder.Connect(contact_force, total.get_input_port(0))
         builder.Connect(push.get_force_output_port(), total.get_input_port(1))
-        builder.Connect(total.get_output_port(), environment.get_contact_force_input_port())
+        environment.connect(builder, total.get_output_port(), "contact_force")
     else:
-        builder.Connect(contact_force, environment.get_contact_force_input_port())
+        environment.connect(builder, contact_force, "contact_force")
     if tool.contact_force is not None:
         builder.Connect(contact_force, tool.contact_force)
 
-    force_sensor = builder.AddNamedSystem("force_sensor", force_sensor_system(
-        s.sensing.force_period, s.sensing.force_noise, seed=stream_seed(s.seed, "force_sensor"),
-        bias=faults.force_bias, drift=faults.force_drift, scale_error=faults.force_scale_error))
-    builder.Connect(contact_force, force_sensor.get_contact_force_input_port())
-    measured_force = force_sensor.get_measured_force_output_port()
-    # What the 4 ms observer and controller read at their instants: the sample taken then.
-    force_sample = force_sensor.get_force_sample_output_port()
+    # What the 4 ms observer and controller read at their instants (force_sample): the sample
+    # taken then.
+    measured_force, force_sample = add_force_sensor(
+        builder, contact_force, s.sensing.force_period, s.sensing.force_noise,
+        seed=stream_seed(s.seed, "force_sensor"), bias=faults.force_bias,
+        drift=faults.force_drift, scale_error=faults.force_scale_error)
     raw_force = measured_force
     tare = None
     if s.sensing.force_tare.enabled:
@@ -315,7 +319,8 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     logger.set_name("log")
     diagram = builder.Build()
     diagram.set_name(f"contact_transition_{s.name}")
-    return ContactTransitionDiagram(s, diagram, environment, tool, controller, logger, rows,
+    return ContactTransitionDiagram(s, diagram, environment, contact, tool, controller, logger,
+                                    rows,
                                     observer=observer, visualizer=visualizer,
                                     measurement=measurement, supervisor=supervisor)
 

@@ -2,8 +2,9 @@
 for the parts of the continuous-time loop that are evaluated at every integrator stage."""
 
 from pydrake.symbolic import MakeVectorVariable
-from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Multiplexer, SymbolicVectorSystem
+
+from active_damping.systems.parts import Ports, named
 
 
 def symbolic_function(inputs, outputs, time=None):
@@ -17,16 +18,14 @@ def symbolic_function(inputs, outputs, time=None):
                                 output=outputs, time=time)
 
 
-def build_state_function(diagram, z, outputs, output_name, time=None):
-    """Builds into ``diagram`` (a Diagram not yet built) the function of the contact's state
-    z = [z1, z2, z3, z4] (symbolic Variables) in ``outputs``: inputs ``environment_state``
-    [z1, z2] and ``tool_state`` [z3, z4], output ``output_name`` (see :func:`symbolic_function`
-    for ``time``)."""
-    builder = DiagramBuilder()
-    states = builder.AddNamedSystem("states", Multiplexer([2, 2]))
-    law = builder.AddNamedSystem("law", symbolic_function(z, outputs, time=time))
+def add_state_function(builder, z, outputs, output_name, time=None, prefix=""):
+    """Adds to ``builder`` the function of the contact's state z = [z1, z2, z3, z4] (symbolic
+    Variables) in ``outputs``: a Multiplexer of the inputs ``environment_state`` [z1, z2] and
+    ``tool_state`` [z3, z4] and the function (see :func:`symbolic_function` for ``time``), its
+    output ``output_name``; returns their :class:`active_damping.systems.parts.Ports`."""
+    states = builder.AddNamedSystem(named(prefix, "states"), Multiplexer([2, 2]))
+    law = builder.AddNamedSystem(named(prefix, "law"), symbolic_function(z, outputs, time=time))
     builder.Connect(states.get_output_port(), law.get_input_port())
-    builder.ExportInput(states.get_input_port(0), "environment_state")
-    builder.ExportInput(states.get_input_port(1), "tool_state")
-    builder.ExportOutput(law.get_output_port(), output_name)
-    builder.BuildInto(diagram)
+    return Ports({"environment_state": [states.get_input_port(0)],
+                  "tool_state": [states.get_input_port(1)]},
+                 {output_name: law.get_output_port()}, {"states": states, "law": law})

@@ -79,7 +79,6 @@ def test_impedance_holds_the_stationary_force_with_a_correct_model():
 
 def test_full_state_reads_the_true_environment_state():
     built = build_diagram(load_scenario("paper_synthetic", {"controller.type": "full_state"}))
-    controller = built.controller.system
-    port = controller.get_environment_state_input_port()
-    source, _ = built.diagram.connection_map()[(controller, port.get_index())]
-    assert source is built.environment
+    (port,) = built.controller.input_ports("environment_state")
+    source, _ = built.diagram.connection_map()[(port.get_system(), port.get_index())]
+    assert source is built.environment.systems["chain"]

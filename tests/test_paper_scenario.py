@@ -115,8 +115,8 @@ def test_the_late_tracker_starts_from_the_estimate_for_the_capture_instant():
     simulator = Simulator(built.diagram)
     context = simulator.get_mutable_context()
     built.set_initial_conditions(context)
-    environment = built.environment.get_contact_point_state_output_port()
-    environment_context = built.environment.GetMyContextFromRoot(context)
+    environment = built.environment.outputs["contact_point_state"]
+    environment_context = environment.get_system().GetMyContextFromRoot(context)
     tracker_context = built.tracker.GetMyContextFromRoot(context)
     nominal = np.asarray(scenario.environment.nominal_position)
     normal = np.asarray(scenario.contact_normal)

@@ -42,37 +42,38 @@ def test_diagram_wiring(name):
     built = build_diagram(load_scenario(name))
     diagram = built.diagram
     connections = diagram.connection_map()
-    contact = diagram.GetSubsystemByName("contact")
-    environment = diagram.GetSubsystemByName("environment")
-    controller = built.controller.system
 
-    def source(system, port_name):
-        port = system.GetInputPort(port_name)
-        return connections[(system, port.get_index())]
+    def source(port):
+        """The output port feeding the input ``port``, as (system, index)."""
+        return connections[(port.get_system(), port.get_index())]
+
+    def key(port):
+        return port.get_system(), port.get_index()
 
     # The contact force drives the environment; the contact reads both states.
-    assert source(environment, "contact_force") == (contact, contact.GetOutputPort(
-        "contact_force").get_index())
-    assert source(contact, "environment_state")[0] is environment
+    contact_force = built.contact.outputs["contact_force"]
+    if not built.scenario.faults.push_force:
+        assert source(built.environment.inputs["contact_force"][0]) == key(contact_force)
+    for port in built.contact.inputs["environment_state"]:
+        assert source(port) == key(built.environment.outputs["contact_point_state"])
     # The controller's command reaches the tool (the ideal tool or the arm's inner loop)
     # through the safety supervisor, which watches the force the controller reads.
-    tool_input = built.tool.tool_acceleration
-    command = controller.GetOutputPort("tool_acceleration")
+    controller = built.controller
     supervisor = built.supervisor
-    switched = supervisor.tool_acceleration
-    assert connections[(tool_input.get_system(), tool_input.get_index())] == (
-        switched.get_system(), switched.get_index())
-    assert connections[(supervisor.command.get_system(), supervisor.command.get_index())] == (
-        controller, command.get_index())
-    watched = supervisor.measured_force
-    if controller.HasInputPort("measured_force"):
-        assert connections[(watched.get_system(), watched.get_index())] == \
-            source(controller, "measured_force")
+    assert source(built.tool.tool_acceleration) == key(supervisor.tool_acceleration)
+    assert source(supervisor.command) == key(controller.tool_acceleration)
+    for port in controller.input_ports("measured_force"):
+        assert source(supervisor.measured_force) == source(port)
     assert (supervisor.recent_nis is not None) == (built.observer is not None)
     # Logging and the run monitor read these exported outputs.
     for output in ("environment_state", "tool_state", "contact_force", "measured_force",
                    "estimated_environment_state"):
         assert diagram.HasOutputPort(output), output
     # With an observer, the controller sees the estimate; without one, the truth.
-    if built.observer is not None and controller.HasInputPort("estimated_environment_state"):
-        assert source(controller, "estimated_environment_state")[0] is built.observer
+    estimated = controller.input_ports("estimated_environment_state")
+    if built.observer is not None:
+        for port in estimated:
+            assert source(port)[0] is built.observer
+    else:
+        for port in controller.input_ports("environment_state"):
+            assert source(port) == key(built.environment.outputs["contact_point_state"])

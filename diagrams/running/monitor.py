@@ -63,10 +63,10 @@ class EnergyLedger:
     entry per step, a step at the time of the one before left out), in the same order of
     operations as a sum kept step by step."""
 
-    def __init__(self, model, environment=None):
+    def __init__(self, model, state=None):
         self.model = model
-        self._environment = environment
-        self._state = None if environment is None else environment.get_state_output_port()
+        # The chain's state output port, read for a chain of more than one mass.
+        self._state = state
         # One mass (the usual case): the contact point's state is the whole state.
         self._single = None
         if self.model.num_masses == 1:
@@ -80,7 +80,7 @@ class EnergyLedger:
         self._steps.append((t, z1, z2, contact_force, other_force))
         if self._single is None:
             self._states.append(np.array(self._state.Eval(
-                self._environment.GetMyContextFromRoot(root_context))))
+                self._state.get_system().GetMyContextFromRoot(root_context))))
         self._summed = None
 
     def _account(self):
@@ -156,8 +156,9 @@ class RunMonitor:
         self._record = ContactRecord()
         self._steps = []          # (t, force) per step
         self._counted = 0
-        self._energy = None if environment is None else EnergyLedger(environment.model,
-                                                                      environment)
+        # ``environment``: the environment's Ports (its model and its state output).
+        self._energy = None if environment is None else EnergyLedger(
+            environment.model, environment.outputs["state"])
         self._bar = None
         if progress:
             from tqdm import tqdm

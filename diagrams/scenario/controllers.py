@@ -23,6 +23,7 @@ from active_damping.systems.control.damping import NoDamping, damping_function_f
 from active_damping.systems.control.force_pi import ForcePIController, ForcePIParameters
 from active_damping.systems.control.impedance import ImpedanceController, ImpedanceParameters
 from active_damping.systems.parameters import ParameterError
+from active_damping.systems.parts import Ports
 
 
 @dataclass
@@ -170,13 +171,20 @@ class FullStateControllerConfig(FullStateParameters, ControllerConfig):
             k4=self.k4, p3=self.p3, p4=self.p4, start_time=self.start_time,
             hover=self.hover_law())
         # The continuous law runs at every integrator stage: in C++ where it has a symbolic form.
-        controller = builder.AddNamedSystem(
-            "controller", SymbolicFullStateController.from_controller(python) or python)
+        law = SymbolicFullStateController.symbolic_law(python)
+        if law is None:
+            system = builder.AddNamedSystem("controller", python)
+            ports = Ports({"environment_state": [python.get_environment_state_input_port()],
+                           "tool_state": [python.get_tool_state_input_port()]},
+                          {"tool_acceleration": python.get_tool_acceleration_output_port()})
+        else:
+            ports = SymbolicFullStateController.add_to(builder, python, *law, prefix="controller")
+            system = ports.systems["law"]
         # Section III-A assumes the full state is measured.
-        builder.Connect(signals.environment_state, controller.get_environment_state_input_port())
-        builder.Connect(signals.tool_state, controller.get_tool_state_input_port())
-        return ControllerParts(controller, controller.get_tool_acceleration_output_port(),
-                               self.start_time, 0.0, lyapunov=controller.lyapunov)
+        ports.connect(builder, signals.environment_state, "environment_state")
+        ports.connect(builder, signals.tool_state, "tool_state")
+        return ControllerParts(system, ports.outputs["tool_acceleration"], self.start_time, 0.0,
+                               lyapunov=python.lyapunov, inputs=ports.inputs)
 
 
 @dataclass

@@ -49,6 +49,16 @@ class ControllerParts:
     # The terms of u where the law gives them (``law_terms`` output), and their names.
     law_terms: Optional[OutputPort] = None
     law_term_names: tuple = ()
+    # The input ports each input name feeds (where the controller's systems are added to the
+    # diagram itself); None: the ports of ``system``, by those names.
+    inputs: Optional[dict] = None
+
+    def input_ports(self, name):
+        """The input ports the signal ``name`` feeds ([] where the controller does not read
+        it)."""
+        if self.inputs is not None:
+            return self.inputs.get(name, [])
+        return [self.system.GetInputPort(name)] if self.system.HasInputPort(name) else []
 
 
 @dataclass

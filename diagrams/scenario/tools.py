@@ -14,7 +14,7 @@ from active_damping.diagrams.scenario.arm import ArmConfig, add_arm, set_arm_ini
 from active_damping.diagrams.scenario.parts import ToolParts
 from active_damping.systems.arm.task import OutOfReach
 from active_damping.systems.parameters import ParameterError, require_finite
-from active_damping.systems.plant.tool import DoubleIntegratorTool
+from active_damping.systems.plant.tool import DoubleIntegratorTool, set_double_integrator_state
 
 
 @dataclass
@@ -46,12 +46,13 @@ class IdealToolConfig(ToolConfig):
     type_name = "ideal"
 
     def add_to(self, builder, scenario, scene_graph):
-        tool = builder.AddNamedSystem("tool", DoubleIntegratorTool())
+        tool = DoubleIntegratorTool.add_to(builder, prefix="tool")
+        integrator = tool.systems["integrator"]
 
         def set_initial_state(context, z3, z4):
-            tool.set_initial_state(tool.GetMyMutableContextFromRoot(context), [z3, z4])
+            set_double_integrator_state(integrator.GetMyMutableContextFromRoot(context), [z3, z4])
 
-        return ToolParts(tool.get_state_output_port(), tool.get_acceleration_input_port(),
+        return ToolParts(tool.outputs["state"], tool.inputs["acceleration"][0],
                          set_initial_state, handles=tool)
 
 

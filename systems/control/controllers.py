@@ -5,14 +5,15 @@ switched force/vision law of Section IV-B (Eqs. 55-56), and the hover law alone.
 
 import numpy as np
 from pydrake.symbolic import MakeVectorVariable, Variable, if_then_else
-from pydrake.systems.framework import BasicVector, Diagram, LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem
 
 from active_damping.systems.control.backstepping import (BacksteppingGains, BacksteppingLaw, BacksteppingTerms,
                                   FullStateParameters, HoverLaw, HoverParameters,
                                   LAW_TERMS, SwitchedDampingLaw, SwitchedDampingParameters,
                                   _start_time)
 from active_damping.systems.parameters import require_positive
-from active_damping.systems.symbolic import build_state_function
+from active_damping.systems.parts import PartDiagram
+from active_damping.systems.symbolic import add_state_function
 
 __all__ = ["BacksteppingGains", "BacksteppingLaw", "BacksteppingTerms", "FullStateParameters",
            "HoverLaw", "HoverParameters", "LAW_TERMS", "SwitchedDampingLaw",
@@ -85,12 +86,13 @@ class FullStateBacksteppingController(_FullStateLaw, LeafSystem):
         output.SetAtIndex(0, self.law.control((z1, z2, z3, z4)))
 
 
-class SymbolicFullStateController(_FullStateLaw, Diagram):
+class SymbolicFullStateController(_FullStateLaw, PartDiagram):
     """:class:`FullStateBacksteppingController`'s law (Eq. 30, and the hover law before
     ``start_time``) evaluated in C++: the law's own formulas taken once as a symbolic expression
     of [z1, z2, z3, z4] and time (:meth:`BacksteppingLaw.symbolic_control`) in a
     SymbolicVectorSystem. The same ports; ``lyapunov(z)`` as the Python controller's. Build it
-    with :meth:`from_controller` (None when the law has no symbolic form).
+    with :meth:`from_controller` (None when the law has no symbolic form); :meth:`add_to` adds
+    its systems to a builder.
 
     .. pydrake_system::
 
@@ -103,21 +105,31 @@ class SymbolicFullStateController(_FullStateLaw, Diagram):
     """
 
     def __init__(self, controller, u_law, z, time):
-        super().__init__()
+        super().__init__(controller, u_law, z, time)
         self.law = controller.law
         self.start_time = controller.start_time
         self.hover = controller.hover
-        hover = self.hover.control(z[2], z[3])
-        u = u_law if self.start_time <= 0.0 else if_then_else(time < self.start_time, hover, u_law)
-        build_state_function(self, z, [u], "tool_acceleration", time=time)
+
+    @staticmethod
+    def symbolic_law(controller: "FullStateBacksteppingController"):
+        """(u, z, t): the controller's law as an expression of the Variables z = [z1, z2, z3,
+        z4] and t, or None when the law has no symbolic form."""
+        z = MakeVectorVariable(4, "z")
+        u = controller.law.symbolic_control(z)
+        return None if u is None else (u, z, Variable("t"))
+
+    @staticmethod
+    def add_to(builder, controller, u_law, z, time, prefix=""):
+        hover = controller.hover.control(z[2], z[3])
+        u = u_law if controller.start_time <= 0.0 else if_then_else(
+            time < controller.start_time, hover, u_law)
+        return add_state_function(builder, z, [u], "tool_acceleration", time=time,
+                                  prefix=prefix)
 
     @classmethod
     def from_controller(cls, controller: "FullStateBacksteppingController"):
-        z = MakeVectorVariable(4, "z")
-        u = controller.law.symbolic_control(z)
-        if u is None:
-            return None
-        return cls(controller, u, z, Variable("t"))
+        law = cls.symbolic_law(controller)
+        return None if law is None else cls(controller, *law)
 
     def get_environment_state_input_port(self):
         return self.GetInputPort("environment_state")

@@ -12,11 +12,12 @@ from pydrake.symbolic import MakeVectorVariable, if_then_else
 from pydrake.symbolic import max as symbolic_max
 from pydrake.symbolic import min as symbolic_min
 from pydrake.symbolic import pow as symbolic_pow
-from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.primitives import Adder, MatrixGain, Saturation
 
 from active_damping.systems.parameters import ParameterError, require_positive
-from active_damping.systems.symbolic import build_state_function
+from active_damping.systems.parts import PartDiagram, Ports, named
+from active_damping.systems.symbolic import add_state_function
 
 
 class FloatOps:
@@ -319,7 +320,7 @@ class ContactForce(LeafSystem):
         output.SetAtIndex(0, float(self.contact_model.force(z3 - z1)))
 
 
-class _ContactForceDiagram(Diagram):
+class _ContactForceDiagram(PartDiagram):
     """The ports of a contact force built as a Diagram, named as :class:`ContactForce`'s."""
 
     def get_environment_state_input_port(self):
@@ -348,23 +349,26 @@ class LinearContactForce(_ContactForceDiagram):
     """
 
     def __init__(self, contact_model: LinearContact):
-        super().__init__()
+        super().__init__(contact_model)
         self.contact_model = contact_model
+
+    @staticmethod
+    def add_to(builder, contact_model: LinearContact, prefix=""):
         stiffness = contact_model.stiffness_value
-        builder = DiagramBuilder()
-        environment = builder.AddNamedSystem("environment_gain", MatrixGain(
+        environment = builder.AddNamedSystem(named(prefix, "environment_gain"), MatrixGain(
             np.array([[-stiffness, 0.0]])))
-        tool = builder.AddNamedSystem("tool_gain", MatrixGain(np.array([[stiffness, 0.0]])))
-        total = builder.AddNamedSystem("spring", Adder(2, 1))
+        tool = builder.AddNamedSystem(named(prefix, "tool_gain"), MatrixGain(
+            np.array([[stiffness, 0.0]])))
+        total = builder.AddNamedSystem(named(prefix, "spring"), Adder(2, 1))
         # Only compression pushes: the force is never negative.
-        pushing = builder.AddNamedSystem("compression_only", Saturation([0.0], [np.inf]))
+        pushing = builder.AddNamedSystem(named(prefix, "compression_only"),
+                                         Saturation([0.0], [np.inf]))
         builder.Connect(environment.get_output_port(), total.get_input_port(0))
         builder.Connect(tool.get_output_port(), total.get_input_port(1))
         builder.Connect(total.get_output_port(), pushing.get_input_port())
-        builder.ExportInput(environment.get_input_port(), "environment_state")
-        builder.ExportInput(tool.get_input_port(), "tool_state")
-        builder.ExportOutput(pushing.get_output_port(), "contact_force")
-        builder.BuildInto(self)
+        return Ports({"environment_state": [environment.get_input_port()],
+                      "tool_state": [tool.get_input_port()]},
+                     {"contact_force": pushing.get_output_port()})
 
 
 class SymbolicContactForce(_ContactForceDiagram):
@@ -382,23 +386,28 @@ class SymbolicContactForce(_ContactForceDiagram):
         - contact_force
     """
 
-    def __init__(self, contact_model: ContactModel, _law=None):
-        super().__init__()
+    def __init__(self, contact_model: ContactModel, law=None):
+        super().__init__(contact_model, law)
         self.contact_model = contact_model
-        z, force = _law or self._law(contact_model)
-        if force is None:
-            raise ValueError(f"{contact_model!r} has no symbolic form (symbolic_force)")
-        build_state_function(self, z, [force], "contact_force")
 
     @staticmethod
-    def _law(contact_model):
+    def law(contact_model):
+        """(z, f_c): the Variables [z1, z2, z3, z4] and the force as their expression (None
+        when the law has no symbolic form)."""
         z = MakeVectorVariable(4, "z")
         return z, contact_model.symbolic_force(z[2] - z[0])
+
+    @staticmethod
+    def add_to(builder, contact_model: ContactModel, law=None, prefix=""):
+        z, force = law or SymbolicContactForce.law(contact_model)
+        if force is None:
+            raise ValueError(f"{contact_model!r} has no symbolic form (symbolic_force)")
+        return add_state_function(builder, z, [force], "contact_force", prefix=prefix)
 
     @classmethod
     def from_model(cls, contact_model: ContactModel):
         """The system for ``contact_model``, or None when the law has no symbolic form."""
-        z, force = cls._law(contact_model)
+        z, force = cls.law(contact_model)
         return None if force is None else cls(contact_model, (z, force))
 
 
@@ -409,3 +418,18 @@ def contact_force_system(contact_model: ContactModel):
     if type(contact_model) is LinearContact:
         return LinearContactForce(contact_model)
     return SymbolicContactForce.from_model(contact_model) or ContactForce(contact_model)
+
+
+def add_contact_force(builder, contact_model: ContactModel, prefix="contact") -> Ports:
+    """Adds to ``builder`` what :func:`contact_force_system` would make, its systems in the
+    builder itself; returns their ports (inputs ``environment_state`` and ``tool_state``,
+    output ``contact_force``)."""
+    if type(contact_model) is LinearContact:
+        return LinearContactForce.add_to(builder, contact_model, prefix=prefix)
+    law = SymbolicContactForce.law(contact_model)
+    if law[1] is not None:
+        return SymbolicContactForce.add_to(builder, contact_model, law, prefix=prefix)
+    system = builder.AddNamedSystem(prefix, ContactForce(contact_model))
+    return Ports({"environment_state": [system.get_environment_state_input_port()],
+                  "tool_state": [system.get_tool_state_input_port()]},
+                 {"contact_force": system.get_contact_force_output_port()}, {"system": system})

@@ -7,8 +7,9 @@ The environment's coordinates are displacements from the gravity-loaded rest pos
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LinearSystem, MatrixGain
+
+from active_damping.systems.parts import PartDiagram, Ports, named
 
 
 def _positive_array(name, values, allow_zero=False):
@@ -91,7 +92,7 @@ class LumpedMassModel:
         return float(self.dampings @ relative**2)
 
 
-class LumpedMassEnvironment(Diagram):
+class LumpedMassEnvironment(PartDiagram):
     """A passive lumped-mass chain in continuous time, driven by the contact force on its first mass.
 
     Implements the paper's remark after Eq. (11): any passive lumped-multiple-mass environment.
@@ -107,25 +108,33 @@ class LumpedMassEnvironment(Diagram):
 
     ``state`` is ``[x1, v1, x2, v2, ...]`` (m, m/s); ``contact_point_state`` is ``[z1, z2]``.
     The chain is linear, so it is built from Drake's C++ primitives: a ``LinearSystem``
-    dx/dt = A x + B f_c, y = x (:class:`LumpedMassModel`'s A and B) and a ``MatrixGain`` that picks
-    the contact point's state; nothing in it runs Python while it is simulated.
+    dx/dt = A x + B f_c, y = x (:class:`LumpedMassModel`'s A and B) and, for more than one mass,
+    a ``MatrixGain`` that picks the contact point's state; nothing in it runs Python while it is
+    simulated. :meth:`add_to` adds them to a builder.
     """
 
     def __init__(self, masses, stiffnesses, dampings):
-        super().__init__()
-        self.model = LumpedMassModel(masses, stiffnesses, dampings)
-        n = self.model.num_states
-        builder = DiagramBuilder()
-        self._chain = builder.AddNamedSystem("chain", LinearSystem(
-            self.model.A, self.model.B, np.eye(n), np.zeros((n, 1))))
-        pick = np.zeros((2, n))
-        pick[0, 0] = pick[1, 1] = 1.0
-        contact_point = builder.AddNamedSystem("contact_point", MatrixGain(pick))
-        builder.Connect(self._chain.get_output_port(), contact_point.get_input_port())
-        builder.ExportInput(self._chain.get_input_port(), "contact_force")
-        builder.ExportOutput(self._chain.get_output_port(), "state")
-        builder.ExportOutput(contact_point.get_output_port(), "contact_point_state")
-        builder.BuildInto(self)
+        super().__init__(masses, stiffnesses, dampings)
+        self.model = self.ports.model
+
+    @staticmethod
+    def add_to(builder, masses, stiffnesses, dampings, prefix=""):
+        """Adds the chain to ``builder`` (the ``MatrixGain`` only for more than one mass: for one,
+        the chain's state is the contact point's)."""
+        model = LumpedMassModel(masses, stiffnesses, dampings)
+        n = model.num_states
+        chain = builder.AddNamedSystem(named(prefix, "chain"), LinearSystem(
+            model.A, model.B, np.eye(n), np.zeros((n, 1))))
+        contact_point = chain.get_output_port()
+        if n > 2:
+            pick = np.zeros((2, n))
+            pick[0, 0] = pick[1, 1] = 1.0
+            gain = builder.AddNamedSystem(named(prefix, "contact_point"), MatrixGain(pick))
+            builder.Connect(chain.get_output_port(), gain.get_input_port())
+            contact_point = gain.get_output_port()
+        return Ports({"contact_force": [chain.get_input_port()]},
+                     {"state": chain.get_output_port(), "contact_point_state": contact_point},
+                     {"chain": chain}, model=model)
 
     def get_contact_force_input_port(self):
         return self.GetInputPort("contact_force")
@@ -139,16 +148,22 @@ class LumpedMassEnvironment(Diagram):
     def set_initial_state(self, context, state):
         """Sets the continuous state in this system's context; a 2-vector sets [z1, z2] with the
         other masses at rest."""
-        state = np.asarray(state, dtype=float).ravel()
-        full = np.zeros(self.model.num_states)
-        if state.size == 2:
-            full[:2] = state
-        elif state.size == full.size:
-            full[:] = state
-        else:
-            raise ValueError(
-                f"initial state must have 2 or {full.size} entries, got {state.size}")
-        context.SetContinuousState(full)
+        context.SetContinuousState(full_state(self.model, state))
+
+
+def full_state(model, state):
+    """The chain's whole state from ``state``: [z1, z2] (the other masses at rest) or the whole
+    state itself."""
+    state = np.asarray(state, dtype=float).ravel()
+    full = np.zeros(model.num_states)
+    if state.size == 2:
+        full[:2] = state
+    elif state.size == full.size:
+        full[:] = state
+    else:
+        raise ValueError(
+            f"initial state must have 2 or {full.size} entries, got {state.size}")
+    return full
 
 
 class MassSpringDamperEnvironment(LumpedMassEnvironment):

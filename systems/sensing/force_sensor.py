@@ -131,9 +131,29 @@ class IdealForceSensor(Diagram):
 def force_sensor_system(period=0.004, noise=0.0, seed=0, bias=0.0, drift=0.0, scale_error=0.0):
     """The force sensor for these parameters: :class:`IdealForceSensor` (C++) when it adds
     nothing to the force, :class:`ForceSensor` otherwise."""
-    if noise == 0 and bias == 0 and drift == 0 and scale_error == 0:
+    if _ideal(noise, bias, drift, scale_error):
         return IdealForceSensor(period)
     return ForceSensor(period, noise, seed, bias, drift, scale_error)
+
+
+def _ideal(noise, bias, drift, scale_error):
+    return noise == 0 and bias == 0 and drift == 0 and scale_error == 0
+
+
+def add_force_sensor(builder, contact_force, period=0.004, noise=0.0, seed=0, bias=0.0,
+                     drift=0.0, scale_error=0.0, name="force_sensor"):
+    """Adds the force sensor for these parameters to ``builder``, reading the output port
+    ``contact_force``; returns its (measured_force, force_sample) output ports. Without noise or
+    miscalibration it is :class:`IdealForceSensor`'s zero-order hold alone, and the sample of
+    the instant is the contact force itself; otherwise a :class:`ForceSensor`."""
+    if _ideal(noise, bias, drift, scale_error):
+        hold = builder.AddNamedSystem(name, ZeroOrderHold(_sampling_period(period), 1))
+        builder.Connect(contact_force, hold.get_input_port())
+        return hold.get_output_port(), contact_force
+    sensor = builder.AddNamedSystem(name, ForceSensor(period, noise, seed, bias, drift,
+                                                      scale_error))
+    builder.Connect(contact_force, sensor.get_contact_force_input_port())
+    return sensor.get_measured_force_output_port(), sensor.get_force_sample_output_port()
 
 
 @dataclass
