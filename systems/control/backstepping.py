@@ -355,8 +355,8 @@ class SwitchedDampingLaw(_DesignParameters):
         # never a penetration (an estimate that says "in contact" without force is wrong).
         measured_penetration = float(self.contact_model.inverse(f_m))
         delta = measured_penetration if f_m > 0 else min(z3 - z1_hat, 0.0)
-        K = float(self.contact_model.stiffness(delta))
-        K_prime = float(self.contact_model.stiffness_derivative(delta))
+        K, K_prime, _ = self.contact_model.scalar_terms(delta)
+        K, K_prime = float(K), float(K_prime)
         contact_slope = K_prime * delta + K
         h = self.damping_function
         h_prime = h.derivative(z2_hat)

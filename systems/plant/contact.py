@@ -191,14 +191,16 @@ class SmoothLinearContact(ContactModel):
         low, high = 0.0, transition
         delta = min(transition, (force / k * transition * transition) ** (1.0 / 3.0) * 0.9)
         for _ in range(60):
-            residual = self.force(delta) - force
+            # Psi and its slope K' delta + K from one evaluation of the law.
+            K, K_prime, psi = self.terms(delta, FloatOps)
+            residual = psi - force
             if abs(residual) <= 1e-13 * force:
                 break
             if residual < 0:
                 low = delta
             else:
                 high = delta
-            slope = self.force_derivative(delta)
+            slope = K_prime * delta + K
             step = delta - residual / slope if slope > 0 else -1.0
             delta = step if low <= step <= high else 0.5 * (low + high)
         return delta
