@@ -45,7 +45,7 @@ import numpy as np
 from active_damping.diagrams.running.results import write_atomically
 from active_damping.process import configure_process
 from active_damping.diagrams.scenario.schema import Scenario, ScenarioError, scenario_from_data
-from active_damping.diagrams.scenario.documents import scenario_document
+from active_damping.diagrams.scenario.documents import scenario_layers
 from active_damping.diagrams.scenario.documents import parse_value, read_document, scenario_path
 
 RESULTS = "results.jsonl"
@@ -133,7 +133,7 @@ def plan_sweep(path) -> SweepPlan:
         points = [{**point, **draw} for point in points for draw in draws]
     base = data["scenario"]
     # The scenario file (and its base chain) is read once; each run validates its own changes.
-    document = scenario_document(scenario_path(str(base), relative_to=path.parent), Scenario)
+    document = scenario_layers(scenario_path(str(base), relative_to=path.parent))
     runs = []
     for point in points:
         for seed in range(seeds):

@@ -13,6 +13,9 @@ what ``pydrake.common.yaml.yaml_load_typed`` does with it, this module
   so ``--set controller.type=impedance`` on the paper scenario works;
 - walks the result against the schema, so an unknown key, a wrong type or a non-finite number is
   reported with its dotted path, and converts numbers YAML 1.1 reads as strings (``1e-6``).
+
+The layers (the base chain's files, the file, the overrides) are merged, checked and tagged in
+one walk of the schema (:func:`resolve`), which gives the document ``yaml_load_typed`` reads.
 """
 
 import dataclasses
@@ -133,24 +136,27 @@ def read_document(path: Path) -> dict:
     return data
 
 
-# A scenario file, and the document yaml_load_typed reads.
+# A scenario file's layers.
 
-def scenario_document(path: Path, schema) -> dict:
-    """The document of the scenario file ``path`` with its ``base`` chain merged under it and its
-    name (the file's stem unless it names itself)."""
-    data = _layers(path, schema, ())
-    data.setdefault("name", default_name(path))
-    return data
+def scenario_layers(path: Path) -> list:
+    """The documents of the scenario file ``path`` and of its ``base`` chain, the furthest base
+    first: each layer states what differs from the one before. Only the file's own layer keeps a
+    ``name`` and ``description``; without a name of its own the scenario is named after the
+    file."""
+    layers = _layers(path, ())
+    if "name" not in layers[-1]:
+        layers[-1] = {**layers[-1], "name": default_name(path)}
+    return layers
 
 
-def _layers(path: Path, schema, seen) -> dict:
+def _layers(path: Path, seen) -> list:
     if path.resolve() in seen:
         chain = " -> ".join(p.name for p in seen + (path.resolve(),))
         raise ScenarioError(f"{path.name}: base: the scenarios inherit in a circle ({chain})")
     data = read_document(path)
     base_name = data.pop("base", None)
     if base_name is None:
-        return merge({}, data, schema, schema())
+        return [data]
     if not isinstance(base_name, str):
         raise ScenarioError(f"{path.name}: base: expected a scenario name or path, got "
                             f"{base_name!r}")
@@ -158,40 +164,12 @@ def _layers(path: Path, schema, seen) -> dict:
         base_path = scenario_path(base_name, relative_to=path.parent)
     except ScenarioError as error:
         raise ScenarioError(f"{path.name}: base: {str(error).removeprefix('scenario: ')}") from None
-    base = _layers(base_path, schema, seen + (path.resolve(),))
-    base.pop("name", None)
-    base.pop("description", None)
-    return merge(base, data, schema, schema())
-
-
-def checked_document(schema, data, overrides=None, default_name="scenario") -> dict:
-    """``data`` (a document as a scenario file holds it) with ``overrides`` on top, checked
-    against ``schema`` and with each variant tagged by its class, as ``yaml_load_typed`` reads it.
-    The caller's ``data`` is left as it was."""
-    data = merge({}, data, schema, schema())
-    data.setdefault("name", default_name)
-    data = merge(data, override_document(overrides), schema, schema())
-    return check_and_tag(schema, data, schema())
-
-
-# Schema walking.
-
-def _field_kind(schema, key):
-    """("variant", {name: class}), ("group", dataclass), ("value", annotation) or None
-    (unknown)."""
-    if not dataclasses.is_dataclass(schema) or key not in {f.name for f in dataclasses.fields(schema)}:
-        return None
-    annotation = _hints(schema)[key]
-    classes = variant_classes(annotation)
-    if classes is not None:
-        return "variant", classes
-    if dataclasses.is_dataclass(annotation):
-        return "group", annotation
-    return "value", annotation
-
-
-def _join(path, key):
-    return f"{path}.{key}" if path else str(key)
+    layers = _layers(base_path, seen + (path.resolve(),))
+    own = layers[-1]
+    own.pop("name", None)
+    own.pop("description", None)
+    layers.append(data)
+    return layers
 
 
 # Overrides.
@@ -235,99 +213,110 @@ def override_document(overrides) -> dict:
     return document
 
 
-# Merging layers.
+# The one walk: layers merged, checked against the schema and tagged for yaml_load_typed.
 
-def merge(base: dict, child: dict, schema, defaults, path="") -> dict:
-    """``child`` over ``base``: groups merge field by field, variants by type (see the module
-    docstring), everything else replaces."""
-    result = dict(base)
-    for key, value in child.items():
-        where = _join(path, key)
-        kind = _field_kind(schema, key)
-        if kind is None:
-            result[key] = value    # reported as unknown by the check
-            continue
-        if kind[0] == "variant":
-            result[key] = _merge_variant(result.get(key), value, kind[1],
-                                         getattr(defaults, key), where)
-        elif kind[0] == "group" and isinstance(value, dict):
-            old = result.get(key)
-            result[key] = merge(old if isinstance(old, dict) else {}, value, kind[1],
-                                getattr(defaults, key), where)
-        else:
-            result[key] = value
-    return result
-
-
-def _merge_variant(old, value, classes, default, where):
-    if isinstance(value, str):
-        value = {"type": value}
-    if not isinstance(value, dict):
-        kind = next(iter(classes.values())).variant_kind
-        raise ScenarioError(f"{where}: expected a {kind} type name or a mapping of fields, got "
-                            f"{value!r}")
-    old = dict(old) if isinstance(old, dict) else {}
-    old_type = old.get("type", type(default).type_name)
-    new_type = value.get("type", old_type)
-    cls = _variant(classes, new_type, where)
-    if new_type != old_type:
-        known = {f.name for f in dataclasses.fields(cls)}
-        old = {k: v for k, v in old.items() if k in known}
-        default = cls()
-    elif type(default) is not cls:
-        default = cls()
-    merged = merge(old, {k: v for k, v in value.items() if k != "type"}, cls, default, where)
-    merged["type"] = new_type
-    return merged
-
-
-# The check, and the tagged document for yaml_load_typed.
-
-def check_and_tag(schema, data, defaults, path=""):
-    """Walks ``data`` against ``schema``: unknown keys, wrong types and non-finite numbers, with
-    dotted paths; numbers written as strings are converted. Returns a copy in which each variant's
-    ``type`` is Drake's ``_tag`` of its class."""
-    if not isinstance(data, dict):
-        raise ScenarioError(f"{path or 'scenario'}: expected a mapping, got {data!r}")
+def resolve(schema, layers, defaults=None, path=""):
+    """The document ``yaml_load_typed`` reads for ``schema`` from ``layers`` (mappings, each over
+    the ones before): groups merge field by field, variants by type (see the module docstring),
+    everything else replaces; on the way, an unknown key, a wrong type or a non-finite number is
+    a ScenarioError naming its dotted path, numbers written as strings become numbers, and each
+    variant is tagged with its class. The layers are left as they were."""
+    defaults = schema() if defaults is None else defaults
+    fields = _fields(schema)
+    values = {}
+    for layer in layers:
+        if not isinstance(layer, dict):
+            raise ScenarioError(f"{path or 'scenario'}: expected a mapping, got {layer!r}")
+        for key, value in layer.items():
+            if key not in fields:
+                where = f"{path}.{key}" if path else str(key)
+                raise ScenarioError(f"{where}: unknown field (known: {', '.join(fields)})")
+            values.setdefault(key, []).append(value)
     result = {}
-    for key, value in data.items():
-        where = _join(path, key)
-        kind = _field_kind(schema, key)
-        if kind is None:
-            known = ", ".join(f.name for f in dataclasses.fields(schema))
-            raise ScenarioError(f"{where}: unknown field (known: {known})")
-        if kind[0] == "variant":
-            if not isinstance(value, dict):
-                raise ScenarioError(f"{where}: expected a mapping, got {value!r}")
-            fields = dict(value)
-            cls = _variant(kind[1], fields.pop("type", type(getattr(defaults, key)).type_name),
-                           where)
-            tagged = check_and_tag(cls, fields, cls(), where)
-            tagged["_tag"] = "!" + cls.__name__
-            result[key] = tagged
-        elif kind[0] == "group":
-            result[key] = check_and_tag(kind[1], value, getattr(defaults, key), where)
-        else:
-            result[key] = _check_value(kind[1], value, where)
+    for key, given in values.items():
+        where = f"{path}.{key}" if path else key
+        kind, info = fields[key]
+        if kind == "value":
+            result[key] = _check_value(info, given[-1], where)
+            continue
+        if kind == "group":
+            # A value that is not a mapping replaces the ones before (and is refused).
+            start = 0
+            for index, value in enumerate(given):
+                if not isinstance(value, dict):
+                    start = index
+            result[key] = resolve(info, given[start:], getattr(defaults, key), where)
+            continue
+        result[key] = _resolve_variant(info, given, getattr(defaults, key), where)
     return result
 
 
-def _scalar_types(annotation):
-    if typing.get_origin(annotation) is typing.Union:
-        return tuple(a for a in typing.get_args(annotation) if a is not type(None))
-    return (annotation,)
+def _resolve_variant(classes, given, default, where):
+    """A variant's layers: a type name alone or a mapping, each may change the type; a change
+    keeps the fields both types have."""
+    name = type(default).type_name
+    layers = []
+    for value in given:
+        if isinstance(value, str):
+            value = {"type": value}
+        if not isinstance(value, dict):
+            kind = next(iter(classes.values())).variant_kind
+            raise ScenarioError(f"{where}: expected a {kind} type name or a mapping of fields, "
+                                f"got {value!r}")
+        new = value.get("type", name)
+        cls = _variant(classes, new, where)
+        if new != name:
+            known = _fields(cls)
+            layers = [{k: v for k, v in layer.items() if k in known} for layer in layers]
+            name = new
+        layers.append({k: v for k, v in value.items() if k != "type"})
+    cls = classes[name]
+    tagged = resolve(cls, layers, cls() if type(default) is not cls else default, where)
+    tagged["_tag"] = "!" + cls.__name__
+    return tagged
 
 
-def _check_value(annotation, value, where):
+@functools.cache
+def _fields(schema) -> dict:
+    """{field: ("variant", {name: class}) | ("group", dataclass) | ("value", annotation)} of a
+    config dataclass, in the order of its fields."""
+    hints = _hints(schema)
+    fields = {}
+    for f in dataclasses.fields(schema):
+        annotation = hints[f.name]
+        classes = variant_classes(annotation)
+        if classes is not None:
+            fields[f.name] = ("variant", classes)
+        elif dataclasses.is_dataclass(annotation):
+            fields[f.name] = ("group", annotation)
+        else:
+            fields[f.name] = ("value", _value_kind(annotation))
+    return fields
+
+
+def _value_kind(annotation):
+    """(list?, scalar type, None allowed?) of a field's annotation."""
     if typing.get_origin(annotation) is list:
-        (item_type,) = typing.get_args(annotation)
+        (item,) = typing.get_args(annotation)
+        return True, item, False
+    args = typing.get_args(annotation)
+    if typing.get_origin(annotation) is typing.Union:
+        (scalar,) = (a for a in args if a is not type(None))
+        return False, scalar, type(None) in args
+    return False, annotation, False
+
+
+def _check_value(kind, value, where):
+    is_list, scalar_type, optional = kind
+    if is_list:
         if not isinstance(value, list):
             raise ScenarioError(f"{where}: expected a list, got {value!r}")
-        return [_check_scalar(item_type, item, f"{where}[{index}]")
-                for index, item in enumerate(value)]
-    if value is None and type(None) in typing.get_args(annotation):
+        checked = []
+        for index, item in enumerate(value):
+            checked.append(_check_scalar(scalar_type, item, f"{where}[{index}]"))
+        return checked
+    if value is None and optional:
         return None
-    (scalar_type,) = _scalar_types(annotation)
     return _check_scalar(scalar_type, value, where)
 
 

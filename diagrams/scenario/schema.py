@@ -37,7 +37,7 @@ from active_damping.diagrams.scenario.faults import FaultsConfig
 from active_damping.diagrams.scenario.measurements import (
     RenderedMeasurementConfig, SyntheticMeasurementConfig, tracking_step)
 from active_damping.diagrams.scenario.documents import (
-    SCENARIO_DIRECTORY, ScenarioError, checked_document, scenario_document, scenario_path,
+    SCENARIO_DIRECTORY, ScenarioError, override_document, resolve, scenario_layers, scenario_path,
     to_document)
 from active_damping.diagrams.scenario.tools import ArmToolConfig, IdealToolConfig
 from active_damping.systems.control.damping import DampingParameters
@@ -218,15 +218,19 @@ def load_scenario(name_or_path="paper", overrides=None, schema=None) -> "Scenari
     dotted field names to values (text is read as YAML: ``"[8.0]"``, ``"true"``, ``"null"``).
     ``schema`` is :class:`Scenario` or a dataclass derived from it (one whose variant fields take
     more types, say)."""
-    schema = schema or Scenario
-    path = scenario_path(name_or_path)
-    return scenario_from_data(scenario_document(path, schema), overrides, schema=schema)
+    return scenario_from_data(scenario_layers(scenario_path(name_or_path)), overrides,
+                              schema=schema)
 
 
 def scenario_from_data(data, overrides=None, default_name="scenario", schema=None) -> "Scenario":
-    """A validated scenario from a document (as a scenario file holds it) and overrides."""
+    """A validated scenario from a document (as a scenario file holds it; or the layers of
+    :func:`scenario_layers`, the furthest base first) and overrides."""
     schema = schema or Scenario
-    tagged = checked_document(schema, data, overrides, default_name)
+    layers = list(data) if isinstance(data, list) else [data]
+    if not any(isinstance(layer, dict) and "name" in layer for layer in layers):
+        layers.append({"name": default_name})
+    layers.append(override_document(overrides))
+    tagged = resolve(schema, layers)
     try:
         scenario = yaml_load_typed(schema=schema, data=yaml_dump(tagged), defaults=schema())
     except (RuntimeError, ValueError, TypeError) as error:
