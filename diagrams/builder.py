@@ -19,6 +19,7 @@ from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, SceneGr
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOutput, Multiplexer
 
+from active_damping.diagrams.scenario.controllers import controller_errors
 from active_damping.diagrams.scenario.measurements import link_latency, tracking_prior
 from active_damping.diagrams.scenario.schema import Scenario
 from active_damping.diagrams.scenario.seeds import stream_seed
@@ -251,7 +252,7 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
         signals.workpiece_position = observer.get_workpiece_position_output_port()
         signals.environment_parameters = observer.get_environment_parameters_output_port()
 
-    with _named("controller"):
+    with controller_errors():
         controller = s.controller.add_to(builder, s, signals)
     # Between the controller and the tool, in every scenario: the safety supervisor.
     supervisor = add_safety_supervisor(

@@ -61,4 +61,6 @@ def require_length(name, values, length) -> list:
     values = list(values)
     if len(values) != length:
         raise ParameterError(name, f"must have {length} entries, got {len(values)}")
-    return [_number(f"{name}[{index}]", value) for index, value in enumerate(values)]
+    for index, value in enumerate(values):
+        values[index] = _number(f"{name}[{index}]", value)
+    return values

@@ -45,6 +45,7 @@ import numpy as np
 from active_damping.diagrams.running.results import write_atomically
 from active_damping.process import configure_process
 from active_damping.diagrams.scenario.schema import Scenario, ScenarioError, scenario_from_data
+from active_damping.systems.parameters import ParameterError
 from active_damping.diagrams.scenario.documents import scenario_layers
 from active_damping.diagrams.scenario.documents import parse_value, read_document, scenario_path
 
@@ -140,6 +141,11 @@ def plan_sweep(path) -> SweepPlan:
             changes = {**overrides, **point, "seed": seed}
             try:
                 scenario = scenario_from_data(document, changes)
+                # A cell whose law would be refused is refused now, not when its run starts.
+                try:
+                    scenario.controller.check_law(scenario)
+                except ParameterError as error:
+                    raise ScenarioError(str(error)) from None
             except ScenarioError as error:
                 raise ScenarioError(f"{path.name}: run {point} seed {seed}: {error}") from None
             runs.append(RunSpec(_run_id(point, seed), point, seed, scenario.resolved_document()))

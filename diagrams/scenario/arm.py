@@ -8,6 +8,7 @@ the arm in, the tool state out, and three inputs (``tool_acceleration``, ``measu
 
 import dataclasses
 import typing
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -49,11 +50,11 @@ class ArmConfig(TaskSpaceGains):
     model: str = "models/arm.sdf"
     base_frame: str = "base"
     tool_frame: str = "tool"
-    base_position: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    base_position: list[float] = dataclasses.field(default_factory=partial(list, (0.0, 0.0, 0.0)))
     base_pitch: float = 0.0
     tool_pitch: float = 0.0
     control_period: typing.Optional[float] = None
-    initial_joint_guess: list[float] = dataclasses.field(default_factory=lambda: [-0.4, 1.3, 0.7])
+    initial_joint_guess: list[float] = dataclasses.field(default_factory=partial(list, (-0.4, 1.3, 0.7)))
 
     def model_path(self):
         path = Path(self.model)

@@ -24,6 +24,7 @@ import os
 import re
 import typing
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -66,7 +67,7 @@ class CameraConfig:
     height: int = 480
     # Vertical field of view (rad); fx = fy = height / 2 / tan(fov_y / 2).
     fov_y: float = float(np.deg2rad(45.0))
-    target: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.3])
+    target: list[float] = field(default_factory=partial(list, (1.0, 0.0, 0.3)))
     distance: float = 1.5
     azimuth: float = float(np.deg2rad(-60.0))
     elevation: float = float(np.deg2rad(35.0))

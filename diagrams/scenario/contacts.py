@@ -1,12 +1,15 @@
 """Contact-model variants of a scenario (``contact`` and ``model.contact``), by ``type``.
 
-Each config holds one contact law's parameters, with their defaults, and builds the
-:class:`active_damping.systems.plant.contact.ContactModel`; the model's constructor checks them (properties 8-11).
+Each config holds one contact law's parameters, with their defaults and checks (properties
+8-11, the checks the model's constructor makes), and builds the
+:class:`active_damping.systems.plant.contact.ContactModel` when the diagram is built.
 """
 
 from dataclasses import dataclass
 
-from active_damping.systems.plant.contact import ContactModel, HertzContact, LinearContact, SmoothLinearContact
+from active_damping.systems.parameters import require_positive
+from active_damping.systems.plant.contact import (ContactModel, HertzContact, LinearContact,
+                                                  SmoothLinearContact, hertz_exponent)
 
 
 @dataclass
@@ -19,10 +22,6 @@ class ContactModelConfig:
     def build(self) -> ContactModel:
         raise NotImplementedError
 
-    def validate(self):
-        self.build()
-        return self
-
 
 @dataclass
 class LinearContactConfig(ContactModelConfig):
@@ -31,6 +30,10 @@ class LinearContactConfig(ContactModelConfig):
     type_name = "linear"
 
     stiffness: float = 10000.0
+
+    def validate(self):
+        require_positive("stiffness", self.stiffness)
+        return self
 
     def build(self):
         return LinearContact(self.stiffness)
@@ -46,6 +49,11 @@ class SmoothLinearContactConfig(ContactModelConfig):
     stiffness: float = 10000.0
     transition: float = 0.0005
 
+    def validate(self):
+        require_positive("stiffness", self.stiffness)
+        require_positive("transition", self.transition)
+        return self
+
     def build(self):
         return SmoothLinearContact(self.stiffness, self.transition)
 
@@ -58,6 +66,11 @@ class HertzContactConfig(ContactModelConfig):
 
     coefficient: float = 1.0e6
     exponent: float = 1.5
+
+    def validate(self):
+        require_positive("coefficient", self.coefficient)
+        hertz_exponent(self.exponent)
+        return self
 
     def build(self):
         return HertzContact(self.coefficient, self.exponent)

@@ -12,6 +12,7 @@ named by a ``type_name`` and listed in the field's ``typing.Union`` in :mod:`act
 
 import dataclasses
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 from active_damping.diagrams.scenario.parts import ControllerParts, Signals
@@ -33,16 +34,17 @@ class ControllerConfig(HoverParameters):
     # What one of these is called in messages; each variant's ``type_name`` is its ``type``.
     variant_kind = "controller"
 
-    def validate(self):
-        HoverParameters.validate(self)
-        return self
-
     def add_to(self, builder, scenario, signals: Signals) -> ControllerParts:
         raise NotImplementedError
 
     def check_with(self, scenario):
         """Checks what ties this controller to the rest of the scenario (its model, the damping
-        function); raises ParameterError with the full dotted name of the field."""
+        function); raises ParameterError with the full dotted name of the field. Loading a
+        scenario makes these checks; the law's own (:meth:`check_law`) come when it is built."""
+
+    def check_law(self, scenario):
+        """The checks the controller's law makes of its parameters, without building a system;
+        raises ParameterError with the full dotted name of the field."""
 
     def hover_law(self):
         return HoverLaw.from_parameters(self)
@@ -54,23 +56,22 @@ class ControllerConfig(HoverParameters):
         return cls(**{f.name: getattr(self, f.name) for f in dataclasses.fields(cls)})
 
 
+@contextmanager
+def controller_errors():
+    """A ParameterError of a controller's law, named from the scenario's top: the damping
+    function's as ``damping.*``, the others as ``controller.*``."""
+    try:
+        yield
+    except ParameterError as error:
+        raise (error if error.field.startswith("damping.") else error.within("controller")) \
+            from None
+
+
 def _damping_for(scenario, model_contact, stationary_force):
     try:
         return damping_function_for(scenario.damping, model_contact, stationary_force)
     except ParameterError as error:
         raise error.within("damping") from None
-
-
-def _check_release(scenario, stationary_force):
-    """A two-sided damping function may release at most part of the stationary force, so that
-    contact is kept."""
-    d = scenario.damping
-    if d.two_sided:
-        release = d.max_force if d.release_force is None else d.release_force
-        if release >= stationary_force:
-            raise ParameterError("damping.release_force", (
-                f"must be below controller.stationary_force ({stationary_force:g}) with a "
-                f"two-sided damping function, got {release:g}"))
 
 
 @dataclass
@@ -81,7 +82,7 @@ class SwitchedControllerConfig(SwitchedDampingParameters, ControllerConfig):
     type_name = "switched"
 
     def validate(self):
-        ControllerConfig.validate(self)
+        HoverParameters.validate(self)
         SwitchedDampingParameters.validate(self)
         return self
 
@@ -96,12 +97,21 @@ class SwitchedControllerConfig(SwitchedDampingParameters, ControllerConfig):
             raise ParameterError("controller.stationary_force", (
                 f"must be below damping.max_force ({scenario.damping.max_force:g}), got "
                 f"{self.stationary_force:g}"))
-        _check_release(scenario, self.stationary_force)
-        # The law's own checks, on the plain law (no system is built to check a scenario).
-        try:
+        # A two-sided damping function may release at most part of the stationary force, so
+        # that contact is kept.
+        d = scenario.damping
+        if d.two_sided:
+            release = d.max_force if d.release_force is None else d.release_force
+            if release >= self.stationary_force:
+                raise ParameterError("damping.release_force", (
+                    f"must be below controller.stationary_force ({self.stationary_force:g}) "
+                    f"with a two-sided damping function, got {release:g}"))
+
+    def check_law(self, scenario):
+        """The law's own checks (the damping function's pieces among them), on the plain law: what
+        building the controller would refuse, refused without building it."""
+        with controller_errors():
             self.make_law(scenario)
-        except ParameterError as error:
-            raise (error if error.field.startswith("damping.") else error.within("controller"))
 
     def damping_function(self, scenario, model_contact):
         """h of the law: the scenario's damping function for the model contact."""
@@ -158,7 +168,7 @@ class FullStateControllerConfig(FullStateParameters, ControllerConfig):
     type_name = "full_state"
 
     def validate(self):
-        ControllerConfig.validate(self)
+        HoverParameters.validate(self)
         FullStateParameters.validate(self)
         return self
 
@@ -226,7 +236,7 @@ class ImpedanceControllerConfig(ImpedanceParameters, ControllerConfig):
     parameters_class = ImpedanceParameters
 
     def validate(self):
-        ControllerConfig.validate(self)
+        HoverParameters.validate(self)
         ImpedanceParameters.validate(self)
         return self
 
@@ -252,7 +262,7 @@ class ForcePIControllerConfig(ForcePIParameters, ControllerConfig):
     parameters_class = ForcePIParameters
 
     def validate(self):
-        ControllerConfig.validate(self)
+        HoverParameters.validate(self)
         ForcePIParameters.validate(self)
         return self
 

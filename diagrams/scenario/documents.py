@@ -53,14 +53,6 @@ def variant_names(schema, field_name) -> list[str]:
     return list(variant_classes(_hints(schema)[field_name]))
 
 
-def _variant(classes: dict, name, where):
-    """The class of type ``name``; a ScenarioError naming ``where.type`` otherwise."""
-    if not isinstance(name, str) or name not in classes:
-        kind = next(iter(classes.values())).variant_kind
-        raise ScenarioError(f"{where}.type: unknown {kind} type {name!r} (known: "
-                            f"{', '.join(classes)})")
-    return classes[name]
-
 
 @functools.cache
 def _hints(schema) -> dict:
@@ -264,12 +256,21 @@ def _resolve_variant(classes, given, default, where):
             raise ScenarioError(f"{where}: expected a {kind} type name or a mapping of fields, "
                                 f"got {value!r}")
         new = value.get("type", name)
-        cls = _variant(classes, new, where)
+        if not isinstance(new, str) or new not in classes:
+            kind = next(iter(classes.values())).variant_kind
+            raise ScenarioError(f"{where}.type: unknown {kind} type {new!r} (known: "
+                                f"{', '.join(classes)})")
+        cls = classes[new]
         if new != name:
             known = _fields(cls)
-            layers = [{k: v for k, v in layer.items() if k in known} for layer in layers]
+            for layer in layers:
+                for key in list(layer):
+                    if key not in known:
+                        del layer[key]
             name = new
-        layers.append({k: v for k, v in value.items() if k != "type"})
+        own = dict(value)
+        own.pop("type", None)
+        layers.append(own)
     cls = classes[name]
     tagged = resolve(cls, layers, cls() if type(default) is not cls else default, where)
     tagged["_tag"] = "!" + cls.__name__

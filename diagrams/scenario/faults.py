@@ -20,6 +20,7 @@ column that shows it:
 """
 
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Optional
 
 import numpy as np
@@ -71,8 +72,8 @@ class FaultsConfig:
     force_bias: float = 0.0
     force_drift: float = 0.0
     force_scale_error: float = 0.0
-    calibration_translation: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    calibration_rotation: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    calibration_translation: list[float] = field(default_factory=partial(list, (0.0, 0.0, 0.0)))
+    calibration_rotation: list[float] = field(default_factory=partial(list, (0.0, 0.0, 0.0)))
     occlusion_window: list[float] = field(default_factory=list)
     occlusion_fraction: float = 0.5
     push_force: float = 0.0

@@ -13,6 +13,7 @@ link to the observer adds (:func:`link_latency`). To add one: a config dataclass
 
 import typing
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
@@ -158,9 +159,9 @@ class SyntheticMeasurementConfig(PositionMeasurementConfig):
 
     type_name = "synthetic"
 
-    noise_std: list[float] = field(default_factory=lambda: [0.0005, 0.0005, 0.0002])
+    noise_std: list[float] = field(default_factory=partial(list, (0.0005, 0.0005, 0.0002)))
     noise_correlation: float = 0.0
-    axis_correlation: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    axis_correlation: list[float] = field(default_factory=partial(list, (0.0, 0.0, 0.0)))
     replay: typing.Optional[str] = None
 
     def validate(self):

@@ -24,6 +24,7 @@ import dataclasses
 import math
 import typing
 from dataclasses import dataclass, field
+from functools import partial
 from pydrake.common.yaml import yaml_dump, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes
 
@@ -56,13 +57,13 @@ class EnvironmentConfig:
     """The simulated environment: a chain of masses (kg), springs (N/m) and dampers (N s/m), the
     contact acting on the first; the workpiece box on it."""
 
-    masses: list[float] = field(default_factory=lambda: [10.0])
-    stiffnesses: list[float] = field(default_factory=lambda: [2000.0])
-    dampings: list[float] = field(default_factory=lambda: [3.0])
+    masses: list[float] = field(default_factory=partial(list, (10.0,)))
+    stiffnesses: list[float] = field(default_factory=partial(list, (2000.0,)))
+    dampings: list[float] = field(default_factory=partial(list, (3.0,)))
     # [z1, z2], or the whole chain state [x1, v1, x2, v2, ...].
-    initial_state: list[float] = field(default_factory=lambda: [0.02, 0.0])
+    initial_state: list[float] = field(default_factory=partial(list, (0.02, 0.0)))
     # World position of the workpiece centre at rest (the box centre), m.
-    nominal_position: list[float] = field(default_factory=lambda: list(DEFAULT_NOMINAL_POSITION))
+    nominal_position: list[float] = field(default_factory=partial(list, DEFAULT_NOMINAL_POSITION))
     box_size: float = DEFAULT_BOX_SIZE
 
     def validate(self):
@@ -95,7 +96,7 @@ class ModelConfig:
     stiffness: float = 2000.0
     damping: float = 6.0
     contact: typing.Union[LinearContactConfig, SmoothLinearContactConfig, HertzContactConfig] = field(
-        default_factory=lambda: SmoothLinearContactConfig(stiffness=20000.0, transition=0.0005))
+        default_factory=partial(SmoothLinearContactConfig, stiffness=20000.0, transition=0.0005))
     # The damping the observer believes (N s/m); None: ``damping``, the law's. The paper's "the
     # estimated value of parameter d in the controller was 100 % higher" reads both ways: the
     # error in the law and the observer (None), or in the law only (the true damping here).
@@ -118,7 +119,7 @@ class ObserverConfig(ObserverParameters):
     """The multi-rate Kalman observer (Section IV-A); its environment model is ``model``."""
 
     # The observer's prior for the workpiece centre is the true nominal position plus this, m.
-    initial_position_error: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    initial_position_error: list[float] = field(default_factory=partial(list, (0.0, 0.0, 0.0)))
 
     def validate(self):
         ObserverParameters.validate(self)
@@ -190,7 +191,7 @@ class Scenario:
     compare_with_paper: bool = False
     seed: int = 0
     # Unit vector from the tool into the environment, world frame.
-    contact_normal: list[float] = field(default_factory=lambda: [0.0, 0.0, -1.0])
+    contact_normal: list[float] = field(default_factory=partial(list, (0.0, 0.0, -1.0)))
     environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
     contact: typing.Union[LinearContactConfig, SmoothLinearContactConfig, HertzContactConfig] = field(
         default_factory=LinearContactConfig)
@@ -227,7 +228,10 @@ def scenario_from_data(data, overrides=None, default_name="scenario", schema=Non
     :func:`scenario_layers`, the furthest base first) and overrides."""
     schema = schema or Scenario
     layers = list(data) if isinstance(data, list) else [data]
-    if not any(isinstance(layer, dict) and "name" in layer for layer in layers):
+    for layer in layers:
+        if isinstance(layer, dict) and "name" in layer:
+            break
+    else:
         layers.append({"name": default_name})
     layers.append(override_document(overrides))
     tagged = resolve(schema, layers)
@@ -265,7 +269,10 @@ def validate(s: Scenario) -> None:
         raise ScenarioError(f"seed: must be non-negative, got {s.seed}")
     if len(s.contact_normal) != 3:
         raise ScenarioError("contact_normal: must have 3 entries")
-    norm = math.sqrt(sum(c * c for c in s.contact_normal))
+    squares = 0
+    for component in s.contact_normal:
+        squares += component * component
+    norm = math.sqrt(squares)
     if not abs(norm - 1.0) <= 1e-6:
         raise ScenarioError(f"contact_normal: must be a unit vector, its norm is {norm:.6g}")
     _validate_parts(s, "")
@@ -296,8 +303,8 @@ def validate(s: Scenario) -> None:
         raise ScenarioError(
             f"supervisor.max_force: must be above the force the controller holds "
             f"(controller.stationary_force {stationary:g} N), got {s.supervisor.max_force:g}")
-    # The controller's own consistency with the model and damping (e.g. the damping function's
-    # pieces, the stationary force below the limit) is checked by making its parts.
+    # The controller's consistency with the model and damping (the stationary force below the
+    # limit, ...); the law's own checks come when it is built (Controller.check_law).
     try:
         s.controller.check_with(s)
     except ParameterError as error:
@@ -384,7 +391,10 @@ def _validate_faults(s: Scenario):
     parts = {where: latency, "faults.late_frame_delay": f.lateness(period, step),
              "faults.timestamp_offset": max(0.0, -f.timestamp_offset)}
     age = sum(parts.values())
-    if f.latency_jitter or not all(_is_multiple(value, step) for value in parts.values() if value):
+    on_grid = not f.latency_jitter
+    for value in parts.values():
+        on_grid = on_grid and (not value or _is_multiple(value, step))
+    if not on_grid:
         age += step
     if f.timestamp_offset > latency + 1e-9:
         raise ScenarioError(

@@ -3,6 +3,7 @@ arguments of :class:`~active_damping.systems.estimation.observer.MultiRateKalman
 same names), with their defaults and checks."""
 
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Optional
 
 import numpy as np
@@ -42,7 +43,7 @@ class ObserverParameters:
     reacquire_alignment: Optional[float] = None
     # Learn (k/m, d/m, 1/m) online (active_damping.systems.estimation.adaptive_model); their prior relative deviations.
     estimate_parameters: bool = False
-    parameter_std: list[float] = field(default_factory=lambda: [0.3, 1.0, 0.2])
+    parameter_std: list[float] = field(default_factory=partial(list, (0.3, 1.0, 0.2)))
     # With estimate_parameters and re-acquisition: a re-acquired frame far from the estimate (a
     # disturbance the model does not know, such as a push) and the next this many accepted
     # frames leave the learned parameters as they are, and after a steady track one along the

@@ -239,6 +239,14 @@ class SmoothLinearContact(ContactModel):
         return f"SmoothLinearContact(stiffness={self.stiffness_value}, transition={self.transition})"
 
 
+def hertz_exponent(exponent):
+    """A Hertz law's exponent, checked: at least 1 (property 11)."""
+    exponent = float(exponent)
+    if not np.isfinite(exponent) or exponent < 1.0:
+        raise ParameterError("exponent", f"must be >= 1 (property 11), got {exponent:g}")
+    return exponent
+
+
 class HertzContact(ContactModel):
     """f_c = coefficient * delta^exponent for delta > 0 (elastic contact, exponent >= 1).
 
@@ -248,10 +256,7 @@ class HertzContact(ContactModel):
 
     def __init__(self, coefficient, exponent):
         self.coefficient = require_positive("coefficient", coefficient)
-        exponent = float(exponent)
-        if not np.isfinite(exponent) or exponent < 1.0:
-            raise ParameterError("exponent", f"must be >= 1 (property 11), got {exponent:g}")
-        self.exponent = exponent
+        self.exponent = hertz_exponent(exponent)
 
     def terms(self, delta, ops):
         # K = c delta^(e - 1), K' = c (e - 1) delta^(e - 2), Psi = K delta, in contact.
