@@ -11,6 +11,8 @@ The Diagram exports named outputs (``environment_state``, ``tool_state``, ``cont
 where the controller has them); logging and the run monitor read those.
 """
 
+import dataclasses
+import math
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
@@ -21,7 +23,7 @@ from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOut
 
 from active_damping.diagrams.scenario.controllers import controller_errors
 from active_damping.diagrams.scenario.measurements import link_latency, tracking_prior
-from active_damping.diagrams.scenario.schema import Scenario
+from active_damping.diagrams.scenario.schema import Scenario, oldest_frame
 from active_damping.diagrams.scenario.seeds import stream_seed
 from active_damping.diagrams.scenario.parts import ControllerParts, MeasurementParts, Signals, ToolParts
 from active_damping.systems.plant.contact import add_contact_force
@@ -90,11 +92,19 @@ class ContactTransitionDiagram:
 def _add_observer(builder, s: Scenario, measured_force):
     o = s.sensing.observer
     m = s.model
+    # The history the observer keeps (and copies at every step): what its reads need, the oldest
+    # frame the pipeline can deliver (oldest_frame) and the capture a tracker's prior reads, plus
+    # a step; the frames' acceptance is the same with the configured history, since none older
+    # arrives.
+    step = o.prediction_period
+    needed = step * (math.ceil(max(oldest_frame(s)[0], o.measurement_delay) / step - 1e-9) + 1)
+    if needed < o.history_length() - 1e-12:
+        o = dataclasses.replace(o, history=needed)
     prior = np.asarray(s.environment.nominal_position) + np.asarray(o.initial_position_error)
     observer = builder.AddNamedSystem("observer", MultiRateKalmanObserver(
         m.mass, m.stiffness, m.damping_of_observer(), prior, contact_normal=s.contact_normal,
         measurement_period=s.sensing.measurement_period, parameters=o))
-    builder.Connect(measured_force, observer.get_measured_force_input_port())
+    builder.Connect(measured_force, observer.GetInputPort("measured_force"))
     return observer
 
 
@@ -106,17 +116,17 @@ def _add_scene(builder, s: Scenario, scene_graph, tool: ToolParts, environment_s
     normal = np.asarray(s.contact_normal, dtype=float)
     workpiece = builder.AddNamedSystem("workpiece", WorkpieceGeometry(
         scene_graph, e.nominal_position, normal, e.box_size))
-    builder.Connect(environment_state, workpiece.get_environment_state_input_port())
-    builder.Connect(workpiece.get_geometry_pose_output_port(),
+    builder.Connect(environment_state, workpiece.GetInputPort("environment_state"))
+    builder.Connect(workpiece.GetOutputPort("geometry_pose"),
                     scene_graph.get_source_pose_port(workpiece.source_id()))
     tool_position = tool.tool_position
     if tool_position is None:
         marker = builder.AddNamedSystem("tool_marker", ToolMarker(
             scene_graph, normal, np.asarray(e.nominal_position) - normal * e.box_size / 2))
-        builder.Connect(tool.tool_state, marker.get_tool_state_input_port())
-        builder.Connect(marker.get_geometry_pose_output_port(),
+        builder.Connect(tool.tool_state, marker.GetInputPort("tool_state"))
+        builder.Connect(marker.GetOutputPort("geometry_pose"),
                         scene_graph.get_source_pose_port(marker.source_id()))
-        tool_position = marker.get_tool_position_output_port()
+        tool_position = marker.GetOutputPort("tool_position")
     if meshcat is None:
         return None
     visualizer = MeshcatVisualizer.AddToBuilder(
@@ -152,7 +162,7 @@ def _add_occluder(builder, s: Scenario, scene_graph):
     start, end = faults.occlusion_window
     occluder = builder.AddNamedSystem("occluder", Occluder(
         scene_graph, centre, X_WC.rotation(), (width, 0.5 * extent, 0.005), start, end - start))
-    builder.Connect(occluder.get_geometry_pose_output_port(),
+    builder.Connect(occluder.GetOutputPort("geometry_pose"),
                     scene_graph.get_source_pose_port(occluder.source_id()))
     return occluder
 
@@ -200,10 +210,10 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
         tare = builder.AddNamedSystem("force_tare", ForceTare(
             s.sensing.force_period, s.sensing.force_tare.start, s.controller.start_time,
             drift=s.sensing.force_tare.drift))
-        builder.Connect(force_sample, tare.get_force_sample_input_port())
-        builder.Connect(measured_force, tare.get_measured_force_input_port())
-        measured_force = tare.get_measured_force_output_port()
-        force_sample = tare.get_force_sample_output_port()
+        builder.Connect(force_sample, tare.GetInputPort("force_sample"))
+        builder.Connect(measured_force, tare.GetInputPort("measured_force"))
+        measured_force = tare.GetOutputPort("measured_force")
+        force_sample = tare.GetOutputPort("force_sample")
 
     with_observer = s.sensing.estimate == "observer"
     renders = with_observer and s.sensing.measurement.renders
@@ -248,9 +258,9 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
         for name in ("position_measurement", "measurement_covariance", "measurement_valid",
                      "measurement_time"):
             builder.Connect(measured[name], observer.GetInputPort(name))
-        signals.estimated_environment_state = observer.get_environment_state_output_port()
-        signals.workpiece_position = observer.get_workpiece_position_output_port()
-        signals.environment_parameters = observer.get_environment_parameters_output_port()
+        signals.estimated_environment_state = observer.GetOutputPort("environment_state")
+        signals.workpiece_position = observer.GetOutputPort("workpiece_position")
+        signals.environment_parameters = observer.GetOutputPort("environment_parameters")
 
     with controller_errors():
         controller = s.controller.add_to(builder, s, signals)
@@ -263,8 +273,8 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     builder.Connect(signals.force_sample, supervisor.measured_force)
     builder.Connect(tool.tool_state, supervisor.tool_state)
     if with_observer:
-        builder.Connect(observer.get_recent_nis_output_port(), supervisor.recent_nis)
-        builder.Connect(observer.get_last_fusion_time_output_port(), supervisor.last_fusion_time)
+        builder.Connect(observer.GetOutputPort("recent_nis"), supervisor.recent_nis)
+        builder.Connect(observer.GetOutputPort("last_fusion_time"), supervisor.last_fusion_time)
     builder.Connect(supervisor.tool_acceleration, tool.tool_acceleration)
     if tool.measured_force is not None:
         # Force feed-forward from the sensor.
@@ -282,7 +292,7 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
                "contact_force": contact_force, "measured_force": raw_force,
                "estimated_environment_state": signals.estimated_environment_state}
     if tare is not None:
-        outputs["force_offset"] = tare.get_force_offset_output_port()
+        outputs["force_offset"] = tare.GetOutputPort("force_offset")
     if controller.desired_force is not None:
         outputs["desired_force"] = controller.desired_force
     if controller.phase is not None:
@@ -293,7 +303,7 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     if tool.joint_state is not None:
         outputs["joint_state"] = tool.joint_state
     if with_observer:
-        outputs["innovation_nis"] = observer.get_innovation_nis_output_port()
+        outputs["innovation_nis"] = observer.GetOutputPort("innovation_nis")
         if s.sensing.observer.estimate_parameters:
             outputs["environment_parameters"] = signals.environment_parameters
         outputs["position_measurement"] = measured["position_measurement"]

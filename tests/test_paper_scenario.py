@@ -205,7 +205,10 @@ def test_cli_paper_run_writes_every_output(tmp_path, capsys):
     ({"supervisor.safe_mode": "halt"}, "supervisor.safe_mode: must be one of force_hold, retreat"),
 ])
 def test_impossible_timings_and_values_are_rejected(overrides, field):
+    # What the law itself checks (the damping function's pieces) is refused when the diagram is
+    # built, by run's build() as a ScenarioError too; the rest already when loading.
+    from active_damping.diagrams.running.run import build
     with pytest.raises(ScenarioError) as error:
-        load_scenario("paper", overrides)
+        build(load_scenario("paper", overrides))
     assert field in str(error.value)
     assert "\n" not in str(error.value)

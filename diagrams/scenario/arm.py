@@ -26,6 +26,7 @@ from active_damping.systems.arm.feedback_linearization import (
     ToolKinematics,
     ToolNormalState,
 )
+from active_damping.systems.arm.loop import normal_expressions
 from active_damping.systems.arm.task import OutOfReach
 from active_damping.models import MODELS
 from active_damping.systems.parameters import ParameterError
@@ -103,7 +104,8 @@ class ArmHandles:
     surface_origin: np.ndarray
     kinematics: ToolKinematics
     feedback_linearization: TaskSpaceFeedbackLinearization
-    contact_force_adapter: ToolContactGeneralizedForce
+    # The contact force's adapter to the plant (ToolContactGeneralizedForce's ports).
+    contact_force_adapter: object
     tool_acceleration: object
     measured_force: object
     surface_target: object
@@ -137,6 +139,21 @@ class ArmHandles:
         return q
 
 
+# The tool's kinematics along the normal as expressions (normal_expressions), by the arm's model
+# file (and its modification time), placement, frames, normal and surface origin: building a
+# sweep's thousand diagrams of one arm derives them once.
+_KINEMATICS = {}
+
+
+def _normal_kinematics(plant, config, normal, origin):
+    path = config.model_path()
+    key = (str(path), path.stat().st_mtime_ns, config.base_frame, config.tool_frame,
+           tuple(config.base_position), config.base_pitch, tuple(normal), tuple(origin))
+    if key not in _KINEMATICS:
+        _KINEMATICS[key] = normal_expressions(plant, normal, origin, config.tool_frame)
+    return _KINEMATICS[key]
+
+
 def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_graph=None,
             torque_limits=None):
     """Adds the arm to ``builder`` and returns its :class:`ArmHandles`.
@@ -161,7 +178,7 @@ def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_g
         scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
     plant = builder.AddNamedSystem("arm_plant", MultibodyPlant(time_step=0.0))
     plant.RegisterAsSourceForSceneGraph(scene_graph)
-    builder.Connect(plant.get_geometry_pose_output_port(), scene_graph.get_source_pose_port(plant.get_source_id()))
+    builder.Connect(plant.GetOutputPort("geometry_pose"), scene_graph.get_source_pose_port(plant.get_source_id()))
     builder.Connect(scene_graph.get_query_output_port(), plant.get_geometry_query_input_port())
 
     try:
@@ -187,17 +204,17 @@ def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_g
             orientation_target=config.tool_pitch, period=config.control_period))
     # The continuous-time loop (tool state -> contact force -> force on the tip), evaluated at
     # every integrator stage, in C++; ToolKinematics gives the other kinematic outputs.
-    tool_state = builder.AddNamedSystem(
-        "tool_normal_state", ToolNormalState(plant, normal, origin, config.tool_frame))
-    adapter = builder.AddNamedSystem(
-        "tool_contact_force", ToolContactGeneralizedForce(plant.num_velocities()))
+    tool_state = ToolNormalState.add_to(
+        builder, plant, normal, origin, config.tool_frame, prefix="tool_normal_state",
+        expressions=_normal_kinematics(plant, config, normal, origin))
+    adapter = ToolContactGeneralizedForce.add_to(builder, plant.num_velocities(),
+                                                 prefix="tool_contact_force")
 
-    builder.Connect(plant.get_state_output_port(), kinematics.get_arm_state_input_port())
-    builder.Connect(plant.get_state_output_port(), tool_state.get_arm_state_input_port())
-    builder.Connect(tool_state.get_normal_jacobian_output_port(),
-                    adapter.get_normal_jacobian_input_port())
-    builder.Connect(plant.get_state_output_port(), feedback.get_arm_state_input_port())
-    actuation = feedback.get_actuation_output_port()
+    builder.Connect(plant.get_state_output_port(), kinematics.GetInputPort("arm_state"))
+    tool_state.connect(builder, plant.get_state_output_port(), "arm_state")
+    adapter.connect(builder, tool_state.outputs["normal_jacobian"], "normal_jacobian")
+    builder.Connect(plant.get_state_output_port(), feedback.GetInputPort("arm_state"))
+    actuation = feedback.GetOutputPort("actuation")
     if torque_limits:
         # Joint torques the motors cannot exceed (N m): the commanded torque, saturated.
         limits = np.asarray(torque_limits, dtype=float)
@@ -205,20 +222,20 @@ def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_g
         builder.Connect(actuation, saturation.get_input_port())
         actuation = saturation.get_output_port()
     builder.Connect(actuation, plant.get_actuation_input_port())
-    builder.Connect(adapter.get_generalized_force_output_port(),
+    builder.Connect(adapter.outputs["generalized_force"],
                     plant.get_applied_generalized_force_input_port())
 
     handles = ArmHandles(
         config=config, plant=plant, scene_graph=scene_graph, model_instance=model_instance,
         contact_normal=normal, surface_origin=origin, kinematics=kinematics,
         feedback_linearization=feedback, contact_force_adapter=adapter,
-        tool_acceleration=feedback.get_tool_acceleration_input_port(),
-        measured_force=feedback.get_measured_force_input_port(),
-        surface_target=feedback.get_surface_target_input_port(),
-        orientation_target=feedback.get_orientation_target_input_port(),
-        contact_force=adapter.get_contact_force_input_port(),
-        tool_state=tool_state.get_tool_state_output_port(),
-        tool_position=kinematics.get_tool_position_output_port(),
+        tool_acceleration=feedback.GetInputPort("tool_acceleration"),
+        measured_force=feedback.GetInputPort("measured_force"),
+        surface_target=feedback.GetInputPort("surface_target"),
+        orientation_target=feedback.GetInputPort("orientation_target"),
+        contact_force=adapter.inputs["contact_force"][0],
+        tool_state=tool_state.outputs["tool_state"],
+        tool_position=kinematics.GetOutputPort("tool_position"),
         arm_state=plant.get_state_output_port(), joint_torque=actuation)
     plant.SetDefaultPositions(handles.configuration_for(initial_z3))
     return handles

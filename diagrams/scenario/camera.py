@@ -241,7 +241,7 @@ class Camera:
     def get_color_image_output_port(self):
         """The noisy colour image of the last capture (ImageRgba8U)."""
         if self.hold is None:
-            return self.sensor.get_color_image_output_port()
+            return self.sensor.GetOutputPort("color_image")
         return self.hold.get_output_port()
 
     def get_clean_color_image_output_port(self):
@@ -293,7 +293,7 @@ def add_camera(builder, scene_graph, config=None, name="camera", seed=0):
         sensor = builder.AddNamedSystem(f"{name}_sensor", BackgroundColorCamera(
             scene_graph, X_WC, color_camera, config.period, config.offset, noise=noise,
             renderer_params=config.renderer_params()))
-        builder.Connect(scene_graph.get_query_output_port(), sensor.get_query_object_input_port())
+        builder.Connect(scene_graph.get_query_output_port(), sensor.GetInputPort("query_object"))
         return Camera(config=config, sensor=sensor, noise=noise, hold=None, X_WC=X_WC,
                       camera_info=info)
     noise = builder.AddNamedSystem(
@@ -306,13 +306,13 @@ def add_camera(builder, scene_graph, config=None, name="camera", seed=0):
         f"{name}_sensor",
         RgbdSensor(scene_graph.world_frame_id(), X_WC, color_camera, depth_camera))
     builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
-    builder.Connect(sensor.color_image_output_port(), noise.get_color_image_input_port())
+    builder.Connect(sensor.color_image_output_port(), noise.GetInputPort("color_image"))
     hold = builder.AddNamedSystem(
         f"{name}_hold",
         ZeroOrderHold(config.period,
                       AbstractValue.Make(ImageRgba8U(int(config.width), int(config.height))),
                       config.offset))
-    builder.Connect(noise.get_color_image_output_port(), hold.get_input_port())
+    builder.Connect(noise.GetOutputPort("color_image"), hold.get_input_port())
     return Camera(config=config, sensor=sensor, noise=noise, hold=hold, X_WC=X_WC,
                   camera_info=info)
 

@@ -141,22 +141,22 @@ class SwitchedControllerConfig(SwitchedDampingParameters, ControllerConfig):
     def add_to(self, builder, scenario, signals):
         controller = builder.AddNamedSystem("controller", self.make_system(scenario))
         builder.Connect(signals.estimated_environment_state,
-                        controller.get_estimated_environment_state_input_port())
+                        controller.GetInputPort("estimated_environment_state"))
         if self.use_estimated_parameters:
             builder.Connect(signals.environment_parameters,
-                            controller.get_environment_parameters_input_port())
+                            controller.GetInputPort("environment_parameters"))
         return _sampled_parts(builder, controller, self, signals)
 
 
 def _sampled_parts(builder, controller, config, signals):
     """Connects a sampled law's force and tool inputs; its parts, with its desired force and
     phase outputs."""
-    builder.Connect(signals.force_sample, controller.get_measured_force_input_port())
-    builder.Connect(signals.tool_state, controller.get_tool_state_input_port())
+    builder.Connect(signals.force_sample, controller.GetInputPort("measured_force"))
+    builder.Connect(signals.tool_state, controller.GetInputPort("tool_state"))
     return ControllerParts(
-        controller, controller.get_tool_acceleration_output_port(), config.start_time,
-        config.stationary_force, desired_force=controller.get_desired_force_output_port(),
-        phase=controller.get_phase_output_port(),
+        controller, controller.GetOutputPort("tool_acceleration"), config.start_time,
+        config.stationary_force, desired_force=controller.GetOutputPort("desired_force"),
+        phase=controller.GetOutputPort("phase"),
         law_terms=controller.get_law_terms_output_port(), law_term_names=controller.law_terms)
 
 
@@ -184,9 +184,9 @@ class FullStateControllerConfig(FullStateParameters, ControllerConfig):
         law = SymbolicFullStateController.symbolic_law(python)
         if law is None:
             system = builder.AddNamedSystem("controller", python)
-            ports = Ports({"environment_state": [python.get_environment_state_input_port()],
-                           "tool_state": [python.get_tool_state_input_port()]},
-                          {"tool_acceleration": python.get_tool_acceleration_output_port()})
+            ports = Ports({"environment_state": [python.GetInputPort("environment_state")],
+                           "tool_state": [python.GetInputPort("tool_state")]},
+                          {"tool_acceleration": python.GetOutputPort("tool_acceleration")})
         else:
             ports = SymbolicFullStateController.add_to(builder, python, *law, prefix="controller")
             system = ports.systems["law"]
@@ -206,8 +206,8 @@ class HoverControllerConfig(ControllerConfig):
 
     def add_to(self, builder, scenario, signals):
         controller = builder.AddNamedSystem("controller", HoverController(self.hover_law()))
-        builder.Connect(signals.tool_state, controller.get_tool_state_input_port())
-        return ControllerParts(controller, controller.get_tool_acceleration_output_port(),
+        builder.Connect(signals.tool_state, controller.GetInputPort("tool_state"))
+        return ControllerParts(controller, controller.GetOutputPort("tool_acceleration"),
                                math.inf, 0.0)
 
 

@@ -85,8 +85,8 @@ def tracking_prior(scenario, observer):
     centre at exactly the capture instant; in the first, ``workpiece_position``, the prediction
     for the end of the step that starts at the capture (one step after it)."""
     if tracking_step(scenario) == "last":
-        return observer.get_capture_position_prediction_output_port()
-    return observer.get_workpiece_position_output_port()
+        return observer.GetOutputPort("capture_position_prediction")
+    return observer.GetOutputPort("workpiece_position")
 
 
 @dataclass
@@ -137,9 +137,9 @@ class RenderedMeasurementConfig(PositionMeasurementConfig):
             period=period, offset=self.tracking_offset,
             deferred=camera_config.rendering == "background", capture_offset=0.0))
         builder.Connect(camera.get_color_image_output_port(),
-                        tracker.get_color_image_input_port())
+                        tracker.GetInputPort("color_image"))
         builder.Connect(tracking_prior(scenario, observer),
-                        tracker.get_predicted_position_input_port())
+                        tracker.GetInputPort("predicted_position"))
         return MeasurementParts({name: tracker.GetOutputPort(name) for name in PORT_NAMES},
                                 camera, tracker)
 
@@ -207,5 +207,5 @@ class SyntheticMeasurementConfig(PositionMeasurementConfig):
             frame_errors=self.frame_errors(),
             seed=stream_seed(scenario.seed, "position_sensor"),
             latency=self.own_latency(scenario), step=scenario.sensing.observer.prediction_period))
-        builder.Connect(signals.environment_state, sensor.get_environment_state_input_port())
+        builder.Connect(signals.environment_state, sensor.GetInputPort("environment_state"))
         return MeasurementParts({name: sensor.GetOutputPort(name) for name in PORT_NAMES})

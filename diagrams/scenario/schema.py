@@ -49,7 +49,7 @@ from active_damping.systems.parameters import ParameterError, require_length, re
 from active_damping.systems.plant.workpiece import DEFAULT_BOX_SIZE, DEFAULT_NOMINAL_POSITION
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "scenario_from_data", "SCENARIO_DIRECTORY",
-           "scenario_path", "tracking_step"]
+           "scenario_path", "tracking_step", "oldest_frame"]
 
 
 @dataclass
@@ -356,6 +356,27 @@ def _validate_timings(s: Scenario):
             f"({sensing.force_period}), got {period}")
 
 
+def oldest_frame(s: Scenario):
+    """(age, parts): how old a frame can be, by its stamp, when the observer reads it (s), and
+    what makes that age up (by the field that sets each part): the true latency, the lateness and
+    an early stamp, plus a wait for the observer's next update when they leave its step grid. A
+    cross-part rule: the faults, the measurement and the observer's timing together."""
+    f, observer = s.faults, s.sensing.observer
+    step, period = observer.prediction_period, s.sensing.measurement_period
+    where = "faults.camera_delay" if f.camera_delay is not None else \
+        "sensing.observer.measurement_delay"
+    parts = {where: f.true_latency(observer.measurement_delay),
+             "faults.late_frame_delay": f.lateness(period, step),
+             "faults.timestamp_offset": max(0.0, -f.timestamp_offset)}
+    age = sum(parts.values())
+    on_grid = not f.latency_jitter
+    for value in parts.values():
+        on_grid = on_grid and (not value or _is_multiple(value, step))
+    if not on_grid:
+        age += step
+    return age, parts
+
+
 def _validate_faults(s: Scenario):
     """The faults that need a part of the scenario, and the delays the pipeline can give."""
     f = s.faults
@@ -386,16 +407,7 @@ def _validate_faults(s: Scenario):
                   "it is shown at the earliest")
         raise ScenarioError(f"{where}: the true capture-to-observer latency must be at least "
                             f"{max(own, step):g} s ({reason}), got {latency:g}")
-    # The oldest a frame can be when the observer reads it: the true latency, the lateness and
-    # an early stamp, plus a wait for the observer's next update when they leave its step grid.
-    parts = {where: latency, "faults.late_frame_delay": f.lateness(period, step),
-             "faults.timestamp_offset": max(0.0, -f.timestamp_offset)}
-    age = sum(parts.values())
-    on_grid = not f.latency_jitter
-    for value in parts.values():
-        on_grid = on_grid and (not value or _is_multiple(value, step))
-    if not on_grid:
-        age += step
+    age, parts = oldest_frame(s)
     if f.timestamp_offset > latency + 1e-9:
         raise ScenarioError(
             f"faults.timestamp_offset: frames would be stamped after the observer reads them "

@@ -10,16 +10,16 @@ from pydrake.multibody.tree import JacobianWrtVariable, RevoluteJoint
 from pydrake.symbolic import MakeVectorVariable
 from pydrake.symbolic import cos as symbolic_cos
 from pydrake.symbolic import sin as symbolic_sin
-from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, Multiplexer
 
 from active_damping.systems.arm.task import PlanarToolTask, _vector3
+from active_damping.systems.parts import PartDiagram, Ports, named
 from active_damping.systems.symbolic import symbolic_function
 
-__all__ = ["ToolNormalState", "ToolContactGeneralizedForce"]
+__all__ = ["ToolNormalState", "ToolContactGeneralizedForce", "normal_expressions"]
 
 
-def _normal_expressions(plant, contact_normal, surface_origin, tool_frame_name):
+def normal_expressions(plant, contact_normal, surface_origin, tool_frame_name):
     """The arm state as symbolic variables x = [q, v], and, as expressions of x: z3 = n . (p_WT(q)
     - surface_origin), z4 = n . v_WT(q, v), and the normal Jacobian row g(q) = Jv(q)^T n
     (v_WT = Jv v, so z4 = g . v).
@@ -56,7 +56,7 @@ def _normal_expressions(plant, contact_normal, surface_origin, tool_frame_name):
 
 def planar_chain_expressions(plant, task, origin, q, samples=24, tolerance=1e-10):
     """(z3, g) as expressions of q for a planar chain, or None when the plant is not one (see
-    :func:`_normal_expressions`)."""
+    :func:`normal_expressions`)."""
     # The joints from the base to the tool, each with its position index and axis sign.
     path, body = [], task.tool_frame.body()
     joints = [plant.get_joint(index) for index in plant.GetJointIndices()]
@@ -115,12 +115,13 @@ def planar_chain_expressions(plant, task, origin, q, samples=24, tolerance=1e-10
     return z3, [0.0 * q[j] if isinstance(gj, int) else gj for j, gj in enumerate(g)]
 
 
-class ToolNormalState(Diagram):
+class ToolNormalState(PartDiagram):
     """``tool_state`` = [z3, z4] of :class:`active_damping.systems.arm.feedback_linearization.ToolKinematics` and the normal Jacobian row
     ``normal_jacobian`` = g(q) = Jv(q)^T n, evaluated in C++: the kinematics taken once as
-    symbolic expressions of the arm state (see :func:`_normal_expressions`) and evaluated by
+    symbolic expressions of the arm state (see :func:`normal_expressions`) and evaluated by
     Drake's ``SymbolicVectorSystem``, so the continuous-time loop (evaluated at every integrator
     stage) runs no Python. z3 = n . (p_WT - surface_origin), z4 = n . v_WT = g . v.
+    :meth:`add_to` adds its systems to a builder (given the expressions, if made already).
 
     .. pydrake_system::
 
@@ -135,19 +136,22 @@ class ToolNormalState(Diagram):
     """
 
     def __init__(self, plant, contact_normal, surface_origin, tool_frame_name="tool"):
-        super().__init__()
-        x, z3, normal_velocity, normal_jacobian = _normal_expressions(
+        super().__init__(plant, contact_normal, surface_origin, tool_frame_name)
+
+    @staticmethod
+    def add_to(builder, plant, contact_normal, surface_origin, tool_frame_name="tool",
+               expressions=None, prefix=""):
+        x, z3, normal_velocity, normal_jacobian = expressions or normal_expressions(
             plant, contact_normal, surface_origin, tool_frame_name)
-        builder = DiagramBuilder()
         # One system for all five: the expressions share their terms only within one evaluation.
-        kinematics = builder.AddNamedSystem("normal_kinematics", symbolic_function(
+        kinematics = builder.AddNamedSystem(named(prefix, "normal_kinematics"), symbolic_function(
             x, [z3, normal_velocity] + list(normal_jacobian)))
-        split = builder.AddNamedSystem("split", Demultiplexer([2, len(normal_jacobian)]))
+        split = builder.AddNamedSystem(named(prefix, "split"),
+                                       Demultiplexer([2, len(normal_jacobian)]))
         builder.Connect(kinematics.get_output_port(), split.get_input_port())
-        builder.ExportInput(kinematics.get_input_port(), "arm_state")
-        builder.ExportOutput(split.get_output_port(0), "tool_state")
-        builder.ExportOutput(split.get_output_port(1), "normal_jacobian")
-        builder.BuildInto(self)
+        return Ports({"arm_state": [kinematics.get_input_port()]},
+                     {"tool_state": split.get_output_port(0),
+                      "normal_jacobian": split.get_output_port(1)})
 
     def get_arm_state_input_port(self):
         return self.GetInputPort("arm_state")
@@ -159,12 +163,12 @@ class ToolNormalState(Diagram):
         return self.GetOutputPort("normal_jacobian")
 
 
-class ToolContactGeneralizedForce(Diagram):
+class ToolContactGeneralizedForce(PartDiagram):
     """The scalar contact force f_c as the generalized force it applies to the arm,
     tau = Jv(q)^T (-n f_c) = -f_c g, with g = Jv^T n the ``normal_jacobian`` of
     :class:`ToolNormalState`: the same force as :class:`active_damping.systems.arm.feedback_linearization.ToolContactSpatialForce`
     (-n f_c at the tool tip), for the MultibodyPlant's ``applied_generalized_force`` input,
-    evaluated in C++.
+    evaluated in C++. :meth:`add_to` adds its systems to a builder.
 
     .. pydrake_system::
 
@@ -180,20 +184,24 @@ class ToolContactGeneralizedForce(Diagram):
     """
 
     def __init__(self, num_velocities=3):
-        super().__init__()
+        super().__init__(num_velocities)
+
+    @staticmethod
+    def add_to(builder, num_velocities=3, prefix=""):
         if int(num_velocities) != num_velocities or num_velocities < 1:
             raise ValueError(f"num_velocities must be a positive integer, got {num_velocities!r}")
         g = MakeVectorVariable(int(num_velocities), "g")
         (contact_force,) = MakeVectorVariable(1, "f_c")
-        builder = DiagramBuilder()
-        inputs = builder.AddNamedSystem("inputs", Multiplexer([g.size, 1]))
-        force = builder.AddNamedSystem("generalized_force", symbolic_function(
-            np.append(g, contact_force), [-contact_force * gj for gj in g]))
+        inputs = builder.AddNamedSystem(named(prefix, "inputs"), Multiplexer([g.size, 1]))
+        generalized = []
+        for gj in g:
+            generalized.append(-contact_force * gj)
+        force = builder.AddNamedSystem(named(prefix, "generalized_force"), symbolic_function(
+            np.append(g, contact_force), generalized))
         builder.Connect(inputs.get_output_port(), force.get_input_port())
-        builder.ExportInput(inputs.get_input_port(0), "normal_jacobian")
-        builder.ExportInput(inputs.get_input_port(1), "contact_force")
-        builder.ExportOutput(force.get_output_port(), "generalized_force")
-        builder.BuildInto(self)
+        return Ports({"normal_jacobian": [inputs.get_input_port(0)],
+                      "contact_force": [inputs.get_input_port(1)]},
+                     {"generalized_force": force.get_output_port()})
 
     def get_normal_jacobian_input_port(self):
         return self.GetInputPort("normal_jacobian")

@@ -128,6 +128,6 @@ class ForcePIController(SampledController):
     def _update(self, context, discrete_state):
         super()._update(context, discrete_state)
         if context.get_time() >= self.start_time - 1e-9:
-            force = float(self.get_measured_force_input_port().Eval(context)[0])
+            force = float(self.GetInputPort("measured_force").Eval(context)[0])
             discrete_state.get_mutable_vector(self._integral).SetAtIndex(
                 0, self.law.integral_step(force, self.integral(context)))

@@ -400,15 +400,15 @@ def add_safety_supervisor(builder, parameters: SupervisorParameters, period, sta
         parameters, period, start_time, hold_force, health, health_period,
         switch_ports=(command.get_index(), safe.get_index())))
     watched = builder.AddNamedSystem(named("watched"), Multiplexer([1, 2, 1]))
-    builder.Connect(logic.get_mode_output_port(), watched.get_input_port(2))
-    builder.Connect(watched.get_output_port(), logic.get_watched_input_port())
-    builder.Connect(logic.get_safe_command_output_port(), safe)
-    builder.Connect(logic.get_port_selector_output_port(), switch.get_port_selector_input_port())
+    builder.Connect(logic.GetOutputPort("mode"), watched.get_input_port(2))
+    builder.Connect(watched.get_output_port(), logic.GetInputPort("watched"))
+    builder.Connect(logic.GetOutputPort("safe_command"), safe)
+    builder.Connect(logic.GetOutputPort("port_selector"), switch.get_port_selector_input_port())
     return SupervisorPorts(
         logic, command, watched.get_input_port(0), watched.get_input_port(1),
-        switch.get_output_port(), logic.get_mode_output_port(),
-        logic.get_recent_nis_input_port() if health else None,
-        logic.get_last_fusion_time_input_port() if health else None)
+        switch.get_output_port(), logic.GetOutputPort("mode"),
+        logic.GetInputPort("recent_nis") if health else None,
+        logic.GetInputPort("last_fusion_time") if health else None)
 
 
 class SafetySupervisor(Diagram):

@@ -437,6 +437,6 @@ def add_contact_force(builder, contact_model: ContactModel, prefix="contact") ->
     if law[1] is not None:
         return SymbolicContactForce.add_to(builder, contact_model, law, prefix=prefix)
     system = builder.AddNamedSystem(prefix, ContactForce(contact_model))
-    return Ports({"environment_state": [system.get_environment_state_input_port()],
-                  "tool_state": [system.get_tool_state_input_port()]},
+    return Ports({"environment_state": [system.GetInputPort("environment_state")],
+                  "tool_state": [system.GetInputPort("tool_state")]},
                  {"contact_force": system.get_contact_force_output_port()}, {"system": system})

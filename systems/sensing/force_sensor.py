@@ -153,7 +153,7 @@ def add_force_sensor(builder, contact_force, period=0.004, noise=0.0, seed=0, bi
     sensor = builder.AddNamedSystem(name, ForceSensor(period, noise, seed, bias, drift,
                                                       scale_error))
     builder.Connect(contact_force, sensor.get_contact_force_input_port())
-    return sensor.get_measured_force_output_port(), sensor.get_force_sample_output_port()
+    return sensor.GetOutputPort("measured_force"), sensor.GetOutputPort("force_sample")
 
 
 @dataclass

@@ -204,17 +204,17 @@ class DelayedPositionSensor(Diagram):
         # the sampler's sample reaches the delay one step after the capture.
         delay = builder.AddNamedSystem("delay", DiscreteTimeDelay(step, steps - 2, 5))
         unpack = builder.AddNamedSystem("unpack", Demultiplexer([3, 1, 1]))
-        for index, port in enumerate((sensor.get_position_measurement_output_port(),
-                                      sensor.get_measurement_valid_output_port(),
-                                      sensor.get_measurement_time_output_port())):
+        for index, port in enumerate((sensor.GetOutputPort("position_measurement"),
+                                      sensor.GetOutputPort("measurement_valid"),
+                                      sensor.GetOutputPort("measurement_time"))):
             builder.Connect(port, pack.get_input_port(index))
         builder.Connect(pack.get_output_port(), delay.get_input_port())
         builder.Connect(delay.get_output_port(), unpack.get_input_port())
-        builder.ExportInput(sensor.get_environment_state_input_port(), "environment_state")
+        builder.ExportInput(sensor.GetInputPort("environment_state"), "environment_state")
         for index, name in enumerate(("position_measurement", "measurement_valid",
                                       "measurement_time")):
             builder.ExportOutput(unpack.get_output_port(index), name)
-        builder.ExportOutput(sensor.get_measurement_covariance_output_port(),
+        builder.ExportOutput(sensor.GetOutputPort("measurement_covariance"),
                              "measurement_covariance")
         builder.BuildInto(self)
         self.sensor = sensor
