@@ -71,25 +71,20 @@ def safe_command(supervisor, context):
     return logic.get_safe_command_output_port().Eval(logic.GetMyContextFromRoot(context))[0]
 
 
-def selector(supervisor, context):
-    logic = supervisor.logic
-    return logic.get_port_selector_output_port().Eval(logic.GetMyContextFromRoot(context))
-
-
 def test_a_force_above_the_limit_trips_once_and_latches():
     logic = SafetySupervisor(SupervisorParameters(max_force=60.0), PERIOD, hold_force=15.0)
     context = logic_context(logic, force=59.0)
     simulator = Simulator(logic, context)
     simulator.AdvanceTo(0.1)
     assert logic.mode(context) == NORMAL and logic.trips(context) == []
-    assert int(selector(logic, context)) == 1   # the PortSwitch's command port
+    assert logic.get_tool_acceleration_output_port().Eval(context)[0] == 0.0   # the command
     logic.get_measured_force_input_port().FixValue(context, [61.0])
     simulator.AdvanceTo(0.105)                 # the update at 0.1 (AdvanceTo(0.1) stopped before it)
     assert logic.mode(context) == FORCE_HOLD
     trips = logic.trips(context)
     assert len(trips) == 1 and trips[0]["cause"] == "max_force"
     assert trips[0]["time"] == pytest.approx(0.1) and trips[0]["value"] == 61.0
-    assert int(selector(logic, context)) == 2   # its safe-command port
+    assert logic.get_tool_acceleration_output_port().Eval(context)[0] == pytest.approx(-100.0)
     # Above the limit the force hold yields at once: u = 100 (-1 - 0).
     assert safe_command(logic, context) == pytest.approx(-100.0)
     # The force back to normal: still in force hold (latched), holding 15 N.
@@ -279,3 +274,13 @@ def test_a_tool_faster_than_max_speed_trips():
     context = logic_context(free, force=10.0, tool=(0.0, 5.0))
     Simulator(free, context).AdvanceTo(0.02)
     assert free.mode(context) == NORMAL
+
+
+def test_after_a_trip_a_command_that_is_not_a_number_is_not_passed_on():
+    supervisor = SafetySupervisor(SupervisorParameters(max_force=60.0), PERIOD, hold_force=15.0)
+    context = logic_context(supervisor, force=61.0)
+    supervisor.get_command_input_port().FixValue(context, [float("nan")])
+    Simulator(supervisor, context).AdvanceTo(0.01)
+    assert supervisor.mode(context) == FORCE_HOLD
+    # The force hold's command (yield: 100 (-1 - 0)), not the controller's NaN.
+    assert supervisor.get_tool_acceleration_output_port().Eval(context)[0] == pytest.approx(-100.0)

@@ -6,8 +6,9 @@ neither the camera nor the environment's model.
   ``supervisor`` block).
 - :class:`ForceHoldLaw`, :class:`RetreatLaw`: the safe modes' laws, plain Python.
 - :class:`SupervisorLogic`: the LeafSystem that decides, sampled on the force sensor's clock.
-- :class:`SafetySupervisor`: the Diagram to put between a controller and a tool: the logic, and
-  Drake's C++ PortSwitch that passes the controller's command on until a trip and the safe
+- :class:`SafetySupervisor`: the Diagram to put between a controller and a tool (and
+  :func:`add_safety_supervisor`, the same systems added to a diagram being built): the logic, and
+  a switch evaluated in C++ that passes the controller's command on until a trip and the safe
   mode's after, so that a run that never trips gets the controller's command exactly, and a
   continuous-time law is not slowed by a Python call at every integrator stage.
 
@@ -19,14 +20,15 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import (Diagram, DiagramBuilder, EventStatus, InputPortIndex,
+from pydrake.symbolic import MakeVectorVariable, if_then_else
+from pydrake.systems.framework import (Diagram, DiagramBuilder, EventStatus,
                                        LeafSystem)
-from pydrake.systems.primitives import Multiplexer, PortSwitch
+from pydrake.systems.primitives import Multiplexer
 
 from active_damping.systems.estimation.filter_state import NIS_HISTORY
 from active_damping.systems.parameters import (ParameterError, require_non_negative, require_optional_positive,
                                 require_positive)
+from active_damping.systems.symbolic import symbolic_function
 
 # The modes, as the ``mode`` output gives them.
 NORMAL, FORCE_HOLD, RETREAT = 0.0, 1.0, 2.0
@@ -184,7 +186,6 @@ class SupervisorLogic(LeafSystem):
         output_ports:
         - safe_command
         - mode
-        - port_selector
 
     A periodic update every ``period`` (the force sensor's) reads ``watched``: [measured force
     (the sample of that instant), z3, z4, mode], the mode being its own ``mode`` output fed back
@@ -194,16 +195,15 @@ class SupervisorLogic(LeafSystem):
     NaN-padded) and ``last_fusion_time`` (the capture time of its newest fused frame, NaN before
     the first). The health ports exist only with ``health=True``. A trip (the force above
     ``max_force``; the tool's speed above ``max_speed``; ``nis_fraction`` of the last ``nis_window`` NIS above ``nis_threshold``; no
-    frame fused for ``max_frame_age``) switches ``port_selector`` from ``switch_ports[0]`` to
-    ``switch_ports[1]`` (the InputPortIndex of a PortSwitch's command and safe-command ports)
-    and sets ``safe_command`` to the safe mode's law, computed from then on at every update;
-    ``mode`` is 0 (normal), 1 (force hold) or 2 (retreat). In force hold, a force above
-    ``max_force`` for ``escalate_after`` escalates to the retreat. ``safe_command`` and ``mode``
-    are the state itself (evaluated in C++); ``port_selector`` follows from the mode.
+    frame fused for ``max_frame_age``) switches ``mode`` from 0 (normal) to the safe mode's, 1
+    (force hold) or 2 (retreat), and sets ``safe_command`` to the safe mode's law, computed from
+    then on at every update. In force hold, a force above ``max_force`` for ``escalate_after``
+    escalates to the retreat. ``safe_command`` and ``mode`` are the state itself (evaluated in
+    C++).
     """
 
     def __init__(self, parameters: SupervisorParameters, period, start_time=0.0, hold_force=0.0,
-                 health=False, health_period=0.04, switch_ports=(0, 1)):
+                 health=False, health_period=0.04):
         super().__init__()
         self.parameters = p = parameters.validate()
         self.period = require_positive("period", period)
@@ -212,7 +212,6 @@ class SupervisorLogic(LeafSystem):
                                  p.hold_gain, p.hold_speed, p.velocity_gain, p.yield_speed,
                                  limit=p.max_force)
         self.retreat = RetreatLaw(p.retreat_speed, p.velocity_gain, p.yield_speed)
-        self._command_port, self._safe_port = (InputPortIndex(int(i)) for i in switch_ports)
         # One input read once per update: [measured force, z3, z4, mode], the mode its own
         # output fed back (see add_safety_supervisor), so that an update that finds nothing
         # wrong costs one read.
@@ -233,15 +232,6 @@ class SupervisorLogic(LeafSystem):
                 require_positive("health_period", health_period), 0.0, self._watch_health)
         self._outputs = [self.DeclareStateOutputPort(name, index) for name, index in (
             ("safe_command", self._safe), ("mode", self._mode))]
-        # The selector from the mode (a PortSwitch reads an InputPortIndex, which a vector cannot
-        # hold; abstract state would need unrestricted updates, which invalidate the whole
-        # diagram's caches at every update).
-        self._outputs.append(self.DeclareAbstractOutputPort(
-            "port_selector", lambda: AbstractValue.Make(self._command_port),
-            lambda context, output: output.set_value(
-                self._command_port if context.get_discrete_state(self._mode).GetAtIndex(0)
-                == NORMAL else self._safe_port),
-            prerequisites_of_calc={self.xd_ticket()}))
 
     def get_watched_input_port(self):
         return self._watched
@@ -257,9 +247,6 @@ class SupervisorLogic(LeafSystem):
 
     def get_mode_output_port(self):
         return self._outputs[1]
-
-    def get_port_selector_output_port(self):
-        return self._outputs[2]
 
     def mode(self, context):
         return context.get_discrete_state(self._mode).GetAtIndex(0)
@@ -387,23 +374,26 @@ class SupervisorPorts:
 def add_safety_supervisor(builder, parameters: SupervisorParameters, period, start_time=0.0,
                           hold_force=0.0, health=False, health_period=0.04,
                           prefix="supervisor") -> SupervisorPorts:
-    """Adds the supervisor's two systems to ``builder`` itself (``prefix``_logic and
-    ``prefix``_switch, no Diagram of their own: each level of Diagram costs every integrator
-    stage a little): :class:`SupervisorLogic` and the switch of the command, a C++ PortSwitch of
-    (command, safe command) on the logic's ``port_selector``."""
+    """Adds the supervisor's systems to ``builder`` itself (no Diagram of their own: each level of
+    Diagram costs every integrator stage a little): :class:`SupervisorLogic`, the Multiplexer of
+    what it watches (its own mode fed back among them), and the switch of the command, the
+    C++ function u = command while the mode is normal, the safe command after (the other is not
+    evaluated into the result: a command that is not a number after a trip is not passed on)."""
     def named(part):
         return f"{prefix}_{part}" if prefix else part
-    switch = builder.AddNamedSystem(named("switch"), PortSwitch(1))
-    command = switch.DeclareInputPort("command")
-    safe = switch.DeclareInputPort("safe_command")
     logic = builder.AddNamedSystem(named("logic"), SupervisorLogic(
-        parameters, period, start_time, hold_force, health, health_period,
-        switch_ports=(command.get_index(), safe.get_index())))
+        parameters, period, start_time, hold_force, health, health_period))
     watched = builder.AddNamedSystem(named("watched"), Multiplexer([1, 2, 1]))
     builder.Connect(logic.GetOutputPort("mode"), watched.get_input_port(2))
     builder.Connect(watched.get_output_port(), logic.GetInputPort("watched"))
-    builder.Connect(logic.GetOutputPort("safe_command"), safe)
-    builder.Connect(logic.GetOutputPort("port_selector"), switch.get_port_selector_input_port())
+    command, safe, mode = MakeVectorVariable(3, "u")
+    switched = builder.AddNamedSystem(named("switched"), Multiplexer(3))
+    switch = builder.AddNamedSystem(named("switch"), symbolic_function(
+        [command, safe, mode], [if_then_else(mode == NORMAL, command, safe)]))
+    builder.Connect(logic.GetOutputPort("safe_command"), switched.get_input_port(1))
+    builder.Connect(logic.GetOutputPort("mode"), switched.get_input_port(2))
+    builder.Connect(switched.get_output_port(), switch.get_input_port())
+    command = switched.get_input_port(0)
     return SupervisorPorts(
         logic, command, watched.get_input_port(0), watched.get_input_port(1),
         switch.get_output_port(), logic.GetOutputPort("mode"),
@@ -414,8 +404,8 @@ def add_safety_supervisor(builder, parameters: SupervisorParameters, period, sta
 class SafetySupervisor(Diagram):
     """The supervisor between a controller and a tool as one Diagram (what
     :func:`add_safety_supervisor` adds, with its ports exported): :class:`SupervisorLogic` and the
-    switch of the command, a C++ PortSwitch of (command, safe command) on the logic's
-    ``port_selector``: the controller's command exactly until a trip, the safe mode's after.
+    switch of the command: the controller's command exactly until a trip, the safe mode's
+    after.
 
     .. pydrake_system::
 
