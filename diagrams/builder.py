@@ -23,7 +23,10 @@ from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOut
 
 from active_damping.diagrams.scenario.controllers import controller_errors
 from active_damping.diagrams.scenario.measurements import link_latency, tracking_prior
-from active_damping.diagrams.scenario.schema import Scenario, oldest_frame
+from active_damping.diagrams.scenario.contacts import ContactModelConfig
+from active_damping.diagrams.scenario.faults import FaultsConfig
+from active_damping.diagrams.scenario.schema import (EnvironmentConfig, Scenario, SensingConfig,
+                                                     oldest_frame)
 from active_damping.diagrams.scenario.seeds import stream_seed
 from active_damping.diagrams.scenario.parts import ControllerParts, MeasurementParts, Signals, ToolParts
 from active_damping.systems.plant.contact import add_contact_force
@@ -33,7 +36,7 @@ from active_damping.systems.plant.environment import LumpedMassEnvironment, full
 from active_damping.systems.sensing.force_sensor import ForceTare, add_force_sensor
 from active_damping.systems.estimation.observer import MultiRateKalmanObserver
 from active_damping.systems.parameters import ParameterError
-from active_damping.systems.control.supervisor import add_safety_supervisor
+from active_damping.systems.control.supervisor import SupervisorParameters, add_safety_supervisor
 from active_damping.systems.sensing.vision.tracker_system import draw_tracking
 from active_damping.systems.visualization import ContactForceArrow, ToolMarker
 from active_damping.systems.plant.workpiece import WorkpieceGeometry
@@ -167,173 +170,242 @@ def _add_occluder(builder, s: Scenario, scene_graph):
     return occluder
 
 
+@dataclass
+class _Plant:
+    """What the plant part added: the environment's and the contact's ports, the push."""
+
+    environment: Ports
+    contact: Ports
+    environment_state: object     # [z1, z2]
+    contact_force: object
+    push: object = None
+
+
+@dataclass
+class _Estimation:
+    """What the estimation part added: the observer, the measurement and the frames the observer
+    reads (by port name; with ``fault`` where the link adds faults)."""
+
+    observer: object = None
+    measurement: MeasurementParts = field(default_factory=MeasurementParts)
+    measured: dict = field(default_factory=dict)
+
+
 def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
-    """Wires the scenario's systems into a Diagram; with ``meshcat``, also the visualisation."""
+    """Wires the scenario's systems into a Diagram; with ``meshcat``, also the visualisation.
+    Each part is one function below, given its own config blocks and the ports it connects to."""
     s = scenario
     builder = DiagramBuilder()
-    e = s.environment
-    environment = LumpedMassEnvironment.add_to(builder, e.masses, e.stiffnesses, e.dampings,
-                                               prefix="environment")
-    contact = add_contact_force(builder, s.contact.build())
-    environment_state = environment.outputs["contact_point_state"]
-    contact_force = contact.outputs["contact_force"]
+    plant = _add_plant(builder, s.environment, s.contact)
     with _named("tool"):
         tool = s.tool.add_to(builder, s, None)
-    contact.connect(builder, environment_state, "environment_state")
-    contact.connect(builder, tool.tool_state, "tool_state")
-    faults = s.faults
-    push = None
+    _connect_plant(builder, plant, tool, s.faults)
+    measured_force, force_sample, force_parts = _add_force_sensing(
+        builder, s.sensing, s.faults, s.seed, s.controller, plant.contact_force)
+    scene_graph, visualizer, occluder = _add_scene_parts(builder, s, tool, plant, meshcat)
+    signals = Signals(plant.environment_state, tool.tool_state, plant.contact_force,
+                      measured_force, force_sample,
+                      estimated_environment_state=plant.environment_state)
+    estimation = _Estimation()
+    if s.sensing.estimate == "observer":
+        estimation = _add_estimation(builder, s, signals, scene_graph)
+    with controller_errors():
+        controller = s.controller.add_to(builder, s, signals)
+    supervisor = _add_supervisor(builder, s.supervisor, s.sensing, controller, signals,
+                                 tool, estimation.observer)
+    _connect_tool_inputs(builder, tool, signals, s.environment.nominal_position)
+    outputs = _outputs(s, plant, tool, signals, force_parts, estimation, controller, supervisor,
+                       occluder)
+    logger, rows = _add_log(builder, outputs, s.simulation.log_period)
+    diagram = builder.Build()
+    diagram.set_name(f"contact_transition_{s.name}")
+    return ContactTransitionDiagram(s, diagram, plant.environment, plant.contact, tool,
+                                    controller, logger, rows, observer=estimation.observer,
+                                    visualizer=visualizer, measurement=estimation.measurement,
+                                    supervisor=supervisor)
+
+
+def _add_plant(builder, environment: EnvironmentConfig, contact: ContactModelConfig) -> _Plant:
+    """The simulated environment (a chain of masses) and the contact law."""
+    e = environment
+    chain = LumpedMassEnvironment.add_to(builder, e.masses, e.stiffnesses, e.dampings,
+                                         prefix="environment")
+    law = add_contact_force(builder, contact.build())
+    return _Plant(chain, law, chain.outputs["contact_point_state"], law.outputs["contact_force"])
+
+
+def _connect_plant(builder, plant: _Plant, tool: ToolParts, faults: FaultsConfig):
+    """The contact reads both states; the contact force (with a push, if the faults have one)
+    drives the environment, and the contact force alone the tool."""
+    plant.contact.connect(builder, plant.environment_state, "environment_state")
+    plant.contact.connect(builder, tool.tool_state, "tool_state")
+    force = plant.contact_force
     if faults.push_force:
         # The workpiece feels the push besides the contact force; the tool only the contact.
-        push = builder.AddNamedSystem("push", PushForce(
+        plant.push = builder.AddNamedSystem("push", PushForce(
             faults.push_force, faults.push_time, faults.push_duration))
         total = builder.AddNamedSystem("environment_force", Adder(2, 1))
-        builder.Connect(contact_force, total.get_input_port(0))
-        builder.Connect(push.get_force_output_port(), total.get_input_port(1))
-        environment.connect(builder, total.get_output_port(), "contact_force")
-    else:
-        environment.connect(builder, contact_force, "contact_force")
+        builder.Connect(force, total.get_input_port(0))
+        builder.Connect(plant.push.get_force_output_port(), total.get_input_port(1))
+        force = total.get_output_port()
+    plant.environment.connect(builder, force, "contact_force")
     if tool.contact_force is not None:
-        builder.Connect(contact_force, tool.contact_force)
+        builder.Connect(plant.contact_force, tool.contact_force)
 
+
+def _add_force_sensing(builder, sensing: SensingConfig, faults: FaultsConfig, seed, controller,
+                       contact_force):
+    """The force sensor and, when ``sensing.force_tare`` is enabled, its tare: (measured_force,
+    force_sample, {"raw": the sensor's own reading, "tare": the tare or None})."""
     # What the 4 ms observer and controller read at their instants (force_sample): the sample
     # taken then.
     measured_force, force_sample = add_force_sensor(
-        builder, contact_force, s.sensing.force_period, s.sensing.force_noise,
-        seed=stream_seed(s.seed, "force_sensor"), bias=faults.force_bias,
+        builder, contact_force, sensing.force_period, sensing.force_noise,
+        seed=stream_seed(seed, "force_sensor"), bias=faults.force_bias,
         drift=faults.force_drift, scale_error=faults.force_scale_error)
-    raw_force = measured_force
-    tare = None
-    if s.sensing.force_tare.enabled:
+    parts = {"raw": measured_force, "tare": None}
+    if sensing.force_tare.enabled:
         # The offset (and drift) estimated while the tool hovers in free space, subtracted
         # from every reading the controller, the observer and the arm see.
-        tare = builder.AddNamedSystem("force_tare", ForceTare(
-            s.sensing.force_period, s.sensing.force_tare.start, s.controller.start_time,
-            drift=s.sensing.force_tare.drift))
+        tare = parts["tare"] = builder.AddNamedSystem("force_tare", ForceTare(
+            sensing.force_period, sensing.force_tare.start, controller.start_time,
+            drift=sensing.force_tare.drift))
         builder.Connect(force_sample, tare.GetInputPort("force_sample"))
         builder.Connect(measured_force, tare.GetInputPort("measured_force"))
         measured_force = tare.GetOutputPort("measured_force")
         force_sample = tare.GetOutputPort("force_sample")
+    return measured_force, force_sample, parts
 
-    with_observer = s.sensing.estimate == "observer"
-    renders = with_observer and s.sensing.measurement.renders
+
+def _add_scene_parts(builder, s: Scenario, tool: ToolParts, plant: _Plant, meshcat):
+    """(scene_graph, visualizer, occluder): the SceneGraph a camera or meshcat needs (the tool's,
+    or a new one), the scene in it (a camera sees the geometry registered before it) and the
+    occluder of ``faults.occlusion_window``."""
+    renders = s.sensing.estimate == "observer" and s.sensing.measurement.renders
     scene_graph = tool.scene_graph
     if (meshcat is not None or renders) and scene_graph is None:
         scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
-
-    # The scene first: a camera sees the perception geometry registered before it.
     visualizer = occluder = None
     if scene_graph is not None:
-        visualizer = _add_scene(builder, s, scene_graph, tool, environment_state, contact_force,
-                                meshcat)
-        if faults.occlusion_window and renders:
+        visualizer = _add_scene(builder, s, scene_graph, tool, plant.environment_state,
+                                plant.contact_force, meshcat)
+        if s.faults.occlusion_window and renders:
             occluder = _add_occluder(builder, s, scene_graph)
+    return scene_graph, visualizer, occluder
 
-    signals = Signals(environment_state, tool.tool_state, contact_force, measured_force,
-                      force_sample, estimated_environment_state=environment_state)
-    # What the controller knows of the environment.
-    observer = None
-    measurement = MeasurementParts()
-    if with_observer:
-        observer = _add_observer(builder, s, force_sample)
-        with _named("sensing.measurement"):
-            measurement = s.sensing.measurement.add_to(builder, s, signals, observer, scene_graph)
-        measured = measurement.ports
-        latency = link_latency(s)
-        if faults.measurement_faults or latency > 0.0:
-            # The link to the observer: the true latency beyond the measurement's own, and the
-            # frame faults.
-            lossy = builder.AddNamedSystem("measurement_faults", MeasurementFaults(
-                s.sensing.measurement_period, step=s.sensing.observer.prediction_period,
-                seed=stream_seed(s.seed, "faults"), drop_rate=faults.frame_drop_rate,
-                drop_window=faults.frame_drop_window, outlier_rate=faults.outlier_rate,
-                outlier_magnitude=faults.outlier_magnitude, late_rate=faults.late_frame_rate,
-                late_delay=faults.late_frame_delay, out_of_order_rate=faults.out_of_order_rate,
-                jitter=faults.latency_jitter, latency=latency,
-                timestamp_offset=faults.timestamp_offset))
-            for name, port in measured.items():
-                builder.Connect(port, lossy.GetInputPort(name))
-            measured = {name: lossy.GetOutputPort(name) for name in measured}
-            measured["fault"] = lossy.get_fault_output_port()
-        for name in ("position_measurement", "measurement_covariance", "measurement_valid",
-                     "measurement_time"):
-            builder.Connect(measured[name], observer.GetInputPort(name))
-        signals.estimated_environment_state = observer.GetOutputPort("environment_state")
-        signals.workpiece_position = observer.GetOutputPort("workpiece_position")
-        signals.environment_parameters = observer.GetOutputPort("environment_parameters")
 
-    with controller_errors():
-        controller = s.controller.add_to(builder, s, signals)
-    # Between the controller and the tool, in every scenario: the safety supervisor.
+def _add_estimation(builder, s: Scenario, signals: Signals, scene_graph) -> _Estimation:
+    """The observer, the position measurement and the link between them (the true latency
+    beyond the measurement's own, and the frame faults); the signals then carry the estimate."""
+    observer = _add_observer(builder, s, signals.force_sample)
+    with _named("sensing.measurement"):
+        measurement = s.sensing.measurement.add_to(builder, s, signals, observer, scene_graph)
+    measured = measurement.ports
+    faults, latency = s.faults, link_latency(s)
+    if faults.measurement_faults or latency > 0.0:
+        lossy = builder.AddNamedSystem("measurement_faults", MeasurementFaults(
+            s.sensing.measurement_period, step=s.sensing.observer.prediction_period,
+            seed=stream_seed(s.seed, "faults"), drop_rate=faults.frame_drop_rate,
+            drop_window=faults.frame_drop_window, outlier_rate=faults.outlier_rate,
+            outlier_magnitude=faults.outlier_magnitude, late_rate=faults.late_frame_rate,
+            late_delay=faults.late_frame_delay, out_of_order_rate=faults.out_of_order_rate,
+            jitter=faults.latency_jitter, latency=latency,
+            timestamp_offset=faults.timestamp_offset))
+        for name, port in measured.items():
+            builder.Connect(port, lossy.GetInputPort(name))
+        measured = {name: lossy.GetOutputPort(name) for name in measured}
+        measured["fault"] = lossy.get_fault_output_port()
+    for name in ("position_measurement", "measurement_covariance", "measurement_valid",
+                 "measurement_time"):
+        builder.Connect(measured[name], observer.GetInputPort(name))
+    signals.estimated_environment_state = observer.GetOutputPort("environment_state")
+    signals.workpiece_position = observer.GetOutputPort("workpiece_position")
+    signals.environment_parameters = observer.GetOutputPort("environment_parameters")
+    return _Estimation(observer, measurement, measured)
+
+
+def _add_supervisor(builder, parameters: SupervisorParameters, sensing: SensingConfig,
+                    controller: ControllerParts, signals: Signals, tool: ToolParts, observer):
+    """Between the controller and the tool, in every scenario: the safety supervisor, on the
+    force sensor's clock, watching the observer's health where there is one."""
     supervisor = add_safety_supervisor(
-        builder, s.supervisor, s.sensing.force_period, start_time=controller.start_time,
-        hold_force=controller.stationary_force, health=with_observer,
-        health_period=s.sensing.measurement_period)
+        builder, parameters, sensing.force_period, start_time=controller.start_time,
+        hold_force=controller.stationary_force, health=observer is not None,
+        health_period=sensing.measurement_period)
     builder.Connect(controller.tool_acceleration, supervisor.command)
     builder.Connect(signals.force_sample, supervisor.measured_force)
     builder.Connect(tool.tool_state, supervisor.tool_state)
-    if with_observer:
+    if observer is not None:
         builder.Connect(observer.GetOutputPort("recent_nis"), supervisor.recent_nis)
         builder.Connect(observer.GetOutputPort("last_fusion_time"), supervisor.last_fusion_time)
     builder.Connect(supervisor.tool_acceleration, tool.tool_acceleration)
+    return supervisor
+
+
+def _connect_tool_inputs(builder, tool: ToolParts, signals: Signals, nominal_position):
+    """The arm's other inputs: the force feed-forward from the sensor, and the target in the
+    tangential directions (the estimated workpiece position, or the nominal one)."""
     if tool.measured_force is not None:
-        # Force feed-forward from the sensor.
-        builder.Connect(measured_force, tool.measured_force)
+        builder.Connect(signals.measured_force, tool.measured_force)
     if tool.surface_target is not None:
-        # The target in the tangential directions: the estimated workpiece position.
         if signals.workpiece_position is not None:
             builder.Connect(signals.workpiece_position, tool.surface_target)
         else:
             nominal = builder.AddNamedSystem(
-                "nominal_workpiece_position", ConstantVectorSource(e.nominal_position))
+                "nominal_workpiece_position", ConstantVectorSource(nominal_position))
             builder.Connect(nominal.get_output_port(), tool.surface_target)
 
-    outputs = {"environment_state": environment_state, "tool_state": tool.tool_state,
-               "contact_force": contact_force, "measured_force": raw_force,
+
+def _outputs(s: Scenario, plant: _Plant, tool: ToolParts, signals: Signals, force_parts,
+             estimation: _Estimation, controller: ControllerParts, supervisor, occluder) -> dict:
+    """The signals the diagram exports and logs, by name (see the module docstring)."""
+    outputs = {"environment_state": plant.environment_state, "tool_state": tool.tool_state,
+               "contact_force": plant.contact_force, "measured_force": force_parts["raw"],
                "estimated_environment_state": signals.estimated_environment_state}
-    if tare is not None:
-        outputs["force_offset"] = tare.GetOutputPort("force_offset")
-    if controller.desired_force is not None:
-        outputs["desired_force"] = controller.desired_force
-    if controller.phase is not None:
-        outputs["controller_phase"] = controller.phase
-    if controller.law_terms is not None:
-        outputs["law_terms"] = controller.law_terms
+    if force_parts["tare"] is not None:
+        outputs["force_offset"] = force_parts["tare"].GetOutputPort("force_offset")
+    for name, port in (("desired_force", controller.desired_force),
+                       ("controller_phase", controller.phase),
+                       ("law_terms", controller.law_terms)):
+        if port is not None:
+            outputs[name] = port
     outputs["supervisor_mode"] = supervisor.mode
     if tool.joint_state is not None:
         outputs["joint_state"] = tool.joint_state
-    if with_observer:
-        outputs["innovation_nis"] = observer.GetOutputPort("innovation_nis")
+    if estimation.observer is not None:
+        measured = estimation.measured
+        outputs["innovation_nis"] = estimation.observer.GetOutputPort("innovation_nis")
         if s.sensing.observer.estimate_parameters:
             outputs["environment_parameters"] = signals.environment_parameters
-        outputs["position_measurement"] = measured["position_measurement"]
-        outputs["measurement_valid"] = measured["measurement_valid"]
-        outputs["measurement_time"] = measured["measurement_time"]
+        for name in ("position_measurement", "measurement_valid", "measurement_time"):
+            outputs[name] = measured[name]
         if "fault" in measured:
             outputs["measurement_fault"] = measured["fault"]
-    if push is not None:
-        outputs["push_force"] = push.get_force_output_port()
+    if plant.push is not None:
+        outputs["push_force"] = plant.push.get_force_output_port()
     if occluder is not None:
         outputs["occluded"] = occluder.get_occluded_output_port()
-    if faults.torque_limits and tool.joint_torque is not None:
+    if s.faults.torque_limits and tool.joint_torque is not None:
         outputs["joint_torque"] = tool.joint_torque
+    return outputs
+
+
+def _add_log(builder, outputs: dict, log_period):
+    """Exports ``outputs`` and logs them all in one VectorLogSink (one publish event per sample
+    instead of one per signal): (the sink, each signal's rows in its log)."""
+    sizes = []
     for name, port in outputs.items():
         builder.ExportOutput(port, name)
-    sizes = [port.size() for port in outputs.values()]
+        sizes.append(port.size())
     signals = builder.AddNamedSystem("logged_signals", Multiplexer(sizes))
     rows, start = {}, 0
     for index, (name, port) in enumerate(outputs.items()):
         builder.Connect(port, signals.get_input_port(index))
         rows[name] = slice(start, start + sizes[index])
         start += sizes[index]
-    logger = LogVectorOutput(signals.get_output_port(), builder, s.simulation.log_period)
+    logger = LogVectorOutput(signals.get_output_port(), builder, log_period)
     logger.set_name("log")
-    diagram = builder.Build()
-    diagram.set_name(f"contact_transition_{s.name}")
-    return ContactTransitionDiagram(s, diagram, environment, contact, tool, controller, logger,
-                                    rows,
-                                    observer=observer, visualizer=visualizer,
-                                    measurement=measurement, supervisor=supervisor)
+    return logger, rows
 
 
 def vision_frame(built: ContactTransitionDiagram, context):

@@ -140,7 +140,7 @@ class RenderedMeasurementConfig(PositionMeasurementConfig):
                         tracker.GetInputPort("color_image"))
         builder.Connect(tracking_prior(scenario, observer),
                         tracker.GetInputPort("predicted_position"))
-        return MeasurementParts({name: tracker.GetOutputPort(name) for name in PORT_NAMES},
+        return MeasurementParts(dict(zip(PORT_NAMES, map(tracker.GetOutputPort, PORT_NAMES))),
                                 camera, tracker)
 
 

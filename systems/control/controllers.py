@@ -159,11 +159,11 @@ class SampledController(LeafSystem):
         self._measured_force = self.DeclareVectorInputPort("measured_force", 1)
         # u, the desired force and the phase, each a state group of its own so that each output
         # is the state itself (evaluated in C++, no Python callback).
-        self._command = [self.DeclareDiscreteState(1) for _ in range(3)]
+        self._command = list(map(self.DeclareDiscreteState, (1, 1, 1)))
         self.DeclarePeriodicDiscreteUpdateEvent(self.control_period, 0.0, self._update)
-        self._tool_acceleration, self._desired_force, self._phase = (
-            self.DeclareStateOutputPort(name, group)
-            for name, group in zip(("tool_acceleration", "desired_force", "phase"), self._command))
+        self._tool_acceleration, self._desired_force, self._phase = map(
+            self.DeclareStateOutputPort, ("tool_acceleration", "desired_force", "phase"),
+            self._command)
         self._terms = self._law_terms = None
         if self.law_terms:
             self._terms = self.DeclareDiscreteState(len(self.law_terms))

@@ -81,8 +81,8 @@ class _Branch:
         coefficients.append((saturation, 0.0, 0.0))
         self.joints = np.array(joints)
         self.coefficients = np.array(coefficients)
-        self._joint_list = [float(j) for j in joints]
-        self._coefficient_list = [tuple(map(float, c)) for c in coefficients]
+        self._joint_list = list(map(float, joints))
+        self._coefficient_list = list(map(tuple, self.coefficients.astype(float).tolist()))
 
     def evaluate(self, w, order):
         """d^order h / dw^order at speeds w >= 0 (array)."""

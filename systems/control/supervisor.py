@@ -230,8 +230,8 @@ class SupervisorLogic(LeafSystem):
         if self._health:
             self.DeclarePeriodicDiscreteUpdateEvent(
                 require_positive("health_period", health_period), 0.0, self._watch_health)
-        self._outputs = [self.DeclareStateOutputPort(name, index) for name, index in (
-            ("safe_command", self._safe), ("mode", self._mode))]
+        self._outputs = list(map(self.DeclareStateOutputPort, ("safe_command", "mode"),
+                                 (self._safe, self._mode)))
 
     def get_watched_input_port(self):
         return self._watched

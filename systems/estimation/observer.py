@@ -226,7 +226,7 @@ class MultiRateKalmanObserver(LeafSystem):
         # The three outputs read at every 4 ms step (by the controller, the torque loop and the
         # log) are also held as state groups of their own, written with the filter state, so that
         # they are the state itself (evaluated in C++, no Python callback).
-        self._held = [self.DeclareDiscreteState(value) for value in self._held_values(self._initial)]
+        self._held = list(map(self.DeclareDiscreteState, self._held_values(self._initial)))
         self._last_written = (None, None)
         self.DeclarePeriodicDiscreteUpdateEvent(self._prediction_period, 0.0, self._update)
         self._measured_force = self.DeclareVectorInputPort("measured_force", 1)

@@ -1,6 +1,7 @@
 """The workpiece: a textured cube registered in a SceneGraph, moved by the environment state."""
 
 import pathlib
+from functools import partial
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -112,7 +113,7 @@ class WorkpieceGeometry(LeafSystem):
 
         self._state_port = self.DeclareVectorInputPort("environment_state", 2)
         self._pose_port = self.DeclareAbstractOutputPort(
-            "geometry_pose", lambda: AbstractValue.Make(FramePoseVector()),
+            "geometry_pose", partial(AbstractValue.Make, FramePoseVector()),
             self._calc_pose,
             prerequisites_of_calc={self._state_port.ticket()})
 
