@@ -22,7 +22,7 @@ from active_damping.diagrams.scenario.seeds import stream_seed
 from active_damping.diagrams.scenario.parts import MeasurementParts
 from active_damping.systems.parameters import (ParameterError, require_finite, require_length,
                                                require_positive)
-from active_damping.systems.sensing.position_sensor import noise_factor, position_sensor_system
+from active_damping.systems.sensing.position_sensor import add_position_sensor, noise_factor
 from active_damping.systems.sensing.vision.tracker_system import EdgeTrackerSystem
 
 PORT_NAMES = ("position_measurement", "measurement_covariance", "measurement_valid",
@@ -200,12 +200,12 @@ class SyntheticMeasurementConfig(PositionMeasurementConfig):
         return min(true_latency(scenario), scenario.sensing.measurement_period)
 
     def add_to(self, builder, scenario, signals, observer, scene_graph):
-        sensor = builder.AddNamedSystem("position_sensor", position_sensor_system(
-            scenario.environment.nominal_position, scenario.contact_normal,
+        sensor = add_position_sensor(
+            builder, scenario.environment.nominal_position, scenario.contact_normal,
             period=scenario.sensing.measurement_period, noise_std=self.noise_std,
             noise_correlation=self.noise_correlation, axis_correlation=self.axis_correlation,
             frame_errors=self.frame_errors(),
             seed=stream_seed(scenario.seed, "position_sensor"),
-            latency=self.own_latency(scenario), step=scenario.sensing.observer.prediction_period))
-        builder.Connect(signals.environment_state, sensor.GetInputPort("environment_state"))
-        return MeasurementParts({name: sensor.GetOutputPort(name) for name in PORT_NAMES})
+            latency=self.own_latency(scenario), step=scenario.sensing.observer.prediction_period)
+        sensor.connect(builder, signals.environment_state, "environment_state")
+        return MeasurementParts(sensor.outputs)

@@ -10,10 +10,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import LeafSystem
 from pydrake.systems.primitives import Demultiplexer, DiscreteTimeDelay, Multiplexer
 
 from active_damping.systems.parameters import ParameterError
+from active_damping.systems.parts import PartDiagram, Ports, named
 
 # What the position and validity outputs show before the first sample.
 _NOTHING = np.zeros(4)
@@ -167,13 +168,14 @@ def noise_factor(noise_std, axis_correlation):
             f"positive definite)")) from None
 
 
-class DelayedPositionSensor(Diagram):
+class DelayedPositionSensor(PartDiagram):
     """:class:`SampledPositionSensor` seen ``latency`` seconds after each capture by a reader that
     updates every ``step`` (an observer on the force sensor's clock): the sample, its validity and
     its capture time pass through a :class:`pydrake.systems.primitives.DiscreteTimeDelay` on that
     clock, in C++. The reader's first update at or after ``capture + latency`` (latency at least
     two steps) reads sample k; the same ports as the sensor. (The delay starts full of zeros: until
     the first sample comes through, the outputs say invalid, captured at 0 and then at NaN.)
+    :meth:`add_to` adds its systems to a builder.
 
     .. pydrake_system::
 
@@ -191,34 +193,37 @@ class DelayedPositionSensor(Diagram):
                  noise_std=(0.0005, 0.0005, 0.0002), seed=0, offset=0.0, latency=0.04,
                  step=0.004, noise_correlation=0.0, axis_correlation=(0.0, 0.0, 0.0),
                  frame_errors=None):
-        super().__init__()
+        super().__init__(nominal_position, contact_normal, period, noise_std, seed, offset,
+                         latency, step, noise_correlation, axis_correlation, frame_errors)
+        self.sensor = self.ports.systems["sampler"]
+        self.latency = delay_steps(latency, step) * step
+
+    @staticmethod
+    def add_to(builder, nominal_position, contact_normal=(0.0, 0.0, -1.0), period=0.04,
+               noise_std=(0.0005, 0.0005, 0.0002), seed=0, offset=0.0, latency=0.04, step=0.004,
+               noise_correlation=0.0, axis_correlation=(0.0, 0.0, 0.0), frame_errors=None,
+               prefix=""):
         steps = delay_steps(latency, step)
         if steps < 2:
             raise ValueError(f"latency must be at least two steps ({2 * step:g} s), got {latency}")
-        builder = DiagramBuilder()
-        sensor = builder.AddNamedSystem("sampler", SampledPositionSensor(
+        sensor = builder.AddNamedSystem(named(prefix, "sampler"), SampledPositionSensor(
             nominal_position, contact_normal, period, noise_std, seed, offset,
             noise_correlation, axis_correlation, frame_errors))
-        pack = builder.AddNamedSystem("pack", Multiplexer([3, 1, 1]))
+        pack = builder.AddNamedSystem(named(prefix, "pack"), Multiplexer([3, 1, 1]))
         # A reader one step after an update of the delay sees the sample the delay took then;
         # the sampler's sample reaches the delay one step after the capture.
-        delay = builder.AddNamedSystem("delay", DiscreteTimeDelay(step, steps - 2, 5))
-        unpack = builder.AddNamedSystem("unpack", Demultiplexer([3, 1, 1]))
-        for index, port in enumerate((sensor.GetOutputPort("position_measurement"),
-                                      sensor.GetOutputPort("measurement_valid"),
-                                      sensor.GetOutputPort("measurement_time"))):
-            builder.Connect(port, pack.get_input_port(index))
+        delay = builder.AddNamedSystem(named(prefix, "delay"), DiscreteTimeDelay(step, steps - 2, 5))
+        unpack = builder.AddNamedSystem(named(prefix, "unpack"), Demultiplexer([3, 1, 1]))
+        names = ("position_measurement", "measurement_valid", "measurement_time")
+        for index, name in enumerate(names):
+            builder.Connect(sensor.GetOutputPort(name), pack.get_input_port(index))
         builder.Connect(pack.get_output_port(), delay.get_input_port())
         builder.Connect(delay.get_output_port(), unpack.get_input_port())
-        builder.ExportInput(sensor.GetInputPort("environment_state"), "environment_state")
-        for index, name in enumerate(("position_measurement", "measurement_valid",
-                                      "measurement_time")):
-            builder.ExportOutput(unpack.get_output_port(index), name)
-        builder.ExportOutput(sensor.GetOutputPort("measurement_covariance"),
-                             "measurement_covariance")
-        builder.BuildInto(self)
-        self.sensor = sensor
-        self.latency = steps * step
+        outputs = {"measurement_covariance": sensor.GetOutputPort("measurement_covariance")}
+        for index, name in enumerate(names):
+            outputs[name] = unpack.get_output_port(index)
+        return Ports({"environment_state": [sensor.GetInputPort("environment_state")]},
+                     outputs, {"sampler": sensor})
 
     def get_environment_state_input_port(self):
         return self.GetInputPort("environment_state")
@@ -258,3 +263,24 @@ def position_sensor_system(nominal_position, contact_normal=(0.0, 0.0, -1.0), pe
     return DelayedPositionSensor(nominal_position, contact_normal, period, noise_std, seed,
                                  latency=latency, step=step, noise_correlation=noise_correlation,
                                  axis_correlation=axis_correlation, frame_errors=frame_errors)
+
+
+def add_position_sensor(builder, nominal_position, contact_normal=(0.0, 0.0, -1.0), period=0.04,
+                        noise_std=(0.0005, 0.0005, 0.0002), seed=0, latency=0.04, step=0.004,
+                        noise_correlation=0.0, axis_correlation=(0.0, 0.0, 0.0),
+                        frame_errors=None, name="position_sensor") -> Ports:
+    """What :func:`position_sensor_system` would make, added to ``builder`` itself (the delayed
+    sensor's systems with no Diagram of their own); returns its ports."""
+    if delay_steps(latency, step) <= 1:
+        sensor = builder.AddNamedSystem(name, SampledPositionSensor(
+            nominal_position, contact_normal, period, noise_std, seed,
+            noise_correlation=noise_correlation, axis_correlation=axis_correlation,
+            frame_errors=frame_errors))
+        return Ports({"environment_state": [sensor.GetInputPort("environment_state")]},
+                     {port: sensor.GetOutputPort(port) for port in (
+                         "position_measurement", "measurement_covariance", "measurement_valid",
+                         "measurement_time")}, {"sampler": sensor})
+    return DelayedPositionSensor.add_to(
+        builder, nominal_position, contact_normal, period, noise_std, seed, latency=latency,
+        step=step, noise_correlation=noise_correlation, axis_correlation=axis_correlation,
+        frame_errors=frame_errors, prefix=name)
