@@ -77,3 +77,10 @@ def test_diagram_wiring(name):
     else:
         for port in controller.input_ports("environment_state"):
             assert source(port) == key(built.environment.outputs["contact_point_state"])
+
+
+def test_simulate_refuses_a_diagram_built_from_another_scenario():
+    built = build_diagram(load_scenario("ideal"))
+    other = load_scenario("ideal", {"simulation.duration": 0.5})
+    with pytest.raises(ValueError, match="^simulate: built is the diagram of scenario"):
+        simulate(other, built=built)

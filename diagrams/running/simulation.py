@@ -28,8 +28,12 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
     the run leaves the sane envelope, see :mod:`active_damping.diagrams.running.monitor`).
 
     ``at_end``, if given, is called with the built diagram and the final root context (e.g. to
-    take a camera frame) before the result is assembled.
+    take a camera frame) before the result is assembled. ``built``, if given, is the scenario's
+    diagram already built (by :func:`build_diagram`); it must be of this scenario.
     """
+    if built is not None and built.scenario != scenario:
+        raise ValueError(f"simulate: built is the diagram of scenario {built.scenario.name!r}, "
+                         f"not of the scenario given ({scenario.name!r}); build it from this one")
     built = built or build_diagram(scenario, meshcat=meshcat)
     s = built.scenario
     simulator = Simulator(built.diagram)

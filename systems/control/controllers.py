@@ -3,6 +3,8 @@ switched force/vision law of Section IV-B (Eqs. 55-56), and the hover law alone.
 :mod:`active_damping.systems.control.backstepping`.
 """
 
+from dataclasses import dataclass
+
 import numpy as np
 from pydrake.symbolic import MakeVectorVariable, Variable, if_then_else
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -11,7 +13,7 @@ from active_damping.systems.control.backstepping import (BacksteppingGains, Back
                                   FullStateParameters, HoverLaw, HoverParameters,
                                   LAW_TERMS, SwitchedDampingLaw, SwitchedDampingParameters,
                                   _start_time)
-from active_damping.systems.parameters import require_positive
+from active_damping.systems.parameters import require_non_negative, require_positive
 from active_damping.systems.parts import PartDiagram
 from active_damping.systems.symbolic import add_state_function
 
@@ -19,7 +21,7 @@ __all__ = ["BacksteppingGains", "BacksteppingLaw", "BacksteppingTerms", "FullSta
            "HoverLaw", "HoverParameters", "LAW_TERMS", "SwitchedDampingLaw",
            "SwitchedDampingParameters",
            "FullStateBacksteppingController", "SwitchedDampingController", "HoverController",
-           "SampledController", "HOVER", "APPROACH", "CONTACT"]
+           "SampledController", "SampledLawParameters", "HOVER", "APPROACH", "CONTACT"]
 
 # The phases of a damping law, as its ``phase`` output gives them.
 HOVER, APPROACH, CONTACT = 0.0, 1.0, 2.0
@@ -139,6 +141,22 @@ class SymbolicFullStateController(_FullStateLaw, PartDiagram):
 
     def get_tool_acceleration_output_port(self):
         return self.GetOutputPort("tool_acceleration")
+
+
+@dataclass
+class SampledLawParameters:
+    """What the sampled baseline laws share: the ``stationary_force`` f_s (N) they hold, their
+    sampling period and their start time (s; the hover law before)."""
+
+    stationary_force: float = 15.0
+    control_period: float = 0.004
+    start_time: float = 2.0
+
+    def validate(self):
+        require_positive("control_period", self.control_period)
+        require_non_negative("stationary_force", self.stationary_force)
+        require_non_negative("start_time", self.start_time)
+        return self
 
 
 class SampledController(LeafSystem):

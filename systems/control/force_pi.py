@@ -16,31 +16,29 @@ what this loop takes out comes from its own lag.
 from dataclasses import dataclass
 from typing import Optional
 
-from active_damping.systems.control.controllers import APPROACH, CONTACT, SampledController
+from active_damping.systems.control.controllers import (APPROACH, CONTACT, SampledController,
+                                                       SampledLawParameters)
 from active_damping.systems.parameters import (ParameterError, require_non_negative,
                                                require_optional_positive, require_positive)
 
 
 @dataclass
-class ForcePIParameters:
+class ForcePIParameters(SampledLawParameters):
     """The force loop: ``proportional_gain`` k_p (m/s per N), ``integral_gain`` k_i (m/s^2 per N),
-    the inner ``velocity_gain`` k_v (1/s); the ``stationary_force`` f_s (N) it holds; the
-    ``approach_speed`` (m/s) out of contact (None: k_p f_s, the speed the loop would ask for at
-    zero force); the sampling period and the start time (s; the hover law before)."""
+    the inner ``velocity_gain`` k_v (1/s); the ``approach_speed`` (m/s) out of contact (None:
+    k_p f_s, the speed the loop would ask for at zero force); and (:class:`SampledLawParameters`)
+    the ``stationary_force`` f_s (N) it holds, the sampling period and the start time."""
 
     proportional_gain: float = 0.003
     integral_gain: float = 0.03
     velocity_gain: float = 100.0
-    stationary_force: float = 15.0
     approach_speed: Optional[float] = None
-    control_period: float = 0.004
-    start_time: float = 2.0
 
     def validate(self):
-        for name in ("proportional_gain", "velocity_gain", "control_period"):
-            require_positive(name, getattr(self, name))
-        for name in ("integral_gain", "stationary_force", "start_time"):
-            require_non_negative(name, getattr(self, name))
+        SampledLawParameters.validate(self)
+        require_positive("proportional_gain", self.proportional_gain)
+        require_positive("velocity_gain", self.velocity_gain)
+        require_non_negative("integral_gain", self.integral_gain)
         require_optional_positive("approach_speed", self.approach_speed)
         if self.approach_speed is None and self.stationary_force == 0.0:
             raise ParameterError("approach_speed", (

@@ -19,28 +19,26 @@ oscillation: it damps the box only through the contact, by D_d acting on the too
 
 from dataclasses import dataclass
 
-from active_damping.systems.control.controllers import APPROACH, CONTACT, SampledController
+from active_damping.systems.control.controllers import (APPROACH, CONTACT, SampledController,
+                                                       SampledLawParameters)
 from active_damping.systems.parameters import require_non_negative, require_positive
 
 
 @dataclass
-class ImpedanceParameters:
+class ImpedanceParameters(SampledLawParameters):
     """The impedance along the normal: ``stiffness`` K_d (N/m), ``damping`` D_d (N s/m), the
-    apparent ``mass`` M_d (kg); the ``stationary_force`` f_s (N) the target is set for; the
-    sampling period and the start time (s; the hover law before)."""
+    apparent ``mass`` M_d (kg); and (:class:`SampledLawParameters`) the ``stationary_force`` f_s
+    (N) the target is set for, the sampling period and the start time."""
 
     stiffness: float = 1000.0
     damping: float = 200.0
     mass: float = 10.0
-    stationary_force: float = 15.0
-    control_period: float = 0.004
-    start_time: float = 2.0
 
     def validate(self):
-        for name in ("stiffness", "mass", "control_period"):
-            require_positive(name, getattr(self, name))
-        for name in ("damping", "stationary_force", "start_time"):
-            require_non_negative(name, getattr(self, name))
+        SampledLawParameters.validate(self)
+        require_positive("stiffness", self.stiffness)
+        require_positive("mass", self.mass)
+        require_non_negative("damping", self.damping)
         return self
 
 
