@@ -59,13 +59,13 @@ def main(argv=None):
     parser.add_argument("scenarios", nargs="+")
     parser.add_argument("--list", action="store_true", help="print every function entered")
     args = parser.parse_args(argv)
-    print(f"{'scenario':26s} {'load: functions (named) modules':>32s} "
-          f"{'build: functions (named) modules':>34s}")
+    print("| scenario | load: functions (named) | modules | build: functions (named) | modules |")
+    print("|---|---|---|---|---|")
     for name in args.scenarios:
         loaded, built = trace(name)
         lc, ln, lm = _count(loaded)
         bc, bn, bm = _count(built)
-        print(f"{name:26s} {lc:>18d} ({ln:3d}) {lm:7d} {bc:>20d} ({bn:3d}) {bm:7d}")
+        print(f"| `{name}` | {lc} ({ln}) | {lm} | {bc} ({bn}) | {bm} |")
         if args.list:
             for label, seen in (("load", loaded), ("build", built)):
                 for file, line, func in sorted(seen):

@@ -17,7 +17,10 @@ does not oscillate).
 
 The measured rate comes from runs of the same scenario with ``sensing.estimate: truth``, on the
 ideal tool (the model's) and on the arm: the slope of the logarithm of the largest distance from
-the final rest in 0.5 s windows, from 1 s after first contact until it falls below 1 um.
+the rest in 0.5 s windows, from 1 s after first contact until it falls below 1 um, the rest
+being the loop's stationary point (the one the prediction linearises about), not the mean of
+the run's end, which sits short of it; where the run does not settle within 10 um of that point
+(the impedance's), the mean of its last 0.5 s.
 """
 
 from active_damping.process import configure_process
@@ -112,9 +115,9 @@ def stationary_point(guess, dynamics, control):
 
 
 def predicted_rates(scenario):
-    """(continuous-time rate, sampled rate, the slowest mode's frequency rad/s): the decay rates
-    of the slowest mode (oscillating or not; frequency 0 when it does not oscillate). The sampled
-    loop holds u over each period."""
+    """(continuous-time rate, sampled rate, the slowest mode's frequency rad/s, the stationary
+    point's z1 m): the decay rates of the slowest mode (oscillating or not; frequency 0 when it
+    does not oscillate). The sampled loop holds u over each period."""
     guess, dynamics, control = closed_loop(scenario)
     star = stationary_point(guess, dynamics, control)
     A, B, K = jacobians(star, dynamics, control)
@@ -132,15 +135,16 @@ def predicted_rates(scenario):
 
     rate_c, frequency = slowest(-continuous.real, np.abs(continuous.imag))
     rate_s, _ = slowest(-np.log(np.abs(sampled)) / period, np.abs(np.angle(sampled)) / period)
-    return rate_c, rate_s, frequency
+    return rate_c, rate_s, frequency, float(star[0])
 
 
-def measured_rate(result):
-    """The fitted decay rate (1/s) of the oscillation about the final rest, and the number of
-    windows fitted: the largest |z1 - rest| in each ``WINDOW`` from ``FIT_START`` after first
-    contact on, while it is above ``FIT_FLOOR``, against the window's middle."""
+def measured_rate(result, rest):
+    """The fitted decay rate (1/s) of the oscillation about ``rest`` (the loop's stationary z1,
+    m), and the number of windows fitted: the largest |z1 - rest| in each ``WINDOW`` from
+    ``FIT_START`` after first contact on, while it is above ``FIT_FLOOR``, against the window's
+    middle. (The mean of the run's last 0.5 s sits short of the rest, about 0.7 um on the
+    switched law, which bends the envelope's tail near the 1 um floor and steepens the slope.)"""
     t, z1 = result.time, result.z1
-    rest = float(np.mean(z1[t >= t[-1] - 0.5]))
     distance = np.abs(z1 - rest)
     start = result.metrics()["first_contact_time"] + FIT_START
     middles, largest = [], []
@@ -173,11 +177,17 @@ def main():
             scenario = load_scenario(args.scenario, {
                 "controller.type": name, "sensing.estimate": "truth", "tool.type": tool,
                 "simulation.duration": args.duration})
-            measured[tool] = measured_rate(simulate(scenario))
             if tool == "ideal":
-                rate_c, rate_s, frequency = predicted_rates(scenario)
+                # Both tools rest where the true-state loop does: its stationary point.
+                rate_c, rate_s, frequency, rest = predicted_rates(scenario)
+            result = simulate(scenario)
+            # Where the run does not settle at the analysis's stationary point (the impedance:
+            # its run rests at 7.50 mm, the analysis at 7.28 mm), the mean of its last 0.5 s.
+            settled = float(np.mean(result.z1[result.time >= result.time[-1] - 0.5]))
+            measured[tool] = measured_rate(
+                result, rest if abs(settled - rest) < 10 * FIT_FLOOR else settled)
         ideal, count = measured["ideal"]
-        error = "-" if ideal is None else f"{100 * (rate_s - ideal) / ideal:+.0f} %"
+        error = "-" if ideal is None else f"{100 * (rate_s - ideal) / ideal:+.1f} %"
         print(f"| {name} | {rate_c:.2f} | {rate_s:.2f} | {_rate(ideal)} ({count}) | {error} | "
               f"{frequency:.1f} | {_rate(measured['arm'][0])} |")
 

@@ -51,11 +51,23 @@ def nearest_turnaround(time, z2, moment):
     return float(times[np.argmin(np.abs(times - moment))])
 
 
+def contact_instant(result):
+    """The first contact's instant (s): where the penetration z3 - z1 first crosses zero,
+    interpolated linearly between the log's samples (the monitor's ``first_contact_time`` is the
+    end of the first integrator step that ends in contact, up to a step later)."""
+    penetration = result.z3 - result.z1
+    i = int(np.flatnonzero(penetration > 0)[0])
+    if i == 0:
+        return float(result.time[0])
+    t0, t1, p0, p1 = result.time[i - 1], result.time[i], penetration[i - 1], penetration[i]
+    return float(t0 + (t1 - t0) * -p0 / (p1 - p0))
+
+
 def contact_facts(result):
-    """(first contact s, turnaround s, closing speed at contact m/s, peak N, peak time s, the
-    box's speed at contact m/s)."""
+    """(first contact s, interpolated; turnaround s; closing speed at contact m/s, at the first
+    logged sample in contact; peak N; peak time s; the box's speed at contact m/s)."""
     metrics = result.metrics()
-    first = metrics["first_contact_time"]
+    first = contact_instant(result)
     index = int(np.searchsorted(result.time, first))
     closing = float(result.z4[index] - result.z2[index])
     return (first, nearest_turnaround(result.time, result.z2, first), closing,
@@ -161,6 +173,15 @@ def contact_time_table(scenario_name, starts, gaps, overrides):
     for (label, _), (first, turn, closing, peak, _, box) in rows:
         print(f"| {label} | {1e3 * (first - turn):+.1f} ms | {closing:.3f} m/s | {box:+.3f} m/s "
               f"| {peak:.1f} N |")
+    # The other reading's peak against the start times' at its own contact offset: what the
+    # earlier contact alone accounts for.
+    offsets = [(f[0] - f[1], f[3]) for (label, _), f in rows if label.startswith("start ")]
+    offsets.sort()
+    (_, d_facts), = [(label, f) for (label, _), f in rows if label.startswith("d error")]
+    at = d_facts[0] - d_facts[1]
+    print(f"\nAlong the start times, at the d reading's contact offset ({1e3 * at:+.1f} ms), the "
+          f"peak interpolates to {np.interp(at, *zip(*offsets)):.1f} N; the d reading's own peak "
+          f"is {d_facts[3]:.1f} N.")
 
 
 def gap_table(scenario_name, gaps, overrides):

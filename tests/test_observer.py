@@ -241,3 +241,33 @@ def test_zero_delay_and_no_gate_are_accepted():
     offer(observer, context, simulator, 0.012)     # after the next instant: outside
     assert observer.accepted_measurements(context) == 2
     assert observer.outside_measurements(context) == 1
+
+
+def test_an_observer_option_is_one_field_of_its_parameters_and_the_code_that_reads_it():
+    """docs/scenarios.md's worked example: an option added to the parameters dataclass reaches
+    the observer whole, by keyword too, and is checked by the dataclass's own validate."""
+    import dataclasses
+    from typing import Optional
+
+    from active_damping.systems.estimation.observer_parameters import ObserverParameters
+    from active_damping.systems.parameters import require_optional_positive
+
+    @dataclasses.dataclass
+    class WithFloor(ObserverParameters):
+        measurement_std_floor: Optional[float] = None
+
+        def validate(self):
+            ObserverParameters.validate(self)
+            require_optional_positive("measurement_std_floor", self.measurement_std_floor)
+            return self
+
+    def observer(**options):
+        return MultiRateKalmanObserver(10.0, 2000.0, 3.0, [1.0, 0.0, 0.2],
+                                       parameters=WithFloor(), **options)
+
+    assert observer().parameters.measurement_std_floor is None
+    assert observer(measurement_std_floor=2e-4).parameters.measurement_std_floor == 2e-4
+    with pytest.raises(ValueError, match="^measurement_std_floor: must be positive"):
+        observer(measurement_std_floor=-1.0)
+    with pytest.raises(TypeError, match="unknown option"):
+        observer(no_such_option=1.0)

@@ -85,10 +85,15 @@ def tool_work_split(time, z1, penetration, desired_force, stationary_force, firs
     before, after = penetration[:-1], penetration[1:]
     with np.errstate(divide="ignore", invalid="ignore"):
         crossing = np.clip(before / (before - after), 0.0, 1.0)
-    # The part of each step in contact: whole, none, or up to / from the crossing.
-    inside = np.where((before > 0) & (after > 0), 1.0,
-                      np.where(before > 0, crossing,
-                               np.where(after > 0, 1.0 - crossing, 0.0)))
+    # The part of each step in contact, [enter, leave] as fractions of the step: whole, none, or
+    # up to / from the crossing; and of that, the part from ``first_contact`` on, where the
+    # ledger's account (``removed_by_tool``) starts: the end of the first integrator step in
+    # contact, after the crossing.
+    enter = np.where(before > 0, 0.0, np.where(after > 0, crossing, 1.0))
+    leave = np.where(after > 0, 1.0, np.where(before > 0, crossing, 0.0))
+    step = np.diff(time)
+    start = np.clip((first_contact - time[:-1]) / step, 0.0, 1.0)
+    inside = np.clip(leave - np.maximum(enter, start), 0.0, None)
     moved = np.diff(z1) * inside
     # The work f dz of each part on the box, minus: the energy it took out.
     by_stationary = 0.0 - stationary_force * float(np.sum(moved))
