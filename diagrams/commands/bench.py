@@ -42,6 +42,8 @@ STAGES = {
                             ("systems/sensing/position_sensor.py", "_update"),
                             ("systems/sensing/position_sensor.py", "_capture"),
                             ("systems/sensing/faults.py", "frame")],
+    "safety supervisor": [("systems/control/supervisor.py", "_watch_force"),
+                          ("systems/control/supervisor.py", "_watch_health")],
     "run monitor": [("diagrams/running/monitor.py", "__call__")],
 }
 
