@@ -248,3 +248,47 @@ def test_a_fault_of_the_toolkit_is_one_line_not_a_traceback(tmp_path, capsys, mo
     monkeypatch.setenv("ACTIVE_DAMPING_TRACEBACK", "1")
     with pytest.raises(ZeroDivisionError):
         main(["run", "ideal"])
+
+
+def test_compare_help_names_the_controllers_it_runs():
+    from active_damping.diagrams.scenario.controllers import COMPARED
+    output = subprocess.run([sys.executable, "-m", "active_damping", "compare", "--help"],
+                            capture_output=True, text=True, check=True).stdout
+    assert " ".join(output.split()).count(", ".join(COMPARED)) == 1
+
+
+def test_a_paper_scenario_with_a_controller_without_a_desired_force_compares_what_it_has(tmp_path):
+    # hover and full_state have no desired force: the paper's comparison says so, the run ends 0.
+    result = subprocess.run(
+        [sys.executable, "-m", "active_damping", "run", "paper_synthetic", "--out",
+         str(tmp_path / "run"), "--set", "controller.type=hover", "--set",
+         "simulation.duration=0.3", "--set", "simulation.approach_only=true"],
+        capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert "internal error" not in result.stderr
+    line = next(l for l in result.stdout.splitlines() if "desired force around the peak" in l)
+    assert line.split()[-1] == "run" and " - " in line     # "not in this run", shown as "-"
+
+
+def test_an_absurd_observer_history_is_refused_with_its_reason():
+    with pytest.raises(ScenarioError, match=r"^sensing\.observer\.history: must be at most 10 s"):
+        load_scenario("paper_synthetic", {"sensing.observer.history": 1e6})
+
+
+@pytest.mark.parametrize("content, says", [
+    ("npy", "is a single array (.npy)"), ("garbage", "not a numpy .npz archive")])
+def test_a_replay_that_is_not_an_npz_gets_one_line_and_exit_2(tmp_path, content, says):
+    import numpy as np
+    path = tmp_path / ("errors.npy" if content == "npy" else "errors.npz")
+    if content == "npy":
+        np.save(path, np.zeros((3, 3)))
+    else:
+        path.write_bytes(b"this is not an archive at all")
+    result = subprocess.run(
+        [sys.executable, "-m", "active_damping", "run", "paper_synthetic", "--out",
+         str(tmp_path / "run"), "--set", f"sensing.measurement.replay={path}", "--set",
+         "simulation.duration=0.2", "--set", "simulation.approach_only=true"],
+        capture_output=True, text=True)
+    assert result.returncode == 2, result.stderr
+    assert says in result.stderr and "internal error" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1

@@ -9,6 +9,7 @@ import signal
 import sys
 from pathlib import Path
 
+from active_damping.diagrams.scenario.controllers import COMPARED
 from active_damping.diagrams.scenario.criteria import failures, paper_comparison
 from active_damping.diagrams.running.results import write_atomically
 from active_damping.diagrams.running.report import write_run_report
@@ -54,8 +55,8 @@ def build_parser():
                          help="a scenario name or a YAML file (default: paper)")
     compare.add_argument("--out", required=True, help="output folder")
     compare.add_argument("--controllers", default=None,
-                         help="comma-separated controller types (default: switched, "
-                              "force_regulation, impedance, full_state)")
+                         help="comma-separated controller types (default: "
+                              f"{', '.join(COMPARED)})")
     compare.add_argument("--set", dest="overrides", action="append", default=[],
                          metavar="KEY=VALUE", help="override a scenario field for every run")
     compare.add_argument("--seeds", type=int, default=1,

@@ -15,10 +15,10 @@ import json
 from pathlib import Path
 
 from active_damping.diagrams.running.metrics import spread_text
+from active_damping.diagrams.scenario.controllers import COMPARED as DEFAULT_CONTROLLERS
 from active_damping.diagrams.running.plots import subplots
 from active_damping.diagrams.running.results import plain, write_atomically
 
-DEFAULT_CONTROLLERS = ("switched", "force_regulation", "force_pi", "impedance", "full_state")
 OUTPUT_NAMES = ("comparison.png", "comparison.md", "comparison.json", "scenario.yaml")
 COLOURS = ("k", "tab:orange", "tab:blue", "tab:green", "tab:red", "tab:purple")
 

@@ -27,6 +27,10 @@ from active_damping.systems.parameters import ParameterError
 from active_damping.systems.parts import Ports
 
 
+# The controllers `active-damping compare` runs by default: the method and its baselines.
+COMPARED = ("switched", "force_regulation", "force_pi", "impedance", "full_state")
+
+
 @dataclass
 class ControllerConfig(HoverParameters):
     """A controller: the hover law's parameters, and how to add the controller to a diagram."""

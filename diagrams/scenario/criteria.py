@@ -128,10 +128,14 @@ def paper_verdicts(metrics: dict) -> list:
     paper's" (a force lower than the paper's, no miss) or "missed"."""
     verdicts = []
     for key, title, paper, check, below in PAPER_FIGURES:
+        if key not in metrics:
+            # A figure this run's controller does not have (no desired force: hover, full_state).
+            verdicts.append((key, title, paper, "not in this run"))
+            continue
         try:
             verdict = ("reached" if check(metrics) else
                        "below the paper's" if below is not None and below(metrics) else "missed")
-        except TypeError:      # no such figure in this run (no contact, say)
+        except (TypeError, KeyError):      # no such figure in this run (no contact, say)
             verdict = "missed"
         verdicts.append((key, title, paper, verdict))
     return verdicts
@@ -142,7 +146,7 @@ def paper_comparison(metrics: dict) -> list[str]:
     width = max(len(figure[1]) for figure in PAPER_FIGURES)
     target = max(len(figure[2]) for figure in PAPER_FIGURES)
     return [f"  {title.ljust(width)}  paper {paper.ljust(target)}  this run "
-            f"{shown(key, metrics[key]):>10}  {verdict}"
+            f"{shown(key, metrics[key]) if key in metrics else '-':>10}  {verdict}"
             for key, title, paper, verdict in paper_verdicts(metrics)]
 
 

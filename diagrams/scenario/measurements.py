@@ -183,7 +183,19 @@ class SyntheticMeasurementConfig(PositionMeasurementConfig):
         if self.replay is None:
             return None
         try:
-            with np.load(self.replay) as data:
+            data = np.load(self.replay, allow_pickle=False)
+        except (OSError, ValueError, EOFError) as error:
+            # A garbage file reads as a pickle numpy will not load: say what it is not.
+            reason = ("not a numpy .npz archive" if "pickle" in str(error) else
+                      str(error).splitlines()[0])
+            raise ParameterError("replay", f"cannot read {self.replay!r} as a .npz with "
+                                 f"'frames' and 'errors': {reason}") from None
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            raise ParameterError("replay", (
+                f"{self.replay!r} is a single array (.npy); give a .npz with 'frames' and "
+                f"'errors'"))
+        try:
+            with data:
                 frames, errors = np.asarray(data["frames"]), np.asarray(data["errors"], float)
         except (OSError, ValueError, KeyError) as error:
             raise ParameterError("replay", (

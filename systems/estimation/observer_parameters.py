@@ -69,6 +69,11 @@ class ObserverParameters:
                     f"of prediction_period ({self.prediction_period:g}): give one"))
         else:
             require_positive("history", self.history)
+            if self.history > MAX_HISTORY:
+                raise ParameterError("history", (
+                    f"must be at most {MAX_HISTORY:g} s (the observer keeps a prediction and a "
+                    f"covariance for every step of it, and no frame is that late), got "
+                    f"{self.history:g}"))
             if integer_ratio(self.history, self.prediction_period) is None:
                 raise ParameterError("history", (
                     f"must be a multiple of prediction_period ({self.prediction_period:g}), "
@@ -125,6 +130,8 @@ class ObserverParameters:
 # How much later than expected a frame may arrive by default (s): two of the paper's 40 ms camera
 # periods (a frame one or two periods late). A longer true latency asks for a longer history.
 DEFAULT_LATENESS = 0.08
+# The longest history (s): seconds of late frames are a lost camera, not a late one.
+MAX_HISTORY = 10.0
 
 
 def integer_ratio(numerator, denominator):
