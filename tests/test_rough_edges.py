@@ -292,3 +292,23 @@ def test_a_replay_that_is_not_an_npz_gets_one_line_and_exit_2(tmp_path, content,
     assert result.returncode == 2, result.stderr
     assert says in result.stderr and "internal error" not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
+
+
+def _cli(*arguments):
+    return subprocess.run([sys.executable, "-m", "active_damping", *arguments],
+                          capture_output=True, text=True)
+
+
+def test_an_empty_sweep_file_says_what_a_sweep_file_holds(tmp_path):
+    sweep = tmp_path / "sweep.yaml"
+    sweep.write_text("")
+    result = _cli("sweep", str(sweep), "--out", str(tmp_path / "out"))
+    assert result.returncode == 2
+    assert "scenario:" in result.stderr and "base: paper" not in result.stderr
+
+
+def test_a_folder_or_a_device_is_named_for_what_it_is(tmp_path):
+    folder = _cli("sweep", str(tmp_path), "--out", str(tmp_path / "out"))
+    assert folder.returncode == 2 and "is a folder" in folder.stderr
+    device = _cli("run", "/dev/null", "--out", str(tmp_path / "run"))
+    assert device.returncode == 2 and "not a regular file" in device.stderr

@@ -90,7 +90,8 @@ def _run_id(overrides, seed):
 def plan_sweep(path) -> SweepPlan:
     """Reads a sweep file and resolves every run's scenario (errors name the field)."""
     path = Path(path)
-    data = read_document(path)
+    data = read_document(path, empty_hint="a sweep file names its scenario (scenario: "
+                                          "paper_synthetic) and what varies (grid:, seeds:)")
     unknown = sorted(set(data) - set(SWEEP_KEYS))
     if unknown:
         raise ScenarioError(f"{path.name}: {unknown[0]}: unknown sweep key (known: "
@@ -272,6 +273,10 @@ def sweep_command(args) -> int:
     from active_damping.diagrams.commands.sweep_report import report_names, write_report
 
     source = Path(args.sweep)
+    if source.is_dir():
+        raise ScenarioError(f"sweep file {source}: is a folder, not a sweep file")
+    if source.exists() and not source.is_file():
+        raise ScenarioError(f"sweep file {source}: not a regular file (a device or a pipe, say)")
     if not source.is_file():
         raise ScenarioError(f"sweep file {source}: not found")
     plan = plan_sweep(source)

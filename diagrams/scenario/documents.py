@@ -96,6 +96,8 @@ def scenario_path(name_or_path, relative_to=None) -> Path:
     path = candidate if relative_to is None or candidate.is_absolute() else relative_to / candidate
     if path.is_dir():
         raise ScenarioError(f"scenario: {path} is a folder, not a scenario file")
+    if path.exists() and not path.is_file():
+        raise ScenarioError(f"scenario: {path} is not a regular file (a device or a pipe, say)")
     if not path.is_file():
         raise ScenarioError(f"scenario: {path}: no such file")
     return path
@@ -107,8 +109,10 @@ def default_name(path: Path) -> str:
     return re.sub(r"[^\w-]", "_", path.stem)
 
 
-def read_document(path: Path) -> dict:
-    """One YAML file as a mapping; a clear error for invalid YAML, a duplicate key, or nothing."""
+def read_document(path: Path, empty_hint="state the scenario's fields, or start from a shipped "
+                                          "one with e.g. 'base: paper'") -> dict:
+    """One YAML file as a mapping; a clear error for invalid YAML, a duplicate key, or nothing
+    (``empty_hint`` says what the file should hold)."""
     try:
         with open(path, encoding="utf-8") as stream:
             data = yaml.load(stream, Loader=_UniqueKeyLoader)
@@ -121,8 +125,7 @@ def read_document(path: Path) -> dict:
     except OSError as error:
         raise ScenarioError(f"{path}: cannot be read ({error.strerror})") from None
     if data is None:
-        raise ScenarioError(f"{path.name}: the file is empty; state the scenario's fields, or "
-                            f"start from a shipped one with e.g. 'base: paper'")
+        raise ScenarioError(f"{path.name}: the file is empty; {empty_hint}")
     if not isinstance(data, dict):
         raise ScenarioError(f"{path.name}: expected a mapping of fields at the top level")
     return data
