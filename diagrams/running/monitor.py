@@ -49,6 +49,10 @@ class ContactRecord:
     last_time: float = None
 
 
+# The energy account's columns, one entry per step (EnergyLedger's attributes of these names).
+_ACCOUNT = ("time", "energy", "contact_work", "damper_loss", "other_work")
+
+
 class EnergyLedger:
     """The environment's energy at every integrator step: E (kinetic and elastic, J), the work
     the contact force has done on it and the energy its dampers have taken out (J, from the start;
@@ -87,8 +91,7 @@ class EnergyLedger:
         if self._summed is not None and self._summed[0] == len(self._steps):
             return self._summed[1]
         if not self._steps:
-            account = {name: [] for name in ("time", "energy", "contact_work", "damper_loss",
-                                             "other_work")}
+            account = {name: [] for name in _ACCOUNT}
             self._summed = (0, account)
             return account
         t, z1, z2, force, other = (np.array(column) for column in zip(*self._steps))
@@ -116,25 +119,8 @@ class EnergyLedger:
         self._summed = (len(self._steps), account)
         return account
 
-    @property
-    def time(self):
-        return self._account()["time"]
-
-    @property
-    def energy(self):
-        return self._account()["energy"]
-
-    @property
-    def contact_work(self):
-        return self._account()["contact_work"]
-
-    @property
-    def damper_loss(self):
-        return self._account()["damper_loss"]
-
-    @property
-    def other_work(self):
-        return self._account()["other_work"]
+    time, energy, contact_work, damper_loss, other_work = (
+        property(lambda self, name=name: self._account()[name]) for name in _ACCOUNT)
 
 
 class RunMonitor:
