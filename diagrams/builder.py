@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, SceneGraph
+from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOutput, Multiplexer
 
@@ -25,14 +26,12 @@ from active_damping.diagrams.scenario.controllers import controller_errors
 from active_damping.diagrams.scenario.measurements import link_latency, tracking_prior
 from active_damping.diagrams.scenario.contacts import ContactModelConfig
 from active_damping.diagrams.scenario.faults import FaultsConfig
-from active_damping.diagrams.scenario.schema import (EnvironmentConfig, Scenario, SensingConfig,
-                                                     oldest_frame)
+from active_damping.diagrams.scenario.environments import PlantParts
+from active_damping.diagrams.scenario.schema import Scenario, SensingConfig, oldest_frame
 from active_damping.diagrams.scenario.seeds import stream_seed
 from active_damping.diagrams.scenario.parts import ControllerParts, MeasurementParts, Signals, ToolParts
-from active_damping.systems.plant.contact import add_contact_force
 from active_damping.systems.sensing.faults import MeasurementFaults, Occluder, PushForce
 from active_damping.systems.parts import Ports
-from active_damping.systems.plant.environment import LumpedMassEnvironment, full_state
 from active_damping.systems.sensing.force_sensor import ForceTare, add_force_sensor
 from active_damping.systems.estimation.observer import MultiRateKalmanObserver
 from active_damping.systems.parameters import ParameterError
@@ -56,8 +55,9 @@ class ContactTransitionDiagram:
     diagram: Diagram
     # The environment's ports (environment.outputs["state"], ...), chain and model.
     environment: Ports
-    # The contact's ports (inputs environment_state and tool_state, output contact_force).
-    contact: Ports
+    # The contact law's ports (inputs environment_state and tool_state, output contact_force);
+    # None for Drake's contact (the multibody plant's own).
+    contact: object
     tool: ToolParts
     controller: ControllerParts
     # One log of every signal (one publish event per sample instead of one per signal): the
@@ -68,6 +68,8 @@ class ContactTransitionDiagram:
     visualizer: object = None
     measurement: MeasurementParts = field(default_factory=MeasurementParts)
     supervisor: object = None
+    # What the environment config added (PlantParts): the multibody plant where there is one.
+    plant: object = None
 
     @property
     def camera(self):
@@ -86,9 +88,7 @@ class ContactTransitionDiagram:
     def set_initial_conditions(self, context):
         """Puts the scenario's initial environment and tool states into a diagram context."""
         s = self.scenario
-        chain = self.environment.systems["chain"]
-        chain.GetMyMutableContextFromRoot(context).SetContinuousState(
-            full_state(self.environment.model, s.environment.initial_state))
+        self.plant.set_environment_state(context, s.environment.initial_state)
         self.tool.set_initial_state(context, s.tool.initial_z3, s.tool.initial_z4)
 
 
@@ -111,17 +111,18 @@ def _add_observer(builder, s: Scenario, measured_force):
     return observer
 
 
-def _add_scene(builder, s: Scenario, scene_graph, tool: ToolParts, environment_state,
-               contact_force, meshcat):
-    """The workpiece geometry (and, for a tool without geometry, a marker) in the SceneGraph, and
-    the meshcat visualisation with the contact-force arrow when ``meshcat`` is given."""
+def _add_scene(builder, s: Scenario, scene_graph, tool: ToolParts, plant: PlantParts, meshcat):
+    """The workpiece geometry (unless the multibody plant has the box) and, for a tool without
+    geometry, a marker, in the SceneGraph; and the meshcat visualisation with the contact-force
+    arrow (and Drake's contact visualiser for a multibody plant) when ``meshcat`` is given."""
     e = s.environment
     normal = np.asarray(s.contact_normal, dtype=float)
-    workpiece = builder.AddNamedSystem("workpiece", WorkpieceGeometry(
-        scene_graph, e.nominal_position, normal, e.box_size))
-    builder.Connect(environment_state, workpiece.GetInputPort("environment_state"))
-    builder.Connect(workpiece.GetOutputPort("geometry_pose"),
-                    scene_graph.get_source_pose_port(workpiece.source_id()))
+    if plant.workpiece is None:
+        workpiece = builder.AddNamedSystem("workpiece", WorkpieceGeometry(
+            scene_graph, e.nominal_position, normal, e.box_size))
+        builder.Connect(plant.environment_state, workpiece.GetInputPort("environment_state"))
+        builder.Connect(workpiece.GetOutputPort("geometry_pose"),
+                        scene_graph.get_source_pose_port(workpiece.source_id()))
     tool_position = tool.tool_position
     if tool_position is None:
         marker = builder.AddNamedSystem("tool_marker", ToolMarker(
@@ -136,8 +137,11 @@ def _add_scene(builder, s: Scenario, scene_graph, tool: ToolParts, environment_s
         builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=VISUALIZATION_PERIOD))
     arrow = builder.AddNamedSystem("contact_force_arrow", ContactForceArrow(
         meshcat, normal, publish_period=VISUALIZATION_PERIOD))
-    builder.Connect(contact_force, arrow.get_contact_force_input_port())
+    builder.Connect(plant.contact_force, arrow.get_contact_force_input_port())
     builder.Connect(tool_position, arrow.get_tool_position_input_port())
+    if plant.workpiece is not None:
+        ContactVisualizer.AddToBuilder(builder, plant.workpiece.plant, meshcat,
+                                       ContactVisualizerParams(publish_period=VISUALIZATION_PERIOD))
     return visualizer
 
 
@@ -171,17 +175,6 @@ def _add_occluder(builder, s: Scenario, scene_graph):
 
 
 @dataclass
-class _Plant:
-    """What the plant part added: the environment's and the contact's ports, the push."""
-
-    environment: Ports
-    contact: Ports
-    environment_state: object     # [z1, z2]
-    contact_force: object
-    push: object = None
-
-
-@dataclass
 class _Estimation:
     """What the estimation part added: the observer, the measurement and the frames the observer
     reads (by port name; with ``fault`` where the link adds faults)."""
@@ -196,16 +189,19 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     Each part is one function below, given its own config blocks and the ports it connects to."""
     s = scenario
     builder = DiagramBuilder()
-    plant = _add_plant(builder, s.environment, s.contact)
+    with _named("environment"):
+        plant = s.environment.add_to(builder, s.contact, s.contact_normal,
+                                     pushed=bool(s.faults.push_force))
     with _named("tool"):
-        tool = s.tool.add_to(builder, s, None)
+        tool = plant.tool or s.tool.add_to(builder, s, plant.scene_graph)
     _connect_plant(builder, plant, tool, s.faults)
     measured_force, force_sample, force_parts = _add_force_sensing(
-        builder, s.sensing, s.faults, s.seed, s.controller, plant.contact_force)
+        builder, s.sensing, s.faults, s.seed, s.controller, plant.sensed_force)
     scene_graph, visualizer, occluder = _add_scene_parts(builder, s, tool, plant, meshcat)
     signals = Signals(plant.environment_state, tool.tool_state, plant.contact_force,
                       measured_force, force_sample,
-                      estimated_environment_state=plant.environment_state)
+                      estimated_environment_state=plant.environment_state,
+                      box_position=plant.box_position)
     estimation = _Estimation()
     if s.sensing.estimate == "observer":
         estimation = _add_estimation(builder, s, signals, scene_graph)
@@ -222,33 +218,32 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     return ContactTransitionDiagram(s, diagram, plant.environment, plant.contact, tool,
                                     controller, logger, rows, observer=estimation.observer,
                                     visualizer=visualizer, measurement=estimation.measurement,
-                                    supervisor=supervisor)
+                                    supervisor=supervisor, plant=plant)
 
 
-def _add_plant(builder, environment: EnvironmentConfig, contact: ContactModelConfig) -> _Plant:
-    """The simulated environment (a chain of masses) and the contact law."""
-    e = environment
-    chain = LumpedMassEnvironment.add_to(builder, e.masses, e.stiffnesses, e.dampings,
-                                         prefix="environment")
-    law = add_contact_force(builder, contact.build())
-    return _Plant(chain, law, chain.outputs["contact_point_state"], law.outputs["contact_force"])
-
-
-def _connect_plant(builder, plant: _Plant, tool: ToolParts, faults: FaultsConfig):
-    """The contact reads both states; the contact force (with a push, if the faults have one)
-    drives the environment, and the contact force alone the tool."""
-    plant.contact.connect(builder, plant.environment_state, "environment_state")
-    plant.contact.connect(builder, tool.tool_state, "tool_state")
-    force = plant.contact_force
+def _connect_plant(builder, plant: PlantParts, tool: ToolParts, faults: FaultsConfig):
+    """The contact law reads both states; the contact force (with a push, if the faults have
+    one) drives the environment, and the contact force alone the tool. (Drake's contact is the
+    plant's own: only a push to connect.)"""
+    force = None
+    if plant.contact is not None:
+        plant.contact.connect(builder, plant.environment_state, "environment_state")
+        plant.contact.connect(builder, tool.tool_state, "tool_state")
+        force = plant.contact_force
     if faults.push_force:
         # The workpiece feels the push besides the contact force; the tool only the contact.
         plant.push = builder.AddNamedSystem("push", PushForce(
             faults.push_force, faults.push_time, faults.push_duration))
-        total = builder.AddNamedSystem("environment_force", Adder(2, 1))
-        builder.Connect(force, total.get_input_port(0))
-        builder.Connect(plant.push.get_force_output_port(), total.get_input_port(1))
-        force = total.get_output_port()
-    plant.environment.connect(builder, force, "contact_force")
+        push = plant.push.get_force_output_port()
+        if force is None:
+            force = push
+        else:
+            total = builder.AddNamedSystem("environment_force", Adder(2, 1))
+            builder.Connect(force, total.get_input_port(0))
+            builder.Connect(push, total.get_input_port(1))
+            force = total.get_output_port()
+    if force is not None:
+        plant.environment.connect(builder, force, plant.force_input)
     if tool.contact_force is not None:
         builder.Connect(plant.contact_force, tool.contact_force)
 
@@ -277,18 +272,17 @@ def _add_force_sensing(builder, sensing: SensingConfig, faults: FaultsConfig, se
     return measured_force, force_sample, parts
 
 
-def _add_scene_parts(builder, s: Scenario, tool: ToolParts, plant: _Plant, meshcat):
+def _add_scene_parts(builder, s: Scenario, tool: ToolParts, plant: PlantParts, meshcat):
     """(scene_graph, visualizer, occluder): the SceneGraph a camera or meshcat needs (the tool's,
     or a new one), the scene in it (a camera sees the geometry registered before it) and the
     occluder of ``faults.occlusion_window``."""
     renders = s.sensing.estimate == "observer" and s.sensing.measurement.renders
-    scene_graph = tool.scene_graph
+    scene_graph = tool.scene_graph or plant.scene_graph
     if (meshcat is not None or renders) and scene_graph is None:
         scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
     visualizer = occluder = None
     if scene_graph is not None:
-        visualizer = _add_scene(builder, s, scene_graph, tool, plant.environment_state,
-                                plant.contact_force, meshcat)
+        visualizer = _add_scene(builder, s, scene_graph, tool, plant, meshcat)
         if s.faults.occlusion_window and renders:
             occluder = _add_occluder(builder, s, scene_graph)
     return scene_graph, visualizer, occluder
@@ -356,7 +350,7 @@ def _connect_tool_inputs(builder, tool: ToolParts, signals: Signals, nominal_pos
             builder.Connect(nominal.get_output_port(), tool.surface_target)
 
 
-def _outputs(s: Scenario, plant: _Plant, tool: ToolParts, signals: Signals, force_parts,
+def _outputs(s: Scenario, plant: PlantParts, tool: ToolParts, signals: Signals, force_parts,
              estimation: _Estimation, controller: ControllerParts, supervisor, occluder) -> dict:
     """The signals the diagram exports and logs, by name (see the module docstring)."""
     outputs = {"environment_state": plant.environment_state, "tool_state": tool.tool_state,
@@ -370,6 +364,8 @@ def _outputs(s: Scenario, plant: _Plant, tool: ToolParts, signals: Signals, forc
         if port is not None:
             outputs[name] = port
     outputs["supervisor_mode"] = supervisor.mode
+    if plant.sensor_wrench is not None:
+        outputs["sensor_wrench"] = plant.sensor_wrench
     if tool.joint_state is not None:
         outputs["joint_state"] = tool.joint_state
     if estimation.observer is not None:

@@ -220,4 +220,6 @@ class SyntheticMeasurementConfig(PositionMeasurementConfig):
             seed=stream_seed(scenario.seed, "position_sensor"),
             latency=self.own_latency(scenario), step=scenario.sensing.observer.prediction_period)
         sensor.connect(builder, signals.environment_state, "environment_state")
+        if signals.box_position is not None:
+            sensor.connect(builder, signals.box_position, "box_position")
         return MeasurementParts(sensor.outputs)

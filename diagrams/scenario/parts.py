@@ -15,7 +15,7 @@ class Signals:
     ``measured_force`` the force sensor's held sample and ``force_sample`` the sample of the
     current instant (for consumers sampled on the sensor's clock); ``workpiece_position`` the
     observer's estimate of the box centre and ``environment_parameters`` its (m, k, d) (None
-    without an observer).
+    without an observer); ``box_position`` the true box centre where the plant gives it.
     """
 
     environment_state: OutputPort
@@ -26,6 +26,8 @@ class Signals:
     estimated_environment_state: OutputPort
     workpiece_position: Optional[OutputPort] = None
     environment_parameters: Optional[OutputPort] = None
+    # The true box centre (world) where the plant gives it (a multibody environment).
+    box_position: Optional[OutputPort] = None
 
 
 @dataclass

@@ -29,7 +29,9 @@ from pydrake.common.yaml import yaml_dump, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes
 
 from active_damping.diagrams.scenario.contacts import (
-    HertzContactConfig, LinearContactConfig, SmoothLinearContactConfig)
+    DrakeContactConfig, HertzContactConfig, LinearContactConfig, SmoothLinearContactConfig)
+from active_damping.diagrams.scenario.environments import (EnvironmentConfig,
+                                                           MultibodyEnvironmentConfig)
 from active_damping.diagrams.scenario.controllers import (
     ForcePIControllerConfig, ForceRegulationControllerConfig, FullStateControllerConfig,
     HoverControllerConfig, ImpedanceControllerConfig, SwitchedControllerConfig)
@@ -50,41 +52,6 @@ from active_damping.systems.plant.workpiece import DEFAULT_BOX_SIZE, DEFAULT_NOM
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "scenario_from_data", "SCENARIO_DIRECTORY",
            "scenario_path", "tracking_step", "oldest_frame"]
-
-
-@dataclass
-class EnvironmentConfig:
-    """The simulated environment: a chain of masses (kg), springs (N/m) and dampers (N s/m), the
-    contact acting on the first; the workpiece box on it."""
-
-    masses: list[float] = field(default_factory=partial(list, (10.0,)))
-    stiffnesses: list[float] = field(default_factory=partial(list, (2000.0,)))
-    dampings: list[float] = field(default_factory=partial(list, (3.0,)))
-    # [z1, z2], or the whole chain state [x1, v1, x2, v2, ...].
-    initial_state: list[float] = field(default_factory=partial(list, (0.02, 0.0)))
-    # World position of the workpiece centre at rest (the box centre), m.
-    nominal_position: list[float] = field(default_factory=partial(list, DEFAULT_NOMINAL_POSITION))
-    box_size: float = DEFAULT_BOX_SIZE
-
-    def validate(self):
-        n = len(self.masses)
-        if n == 0:
-            raise ParameterError("masses", "must not be empty")
-        for name in ("stiffnesses", "dampings"):
-            if len(getattr(self, name)) != n:
-                raise ParameterError(name, f"must have one entry per mass ({n}), got "
-                                     f"{len(getattr(self, name))}")
-        for i in range(n):
-            require_positive(f"masses[{i}]", self.masses[i])
-            require_positive(f"stiffnesses[{i}]", self.stiffnesses[i])
-            require_non_negative(f"dampings[{i}]", self.dampings[i])
-        if len(self.initial_state) not in (2, 2 * n):
-            lengths = "2" if n == 1 else f"2 or {2 * n}"
-            raise ParameterError("initial_state", f"must have {lengths} entries, got "
-                                 f"{len(self.initial_state)}")
-        require_length("nominal_position", self.nominal_position, 3)
-        require_positive("box_size", self.box_size)
-        return self
 
 
 @dataclass
@@ -192,9 +159,10 @@ class Scenario:
     seed: int = 0
     # Unit vector from the tool into the environment, world frame.
     contact_normal: list[float] = field(default_factory=partial(list, (0.0, 0.0, -1.0)))
-    environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
-    contact: typing.Union[LinearContactConfig, SmoothLinearContactConfig, HertzContactConfig] = field(
-        default_factory=LinearContactConfig)
+    environment: typing.Union[EnvironmentConfig, MultibodyEnvironmentConfig] = field(
+        default_factory=EnvironmentConfig)
+    contact: typing.Union[LinearContactConfig, SmoothLinearContactConfig, HertzContactConfig,
+                          DrakeContactConfig] = field(default_factory=LinearContactConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
     damping: DampingParameters = field(default_factory=DampingParameters)
     controller: typing.Union[SwitchedControllerConfig, FullStateControllerConfig,
@@ -277,6 +245,7 @@ def validate(s: Scenario) -> None:
         raise ScenarioError(f"contact_normal: must be a unit vector, its norm is {norm:.6g}")
     _validate_parts(s, "")
     _validate_timings(s)
+    _validate_plant(s)
     start = getattr(s.controller, "start_time", None)
     if start is not None and not start < s.simulation.duration and not s.simulation.approach_only:
         raise ScenarioError(
@@ -309,6 +278,25 @@ def validate(s: Scenario) -> None:
         s.controller.check_with(s)
     except ParameterError as error:
         raise ScenarioError(str(error)) from None
+
+
+def _validate_plant(s: Scenario):
+    """The rules that tie the simulated plant's parts: Drake's contact acts between bodies of the
+    multibody plant, the tool among them (the ideal tool), and a discrete plant steps at least
+    as often as the controller and the force sensor sample."""
+    if s.contact.type_name != "drake":
+        return
+    if s.environment.type_name != "multibody":
+        raise ScenarioError("contact.type: drake needs environment.type: multibody (Drake's "
+                            "contact acts between bodies of its plant)")
+    if s.tool.type_name != "ideal":
+        raise ScenarioError(f"tool.type: contact.type drake takes the ideal tool, a body of the "
+                            f"multibody plant; got {s.tool.type_name!r}")
+    step = s.contact.plant.time_step
+    period = min(s.sensing.force_period, getattr(s.controller, "control_period", math.inf))
+    if step > 0.0 and not step <= period + 1e-12:
+        raise ScenarioError(f"contact.plant.time_step: must not be longer than the control "
+                            f"period ({period:g} s), got {step:g}")
 
 
 def _validate_timings(s: Scenario):

@@ -22,7 +22,8 @@ _NO_ERROR = np.zeros(3)
 
 
 class SampledPositionSensor(LeafSystem):
-    """Measures the workpiece centre ``nominal_position + contact_normal * z1`` every ``period``,
+    """Measures the workpiece centre ``nominal_position + contact_normal * z1`` (or, where the
+    ``box_position`` input is connected, the centre it gives) every ``period``,
     with zero-mean Gaussian noise of per-axis standard deviations ``noise_std`` (world frame, m), and
     reports the covariance of that noise and the capture time: the same ports as the vision
     pipeline's tracker. With ``noise_correlation`` rho the noise is a first-order autoregression
@@ -42,6 +43,7 @@ class SampledPositionSensor(LeafSystem):
         name: SampledPositionSensor
         input_ports:
         - environment_state
+        - box_position
         output_ports:
         - position_measurement
         - measurement_covariance
@@ -89,6 +91,9 @@ class SampledPositionSensor(LeafSystem):
             raise ValueError(f"offset must be in [0, period), got {offset}")
         self.offset = float(offset)
         self._environment_state = self.DeclareVectorInputPort("environment_state", 2)
+        # Optional: the box centre's world position itself, where the box does not move along
+        # the normal alone (a multibody plant's box on a tilted or tilting mount).
+        self._box_position = self.DeclareVectorInputPort("box_position", 3)
         # What the outputs show: [position (3), valid (1)], and the capture time.
         self._sample = self.DeclareDiscreteState(_NOTHING)
         self._time = self.DeclareDiscreteState(np.array([np.nan]))
@@ -129,12 +134,16 @@ class SampledPositionSensor(LeafSystem):
         return self._measurement_time
 
     def _update(self, context, discrete_state):
-        z1 = self._environment_state.Eval(context)[0]
+        if self._box_position.HasValue(context):
+            centre = self._box_position.Eval(context)
+        else:
+            centre = (self.nominal_position
+                      + self.contact_normal * self._environment_state.Eval(context)[0])
         time = context.get_time()
         index = int(round((time - self.offset) / self.period))
         noise = self._frame_noise(context, discrete_state, index)
         discrete_state.get_mutable_vector(self._sample).SetFromVector(
-            np.append(self.nominal_position + self.contact_normal * z1 + noise, 1.0))
+            np.append(centre + noise, 1.0))
         discrete_state.get_mutable_vector(self._time).SetAtIndex(0, time)
 
     def _frame_noise(self, context, discrete_state, index):
@@ -182,6 +191,7 @@ class DelayedPositionSensor(PartDiagram):
         name: DelayedPositionSensor
         input_ports:
         - environment_state
+        - box_position
         output_ports:
         - position_measurement
         - measurement_covariance
@@ -222,7 +232,8 @@ class DelayedPositionSensor(PartDiagram):
         outputs = {"measurement_covariance": sensor.GetOutputPort("measurement_covariance")}
         for index, name in enumerate(names):
             outputs[name] = unpack.get_output_port(index)
-        return Ports({"environment_state": [sensor.GetInputPort("environment_state")]},
+        return Ports({"environment_state": [sensor.GetInputPort("environment_state")],
+                      "box_position": [sensor.GetInputPort("box_position")]},
                      outputs, {"sampler": sensor})
 
     def get_environment_state_input_port(self):
@@ -276,7 +287,8 @@ def add_position_sensor(builder, nominal_position, contact_normal=(0.0, 0.0, -1.
             nominal_position, contact_normal, period, noise_std, seed,
             noise_correlation=noise_correlation, axis_correlation=axis_correlation,
             frame_errors=frame_errors))
-        return Ports({"environment_state": [sensor.GetInputPort("environment_state")]},
+        return Ports({"environment_state": [sensor.GetInputPort("environment_state")],
+                      "box_position": [sensor.GetInputPort("box_position")]},
                      {port: sensor.GetOutputPort(port) for port in (
                          "position_measurement", "measurement_covariance", "measurement_valid",
                          "measurement_time")}, {"sampler": sensor})

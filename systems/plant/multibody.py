@@ -1,0 +1,559 @@
+"""The workpiece and the tool as bodies of Drake's MultibodyPlant: the truth that is not the
+controller's own equations.
+
+- :func:`add_workpiece_plant`: a continuous (or discrete) MultibodyPlant with its SceneGraph, the
+  textured box on a mount: a chain of bodies on prismatic joints along the mount axis, each with
+  Drake's ``PrismaticSpring`` and joint damping, gravity acting, the springs' free lengths set so
+  that the loaded box rests at its nominal position; optionally the box on a ball joint at the
+  centre of its far face with a ``LinearBushingRollPitchYaw`` (it tilts when pressed off centre).
+- :meth:`WorkpiecePlant.add_tool_body`: the ideal tool as a body of the same plant, a carriage on
+  a prismatic joint along the contact normal, driven by a force, with a tip welded to it through
+  the force sensor's joint; the tip carries the collision geometry (a sphere or a flat probe).
+- :meth:`WorkpiecePlant.finalize`: finalises the plant and adds the systems that give the
+  project's signals from it (``environment_state`` [z1, z2] of the pressed point along the
+  normal, the box centre's world position, the chain's state along the mount axis, the tool's
+  [z3, z4]) and take its inputs (a scalar contact law's force on the pressed point, the tool's
+  drive).
+- :class:`WeldForceSensor`: the force sensor as a real one is, the reaction wrench of the weld
+  between the carriage and the tip (Drake's reaction-forces port).
+- :class:`DrakeContactForce`: the normal force of Drake's contact on the box, from the plant's
+  contact results (what the log and the run monitor call ``contact_force``).
+
+Where nothing tilts, the maps between the plant's state and the project's signals are linear and
+built from Drake's C++ primitives; with the tilting mount they are LeafSystems.
+"""
+
+from dataclasses import dataclass, field
+from functools import partial
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import (AddCompliantHydroelasticProperties, AddContactMaterial,
+                              AddRigidHydroelasticProperties, Box, Cylinder, GeometryInstance,
+                              IllustrationProperties, PerceptionProperties, ProximityProperties,
+                              RenderLabel, Rgba, Sphere)
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.plant import (AddMultibodyPlant, ContactResults, CoulombFriction,
+                                     ExternallyAppliedSpatialForce, MultibodyPlantConfig)
+from pydrake.multibody.tree import (BallRpyJoint, FixedOffsetFrame, LinearBushingRollPitchYaw,
+                                    PrismaticJoint, PrismaticSpring, SpatialInertia, WeldJoint)
+from pydrake.multibody.math import SpatialForce
+from pydrake.systems.framework import LeafSystem
+from pydrake.systems.primitives import AffineSystem, MatrixGain, Multiplexer
+
+from active_damping.systems.parts import Ports, named
+from active_damping.systems.plant.workpiece import DEFAULT_TEXTURE_PATH
+
+GRAVITY = (0.0, 0.0, -9.81)
+_ILLUSTRATION_RGBA = Rgba(0.77, 0.52, 0.28, 1.0)
+_TOOL_RGBA = Rgba(0.2, 0.2, 0.25, 1.0)
+
+
+def unit_vector(vector, name):
+    """``vector`` normalised; a ValueError naming ``name`` if it is not a finite nonzero
+    3-vector."""
+    vector = np.asarray(vector, dtype=float).reshape(-1)
+    if vector.shape != (3,) or not np.all(np.isfinite(vector)):
+        raise ValueError(f"{name} must be a finite 3-vector")
+    norm = float(np.linalg.norm(vector))
+    if norm < 1e-9:
+        raise ValueError(f"{name} must not have zero length")
+    return vector / norm
+
+
+def _stateless_affine(D, y0):
+    """y = D u + y0 as a Drake AffineSystem without state (C++)."""
+    D = np.atleast_2d(np.asarray(D, dtype=float))
+    rows, columns = D.shape
+    return AffineSystem(np.zeros((0, 0)), np.zeros((0, columns)), np.zeros(0),
+                        np.zeros((rows, 0)), D, np.asarray(y0, dtype=float).reshape(rows))
+
+
+@dataclass
+class ContactMaterial:
+    """Drake's contact properties of a geometry: ``model`` ``point`` (compliant point contact,
+    Hunt-Crossley; ``point_stiffness`` N/m of the pair) or ``hydroelastic`` (``modulus`` Pa of
+    the tip, the box rigid), the Hunt-Crossley ``dissipation`` (s/m) and Coulomb friction."""
+
+    model: str = "point"
+    point_stiffness: float = 10000.0
+    modulus: float = 1.0e6
+    dissipation: float = 0.0
+    static_friction: float = 0.0
+    dynamic_friction: float = 0.0
+    # A hydroelastic tip's mesh resolution (m).
+    resolution: float = 0.002
+
+    def properties(self, rigid=False):
+        props = ProximityProperties()
+        # The pair's point stiffness is the series of the two geometries' (k1 k2 / (k1 + k2)):
+        # each gets twice the pair's.
+        AddContactMaterial(dissipation=self.dissipation, point_stiffness=2.0 * self.point_stiffness,
+                           friction=CoulombFriction(self.static_friction, self.dynamic_friction),
+                           properties=props)
+        if self.model == "hydroelastic":
+            if rigid:
+                AddRigidHydroelasticProperties(self.resolution, props)
+            else:
+                AddCompliantHydroelasticProperties(self.resolution, self.modulus, props)
+        return props
+
+
+@dataclass
+class WorkpiecePlant:
+    """The plant being built and what :func:`add_workpiece_plant` put in it. The box's body
+    frame is at its centre; ``contact_point_B`` is the pressed point of its face (the tool's
+    axis through it), in that frame."""
+
+    plant: object
+    scene_graph: object
+    box: object
+    normal: np.ndarray
+    axis: np.ndarray
+    nominal_position: np.ndarray
+    contact_point_B: np.ndarray
+    # The chain's prismatic joints, from the box's to the ground's, and the masses on them.
+    joints: list
+    masses: np.ndarray
+    tilt: object = None
+    tool_joint: object = None
+    sensor_joint: object = None
+    tip: object = None
+    tool_mass: float = 0.0
+    tip_mass: float = 0.0
+    gravity: np.ndarray = field(default_factory=lambda: np.asarray(GRAVITY))
+    box_size: float = 0.4
+    ports: Ports = None
+
+    @property
+    def rest_contact_point(self):
+        """The pressed point's world position with the box at rest."""
+        return self.nominal_position + self.contact_point_B
+
+    def add_tool_body(self, material: ContactMaterial, tip="sphere", tip_radius=0.01,
+                      tool_mass=10.0, tip_mass=0.05, probe_length=0.05):
+        """The ideal tool as a body of the plant: a carriage of ``tool_mass`` (kg) on a
+        prismatic joint along the normal through the pressed point (its coordinate is z3: the
+        tip's front at the resting face at 0), and a tip of ``tip_mass`` welded to it by the
+        force sensor's joint, ``probe_length`` (m) behind the tip's front. The tip's collision
+        geometry is a sphere of ``tip_radius`` (m) or a flat probe (a cylinder of that radius,
+        its face normal to the axis); the box's is its cube, with ``material``."""
+        plant, n = self.plant, self.normal
+        self.tool_mass, self.tip_mass = float(tool_mass), float(tip_mass)
+        carriage = plant.AddRigidBody("tool_carriage", SpatialInertia.SolidSphereWithMass(
+            self.tool_mass, 0.02))
+        self.tip = plant.AddRigidBody("tool_tip", SpatialInertia.SolidSphereWithMass(
+            self.tip_mass, tip_radius))
+        # Both frames sit on the tool's axis with the world's orientation; the carriage's origin
+        # is the tip's front.
+        rest = RigidTransform(self.rest_contact_point)
+        parent = plant.AddFrame(_fixed_frame("tool_axis", plant.world_frame(), rest))
+        self.tool_joint = plant.AddJoint(PrismaticJoint(
+            "tool_axis", parent, carriage.body_frame(), n))
+        plant.AddJointActuator("tool_drive", self.tool_joint)
+        self.sensor_joint = plant.AddJoint(WeldJoint(
+            "force_sensor", carriage.body_frame(), self.tip.body_frame(),
+            RigidTransform(-n * probe_length)))
+        # The tip in its frame (the sensor's): its front probe_length ahead along n.
+        front = n * probe_length
+        R = RotationMatrix.MakeFromOneVector(n, 2)
+        if tip == "sphere":
+            shape, centre = Sphere(tip_radius), front - n * tip_radius
+            X = RigidTransform(centre)
+        else:
+            length = min(probe_length, 4.0 * tip_radius)
+            shape = Cylinder(tip_radius, length)
+            X = RigidTransform(R, front - n * (0.5 * length))
+        plant.RegisterCollisionGeometry(self.tip, X, shape, "tip", material.properties())
+        plant.RegisterVisualGeometry(self.tip, X, shape, "tip_visual",
+                                     np.array([0.2, 0.2, 0.25, 1.0]))
+        stem = Cylinder(0.3 * tip_radius, probe_length)
+        plant.RegisterVisualGeometry(self.tip, RigidTransform(R, 0.5 * front), stem,
+                                     "tip_stem", np.array([0.6, 0.6, 0.62, 1.0]))
+        plant.RegisterCollisionGeometry(self.box, RigidTransform(), Box(*[self.box_size] * 3),
+                                        "box", material.properties(rigid=True))
+
+    def _add_point_force(self, builder, prefix):
+        """The input of a scalar force along +n on the box's pressed point (a contact law's, a
+        push): where nothing tilts, the generalised force (a . n) f on each joint of the chain
+        (a MatrixGain), else the plant's applied spatial force."""
+        plant = self.plant
+        if self.tilt is None:
+            forces = np.zeros((plant.num_velocities(), 1))
+            for joint in self.joints:
+                forces[joint.velocity_start(), 0] = float(self.axis @ self.normal)
+            applied = builder.AddNamedSystem(named(prefix, "point_force"), MatrixGain(forces))
+            builder.Connect(applied.get_output_port(),
+                            plant.get_applied_generalized_force_input_port())
+        else:
+            applied = builder.AddNamedSystem(named(prefix, "point_force"), PointForce(
+                self.box, self.contact_point_B, self.normal))
+            builder.Connect(applied.get_output_port(),
+                            plant.get_applied_spatial_force_input_port())
+        return applied.get_input_port()
+
+    def finalize(self, builder, point_force=False, prefix="environment"):
+        """Finalises the plant and adds the systems between it and the project's signals;
+        returns their :class:`Ports` (also ``self.ports``): outputs ``environment_state``,
+        ``state`` (the chain's [x1, v1, x2, v2, ...] along the mount axis), ``box_position``
+        and, with a tool body, ``tool_state``, ``sensor_force``, ``sensor_wrench`` and
+        ``contact_force``; inputs ``point_force`` (with ``point_force``: a force along +n on the
+        pressed point, a contact law's or a push) and, with a tool body, ``tool_acceleration``
+        and ``measured_force`` (the drive's feed-forward)."""
+        plant = self.plant
+        plant.Finalize()
+        nq, nv = plant.num_positions(), plant.num_velocities()
+        state = plant.get_state_output_port()
+        inputs, outputs, systems = {}, {}, {"plant": plant, "scene_graph": self.scene_graph}
+
+        # The chain along the mount axis: x_i = the sum of the relative coordinates from i on.
+        n_chain = len(self.joints)
+        chain = np.zeros((2 * n_chain, nq + nv))
+        for i in range(n_chain):
+            for joint in self.joints[i:]:
+                chain[2 * i, joint.position_start()] = 1.0
+                chain[2 * i + 1, nq + joint.velocity_start()] = 1.0
+        add = builder.AddNamedSystem
+        gain = add(named(prefix, "chain_state"), MatrixGain(chain))
+        builder.Connect(state, gain.get_input_port())
+        outputs["state"] = gain.get_output_port()
+        projection = float(self.axis @ self.normal)
+        if self.tilt is None:
+            # z1 = (a . n) x1, the box centre = nominal + a x1.
+            z = add(named(prefix, "contact_point_state"), MatrixGain(projection * chain[:2]))
+            builder.Connect(state, z.get_input_port())
+            outputs["environment_state"] = z.get_output_port()
+            centre = add(named(prefix, "box_position"), _stateless_affine(
+                np.outer(self.axis, chain[0]), self.nominal_position))
+            builder.Connect(state, centre.get_input_port())
+            outputs["box_position"] = centre.get_output_port()
+        else:
+            kinematics = add(named(prefix, "box_kinematics"), BoxKinematics(
+                plant, self.box, self.contact_point_B, self.rest_contact_point, self.normal))
+            builder.Connect(state, kinematics.get_input_port())
+            outputs["environment_state"] = kinematics.GetOutputPort("environment_state")
+            outputs["box_position"] = kinematics.GetOutputPort("box_position")
+        systems["chain_state"] = gain
+
+        if point_force:
+            inputs["point_force"] = [self._add_point_force(builder, prefix)]
+        if self.tool_joint is None:
+            self.ports = Ports(inputs, outputs, systems)
+            return self.ports
+
+        joint = self.tool_joint
+        pick = np.zeros((2, nq + nv))
+        pick[0, joint.position_start()] = pick[1, nq + joint.velocity_start()] = 1.0
+        tool = add(named(prefix, "tool_state"), MatrixGain(pick))
+        builder.Connect(state, tool.get_input_port())
+        outputs["tool_state"] = tool.get_output_port()
+        tip = add(named(prefix, "tool_position"), _stateless_affine(
+            np.outer(self.normal, pick[0]), self.rest_contact_point))
+        builder.Connect(state, tip.get_input_port())
+        outputs["tool_position"] = tip.get_output_port()
+        # The drive: (M + m_tip) (u - g . n) + the measured force, fed forward (the tool's inner
+        # loop carries its weight and what it presses with).
+        mass = self.tool_mass + self.tip_mass
+        drive = add(named(prefix, "tool_drive"), _stateless_affine(
+            [[mass, 1.0]], [-mass * float(self.gravity @ self.normal)]))
+        drive_inputs = add(named(prefix, "tool_drive_inputs"), Multiplexer(2))
+        builder.Connect(drive_inputs.get_output_port(), drive.get_input_port())
+        builder.Connect(drive.get_output_port(), plant.get_actuation_input_port())
+        inputs["tool_acceleration"] = [drive_inputs.get_input_port(0)]
+        inputs["measured_force"] = [drive_inputs.get_input_port(1)]
+        sensor = add(named(prefix, "force_sensor_joint"), WeldForceSensor(
+            self.sensor_joint.index(), self.normal, self.tip_mass, self.gravity, nv,
+            joint.velocity_start()))
+        builder.Connect(plant.get_reaction_forces_output_port(),
+                        sensor.GetInputPort("reaction_forces"))
+        builder.Connect(plant.get_generalized_acceleration_output_port(),
+                        sensor.GetInputPort("generalized_acceleration"))
+        outputs["sensor_force"] = sensor.GetOutputPort("force")
+        outputs["sensor_wrench"] = sensor.GetOutputPort("wrench")
+        contact = add(named(prefix, "contact_force"), DrakeContactForce(
+            plant, [self.box], self.normal))
+        builder.Connect(plant.get_contact_results_output_port(), contact.get_input_port())
+        outputs["contact_force"] = contact.get_output_port()
+        systems.update(tool_state=tool, sensor=sensor, contact=contact)
+        self.ports = Ports(inputs, outputs, systems)
+        return self.ports
+
+    def set_chain_state(self, root_context, chain_state):
+        """Puts the chain at [x1, v1, x2, v2, ...] (along the mount axis, from rest), the box
+        untilted."""
+        context = self.plant.GetMyMutableContextFromRoot(root_context)
+        x = np.asarray(chain_state, dtype=float)[0::2]
+        v = np.asarray(chain_state, dtype=float)[1::2]
+        below_x, below_v = np.append(x[1:], 0.0), np.append(v[1:], 0.0)
+        for i, joint in enumerate(self.joints):
+            joint.set_translation(context, float(x[i] - below_x[i]))
+            joint.set_translation_rate(context, float(v[i] - below_v[i]))
+
+    def set_tool_state(self, root_context, z3, z4):
+        context = self.plant.GetMyMutableContextFromRoot(root_context)
+        self.tool_joint.set_translation(context, float(z3))
+        self.tool_joint.set_translation_rate(context, float(z4))
+
+
+def _fixed_frame(name, parent, X):
+    return FixedOffsetFrame(name, parent, X)
+
+
+def add_workpiece_plant(builder, masses, stiffnesses, dampings, nominal_position, box_size,
+                        contact_normal, mount_axis=None, gravity=GRAVITY, tilt_stiffness=None,
+                        tilt_damping=0.0, contact_offset=(0.0, 0.0, 0.0), time_step=0.0,
+                        discrete_contact_approximation="", contact_model="point",
+                        scene_graph=None,
+                        texture_path=None, prefix="environment") -> WorkpiecePlant:
+    """Adds a MultibodyPlant (with a SceneGraph) holding the workpiece on its mount to
+    ``builder``; returns the :class:`WorkpiecePlant`, not yet finalised (add the tool's body,
+    then :meth:`WorkpiecePlant.finalize`).
+
+    Mass i of the chain (``masses[0]`` the box, a cube of ``box_size`` m) hangs on mass i + 1
+    (the last on the ground) by a prismatic joint along ``mount_axis`` (default: the contact
+    normal) with a ``PrismaticSpring`` of ``stiffnesses[i]`` and the joint's damping
+    ``dampings[i]``, as the lumped chain of :mod:`active_damping.systems.plant.environment`.
+    The springs' free lengths put every mass at its rest under ``gravity`` (m/s^2, world) with the
+    box centre at ``nominal_position``. With ``tilt_stiffness`` (N m/rad), the box sits on a ball
+    joint at the centre of its face opposite the pressed one, held by a
+    ``LinearBushingRollPitchYaw`` of that stiffness and ``tilt_damping`` (N m s/rad). The tool
+    presses at the face's centre moved by ``contact_offset`` (m, world, across the normal)."""
+    normal = unit_vector(contact_normal, "contact_normal")
+    axis = normal if mount_axis is None else unit_vector(mount_axis, "mount_axis")
+    if float(axis @ normal) < 0.2:
+        raise ValueError(f"mount_axis must point along the contact normal within 78 deg, got "
+                         f"{np.degrees(np.arccos(np.clip(axis @ normal, -1, 1))):.0f} deg")
+    nominal = np.asarray(nominal_position, dtype=float)
+    gravity = np.asarray(gravity, dtype=float)
+    offset = np.asarray(contact_offset, dtype=float)
+    offset = offset - normal * float(offset @ normal)
+    config = MultibodyPlantConfig(
+        time_step=float(time_step), contact_model=contact_model,
+        discrete_contact_approximation=discrete_contact_approximation or "sap")
+    plant, scene_graph = AddMultibodyPlant(config, builder)
+    plant.set_name(named(prefix, "plant"))
+    scene_graph.set_name("scene_graph")
+    plant.mutable_gravity_field().set_gravity_vector(gravity)
+
+    masses = np.asarray(masses, dtype=float)
+    half = 0.5 * float(box_size)
+    size = float(box_size)
+    box = plant.AddRigidBody("box", SpatialInertia.SolidBoxWithMass(float(masses[0]), size,
+                                                                    size, size))
+    _register_box_visual(plant, box, float(box_size), texture_path)
+    bodies = [box]
+    tilt_mount = None
+    if tilt_stiffness is not None:
+        # The box tilts about the centre of its far face, on a massless mount.
+        tilt_mount = plant.AddRigidBody("box_mount", SpatialInertia.Zero())
+        bodies = [tilt_mount]
+    for i in range(1, masses.size):
+        bodies.append(plant.AddRigidBody(f"mass_{i + 1}", SpatialInertia.SolidSphereWithMass(
+            float(masses[i]), 0.02)))
+    # Every body's frame at the box centre at rest; joints from the ground up to the box.
+    R = RotationMatrix()
+    joints = [None] * masses.size
+    g_axis = float(gravity @ axis)
+    for i in reversed(range(masses.size)):
+        parent = (plant.AddFrame(_fixed_frame("mount_base", plant.world_frame(),
+                                              RigidTransform(R, nominal)))
+                  if i == masses.size - 1 else bodies[i + 1].body_frame())
+        joints[i] = plant.AddJoint(PrismaticJoint(
+            f"mount_{i + 1}", parent, bodies[i].body_frame(), axis,
+            damping=float(dampings[i])))
+        # At rest spring i carries the weight of masses 1..i along the axis.
+        load = float(np.sum(masses[:i + 1])) * g_axis
+        plant.AddForceElement(PrismaticSpring(joints[i], -load / float(stiffnesses[i]),
+                                              float(stiffnesses[i])))
+    tilt = None
+    if tilt_mount is not None:
+        pivot = normal * half
+        X_pivot = RigidTransform(pivot)
+        on_mount = plant.AddFrame(_fixed_frame("tilt_pivot_mount", tilt_mount.body_frame(),
+                                               X_pivot))
+        on_box = plant.AddFrame(_fixed_frame("tilt_pivot_box", box.body_frame(), X_pivot))
+        tilt = plant.AddJoint(BallRpyJoint("tilt", on_mount, on_box))
+        plant.AddForceElement(LinearBushingRollPitchYaw(
+            on_mount, on_box, [float(tilt_stiffness)] * 3, [float(tilt_damping)] * 3,
+            [0.0] * 3, [0.0] * 3))
+    return WorkpiecePlant(plant, scene_graph, box, normal, axis, nominal,
+                          -normal * half + offset, joints, masses, tilt=tilt, gravity=gravity,
+                          box_size=float(box_size))
+
+
+def _register_box_visual(plant, box, size, texture_path):
+    instance = GeometryInstance(RigidTransform(), Box(size, size, size), "box_visual")
+    illustration = IllustrationProperties()
+    illustration.AddProperty("phong", "diffuse", _ILLUSTRATION_RGBA)
+    instance.set_illustration_properties(illustration)
+    perception = PerceptionProperties()
+    perception.AddProperty("phong", "diffuse", Rgba(1.0, 1.0, 1.0, 1.0))
+    perception.AddProperty("phong", "diffuse_map", str(texture_path or DEFAULT_TEXTURE_PATH))
+    perception.AddProperty("label", "id", RenderLabel(1))
+    instance.set_perception_properties(perception)
+    plant.RegisterVisualGeometry(box, instance)
+
+
+class BoxKinematics(LeafSystem):
+    """The pressed point's [z1, z2] along the normal (from its rest position) and the box
+    centre's world position, from the plant's state (for a box that tilts).
+
+    .. pydrake_system::
+
+        name: BoxKinematics
+        input_ports:
+        - plant_state
+        output_ports:
+        - environment_state
+        - box_position
+    """
+
+    def __init__(self, plant, box, point_B, rest_point_W, normal):
+        super().__init__()
+        self._plant, self._box = plant, box
+        self._context = plant.CreateDefaultContext()
+        self._point = np.asarray(point_B, dtype=float).reshape(3, 1)
+        self._rest = np.asarray(rest_point_W, dtype=float)
+        self._normal = np.asarray(normal, dtype=float)
+        size = plant.num_positions() + plant.num_velocities()
+        self._state = self.DeclareVectorInputPort("plant_state", size)
+        self.DeclareVectorOutputPort("environment_state", 2, self._calc_state)
+        self.DeclareVectorOutputPort("box_position", 3, self._calc_position)
+
+    def _update(self, context):
+        self._plant.SetPositionsAndVelocities(self._context, self._state.Eval(context))
+
+    def _calc_state(self, context, output):
+        self._update(context)
+        plant, frame = self._plant, self._box.body_frame()
+        X = plant.CalcRelativeTransform(self._context, plant.world_frame(), frame)
+        point = X.multiply(self._point[:, 0])
+        velocity = self._box.EvalSpatialVelocityInWorld(self._context)
+        v_point = velocity.translational() + np.cross(velocity.rotational(),
+                                                      point - X.translation())
+        output.SetFromVector([float((point - self._rest) @ self._normal),
+                              float(v_point @ self._normal)])
+
+    def _calc_position(self, context, output):
+        self._update(context)
+        output.SetFromVector(self._box.EvalPoseInWorld(self._context).translation())
+
+
+class PointForce(LeafSystem):
+    """A scalar contact force f along +n on the box's pressed point, as the plant's
+    ``applied_spatial_force`` (for a box that tilts).
+
+    .. pydrake_system::
+
+        name: PointForce
+        input_ports:
+        - contact_force
+        output_ports:
+        - spatial_force
+    """
+
+    def __init__(self, box, point_B, normal):
+        super().__init__()
+        self._box = box
+        self._point = np.asarray(point_B, dtype=float)
+        self._normal = np.asarray(normal, dtype=float)
+        self._force = self.DeclareVectorInputPort("contact_force", 1)
+        self.DeclareAbstractOutputPort(
+            "spatial_force", partial(AbstractValue.Make, [ExternallyAppliedSpatialForce()]),
+            self._calc)
+
+    def _calc(self, context, output):
+        applied = ExternallyAppliedSpatialForce()
+        applied.body_index = self._box.index()
+        applied.p_BoBq_B = self._point
+        applied.F_Bq_W = SpatialForce(np.zeros(3), self._normal * float(
+            self._force.Eval(context)[0]))
+        output.set_value([applied])
+
+
+class WeldForceSensor(LeafSystem):
+    """The force sensor between the tool's carriage and its tip: the reaction wrench of their
+    weld joint (the plant's ``reaction_forces``), the force on the tip at the sensor's frame
+    expressed in it (its axes the world's), ``wrench`` = [torque, force]. ``force`` (N) is what
+    the tip presses along n with: the reaction's component along n with the tip's own load
+    (its weight and its inertia along n, from the tool joint's acceleration) taken out, as a
+    robot's controller compensates a sensor for its tool's load.
+
+    .. pydrake_system::
+
+        name: WeldForceSensor
+        input_ports:
+        - reaction_forces
+        - generalized_acceleration
+        output_ports:
+        - force
+        - wrench
+    """
+
+    def __init__(self, joint_index, normal, tip_mass, gravity, num_velocities, velocity_index):
+        super().__init__()
+        self._index = int(joint_index)
+        self._normal = np.asarray(normal, dtype=float)
+        self._tip_mass = float(tip_mass)
+        self._weight = self._tip_mass * float(np.asarray(gravity) @ self._normal)
+        self._velocity = int(velocity_index)
+        self._reactions = self.DeclareAbstractInputPort(
+            "reaction_forces", AbstractValue.Make([SpatialForce()]))
+        self._acceleration = self.DeclareVectorInputPort("generalized_acceleration",
+                                                         num_velocities)
+        self.DeclareVectorOutputPort("force", 1, self._calc_force)
+        self.DeclareVectorOutputPort("wrench", 6, self._calc_wrench)
+
+    def _reaction(self, context):
+        return self._reactions.Eval(context)[self._index]
+
+    def _calc_force(self, context, output):
+        force = self._reaction(context).translational()
+        acceleration = float(self._acceleration.Eval(context)[self._velocity])
+        output.SetAtIndex(0, float(force @ self._normal) + self._weight
+                          - self._tip_mass * acceleration)
+
+    def _calc_wrench(self, context, output):
+        output.SetFromVector(self._reaction(context).get_coeffs())
+
+
+class DrakeContactForce(LeafSystem):
+    """The normal force of Drake's contact on the workpiece (N, along +n), summed over the point
+    pairs and the hydroelastic patches of the plant's contact results.
+
+    .. pydrake_system::
+
+        name: DrakeContactForce
+        input_ports:
+        - contact_results
+        output_ports:
+        - contact_force
+    """
+
+    def __init__(self, plant, bodies, normal):
+        super().__init__()
+        self._bodies = {int(body.index()) for body in bodies}
+        self._geometries = {geometry for body in bodies
+                            for geometry in plant.GetCollisionGeometriesForBody(body)}
+        self._normal = np.asarray(normal, dtype=float)
+        self._results = self.DeclareAbstractInputPort(
+            "contact_results", AbstractValue.Make(ContactResults()))
+        self.DeclareVectorOutputPort("contact_force", 1, self._calc)
+
+    def _calc(self, context, output):
+        results = self._results.Eval(context)
+        total = 0.0
+        for i in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(i)
+            # contact_force(): the force on body B, in the world.
+            force = float(info.contact_force() @ self._normal)
+            if int(info.bodyB_index()) in self._bodies:
+                total += force
+            elif int(info.bodyA_index()) in self._bodies:
+                total -= force
+        for i in range(results.num_hydroelastic_contacts()):
+            info = results.hydroelastic_contact_info(i)
+            # F_Ac_W: the force on the body of the surface's geometry M, in the world.
+            force = float(info.F_Ac_W().translational() @ self._normal)
+            total += force if info.contact_surface().id_M() in self._geometries else -force
+        output.SetAtIndex(0, total)
