@@ -283,7 +283,16 @@ def validate(s: Scenario) -> None:
 def _validate_plant(s: Scenario):
     """The rules that tie the simulated plant's parts: Drake's contact acts between bodies of the
     multibody plant, the tool among them (the ideal tool), and a discrete plant steps at least
-    as often as the controller and the force sensor sample."""
+    as often as the controller and the force sensor sample; a mount's axis runs along the
+    contact normal within 78 deg (z1 is the box's motion along the normal)."""
+    axis = getattr(s.environment, "mount_axis", None)
+    if axis is not None:
+        cosine = sum(a * n for a, n in zip(axis, s.contact_normal)) / math.sqrt(
+            sum(a * a for a in axis))
+        if not cosine >= 0.2:
+            raise ScenarioError(
+                f"environment.mount_axis: must point along the contact normal within 78 deg, "
+                f"got {math.degrees(math.acos(max(-1.0, min(1.0, cosine)))):.0f} deg")
     if s.contact.type_name != "drake":
         return
     if s.environment.type_name != "multibody":
