@@ -221,3 +221,16 @@ def test_a_mount_across_the_normal_is_refused():
     with pytest.raises(ScenarioError, match="environment.mount_axis: must point along the "
                                             "contact normal within 78 deg, got 90 deg"):
         load_scenario("paper_drake_synthetic", {"environment.mount_axis": [1.0, 0.0, 0.0]})
+
+
+def test_a_mount_off_the_normal_trips_with_a_cause_and_the_energy_account_closes():
+    # The box swings along an axis 15 deg off the normal the model assumes: the observer's frames
+    # disagree with its estimate, the supervisor trips on that and says so, the force stays
+    # bounded, and the account (the chain's energy along the axis) still closes.
+    tilted = [float(np.sin(np.radians(15.0))), 0.0, -float(np.cos(np.radians(15.0)))]
+    result = simulate(load_scenario("paper_drake_synthetic", {"environment.mount_axis": tilted}))
+    metrics = result.metrics()
+    assert not metrics["diverged"]
+    assert [trip["cause"] for trip in metrics["supervisor_trips"]] == ["innovation"]
+    assert metrics["peak_force"] < 60.0
+    assert abs(metrics["energy_account_error"]) < 0.01

@@ -19,10 +19,15 @@ def test_short_run(name):
     expected = int(round(0.24 / scenario.simulation.log_period)) + 1
     assert result.time.size == expected
     assert result.time[-1] == pytest.approx(0.24)
-    # The logged force is the scenario's true contact law at the logged states.
-    true_contact = scenario.contact.build()
-    np.testing.assert_allclose(result.contact_force, true_contact.force(result.z3 - result.z1),
-                               rtol=1e-9, atol=1e-9)
+    # The logged force is the scenario's true contact law at the logged states (Drake's contact:
+    # none while the tool is clear of the box, as it is through the approach).
+    if scenario.contact.type_name == "drake":
+        assert np.all(result.z3 < result.z1) and np.all(result.contact_force == 0.0)
+    else:
+        true_contact = scenario.contact.build()
+        np.testing.assert_allclose(result.contact_force,
+                                   true_contact.force(result.z3 - result.z1),
+                                   rtol=1e-9, atol=1e-9)
     # The environment starts where the scenario puts it and moves as its model says at first:
     # m z1'' = -k z1 (no contact, no velocity) at t = 0.
     z1_0 = scenario.environment.initial_state[0]
@@ -50,12 +55,19 @@ def test_diagram_wiring(name):
     def key(port):
         return port.get_system(), port.get_index()
 
-    # The contact force drives the environment; the contact reads both states.
-    contact_force = built.contact.outputs["contact_force"]
-    if not built.scenario.faults.push_force:
-        assert source(built.environment.inputs["contact_force"][0]) == key(contact_force)
-    for port in built.contact.inputs["environment_state"]:
-        assert source(port) == key(built.environment.outputs["contact_point_state"])
+    # The contact force drives the environment; the contact reads both states (Drake's contact
+    # is the multibody plant's own, and its force sensor the tool's weld).
+    true_state = built.plant.environment_state
+    if built.contact is None:
+        assert built.scenario.contact.type_name == "drake"
+        assert built.plant.sensed_force is built.environment.outputs["sensor_force"]
+    else:
+        contact_force = built.contact.outputs["contact_force"]
+        if not built.scenario.faults.push_force:
+            assert source(built.environment.inputs[built.plant.force_input][0]) == key(
+                contact_force)
+        for port in built.contact.inputs["environment_state"]:
+            assert source(port) == key(true_state)
     # The controller's command reaches the tool (the ideal tool or the arm's inner loop)
     # through the safety supervisor, which watches the force the controller reads.
     controller = built.controller
@@ -76,7 +88,7 @@ def test_diagram_wiring(name):
             assert source(port)[0] is built.observer
     else:
         for port in controller.input_ports("environment_state"):
-            assert source(port) == key(built.environment.outputs["contact_point_state"])
+            assert source(port) == key(true_state)
 
 
 def test_simulate_refuses_a_diagram_built_from_another_scenario():

@@ -67,13 +67,18 @@ class EnergyLedger:
     entry per step, a step at the time of the one before left out), in the same order of
     operations as a sum kept step by step."""
 
-    def __init__(self, model, state=None):
+    def __init__(self, model, state=None, projection=1.0):
         self.model = model
-        # The chain's state output port, read for a chain of more than one mass.
+        # The chain's state output port, read for a chain of more than one mass or one whose
+        # coordinates run along a mount axis other than the normal (``projection``: the axis'
+        # cosine to the normal, the contact point's motion along the normal per unit of the
+        # chain's).
         self._state = state
-        # One mass (the usual case): the contact point's state is the whole state.
+        self._projection = float(projection)
+        # One mass along the normal (the usual case): the contact point's state is the whole
+        # state.
         self._single = None
-        if self.model.num_masses == 1:
+        if self.model.num_masses == 1 and self._projection == 1.0:
             self._single = (float(self.model.masses[0]), float(self.model.stiffnesses[0]),
                             float(self.model.dampings[0]))
         self._steps = []        # (t, z1, z2, contact force, other force) per step
@@ -102,7 +107,7 @@ class EnergyLedger:
         else:
             energy = np.array([self.model.energy(state) for state in self._states])
             damper = np.array([self.model.damper_power(state) for state in self._states])
-            v1 = np.array([float(state[1]) for state in self._states])
+            v1 = np.array([float(state[1]) for state in self._states]) * self._projection
         # A step at the time of the one before adds nothing: left out.
         keep = np.concatenate([[True], t[1:] > t[:-1]])
         t, z1, energy, damper, v1, force, other = (
@@ -144,7 +149,8 @@ class RunMonitor:
         self._counted = 0
         # ``environment``: the environment's Ports (its model and its state output).
         self._energy = None if environment is None else EnergyLedger(
-            environment.model, environment.outputs["state"])
+            environment.model, environment.outputs["state"],
+            projection=getattr(environment, "projection", 1.0))
         self._bar = None
         if progress:
             from tqdm import tqdm
