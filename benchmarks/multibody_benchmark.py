@@ -1,6 +1,7 @@
 """The method on Drake's multibody plant, against the lumped plant of its own equations.
 
-    python benchmarks/multibody_benchmark.py [--seeds 0 1 2] [--rendered] [--markdown]
+    python benchmarks/multibody_benchmark.py [--part agreement | off_model] [--seeds 0 1 2]
+                                             [--rendered]
     python benchmarks/multibody_benchmark.py --press
 
 Without ``--press`` it runs, and prints as one table:
@@ -93,7 +94,7 @@ def _mm(value):
     return "-" if value is None else f"{1e3 * value:.3f}"
 
 
-def print_tables(agreement, off_model):
+def print_agreement(agreement):
     print("| case | seed | peak N (lumped / multibody) | max dz1 mm | max df N | "
           "estimate RMS mm (lumped / multibody) | passed |")
     print("|---|---|---|---|---|---|---|")
@@ -101,7 +102,9 @@ def print_tables(agreement, off_model):
         print(f"| {what} | {seed} | {one['peak']:.2f} / {other['peak']:.2f} | {1e3 * dz:.4f} | "
               f"{df:.3f} | {_mm(one['rms'])} / {_mm(other['rms'])} | "
               f"{one['passed']} / {other['passed']} |")
-    print()
+
+
+def print_off_model(off_model):
     print("| case | seed | peak N | residual mm | stationary error N | estimate RMS mm | "
           "passed | trips | diverged | energy account error |")
     print("|---|---|---|---|---|---|---|---|---|---|")
@@ -167,11 +170,18 @@ def main(argv=None) -> int:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--rendered", action="store_true", help="the rendered runs too")
     parser.add_argument("--press", action="store_true", help="the press test alone")
+    parser.add_argument("--part", choices=("agreement", "off_model"), default=None,
+                        help="one of the two tables (default: both)")
     args = parser.parse_args(argv)
     if args.press:
         press()
         return 0
-    print_tables(agreement_rows(args.seeds), off_model_rows(args.seeds, args.rendered))
+    if args.part in (None, "agreement"):
+        print_agreement(agreement_rows(args.seeds))
+    if args.part is None:
+        print()
+    if args.part in (None, "off_model"):
+        print_off_model(off_model_rows(args.seeds, args.rendered))
     return 0
 
 
