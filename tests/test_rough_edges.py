@@ -212,8 +212,9 @@ def test_list_shows_the_scenarios_the_types_and_the_fault_fields_with_units(caps
     for path in SCENARIO_DIRECTORY.glob("*.yaml"):
         line = next(line for line in out.splitlines() if line.split()[:1] == [path.stem])
         assert load_scenario(path.stem).description in line
-    controllers = next(line for line in out.splitlines() if line.split()[:1] == ["controller"])
-    assert controllers.split(None, 1)[1] == ", ".join(variant_names(Scenario, "controller"))
+    for kind in ("controller", "environment", "contact", "tool"):
+        line = next(line for line in out.splitlines() if line.split()[:1] == [kind])
+        assert line.split(None, 1)[1] == ", ".join(variant_names(Scenario, kind))
     for field in dataclasses.fields(FaultsConfig):
         line = next(line for line in out.splitlines() if line.split()[:1] == [field.name])
         assert "(" in line and ")" in line, line       # its unit

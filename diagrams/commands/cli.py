@@ -153,7 +153,8 @@ def list_command() -> int:
     for name in names:
         print(f"  {name.ljust(width)}  {load_scenario(name).description}")
     print("types (a part's `type`):")
-    kinds = (("contact", Scenario, "contact"), ("model.contact", ModelConfig, "contact"),
+    kinds = (("environment", Scenario, "environment"), ("contact", Scenario, "contact"),
+             ("model.contact", ModelConfig, "contact"),
              ("controller", Scenario, "controller"), ("tool", Scenario, "tool"),
              ("sensing.measurement", SensingConfig, "measurement"))
     for label, schema, field_name in kinds:
