@@ -48,7 +48,6 @@ from active_damping.systems.sensing.force_sensor import ForceTareParameters
 from active_damping.systems.estimation.observer_parameters import ObserverParameters
 from active_damping.systems.control.supervisor import SupervisorParameters
 from active_damping.systems.parameters import ParameterError, require_length, require_non_negative, require_positive
-from active_damping.systems.plant.workpiece import DEFAULT_BOX_SIZE, DEFAULT_NOMINAL_POSITION
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "scenario_from_data", "SCENARIO_DIRECTORY",
            "scenario_path", "tracking_step", "oldest_frame"]

@@ -46,7 +46,6 @@ from active_damping.systems.plant.workpiece import DEFAULT_TEXTURE_PATH
 
 GRAVITY = (0.0, 0.0, -9.81)
 _ILLUSTRATION_RGBA = Rgba(0.77, 0.52, 0.28, 1.0)
-_TOOL_RGBA = Rgba(0.2, 0.2, 0.25, 1.0)
 
 
 def unit_vector(vector, name):
