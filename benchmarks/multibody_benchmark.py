@@ -125,7 +125,7 @@ def press(speeds=(0.0, 0.01, 0.05), depths=np.linspace(0.0001, 0.003, 30)):
                             ("point, dissipation 2 s/m",
                              ContactMaterial(point_stiffness=10000.0, dissipation=2.0)),
                             ("hydroelastic 2 MPa", ContactMaterial(model="hydroelastic",
-                                                                   modulus=2.0e6))):
+                                                                   hydroelastic_modulus=2.0e6))):
         builder = DiagramBuilder()
         workpiece = add_workpiece_plant(
             builder, [10.0], [2000.0], [3.0], [1.0, 0.0, 0.2], 0.4, [0.0, 0.0, -1.0],

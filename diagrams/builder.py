@@ -24,7 +24,6 @@ from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOut
 
 from active_damping.diagrams.scenario.controllers import controller_errors
 from active_damping.diagrams.scenario.measurements import link_latency, tracking_prior
-from active_damping.diagrams.scenario.contacts import ContactModelConfig
 from active_damping.diagrams.scenario.faults import FaultsConfig
 from active_damping.diagrams.scenario.environments import PlantParts
 from active_damping.diagrams.scenario.schema import Scenario, SensingConfig, oldest_frame
@@ -53,11 +52,9 @@ class ContactTransitionDiagram:
 
     scenario: Scenario
     diagram: Diagram
-    # The environment's ports (environment.outputs["state"], ...), chain and model.
-    environment: Ports
-    # The contact law's ports (inputs environment_state and tool_state, output contact_force);
-    # None for Drake's contact (the multibody plant's own).
-    contact: object
+    # What the environment config added: the environment, the contact law, the multibody plant
+    # where there is one.
+    plant: PlantParts
     tool: ToolParts
     controller: ControllerParts
     # One log of every signal (one publish event per sample instead of one per signal): the
@@ -68,8 +65,17 @@ class ContactTransitionDiagram:
     visualizer: object = None
     measurement: MeasurementParts = field(default_factory=MeasurementParts)
     supervisor: object = None
-    # What the environment config added (PlantParts): the multibody plant where there is one.
-    plant: object = None
+
+    @property
+    def environment(self) -> Ports:
+        """The environment's ports (environment.outputs["state"], ...) and model."""
+        return self.plant.environment
+
+    @property
+    def contact(self):
+        """The contact law's ports (inputs environment_state and tool_state, output
+        contact_force); None for Drake's contact (the multibody plant's own)."""
+        return self.plant.contact
 
     @property
     def camera(self):
@@ -215,10 +221,9 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     logger, rows = _add_log(builder, outputs, s.simulation.log_period)
     diagram = builder.Build()
     diagram.set_name(f"contact_transition_{s.name}")
-    return ContactTransitionDiagram(s, diagram, plant.environment, plant.contact, tool,
-                                    controller, logger, rows, observer=estimation.observer,
-                                    visualizer=visualizer, measurement=estimation.measurement,
-                                    supervisor=supervisor, plant=plant)
+    return ContactTransitionDiagram(s, diagram, plant, tool, controller, logger, rows,
+                                    observer=estimation.observer, visualizer=visualizer,
+                                    measurement=estimation.measurement, supervisor=supervisor)
 
 
 def _connect_plant(builder, plant: PlantParts, tool: ToolParts, faults: FaultsConfig):

@@ -7,8 +7,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from active_damping import ScenarioError, load_scenario, simulate
-from active_damping.systems.plant.multibody import (ContactMaterial, add_workpiece_plant,
-                                                    unit_vector)
+from active_damping.systems.plant.multibody import ContactMaterial, add_workpiece_plant
+from active_damping.systems.plant.workpiece import unit_vector
 
 NOMINAL = np.array([1.0, 0.0, 0.2])
 DOWN = np.array([0.0, 0.0, -1.0])
@@ -144,7 +144,7 @@ def test_the_drive_makes_the_tool_a_double_integrator_in_free_space():
 
 
 def test_hydroelastic_contact_presses_with_a_patch():
-    material = ContactMaterial(model="hydroelastic", modulus=2.0e6)
+    material = ContactMaterial(model="hydroelastic", hydroelastic_modulus=2.0e6)
     builder = DiagramBuilder()
     workpiece = add_workpiece_plant(builder, [10.0], [2000.0], [3.0], NOMINAL, 0.4, DOWN,
                                     contact_model="hydroelastic_with_fallback")

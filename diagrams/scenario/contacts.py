@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 
 from active_damping.systems.parameters import (ParameterError, require_non_negative,
                                                require_positive)
+from active_damping.systems.plant.multibody import ContactMaterial
 from active_damping.systems.plant.contact import (ContactModel, HertzContact, LinearContact,
                                                   SmoothLinearContact, hertz_exponent)
 
@@ -78,7 +79,6 @@ class HertzContactConfig(ContactModelConfig):
 
 
 TIPS = ("sphere", "probe")
-DRAKE_CONTACT_MODELS = ("point", "hydroelastic")
 DISCRETE_APPROXIMATIONS = ("sap", "tamsi", "similar", "lagged")
 
 
@@ -101,25 +101,18 @@ class PlantConfig:
 
 
 @dataclass
-class DrakeContactConfig(ContactModelConfig):
+class DrakeContactConfig(ContactModelConfig, ContactMaterial):
     """Drake's own contact as the truth (``environment.type: multibody``, the ideal tool): the
-    tool is a body of the plant, a carriage of ``tool_mass`` (kg) driven along the normal, and
-    a tip of ``tip_mass`` welded to it through the force sensor; the tip's collision geometry
-    (``tip``: a ``sphere`` of ``tip_radius`` m, or a flat ``probe`` of that radius) touches the
-    box's cube. ``model``: ``point`` (compliant point contact, Hunt-Crossley, the pair's
-    ``point_stiffness`` N/m) or ``hydroelastic`` (a compliant tip of ``hydroelastic_modulus`` Pa
-    on a rigid box); ``dissipation`` (s/m, Hunt-Crossley) and Coulomb friction for both. The
-    controller and the observer keep the ``model`` block's law."""
+    contact's material (:class:`active_damping.systems.plant.multibody.ContactMaterial`: point
+    or hydroelastic, stiffness or modulus, dissipation, friction) and the tool, a body of the
+    plant: a carriage of ``tool_mass`` (kg) driven along the normal, and a tip of ``tip_mass``
+    welded to it through the force sensor, ``probe_length`` (m) from the sensor to its front; the
+    tip's collision geometry (``tip``: a ``sphere`` of ``tip_radius`` m, or a flat ``probe`` of
+    that radius) touches the box's cube. The controller and the observer keep the ``model``
+    block's law."""
 
     type_name = "drake"
 
-    model: str = "point"
-    point_stiffness: float = 10000.0
-    hydroelastic_modulus: float = 1.0e6
-    hydroelastic_resolution: float = 0.002
-    dissipation: float = 0.0
-    static_friction: float = 0.0
-    dynamic_friction: float = 0.0
     tip: str = "sphere"
     tip_radius: float = 0.01
     probe_length: float = 0.05
@@ -132,25 +125,13 @@ class DrakeContactConfig(ContactModelConfig):
     plant: PlantConfig = field(default_factory=PlantConfig)
 
     def validate(self):
-        if self.model not in DRAKE_CONTACT_MODELS:
-            raise ParameterError("model", f"must be one of {', '.join(DRAKE_CONTACT_MODELS)}, "
-                                 f"got {self.model!r}")
+        ContactMaterial.validate(self)
         if self.tip not in TIPS:
             raise ParameterError("tip", f"must be one of {', '.join(TIPS)}, got {self.tip!r}")
         if self.model == "point" and self.tip == "probe":
             raise ParameterError("tip", "a flat probe needs hydroelastic contact (point contact "
                                  "on a flat face is ill-posed); use tip: sphere or model: "
                                  "hydroelastic")
-        require_positive("point_stiffness", self.point_stiffness)
-        require_positive("hydroelastic_modulus", self.hydroelastic_modulus)
-        require_positive("hydroelastic_resolution", self.hydroelastic_resolution)
-        require_non_negative("dissipation", self.dissipation)
-        require_non_negative("static_friction", self.static_friction)
-        require_non_negative("dynamic_friction", self.dynamic_friction)
-        if self.dynamic_friction > self.static_friction:
-            raise ParameterError("dynamic_friction", (
-                f"must not exceed static_friction ({self.static_friction:g}), got "
-                f"{self.dynamic_friction:g}"))
         require_positive("tip_radius", self.tip_radius)
         require_positive("probe_length", self.probe_length)
         if self.probe_length < self.tip_radius:
@@ -160,12 +141,6 @@ class DrakeContactConfig(ContactModelConfig):
         require_positive("tool_mass", self.tool_mass)
         require_positive("tip_mass", self.tip_mass)
         return self
-
-    def material(self):
-        from active_damping.systems.plant.multibody import ContactMaterial
-        return ContactMaterial(self.model, self.point_stiffness, self.hydroelastic_modulus,
-                               self.dissipation, self.static_friction, self.dynamic_friction,
-                               self.hydroelastic_resolution)
 
     def build(self):
         raise ParameterError("type", "drake contact is computed by the multibody plant; it has "

@@ -18,7 +18,9 @@ from active_damping.systems.parameters import (ParameterError, require_finite, r
                                                require_non_negative, require_positive)
 from active_damping.systems.parts import Ports
 from active_damping.systems.plant.contact import add_contact_force
-from active_damping.systems.plant.environment import LumpedMassEnvironment, LumpedMassModel
+from active_damping.systems.plant.environment import (LumpedMassEnvironment, LumpedMassModel,
+                                                      full_state)
+from active_damping.systems.plant.multibody import add_workpiece_plant
 from active_damping.systems.plant.workpiece import DEFAULT_BOX_SIZE, DEFAULT_NOMINAL_POSITION
 
 
@@ -47,10 +49,7 @@ class PlantParts:
     def set_environment_state(self, root_context, state):
         """Puts the environment at ``state`` ([z1, z2] with the rest of a chain at rest, or the
         chain's whole state, along the contact normal)."""
-        model = self.environment.model
-        full = np.zeros(model.num_states)
-        state = np.asarray(state, dtype=float).ravel()
-        full[:state.size] = state
+        full = full_state(self.environment.model, state)
         if self.workpiece is None:
             chain = self.environment.systems["chain"]
             chain.GetMyMutableContextFromRoot(root_context).SetContinuousState(full)
@@ -99,10 +98,8 @@ class EnvironmentConfig:
         return self
 
     def add_to(self, builder, contact, contact_normal, pushed=False) -> PlantParts:
-        """The chain (in C++) and the contact law (the chain's coordinates along the normal)."""
-        if contact.type_name == "drake":
-            raise ParameterError("type", "contact.type drake needs environment.type multibody "
-                                 "(Drake's contact acts between bodies of its plant)")
+        """The chain (in C++) and the contact law (the chain's coordinates along the normal).
+        Drake's contact needs the multibody plant (schema's _validate_plant)."""
         chain = LumpedMassEnvironment.add_to(builder, self.masses, self.stiffnesses,
                                              self.dampings, prefix="environment")
         law = add_contact_force(builder, contact.build())
@@ -149,25 +146,23 @@ class MultibodyEnvironmentConfig(EnvironmentConfig):
     def add_to(self, builder, contact, contact_normal, pushed=False) -> PlantParts:
         """The plant (with the tool's body for Drake's contact) and, for a scalar contact law,
         the law; ``pushed``: the box takes an external force too (a push)."""
-        from active_damping.systems.plant.multibody import add_workpiece_plant
         drake = contact.type_name == "drake"
         plant_config = contact.plant if drake else None
-        try:
-            workpiece = add_workpiece_plant(
-                builder, self.masses, self.stiffnesses, self.dampings, self.nominal_position,
-                self.box_size, contact_normal, mount_axis=self.mount_axis, gravity=self.gravity,
-                tilt_stiffness=self.tilt_stiffness, tilt_damping=self.tilt_damping,
-                contact_offset=self.contact_offset,
-                time_step=plant_config.time_step if drake else 0.0,
-                discrete_contact_approximation=(
-                    plant_config.discrete_contact_approximation if drake else ""),
-                contact_model="hydroelastic_with_fallback" if drake and contact.model ==
-                "hydroelastic" else "point")
-        except ValueError as error:
-            field_name = "mount_axis" if "mount_axis" in str(error) else "contact_normal"
-            raise ParameterError(field_name, str(error).split(" ", 1)[1]) from None
+        # The axis and the normal are checked when the scenario is loaded (schema's
+        # _validate_plant).
+        workpiece = add_workpiece_plant(
+            builder, self.masses, self.stiffnesses, self.dampings, self.nominal_position,
+            self.box_size, contact_normal, mount_axis=self.mount_axis, gravity=self.gravity,
+            tilt_stiffness=self.tilt_stiffness, tilt_damping=self.tilt_damping,
+            contact_offset=self.contact_offset,
+            time_step=plant_config.time_step if drake else 0.0,
+            discrete_contact_approximation=(
+                plant_config.discrete_contact_approximation if drake else ""),
+            contact_model=("hydroelastic_with_fallback"
+                           if drake and contact.model == "hydroelastic" else "point"))
         if drake:
-            workpiece.add_tool_body(contact.material(), contact.tip, contact.tip_radius,
+            # The config is the contact's material (it derives from ContactMaterial).
+            workpiece.add_tool_body(contact, contact.tip, contact.tip_radius,
                                     contact.tool_mass, contact.tip_mass, contact.probe_length)
         ports = workpiece.finalize(builder, point_force=pushed or not drake)
         ports.model = LumpedMassModel(self.masses, self.stiffnesses, self.dampings)

@@ -14,50 +14,35 @@ controller's own equations.
   normal, the box centre's world position, the chain's state along the mount axis, the tool's
   [z3, z4]) and take its inputs (a scalar contact law's force on the pressed point, the tool's
   drive).
-- :class:`WeldForceSensor`: the force sensor as a real one is, the reaction wrench of the weld
-  between the carriage and the tip (Drake's reaction-forces port).
-- :class:`DrakeContactForce`: the normal force of Drake's contact on the box, from the plant's
-  contact results (what the log and the run monitor call ``contact_force``).
+- :class:`ContactMaterial`: Drake's contact properties of the tip and the box.
 
 Where nothing tilts, the maps between the plant's state and the project's signals are linear and
-built from Drake's C++ primitives; with the tilting mount they are LeafSystems.
+built from Drake's C++ primitives; the others are the LeafSystems of
+:mod:`active_damping.systems.plant.multibody_signals`.
 """
 
 from dataclasses import dataclass, field
-from functools import partial
 
 import numpy as np
-from pydrake.common.value import AbstractValue
 from pydrake.geometry import (AddCompliantHydroelasticProperties, AddContactMaterial,
                               AddRigidHydroelasticProperties, Box, Cylinder, GeometryInstance,
                               IllustrationProperties, PerceptionProperties, ProximityProperties,
                               RenderLabel, Rgba, Sphere)
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.plant import (AddMultibodyPlant, ContactResults, CoulombFriction,
-                                     ExternallyAppliedSpatialForce, MultibodyPlantConfig)
+from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlantConfig
 from pydrake.multibody.tree import (BallRpyJoint, FixedOffsetFrame, LinearBushingRollPitchYaw,
                                     PrismaticJoint, PrismaticSpring, SpatialInertia, WeldJoint)
-from pydrake.multibody.math import SpatialForce
-from pydrake.systems.framework import LeafSystem
 from pydrake.systems.primitives import AffineSystem, MatrixGain, Multiplexer
 
+from active_damping.systems.parameters import (ParameterError, require_non_negative,
+                                               require_positive)
 from active_damping.systems.parts import Ports, named
-from active_damping.systems.plant.workpiece import DEFAULT_TEXTURE_PATH
+from active_damping.systems.plant.multibody_signals import (BoxKinematics, DrakeContactForce,
+                                                            PointForce, WeldForceSensor)
+from active_damping.systems.plant.workpiece import DEFAULT_TEXTURE_PATH, unit_vector
 
 GRAVITY = (0.0, 0.0, -9.81)
 _ILLUSTRATION_RGBA = Rgba(0.77, 0.52, 0.28, 1.0)
-
-
-def unit_vector(vector, name):
-    """``vector`` normalised; a ValueError naming ``name`` if it is not a finite nonzero
-    3-vector."""
-    vector = np.asarray(vector, dtype=float).reshape(-1)
-    if vector.shape != (3,) or not np.all(np.isfinite(vector)):
-        raise ValueError(f"{name} must be a finite 3-vector")
-    norm = float(np.linalg.norm(vector))
-    if norm < 1e-9:
-        raise ValueError(f"{name} must not have zero length")
-    return vector / norm
 
 
 def _stateless_affine(D, y0):
@@ -68,20 +53,39 @@ def _stateless_affine(D, y0):
                         np.zeros((rows, 0)), D, np.asarray(y0, dtype=float).reshape(rows))
 
 
+CONTACT_MODELS = ("point", "hydroelastic")
+
+
 @dataclass
 class ContactMaterial:
-    """Drake's contact properties of a geometry: ``model`` ``point`` (compliant point contact,
-    Hunt-Crossley; ``point_stiffness`` N/m of the pair) or ``hydroelastic`` (``modulus`` Pa of
-    the tip, the box rigid), the Hunt-Crossley ``dissipation`` (s/m) and Coulomb friction."""
+    """Drake's contact properties of the tip and the box: ``model`` ``point`` (compliant point
+    contact, Hunt-Crossley; ``point_stiffness`` N/m of the pair) or ``hydroelastic`` (a compliant
+    tip of ``hydroelastic_modulus`` Pa, its mesh ``hydroelastic_resolution`` m, on a rigid box),
+    the Hunt-Crossley ``dissipation`` (s/m) and Coulomb friction, for both models."""
 
     model: str = "point"
     point_stiffness: float = 10000.0
-    modulus: float = 1.0e6
+    hydroelastic_modulus: float = 1.0e6
+    hydroelastic_resolution: float = 0.002
     dissipation: float = 0.0
     static_friction: float = 0.0
     dynamic_friction: float = 0.0
-    # A hydroelastic tip's mesh resolution (m).
-    resolution: float = 0.002
+
+    def validate(self):
+        if self.model not in CONTACT_MODELS:
+            raise ParameterError("model", f"must be one of {', '.join(CONTACT_MODELS)}, got "
+                                 f"{self.model!r}")
+        require_positive("point_stiffness", self.point_stiffness)
+        require_positive("hydroelastic_modulus", self.hydroelastic_modulus)
+        require_positive("hydroelastic_resolution", self.hydroelastic_resolution)
+        require_non_negative("dissipation", self.dissipation)
+        require_non_negative("static_friction", self.static_friction)
+        require_non_negative("dynamic_friction", self.dynamic_friction)
+        if self.dynamic_friction > self.static_friction:
+            raise ParameterError("dynamic_friction", (
+                f"must not exceed static_friction ({self.static_friction:g}), got "
+                f"{self.dynamic_friction:g}"))
+        return self
 
     def properties(self, rigid=False):
         props = ProximityProperties()
@@ -92,9 +96,10 @@ class ContactMaterial:
                            properties=props)
         if self.model == "hydroelastic":
             if rigid:
-                AddRigidHydroelasticProperties(self.resolution, props)
+                AddRigidHydroelasticProperties(self.hydroelastic_resolution, props)
             else:
-                AddCompliantHydroelasticProperties(self.resolution, self.modulus, props)
+                AddCompliantHydroelasticProperties(self.hydroelastic_resolution,
+                                                   self.hydroelastic_modulus, props)
         return props
 
 
@@ -146,7 +151,7 @@ class WorkpiecePlant:
         # Both frames sit on the tool's axis with the world's orientation; the carriage's origin
         # is the tip's front.
         rest = RigidTransform(self.rest_contact_point)
-        parent = plant.AddFrame(_fixed_frame("tool_axis", plant.world_frame(), rest))
+        parent = plant.AddFrame(FixedOffsetFrame("tool_axis", plant.world_frame(), rest))
         self.tool_joint = plant.AddJoint(PrismaticJoint(
             "tool_axis", parent, carriage.body_frame(), n))
         plant.AddJointActuator("tool_drive", self.tool_joint)
@@ -294,10 +299,6 @@ class WorkpiecePlant:
         self.tool_joint.set_translation_rate(context, float(z4))
 
 
-def _fixed_frame(name, parent, X):
-    return FixedOffsetFrame(name, parent, X)
-
-
 def add_workpiece_plant(builder, masses, stiffnesses, dampings, nominal_position, box_size,
                         contact_normal, mount_axis=None, gravity=GRAVITY, tilt_stiffness=None,
                         tilt_damping=0.0, contact_offset=(0.0, 0.0, 0.0), time_step=0.0,
@@ -354,7 +355,7 @@ def add_workpiece_plant(builder, masses, stiffnesses, dampings, nominal_position
     joints = [None] * masses.size
     g_axis = float(gravity @ axis)
     for i in reversed(range(masses.size)):
-        parent = (plant.AddFrame(_fixed_frame("mount_base", plant.world_frame(),
+        parent = (plant.AddFrame(FixedOffsetFrame("mount_base", plant.world_frame(),
                                               RigidTransform(R, nominal)))
                   if i == masses.size - 1 else bodies[i + 1].body_frame())
         joints[i] = plant.AddJoint(PrismaticJoint(
@@ -368,9 +369,9 @@ def add_workpiece_plant(builder, masses, stiffnesses, dampings, nominal_position
     if tilt_mount is not None:
         pivot = normal * half
         X_pivot = RigidTransform(pivot)
-        on_mount = plant.AddFrame(_fixed_frame("tilt_pivot_mount", tilt_mount.body_frame(),
+        on_mount = plant.AddFrame(FixedOffsetFrame("tilt_pivot_mount", tilt_mount.body_frame(),
                                                X_pivot))
-        on_box = plant.AddFrame(_fixed_frame("tilt_pivot_box", box.body_frame(), X_pivot))
+        on_box = plant.AddFrame(FixedOffsetFrame("tilt_pivot_box", box.body_frame(), X_pivot))
         tilt = plant.AddJoint(BallRpyJoint("tilt", on_mount, on_box))
         plant.AddForceElement(LinearBushingRollPitchYaw(
             on_mount, on_box, [float(tilt_stiffness)] * 3, [float(tilt_damping)] * 3,
@@ -391,168 +392,3 @@ def _register_box_visual(plant, box, size, texture_path):
     perception.AddProperty("label", "id", RenderLabel(1))
     instance.set_perception_properties(perception)
     plant.RegisterVisualGeometry(box, instance)
-
-
-class BoxKinematics(LeafSystem):
-    """The pressed point's [z1, z2] along the normal (from its rest position) and the box
-    centre's world position, from the plant's state (for a box that tilts).
-
-    .. pydrake_system::
-
-        name: BoxKinematics
-        input_ports:
-        - plant_state
-        output_ports:
-        - environment_state
-        - box_position
-    """
-
-    def __init__(self, plant, box, point_B, rest_point_W, normal):
-        super().__init__()
-        self._plant, self._box = plant, box
-        self._context = plant.CreateDefaultContext()
-        self._point = np.asarray(point_B, dtype=float).reshape(3, 1)
-        self._rest = np.asarray(rest_point_W, dtype=float)
-        self._normal = np.asarray(normal, dtype=float)
-        size = plant.num_positions() + plant.num_velocities()
-        self._state = self.DeclareVectorInputPort("plant_state", size)
-        self.DeclareVectorOutputPort("environment_state", 2, self._calc_state)
-        self.DeclareVectorOutputPort("box_position", 3, self._calc_position)
-
-    def _update(self, context):
-        self._plant.SetPositionsAndVelocities(self._context, self._state.Eval(context))
-
-    def _calc_state(self, context, output):
-        self._update(context)
-        plant, frame = self._plant, self._box.body_frame()
-        X = plant.CalcRelativeTransform(self._context, plant.world_frame(), frame)
-        point = X.multiply(self._point[:, 0])
-        velocity = self._box.EvalSpatialVelocityInWorld(self._context)
-        v_point = velocity.translational() + np.cross(velocity.rotational(),
-                                                      point - X.translation())
-        output.SetFromVector([float((point - self._rest) @ self._normal),
-                              float(v_point @ self._normal)])
-
-    def _calc_position(self, context, output):
-        self._update(context)
-        output.SetFromVector(self._box.EvalPoseInWorld(self._context).translation())
-
-
-class PointForce(LeafSystem):
-    """A scalar contact force f along +n on the box's pressed point, as the plant's
-    ``applied_spatial_force`` (for a box that tilts).
-
-    .. pydrake_system::
-
-        name: PointForce
-        input_ports:
-        - contact_force
-        output_ports:
-        - spatial_force
-    """
-
-    def __init__(self, box, point_B, normal):
-        super().__init__()
-        self._box = box
-        self._point = np.asarray(point_B, dtype=float)
-        self._normal = np.asarray(normal, dtype=float)
-        self._force = self.DeclareVectorInputPort("contact_force", 1)
-        self.DeclareAbstractOutputPort(
-            "spatial_force", partial(AbstractValue.Make, [ExternallyAppliedSpatialForce()]),
-            self._calc)
-
-    def _calc(self, context, output):
-        applied = ExternallyAppliedSpatialForce()
-        applied.body_index = self._box.index()
-        applied.p_BoBq_B = self._point
-        applied.F_Bq_W = SpatialForce(np.zeros(3), self._normal * float(
-            self._force.Eval(context)[0]))
-        output.set_value([applied])
-
-
-class WeldForceSensor(LeafSystem):
-    """The force sensor between the tool's carriage and its tip: the reaction wrench of their
-    weld joint (the plant's ``reaction_forces``), the force on the tip at the sensor's frame
-    expressed in it (its axes the world's), ``wrench`` = [torque, force]. ``force`` (N) is what
-    the tip presses along n with: the reaction's component along n with the tip's own load
-    (its weight and its inertia along n, from the tool joint's acceleration) taken out, as a
-    robot's controller compensates a sensor for its tool's load.
-
-    .. pydrake_system::
-
-        name: WeldForceSensor
-        input_ports:
-        - reaction_forces
-        - generalized_acceleration
-        output_ports:
-        - force
-        - wrench
-    """
-
-    def __init__(self, joint_index, normal, tip_mass, gravity, num_velocities, velocity_index):
-        super().__init__()
-        self._index = int(joint_index)
-        self._normal = np.asarray(normal, dtype=float)
-        self._tip_mass = float(tip_mass)
-        self._weight = self._tip_mass * float(np.asarray(gravity) @ self._normal)
-        self._velocity = int(velocity_index)
-        self._reactions = self.DeclareAbstractInputPort(
-            "reaction_forces", AbstractValue.Make([SpatialForce()]))
-        self._acceleration = self.DeclareVectorInputPort("generalized_acceleration",
-                                                         num_velocities)
-        self.DeclareVectorOutputPort("force", 1, self._calc_force)
-        self.DeclareVectorOutputPort("wrench", 6, self._calc_wrench)
-
-    def _reaction(self, context):
-        return self._reactions.Eval(context)[self._index]
-
-    def _calc_force(self, context, output):
-        force = self._reaction(context).translational()
-        acceleration = float(self._acceleration.Eval(context)[self._velocity])
-        output.SetAtIndex(0, float(force @ self._normal) + self._weight
-                          - self._tip_mass * acceleration)
-
-    def _calc_wrench(self, context, output):
-        output.SetFromVector(self._reaction(context).get_coeffs())
-
-
-class DrakeContactForce(LeafSystem):
-    """The normal force of Drake's contact on the workpiece (N, along +n), summed over the point
-    pairs and the hydroelastic patches of the plant's contact results.
-
-    .. pydrake_system::
-
-        name: DrakeContactForce
-        input_ports:
-        - contact_results
-        output_ports:
-        - contact_force
-    """
-
-    def __init__(self, plant, bodies, normal):
-        super().__init__()
-        self._bodies = {int(body.index()) for body in bodies}
-        self._geometries = {geometry for body in bodies
-                            for geometry in plant.GetCollisionGeometriesForBody(body)}
-        self._normal = np.asarray(normal, dtype=float)
-        self._results = self.DeclareAbstractInputPort(
-            "contact_results", AbstractValue.Make(ContactResults()))
-        self.DeclareVectorOutputPort("contact_force", 1, self._calc)
-
-    def _calc(self, context, output):
-        results = self._results.Eval(context)
-        total = 0.0
-        for i in range(results.num_point_pair_contacts()):
-            info = results.point_pair_contact_info(i)
-            # contact_force(): the force on body B, in the world.
-            force = float(info.contact_force() @ self._normal)
-            if int(info.bodyB_index()) in self._bodies:
-                total += force
-            elif int(info.bodyA_index()) in self._bodies:
-                total -= force
-        for i in range(results.num_hydroelastic_contacts()):
-            info = results.hydroelastic_contact_info(i)
-            # F_Ac_W: the force on the body of the surface's geometry M, in the world.
-            force = float(info.F_Ac_W().translational() @ self._normal)
-            total += force if info.contact_surface().id_M() in self._geometries else -force
-        output.SetAtIndex(0, total)

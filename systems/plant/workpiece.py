@@ -32,13 +32,15 @@ _ILLUSTRATION_RGBA = Rgba(0.77, 0.52, 0.28, 1.0)
 _MOUNT_RGBA = Rgba(0.35, 0.35, 0.38, 1.0)
 
 
-def _unit(vector, name):
+def unit_vector(vector, name):
+    """``vector`` normalised; a ValueError naming ``name`` if it is not a finite nonzero
+    3-vector."""
     vector = np.asarray(vector, dtype=float).reshape(-1)
     if vector.shape != (3,) or not np.all(np.isfinite(vector)):
         raise ValueError(f"{name} must be a finite 3-vector")
-    norm = np.linalg.norm(vector)
+    norm = float(np.linalg.norm(vector))
     if norm < 1e-9:
-        raise ValueError(f"{name} must be nonzero")
+        raise ValueError(f"{name} must not have zero length")
     return vector / norm
 
 
@@ -73,7 +75,7 @@ class WorkpieceGeometry(LeafSystem):
         nominal_position = np.asarray(nominal_position, dtype=float).reshape(-1)
         if nominal_position.shape != (3,) or not np.all(np.isfinite(nominal_position)):
             raise ValueError("nominal_position must be a finite 3-vector")
-        contact_normal = _unit(contact_normal, "contact_normal")
+        contact_normal = unit_vector(contact_normal, "contact_normal")
         if not (np.isfinite(box_size) and box_size > 0.0):
             raise ValueError("box_size must be positive")
         texture_path = pathlib.Path(texture_path or DEFAULT_TEXTURE_PATH)
