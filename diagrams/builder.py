@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, SceneGraph
-from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOutput, Multiplexer
 
@@ -146,6 +145,7 @@ def _add_scene(builder, s: Scenario, scene_graph, tool: ToolParts, plant: PlantP
     builder.Connect(plant.contact_force, arrow.get_contact_force_input_port())
     builder.Connect(tool_position, arrow.get_tool_position_input_port())
     if plant.workpiece is not None:
+        from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
         ContactVisualizer.AddToBuilder(builder, plant.workpiece.plant, meshcat,
                                        ContactVisualizerParams(publish_period=VISUALIZATION_PERIOD))
     return visualizer
