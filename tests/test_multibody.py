@@ -7,6 +7,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from active_damping import ScenarioError, load_scenario, simulate
+from active_damping.diagrams.scenario.documents import variant_names
+from active_damping.diagrams.scenario.schema import Scenario
 from active_damping.systems.plant.multibody import ContactMaterial, add_workpiece_plant
 from active_damping.systems.plant.workpiece import unit_vector
 
@@ -226,7 +228,7 @@ def test_a_mount_across_the_normal_is_refused():
 def test_a_mount_off_the_normal_trips_with_a_cause_and_the_energy_account_closes():
     # The box swings along an axis 15 deg off the normal the model assumes: the observer's frames
     # disagree with its estimate, the supervisor trips on that and says so, the force stays
-    # bounded, and the account (the chain's energy along the axis) still closes.
+    # bounded, and the account (the plant's energy, the box moving along the axis) still closes.
     tilted = [float(np.sin(np.radians(15.0))), 0.0, -float(np.cos(np.radians(15.0)))]
     result = simulate(load_scenario("paper_drake_synthetic", {"environment.mount_axis": tilted}))
     metrics = result.metrics()
@@ -234,3 +236,57 @@ def test_a_mount_off_the_normal_trips_with_a_cause_and_the_energy_account_closes
     assert [trip["cause"] for trip in metrics["supervisor_trips"]] == ["innovation"]
     assert metrics["peak_force"] < 60.0
     assert abs(metrics["energy_account_error"]) < 0.01
+
+
+def test_the_workpiece_energy_is_the_plants_bodies_springs_and_bushing_about_rest():
+    # Two masses under gravity, displaced and moving: the springs' free lengths cancel gravity
+    # about rest, so E is the lumped chain's; the joints' damping takes d v^2 out.
+    workpiece, diagram = _workpiece(masses=(10.0, 4.0), stiffnesses=(2000.0, 800.0),
+                                    dampings=(3.0, 1.0))
+    context = diagram.CreateDefaultContext()
+    diagram.GetInputPort("point_force").FixValue(context, [0.0])
+    assert diagram.GetOutputPort("energy").Eval(context) == pytest.approx(np.zeros(4), abs=1e-12)
+    workpiece.set_chain_state(context, [0.02, 0.3, 0.005, -0.1])
+    energy, damping, contact, friction = diagram.GetOutputPort("energy").Eval(context)
+    assert energy == pytest.approx(0.5 * 10.0 * 0.3 ** 2 + 0.5 * 4.0 * 0.1 ** 2
+                                   + 0.5 * 2000.0 * 0.015 ** 2 + 0.5 * 800.0 * 0.005 ** 2,
+                                   rel=1e-9)
+    assert damping == pytest.approx(3.0 * 0.4 ** 2 + 1.0 * 0.1 ** 2, rel=1e-9)
+    assert (contact, friction) == (0.0, 0.0)
+    # A box that tilts, without gravity: its turn's kinetic energy, the bushing's 0.5 k theta^2
+    # and its damping's d theta'^2 count too.
+    workpiece, diagram = _workpiece(tilt_stiffness=200.0, tilt_damping=2.0, gravity=(0, 0, 0))
+    context = diagram.CreateDefaultContext()
+    plant_context = workpiece.plant.GetMyMutableContextFromRoot(context)
+    workpiece.tilt.set_angles(plant_context, [0.0, 0.02, 0.0])
+    workpiece.tilt.set_angular_velocity(plant_context, [0.0, 0.5, 0.0])
+    workpiece.set_chain_state(context, [0.01, 0.0])
+    energy, damping, _, _ = diagram.GetOutputPort("energy").Eval(context)
+    # The cube turns about a point 0.2 m from its centre: I = m s^2 / 6 + m 0.2^2 about it.
+    inertia = 10.0 * 0.4 ** 2 / 6.0 + 10.0 * 0.2 ** 2
+    assert energy == pytest.approx(0.5 * inertia * 0.5 ** 2 + 0.5 * 200.0 * 0.02 ** 2
+                                   + 0.5 * 2000.0 * 0.01 ** 2, rel=1e-9)
+    assert damping == pytest.approx(2.0 * 0.5 ** 2, rel=1e-9)
+
+
+@pytest.mark.parametrize("controller", variant_names(Scenario, "controller"))
+def test_the_plants_energy_account_closes_with_tilt_and_friction_for_every_controller(controller):
+    # Pressed off centre on the tilting mount with friction 0.5: the plant's energy (the box's
+    # turn and the bushing in it) against the contact's normal work, its friction's, the joint
+    # damping's and the bushing's, each apart.
+    overrides = {"controller.type": controller, "simulation.duration": 3.0}
+    if controller == "hover":
+        # The hover law never starts a damping law: no free space to tare the sensor in.
+        overrides["sensing.force_tare.enabled"] = False
+    result = simulate(load_scenario("paper_drake_offset_synthetic", overrides))
+    metrics = result.metrics()
+    assert not metrics["diverged"]
+    assert abs(metrics["energy_account_error"]) < 0.01, metrics
+    assert metrics["energy_removed_by_damper"] > 0.0
+    if metrics["first_contact_time"] is None:
+        assert controller == "hover"          # holds the tool off the box
+        return
+    # The tip slides on the face as the box rocks: friction takes energy out, far less than the
+    # tool's push.
+    assert 0.0 < metrics["energy_removed_by_friction"] < 0.1 * abs(
+        metrics["energy_removed_by_tool"])

@@ -50,7 +50,7 @@ class ContactRecord:
 
 
 # The energy account's columns, one entry per step (EnergyLedger's attributes of these names).
-_ACCOUNT = ("time", "energy", "contact_work", "damper_loss", "other_work")
+_ACCOUNT = ("time", "energy", "contact_work", "damper_loss", "other_work", "friction_work")
 
 
 class EnergyLedger:
@@ -65,29 +65,36 @@ class EnergyLedger:
     The monitor hands it each step's values (:meth:`add`); the account is summed once, when it
     is first read (``time``, ``energy``, ``contact_work``, ``damper_loss``, ``other_work``: one
     entry per step, a step at the time of the one before left out), in the same order of
-    operations as a sum kept step by step."""
+    operations as a sum kept step by step.
 
-    def __init__(self, model, state=None, projection=1.0):
+    On a multibody plant (``plant_energy``: the port of
+    :class:`active_damping.systems.plant.multibody_signals.WorkpieceEnergy`) the energy and the
+    damping's power are the plant's (its bodies, gravity, springs and the tilting mount's bushing);
+    with Drake's contact in the plant (``contact_in_plant``) so are the contact's normal power and
+    its friction's (``friction_work``, 0 elsewhere), else the contact's work is the law's force
+    times the pressed point's velocity along the normal."""
+
+    def __init__(self, model, state=None, plant_energy=None, contact_in_plant=False):
         self.model = model
-        # The chain's state output port, read for a chain of more than one mass or one whose
-        # coordinates run along a mount axis other than the normal (``projection``: the axis'
-        # cosine to the normal, the contact point's motion along the normal per unit of the
-        # chain's).
+        # The chain's state output port, read for a chain of more than one mass.
         self._state = state
-        self._projection = float(projection)
-        # One mass along the normal (the usual case): the contact point's state is the whole
-        # state.
+        self._plant_energy = plant_energy
+        self.contact_in_plant = bool(contact_in_plant)
+        # One lumped mass (the usual case): the contact point's state is the whole state.
         self._single = None
-        if self.model.num_masses == 1 and self._projection == 1.0:
+        if self.model.num_masses == 1 and plant_energy is None:
             self._single = (float(self.model.masses[0]), float(self.model.stiffnesses[0]),
                             float(self.model.dampings[0]))
         self._steps = []        # (t, z1, z2, contact force, other force) per step
-        self._states = []       # the chain's state per step, with more than one mass
+        self._states = []       # the chain's state (or the plant's energy and powers) per step
         self._summed = None
 
     def add(self, root_context, t, z1, z2, contact_force, other_force):
         self._steps.append((t, z1, z2, contact_force, other_force))
-        if self._single is None:
+        if self._plant_energy is not None:
+            self._states.append(np.array(self._plant_energy.Eval(
+                self._plant_energy.get_system().GetMyContextFromRoot(root_context))))
+        elif self._single is None:
             self._states.append(np.array(self._state.Eval(
                 self._state.get_system().GetMyContextFromRoot(root_context))))
         self._summed = None
@@ -100,19 +107,24 @@ class EnergyLedger:
             self._summed = (0, account)
             return account
         t, z1, z2, force, other = (np.array(column) for column in zip(*self._steps))
+        friction = np.zeros_like(t)
         if self._single is not None:
             m, k, d = self._single
             energy = 0.5 * m * z2 * z2 + 0.5 * k * z1 * z1
-            damper, v1 = d * z2 * z2, z2
+            damper, contact = d * z2 * z2, force * z2
+        elif self._plant_energy is not None:
+            energy, damper, normal, tangential = np.array(self._states).T
+            contact = normal if self.contact_in_plant else force * z2
+            if self.contact_in_plant:
+                friction = tangential
         else:
             energy = np.array([self.model.energy(state) for state in self._states])
             damper = np.array([self.model.damper_power(state) for state in self._states])
-            v1 = np.array([float(state[1]) for state in self._states]) * self._projection
+            contact = force * np.array([float(state[1]) for state in self._states])
         # A step at the time of the one before adds nothing: left out.
         keep = np.concatenate([[True], t[1:] > t[:-1]])
-        t, z1, energy, damper, v1, force, other = (
-            values[keep] for values in (t, z1, energy, damper, v1, force, other))
-        contact = force * v1
+        t, z1, energy, damper, contact, friction, other = (
+            values[keep] for values in (t, z1, energy, damper, contact, friction, other))
         step = 0.5 * (t[1:] - t[:-1])
         # Sequential sums from 0 (np.cumsum adds in order), as the step-by-step account did.
         def running(increments):
@@ -120,11 +132,12 @@ class EnergyLedger:
         account = {"time": t.tolist(), "energy": energy.tolist(),
                    "contact_work": running(step * (contact[1:] + contact[:-1])),
                    "damper_loss": running(step * (damper[1:] + damper[:-1])),
-                   "other_work": running(other[1:] * (z1[1:] - z1[:-1]))}
+                   "other_work": running(other[1:] * (z1[1:] - z1[:-1])),
+                   "friction_work": running(step * (friction[1:] + friction[:-1]))}
         self._summed = (len(self._steps), account)
         return account
 
-    time, energy, contact_work, damper_loss, other_work = (
+    time, energy, contact_work, damper_loss, other_work, friction_work = (
         property(lambda self, name=name: self._account()[name]) for name in _ACCOUNT)
 
 
@@ -150,7 +163,8 @@ class RunMonitor:
         # ``environment``: the environment's Ports (its model and its state output).
         self._energy = None if environment is None else EnergyLedger(
             environment.model, environment.outputs["state"],
-            projection=getattr(environment, "projection", 1.0))
+            plant_energy=environment.outputs.get("energy"),
+            contact_in_plant="sensor_force" in environment.outputs)
         self._bar = None
         if progress:
             from tqdm import tqdm

@@ -51,8 +51,9 @@ def plain(value, non_finite_as_none=False):
 def energy_account(ledger, first_contact) -> dict:
     """From first contact to the end (from the start without contact): the environment's energy
     then and at the end, the energy the tool took out of it (minus the contact force's work), the
-    energy its dampers took out, that of any other force (a push), and how far the account is
-    from closing, as a fraction of the energy at its start (E_start - E_end = the removed ones)."""
+    energy its dampers took out, that of any other force (a push), on a multibody plant with
+    Drake's contact the energy its friction took out, and how far the account is from closing,
+    as a fraction of the energy at its start (E_start - E_end = the removed ones)."""
     time = np.asarray(ledger.time)
     start = 0 if first_contact is None else min(int(np.searchsorted(time, first_contact)),
                                                 time.size - 1)
@@ -62,11 +63,15 @@ def energy_account(ledger, first_contact) -> dict:
     energy_start, energy_end = ledger.energy[start], ledger.energy[-1]
     by_tool, by_damper, by_others = -over(ledger.contact_work), over(ledger.damper_loss), \
         -over(ledger.other_work)
-    error = (energy_start - energy_end) - (by_tool + by_damper + by_others)
-    return {"energy_at_first_contact": energy_start, "energy_at_end": energy_end,
-            "energy_removed_by_tool": by_tool, "energy_removed_by_damper": by_damper,
-            "energy_removed_by_other_forces": by_others,
-            "energy_account_error": error / energy_start if energy_start > 0 else None}
+    by_friction = 0.0 - over(ledger.friction_work) if ledger.contact_in_plant else 0.0
+    error = (energy_start - energy_end) - (by_tool + by_damper + by_others + by_friction)
+    account = {"energy_at_first_contact": energy_start, "energy_at_end": energy_end,
+               "energy_removed_by_tool": by_tool, "energy_removed_by_damper": by_damper,
+               "energy_removed_by_other_forces": by_others}
+    if ledger.contact_in_plant:
+        account["energy_removed_by_friction"] = by_friction
+    account["energy_account_error"] = error / energy_start if energy_start > 0 else None
+    return account
 
 
 def tool_work_split(time, z1, penetration, desired_force, stationary_force, first_contact,

@@ -166,8 +166,6 @@ class MultibodyEnvironmentConfig(EnvironmentConfig):
                                     contact.tool_mass, contact.tip_mass, contact.probe_length)
         ports = workpiece.finalize(builder, point_force=pushed or not drake)
         ports.model = LumpedMassModel(self.masses, self.stiffnesses, self.dampings)
-        # The energy account's chain runs along the mount axis (see EnergyLedger).
-        ports.projection = float(workpiece.axis @ workpiece.normal)
         parts = PlantParts(ports, None, ports.outputs["environment_state"], None, None,
                            scene_graph=workpiece.scene_graph,
                            box_position=ports.outputs["box_position"], workpiece=workpiece,

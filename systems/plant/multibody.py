@@ -38,7 +38,8 @@ from active_damping.systems.parameters import (ParameterError, require_non_negat
                                                require_positive)
 from active_damping.systems.parts import Ports, named
 from active_damping.systems.plant.multibody_signals import (BoxKinematics, DrakeContactForce,
-                                                            PointForce, WeldForceSensor)
+                                                            PointForce, WeldForceSensor,
+                                                            WorkpieceEnergy)
 from active_damping.systems.plant.workpiece import DEFAULT_TEXTURE_PATH, unit_vector
 
 GRAVITY = (0.0, 0.0, -9.81)
@@ -120,6 +121,11 @@ class WorkpiecePlant:
     joints: list
     masses: np.ndarray
     tilt: object = None
+    tilt_stiffness: float = 0.0
+    tilt_damping: float = 0.0
+    # The mount's PrismaticSprings, one per joint, and the chain's bodies (the box first).
+    springs: list = field(default_factory=list)
+    bodies: list = field(default_factory=list)
     tool_joint: object = None
     sensor_joint: object = None
     tip: object = None
@@ -199,8 +205,8 @@ class WorkpiecePlant:
     def finalize(self, builder, point_force=False, prefix="environment"):
         """Finalises the plant and adds the systems between it and the project's signals;
         returns their :class:`Ports` (also ``self.ports``): outputs ``environment_state``,
-        ``state`` (the chain's [x1, v1, x2, v2, ...] along the mount axis), ``box_position``
-        and, with a tool body, ``tool_state``, ``sensor_force``, ``sensor_wrench`` and
+        ``state`` (the chain's [x1, v1, x2, v2, ...] along the mount axis), ``box_position``,
+        ``energy`` (:class:`WorkpieceEnergy`'s) and, with a tool body, ``tool_state``, ``sensor_force``, ``sensor_wrench`` and
         ``contact_force``; inputs ``point_force`` (with ``point_force``: a force along +n on the
         pressed point, a contact law's or a push) and, with a tool body, ``tool_acceleration``
         and ``measured_force`` (the drive's feed-forward)."""
@@ -238,6 +244,16 @@ class WorkpiecePlant:
             outputs["environment_state"] = kinematics.GetOutputPort("environment_state")
             outputs["box_position"] = kinematics.GetOutputPort("box_position")
         systems["chain_state"] = gain
+        energy = add(named(prefix, "energy"), WorkpieceEnergy(
+            plant, self.bodies, self.joints, self.springs, self.box, self.normal,
+            tilt=self.tilt, tilt_stiffness=self.tilt_stiffness, tilt_damping=self.tilt_damping,
+            gravity=self.gravity, contact=self.tool_joint is not None))
+        builder.Connect(state, energy.GetInputPort("plant_state"))
+        if self.tool_joint is not None:
+            builder.Connect(plant.get_contact_results_output_port(),
+                            energy.GetInputPort("contact_results"))
+        outputs["energy"] = energy.get_output_port()
+        systems["energy"] = energy
 
         if point_force:
             inputs["point_force"] = [self._add_point_force(builder, prefix)]
@@ -354,6 +370,7 @@ def add_workpiece_plant(builder, masses, stiffnesses, dampings, nominal_position
     R = RotationMatrix()
     joints = [None] * masses.size
     g_axis = float(gravity @ axis)
+    springs = []
     for i in reversed(range(masses.size)):
         parent = (plant.AddFrame(FixedOffsetFrame("mount_base", plant.world_frame(),
                                               RigidTransform(R, nominal)))
@@ -363,8 +380,8 @@ def add_workpiece_plant(builder, masses, stiffnesses, dampings, nominal_position
             damping=float(dampings[i])))
         # At rest spring i carries the weight of masses 1..i along the axis.
         load = float(np.sum(masses[:i + 1])) * g_axis
-        plant.AddForceElement(PrismaticSpring(joints[i], -load / float(stiffnesses[i]),
-                                              float(stiffnesses[i])))
+        springs.append(plant.AddForceElement(PrismaticSpring(
+            joints[i], -load / float(stiffnesses[i]), float(stiffnesses[i]))))
     tilt = None
     if tilt_mount is not None:
         pivot = normal * half
@@ -377,8 +394,11 @@ def add_workpiece_plant(builder, masses, stiffnesses, dampings, nominal_position
             on_mount, on_box, [float(tilt_stiffness)] * 3, [float(tilt_damping)] * 3,
             [0.0] * 3, [0.0] * 3))
     return WorkpiecePlant(plant, scene_graph, box, normal, axis, nominal,
-                          -normal * half + offset, joints, masses, tilt=tilt, gravity=gravity,
-                          box_size=float(box_size))
+                          -normal * half + offset, joints, masses, tilt=tilt,
+                          tilt_stiffness=float(tilt_stiffness or 0.0),
+                          tilt_damping=float(tilt_damping), springs=springs[::-1],
+                          bodies=([box] if tilt_mount is not None else []) + bodies,
+                          gravity=gravity, box_size=float(box_size))
 
 
 def _register_box_visual(plant, box, size, texture_path):
