@@ -8,11 +8,13 @@ Without ``--press`` it runs, and prints as one table:
 - where the two plants should agree (on axis, frictionless, point contact of the paper's
   stiffness, no dissipation): the full-state law of ``ideal`` and the switched law with the true
   state, each on both plants, with the largest difference of z1 and of the contact force over
-  the run; then ``paper_drake_synthetic`` against ``paper_improved_synthetic`` on the ideal tool
-  (the observer in the loop), seed by seed;
-- off the model, seed by seed: ``paper_drake_offset``, ``paper_drake_hydro`` and
-  ``paper_drake`` on a mount tilted 15 deg from the normal (synthetic; rendered too with
-  ``--rendered``): the criteria's figures, whether they pass, the supervisor's trips and causes.
+  the run; the same with the paper's arm (on its own plant with the law at its tip, and as bodies
+  of the multibody plant); then ``paper_drake_synthetic`` against ``paper_improved_synthetic`` on
+  the ideal tool and ``paper_drake_arm_synthetic`` against ``paper_improved_synthetic`` (the arm),
+  the observer in the loop, seed by seed;
+- off the model, seed by seed: ``paper_drake_offset``, ``paper_drake_hydro``,
+  ``paper_drake`` on a mount tilted 15 deg from the normal and ``paper_drake_arm`` pressed as
+  ``paper_drake_offset`` is (synthetic; rendered too with ``--rendered``): the criteria's figures, whether they pass, the supervisor's trips and causes.
 
 With ``--press`` it presses the tool's tip into the box (its state set, the box at rest) over a
 range of penetrations at several speeds, in and out, for Drake's point and hydroelastic contact,
@@ -34,6 +36,10 @@ MULTIBODY = {"environment.type": "multibody", "contact.type": "drake",
              "contact.point_stiffness": 10000.0}
 TILTED = {"environment.mount_axis": [float(np.sin(np.radians(15.0))), 0.0,
                                      -float(np.cos(np.radians(15.0)))]}
+# paper_drake_offset's departures from paper_drake, for the arm.
+OFFSET = {"environment.contact_offset": [0.03, 0.0, 0.0], "environment.tilt_stiffness": 200.0,
+          "environment.tilt_damping": 2.0, "contact.static_friction": 0.5,
+          "contact.dynamic_friction": 0.5}
 
 
 def _figures(result):
@@ -60,7 +66,9 @@ def agreement_rows(seeds):
     cases = [("ideal", "full-state law, true state", {}, {}),
              ("paper_synthetic", "switched law, true state",
               {"tool.type": "ideal", "sensing.estimate": "truth"},
-              {"tool.type": "ideal", "sensing.estimate": "truth"})]
+              {"tool.type": "ideal", "sensing.estimate": "truth"}),
+             ("paper_synthetic", "the arm, switched law, true state",
+              {"sensing.estimate": "truth"}, {"sensing.estimate": "truth"})]
     for name, what, one, other in cases:
         lumped = simulate(load_scenario(name, {**LUMPED, **one}))
         drake = simulate(load_scenario(name, {**MULTIBODY, **other}))
@@ -72,18 +80,25 @@ def agreement_rows(seeds):
         drake = simulate(load_scenario("paper_drake_synthetic", {"seed": seed}))
         dz, df = _difference(lumped, drake)
         rows.append(("paper_improved's observer", seed, _figures(lumped), _figures(drake), dz, df))
+    for seed in seeds:
+        lumped = simulate(load_scenario("paper_improved_synthetic", {"seed": seed}))
+        drake = simulate(load_scenario("paper_drake_arm_synthetic", {"seed": seed}))
+        dz, df = _difference(lumped, drake)
+        rows.append(("paper_improved's observer, the arm", seed, _figures(lumped),
+                     _figures(drake), dz, df))
     return rows
 
 
 def off_model_rows(seeds, rendered):
     cases = [("paper_drake_offset_synthetic", {}), ("paper_drake_hydro_synthetic", {}),
-             ("paper_drake_synthetic", TILTED)]
+             ("paper_drake_synthetic", TILTED), ("paper_drake_arm_synthetic", OFFSET)]
     if rendered:
         cases += [("paper_drake", {}), ("paper_drake_offset", {}), ("paper_drake_hydro", {}),
-                  ("paper_drake", TILTED)]
+                  ("paper_drake", TILTED), ("paper_drake_arm", {})]
     rows = []
     for name, overrides in cases:
-        label = name + (" (mount 15 deg off)" if overrides else "")
+        label = name + {id(TILTED): " (mount 15 deg off)", id(OFFSET): " (offset, tilting, "
+                        "friction)"}.get(id(overrides), "")
         for seed in seeds:
             rows.append((label, seed, _figures(simulate(load_scenario(
                 name, {**overrides, "seed": seed})))))

@@ -197,7 +197,8 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     builder = DiagramBuilder()
     with _named("environment"):
         plant = s.environment.add_to(builder, s.contact, s.contact_normal,
-                                     pushed=bool(s.faults.push_force))
+                                     pushed=bool(s.faults.push_force), tool=s.tool,
+                                     torque_limits=s.faults.torque_limits)
     with _named("tool"):
         tool = plant.tool or s.tool.add_to(builder, s, plant.scene_graph)
     _connect_plant(builder, plant, tool, s.faults)

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import FixedOffsetFrame, RevoluteJoint, SpatialInertia, UnitInertia
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
@@ -309,8 +310,17 @@ def test_generalized_contact_force_moves_the_arm_as_the_spatial_force(force):
     row of ToolNormalState, on applied_generalized_force) equal those under
     ToolContactSpatialForce (-n f_c at the tip on applied_spatial_force), at random states with
     the actuation fixed; g equals Jv^T n of the plant."""
-    _, arm = make_arm()
-    plant = arm.plant
+    # The arm's model alone with its SceneGraph (its collision shapes need the query port to
+    # evaluate derivatives), its inputs free to fix.
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlantSceneGraph(builder, 0.0)
+    config = ArmConfig()
+    (instance,) = Parser(plant).AddModels(str(config.model_path()))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", instance),
+                     config.base_pose())
+    plant.Finalize()
+    root = builder.Build().CreateDefaultContext()
+    task = PlanarToolTask(plant, NORMAL, "tool")
     kinematics = ToolNormalState(plant, NORMAL, ORIGIN)
     generalized = ToolContactGeneralizedForce(plant.num_velocities())
     spatial = ToolContactSpatialForce(plant, NORMAL)
@@ -319,13 +329,13 @@ def test_generalized_contact_force_moves_the_arm_as_the_spatial_force(force):
     generalized.get_contact_force_input_port().FixValue(g_context, [force])
     spatial.get_contact_force_input_port().FixValue(s_context, [force])
     (applied,) = spatial.get_spatial_forces_output_port().Eval(s_context)
-    plant_context = plant.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(root)
     plant.get_actuation_input_port().FixValue(plant_context, [1.0, -2.0, 0.5])
     for x in ARM_STATES:
         plant.SetPositionsAndVelocities(plant_context, x)
         kinematics.get_arm_state_input_port().FixValue(k_context, x)
         g = kinematics.get_normal_jacobian_output_port().Eval(k_context)
-        np.testing.assert_allclose(g, arm.task().translational_jacobian(plant_context).T @ NORMAL,
+        np.testing.assert_allclose(g, task.translational_jacobian(plant_context).T @ NORMAL,
                                    atol=1e-12)
         generalized.get_normal_jacobian_input_port().FixValue(g_context, g)
         tau = generalized.get_generalized_force_output_port().Eval(g_context)

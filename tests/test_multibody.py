@@ -210,7 +210,6 @@ def test_a_scalar_law_on_the_multibody_box_is_the_lumped_chain():
     ({"environment.mount_axis": [0.0, 0.0, 0.0]}, "environment.mount_axis: must not have zero "
                                                   "length"),
     ({"environment.type": "lumped"}, "contact.type: drake needs environment.type: multibody"),
-    ({"tool.type": "arm"}, "tool.type: contact.type drake takes the ideal tool"),
     ({"contact.plant.discrete_contact_approximation": "fast"},
      "contact.plant.discrete_contact_approximation: must be one of"),
 ])
@@ -290,3 +289,68 @@ def test_the_plants_energy_account_closes_with_tilt_and_friction_for_every_contr
     # tool's push.
     assert 0.0 < metrics["energy_removed_by_friction"] < 0.1 * abs(
         metrics["energy_removed_by_tool"])
+
+
+def test_the_arm_as_bodies_of_the_plant_follows_the_arm_on_the_lumped_plant():
+    # The paper's arm with the switched law and the true state: on its own plant with the linear
+    # law at its tip, and as bodies of the multibody plant touching the box through Drake's
+    # point contact of the same stiffness, its tip welded on through the force sensor.
+    truth = {"sensing.estimate": "truth"}
+    lumped, drake = _compare("paper_synthetic", {
+        **truth, "contact.type": "linear", "contact.stiffness": 10000.0}, {
+        **truth, "environment.type": "multibody", "contact.type": "drake",
+        "contact.point_stiffness": 10000.0})
+    assert np.max(np.abs(lumped.z1 - drake.z1)) < 5e-5
+    assert np.max(np.abs(lumped.contact_force - drake.contact_force)) < 0.5
+    assert np.max(np.abs(lumped.z3 - drake.z3)) < 5e-5
+    # The joints moved the same way.
+    for i in (1, 2, 3):
+        assert np.max(np.abs(lumped.extra[f"q{i}"] - drake.extra[f"q{i}"])) < 1e-4
+    assert drake.metrics()["passed"] and lumped.metrics()["passed"]
+
+
+def test_the_arms_links_touch_the_box_as_contact_and_the_sensor_sees_the_tip_alone():
+    from active_damping.diagrams.builder import build_diagram
+    built = build_diagram(load_scenario("paper_drake_arm_synthetic"))
+    context = built.diagram.CreateDefaultContext()
+    built.set_initial_conditions(context)
+    workpiece = built.plant.workpiece
+    plant = workpiece.plant
+    systems = built.plant.environment.systems
+
+    def evaluate(z3):
+        # The arm at rest with its tip z3 into the resting box (the box at rest too).
+        built.tool.set_initial_state(context, z3, 0.0)
+        built.plant.set_environment_state(context, [0.0, 0.0])
+        results = plant.get_contact_results_output_port().Eval(
+            plant.GetMyContextFromRoot(context))
+        bodies = {plant.get_body(info.bodyA_index()).name() for info in (
+            results.point_pair_contact_info(i) for i in range(results.num_point_pair_contacts()))}
+        bodies |= {plant.get_body(info.bodyB_index()).name() for info in (
+            results.point_pair_contact_info(i) for i in range(results.num_point_pair_contacts()))}
+        force = systems["contact"].get_output_port().Eval(
+            systems["contact"].GetMyContextFromRoot(context))[0]
+        sensed = systems["sensor"].GetOutputPort("force").Eval(
+            systems["sensor"].GetMyContextFromRoot(context))[0]
+        return bodies, force, sensed
+
+    # The tip 2 mm in: the tip alone touches, and the sensor reads its 20 N.
+    bodies, force, sensed = evaluate(0.002)
+    assert bodies == {"box", "tool_tip"}
+    assert force == pytest.approx(10000.0 * 0.002, rel=1e-6)
+    assert sensed == pytest.approx(force, rel=1e-3)
+    # Pushed 0.15 m in, the wrist's flange (its end 0.11 m behind the tip) is 40 mm inside the
+    # box too: the box feels both, the sensor the tip's alone.
+    bodies, force, sensed = evaluate(0.15)
+    assert bodies == {"box", "tool_tip", "link3"}
+    assert sensed == pytest.approx(10000.0 * 0.15, rel=1e-3)
+    assert force == pytest.approx(10000.0 * (0.15 + 0.04), rel=1e-6)
+
+
+def test_a_broken_arm_model_on_the_multibody_plant_names_the_field(tmp_path):
+    broken = tmp_path / "arm.sdf"
+    broken.write_text("<sdf version='1.9'><model name='arm'><link name='base'/>")
+    from active_damping.diagrams.builder import build_diagram
+    with pytest.raises(ScenarioError, match=r"^tool\.arm\.model: .* is not a usable arm model"):
+        build_diagram(load_scenario("paper_drake_arm_synthetic",
+                                    {"tool.arm.model": str(broken)}))

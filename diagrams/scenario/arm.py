@@ -1,9 +1,16 @@
-"""Builder for the three-link arm: a continuous MultibodyPlant with its SceneGraph, the tool
-kinematics, the task-space feedback linearisation and the contact-force adapter.
+"""Builder for the three-link arm (or any arm model): the tool kinematics, the task-space
+feedback linearisation and, where the contact is a scalar law, the contact-force adapter.
 
-``add_arm`` leaves open the ports a contact-transition diagram connects (see :class:`ArmHandles`):
-the arm in, the tool state out, and three inputs (``tool_acceleration``, ``measured_force``,
-``surface_target``) plus the true ``contact_force`` applied to the tip.
+- ``add_arm``: the arm in a continuous MultibodyPlant of its own, with its SceneGraph, the
+  contact law's force applied to its tip.
+- ``add_arm_to_workpiece`` and ``connect_arm``: the arm as bodies of the workpiece's multibody
+  plant (Drake's contact): its links collide with the box, the tip is welded to its tool frame
+  through the force sensor's joint, and the inner loop runs on a plant of its own (the arm and
+  its tip's load: the model the controller has), fed the simulated arm's state.
+
+Both leave open the ports a contact-transition diagram connects (see :class:`ArmHandles`): the
+tool state out, and three inputs (``tool_acceleration``, ``measured_force``, ``surface_target``),
+plus, on its own plant, the true ``contact_force`` applied to the tip.
 """
 
 import dataclasses
@@ -13,11 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
-from pydrake.geometry import SceneGraph
+from pydrake.geometry import GeometryInstance, RoleAssign, SceneGraph
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.primitives import Saturation
+from pydrake.multibody.tree import SpatialInertia
+from pydrake.systems.primitives import Adder, ConstantVectorSource, Saturation
 
 from active_damping.systems.arm.feedback_linearization import (
     TaskSpaceFeedbackLinearization,
@@ -115,6 +123,10 @@ class ArmHandles:
     tool_position: object
     arm_state: object
     joint_torque: object = None
+    # Where the arm is simulated, when not in ``plant`` (the controller's model): the workpiece's
+    # multibody plant and the arm's model instance in it.
+    simulation_plant: object = None
+    simulation_instance: object = None
 
     def task(self):
         return self.kinematics.task()
@@ -177,15 +189,16 @@ def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_g
     if scene_graph is None:
         scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
     plant = builder.AddNamedSystem("arm_plant", MultibodyPlant(time_step=0.0))
-    plant.RegisterAsSourceForSceneGraph(scene_graph)
-    builder.Connect(plant.GetOutputPort("geometry_pose"), scene_graph.get_source_pose_port(plant.get_source_id()))
-    builder.Connect(scene_graph.get_query_output_port(), plant.get_geometry_query_input_port())
-
     try:
+        # Parsed before the plant is a geometry source: its bodies and joints alone. The contact
+        # is the scalar law at the tip, so the model's collision shapes take no part (a plant
+        # with collision shapes queries them at every step); its visual ones are registered.
         (model_instance,) = Parser(plant).AddModels(str(config.model_path()))
         plant.WeldFrames(plant.world_frame(),
                          plant.GetFrameByName(config.base_frame, model_instance),
                          config.base_pose())
+        plant.RegisterAsSourceForSceneGraph(scene_graph)
+        _register_visual_geometry(plant, model_instance, config)
         plant.Finalize()
         kinematics = builder.AddNamedSystem(
             "tool_kinematics", ToolKinematics(plant, normal, origin, config.tool_frame))
@@ -209,6 +222,9 @@ def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_g
         expressions=_normal_kinematics(plant, config, normal, origin))
     adapter = ToolContactGeneralizedForce.add_to(builder, plant.num_velocities(),
                                                  prefix="tool_contact_force")
+    builder.Connect(plant.get_geometry_pose_output_port(),
+                    scene_graph.get_source_pose_port(plant.get_source_id()))
+    builder.Connect(scene_graph.get_query_output_port(), plant.get_geometry_query_input_port())
 
     builder.Connect(plant.get_state_output_port(), kinematics.GetInputPort("arm_state"))
     tool_state.connect(builder, plant.get_state_output_port(), "arm_state")
@@ -241,15 +257,166 @@ def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_g
     return handles
 
 
+def _register_visual_geometry(plant, model_instance, config):
+    """Registers the model's visual geometry (its shapes, poses and illustration and perception
+    properties) on the bodies of ``model_instance``, read from a parse of the model into a plant
+    of its own."""
+    model = MultibodyPlant(time_step=0.0)
+    scene_graph = SceneGraph()
+    model.RegisterAsSourceForSceneGraph(scene_graph)
+    (instance,) = Parser(model).AddModels(str(config.model_path()))
+    inspector = scene_graph.model_inspector()
+    for index in model.GetBodyIndices(instance):
+        body = model.get_body(index)
+        target = plant.GetBodyByName(body.name(), model_instance)
+        for geometry in model.GetVisualGeometriesForBody(body):
+            visual = GeometryInstance(inspector.GetPoseInFrame(geometry),
+                                      inspector.GetShape(geometry), inspector.GetName(geometry))
+            for role, properties in (
+                    ("illustration", inspector.GetIllustrationProperties(geometry)),
+                    ("perception", inspector.GetPerceptionProperties(geometry))):
+                if properties is not None:
+                    getattr(visual, f"set_{role}_properties")(properties)
+            plant.RegisterVisualGeometry(target, visual)
+
+
+def _model_error(config, error):
+    # Drake's parser reports over many lines; the first says what is wrong.
+    first_line = next((line for line in str(error).splitlines() if line.strip()), "")
+    return ParameterError("model", f"{config.model_path()} is not a usable arm model: "
+                          f"{first_line.strip()}")
+
+
+def tool_direction(config, contact_normal):
+    """The tool's pointing direction in its tool frame: the contact normal seen from the tool at
+    its orientation target (R_WT = Ry(tool_pitch))."""
+    R_WT = RollPitchYaw(0.0, config.tool_pitch, 0.0).ToRotationMatrix()
+    return R_WT.inverse().multiply(np.asarray(contact_normal, dtype=float))
+
+
+def add_arm_to_workpiece(workpiece, config, material, tip="sphere", tip_radius=0.01,
+                         tip_mass=0.05, probe_length=0.05):
+    """Adds the arm model to the workpiece's multibody plant (not yet finalised), its base
+    frame welded at ``config.base_pose()``; its links' collision geometries get the contact's
+    ``material``, and the tip (:meth:`WorkpiecePlant.add_tip`) is welded to its tool frame,
+    pointing along the contact normal at the tool's orientation target. Returns the arm's model
+    instance; :func:`connect_arm` wires it once the plant is finalised."""
+    config.validate()
+    plant, scene_graph = workpiece.plant, workpiece.scene_graph
+    try:
+        parser = Parser(plant)
+        parser.SetAutoRenaming(True)
+        (instance,) = parser.AddModels(str(config.model_path()))
+        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(config.base_frame, instance),
+                         config.base_pose())
+        tool_frame = plant.GetFrameByName(config.tool_frame, instance)
+    except (RuntimeError, ValueError) as error:
+        raise _model_error(config, error) from None
+    # What touches the box is contact: the links as the model describes them, in the contact's
+    # material.
+    for index in plant.GetBodyIndices(instance):
+        for geometry in plant.GetCollisionGeometriesForBody(plant.get_body(index)):
+            scene_graph.AssignRole(plant.get_source_id(), geometry, material.properties(),
+                                   RoleAssign.kReplace)
+    workpiece.add_tip(tool_frame, tool_direction(config, workpiece.normal), material, tip,
+                      tip_radius, tip_mass, probe_length)
+    return instance
+
+
+def _control_plant(config, tip_mass, tip_pose):
+    """The controller's model of the arm: a MultibodyPlant of the arm alone (no geometry), its
+    tip's load (``tip_mass`` at ``tip_pose`` in the tool frame) welded on, as a robot's
+    controller is told its tool's load. Returns the plant and the arm's model instance."""
+    plant = MultibodyPlant(time_step=0.0)
+    try:
+        (instance,) = Parser(plant).AddModels(str(config.model_path()))
+        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(config.base_frame, instance),
+                         config.base_pose())
+        load = plant.AddRigidBody("tool_load", instance,
+                                  SpatialInertia.SolidSphereWithMass(tip_mass, 0.01))
+        plant.WeldFrames(plant.GetFrameByName(config.tool_frame, instance), load.body_frame(),
+                         tip_pose)
+        plant.Finalize()
+    except (RuntimeError, ValueError) as error:
+        raise _model_error(config, error) from None
+    return plant, instance
+
+
+def connect_arm(builder, workpiece, instance, config, initial_z3, torque_limits=None,
+                contact_offset=(0.0, 0.0, 0.0)):
+    """Wires the arm of :func:`add_arm_to_workpiece` once the workpiece's plant is finalised:
+    the inner loop on the controller's own plant, fed the simulated arm's state, its torques to
+    the arm's actuators (saturated at ``torque_limits``, N m per joint, when given); z3 is
+    measured from the pressed point at rest. The tangential target (the workpiece's position) is
+    moved by ``contact_offset`` (the pressed point's offset from the face's centre). Returns
+    the :class:`ArmHandles`; the arm's default positions put the tip at z3 = ``initial_z3``."""
+    plant, normal = workpiece.plant, workpiece.normal
+    origin = workpiece.rest_contact_point
+    control, control_instance = _control_plant(
+        config, workpiece.tip_mass,
+        RigidTransform(-tool_direction(config, normal) * workpiece.probe_length))
+    kinematics = builder.AddNamedSystem(
+        "tool_kinematics", ToolKinematics(control, normal, origin, config.tool_frame))
+    feedback = builder.AddNamedSystem(
+        "task_space_feedback_linearization",
+        TaskSpaceFeedbackLinearization(
+            control, normal, config.tool_frame,
+            tangent_stiffness=config.tangent_stiffness, tangent_damping=config.tangent_damping,
+            orientation_stiffness=config.orientation_stiffness,
+            orientation_damping=config.orientation_damping,
+            orientation_target=config.tool_pitch, period=config.control_period))
+    tool_state = ToolNormalState.add_to(
+        builder, control, normal, origin, config.tool_frame, prefix="tool_normal_state",
+        expressions=_normal_kinematics(control, config, normal, origin))
+    arm_state = plant.get_state_output_port(instance)
+    builder.Connect(arm_state, kinematics.GetInputPort("arm_state"))
+    tool_state.connect(builder, arm_state, "arm_state")
+    builder.Connect(arm_state, feedback.GetInputPort("arm_state"))
+    actuation = feedback.GetOutputPort("actuation")
+    if torque_limits:
+        limits = np.asarray(torque_limits, dtype=float)
+        saturation = builder.AddNamedSystem("torque_limits", Saturation(-limits, limits))
+        builder.Connect(actuation, saturation.get_input_port())
+        actuation = saturation.get_output_port()
+    builder.Connect(actuation, plant.get_actuation_input_port(instance))
+    surface_target = feedback.GetInputPort("surface_target")
+    offset = np.asarray(contact_offset, dtype=float)
+    if np.any(offset != 0.0):
+        moved = builder.AddNamedSystem("surface_target_offset", Adder(2, 3))
+        constant = builder.AddNamedSystem("contact_offset", ConstantVectorSource(offset))
+        builder.Connect(constant.get_output_port(), moved.get_input_port(1))
+        builder.Connect(moved.get_output_port(), surface_target)
+        surface_target = moved.get_input_port(0)
+    handles = ArmHandles(
+        config=config, plant=control, scene_graph=workpiece.scene_graph,
+        model_instance=control_instance,
+        contact_normal=normal, surface_origin=origin, kinematics=kinematics,
+        feedback_linearization=feedback, contact_force_adapter=None,
+        tool_acceleration=feedback.GetInputPort("tool_acceleration"),
+        measured_force=feedback.GetInputPort("measured_force"),
+        surface_target=surface_target,
+        orientation_target=feedback.GetInputPort("orientation_target"),
+        contact_force=None, tool_state=tool_state.outputs["tool_state"],
+        tool_position=kinematics.GetOutputPort("tool_position"), arm_state=arm_state,
+        joint_torque=actuation, simulation_plant=plant, simulation_instance=instance)
+    plant.SetDefaultPositions(instance, handles.configuration_for(initial_z3))
+    return handles
+
+
 def set_arm_initial_state(handles, diagram_context, z3, z4=0.0, pitch=None, tangential_offset=0.0):
     """Sets the arm in ``diagram_context`` so that the tool state is [z3, z4]: the tip on the line
     through the surface origin along n (shifted by ``tangential_offset`` along t), the given pitch
     (default ``config.tool_pitch``), moving along n at z4 with no tangential or angular velocity.
     Returns the joint positions."""
-    plant = handles.plant
     q = handles.configuration_for(z3, pitch, tangential_offset)
+    control = handles.plant
+    control_context = control.CreateDefaultContext()
+    control.SetPositions(control_context, q)
+    J = handles.task().task_jacobian(control_context)
+    v = np.linalg.solve(J, np.array([float(z4), 0.0, 0.0]))
+    plant = handles.simulation_plant or control
+    instance = handles.simulation_instance or handles.model_instance
     plant_context = plant.GetMyMutableContextFromRoot(diagram_context)
-    plant.SetPositions(plant_context, q)
-    J = handles.task().task_jacobian(plant_context)
-    plant.SetVelocities(plant_context, np.linalg.solve(J, np.array([float(z4), 0.0, 0.0])))
+    plant.SetPositions(plant_context, instance, q)
+    plant.SetVelocities(plant_context, instance, v)
     return q

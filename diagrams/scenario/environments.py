@@ -97,9 +97,11 @@ class EnvironmentConfig:
         require_positive("box_size", self.box_size)
         return self
 
-    def add_to(self, builder, contact, contact_normal, pushed=False) -> PlantParts:
+    def add_to(self, builder, contact, contact_normal, pushed=False, tool=None,
+               torque_limits=None) -> PlantParts:
         """The chain (in C++) and the contact law (the chain's coordinates along the normal).
-        Drake's contact needs the multibody plant (schema's _validate_plant)."""
+        Drake's contact needs the multibody plant (schema's _validate_plant); ``tool`` and
+        ``torque_limits`` are for a plant that holds the tool."""
         chain = LumpedMassEnvironment.add_to(builder, self.masses, self.stiffnesses,
                                              self.dampings, prefix="environment")
         law = add_contact_force(builder, contact.build())
@@ -143,9 +145,11 @@ class MultibodyEnvironmentConfig(EnvironmentConfig):
             require_finite(f"contact_offset[{index}]", value)
         return self
 
-    def add_to(self, builder, contact, contact_normal, pushed=False) -> PlantParts:
-        """The plant (with the tool's body for Drake's contact) and, for a scalar contact law,
-        the law; ``pushed``: the box takes an external force too (a push)."""
+    def add_to(self, builder, contact, contact_normal, pushed=False, tool=None,
+               torque_limits=None) -> PlantParts:
+        """The plant (with the tool's bodies for Drake's contact: ``tool``'s ``add_to_plant``,
+        given ``torque_limits``) and, for a scalar contact law, the law; ``pushed``: the box
+        takes an external force too (a push)."""
         drake = contact.type_name == "drake"
         plant_config = contact.plant if drake else None
         # The axis and the normal are checked when the scenario is loaded (schema's
@@ -162,8 +166,7 @@ class MultibodyEnvironmentConfig(EnvironmentConfig):
                            if drake and contact.model == "hydroelastic" else "point"))
         if drake:
             # The config is the contact's material (it derives from ContactMaterial).
-            workpiece.add_tool_body(contact, contact.tip, contact.tip_radius,
-                                    contact.tool_mass, contact.tip_mass, contact.probe_length)
+            connect_tool = tool.add_to_plant(workpiece, contact, torque_limits)
         ports = workpiece.finalize(builder, point_force=pushed or not drake)
         ports.model = LumpedMassModel(self.masses, self.stiffnesses, self.dampings)
         parts = PlantParts(ports, None, ports.outputs["environment_state"], None, None,
@@ -177,10 +180,5 @@ class MultibodyEnvironmentConfig(EnvironmentConfig):
         parts.contact_force = ports.outputs["contact_force"]
         parts.sensed_force = ports.outputs["sensor_force"]
         parts.sensor_wrench = ports.outputs["sensor_wrench"]
-        parts.tool = ToolParts(
-            ports.outputs["tool_state"], ports.inputs["tool_acceleration"][0],
-            lambda context, z3, z4: workpiece.set_tool_state(context, z3, z4),
-            handles=workpiece, scene_graph=workpiece.scene_graph,
-            measured_force=ports.inputs["measured_force"][0],
-            tool_position=ports.outputs["tool_position"])
+        parts.tool = connect_tool(builder, ports)
         return parts

@@ -281,7 +281,7 @@ def validate(s: Scenario) -> None:
 
 def _validate_plant(s: Scenario):
     """The rules that tie the simulated plant's parts: Drake's contact acts between bodies of the
-    multibody plant, the tool among them (the ideal tool), and a discrete plant steps at least
+    multibody plant, the tool's among them, and a discrete plant steps at least
     as often as the controller and the force sensor sample; a mount's axis runs along the
     contact normal within 78 deg (z1 is the box's motion along the normal)."""
     axis = getattr(s.environment, "mount_axis", None)
@@ -297,9 +297,6 @@ def _validate_plant(s: Scenario):
     if s.environment.type_name != "multibody":
         raise ScenarioError("contact.type: drake needs environment.type: multibody (Drake's "
                             "contact acts between bodies of its plant)")
-    if s.tool.type_name != "ideal":
-        raise ScenarioError(f"tool.type: contact.type drake takes the ideal tool, a body of the "
-                            f"multibody plant; got {s.tool.type_name!r}")
     step = s.contact.plant.time_step
     period = min(s.sensing.force_period, getattr(s.controller, "control_period", math.inf))
     if step > 0.0 and not step <= period + 1e-12:

@@ -4,13 +4,16 @@ Section III or the feedback-linearised three-link arm of Section V.
 To add a tool: one config dataclass derived from :class:`ToolConfig` with a ``type_name``, whose
 ``add_to`` adds the systems and returns their :class:`active_damping.diagrams.scenario.parts.ToolParts`,
 listed in ``Scenario.tool``'s ``typing.Union`` in :mod:`active_damping.diagrams.scenario.schema`.
+With Drake's contact the tool is bodies of the multibody plant: ``add_to_plant`` adds them.
 """
 
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from active_damping.diagrams.scenario.arm import ArmConfig, add_arm, set_arm_initial_state
+from active_damping.diagrams.scenario.arm import (ArmConfig, add_arm, add_arm_to_workpiece,
+                                                  connect_arm, set_arm_initial_state)
+from active_damping.diagrams.scenario.documents import ScenarioError
 from active_damping.diagrams.scenario.parts import ToolParts
 from active_damping.systems.arm.task import OutOfReach
 from active_damping.systems.parameters import ParameterError, require_finite
@@ -38,6 +41,14 @@ class ToolConfig:
     def add_to(self, builder, scenario, scene_graph) -> ToolParts:
         raise NotImplementedError
 
+    def add_to_plant(self, workpiece, contact, torque_limits=None):
+        """Adds the tool's bodies to ``workpiece`` (a
+        :class:`active_damping.systems.plant.multibody.WorkpiecePlant` not yet finalised), the
+        tip with ``contact``'s material and geometry (a ``DrakeContactConfig``); returns the
+        function ``connect(builder, ports) -> ToolParts`` that wires the tool's systems once the
+        plant is finalised (``ports``: its :class:`Ports`)."""
+        raise NotImplementedError
+
 
 @dataclass
 class IdealToolConfig(ToolConfig):
@@ -54,6 +65,22 @@ class IdealToolConfig(ToolConfig):
 
         return ToolParts(tool.outputs["state"], tool.inputs["acceleration"][0],
                          set_initial_state, handles=tool)
+
+    def add_to_plant(self, workpiece, contact, torque_limits=None):
+        """A carriage on a prismatic joint along the normal, driven by the commanded
+        acceleration (its mass and the measured force fed forward)."""
+        workpiece.add_tool_body(contact, contact.tip, contact.tip_radius, contact.tool_mass,
+                                contact.tip_mass, contact.probe_length)
+
+        def connect(builder, ports):
+            return ToolParts(
+                ports.outputs["tool_state"], ports.inputs["tool_acceleration"][0],
+                lambda context, z3, z4: workpiece.set_tool_state(context, z3, z4),
+                handles=workpiece, scene_graph=workpiece.scene_graph,
+                measured_force=ports.inputs["measured_force"][0],
+                tool_position=ports.outputs["tool_position"])
+
+        return connect
 
 
 @dataclass
@@ -83,9 +110,39 @@ class ArmToolConfig(ToolConfig):
         except ParameterError as error:
             raise error.within("arm") from None
         except OutOfReach as error:
-            raise ParameterError("initial_z3", f"the arm cannot reach z3 = {self.initial_z3:g} m "
-                                 f"({' '.join(str(error).split())})") from None
+            raise ParameterError("initial_z3", self._unreachable(error)) from None
+        return self._parts(arm)
 
+    def add_to_plant(self, workpiece, contact, torque_limits=None):
+        """The arm's links in the workpiece's plant, the tip welded to its tool frame (see
+        :func:`active_damping.diagrams.scenario.arm.add_arm_to_workpiece`)."""
+        # Called within the environment's part: its errors are named from the scenario's top.
+        try:
+            instance = add_arm_to_workpiece(workpiece, self.arm, contact, contact.tip,
+                                            contact.tip_radius, contact.tip_mass,
+                                            contact.probe_length)
+        except ParameterError as error:
+            raise ScenarioError(str(error.within("arm").within(self.variant_kind))) from None
+        offset = workpiece.contact_point_B + workpiece.normal * 0.5 * workpiece.box_size
+
+        def connect(builder, ports):
+            try:
+                arm = connect_arm(builder, workpiece, instance, self.arm, self.initial_z3,
+                                  torque_limits=torque_limits, contact_offset=offset)
+            except ParameterError as error:
+                raise ScenarioError(str(error.within("arm").within(self.variant_kind))) from None
+            except OutOfReach as error:
+                raise ScenarioError(f"{self.variant_kind}.initial_z3: "
+                                    f"{self._unreachable(error)}") from None
+            return self._parts(arm)
+
+        return connect
+
+    def _unreachable(self, error):
+        return (f"the arm cannot reach z3 = {self.initial_z3:g} m "
+                f"({' '.join(str(error).split())})")
+
+    def _parts(self, arm):
         def set_initial_state(context, z3, z4):
             set_arm_initial_state(arm, context, z3, z4)
 

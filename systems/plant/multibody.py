@@ -31,6 +31,7 @@ from pydrake.geometry import (AddCompliantHydroelasticProperties, AddContactMate
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlantConfig
 from pydrake.multibody.tree import (BallRpyJoint, FixedOffsetFrame, LinearBushingRollPitchYaw,
+                                    default_model_instance,
                                     PrismaticJoint, PrismaticSpring, SpatialInertia, WeldJoint)
 from pydrake.systems.primitives import AffineSystem, MatrixGain, Multiplexer
 
@@ -131,6 +132,9 @@ class WorkpiecePlant:
     tip: object = None
     tool_mass: float = 0.0
     tip_mass: float = 0.0
+    probe_length: float = 0.0
+    # The tip's and the box's contact material (with a tip).
+    material: object = None
     gravity: np.ndarray = field(default_factory=lambda: np.asarray(GRAVITY))
     box_size: float = 0.4
     ports: Ports = None
@@ -144,42 +148,52 @@ class WorkpiecePlant:
                       tool_mass=10.0, tip_mass=0.05, probe_length=0.05):
         """The ideal tool as a body of the plant: a carriage of ``tool_mass`` (kg) on a
         prismatic joint along the normal through the pressed point (its coordinate is z3: the
-        tip's front at the resting face at 0), and a tip of ``tip_mass`` welded to it by the
-        force sensor's joint, ``probe_length`` (m) behind the tip's front. The tip's collision
-        geometry is a sphere of ``tip_radius`` (m) or a flat probe (a cylinder of that radius,
-        its face normal to the axis); the box's is its cube, with ``material``."""
+        tip's front at the resting face at 0), and the tip (:meth:`add_tip`) on it, its front
+        at the carriage's origin."""
         plant, n = self.plant, self.normal
-        self.tool_mass, self.tip_mass = float(tool_mass), float(tip_mass)
+        self.tool_mass = float(tool_mass)
         carriage = plant.AddRigidBody("tool_carriage", SpatialInertia.SolidSphereWithMass(
             self.tool_mass, 0.02))
-        self.tip = plant.AddRigidBody("tool_tip", SpatialInertia.SolidSphereWithMass(
-            self.tip_mass, tip_radius))
-        # Both frames sit on the tool's axis with the world's orientation; the carriage's origin
-        # is the tip's front.
+        # The carriage's frame sits on the tool's axis with the world's orientation.
         rest = RigidTransform(self.rest_contact_point)
         parent = plant.AddFrame(FixedOffsetFrame("tool_axis", plant.world_frame(), rest))
         self.tool_joint = plant.AddJoint(PrismaticJoint(
             "tool_axis", parent, carriage.body_frame(), n))
         plant.AddJointActuator("tool_drive", self.tool_joint)
+        self.add_tip(carriage.body_frame(), n, material, tip, tip_radius, tip_mass, probe_length)
+
+    def add_tip(self, tool_frame, direction, material: ContactMaterial, tip="sphere",
+                tip_radius=0.01, tip_mass=0.05, probe_length=0.05):
+        """The tool's tip, a body of ``tip_mass`` (kg) welded to ``tool_frame`` (a frame of the
+        plant) by the force sensor's joint ``probe_length`` (m) behind the tip's front, which is
+        at the frame's origin; the tool points along ``direction`` (in the tool frame). The
+        tip's collision geometry is a sphere of ``tip_radius`` (m) or a flat probe (a cylinder
+        of that radius, its face across the tool's axis); the box's is its cube, both with
+        ``material``. The tip's body frame is the sensor's, oriented as ``tool_frame``."""
+        plant, d = self.plant, unit_vector(direction, "direction")
+        self.tip_mass, self.probe_length = float(tip_mass), float(probe_length)
+        # The plant may hold an arm's model instance by now: the tip is the workpiece's.
+        self.tip = plant.AddRigidBody("tool_tip", default_model_instance(),
+                                      SpatialInertia.SolidSphereWithMass(self.tip_mass, tip_radius))
         self.sensor_joint = plant.AddJoint(WeldJoint(
-            "force_sensor", carriage.body_frame(), self.tip.body_frame(),
-            RigidTransform(-n * probe_length)))
-        # The tip in its frame (the sensor's): its front probe_length ahead along n.
-        front = n * probe_length
-        R = RotationMatrix.MakeFromOneVector(n, 2)
+            "force_sensor", tool_frame, self.tip.body_frame(), RigidTransform(-d * probe_length)))
+        # The tip in its frame (the sensor's): its front probe_length ahead along d.
+        front = d * probe_length
+        R = RotationMatrix.MakeFromOneVector(d, 2)
         if tip == "sphere":
-            shape, centre = Sphere(tip_radius), front - n * tip_radius
-            X = RigidTransform(centre)
+            shape, X = Sphere(tip_radius), RigidTransform(front - d * tip_radius)
         else:
             length = min(probe_length, 4.0 * tip_radius)
             shape = Cylinder(tip_radius, length)
-            X = RigidTransform(R, front - n * (0.5 * length))
+            X = RigidTransform(R, front - d * (0.5 * length))
         plant.RegisterCollisionGeometry(self.tip, X, shape, "tip", material.properties())
         plant.RegisterVisualGeometry(self.tip, X, shape, "tip_visual",
                                      np.array([0.2, 0.2, 0.25, 1.0]))
         stem = Cylinder(0.3 * tip_radius, probe_length)
         plant.RegisterVisualGeometry(self.tip, RigidTransform(R, 0.5 * front), stem,
                                      "tip_stem", np.array([0.6, 0.6, 0.62, 1.0]))
+        self.material = material
+        # The box's collision geometry: its cube.
         plant.RegisterCollisionGeometry(self.box, RigidTransform(), Box(*[self.box_size] * 3),
                                         "box", material.properties(rigid=True))
 
@@ -207,7 +221,8 @@ class WorkpiecePlant:
         returns their :class:`Ports` (also ``self.ports``): outputs ``environment_state``,
         ``state`` (the chain's [x1, v1, x2, v2, ...] along the mount axis), ``box_position``,
         ``energy`` (:class:`WorkpieceEnergy`'s) and, with a tool body, ``tool_state``, ``sensor_force``, ``sensor_wrench`` and
-        ``contact_force``; inputs ``point_force`` (with ``point_force``: a force along +n on the
+        ``contact_force`` (a tip without the carriage: the sensor's and the contact's alone);
+        inputs ``point_force`` (with ``point_force``: a force along +n on the
         pressed point, a contact law's or a push) and, with a tool body, ``tool_acceleration``
         and ``measured_force`` (the drive's feed-forward)."""
         plant = self.plant
@@ -247,9 +262,9 @@ class WorkpiecePlant:
         energy = add(named(prefix, "energy"), WorkpieceEnergy(
             plant, self.bodies, self.joints, self.springs, self.box, self.normal,
             tilt=self.tilt, tilt_stiffness=self.tilt_stiffness, tilt_damping=self.tilt_damping,
-            gravity=self.gravity, contact=self.tool_joint is not None))
+            gravity=self.gravity, contact=self.sensor_joint is not None))
         builder.Connect(state, energy.GetInputPort("plant_state"))
-        if self.tool_joint is not None:
+        if self.sensor_joint is not None:
             builder.Connect(plant.get_contact_results_output_port(),
                             energy.GetInputPort("contact_results"))
         outputs["energy"] = energy.get_output_port()
@@ -257,6 +272,22 @@ class WorkpiecePlant:
 
         if point_force:
             inputs["point_force"] = [self._add_point_force(builder, prefix)]
+        if self.sensor_joint is not None:
+            sensor = add(named(prefix, "force_sensor_joint"), WeldForceSensor(
+                self.sensor_joint.index(), self.tip.index(), self.normal, self.tip_mass,
+                self.gravity))
+            builder.Connect(plant.get_reaction_forces_output_port(),
+                            sensor.GetInputPort("reaction_forces"))
+            builder.Connect(plant.get_body_poses_output_port(), sensor.GetInputPort("body_poses"))
+            builder.Connect(plant.get_body_spatial_accelerations_output_port(),
+                            sensor.GetInputPort("body_spatial_accelerations"))
+            outputs["sensor_force"] = sensor.GetOutputPort("force")
+            outputs["sensor_wrench"] = sensor.GetOutputPort("wrench")
+            contact = add(named(prefix, "contact_force"), DrakeContactForce(
+                plant, [self.box], self.normal))
+            builder.Connect(plant.get_contact_results_output_port(), contact.get_input_port())
+            outputs["contact_force"] = contact.get_output_port()
+            systems.update(sensor=sensor, contact=contact)
         if self.tool_joint is None:
             self.ports = Ports(inputs, outputs, systems)
             return self.ports
@@ -281,20 +312,7 @@ class WorkpiecePlant:
         builder.Connect(drive.get_output_port(), plant.get_actuation_input_port())
         inputs["tool_acceleration"] = [drive_inputs.get_input_port(0)]
         inputs["measured_force"] = [drive_inputs.get_input_port(1)]
-        sensor = add(named(prefix, "force_sensor_joint"), WeldForceSensor(
-            self.sensor_joint.index(), self.normal, self.tip_mass, self.gravity, nv,
-            joint.velocity_start()))
-        builder.Connect(plant.get_reaction_forces_output_port(),
-                        sensor.GetInputPort("reaction_forces"))
-        builder.Connect(plant.get_generalized_acceleration_output_port(),
-                        sensor.GetInputPort("generalized_acceleration"))
-        outputs["sensor_force"] = sensor.GetOutputPort("force")
-        outputs["sensor_wrench"] = sensor.GetOutputPort("wrench")
-        contact = add(named(prefix, "contact_force"), DrakeContactForce(
-            plant, [self.box], self.normal))
-        builder.Connect(plant.get_contact_results_output_port(), contact.get_input_port())
-        outputs["contact_force"] = contact.get_output_port()
-        systems.update(tool_state=tool, sensor=sensor, contact=contact)
+        systems.update(tool_state=tool)
         self.ports = Ports(inputs, outputs, systems)
         return self.ports
 

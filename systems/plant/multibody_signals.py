@@ -6,7 +6,8 @@ and the project's signals, where they are not linear maps (those are Drake's C++
 - :class:`PointForce`: a scalar force along the normal on the box's pressed point, as the plant's
   applied spatial force (a box that tilts);
 - :class:`WeldForceSensor`: the force sensor as a real one is, the reaction wrench of the weld
-  between the tool's carriage and its tip (the plant's reaction-forces port);
+  between the tool (the carriage, or the arm's last link) and its tip (the plant's
+  reaction-forces port);
 - :class:`DrakeContactForce`: the normal force of Drake's contact on the box, from the plant's
   contact results (what the log and the run monitor call ``contact_force``);
 - :class:`WorkpieceEnergy`: the workpiece's energy from the plant's bodies and force elements, and
@@ -18,8 +19,8 @@ from functools import partial
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.math import RollPitchYaw
-from pydrake.multibody.math import SpatialForce
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.math import SpatialAcceleration, SpatialForce
 from pydrake.multibody.plant import ContactResults, ExternallyAppliedSpatialForce
 from pydrake.systems.framework import LeafSystem
 
@@ -102,35 +103,38 @@ class PointForce(LeafSystem):
 
 
 class WeldForceSensor(LeafSystem):
-    """The force sensor between the tool's carriage and its tip: the reaction wrench of their
-    weld joint (the plant's ``reaction_forces``), the force on the tip at the sensor's frame
-    expressed in it (its axes the world's), ``wrench`` = [torque, force]. ``force`` (N) is what
-    the tip presses along n with: the reaction's component along n with the tip's own load
-    (its weight and its inertia along n, from the tool joint's acceleration) taken out, as a
-    robot's controller compensates a sensor for its tool's load.
+    """The force sensor between the tool and its tip: the reaction wrench of their weld joint
+    (the plant's ``reaction_forces``), the force on the tip at the sensor's frame (the tip's body
+    frame) expressed in it, ``wrench`` = [torque, force]. ``force`` (N) is what the tip presses
+    along the world's n with: the reaction turned into the world (the tip's pose), along n, with
+    the tip's own load (its weight and its inertia, from its body's acceleration) taken out, as a
+    robot's controller compensates a sensor for its tool's load. The tip's body origin is its
+    centre of mass.
 
     .. pydrake_system::
 
         name: WeldForceSensor
         input_ports:
         - reaction_forces
-        - generalized_acceleration
+        - body_poses
+        - body_spatial_accelerations
         output_ports:
         - force
         - wrench
     """
 
-    def __init__(self, joint_index, normal, tip_mass, gravity, num_velocities, velocity_index):
+    def __init__(self, joint_index, tip_index, normal, tip_mass, gravity):
         super().__init__()
-        self._index = int(joint_index)
+        self._index, self._tip = int(joint_index), int(tip_index)
         self._normal = np.asarray(normal, dtype=float)
         self._tip_mass = float(tip_mass)
         self._weight = self._tip_mass * float(np.asarray(gravity) @ self._normal)
-        self._velocity = int(velocity_index)
         self._reactions = self.DeclareAbstractInputPort(
             "reaction_forces", AbstractValue.Make([SpatialForce()]))
-        self._acceleration = self.DeclareVectorInputPort("generalized_acceleration",
-                                                         num_velocities)
+        self._poses = self.DeclareAbstractInputPort(
+            "body_poses", AbstractValue.Make([RigidTransform()]))
+        self._accelerations = self.DeclareAbstractInputPort(
+            "body_spatial_accelerations", AbstractValue.Make([SpatialAcceleration()]))
         self.DeclareVectorOutputPort("force", 1, self._calc_force)
         self.DeclareVectorOutputPort("wrench", 6, self._calc_wrench)
 
@@ -138,10 +142,11 @@ class WeldForceSensor(LeafSystem):
         return self._reactions.Eval(context)[self._index]
 
     def _calc_force(self, context, output):
-        force = self._reaction(context).translational()
-        acceleration = float(self._acceleration.Eval(context)[self._velocity])
+        R = self._poses.Eval(context)[self._tip].rotation()
+        force = R.multiply(self._reaction(context).translational())
+        acceleration = self._accelerations.Eval(context)[self._tip].translational()
         output.SetAtIndex(0, float(force @ self._normal) + self._weight
-                          - self._tip_mass * acceleration)
+                          - self._tip_mass * float(acceleration @ self._normal))
 
     def _calc_wrench(self, context, output):
         output.SetFromVector(self._reaction(context).get_coeffs())
