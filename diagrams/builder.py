@@ -389,6 +389,7 @@ def _outputs(s: Scenario, plant: PlantParts, tool: ToolParts, signals: Signals, 
         outputs["occluded"] = occluder.get_occluded_output_port()
     if s.faults.torque_limits and tool.joint_torque is not None:
         outputs["joint_torque"] = tool.joint_torque
+    outputs.update(tool.signals)
     return outputs
 
 

@@ -317,7 +317,7 @@ def test_generalized_contact_force_moves_the_arm_as_the_spatial_force(force):
     config = ArmConfig()
     (instance,) = Parser(plant).AddModels(str(config.model_path()))
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", instance),
-                     config.base_pose())
+                     config.base_transform())
     plant.Finalize()
     root = builder.Build().CreateDefaultContext()
     task = PlanarToolTask(plant, NORMAL, "tool")

@@ -65,7 +65,8 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
     data = {name: logged[rows] for name, rows in built.log_rows.items()}
     extra = {}
     if "joint_state" in data:
-        for joint in range(3):
+        # [q, v] of an arm whose joints each have one position and one velocity.
+        for joint in range(data["joint_state"].shape[0] // 2):
             extra[f"q{joint + 1}"] = data["joint_state"][joint]
     if "environment_parameters" in data:
         for index, name in enumerate(("mass_estimate", "stiffness_estimate", "damping_estimate")):
@@ -80,8 +81,15 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
         for index, name in enumerate(built.controller.law_term_names):
             extra[f"law_term_{name}"] = data["law_terms"][index]
     if "joint_torque" in data:
-        for joint in range(3):
+        for joint in range(data["joint_torque"].shape[0]):
             extra[f"tau{joint + 1}"] = data["joint_torque"][joint]
+    if "tool_task_error" in data:
+        # A spatial arm's probe: its distance across n from the target (m), its orientation's
+        # error (rad); the joints held at their torque limit; the manipulability.
+        extra["tool_tangential_error"] = data["tool_task_error"][0]
+        extra["tool_orientation_error"] = data["tool_task_error"][1]
+        extra["arm_saturation"] = data["arm_saturation"][0]
+        extra["manipulability"] = data["manipulability"][0]
     if "position_measurement" in data:
         # The measurement the observer reads, along the normal from the rest position (m);
         # NaN where it is marked invalid.

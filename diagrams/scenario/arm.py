@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pydrake.geometry import GeometryInstance, RoleAssign, SceneGraph
+from pydrake.geometry import GeometryInstance, PerceptionProperties, RoleAssign, Rgba, SceneGraph
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
@@ -35,6 +35,7 @@ from active_damping.systems.arm.feedback_linearization import (
     ToolNormalState,
 )
 from active_damping.systems.arm.loop import normal_expressions
+from active_damping.systems.arm.model import ModelError, quiet_ignored_tags, resolve_model
 from active_damping.systems.arm.task import OutOfReach
 from active_damping.models import MODELS
 from active_damping.systems.parameters import ParameterError
@@ -48,12 +49,28 @@ _REPOSITORY = MODELS.parent
 class ArmConfig(TaskSpaceGains):
     """The arm's model, placement and inner-loop gains (:class:`active_damping.systems.arm.feedback_linearization.TaskSpaceGains`).
 
-    ``model`` is a path to the SDF/URDF, relative to the repository root unless absolute.
+    ``model`` is a path to the SDF/URDF, relative to the repository root unless absolute, or a
+    ``package://NAME/...`` URI of an installed package (:mod:`active_damping.systems.arm.model`).
     ``base_position`` and ``base_pitch`` place the base frame in the world (the pitch is a rotation
-    about world y, so the arm stays in the x-z plane). ``control_period`` is None for a continuous
+    about world y, so the arm stays in the x-z plane); ``base_pose`` [x, y, z, roll, pitch, yaw]
+    (m, rad) places it anywhere instead. ``control_period`` is None for a continuous
     computed-torque loop or the period [s] of a sampled one with zero-order hold.
     ``initial_joint_guess`` selects the inverse-kinematics branch (elbow up for the default arm).
     ``tool_pitch`` is the tool's orientation target [rad] (0: pointing straight down).
+
+    A spatial arm (a Panda, a UR5: any arm that is not the planar three-link one) sets
+    ``tool_orientation``, the tool frame's orientation target [roll, pitch, yaw] in the world,
+    and is driven by the operational-space loop
+    (:mod:`active_damping.systems.arm.operational_space`) at the probe's tip, ``probe_offset``
+    (m, in the tool frame) from the tool frame; ``posture`` is the joints' target in its null
+    space and the inverse kinematics' seed (default ``initial_joint_guess``), held with
+    ``posture_stiffness`` and ``posture_damping``. ``locked_joints`` welds joints at a position
+    (a gripper's fingers under a probe). ``lower_limits``, ``upper_limits``, ``velocity_limits``
+    and ``torque_limits`` (one per moving joint) tighten the model's; ``joint_damping`` sets its
+    joints' damping (N m s/rad). ``manipulability_threshold``: the task Jacobian's
+    sqrt(det(J J^T)) below which the start is refused and a path warned of (0: unchecked).
+    ``inertia_errors``: the simulated arm's links off the controller's model, each named body's
+    mass and inertia scaled by its factor.
     """
 
     model: str = "models/arm.sdf"
@@ -64,15 +81,68 @@ class ArmConfig(TaskSpaceGains):
     tool_pitch: float = 0.0
     control_period: typing.Optional[float] = None
     initial_joint_guess: list[float] = dataclasses.field(default_factory=partial(list, (-0.4, 1.3, 0.7)))
+    base_pose: typing.Optional[list[float]] = None
+    tool_orientation: typing.Optional[list[float]] = None
+    probe_offset: list[float] = dataclasses.field(default_factory=partial(list, (0.0, 0.0, 0.0)))
+    posture: typing.Optional[list[float]] = None
+    posture_stiffness: float = 25.0
+    posture_damping: float = 10.0
+    locked_joints: dict[str, float] = dataclasses.field(default_factory=dict)
+    lower_limits: typing.Optional[list[float]] = None
+    upper_limits: typing.Optional[list[float]] = None
+    velocity_limits: typing.Optional[list[float]] = None
+    torque_limits: typing.Optional[list[float]] = None
+    joint_damping: typing.Optional[list[float]] = None
+    manipulability_threshold: float = 0.0
+    inertia_errors: dict[str, float] = dataclasses.field(default_factory=dict)
+
+    @property
+    def spatial(self):
+        """An arm driven by the operational-space loop (``tool_orientation`` set)."""
+        return self.tool_orientation is not None
+
+    def resolved_model(self):
+        """(the model file's path, {package: folder}); raises ParameterError naming ``model``."""
+        try:
+            return resolve_model(self.model, _REPOSITORY)
+        except ModelError as error:
+            raise ParameterError(error.field, error.message) from None
 
     def model_path(self):
-        path = Path(self.model)
-        return path if path.is_absolute() else _REPOSITORY / path
+        return self.resolved_model()[0]
+
+    def posture_for(self, count):
+        posture = self.posture if self.posture is not None else self.initial_joint_guess
+        if len(posture) != count:
+            raise ParameterError("posture" if self.posture is not None else
+                                 "initial_joint_guess",
+                                 f"must have one entry per joint of the arm ({count}), got "
+                                 f"{len(posture)}")
+        return np.asarray(posture, dtype=float)
 
     def validate(self):
         """Raises ParameterError naming the first invalid field."""
-        if not self.model_path().is_file():
-            raise ParameterError("model", f"file not found: {self.model_path()}")
+        self.resolved_model()
+        for name, length in (("base_pose", 6), ("tool_orientation", 3), ("probe_offset", 3)):
+            value = getattr(self, name)
+            if value is not None and (len(value) != length or not np.all(np.isfinite(value))):
+                raise ParameterError(name, f"must be a finite {length}-vector, got {value!r}")
+        for name in ("posture", "lower_limits", "upper_limits", "velocity_limits",
+                     "torque_limits", "joint_damping"):
+            value = getattr(self, name)
+            if value is not None and (not value or not np.all(np.isfinite(value))):
+                raise ParameterError(name, f"must be a list of finite numbers, got {value!r}")
+        for name in ("velocity_limits", "torque_limits"):
+            if getattr(self, name) is not None and min(getattr(self, name)) <= 0:
+                raise ParameterError(name, "must be positive")
+        if self.joint_damping is not None and min(self.joint_damping) < 0:
+            raise ParameterError("joint_damping", "must be non-negative")
+        for name in ("posture_stiffness", "posture_damping", "manipulability_threshold"):
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ParameterError(name, f"must be non-negative, got {getattr(self, name)!r}")
+        for name, scale in self.inertia_errors.items():
+            if not (np.isfinite(scale) and scale > 0):
+                raise ParameterError(f"inertia_errors.{name}", f"must be positive, got {scale!r}")
         if len(self.base_position) != 3 or not np.all(np.isfinite(self.base_position)):
             raise ParameterError("base_position",
                                  f"must be a finite 3-vector, got {self.base_position!r}")
@@ -84,12 +154,15 @@ class ArmConfig(TaskSpaceGains):
                 np.isfinite(self.control_period) and self.control_period > 0):
             raise ParameterError("control_period",
                                  f"must be None or positive, got {self.control_period!r}")
-        if len(self.initial_joint_guess) != 3:
+        if not self.spatial and len(self.initial_joint_guess) != 3:
             raise ParameterError("initial_joint_guess",
                                  f"must have 3 entries, got {self.initial_joint_guess!r}")
         return self
 
-    def base_pose(self):
+    def base_transform(self):
+        if self.base_pose is not None:
+            x, y, z, roll, pitch, yaw = self.base_pose
+            return RigidTransform(RollPitchYaw(roll, pitch, yaw), np.array([x, y, z]))
         return RigidTransform(RollPitchYaw(0.0, self.base_pitch, 0.0), np.asarray(self.base_position))
 
 
@@ -171,7 +244,7 @@ def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_g
     """Adds the arm to ``builder`` and returns its :class:`ArmHandles`.
 
     Creates a continuous MultibodyPlant (time_step = 0) registered with ``scene_graph`` (a new
-    SceneGraph is added when None), welds the model's base frame at ``config.base_pose()``,
+    SceneGraph is added when None), welds the model's base frame at ``config.base_transform()``,
     finalises the plant, and sets its default joint positions so that the tip is at z3 =
     ``initial_z3`` on the line through ``surface_origin`` along ``contact_normal``, at rest.
     The plant's ``actuation``, ``applied_generalized_force`` and the kinematics' ``arm_state`` are
@@ -196,7 +269,7 @@ def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_g
         (model_instance,) = Parser(plant).AddModels(str(config.model_path()))
         plant.WeldFrames(plant.world_frame(),
                          plant.GetFrameByName(config.base_frame, model_instance),
-                         config.base_pose())
+                         config.base_transform())
         plant.RegisterAsSourceForSceneGraph(scene_graph)
         _register_visual_geometry(plant, model_instance, config)
         plant.Finalize()
@@ -257,27 +330,55 @@ def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_g
     return handles
 
 
+# The mesh files Drake's renderer (RenderEngineVtk) loads.
+_RENDERED_MESHES = (".obj", ".gltf", ".glb", ".vtk")
+
+
+def _renderable(shape):
+    extension = getattr(shape, "extension", None)
+    return extension is None or extension().lower() in _RENDERED_MESHES
+
+
 def _register_visual_geometry(plant, model_instance, config):
     """Registers the model's visual geometry (its shapes, poses and illustration and perception
     properties) on the bodies of ``model_instance``, read from a parse of the model into a plant
-    of its own."""
+    of its own. A link whose visual meshes the camera's renderer cannot load (a URDF's COLLADA
+    .dae) is seen by the camera as its collision shapes instead: meshcat shows its meshes."""
     model = MultibodyPlant(time_step=0.0)
     scene_graph = SceneGraph()
     model.RegisterAsSourceForSceneGraph(scene_graph)
-    (instance,) = Parser(model).AddModels(str(config.model_path()))
+    path, packages = config.resolved_model()
+    parser = Parser(model)
+    for name, root in packages.items():
+        parser.package_map().Add(name, str(root))
+    with quiet_ignored_tags():
+        (instance,) = parser.AddModels(str(path))
     inspector = scene_graph.model_inspector()
     for index in model.GetBodyIndices(instance):
         body = model.get_body(index)
         target = plant.GetBodyByName(body.name(), model_instance)
+        unrendered = False
         for geometry in model.GetVisualGeometriesForBody(body):
-            visual = GeometryInstance(inspector.GetPoseInFrame(geometry),
-                                      inspector.GetShape(geometry), inspector.GetName(geometry))
-            for role, properties in (
-                    ("illustration", inspector.GetIllustrationProperties(geometry)),
-                    ("perception", inspector.GetPerceptionProperties(geometry))):
-                if properties is not None:
-                    getattr(visual, f"set_{role}_properties")(properties)
+            shape = inspector.GetShape(geometry)
+            visual = GeometryInstance(inspector.GetPoseInFrame(geometry), shape,
+                                      inspector.GetName(geometry))
+            visual.set_illustration_properties(inspector.GetIllustrationProperties(geometry))
+            perception = inspector.GetPerceptionProperties(geometry)
+            if perception is not None and _renderable(shape):
+                visual.set_perception_properties(perception)
+            elif perception is not None:
+                unrendered = True
             plant.RegisterVisualGeometry(target, visual)
+        if not unrendered:
+            continue
+        for geometry in model.GetCollisionGeometriesForBody(body):
+            stand_in = GeometryInstance(inspector.GetPoseInFrame(geometry),
+                                        inspector.GetShape(geometry),
+                                        f"{inspector.GetName(geometry)}_seen")
+            perception = PerceptionProperties()
+            perception.AddProperty("phong", "diffuse", Rgba(0.85, 0.85, 0.85, 1.0))
+            stand_in.set_perception_properties(perception)
+            plant.RegisterVisualGeometry(target, stand_in)
 
 
 def _model_error(config, error):
@@ -297,7 +398,7 @@ def tool_direction(config, contact_normal):
 def add_arm_to_workpiece(workpiece, config, material, tip="sphere", tip_radius=0.01,
                          tip_mass=0.05, probe_length=0.05):
     """Adds the arm model to the workpiece's multibody plant (not yet finalised), its base
-    frame welded at ``config.base_pose()``; its links' collision geometries get the contact's
+    frame welded at ``config.base_transform()``; its links' collision geometries get the contact's
     ``material``, and the tip (:meth:`WorkpiecePlant.add_tip`) is welded to its tool frame,
     pointing along the contact normal at the tool's orientation target. Returns the arm's model
     instance; :func:`connect_arm` wires it once the plant is finalised."""
@@ -308,7 +409,7 @@ def add_arm_to_workpiece(workpiece, config, material, tip="sphere", tip_radius=0
         parser.SetAutoRenaming(True)
         (instance,) = parser.AddModels(str(config.model_path()))
         plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(config.base_frame, instance),
-                         config.base_pose())
+                         config.base_transform())
         tool_frame = plant.GetFrameByName(config.tool_frame, instance)
     except (RuntimeError, ValueError) as error:
         raise _model_error(config, error) from None
@@ -331,7 +432,7 @@ def _control_plant(config, tip_mass, tip_pose):
     try:
         (instance,) = Parser(plant).AddModels(str(config.model_path()))
         plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(config.base_frame, instance),
-                         config.base_pose())
+                         config.base_transform())
         load = plant.AddRigidBody("tool_load", instance,
                                   SpatialInertia.SolidSphereWithMass(tip_mass, 0.01))
         plant.WeldFrames(plant.GetFrameByName(config.tool_frame, instance), load.body_frame(),

@@ -83,6 +83,9 @@ class ToolParts:
     tool_position: Optional[OutputPort] = None
     joint_state: Optional[OutputPort] = None
     joint_torque: Optional[OutputPort] = None
+    # More signals the tool gives to log, by name (a spatial arm's saturation, task errors and
+    # manipulability).
+    signals: dict = field(default_factory=dict)
 
 
 @dataclass

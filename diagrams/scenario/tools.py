@@ -15,6 +15,9 @@ from active_damping.diagrams.scenario.arm import (ArmConfig, add_arm, add_arm_to
                                                   connect_arm, set_arm_initial_state)
 from active_damping.diagrams.scenario.documents import ScenarioError
 from active_damping.diagrams.scenario.parts import ToolParts
+from active_damping.diagrams.scenario.spatial_arm import (add_spatial_arm,
+                                                          add_spatial_arm_to_workpiece,
+                                                          connect_spatial_arm)
 from active_damping.systems.arm.task import OutOfReach
 from active_damping.systems.parameters import ParameterError, require_finite
 from active_damping.systems.plant.tool import DoubleIntegratorTool, set_double_integrator_state
@@ -86,7 +89,9 @@ class IdealToolConfig(ToolConfig):
 @dataclass
 class ArmToolConfig(ToolConfig):
     """The three-link arm of Section V (``arm``: its model, placement and inner loop), its tip
-    made a double integrator along the normal by task-space feedback linearisation."""
+    made a double integrator along the normal by task-space feedback linearisation; or a
+    spatial arm (``arm.tool_orientation`` set: a Panda, a UR5, any URDF or SDF arm), its probe's
+    tip driven so by the operational-space loop."""
 
     type_name = "arm"
 
@@ -104,9 +109,10 @@ class ArmToolConfig(ToolConfig):
         normal = np.asarray(scenario.contact_normal, dtype=float)
         e = scenario.environment
         surface_origin = np.asarray(e.nominal_position) - normal * e.box_size / 2
+        add = add_spatial_arm if self.arm.spatial else add_arm
         try:
-            arm = add_arm(builder, self.arm, normal, surface_origin, self.initial_z3,
-                          scene_graph=scene_graph, torque_limits=scenario.faults.torque_limits)
+            arm = add(builder, self.arm, normal, surface_origin, self.initial_z3,
+                      scene_graph=scene_graph, torque_limits=scenario.faults.torque_limits)
         except ParameterError as error:
             raise error.within("arm") from None
         except OutOfReach as error:
@@ -117,18 +123,23 @@ class ArmToolConfig(ToolConfig):
         """The arm's links in the workpiece's plant, the tip welded to its tool frame (see
         :func:`active_damping.diagrams.scenario.arm.add_arm_to_workpiece`)."""
         # Called within the environment's part: its errors are named from the scenario's top.
+        add = add_spatial_arm_to_workpiece if self.arm.spatial else add_arm_to_workpiece
         try:
-            instance = add_arm_to_workpiece(workpiece, self.arm, contact, contact.tip,
-                                            contact.tip_radius, contact.tip_mass,
-                                            contact.probe_length)
+            instance = add(workpiece, self.arm, contact, contact.tip, contact.tip_radius,
+                           contact.tip_mass, contact.probe_length)
         except ParameterError as error:
             raise ScenarioError(str(error.within("arm").within(self.variant_kind))) from None
         offset = workpiece.contact_point_B + workpiece.normal * 0.5 * workpiece.box_size
 
         def connect(builder, ports):
             try:
-                arm = connect_arm(builder, workpiece, instance, self.arm, self.initial_z3,
-                                  torque_limits=torque_limits, contact_offset=offset)
+                if self.arm.spatial:
+                    arm = connect_spatial_arm(builder, workpiece, instance, self.arm,
+                                              self.initial_z3, torque_limits=torque_limits,
+                                              contact_offset=offset)
+                else:
+                    arm = connect_arm(builder, workpiece, instance, self.arm, self.initial_z3,
+                                      torque_limits=torque_limits, contact_offset=offset)
             except ParameterError as error:
                 raise ScenarioError(str(error.within("arm").within(self.variant_kind))) from None
             except OutOfReach as error:
@@ -144,10 +155,13 @@ class ArmToolConfig(ToolConfig):
 
     def _parts(self, arm):
         def set_initial_state(context, z3, z4):
-            set_arm_initial_state(arm, context, z3, z4)
+            if self.arm.spatial:
+                arm.set_state(context, z3, z4)
+            else:
+                set_arm_initial_state(arm, context, z3, z4)
 
         return ToolParts(arm.tool_state, arm.tool_acceleration, set_initial_state, handles=arm,
                          scene_graph=arm.scene_graph, contact_force=arm.contact_force,
                          measured_force=arm.measured_force, surface_target=arm.surface_target,
                          tool_position=arm.tool_position, joint_state=arm.arm_state,
-                         joint_torque=arm.joint_torque)
+                         joint_torque=arm.joint_torque, signals=getattr(arm, "signals", {}))

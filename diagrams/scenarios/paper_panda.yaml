@@ -1,0 +1,33 @@
+# paper_improved.yaml with a Franka Panda as the robot (example-robot-data's description, from
+# Franka's own: install active-damping[robots]). The Panda stands on the table 0.55 m from the box's
+# centre and presses down on it through a 0.1 m probe on its hand's TCP frame, the fingers locked
+# shut under the probe. Its 7 joints are driven by the operational-space loop at 1 kHz (Franka's
+# controller interface runs at that rate): the law's acceleration along the normal at the probe's
+# tip, the other two translations and the orientation held by a PD, gravity and Coriolis
+# compensated, a posture in the dynamically consistent null space, the torques saturated at the
+# Panda's limits (87 and 12 N m).
+base: paper_improved
+description: paper_improved with a Franka Panda pressing through a 0.1 m probe, operational-space control at 1 kHz
+tool:
+  type: arm
+  initial_z3: -0.05
+  initial_z4: 0.0
+  arm:
+    model: package://example-robot-data/robots/panda_description/urdf/panda_collision.urdf
+    base_frame: panda_link0
+    tool_frame: panda_hand_tcp
+    base_pose: [0.45, 0.0, 0.4, 0.0, 0.0, 0.0]
+    # The TCP frame's z axis (the approach) pointing down.
+    tool_orientation: [3.141592653589793, 0.0, 0.0]
+    probe_offset: [0.0, 0.0, 0.1]
+    locked_joints: {panda_finger_joint1: 0.0, panda_finger_joint2: 0.0}
+    posture: [0.0, 0.3, 0.0, -2.0, 0.0, 2.3, 0.785]
+    control_period: 0.001
+    manipulability_threshold: 0.01
+sensing:
+  # The force sensor read at the loop's 1 kHz (as a Panda's controller reads its F/T sensor or its
+  # external-wrench estimate): the loop's force feed-forward from the 4 ms samples of
+  # paper_improved leaves the Panda's light tip pushed by the contact between samples (with the
+  # true state, 1.5 mm and 4.3 N from the ideal tool against 0.42 mm and 0.78 N; docs/robots.md).
+  # The damping law still reads it every 4 ms.
+  force_period: 0.001

@@ -1,0 +1,276 @@
+"""Task-space inverse dynamics for a redundant arm (operational-space control): any arm model,
+its tool point driven along the contact normal by the law's acceleration.
+
+The task is the tool point's full pose, at the origin of the task frame P (the tool frame moved
+by the probe's offset), in the world:
+
+- along the contact normal n:    the law's acceleration u (z3 = n . (p_WP - surface_origin));
+- across it:                     a PD to the target's components across n;
+- the orientation:               a PD to R_ref (the rotation vector of R_ref R_WP^T);
+
+and the joints' posture is held by a PD in the dynamically consistent null space of the task
+(Khatib's formulation). With J the task Jacobian (6 x nv, [w; v] of P in the world), M the mass
+matrix, Lambda = (J M^-1 J^T)^-1 and Jbar = M^-1 J^T Lambda,
+
+    tau = J^T Lambda (a_des - Jdot v) + C v - tau_g + D v + f_c J_v^T n + (I - J^T Jbar^T) M a_0,
+
+with D the model's joint damping, f_c the measured contact force (the environment pushes the
+tool point by -n f_c) and a_0 = kp_q (q_posture - q) - kd_q v the posture's acceleration. With
+the true force equal to the measured one, J vdot = a_des - Jdot v: the tool point obeys
+z3'' = u. The torque is saturated at the joints' limits and held between the loop's samples.
+
+:class:`SpatialToolTask` holds the kinematics (Drake's own functions on the controller's plant),
+:class:`OperationalSpaceController` the loop and :class:`SpatialToolKinematics` the tool's
+signals (the tool state along n, its position, its errors across n and in orientation).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.math import RotationMatrix
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from active_damping.systems.parameters import require_non_negative, require_optional_positive
+
+
+@dataclass
+class OperationalSpaceGains:
+    """The PD gains of the directions the loop holds: across the normal (1/s^2, 1/s), the
+    orientation (1/s^2, 1/s) and the posture in the null space (1/s^2, 1/s)."""
+
+    tangent_stiffness: float = 400.0
+    tangent_damping: float = 40.0
+    orientation_stiffness: float = 400.0
+    orientation_damping: float = 40.0
+    posture_stiffness: float = 25.0
+    posture_damping: float = 10.0
+
+    def validate(self):
+        for name in ("tangent_stiffness", "tangent_damping", "orientation_stiffness",
+                     "orientation_damping", "posture_stiffness", "posture_damping"):
+            require_non_negative(name, getattr(self, name))
+        return self
+
+
+def rotation_error(R_ref, R):
+    """The rotation vector (world, rad) that turns R into R_ref: the axis-angle of R_ref R^T."""
+    angle_axis = (R_ref.multiply(R.inverse())).ToAngleAxis()
+    return angle_axis.axis() * angle_axis.angle()
+
+
+class SpatialToolTask:
+    """The tool point's kinematics on the controller's plant of an arm: the task frame (a frame
+    of ``plant``), the contact normal n, the velocity indices of the arm's joints."""
+
+    def __init__(self, plant, task_frame, contact_normal):
+        self.plant = plant
+        self.frame = task_frame
+        n = np.asarray(contact_normal, dtype=float)
+        self.normal = n / np.linalg.norm(n)
+        self.across = np.eye(3) - np.outer(self.normal, self.normal)
+
+    def pose(self, context):
+        return self.frame.CalcPoseInWorld(context)
+
+    def jacobian(self, context):
+        """J (6 x nv): [w_WP; v_WP] = J v."""
+        world = self.plant.world_frame()
+        return self.plant.CalcJacobianSpatialVelocity(
+            context, JacobianWrtVariable.kV, self.frame, np.zeros(3), world, world)
+
+    def bias(self, context):
+        """Jdot v (6), [angular; translational]."""
+        world = self.plant.world_frame()
+        return self.plant.CalcBiasSpatialAcceleration(
+            context, JacobianWrtVariable.kV, self.frame, np.zeros(3), world,
+            world).get_coeffs()
+
+    def normal_state(self, context, surface_origin):
+        """[z3, z4]: the tool point along n from ``surface_origin``, and its speed."""
+        position = self.pose(context).translation()
+        velocity = self.jacobian(context)[3:] @ self.plant.GetVelocities(context)
+        return np.array([float(self.normal @ (position - surface_origin)),
+                         float(self.normal @ velocity)])
+
+    def manipulability(self, context):
+        """sqrt(det(J J^T)) of the task Jacobian (the arm's distance from a singularity)."""
+        J = self.jacobian(context)
+        return float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
+
+
+class OperationalSpaceController(LeafSystem):
+    """The loop of the module docstring, sampled every ``period`` (s) with zero-order hold (and
+    at initialisation), or continuous (``period`` None: a direct-feedthrough function of the
+    inputs); the torque saturated at ``torque_limits`` (N m, one per velocity of the
+    controller's plant). ``saturation`` counts the joints at their limit in the held torque.
+
+    The inputs' ``surface_target`` is a world position (its components across n are the
+    target); ``measured_force`` the force the tool presses with along n.
+
+    .. pydrake_system::
+
+        name: OperationalSpaceController
+        input_ports:
+        - arm_state
+        - tool_acceleration
+        - surface_target
+        - measured_force
+        output_ports:
+        - actuation
+        - saturation
+    """
+
+    def __init__(self, plant, task_frame_name, contact_normal, orientation_target, posture,
+                 torque_limits, period, gains=None):
+        super().__init__()
+        self._plant = plant
+        self._context = plant.CreateDefaultContext()
+        self._task = SpatialToolTask(plant, plant.GetFrameByName(task_frame_name),
+                                     contact_normal)
+        self._gains = (gains or OperationalSpaceGains()).validate()
+        self._R_ref = RotationMatrix(orientation_target)
+        self._posture = np.asarray(posture, dtype=float)
+        nv = plant.num_velocities()
+        self._limits = np.asarray(torque_limits, dtype=float)
+        if self._posture.shape != (plant.num_positions(),) or self._limits.shape != (nv,):
+            raise ValueError("posture and torque_limits must have one entry per joint")
+        self._damping = np.zeros(nv)
+        for index in plant.GetJointIndices():
+            joint = plant.get_joint(index)
+            if joint.num_velocities():
+                self._damping[joint.velocity_start():joint.velocity_start()
+                              + joint.num_velocities()] = joint.default_damping_vector()
+        self._period = require_optional_positive("period", period)
+        self._arm_state = self.DeclareVectorInputPort("arm_state", plant.num_multibody_states())
+        self._tool_acceleration = self.DeclareVectorInputPort("tool_acceleration", 1)
+        self._surface_target = self.DeclareVectorInputPort("surface_target", 3)
+        self._measured_force = self.DeclareVectorInputPort("measured_force", 1)
+        if self._period is None:
+            # Continuous: the torque a direct-feedthrough function of the inputs.
+            self.DeclareVectorOutputPort("actuation", nv, self._calc_continuous_actuation)
+            self.DeclareVectorOutputPort("saturation", 1, self._calc_continuous_saturation)
+            return
+        # The held torque and the number of joints at their limit in it.
+        self._state = self.DeclareDiscreteState(nv + 1)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+        self.DeclareVectorOutputPort("actuation", nv, self._calc_actuation,
+                                     {self.xd_ticket()})
+        self.DeclareVectorOutputPort("saturation", 1, self._calc_saturation,
+                                     {self.xd_ticket()})
+
+    def task(self):
+        return self._task
+
+    def period(self):
+        return self._period
+
+    def torque(self, x, u, surface_target, measured_force):
+        """The unsaturated torque at the arm state ``x`` (see the module docstring)."""
+        plant, context, task, gains = self._plant, self._context, self._task, self._gains
+        plant.SetPositionsAndVelocities(context, x)
+        q, v = x[:plant.num_positions()], x[plant.num_positions():]
+        X = task.pose(context)
+        J = task.jacobian(context)
+        V = J @ v
+        n = task.normal
+        p, w, velocity = X.translation(), V[:3], V[3:]
+        linear = n * u + task.across @ (
+            gains.tangent_stiffness * (np.asarray(surface_target) - p)
+            - gains.tangent_damping * velocity)
+        angular = (gains.orientation_stiffness * rotation_error(self._R_ref, X.rotation())
+                   - gains.orientation_damping * w)
+        a_des = np.concatenate([angular, linear])
+        M = plant.CalcMassMatrix(context)
+        M_inv = np.linalg.inv(M)
+        Lambda = np.linalg.inv(J @ M_inv @ J.T)
+        Jbar = M_inv @ J.T @ Lambda
+        a_posture = (gains.posture_stiffness * (self._posture - q)
+                     - gains.posture_damping * v)
+        null = np.eye(v.size) - J.T @ Jbar.T
+        return (J.T @ (Lambda @ (a_des - task.bias(context))) + plant.CalcBiasTerm(context)
+                - plant.CalcGravityGeneralizedForces(context) + self._damping * v
+                + measured_force * (J[3:].T @ n) + null @ (M @ a_posture))
+
+    def _saturated(self, context):
+        """[the torque saturated at the limits, the number of joints at their limit]."""
+        tau = self.torque(self._arm_state.Eval(context), float(self._tool_acceleration.Eval(
+            context)[0]), self._surface_target.Eval(context), float(
+            self._measured_force.Eval(context)[0]))
+        held = np.clip(tau, -self._limits, self._limits)
+        return np.append(held, float(np.sum(np.abs(tau) > self._limits)))
+
+    def _update(self, context, discrete_state):
+        discrete_state.set_value(self._saturated(context))
+
+    def _calc_continuous_actuation(self, context, output):
+        output.SetFromVector(self._saturated(context)[:-1])
+
+    def _calc_continuous_saturation(self, context, output):
+        output.SetAtIndex(0, self._saturated(context)[-1])
+
+    def _calc_actuation(self, context, output):
+        output.SetFromVector(context.get_discrete_state_vector().value()[:-1])
+
+    def _calc_saturation(self, context, output):
+        output.SetAtIndex(0, context.get_discrete_state_vector().value()[-1])
+
+
+class SpatialToolKinematics(LeafSystem):
+    """The tool point of an arm, from its state on the controller's plant: ``tool_state`` [z3, z4]
+    along n from ``surface_origin``, ``tool_position`` (world), ``task_error`` [the distance
+    across n to the target line through ``surface_target`` (m), the orientation's error from
+    ``orientation_target`` (rad)] and ``manipulability``.
+
+    .. pydrake_system::
+
+        name: SpatialToolKinematics
+        input_ports:
+        - arm_state
+        - surface_target
+        output_ports:
+        - tool_state
+        - tool_position
+        - task_error
+        - manipulability
+    """
+
+    def __init__(self, plant, task_frame_name, contact_normal, surface_origin,
+                 orientation_target):
+        super().__init__()
+        self._plant = plant
+        self._context = plant.CreateDefaultContext()
+        self._task = SpatialToolTask(plant, plant.GetFrameByName(task_frame_name),
+                                     contact_normal)
+        self._origin = np.asarray(surface_origin, dtype=float)
+        self._R_ref = RotationMatrix(orientation_target)
+        self._arm_state = self.DeclareVectorInputPort("arm_state", plant.num_multibody_states())
+        self._target = self.DeclareVectorInputPort("surface_target", 3)
+        self.DeclareVectorOutputPort("tool_state", 2, self._calc_state)
+        self.DeclareVectorOutputPort("tool_position", 3, self._calc_position)
+        self.DeclareVectorOutputPort("task_error", 2, self._calc_error)
+        self.DeclareVectorOutputPort("manipulability", 1, self._calc_manipulability)
+
+    def task(self):
+        return self._task
+
+    def _update(self, context):
+        x = self._arm_state.Eval(context)
+        self._plant.SetPositionsAndVelocities(self._context, x)
+        return self._context
+
+    def _calc_state(self, context, output):
+        output.SetFromVector(self._task.normal_state(self._update(context), self._origin))
+
+    def _calc_position(self, context, output):
+        output.SetFromVector(self._task.pose(self._update(context)).translation())
+
+    def _calc_error(self, context, output):
+        X = self._task.pose(self._update(context))
+        across = self._task.across @ (X.translation() - self._target.Eval(context))
+        output.SetFromVector([float(np.linalg.norm(across)), float(np.linalg.norm(
+            rotation_error(self._R_ref, X.rotation())))])
+
+    def _calc_manipulability(self, context, output):
+        output.SetAtIndex(0, self._task.manipulability(self._update(context)))
