@@ -35,7 +35,7 @@ from active_damping.systems.arm.feedback_linearization import (
     ToolNormalState,
 )
 from active_damping.systems.arm.loop import normal_expressions
-from active_damping.systems.arm.model import ModelError, quiet_ignored_tags, resolve_model
+from active_damping.systems.arm.model import ModelError, parse_model, resolve_model
 from active_damping.systems.arm.task import OutOfReach
 from active_damping.models import MODELS
 from active_damping.systems.parameters import ParameterError
@@ -351,8 +351,7 @@ def _register_visual_geometry(plant, model_instance, config):
     parser = Parser(model)
     for name, root in packages.items():
         parser.package_map().Add(name, str(root))
-    with quiet_ignored_tags():
-        (instance,) = parser.AddModels(str(path))
+    instance = parse_model(parser, path)
     inspector = scene_graph.model_inspector()
     for index in model.GetBodyIndices(instance):
         body = model.get_body(index)
@@ -421,6 +420,8 @@ def add_arm_to_workpiece(workpiece, config, material, tip="sphere", tip_radius=0
                                    RoleAssign.kReplace)
     workpiece.add_tip(tool_frame, tool_direction(config, workpiece.normal), material, tip,
                       tip_radius, tip_mass, probe_length)
+    from active_damping.diagrams.scenario.spatial_arm import exclude_self_collisions
+    exclude_self_collisions(plant, scene_graph, instance, workpiece.tip)
     return instance
 
 

@@ -158,6 +158,31 @@ def solve_configuration(plant, config, normal, origin, z3, R_ref, tangential_off
     return result.GetSolution(ik.q())
 
 
+def _start_configuration(plant, config, normal, origin, z3, R_ref):
+    """The start's configuration; a probe that points back into the tool, or limits the
+    scenario tightened past the start, are bad input naming the field."""
+    direction = R_ref.inverse().multiply(normal)
+    along = float(np.asarray(config.probe_offset, dtype=float) @ direction)
+    if along < 0.0:
+        raise ParameterError("probe_offset", f"points back into the tool: its tip {-along * 1e3:.0f} "
+                                             f"mm behind the tool frame along the tool's axis")
+    try:
+        return solve_configuration(plant, config, normal, origin, z3, R_ref)
+    except OutOfReach:
+        tightened = [name for name in ("lower_limits", "upper_limits")
+                     if getattr(config, name) is not None]
+        if not tightened:
+            raise
+        loose = type(config)(**{**vars(config), "lower_limits": None, "upper_limits": None})
+        try:
+            q = solve_configuration(control_plant(loose)[0], loose, normal, origin, z3, R_ref)
+        except OutOfReach:
+            raise OutOfReach(f"z3={z3}: outside the arm's reach even within its model's "
+                             f"limits") from None
+        raise ParameterError(tightened[0], f"tighter than the start pose, which needs q = "
+                                           f"{np.round(q, 3).tolist()}") from None
+
+
 def _check_manipulability(handles, initial_z3):
     """The arm's distance from a singularity along its path (the approach and 20 mm in): below
     ``manipulability_threshold`` at the start is bad input, on the way a named warning."""
@@ -182,7 +207,7 @@ def _wire(builder, config, control, model, normal, origin, arm_state, actuation_
     space holds the start's configuration (the posture's nearest with the probe's tip at
     ``initial_z3``): the posture task starts at rest."""
     R_ref = RollPitchYaw(config.tool_orientation).ToRotationMatrix()
-    start = solve_configuration(control, config, normal, origin, initial_z3, R_ref)
+    start = _start_configuration(control, config, normal, origin, initial_z3, R_ref)
     limits = _by_velocity(control, model, model.torque)
     if faults_torque_limits:
         faults = np.asarray(faults_torque_limits, dtype=float)
@@ -308,7 +333,19 @@ def add_spatial_arm_to_workpiece(workpiece, config, material, tip, tip_radius, t
     # frame (oriented as the tool frame), R_WT^T n.
     workpiece.add_tip(model.task_frame, R_ref.inverse().multiply(workpiece.normal), material,
                       tip, tip_radius, tip_mass, probe_length)
+    exclude_self_collisions(plant, scene_graph, model.instance, workpiece.tip)
     return model
+
+
+def exclude_self_collisions(plant, scene_graph, instance, tip):
+    """The arm's links and its tip do not collide with each other (a robot's description is
+    conservative: Franka's spheres overlap between links that are not neighbours); they collide
+    with everything else."""
+    from pydrake.geometry import CollisionFilterDeclaration
+    bodies = [plant.get_body(index) for index in plant.GetBodyIndices(instance)] + [tip]
+    geometries = plant.CollectRegisteredGeometries(bodies)
+    scene_graph.collision_filter_manager().Apply(
+        CollisionFilterDeclaration().ExcludeWithin(geometries))
 
 
 def connect_spatial_arm(builder, workpiece, model, config, initial_z3, torque_limits=None,

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.parsing import PackageMap, Parser
-from pydrake.multibody.tree import FixedOffsetFrame, PrismaticJoint, RevoluteJoint, WeldJoint
+from pydrake.multibody.tree import FixedOffsetFrame
 
 # The task frame's name: the tool frame moved by the probe's offset.
 TASK_FRAME = "probe_tip"
@@ -124,6 +124,108 @@ def quiet_ignored_tags():
         logger.removeFilter(quiet)
 
 
+# The mesh files Drake's contact can use (their convex hulls).
+_CONTACT_MESHES = (".obj", ".vtk", ".gltf")
+LOGGER = logging.getLogger("active_damping")
+
+
+def _lock_urdf_joint(joint, position):
+    """A URDF <joint> held at ``position``: a fixed joint whose origin is the old one moved by
+    the joint's motion there."""
+    kind = joint.get("type")
+    if kind not in ("revolute", "continuous", "prismatic"):
+        raise ModelError("locked_joints", f"{joint.get('name')} is a {kind} joint; only "
+                                          f"revolute and prismatic joints can be locked")
+    origin = joint.find("origin")
+    xyz = [float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None
+                              else "0 0 0").split()]
+    rpy = [float(v) for v in (origin.get("rpy", "0 0 0") if origin is not None
+                              else "0 0 0").split()]
+    axis_element = joint.find("axis")
+    axis = np.array([float(v) for v in (axis_element.get("xyz", "1 0 0")
+                                        if axis_element is not None else "1 0 0").split()])
+    axis = axis / np.linalg.norm(axis)
+    motion = (RigidTransform(RotationMatrix.MakeAxisAngle(axis, position), np.zeros(3))
+              if kind != "prismatic" else RigidTransform(axis * position))
+    from pydrake.math import RollPitchYaw
+    X = RigidTransform(RollPitchYaw(*rpy), np.array(xyz)).multiply(motion)
+    for child in list(joint):
+        if child.tag in ("axis", "limit", "dynamics", "mimic", "safety_controller",
+                         "calibration", "origin"):
+            joint.remove(child)
+    joint.set("type", "fixed")
+    ElementTree.SubElement(joint, "origin", {
+        "xyz": " ".join(f"{v:.17g}" for v in X.translation()),
+        "rpy": " ".join(f"{v:.17g}" for v in RollPitchYaw(X.rotation()).vector())})
+
+
+@functools.lru_cache(maxsize=None)
+def _usable_text(path, mtime, locked):
+    """(the model's text as Drake can use it, the collision elements left out) from a URDF or
+    SDF file: collision meshes in a format Drake's contact does not take (STL) left out; the
+    ``locked`` joints ((name, position) pairs) made fixed (URDF); a URDF's own weld of its base
+    to the world (a link named "world") left out, so that the scenario places the base;
+    relative mesh paths made absolute, so the text parses as the file does."""
+    del mtime
+    root = ElementTree.parse(path).getroot()
+    folder = Path(path).parent
+    removed = 0
+    for parent in list(root.iter()):
+        for collision in list(parent.findall("collision")):
+            files = [mesh.get("filename") for mesh in collision.iter("mesh")
+                     if mesh.get("filename")] + [uri.text for uri in collision.iter("uri")
+                                                  if uri.text]
+            if any(Path(name.strip()).suffix.lower() not in _CONTACT_MESHES for name in files):
+                parent.remove(collision)
+                removed += 1
+    if root.tag == "robot":
+        joints = {joint.get("name"): joint for joint in root.findall("joint")}
+        for name, position in locked:
+            if name not in joints:
+                raise ModelError("locked_joints", f"no joint {name!r} in {Path(path).name}")
+            _lock_urdf_joint(joints[name], position)
+        for link in root.findall("link"):
+            if link.get("name") == "world":
+                root.remove(link)
+                for joint in root.findall("joint"):
+                    if joint.find("parent") is not None and joint.find("parent").get(
+                            "link") == "world":
+                        root.remove(joint)
+    elif locked:
+        raise ModelError("locked_joints", f"{Path(path).name}: joints are locked in URDF models")
+    for element, attribute in ([(mesh, "filename") for mesh in root.iter("mesh")]
+                               + [(uri, None) for uri in root.iter("uri")]):
+        value = element.get(attribute) if attribute else element.text
+        if value and "://" not in value and not Path(value.strip()).is_absolute():
+            absolute = str(folder / value.strip())
+            if attribute:
+                element.set(attribute, absolute)
+            else:
+                element.text = absolute
+    return ElementTree.tostring(root, encoding="unicode"), removed
+
+
+def parse_model(parser, path, locked_joints=None, field_name="model"):
+    """Adds the model at ``path`` with ``parser`` (its package map set), as
+    :func:`_usable_text` makes it, and returns its model instance; collision shapes left out
+    are warned of once."""
+    path = Path(path)
+    locked = tuple(sorted((name, float(value)) for name, value in (locked_joints or {}).items()))
+    text, removed = _usable_text(str(path), path.stat().st_mtime_ns, locked)
+    if removed:
+        _warn_once(path, removed, field_name)
+    with quiet_ignored_tags():
+        (instance,) = parser.AddModelsFromString(text, path.suffix.lstrip(".").lower())
+    return instance
+
+
+@functools.lru_cache(maxsize=None)
+def _warn_once(path, removed, field_name):
+    LOGGER.warning("tool.arm.%s: %s has %d collision meshes Drake's contact cannot use (STL): "
+                   "left out (those links take no part in Drake's contact, and the camera sees "
+                   "them only as their visual meshes allow)", field_name, path.name, removed)
+
+
 @dataclass
 class ArmModel:
     """What :func:`add_arm_model` put in a plant: the arm's model instance, its moving joints
@@ -140,17 +242,6 @@ class ArmModel:
     locked: dict = field(default_factory=dict)
 
 
-def _locked_pose(joint, position):
-    """The child frame's pose in the parent frame of ``joint`` held at ``position``."""
-    if isinstance(joint, RevoluteJoint):
-        return RigidTransform(RotationMatrix.MakeAxisAngle(joint.revolute_axis(), position),
-                              np.zeros(3))
-    if isinstance(joint, PrismaticJoint):
-        return RigidTransform(joint.translation_axis() * position)
-    raise ModelError("locked_joints", f"{joint.name()} is a {joint.type_name()} joint; only "
-                                      f"revolute and prismatic joints can be locked")
-
-
 def add_arm_model(plant, path, packages, base_frame, base_pose, tool_frame, probe_offset,
                   locked_joints=None, lower=None, upper=None, velocity=None, torque=None,
                   damping=None, auto_rename=False):
@@ -163,10 +254,20 @@ def add_arm_model(plant, path, packages, base_frame, base_pose, tool_frame, prob
     for name, root in packages.items():
         if not parser.package_map().Contains(name):
             parser.package_map().Add(name, str(root))
+    locked = dict(locked_joints or {})
+    efforts, mimics = joint_facts_of(path)
+    # A mimic joint is a coupler constraint, which the continuous plant does not take: both
+    # joints locked (the mimic gone with them), or bad input.
+    for follower, leader in mimics.items():
+        if not (follower in locked and leader in locked):
+            raise ModelError("locked_joints", f"{follower} mimics {leader} in {path.name}; the "
+                                              f"continuous plant takes no mimic constraint: "
+                                              f"lock both")
     try:
-        with quiet_ignored_tags():
-            (instance,) = parser.AddModels(str(path))
-    except (RuntimeError, ValueError) as error:
+        instance = parse_model(parser, path, locked)
+    except (RuntimeError, ValueError, ElementTree.ParseError) as error:
+        if isinstance(error, ModelError):
+            raise
         first_line = next((line for line in str(error).splitlines() if line.strip()), "")
         raise ModelError("model", f"{path} is not a usable arm model: {first_line.strip()}") \
             from None
@@ -176,28 +277,8 @@ def add_arm_model(plant, path, packages, base_frame, base_pose, tool_frame, prob
                              for index in plant.GetFrameIndices(instance)})
             raise ModelError(frame_field, f"no frame {name!r} in {path.name} (its frames: "
                                           f"{', '.join(frames[:12])}{', ...' if len(frames) > 12 else ''})")
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(base_frame, instance), base_pose)
-    joints = [plant.get_joint(index) for index in plant.GetJointIndices(instance)]
-    names = {joint.name(): joint for joint in joints}
-    locked = dict(locked_joints or {})
-    efforts, mimics = joint_facts_of(path)
-    # A mimic joint is a coupler constraint, which the continuous plant does not take: both
-    # joints locked (the constraint dropped with them), or bad input.
-    for follower, leader in mimics.items():
-        if not (follower in locked and leader in locked):
-            raise ModelError("locked_joints", f"{follower} mimics {leader} in {path.name}; the "
-                                              f"continuous plant takes no mimic constraint: "
-                                              f"lock both")
-    for constraint in plant.GetConstraintIds() if mimics else ():
-        plant.RemoveConstraint(constraint)
-    for name, position in locked.items():
-        if name not in names:
-            raise ModelError("locked_joints", f"no joint {name!r} in {path.name}")
-        joint = names[name]
-        pose = _locked_pose(joint, float(position))
-        plant.RemoveJoint(joint)
-        plant.AddJoint(WeldJoint(f"{name}_locked", joint.frame_on_parent(),
-                                 joint.frame_on_child(), pose))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(base_frame, instance),
+                     base_pose)
     moving = [joint for joint in (plant.get_joint(index)
                                   for index in plant.GetJointIndices(instance))
               if joint.num_velocities() == 1]
@@ -247,8 +328,9 @@ def add_arm_model(plant, path, packages, base_frame, base_pose, tool_frame, prob
         joint.set_velocity_limits([-velocity_limits[i]], [velocity_limits[i]])
         if damping is not None:
             joint.set_default_damping(float(damping[i]))
+        # (Before Finalize the plant lists its actuators only as a whole.)
         if not any(plant.get_joint_actuator(index).joint().index() == joint.index()
-                   for index in plant.GetJointActuatorIndices(instance)):
+                   for index in plant.GetJointActuatorIndices()):
             plant.AddJointActuator(f"{joint.name()}_motor", joint, float(torque_limits[i]))
     return ArmModel(instance, moving, lower_limits, upper_limits, velocity_limits,
                     torque_limits, task, tool, locked)
