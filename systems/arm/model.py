@@ -12,6 +12,7 @@ import contextlib
 import functools
 import importlib.metadata
 import logging
+import re
 import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -85,7 +86,7 @@ def _joint_facts_of_file(path, mtime):
     efforts only on actuators it makes from a URDF <transmission>."""
     del mtime
     limits, mimics = {}, {}
-    root = ElementTree.parse(path).getroot()
+    root = _xml_root(path)
     for joint in root.iter("joint"):
         name = joint.get("name")
         limit = joint.find("limit")
@@ -129,6 +130,18 @@ _CONTACT_MESHES = (".obj", ".vtk", ".gltf")
 LOGGER = logging.getLogger("active_damping")
 
 
+def _xml_root(path):
+    """The model file's XML root; a Drake file's undeclared ``drake:`` prefix (which Drake's
+    parser takes) declared for reading."""
+    text = Path(path).read_text()
+    if "drake:" in text and "xmlns:drake" not in text:
+        text = re.sub(r"<(sdf|robot)\b", r'<\1 xmlns:drake="drake"', text, count=1)
+    try:
+        return ElementTree.fromstring(text)
+    except ElementTree.ParseError as error:
+        raise ModelError("model", f"{path} is not a usable arm model: {error}") from None
+
+
 def _lock_urdf_joint(joint, position):
     """A URDF <joint> held at ``position``: a fixed joint whose origin is the old one moved by
     the joint's motion there."""
@@ -165,9 +178,11 @@ def _usable_text(path, mtime, locked):
     SDF file: collision meshes in a format Drake's contact does not take (STL) left out; the
     ``locked`` joints ((name, position) pairs) made fixed (URDF); a URDF's own weld of its base
     to the world (a link named "world") left out, so that the scenario places the base;
-    relative mesh paths made absolute, so the text parses as the file does."""
+    relative mesh paths made absolute, so the text parses as the file does. The text is None
+    where the file needs none of this (it is parsed as it is)."""
     del mtime
-    root = ElementTree.parse(path).getroot()
+    root = _xml_root(path)
+    changed = bool(locked)
     folder = Path(path).parent
     removed = 0
     for parent in list(root.iter()):
@@ -178,6 +193,7 @@ def _usable_text(path, mtime, locked):
             if any(Path(name.strip()).suffix.lower() not in _CONTACT_MESHES for name in files):
                 parent.remove(collision)
                 removed += 1
+                changed = True
     if root.tag == "robot":
         joints = {joint.get("name"): joint for joint in root.findall("joint")}
         for name, position in locked:
@@ -186,6 +202,7 @@ def _usable_text(path, mtime, locked):
             _lock_urdf_joint(joints[name], position)
         for link in root.findall("link"):
             if link.get("name") == "world":
+                changed = True
                 root.remove(link)
                 for joint in root.findall("joint"):
                     if joint.find("parent") is not None and joint.find("parent").get(
@@ -193,6 +210,8 @@ def _usable_text(path, mtime, locked):
                         root.remove(joint)
     elif locked:
         raise ModelError("locked_joints", f"{Path(path).name}: joints are locked in URDF models")
+    if not changed:
+        return None, 0
     for element, attribute in ([(mesh, "filename") for mesh in root.iter("mesh")]
                                + [(uri, None) for uri in root.iter("uri")]):
         value = element.get(attribute) if attribute else element.text
@@ -215,7 +234,10 @@ def parse_model(parser, path, locked_joints=None, field_name="model"):
     if removed:
         _warn_once(path, removed, field_name)
     with quiet_ignored_tags():
-        (instance,) = parser.AddModelsFromString(text, path.suffix.lstrip(".").lower())
+        if text is None:
+            (instance,) = parser.AddModels(str(path))
+        else:
+            (instance,) = parser.AddModelsFromString(text, path.suffix.lstrip(".").lower())
     return instance
 
 
