@@ -13,7 +13,8 @@ operational-space loop.
   and in orientation, the joints' smallest margin to their limits, the largest torque as a
   fraction of its limit and the samples with a joint at its limit;
 - ``inertia``: ``paper_panda_synthetic`` with the simulated Panda's links 10 % lighter and 10 %
-  heavier than the controller's model (every link, and alternate links), seed by seed;
+  heavier than the controller's model (every link, and alternate links), seed by seed, with
+  the loop's disturbance observer and without it;
 - ``speed``: ``paper_panda_synthetic``'s real-time factor over ``--pairs`` runs, and its wall
   time against ``paper_improved_synthetic``'s in interleaved pairs (whole runs in this process).
 """
@@ -44,8 +45,10 @@ def follow_rows():
             ("the Panda, its force at 1 kHz (paper_panda)", "paper_panda_synthetic", {}),
             ("the Panda, its force every 4 ms", "paper_panda_synthetic",
              {"sensing.force_period": 0.004}),
-            ("the Panda, its loop continuous", "paper_panda_synthetic",
-             {"tool.arm.control_period": None}),
+            ("the Panda without its disturbance observer", "paper_panda_synthetic",
+             {"tool.arm.disturbance_time_constant": None}),
+            ("the Panda, its loop continuous (no observer)", "paper_panda_synthetic",
+             {"tool.arm.control_period": None, "tool.arm.disturbance_time_constant": None}),
             ("the UR5, its force at 1 kHz (paper_ur5)", "paper_ur5_synthetic", {}),
             ("the planar arm (paper_improved)", "paper_improved_synthetic", {})):
         robot = simulate(load_scenario(name, {**TRUTH, **overrides}))
@@ -114,8 +117,10 @@ def inertia_rows(seeds):
              ("links 10 % heavier", {link: 1.1 for link in PANDA_LINKS}),
              ("alternate links -10 %, +10 %",
               {link: (0.9 if i % 2 else 1.1) for i, link in enumerate(PANDA_LINKS)})]
-    rows = [(f"paper_panda_synthetic, {label}", seed, robot_figures(
-        "paper_panda_synthetic", {"seed": seed, "tool.arm.inertia_errors": errors}))
+    rows = [(f"paper_panda_synthetic, {label}{without}", seed, robot_figures(
+        "paper_panda_synthetic", {"seed": seed, "tool.arm.inertia_errors": errors, **off}))
+        for without, off in (("", {}), (", no disturbance observer",
+                                        {"tool.arm.disturbance_time_constant": None}))
         for label, errors in cases for seed in seeds]
     _print_runs(rows)
     return rows

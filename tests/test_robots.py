@@ -125,3 +125,15 @@ def test_the_panda_on_the_multibody_plant_touches_the_box_through_its_probe():
     assert metrics["first_contact_time"] is not None and not metrics["diverged"]
     assert np.max(result.contact_force) > 10.0
     assert abs(metrics["energy_account_error"]) < 0.01
+
+
+def test_the_disturbance_observer_takes_out_the_links_mass_error():
+    # The simulated Panda's links 10 % heavier than the controller's model: the gravity error
+    # alone presses the probe tens of newtons too hard; the loop's observer takes it out.
+    heavier = {"tool.arm.inertia_errors": {f"panda_link{i}": 1.1 for i in range(1, 8)}}
+    observed = simulate(load_scenario("paper_panda_synthetic", heavier)).metrics()
+    blind = simulate(load_scenario("paper_panda_synthetic", {
+        **heavier, "tool.arm.disturbance_time_constant": None})).metrics()
+    assert observed["passed"]
+    assert abs(observed["stationary_force_error"]) < 1.0
+    assert blind["stationary_force_error"] > 20.0 and not blind["passed"]

@@ -70,7 +70,8 @@ class ArmConfig(TaskSpaceGains):
     joints' damping (N m s/rad). ``manipulability_threshold``: the task Jacobian's
     sqrt(det(J J^T)) below which the start is refused and a path warned of (0: unchecked).
     ``inertia_errors``: the simulated arm's links off the controller's model, each named body's
-    mass and inertia scaled by its factor.
+    mass and inertia scaled by its factor. ``disturbance_time_constant`` (s; None: off): the
+    sampled loop's disturbance observer, which takes out what the model does not explain.
     """
 
     model: str = "models/arm.sdf"
@@ -95,6 +96,7 @@ class ArmConfig(TaskSpaceGains):
     joint_damping: typing.Optional[list[float]] = None
     manipulability_threshold: float = 0.0
     inertia_errors: dict[str, float] = dataclasses.field(default_factory=dict)
+    disturbance_time_constant: typing.Optional[float] = None
 
     @property
     def spatial(self):
@@ -140,6 +142,14 @@ class ArmConfig(TaskSpaceGains):
         for name in ("posture_stiffness", "posture_damping", "manipulability_threshold"):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ParameterError(name, f"must be non-negative, got {getattr(self, name)!r}")
+        if self.disturbance_time_constant is not None:
+            if not (np.isfinite(self.disturbance_time_constant)
+                    and self.disturbance_time_constant > 0):
+                raise ParameterError("disturbance_time_constant", "must be None or positive, got "
+                                     f"{self.disturbance_time_constant!r}")
+            if self.control_period is None:
+                raise ParameterError("disturbance_time_constant", "needs a sampled loop "
+                                                                  "(control_period)")
         for name, scale in self.inertia_errors.items():
             if not (np.isfinite(scale) and scale > 0):
                 raise ParameterError(f"inertia_errors.{name}", f"must be positive, got {scale!r}")

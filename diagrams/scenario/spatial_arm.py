@@ -47,15 +47,19 @@ def _load(plant, config, auto_rename=False):
         raise _parameter_error(error) from None
 
 
-def _scale_inertias(plant, model, errors):
-    """The simulated arm's links off the controller's model: each named body's mass and
-    rotational inertia scaled by its factor (its centre of mass kept)."""
-    for name, scale in (errors or {}).items():
-        if not plant.HasBodyNamed(name, model.instance):
+def _check_inertia_errors(plant, instance, errors):
+    for name in errors or {}:
+        if not plant.HasBodyNamed(name, instance):
             raise ParameterError("inertia_errors", f"no body {name!r} in the arm's model")
-        body = plant.GetBodyByName(name, model.instance)
+
+
+def scale_inertias(plant, instance, errors, plant_context):
+    """The simulated arm's links off the controller's model, in ``plant_context``: each named
+    body's mass and rotational inertia scaled by its factor (its centre of mass kept)."""
+    for name, scale in (errors or {}).items():
+        body = plant.GetBodyByName(name, instance)
         M = body.default_spatial_inertia()
-        body.SetDefaultSpatialInertia(SpatialInertia(
+        body.SetSpatialInertiaInBodyFrame(plant_context, SpatialInertia(
             M.get_mass() * float(scale), M.get_com(), M.get_unit_inertia()))
 
 
@@ -129,6 +133,8 @@ class SpatialArmHandles:
         v = np.linalg.pinv(J) @ np.concatenate([np.zeros(3), self.contact_normal * float(z4)])
         plant = self.simulation_plant
         plant_context = plant.GetMyMutableContextFromRoot(root_context)
+        scale_inertias(plant, self.simulation_instance, self.config.inertia_errors,
+                       plant_context)
         plant.SetPositions(plant_context, self.simulation_instance, q)
         plant.SetVelocities(plant_context, self.simulation_instance, v)
         return q
@@ -220,7 +226,8 @@ def _wire(builder, config, control, model, normal, origin, arm_state, actuation_
                                   config.orientation_stiffness, config.orientation_damping,
                                   config.posture_stiffness, config.posture_damping)
     controller = builder.AddNamedSystem("operational_space_controller", OperationalSpaceController(
-        control, TASK_FRAME, normal, R_ref, start, limits, config.control_period, gains))
+        control, TASK_FRAME, normal, R_ref, start, limits, config.control_period, gains,
+        disturbance_time_constant=config.disturbance_time_constant))
     kinematics = builder.AddNamedSystem("tool_kinematics", SpatialToolKinematics(
         control, TASK_FRAME, normal, origin, R_ref))
     builder.Connect(arm_state, controller.GetInputPort("arm_state"))
@@ -252,7 +259,7 @@ def add_spatial_arm(builder, config, contact_normal, surface_origin, initial_z3,
     # Parsed before the plant is a geometry source (no collision shapes: the contact is the law
     # at the tip), its visual geometry registered after.
     model = _load(plant, config)
-    _scale_inertias(plant, model, config.inertia_errors)
+    _check_inertia_errors(plant, model.instance, config.inertia_errors)
     plant.RegisterAsSourceForSceneGraph(scene_graph)
     _register_visual_geometry(plant, model.instance, config)
     _register_probe(plant, model, config)
@@ -323,7 +330,7 @@ def add_spatial_arm_to_workpiece(workpiece, config, material, tip, tip_radius, t
     from pydrake.geometry import RoleAssign
     plant, scene_graph = workpiece.plant, workpiece.scene_graph
     model = _load(plant, config, auto_rename=True)
-    _scale_inertias(plant, model, config.inertia_errors)
+    _check_inertia_errors(plant, model.instance, config.inertia_errors)
     for index in plant.GetBodyIndices(model.instance):
         for geometry in plant.GetCollisionGeometriesForBody(plant.get_body(index)):
             scene_graph.AssignRole(plant.get_source_id(), geometry, material.properties(),

@@ -24,6 +24,10 @@ tool:
     posture: [0.0, 0.3, 0.0, -2.0, 0.0, 2.3, 0.785]
     control_period: 0.001
     manipulability_threshold: 0.01
+    # The loop's disturbance observer (20 loop periods): a real Panda's identified masses are
+    # off its own by some percent, and the gravity error alone would press the probe by tens of
+    # newtons (docs/robots.md measures the runs with the links 10 % off, with and without it).
+    disturbance_time_constant: 0.02
 sensing:
   # The force sensor read at the loop's 1 kHz (as a Panda's controller reads its F/T sensor or its
   # external-wrench estimate): the loop's force feed-forward from the 4 ms samples of

@@ -105,6 +105,11 @@ class OperationalSpaceController(LeafSystem):
     inputs); the torque saturated at ``torque_limits`` (N m, one per velocity of the
     controller's plant). ``saturation`` counts the joints at their limit in the held torque.
 
+    With ``disturbance_time_constant`` (s), a disturbance observer estimates at every sample the
+    generalized force the controller's model does not explain (the links' masses off, a
+    gravity error, friction) from the velocity's change over the last period, filtered to that
+    time constant, and the torque takes it out.
+
     The inputs' ``surface_target`` is a world position (its components across n are the
     target); ``measured_force`` the force the tool presses with along n.
 
@@ -122,7 +127,7 @@ class OperationalSpaceController(LeafSystem):
     """
 
     def __init__(self, plant, task_frame_name, contact_normal, orientation_target, posture,
-                 torque_limits, period, gains=None):
+                 torque_limits, period, gains=None, disturbance_time_constant=None):
         super().__init__()
         self._plant = plant
         self._context = plant.CreateDefaultContext()
@@ -142,6 +147,10 @@ class OperationalSpaceController(LeafSystem):
                 self._damping[joint.velocity_start():joint.velocity_start()
                               + joint.num_velocities()] = joint.default_damping_vector()
         self._period = require_optional_positive("period", period)
+        self._observer = require_optional_positive("disturbance_time_constant",
+                                                   disturbance_time_constant)
+        if self._observer is not None and self._period is None:
+            raise ValueError("the disturbance observer needs a sampled loop (a period)")
         self._arm_state = self.DeclareVectorInputPort("arm_state", plant.num_multibody_states())
         self._tool_acceleration = self.DeclareVectorInputPort("tool_acceleration", 1)
         self._surface_target = self.DeclareVectorInputPort("surface_target", 3)
@@ -151,8 +160,10 @@ class OperationalSpaceController(LeafSystem):
             self.DeclareVectorOutputPort("actuation", nv, self._calc_continuous_actuation)
             self.DeclareVectorOutputPort("saturation", 1, self._calc_continuous_saturation)
             return
-        # The held torque and the number of joints at their limit in it.
-        self._state = self.DeclareDiscreteState(nv + 1)
+        # The held torque, the number of joints at their limit in it, the disturbance's
+        # estimate, the velocity at the last sample and whether there was one.
+        self._nv = nv
+        self._state = self.DeclareDiscreteState(3 * nv + 2)
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
         self.DeclareVectorOutputPort("actuation", nv, self._calc_actuation,
@@ -166,8 +177,9 @@ class OperationalSpaceController(LeafSystem):
     def period(self):
         return self._period
 
-    def torque(self, x, u, surface_target, measured_force):
-        """The unsaturated torque at the arm state ``x`` (see the module docstring)."""
+    def torque(self, x, u, surface_target, measured_force, disturbance=None):
+        """The unsaturated torque at the arm state ``x`` (see the module docstring), less the
+        estimated ``disturbance`` (generalized forces) when given."""
         plant, context, task, gains = self._plant, self._context, self._task, self._gains
         plant.SetPositionsAndVelocities(context, x)
         q, v = x[:plant.num_positions()], x[plant.num_positions():]
@@ -189,20 +201,50 @@ class OperationalSpaceController(LeafSystem):
         a_posture = (gains.posture_stiffness * (self._posture - q)
                      - gains.posture_damping * v)
         null = np.eye(v.size) - J.T @ Jbar.T
-        return (J.T @ (Lambda @ (a_des - task.bias(context))) + plant.CalcBiasTerm(context)
-                - plant.CalcGravityGeneralizedForces(context) + self._damping * v
-                + measured_force * (J[3:].T @ n) + null @ (M @ a_posture))
+        tau = (J.T @ (Lambda @ (a_des - task.bias(context))) + plant.CalcBiasTerm(context)
+               - plant.CalcGravityGeneralizedForces(context) + self._damping * v
+               + measured_force * (J[3:].T @ n) + null @ (M @ a_posture))
+        return tau if disturbance is None else tau - disturbance
 
-    def _saturated(self, context):
+    def _disturbance(self, x, measured_force, state):
+        """The disturbance observer's estimate after this sample: the generalized force the
+        model does not explain over the last period (its mass matrix times the velocity's
+        change, Coriolis, gravity, the damping, the torque held and the measured contact),
+        filtered to its time constant."""
+        nv = self._nv
+        held, estimate, v_before, seen = (state[:nv], state[nv + 1:2 * nv + 1],
+                                          state[2 * nv + 1:3 * nv + 1], state[-1])
+        plant, context = self._plant, self._context
+        v = x[plant.num_positions():]
+        if seen < 0.5:
+            return estimate, v
+        plant.SetPositionsAndVelocities(context, x)
+        J_v = self._task.jacobian(context)[3:]
+        residual = (plant.CalcMassMatrix(context) @ ((v - v_before) / self._period)
+                    + plant.CalcBiasTerm(context) - plant.CalcGravityGeneralizedForces(context)
+                    + self._damping * v - held + measured_force * (J_v.T @ self._task.normal))
+        gain = self._period / (self._observer + self._period)
+        return estimate + gain * (residual - estimate), v
+
+    def _saturated(self, context, disturbance=None):
         """[the torque saturated at the limits, the number of joints at their limit]."""
         tau = self.torque(self._arm_state.Eval(context), float(self._tool_acceleration.Eval(
             context)[0]), self._surface_target.Eval(context), float(
-            self._measured_force.Eval(context)[0]))
+            self._measured_force.Eval(context)[0]), disturbance)
         held = np.clip(tau, -self._limits, self._limits)
         return np.append(held, float(np.sum(np.abs(tau) > self._limits)))
 
     def _update(self, context, discrete_state):
-        discrete_state.set_value(self._saturated(context))
+        if self._observer is None:
+            held = self._saturated(context)
+            discrete_state.set_value(np.concatenate([held, np.zeros(2 * self._nv + 1)]))
+            return
+        state = context.get_discrete_state_vector().value()
+        x = self._arm_state.Eval(context)
+        force = float(self._measured_force.Eval(context)[0])
+        estimate, v = self._disturbance(x, force, state)
+        held = self._saturated(context, estimate)
+        discrete_state.set_value(np.concatenate([held, estimate, v, [1.0]]))
 
     def _calc_continuous_actuation(self, context, output):
         output.SetFromVector(self._saturated(context)[:-1])
@@ -211,10 +253,10 @@ class OperationalSpaceController(LeafSystem):
         output.SetAtIndex(0, self._saturated(context)[-1])
 
     def _calc_actuation(self, context, output):
-        output.SetFromVector(context.get_discrete_state_vector().value()[:-1])
+        output.SetFromVector(context.get_discrete_state_vector().value()[:self._nv])
 
     def _calc_saturation(self, context, output):
-        output.SetAtIndex(0, context.get_discrete_state_vector().value()[-1])
+        output.SetAtIndex(0, context.get_discrete_state_vector().value()[self._nv])
 
 
 class SpatialToolKinematics(LeafSystem):
