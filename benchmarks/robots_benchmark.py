@@ -6,8 +6,8 @@ operational-space loop.
 
 - ``follow``: paper_improved's law with the true state, the robot against the ideal tool (the
   same law and sensing), the largest difference of z1 and of the contact force over the run:
-  the Panda with its force read at 1 kHz (paper_panda) and every 4 ms (paper_improved's), the
-  Panda's loop continuous, and the planar arm;
+  the Panda with its loop's disturbance observer and without it, its force read every 4 ms
+  (paper_improved's) and at 1 kHz, its loop continuous; the UR5; the planar arm;
 - ``runs``: ``paper_panda``, ``paper_ur5`` and ``paper_panda_drake``, seed by seed (synthetic;
   rendered too with ``--rendered``): the criteria's figures, the probe's largest error across n
   and in orientation, the joints' smallest margin to their limits, the largest torque as a
@@ -42,14 +42,16 @@ def _difference(one, other):
 def follow_rows():
     rows = []
     for label, name, overrides in (
-            ("the Panda, its force at 1 kHz (paper_panda)", "paper_panda_synthetic", {}),
-            ("the Panda, its force every 4 ms", "paper_panda_synthetic",
-             {"sensing.force_period": 0.004}),
+            ("the Panda (paper_panda: its disturbance observer)", "paper_panda_synthetic", {}),
+            ("the Panda, its force read at 1 kHz", "paper_panda_synthetic",
+             {"sensing.force_period": 0.001}),
             ("the Panda without its disturbance observer", "paper_panda_synthetic",
              {"tool.arm.disturbance_time_constant": None}),
-            ("the Panda, its loop continuous (no observer)", "paper_panda_synthetic",
+            ("the Panda without it, its force read at 1 kHz", "paper_panda_synthetic",
+             {"tool.arm.disturbance_time_constant": None, "sensing.force_period": 0.001}),
+            ("the Panda without it, its loop continuous", "paper_panda_synthetic",
              {"tool.arm.control_period": None, "tool.arm.disturbance_time_constant": None}),
-            ("the UR5, its force at 1 kHz (paper_ur5)", "paper_ur5_synthetic", {}),
+            ("the UR5 (paper_ur5)", "paper_ur5_synthetic", {}),
             ("the planar arm (paper_improved)", "paper_improved_synthetic", {})):
         robot = simulate(load_scenario(name, {**TRUTH, **overrides}))
         sensing = {k: v for k, v in overrides.items() if k.startswith("sensing.")}

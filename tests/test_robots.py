@@ -55,8 +55,9 @@ def test_the_loop_gives_the_commanded_task_acceleration_and_its_posture_stays_in
 
 
 def test_the_panda_follows_the_ideal_tool_with_the_true_state():
-    # paper_improved's law with the true state: the Panda (1 kHz loop, its force read at 1 kHz)
-    # against the ideal double integrator, the same law and sensing.
+    # paper_improved's law with the true state: the Panda (its 1 kHz loop and disturbance
+    # observer, the force sensor's 4 ms) against the ideal double integrator, the same law and
+    # sensing.
     truth = {"sensing.estimate": "truth", "controller.use_estimated_parameters": False}
     panda = simulate(load_scenario("paper_panda_synthetic", truth))
     ideal = simulate(load_scenario("paper_panda_synthetic", {**truth, "tool.type": "ideal"}))
@@ -137,3 +138,14 @@ def test_the_disturbance_observer_takes_out_the_links_mass_error():
     assert observed["passed"]
     assert abs(observed["stationary_force_error"]) < 1.0
     assert blind["stationary_force_error"] > 20.0 and not blind["passed"]
+
+
+def test_meshcat_shows_the_robot():
+    from pydrake.geometry import Meshcat, MeshcatParams
+    from test_visualization import animation_tracks
+    meshcat = Meshcat(MeshcatParams(host="localhost", port=0))
+    simulate(load_scenario("paper_panda_synthetic", {
+        "simulation.duration": 0.3, "simulation.approach_only": True}), meshcat=meshcat)
+    tracks = animation_tracks(meshcat.StaticHtml())
+    links = {path.rsplit("/", 1)[-1] for path in tracks if path.startswith("/drake/visualizer/panda/")}
+    assert {f"panda_link{i}" for i in range(8)} <= links

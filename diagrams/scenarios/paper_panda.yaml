@@ -5,7 +5,7 @@
 # controller interface runs at that rate): the law's acceleration along the normal at the probe's
 # tip, the other two translations and the orientation held by a PD, gravity and Coriolis
 # compensated, a posture in the dynamically consistent null space, the torques saturated at the
-# Panda's limits (87 and 12 N m).
+# Panda's limits (87 and 12 N m). The force sensor and the law keep paper_improved's 4 ms.
 base: paper_improved
 description: paper_improved with a Franka Panda pressing through a 0.1 m probe, operational-space control at 1 kHz
 tool:
@@ -24,14 +24,8 @@ tool:
     posture: [0.0, 0.3, 0.0, -2.0, 0.0, 2.3, 0.785]
     control_period: 0.001
     manipulability_threshold: 0.01
-    # The loop's disturbance observer (20 loop periods): a real Panda's identified masses are
-    # off its own by some percent, and the gravity error alone would press the probe by tens of
-    # newtons (docs/robots.md measures the runs with the links 10 % off, with and without it).
+    # The loop's disturbance observer (20 loop periods), our addition: a real Panda's identified
+    # masses are off its own by some percent, and the gravity error alone would press the probe by
+    # tens of newtons; it also takes out the contact's push on the light tip between the force
+    # sensor's 4 ms samples (docs/robots.md measures both, with and without it).
     disturbance_time_constant: 0.02
-sensing:
-  # The force sensor read at the loop's 1 kHz (as a Panda's controller reads its F/T sensor or its
-  # external-wrench estimate): the loop's force feed-forward from the 4 ms samples of
-  # paper_improved leaves the Panda's light tip pushed by the contact between samples (with the
-  # true state, 1.5 mm and 4.3 N from the ideal tool against 0.42 mm and 0.78 N; docs/robots.md).
-  # The damping law still reads it every 4 ms.
-  force_period: 0.001
