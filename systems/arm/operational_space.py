@@ -177,14 +177,22 @@ class OperationalSpaceController(LeafSystem):
     def period(self):
         return self._period
 
-    def torque(self, x, u, surface_target, measured_force, disturbance=None):
-        """The unsaturated torque at the arm state ``x`` (see the module docstring), less the
-        estimated ``disturbance`` (generalized forces) when given."""
-        plant, context, task, gains = self._plant, self._context, self._task, self._gains
+    def _terms(self, x):
+        """The model's terms at the arm state ``x``: (q, v, M, C v - tau_g + D v, J)."""
+        plant, context = self._plant, self._context
         plant.SetPositionsAndVelocities(context, x)
         q, v = x[:plant.num_positions()], x[plant.num_positions():]
+        return (q, v, plant.CalcMassMatrix(context), plant.CalcBiasTerm(context)
+                - plant.CalcGravityGeneralizedForces(context) + self._damping * v,
+                self._task.jacobian(context))
+
+    def torque(self, x, u, surface_target, measured_force, disturbance=None, terms=None):
+        """The unsaturated torque at the arm state ``x`` (see the module docstring), less the
+        estimated ``disturbance`` (generalized forces) when given; ``terms``: :meth:`_terms`
+        at ``x``, when already evaluated."""
+        context, task, gains = self._context, self._task, self._gains
+        q, v, M, passive, J = terms if terms is not None else self._terms(x)
         X = task.pose(context)
-        J = task.jacobian(context)
         V = J @ v
         n = task.normal
         p, w, velocity = X.translation(), V[:3], V[3:]
@@ -194,43 +202,37 @@ class OperationalSpaceController(LeafSystem):
         angular = (gains.orientation_stiffness * rotation_error(self._R_ref, X.rotation())
                    - gains.orientation_damping * w)
         a_des = np.concatenate([angular, linear])
-        M = plant.CalcMassMatrix(context)
         M_inv = np.linalg.inv(M)
         Lambda = np.linalg.inv(J @ M_inv @ J.T)
         Jbar = M_inv @ J.T @ Lambda
         a_posture = (gains.posture_stiffness * (self._posture - q)
                      - gains.posture_damping * v)
         null = np.eye(v.size) - J.T @ Jbar.T
-        tau = (J.T @ (Lambda @ (a_des - task.bias(context))) + plant.CalcBiasTerm(context)
-               - plant.CalcGravityGeneralizedForces(context) + self._damping * v
+        tau = (J.T @ (Lambda @ (a_des - task.bias(context))) + passive
                + measured_force * (J[3:].T @ n) + null @ (M @ a_posture))
         return tau if disturbance is None else tau - disturbance
 
-    def _disturbance(self, x, measured_force, state):
+    def _disturbance(self, terms, measured_force, state):
         """The disturbance observer's estimate after this sample: the generalized force the
         model does not explain over the last period (its mass matrix times the velocity's
         change, Coriolis, gravity, the damping, the torque held and the measured contact),
-        filtered to its time constant."""
+        filtered to its time constant; ``terms``: :meth:`_terms` at the sample's state."""
         nv = self._nv
         held, estimate, v_before, seen = (state[:nv], state[nv + 1:2 * nv + 1],
                                           state[2 * nv + 1:3 * nv + 1], state[-1])
-        plant, context = self._plant, self._context
-        v = x[plant.num_positions():]
+        _, v, M, passive, J = terms
         if seen < 0.5:
-            return estimate, v
-        plant.SetPositionsAndVelocities(context, x)
-        J_v = self._task.jacobian(context)[3:]
-        residual = (plant.CalcMassMatrix(context) @ ((v - v_before) / self._period)
-                    + plant.CalcBiasTerm(context) - plant.CalcGravityGeneralizedForces(context)
-                    + self._damping * v - held + measured_force * (J_v.T @ self._task.normal))
+            return estimate
+        residual = (M @ ((v - v_before) / self._period) + passive - held
+                    + measured_force * (J[3:].T @ self._task.normal))
         gain = self._period / (self._observer + self._period)
-        return estimate + gain * (residual - estimate), v
+        return estimate + gain * (residual - estimate)
 
-    def _saturated(self, context, disturbance=None):
+    def _saturated(self, context, disturbance=None, terms=None):
         """[the torque saturated at the limits, the number of joints at their limit]."""
         tau = self.torque(self._arm_state.Eval(context), float(self._tool_acceleration.Eval(
             context)[0]), self._surface_target.Eval(context), float(
-            self._measured_force.Eval(context)[0]), disturbance)
+            self._measured_force.Eval(context)[0]), disturbance, terms)
         held = np.clip(tau, -self._limits, self._limits)
         return np.append(held, float(np.sum(np.abs(tau) > self._limits)))
 
@@ -240,11 +242,11 @@ class OperationalSpaceController(LeafSystem):
             discrete_state.set_value(np.concatenate([held, np.zeros(2 * self._nv + 1)]))
             return
         state = context.get_discrete_state_vector().value()
-        x = self._arm_state.Eval(context)
+        terms = self._terms(self._arm_state.Eval(context))
         force = float(self._measured_force.Eval(context)[0])
-        estimate, v = self._disturbance(x, force, state)
-        held = self._saturated(context, estimate)
-        discrete_state.set_value(np.concatenate([held, estimate, v, [1.0]]))
+        estimate = self._disturbance(terms, force, state)
+        held = self._saturated(context, estimate, terms)
+        discrete_state.set_value(np.concatenate([held, estimate, terms[1], [1.0]]))
 
     def _calc_continuous_actuation(self, context, output):
         output.SetFromVector(self._saturated(context)[:-1])
