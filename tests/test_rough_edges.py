@@ -313,3 +313,22 @@ def test_a_folder_or_a_device_is_named_for_what_it_is(tmp_path):
     assert folder.returncode == 2 and "is a folder" in folder.stderr
     device = _cli("run", "/dev/null", "--out", str(tmp_path / "run"))
     assert device.returncode == 2 and "not a regular file" in device.stderr
+
+
+def test_a_diverged_run_exits_1_with_one_line_and_keeps_its_outputs(tmp_path, capsys):
+    # Issue 29, item 4.
+    out = tmp_path / "pushed"
+    code = main(["run", "paper_synthetic", "--out", str(out), "--quiet",
+                 "--set", "faults.push_force=1e9", "--set", "faults.push_time=0.1",
+                 "--set", "simulation.duration=0.5", "--set", "simulation.approach_only=true"])
+    assert code == 1
+    errors = [line for line in capsys.readouterr().err.splitlines()
+              if line.startswith("active-damping: diverged")]
+    assert len(errors) == 1 and "left the sane envelope" in errors[0]
+    assert (out / "metrics.json").is_file()
+
+
+def test_a_start_outside_the_sane_envelope_is_bad_input(capsys):
+    assert main(["run", "paper_synthetic", "--set", "environment.initial_state=[0.5,0]"]) == 2
+    assert capsys.readouterr().err.strip().startswith(
+        "active-damping: environment.initial_state: the box would start 0.5 m from rest")

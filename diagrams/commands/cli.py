@@ -134,9 +134,12 @@ def run(args) -> int:
     if args.meshcat and meshcat is not None and sys.stdin.isatty():
         input(f"meshcat at {meshcat.web_url()} shows the recording; press Enter to quit ")
     failed = failures(metrics)
+    # A run that diverged failed at run time, --check or not (its outputs are kept).
+    diverged = bool(metrics.get("diverged"))
     for line in failed:
-        print(f"active-damping: {line}" if args.check else f"warning: {line}", file=sys.stderr)
-    return EXIT_FAILED if failed and args.check else 0
+        error = args.check or (diverged and line.startswith("diverged"))
+        print(f"active-damping: {line}" if error else f"warning: {line}", file=sys.stderr)
+    return EXIT_FAILED if diverged or (failed and args.check) else 0
 
 
 def list_command() -> int:

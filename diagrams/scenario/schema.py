@@ -251,6 +251,12 @@ def validate(s: Scenario) -> None:
             f"controller.start_time: the damping law would start at {start:g} s, after the end of "
             f"the run (simulation.duration {s.simulation.duration:g} s); set "
             f"simulation.approach_only: true for a run of the approach alone")
+    from active_damping.diagrams.running.monitor import MAX_DISPLACEMENT
+    if not abs(s.environment.initial_state[0]) <= MAX_DISPLACEMENT:
+        raise ScenarioError(
+            f"environment.initial_state: the box would start {s.environment.initial_state[0]:g} m "
+            f"from rest, outside the sane envelope the run monitor stops a run at "
+            f"(|z1| <= {MAX_DISPLACEMENT:g} m)")
     penetration = s.tool.initial_z3 - s.environment.initial_state[0]
     if penetration >= 0 and not s.tool.start_in_contact:
         raise ScenarioError(
