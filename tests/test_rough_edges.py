@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from active_damping.diagrams.commands.cli import main
@@ -332,3 +333,13 @@ def test_a_start_outside_the_sane_envelope_is_bad_input(capsys):
     assert main(["run", "paper_synthetic", "--set", "environment.initial_state=[0.5,0]"]) == 2
     assert capsys.readouterr().err.strip().startswith(
         "active-damping: environment.initial_state: the box would start 0.5 m from rest")
+
+
+def test_numpy_values_at_any_depth_are_plain_numbers():
+    # Issue 29, item 15: what a notebook user has.
+    scenario = load_scenario("paper_synthetic", {
+        "controller": {"k3": np.float64(30)}, "faults.torque_limits": [np.int64(300), 300, 300],
+        "environment.masses": np.array([12.0])})
+    assert scenario.controller.k3 == 30.0 and type(scenario.controller.k3) is float
+    assert scenario.faults.torque_limits == [300.0, 300.0, 300.0]
+    assert scenario.environment.masses == [12.0]

@@ -184,17 +184,27 @@ def _set_path(data, keys, value, dotted):
     node[keys[-1]] = value
 
 
-def parse_value(value):
-    """An override's value: YAML text (``[8.0]``, ``true``, ``null``, ``3``) is parsed, anything
-    else is taken as it is; numpy values become plain Python."""
+def _plain(value):
+    """``value`` with numpy scalars and arrays, at any depth of mappings and lists, as plain
+    Python (what a notebook hands over)."""
     if hasattr(value, "tolist"):   # numpy scalars and arrays
         return value.tolist()
+    if isinstance(value, dict):
+        return {key: _plain(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(item) for item in value]
+    return value
+
+
+def parse_value(value):
+    """An override's value: YAML text (``[8.0]``, ``true``, ``null``, ``3``) is parsed, anything
+    else is taken as it is; numpy values, at any depth, become plain Python."""
     if isinstance(value, str):
         try:
             return _numbers(yaml_load_data(f"value: {value}")["value"])
         except Exception:  # a string that is not YAML stays a string
             return value
-    return value
+    return _plain(value)
 
 
 def override_document(overrides) -> dict:
