@@ -343,3 +343,18 @@ def test_numpy_values_at_any_depth_are_plain_numbers():
     assert scenario.controller.k3 == 30.0 and type(scenario.controller.k3) is float
     assert scenario.faults.torque_limits == [300.0, 300.0, 300.0]
     assert scenario.environment.masses == [12.0]
+
+
+def test_compare_quiet_prints_the_table_alone_and_warnings_go_to_stderr(tmp_path, capsys):
+    # Issue 29, item 2.
+    assert main(["compare", "paper_synthetic", "--out", str(tmp_path / "c"), "--quiet",
+                 "--controllers", "switched,hover",
+                 "--set", "simulation.duration=3.5"]) == 0
+    captured = capsys.readouterr()
+    assert all(line.startswith("|") for line in captured.out.splitlines() if line.strip())
+    assert "outputs in" not in captured.out and "criterion" not in captured.out
+    assert main(["compare", "paper_synthetic", "--out", str(tmp_path / "d"),
+                 "--controllers", "hover", "--set", "simulation.duration=3.5"]) == 0
+    captured = capsys.readouterr()
+    assert "criterion" not in captured.out
+    assert any(line.startswith("warning: hover seed") for line in captured.err.splitlines())

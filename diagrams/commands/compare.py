@@ -12,6 +12,7 @@ tool's share and its damper's.
 
 import itertools
 import json
+import sys
 from pathlib import Path
 
 from active_damping.diagrams.running.metrics import spread_text
@@ -160,9 +161,14 @@ def compare_command(args) -> int:
     finally:
         folder.abandon()
     print(table(entries), end="")
+    if args.quiet:
+        # --quiet: the table alone on stdout.
+        return 0
+    print(f"outputs in {folder.path}/")
+    # As run does: the criteria's warnings on stderr, after the outputs' line.
     for entry in entries:
         for run in entry["seeds"]:
             for line in failures(run["metrics"]):
-                print(f"{entry['controller']} seed {run['seed']}: {line}")
-    print(f"outputs in {folder.path}/")
+                print(f"warning: {entry['controller']} seed {run['seed']}: {line}",
+                      file=sys.stderr)
     return 0
