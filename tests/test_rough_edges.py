@@ -358,3 +358,15 @@ def test_compare_quiet_prints_the_table_alone_and_warnings_go_to_stderr(tmp_path
     captured = capsys.readouterr()
     assert "criterion" not in captured.out
     assert any(line.startswith("warning: hover seed") for line in captured.err.splitlines())
+
+
+def test_no_progress_frames_in_a_log_file(tmp_path):
+    # Issue 29, item 19: `make demo > log` gets no carriage-return frames.
+    log = tmp_path / "log.txt"
+    with open(log, "w") as handle:
+        completed = subprocess.run(
+            [sys.executable, "-m", "active_damping", "run", "paper_synthetic", "--out",
+             str(tmp_path / "run"), "--set", "simulation.duration=0.5",
+             "--set", "simulation.approach_only=true"], stdout=handle, stderr=subprocess.STDOUT)
+    assert completed.returncode == 0
+    assert "\r" not in log.read_text()

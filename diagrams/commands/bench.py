@@ -263,7 +263,7 @@ def bench_command(args) -> int:
     scenario = load_scenario(args.scenario, parse_overrides(args.overrides))
     print(f"scenario {scenario.name}: {scenario.simulation.duration:g} s simulated", flush=True)
     steps = args.repeat + 1 + (1 if scenario.sensing.measurement.renders else 0)
-    with tqdm(total=steps, leave=False, bar_format="{l_bar}{bar}| {n}/{total} "
+    with tqdm(total=steps, leave=False, disable=None, bar_format="{l_bar}{bar}| {n}/{total} "
               "[{elapsed}<{remaining}]") as bar:
         def step(name):
             if bar.n or bar.desc:

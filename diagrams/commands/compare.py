@@ -129,7 +129,7 @@ def compare_command(args) -> int:
         bar = None
         if not args.quiet:
             from tqdm import tqdm
-            bar = tqdm(total=len(scenarios), unit="run", leave=True,
+            bar = tqdm(total=len(scenarios), unit="run", leave=True, disable=None,
                        bar_format="{l_bar}{bar}| {n}/{total} runs [{elapsed}<{remaining}]")
         for name, seed, scenario in scenarios:
             if bar is not None:

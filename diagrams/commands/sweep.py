@@ -231,7 +231,8 @@ def execute(runs, executor, results_path: Path, progress=True):
 
     rows = []
     futures = {executor.submit(run_document, spec.document): spec for spec in runs}
-    bar = tqdm(total=len(futures), unit="run", disable=not progress, smoothing=0.1)
+    # Outside a terminal (a log file) no bar: disable=None.
+    bar = tqdm(total=len(futures), unit="run", disable=None if progress else True, smoothing=0.1)
     with open(results_path, "a") as stream:
         for future in concurrent.futures.as_completed(futures):
             spec = futures[future]

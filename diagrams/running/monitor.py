@@ -168,7 +168,9 @@ class RunMonitor:
         self._bar = None
         if progress:
             from tqdm import tqdm
+            # disable=None: no bar outside a terminal (a log file gets no frames).
             self._bar = tqdm(total=round(self.duration, 6), unit="s sim", leave=True,
+                             disable=None,
                              bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s sim "
                                         "[{elapsed}<{remaining}]")
         self._shown = 0.0
