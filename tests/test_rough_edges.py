@@ -370,3 +370,18 @@ def test_no_progress_frames_in_a_log_file(tmp_path):
              "--set", "simulation.approach_only=true"], stdout=handle, stderr=subprocess.STDOUT)
     assert completed.returncode == 0
     assert "\r" not in log.read_text()
+
+
+def test_a_refused_run_leaves_no_empty_folder_behind(tmp_path, capsys):
+    # Issue 29, item 17: refused while building (the arm cannot reach its start).
+    out = tmp_path / "new" / "run"
+    assert main(["run", "paper_panda_synthetic", "--out", str(out),
+                 "--set", "tool.initial_z3=-0.9"]) == 2
+    assert "tool.initial_z3" in capsys.readouterr().err
+    assert not (tmp_path / "new").exists()
+    # A folder that was there stays.
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    assert main(["run", "paper_panda_synthetic", "--out", str(kept),
+                 "--set", "tool.initial_z3=-0.9"]) == 2
+    assert kept.is_dir()

@@ -93,6 +93,11 @@ class RunFolder:
     def prepare(self) -> Path:
         """Checks that the folder can take the run and makes the staging folder; call before the
         run's work, so that a folder that cannot be written is found at once."""
+        # The folders this run makes (the first that did not exist and those below it): an
+        # interrupted or refused run removes them again, when it left them empty.
+        missing = [folder for folder in [self.path, *self.path.parents] if not folder.exists()]
+        self._created = missing[-1] if missing else None
+        self._committed = False
         try:
             self.path.mkdir(parents=True, exist_ok=True)
         except OSError as error:
@@ -138,11 +143,25 @@ class RunFolder:
                 if name in self.names:
                     (self.path / name).unlink(missing_ok=True)
             os.replace(staged_manifest, self.path / MANIFEST)
+        self._committed = True
         self.abandon()
         return [self.path / name for name in written]
 
     def abandon(self):
-        """Removes the staging folder (the folder keeps the earlier run)."""
+        """Removes the staging folder (the folder keeps the earlier run); a folder this run made
+        and left empty goes too."""
         if self.staging is not None:
             shutil.rmtree(self.staging, ignore_errors=True)
             self.staging = None
+        created = getattr(self, "_created", None)
+        if created is not None and not getattr(self, "_committed", False):
+            folder = self.path
+            while True:
+                try:
+                    folder.rmdir()          # only an empty folder
+                except OSError:
+                    break
+                if folder == created:
+                    break
+                folder = folder.parent
+            self._created = None
