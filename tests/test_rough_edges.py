@@ -385,3 +385,18 @@ def test_a_refused_run_leaves_no_empty_folder_behind(tmp_path, capsys):
     assert main(["run", "paper_panda_synthetic", "--out", str(kept),
                  "--set", "tool.initial_z3=-0.9"]) == 2
     assert kept.is_dir()
+
+
+def test_every_printed_metric_has_its_unit_and_no_minus_zero():
+    # Issue 29, item 16 and the extras: fractions in per cent, times in s, no "-0 mJ", the
+    # stationary error's |value| not negative, the divergence's time as the table shows it.
+    from active_damping.diagrams.scenario.criteria import failures, shown
+    assert shown("energy_account_error", -8.0e-6) == "-0.0008%"
+    assert shown("energy_removed_fraction", 0.9999) == "99.99%"
+    assert shown("diverged_time", 0.0005) == "0.0005 s"
+    assert shown("energy_removed_by_other_forces", -0.0) == "0 mJ"
+    lines = failures({"diverged": True, "diverged_signal": "contact_force",
+                      "diverged_time": 0.0005, "criteria": {"stationary_force_error": {
+                          "limit": 1.0, "value": -4.586, "passed": False}}})
+    assert lines[0].endswith("t = 0.0005 s")
+    assert lines[1] == "criterion stationary_force_error: |value| 4.586 N beyond the limit 1 N"

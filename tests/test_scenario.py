@@ -39,7 +39,7 @@ def test_truth_and_model_are_separate():
     ({"environment.stiffnesses": "[1, 2]"}, "environment.stiffnesses: must have one entry per mass"),
     ({"contact_normal": "[0, 0, -2]"}, "contact_normal: must be a unit vector"),
     ({"controller.type": "switched", "controller.stationary_force": 40.0},
-     "controller.stationary_force: must be below damping.max_force (35)"),
+     "controller.stationary_force: must be below damping.max_force (35 N)"),
 ])
 def test_bad_input_names_the_field(overrides, field):
     with pytest.raises(ScenarioError) as error:

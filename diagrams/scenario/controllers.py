@@ -99,8 +99,8 @@ class SwitchedControllerConfig(SwitchedDampingParameters, ControllerConfig):
                 "sensing.observer.estimate_parameters: true)"))
         if not self.stationary_force < scenario.damping.max_force:
             raise ParameterError("controller.stationary_force", (
-                f"must be below damping.max_force ({scenario.damping.max_force:g}), got "
-                f"{self.stationary_force:g}"))
+                f"must be below damping.max_force ({scenario.damping.max_force:g} N), got "
+                f"{self.stationary_force:g} N"))
         # A two-sided damping function may release at most part of the stationary force, so
         # that contact is kept.
         d = scenario.damping
@@ -108,8 +108,8 @@ class SwitchedControllerConfig(SwitchedDampingParameters, ControllerConfig):
             release = d.max_force if d.release_force is None else d.release_force
             if release >= self.stationary_force:
                 raise ParameterError("damping.release_force", (
-                    f"must be below controller.stationary_force ({self.stationary_force:g}) "
-                    f"with a two-sided damping function, got {release:g}"))
+                    f"must be below controller.stationary_force ({self.stationary_force:g} N) "
+                    f"with a two-sided damping function, got {release:g} N"))
 
     def check_law(self, scenario):
         """The law's own checks (the damping function's pieces among them), on the plain law: what

@@ -29,7 +29,10 @@ METRIC_UNITS = {
     "energy_removed_by_stationary_force": ("J", "mJ", 1e3),
     "energy_removed_by_desired_force_variation": ("J", "mJ", 1e3),
     "energy_removed_by_force_error": ("J", "mJ", 1e3),
+    "energy_removed_by_friction": ("J", "mJ", 1e3), "diverged_time": ("s", "s", 1.0),
     "wall_clock_time": ("s", "s", 1.0), "real_time_factor": ("", "x real time", 1.0),
+    # Fractions: no SI unit, printed in per cent.
+    "energy_account_error": ("", "%", 100.0), "energy_removed_fraction": ("", "%", 100.0),
 }
 
 
@@ -47,7 +50,10 @@ def shown(name, value) -> str:
     if name not in METRIC_UNITS:
         return f"{value:.6g}" if isinstance(value, float) else str(value)
     _, unit, scale = METRIC_UNITS[name]
-    return f"{value * scale:.4g}{'' if unit.startswith('x') else ' '}{unit}"
+    value = value * scale
+    if value == 0:
+        value = 0.0            # never "-0"
+    return f"{value:.4g}{'' if unit.startswith(('x', '%')) else ' '}{unit}"
 
 
 
@@ -155,15 +161,17 @@ def failures(metrics: dict) -> list[str]:
     lines = []
     if metrics.get("diverged"):
         lines.append(f"diverged: {metrics.get('diverged_signal')} left the sane envelope at "
-                     f"t = {metrics.get('diverged_time'):.3f} s")
+                     f"t = {shown('diverged_time', metrics.get('diverged_time'))}")
     for name, check in metrics.get("criteria", {}).items():
         if check["passed"] is False and name == "supervisor_trips":
             trips = "; ".join(_trip_text(trip) for trip in metrics.get("supervisor_trips", []))
             lines.append(f"criterion supervisor_trips: {check['value']} trip(s) beyond the limit "
                          f"{check['limit']:g} ({trips})")
         elif check["passed"] is False:
-            value = "none" if check["value"] is None else shown(name, check["value"])
-            relation = "|value|" if name == "stationary_force_error" else "value"
+            absolute = name == "stationary_force_error"
+            value = "none" if check["value"] is None else shown(
+                name, abs(check["value"]) if absolute else check["value"])
+            relation = "|value|" if absolute else "value"
             lines.append(f"criterion {name}: {relation} {value} beyond the limit "
                          f"{shown(name, check['limit'])}")
     return lines

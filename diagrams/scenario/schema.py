@@ -145,7 +145,7 @@ class SimulationConfig:
             raise ParameterError("integrator", f"must be one of {', '.join(schemes)}, got "
                                  f"{self.integrator!r}")
         if self.log_period > self.duration:
-            raise ParameterError("log_period", f"must not exceed duration ({self.duration:g})")
+            raise ParameterError("log_period", f"must not exceed duration ({self.duration:g} s)")
         return self
 
 

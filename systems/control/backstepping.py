@@ -300,7 +300,7 @@ class SwitchedDampingLaw(_DesignParameters):
         if stationary_force >= damping_function.max_force:
             raise ParameterError("stationary_force", (
                 f"must be below the damping function's max_force "
-                f"({damping_function.max_force:g}), got {stationary_force:g}"))
+                f"({damping_function.max_force:g} N), got {stationary_force:g} N"))
         self.stationary_force = stationary_force
         self.stationary_penetration = float(contact_model.inverse(stationary_force))
         if approach_speed is None:

@@ -115,7 +115,7 @@ class SupervisorParameters:
             require_non_negative("hold_force", self.hold_force)
             if not self.hold_force < self.max_force:
                 raise ParameterError("hold_force", f"must be below max_force "
-                                     f"({self.max_force:g}), got {self.hold_force:g}")
+                                     f"({self.max_force:g} N), got {self.hold_force:g} N")
         for name in ("hold_gain", "hold_speed", "yield_speed", "velocity_gain", "retreat_speed",
                      "retreat_distance", "escalate_after"):
             require_positive(name, getattr(self, name))

@@ -60,28 +60,28 @@ class ObserverParameters:
         require_non_negative("measurement_delay", self.measurement_delay)
         if integer_ratio(self.measurement_delay, self.prediction_period) is None:
             raise ParameterError("measurement_delay", (
-                f"must be a multiple of prediction_period ({self.prediction_period:g}), "
-                f"got {self.measurement_delay:g}"))
+                f"must be a multiple of prediction_period ({self.prediction_period:g} s), "
+                f"got {self.measurement_delay:g} s"))
         if self.history is None:
             if integer_ratio(self.history_length(), self.prediction_period) is None:
                 raise ParameterError("history", (
                     f"the default, measurement_delay + {DEFAULT_LATENESS:g} s, is not a multiple "
-                    f"of prediction_period ({self.prediction_period:g}): give one"))
+                    f"of prediction_period ({self.prediction_period:g} s): give one"))
         else:
             require_positive("history", self.history)
             if self.history > MAX_HISTORY:
                 raise ParameterError("history", (
                     f"must be at most {MAX_HISTORY:g} s (the observer keeps a prediction and a "
                     f"covariance for every step of it, and no frame is that late), got "
-                    f"{self.history:g}"))
+                    f"{self.history:g} s"))
             if integer_ratio(self.history, self.prediction_period) is None:
                 raise ParameterError("history", (
-                    f"must be a multiple of prediction_period ({self.prediction_period:g}), "
-                    f"got {self.history:g}"))
+                    f"must be a multiple of prediction_period ({self.prediction_period:g} s), "
+                    f"got {self.history:g} s"))
             if self.history < self.measurement_delay - 1e-12:
                 raise ParameterError("history", (
-                    f"must be at least measurement_delay ({self.measurement_delay:g}), got "
-                    f"{self.history:g}"))
+                    f"must be at least measurement_delay ({self.measurement_delay:g} s), got "
+                    f"{self.history:g} s"))
         if self.reacquire_alignment is not None:
             if self.reacquire_after is None:
                 raise ParameterError("reacquire_alignment", "applies to re-acquisition: needs "
