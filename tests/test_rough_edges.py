@@ -400,3 +400,23 @@ def test_every_printed_metric_has_its_unit_and_no_minus_zero():
                           "limit": 1.0, "value": -4.586, "passed": False}}})
     assert lines[0].endswith("t = 0.0005 s")
     assert lines[1] == "criterion stationary_force_error: |value| 4.586 N beyond the limit 1 N"
+
+
+def test_a_replay_file_is_read_beside_the_scenario_file_that_names_it(tmp_path, monkeypatch):
+    # Issue 29, item 7: as base: is; the written scenario.yaml names it so that it runs from
+    # anywhere.
+    cell = tmp_path / "cell"
+    cell.mkdir()
+    np.savez(cell / "good.npz", frames=np.arange(5), errors=np.zeros((5, 3)))
+    (cell / "mine.yaml").write_text("base: paper_synthetic\nsensing:\n  measurement:\n"
+                                    "    replay: good.npz\nsimulation:\n  duration: 0.5\n"
+                                    "  approach_only: true\n")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    scenario = load_scenario(str(cell / "mine.yaml"))
+    assert Path(scenario.sensing.measurement.replay) == (cell / "good.npz").resolve()
+    assert main(["run", str(cell / "mine.yaml"), "--out", str(tmp_path / "run"), "--quiet"]) == 0
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", str(tmp_path / "run" / "scenario.yaml"), "--out",
+                 str(tmp_path / "again"), "--quiet"]) == 0

@@ -144,11 +144,29 @@ def scenario_layers(path: Path) -> list:
     return layers
 
 
+# The fields that name a file, read relative to the scenario file that names them (as ``base``
+# is): (the path of groups, the field).
+FILE_FIELDS = ((("sensing", "measurement"), "replay"),)
+
+
+def _files_from(data, folder: Path):
+    """``data`` with its file fields' relative paths made absolute from ``folder``."""
+    for groups, name in FILE_FIELDS:
+        node = data
+        for group in groups:
+            node = node.get(group) if isinstance(node, dict) else None
+        if isinstance(node, dict) and isinstance(node.get(name), str):
+            value = Path(node[name]).expanduser()
+            if not value.is_absolute():
+                node[name] = str((folder / value).resolve())
+    return data
+
+
 def _layers(path: Path, seen) -> list:
     if path.resolve() in seen:
         chain = " -> ".join(p.name for p in seen + (path.resolve(),))
         raise ScenarioError(f"{path.name}: base: the scenarios inherit in a circle ({chain})")
-    data = read_document(path)
+    data = _files_from(read_document(path), path.parent)
     base_name = data.pop("base", None)
     if base_name is None:
         return [data]
