@@ -420,3 +420,16 @@ def test_a_replay_file_is_read_beside_the_scenario_file_that_names_it(tmp_path, 
     monkeypatch.chdir(tmp_path)
     assert main(["run", str(tmp_path / "run" / "scenario.yaml"), "--out",
                  str(tmp_path / "again"), "--quiet"]) == 0
+
+
+def test_a_users_own_results_file_is_not_resumed_as_a_sweep(tmp_path, capsys):
+    # Issue 29, item 11.
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "results.jsonl").write_text('{"experiment": 1, "score": 0.5}\n')
+    sweep = tmp_path / "sweep.yaml"
+    sweep.write_text("scenario: paper_synthetic\nseeds: 1\noverrides:\n  simulation.duration: 0.5\n"
+                     "  simulation.approach_only: true\n")
+    assert main(["sweep", str(sweep), "--out", str(out), "--resume", "--quiet"]) == 2
+    assert "results.jsonl is not a sweep's" in capsys.readouterr().err
+    assert (out / "results.jsonl").read_text() == '{"experiment": 1, "score": 0.5}\n'

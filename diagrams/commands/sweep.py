@@ -204,11 +204,15 @@ def finished_runs(results_path: Path) -> dict:
     rows = {}
     if not results_path.exists():
         return rows
-    for line in results_path.read_text().splitlines():
+    for number, line in enumerate(results_path.read_text().splitlines(), 1):
         try:
             row = json.loads(line)
         except ValueError:
             continue
+        if not (isinstance(row, dict) and isinstance(row.get("run"), str)):
+            # Not a sweep's file (a user's own results.jsonl): never read as one, never replaced.
+            raise ScenarioError(f"--out {results_path.parent}: {results_path.name} is not a "
+                                f"sweep's (line {number} holds no run id); choose another folder")
         rows[row["run"]] = row
     return rows
 
