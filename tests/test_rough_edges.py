@@ -221,8 +221,10 @@ def test_list_shows_the_scenarios_the_types_and_the_fault_fields_with_units(caps
         assert "(" in line and ")" in line, line       # its unit
 
 
-def test_one_clean_bar_that_ends_at_its_total(tmp_path, capsys):
+def test_one_clean_bar_that_ends_at_its_total(tmp_path, capsys, monkeypatch):
     import warnings
+    # The bars are drawn in a terminal alone: the captured stream plays one.
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
     with warnings.catch_warnings():
         warnings.simplefilter("error")      # a TqdmWarning (a clamped bar) fails the test
         assert main(["run", "paper_synthetic", "--out", str(tmp_path / "r")]) == 0

@@ -265,9 +265,13 @@ def bench_command(args) -> int:
     steps = args.repeat + 1 + (1 if scenario.sensing.measurement.renders else 0)
     with tqdm(total=steps, leave=False, disable=None, bar_format="{l_bar}{bar}| {n}/{total} "
               "[{elapsed}<{remaining}]") as bar:
+        started = []
+
         def step(name):
-            if bar.n or bar.desc:
+            # Each step after the first closes the one before.
+            if started:
                 bar.update(1)
+            started.append(name)
             bar.set_description(name)
         report = bench(scenario, args.repeat, step)
         bar.update(steps - bar.n)
