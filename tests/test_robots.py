@@ -149,3 +149,19 @@ def test_meshcat_shows_the_robot():
     tracks = animation_tracks(meshcat.StaticHtml())
     links = {path.rsplit("/", 1)[-1] for path in tracks if path.startswith("/drake/visualizer/panda/")}
     assert {f"panda_link{i}" for i in range(8)} <= links
+
+
+def test_a_probe_tip_inside_one_of_the_arms_links_is_refused():
+    # Behind the hand, inside the wrist's link: bad input naming probe_offset (the builder
+    # refuses a probe pointing back into the tool before it gets there).
+    import dataclasses
+
+    from active_damping.diagrams.scenario.spatial_arm import _check_tip_outside_links
+    from active_damping.systems.parameters import ParameterError
+    config = _panda_config()
+    posture = config.posture_for(7)
+    _check_tip_outside_links(config, posture)
+    with pytest.raises(ParameterError, match=r"^probe_offset: puts the probe's tip inside the "
+                                             r"arm's panda_link7"):
+        _check_tip_outside_links(dataclasses.replace(config, probe_offset=[0, 0, -0.15]),
+                                 posture)

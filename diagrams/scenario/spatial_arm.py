@@ -173,7 +173,9 @@ def _start_configuration(plant, config, normal, origin, z3, R_ref):
         raise ParameterError("probe_offset", f"points back into the tool: its tip {-along * 1e3:.0f} "
                                              f"mm behind the tool frame along the tool's axis")
     try:
-        return solve_configuration(plant, config, normal, origin, z3, R_ref)
+        q = solve_configuration(plant, config, normal, origin, z3, R_ref)
+        _check_tip_outside_links(config, q)
+        return q
     except OutOfReach:
         tightened = [name for name in ("lower_limits", "upper_limits")
                      if getattr(config, name) is not None]
@@ -187,6 +189,37 @@ def _start_configuration(plant, config, normal, origin, z3, R_ref):
                              f"limits") from None
         raise ParameterError(tightened[0], f"tighter than the start pose, which needs q = "
                                            f"{np.round(q, 3).tolist()}") from None
+
+
+def _check_tip_outside_links(config, q):
+    """The probe's tip at the start must not lie inside one of the arm's links (its collision
+    shapes; the tool's own link aside): a probe offset or a base pose that puts it there is bad
+    input."""
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.framework import DiagramBuilder
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    model = _load(plant, config)
+    plant.Finalize()
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    plant.SetPositions(plant_context, q)
+    tip = model.task_frame.CalcPoseInWorld(plant_context).translation()
+    query = scene_graph.get_query_output_port().Eval(
+        scene_graph.GetMyContextFromRoot(context))
+    inspector = query.inspector()
+    tool_body = model.tool_frame.body().index()
+    try:
+        distances = query.ComputeSignedDistanceToPoint(tip, 0.0)
+    except RuntimeError:       # a shape Drake cannot measure the distance to
+        return
+    for distance in distances:
+        body = plant.GetBodyFromFrameId(inspector.GetFrameId(distance.id_G))
+        if distance.distance < 0.0 and body is not None and body.index() != tool_body:
+            raise ParameterError("probe_offset", (
+                f"puts the probe's tip inside the arm's {body.name()} at the start "
+                f"({-distance.distance * 1e3:.0f} mm deep); check probe_offset and base_pose"))
 
 
 def _check_manipulability(handles, initial_z3):
