@@ -13,8 +13,9 @@ operational-space loop.
   and in orientation, the joints' smallest margin to their limits, the largest torque as a
   fraction of its limit and the samples with a joint at its limit;
 - ``inertia``: ``paper_panda_synthetic`` with the simulated Panda's links 10 % lighter and 10 %
-  heavier than the controller's model (every link, and alternate links), seed by seed, with
-  the loop's disturbance observer and without it;
+  heavier than the controller's model (every link, and alternate links), and with friction in
+  its joints that the model does not have, seed by seed, with the loop's disturbance observer
+  and without it;
 - ``speed``: ``paper_panda_synthetic``'s real-time factor over ``--pairs`` runs, and its wall
   time against ``paper_improved_synthetic``'s in interleaved pairs (whole runs in this process).
 """
@@ -115,15 +116,19 @@ def runs_rows(seeds, rendered):
 
 
 def inertia_rows(seeds):
-    cases = [("links 10 % lighter", {link: 0.9 for link in PANDA_LINKS}),
-             ("links 10 % heavier", {link: 1.1 for link in PANDA_LINKS}),
+    cases = [("links 10 % lighter",
+              {"tool.arm.inertia_errors": {link: 0.9 for link in PANDA_LINKS}}),
+             ("links 10 % heavier",
+              {"tool.arm.inertia_errors": {link: 1.1 for link in PANDA_LINKS}}),
              ("alternate links -10 %, +10 %",
-              {link: (0.9 if i % 2 else 1.1) for i, link in enumerate(PANDA_LINKS)})]
+              {"tool.arm.inertia_errors": {link: (0.9 if i % 2 else 1.1)
+                                           for i, link in enumerate(PANDA_LINKS)}}),
+             ("joints' friction 0.5 N m", {"tool.arm.joint_friction": [0.5] * 7})]
     rows = [(f"paper_panda_synthetic, {label}{without}", seed, robot_figures(
-        "paper_panda_synthetic", {"seed": seed, "tool.arm.inertia_errors": errors, **off}))
+        "paper_panda_synthetic", {"seed": seed, **overrides, **off}))
         for without, off in (("", {}), (", no disturbance observer",
                                         {"tool.arm.disturbance_time_constant": None}))
-        for label, errors in cases for seed in seeds]
+        for label, overrides in cases for seed in seeds]
     _print_runs(rows)
     return rows
 

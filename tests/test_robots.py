@@ -165,3 +165,19 @@ def test_a_probe_tip_inside_one_of_the_arms_links_is_refused():
                                              r"arm's panda_link7"):
         _check_tip_outside_links(dataclasses.replace(config, probe_offset=[0, 0, -0.15]),
                                  posture)
+
+
+def test_joint_friction_opposes_the_joints_motion_on_the_simulated_arm():
+    from active_damping.systems.arm.operational_space import JointFriction
+    friction = JointFriction(2, [0.5, 2.0], stiction_velocity=0.01)
+    context = friction.CreateDefaultContext()
+    friction.get_input_port().FixValue(context, [0.0, 0.0, 1.0, -0.001])
+    torque = friction.get_output_port().Eval(context)
+    assert torque[0] == pytest.approx(-0.5, rel=1e-6)
+    assert torque[1] == pytest.approx(2.0 * np.tanh(0.1), rel=1e-9)
+    # In the diagram it acts beside the motors' torque; a wrong count is named.
+    built = build_diagram(load_scenario("paper_panda_synthetic",
+                                        {"tool.arm.joint_friction": [0.5] * 7}))
+    assert built.diagram.HasSubsystemNamed("joint_friction")
+    with pytest.raises(ScenarioError, match=r"^tool\.arm\.joint_friction: must have one entry"):
+        build(load_scenario("paper_panda_synthetic", {"tool.arm.joint_friction": [0.5] * 6}))

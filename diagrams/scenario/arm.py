@@ -67,7 +67,8 @@ class ArmConfig(TaskSpaceGains):
     ``posture_stiffness`` and ``posture_damping``. ``locked_joints`` welds joints at a position
     (a gripper's fingers under a probe). ``lower_limits``, ``upper_limits``, ``velocity_limits``
     and ``torque_limits`` (one per moving joint) tighten the model's; ``joint_damping`` sets its
-    joints' damping (N m s/rad). ``manipulability_threshold``: the task Jacobian's
+    joints' damping (N m s/rad), ``joint_friction`` their Coulomb friction (N m) on the
+    simulated arm alone (the controller's model has none). ``manipulability_threshold``: the task Jacobian's
     sqrt(det(J J^T)) below which the start is refused and a path warned of (0: unchecked).
     ``inertia_errors``: the simulated arm's links off the controller's model, each named body's
     mass and inertia scaled by its factor. ``disturbance_time_constant`` (s; None: off): the
@@ -94,6 +95,7 @@ class ArmConfig(TaskSpaceGains):
     velocity_limits: typing.Optional[list[float]] = None
     torque_limits: typing.Optional[list[float]] = None
     joint_damping: typing.Optional[list[float]] = None
+    joint_friction: typing.Optional[list[float]] = None
     manipulability_threshold: float = 0.0
     inertia_errors: dict[str, float] = dataclasses.field(default_factory=dict)
     disturbance_time_constant: typing.Optional[float] = None
@@ -130,15 +132,18 @@ class ArmConfig(TaskSpaceGains):
             if value is not None and (len(value) != length or not np.all(np.isfinite(value))):
                 raise ParameterError(name, f"must be a finite {length}-vector, got {value!r}")
         for name in ("posture", "lower_limits", "upper_limits", "velocity_limits",
-                     "torque_limits", "joint_damping"):
+                     "torque_limits", "joint_damping", "joint_friction"):
             value = getattr(self, name)
             if value is not None and (not value or not np.all(np.isfinite(value))):
                 raise ParameterError(name, f"must be a list of finite numbers, got {value!r}")
         for name in ("velocity_limits", "torque_limits"):
             if getattr(self, name) is not None and min(getattr(self, name)) <= 0:
                 raise ParameterError(name, "must be positive")
-        if self.joint_damping is not None and min(self.joint_damping) < 0:
-            raise ParameterError("joint_damping", "must be non-negative")
+        for name in ("joint_damping", "joint_friction"):
+            if getattr(self, name) is not None and min(getattr(self, name)) < 0:
+                raise ParameterError(name, "must be non-negative")
+        if self.joint_friction is not None and not self.spatial:
+            raise ParameterError("joint_friction", "is for a spatial arm (tool_orientation set)")
         for name in ("posture_stiffness", "posture_damping", "manipulability_threshold"):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ParameterError(name, f"must be non-negative, got {getattr(self, name)!r}")

@@ -17,11 +17,12 @@ from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia
 from pydrake.solvers import Solve
-from pydrake.systems.primitives import MatrixGain, PassThrough
+from pydrake.systems.primitives import Adder, MatrixGain, PassThrough
 
 from active_damping.systems.arm.feedback_linearization import ToolContactSpatialForce
 from active_damping.systems.arm.model import TASK_FRAME, ModelError, add_arm_model
-from active_damping.systems.arm.operational_space import (OperationalSpaceController,
+from active_damping.systems.arm.operational_space import (JointFriction,
+                                                          OperationalSpaceController,
                                                           OperationalSpaceGains,
                                                           SpatialToolKinematics)
 from active_damping.systems.arm.task import OutOfReach
@@ -269,7 +270,23 @@ def _wire(builder, config, control, model, normal, origin, arm_state, actuation_
     # arm's actuators are the controller's model's, in the same order).
     to_actuators = builder.AddNamedSystem("joint_torques_to_actuators", MatrixGain(
         control.MakeActuationMatrix().T))
-    builder.Connect(controller.GetOutputPort("actuation"), to_actuators.get_input_port())
+    applied = controller.GetOutputPort("actuation")
+    if config.joint_friction is not None and len(config.joint_friction) != len(model.joints):
+        raise ParameterError("joint_friction", f"must have one entry per moving joint "
+                                               f"({len(model.joints)}), got "
+                                               f"{len(config.joint_friction)}")
+    if config.joint_friction is not None:
+        # The joints' friction acts where the motors' torque does (the controller's model has
+        # none of it).
+        friction = builder.AddNamedSystem("joint_friction", JointFriction(
+            control.num_positions(), _by_velocity(control, model, config.joint_friction)))
+        total = builder.AddNamedSystem("joint_torques_with_friction",
+                                       Adder(2, control.num_velocities()))
+        builder.Connect(arm_state, friction.get_input_port())
+        builder.Connect(applied, total.get_input_port(0))
+        builder.Connect(friction.get_output_port(), total.get_input_port(1))
+        applied = total.get_output_port()
+    builder.Connect(applied, to_actuators.get_input_port())
     builder.Connect(to_actuators.get_output_port(), actuation_port)
     target = builder.AddNamedSystem("surface_target", PassThrough(3))
     builder.Connect(target.get_output_port(), controller.GetInputPort("surface_target"))

@@ -334,6 +334,10 @@ def add_arm_model(plant, path, packages, base_frame, base_pose, tool_frame, prob
                                    f"{values[i]:g} against the model's {model_values[i]:g}")
         return values
 
+    for values, name in ((damping, "joint_damping"),):
+        if values is not None and len(values) != count:
+            raise ModelError(name, f"must have one entry per moving joint ({count}), got "
+                                   f"{len(values)}")
     lower_limits = tightened(lower, model_lower, "lower_limits", np.greater_equal)
     upper_limits = tightened(upper, model_upper, "upper_limits", np.less_equal)
     velocity_limits = tightened(velocity, model_velocity, "velocity_limits", np.less_equal)

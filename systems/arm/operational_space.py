@@ -31,7 +31,8 @@ from pydrake.math import RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from active_damping.systems.parameters import require_non_negative, require_optional_positive
+from active_damping.systems.parameters import (require_non_negative, require_optional_positive,
+                                               require_positive)
 
 
 @dataclass
@@ -318,3 +319,30 @@ class SpatialToolKinematics(LeafSystem):
 
     def _calc_manipulability(self, context, output):
         output.SetAtIndex(0, self._task.manipulability(self._update(context)))
+
+
+class JointFriction(LeafSystem):
+    """The joints' Coulomb friction on a simulated arm: tau_f = -mu tanh(v / v_s) (N m, one per
+    velocity; ``stiction_velocity`` v_s smooths the sign through zero), for an arm whose
+    controller's model has none (its loop's disturbance observer, when on, takes it out).
+
+    .. pydrake_system::
+
+        name: JointFriction
+        input_ports:
+        - arm_state
+        output_ports:
+        - friction_torque
+    """
+
+    def __init__(self, num_positions, friction, stiction_velocity=0.01):
+        super().__init__()
+        self._nq = int(num_positions)
+        self._mu = np.asarray(friction, dtype=float)
+        self._vs = require_positive("stiction_velocity", stiction_velocity)
+        self._state = self.DeclareVectorInputPort("arm_state", self._nq + self._mu.size)
+        self.DeclareVectorOutputPort("friction_torque", self._mu.size, self._calc)
+
+    def _calc(self, context, output):
+        v = self._state.Eval(context)[self._nq:]
+        output.SetFromVector(-self._mu * np.tanh(v / self._vs))
