@@ -435,3 +435,18 @@ def test_a_users_own_results_file_is_not_resumed_as_a_sweep(tmp_path, capsys):
     assert main(["sweep", str(sweep), "--out", str(out), "--resume", "--quiet"]) == 2
     assert "results.jsonl is not a sweep's" in capsys.readouterr().err
     assert (out / "results.jsonl").read_text() == '{"experiment": 1, "score": 0.5}\n'
+
+
+@pytest.mark.parametrize("overrides, message", [
+    ({"simulation.duration": 1e12}, "simulation.duration: must be at most 86400 s"),
+    ({"controller.control_period": 1e9}, "controller.control_period: must not be longer than "
+                                         "the run"),
+    ({"simulation.accuracy": 2}, "simulation.accuracy: must be below 1"),
+    ({"environment.masses": [1e300]}, "environment.masses[0]: must be at most 1e+06 kg"),
+])
+def test_absurd_magnitudes_are_refused_with_their_bound(overrides, message, capsys):
+    # Issue 29: each bound with its reason, one line, exit 2.
+    arguments = [item for key, value in overrides.items() for item in ("--set", f"{key}={value}")]
+    assert main(["run", "paper_synthetic", *arguments]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("active-damping: " + message) and "\n" not in err

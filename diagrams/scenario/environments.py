@@ -24,6 +24,10 @@ from active_damping.systems.plant.multibody import add_workpiece_plant
 from active_damping.systems.plant.workpiece import DEFAULT_BOX_SIZE, DEFAULT_NOMINAL_POSITION
 
 
+# Masses beyond physical sense for a workpiece a robot presses on (kg).
+MAX_MASS = 1.0e6
+
+
 @dataclass
 class PlantParts:
     """What an environment config added: the environment's and the contact's ports, the true
@@ -87,6 +91,10 @@ class EnvironmentConfig:
                                      f"{len(getattr(self, name))}")
         for i in range(n):
             require_positive(f"masses[{i}]", self.masses[i])
+            if self.masses[i] > MAX_MASS:
+                raise ParameterError(f"masses[{i}]", (
+                    f"must be at most {MAX_MASS:g} kg (a workpiece a robot presses on), got "
+                    f"{self.masses[i]:g} kg"))
             require_positive(f"stiffnesses[{i}]", self.stiffnesses[i])
             require_non_negative(f"dampings[{i}]", self.dampings[i])
         if len(self.initial_state) not in (2, 2 * n):

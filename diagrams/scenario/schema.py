@@ -146,7 +146,19 @@ class SimulationConfig:
                                  f"{self.integrator!r}")
         if self.log_period > self.duration:
             raise ParameterError("log_period", f"must not exceed duration ({self.duration:g} s)")
+        # Bounds with their reasons: beyond them a value is a slip, not a run.
+        if self.duration > MAX_DURATION:
+            raise ParameterError("duration", f"must be at most {MAX_DURATION:g} s (a day of "
+                                 f"simulated time; a contact transition lasts seconds), got "
+                                 f"{self.duration:g} s")
+        if not self.accuracy < 1.0:
+            raise ParameterError("accuracy", f"must be below 1 (a relative accuracy; 1e-6 is "
+                                 f"typical), got {self.accuracy:g}")
         return self
+
+
+# A day of simulated time: the longest run a scenario may ask for.
+MAX_DURATION = 86400.0
 
 
 @dataclass
@@ -251,6 +263,16 @@ def validate(s: Scenario) -> None:
             f"controller.start_time: the damping law would start at {start:g} s, after the end of "
             f"the run (simulation.duration {s.simulation.duration:g} s); set "
             f"simulation.approach_only: true for a run of the approach alone")
+    # A sampling period longer than the run samples nothing after its first instant.
+    periods = [("controller.control_period", getattr(s.controller, "control_period", None)),
+               ("sensing.force_period", s.sensing.force_period),
+               ("sensing.measurement_period", getattr(s.sensing, "measurement_period", None)),
+               ("tool.arm.control_period", getattr(getattr(s.tool, "arm", None),
+                                                   "control_period", None))]
+    for name, period in periods:
+        if period is not None and period > s.simulation.duration:
+            raise ScenarioError(f"{name}: must not be longer than the run (simulation.duration "
+                                f"{s.simulation.duration:g} s), got {period:g} s")
     from active_damping.diagrams.running.monitor import MAX_DISPLACEMENT
     if not abs(s.environment.initial_state[0]) <= MAX_DISPLACEMENT:
         raise ScenarioError(
