@@ -450,3 +450,16 @@ def test_absurd_magnitudes_are_refused_with_their_bound(overrides, message, caps
     assert main(["run", "paper_synthetic", *arguments]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("active-damping: " + message) and "\n" not in err
+
+
+def test_numbers_read_as_a_user_means_them(tmp_path):
+    # Issue 29's YAML 1.1 surprises: 010 is ten, 0x10 says its base, 1.0e9 is a number, in --set
+    # and in files alike.
+    from active_damping.diagrams.scenario.documents import parse_value, read_document
+    assert load_scenario("paper_synthetic", {"seed": "010"}).seed == 10
+    assert parse_value("0x10") == 16 and parse_value("1.0e9") == 1.0e9
+    path = tmp_path / "sweep.yaml"
+    path.write_text("scenario: paper_synthetic\noverrides:\n  simulation.accuracy: 1.0e-9\n"
+                    "  seed: 010\n")
+    document = read_document(path)
+    assert document["overrides"] == {"simulation.accuracy": 1.0e-9, "seed": 10}

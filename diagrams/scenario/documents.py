@@ -26,7 +26,6 @@ import typing
 from pathlib import Path
 
 import yaml
-from pydrake.common.yaml import yaml_load_data
 
 SCENARIO_DIRECTORY = Path(__file__).resolve().parents[1] / "scenarios"
 
@@ -60,7 +59,43 @@ def _hints(schema) -> dict:
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):
-    """PyYAML's safe loader, refusing a key given twice in one mapping."""
+    """PyYAML's safe loader, refusing a key given twice in one mapping, its numbers read as YAML
+    1.2 reads them (what a user means): ``010`` is ten, not eight, ``1.0e9`` and ``1e-6`` are
+    numbers, ``0x10`` and ``0o10`` say their base, ``1_000`` is a string."""
+
+
+# YAML 1.1's number resolvers (octal 010, sexagesimal 1:30, 1.0e9 a string) give way to YAML
+# 1.2's core schema.
+_UniqueKeyLoader.yaml_implicit_resolvers = {
+    first: [(tag, regexp) for tag, regexp in resolvers
+            if tag not in ("tag:yaml.org,2002:int", "tag:yaml.org,2002:float")]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_UniqueKeyLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:int", re.compile(r"^(?:[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+)$"),
+    list("-+0123456789"))
+_UniqueKeyLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", re.compile(
+        r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?"
+        r"|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN))$"), list("-+.0123456789"))
+
+
+def _construct_int(loader, node):
+    text = loader.construct_scalar(node)
+    if text.startswith("0o"):
+        return int(text[2:], 8)
+    if text.startswith("0x"):
+        return int(text[2:], 16)
+    return int(text, 10)
+
+
+def _construct_float(loader, node):
+    text = loader.construct_scalar(node).lower()
+    return {".inf": float("inf"), "+.inf": float("inf"), "-.inf": float("-inf"),
+            ".nan": float("nan")}.get(text) if "inf" in text or "nan" in text else float(text)
+
+
+_UniqueKeyLoader.add_constructor("tag:yaml.org,2002:int", _construct_int)
+_UniqueKeyLoader.add_constructor("tag:yaml.org,2002:float", _construct_float)
 
 
 def _construct_mapping(loader, node, deep=False):
@@ -219,7 +254,7 @@ def parse_value(value):
     else is taken as it is; numpy values, at any depth, become plain Python."""
     if isinstance(value, str):
         try:
-            return _numbers(yaml_load_data(f"value: {value}")["value"])
+            return _numbers(yaml.load(f"value: {value}", Loader=_UniqueKeyLoader)["value"])
         except Exception:  # a string that is not YAML stays a string
             return value
     return _plain(value)
