@@ -463,3 +463,13 @@ def test_numbers_read_as_a_user_means_them(tmp_path):
                     "  seed: 010\n")
     document = read_document(path)
     assert document["overrides"] == {"simulation.accuracy": 1.0e-9, "seed": 10}
+
+
+def test_a_sweep_of_too_many_runs_is_refused_at_once(tmp_path, capsys):
+    # Issue 29, item 12: refused before any of it is planned, not silent for a minute.
+    sweep = tmp_path / "huge.yaml"
+    sweep.write_text("scenario: paper_synthetic\nseeds: 100000000000\n")
+    started = time.perf_counter()
+    assert main(["sweep", str(sweep), "--out", str(tmp_path / "s"), "--quiet"]) == 2
+    assert time.perf_counter() - started < 5.0
+    assert "a sweep of 100,000,000,000 runs; at most 1,000,000" in capsys.readouterr().err

@@ -32,6 +32,7 @@ import dataclasses
 import hashlib
 import itertools
 import json
+import math
 import os
 import time
 import traceback
@@ -51,6 +52,8 @@ from active_damping.diagrams.scenario.documents import parse_value, read_documen
 RESULTS = "results.jsonl"
 SWEEP_COPY = "sweep.yaml"
 SWEEP_KEYS = ("scenario", "overrides", "grid", "seeds", "random")
+# The most runs one sweep plans (each is planned and checked before any starts).
+MAX_RUNS = 1_000_000
 
 @dataclass
 class RunSpec:
@@ -120,7 +123,16 @@ def plan_sweep(path) -> SweepPlan:
     seeds = data.get("seeds", 1)
     if not isinstance(seeds, int) or isinstance(seeds, bool) or seeds < 1:
         raise ScenarioError(f"{path.name}: seeds: must be a positive integer, got {seeds!r}")
-    draws = _draws(path, data.get("random"))
+    # The plan's size before it is made: each run is planned (and checked) up front.
+    count = math.prod(len(values) for values in grid.values()) * seeds
+    random_spec = data.get("random")
+    if isinstance(random_spec, dict) and isinstance(random_spec.get("count"), int):
+        count *= max(random_spec["count"], 1)
+    if count > MAX_RUNS:
+        raise ScenarioError(f"{path.name}: a sweep of {count:,} runs; at most {MAX_RUNS:,} (every "
+                            f"run is planned and checked before any starts): sweep fewer points "
+                            f"or seeds, or split it into sweeps")
+    draws = _draws(path, random_spec)
     both = sorted(set(grid) & set(draws[0] if draws else {}))
     if both:
         raise ScenarioError(f"{path.name}: random.ranges.{both[0]}: also in grid; sweep a field "
