@@ -473,3 +473,17 @@ def test_a_sweep_of_too_many_runs_is_refused_at_once(tmp_path, capsys):
     assert main(["sweep", str(sweep), "--out", str(tmp_path / "s"), "--quiet"]) == 2
     assert time.perf_counter() - started < 5.0
     assert "a sweep of 100,000,000,000 runs; at most 1,000,000" in capsys.readouterr().err
+
+
+def test_a_run_ends_with_where_its_outputs_are(tmp_path):
+    # Issue 29's extras: the criteria's warnings before the last line, which says where the
+    # outputs are; paper_improved does not advertise itself.
+    completed = subprocess.run(
+        [sys.executable, "-m", "active_damping", "run", "paper_improved_synthetic", "--out",
+         str(tmp_path / "run"), "--quiet", "--set", "simulation.duration=2.5",
+         "--set", "simulation.approach_only=true"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = completed.stdout.strip().splitlines()
+    assert lines[-1] == f"outputs in {tmp_path / 'run'}/"
+    assert any(line.startswith("warning: criterion") for line in lines)
+    assert not any("run paper_improved" in line for line in lines)

@@ -127,18 +127,21 @@ def run(args) -> int:
         if any(line.endswith("missed") for line in comparison):
             print("what the paper as written misses, and why, over seeds and start phases: "
                   "docs/paper.md")
-            if scenario.name != "paper_improved":
+            if not scenario.name.startswith("paper_improved"):
                 print("the method with our named improvements: "
                       ".venv/bin/active-damping run paper_improved (make demo runs it too)")
-    print(f"outputs in {folder.path}/")
-    if args.meshcat and meshcat is not None and sys.stdin.isatty():
-        input(f"meshcat at {meshcat.web_url()} shows the recording; press Enter to quit ")
     failed = failures(metrics)
     # A run that diverged failed at run time, --check or not (its outputs are kept).
     diverged = bool(metrics.get("diverged"))
     for line in failed:
         error = args.check or (diverged and line.startswith("diverged"))
-        print(f"active-damping: {line}" if error else f"warning: {line}", file=sys.stderr)
+        print(f"active-damping: {line}" if error else f"warning: {line}", file=sys.stderr,
+              flush=True)
+    # The last line says where the outputs are.
+    sys.stderr.flush()
+    print(f"outputs in {folder.path}/", flush=True)
+    if args.meshcat and meshcat is not None and sys.stdin.isatty():
+        input(f"meshcat at {meshcat.web_url()} shows the recording; press Enter to quit ")
     return EXIT_FAILED if diverged or (failed and args.check) else 0
 
 

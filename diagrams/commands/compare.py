@@ -164,11 +164,11 @@ def compare_command(args) -> int:
     if args.quiet:
         # --quiet: the table alone on stdout.
         return 0
-    print(f"outputs in {folder.path}/")
-    # As run does: the criteria's warnings on stderr, after the outputs' line.
+    # As run does: the criteria's warnings on stderr, then the outputs' line, the last.
     for entry in entries:
         for run in entry["seeds"]:
             for line in failures(run["metrics"]):
                 print(f"warning: {entry['controller']} seed {run['seed']}: {line}",
-                      file=sys.stderr)
+                      file=sys.stderr, flush=True)
+    print(f"outputs in {folder.path}/", flush=True)
     return 0

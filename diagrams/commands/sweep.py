@@ -331,7 +331,7 @@ def sweep_command(args) -> int:
     passed = sum(row["passed"] for row in rows)
     failed = sum(row["status"] == "failed" for row in rows)
     print(f"{len(rows)} runs: {passed} passed, {len(rows) - passed - failed} failed a criterion, "
-          f"{failed} raised; {wall_time:.1f} s; report in {out}/summary.md")
+          f"{failed} raised; {wall_time:.1f} s; report in {out}/report.html (and summary.md)")
     return 0
 
 
