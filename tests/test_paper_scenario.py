@@ -199,7 +199,7 @@ def test_cli_paper_run_writes_every_output(tmp_path, capsys):
     ({"faults.out_of_order_rate": 1.5}, "faults.out_of_order_rate: must be a fraction"),
     ({"sensing.observer.history": 0.02}, "sensing.observer.history: must be at least measurement_delay"),
     ({"sensing.force_tare.enabled": True, "controller.type": "hover"}, "sensing.force_tare.enabled: the tare needs free space"),
-    ({"sensing.force_tare.start": 2.5, "sensing.force_tare.enabled": True}, "sensing.force_tare.enabled: the tare needs free space"),
+    ({"sensing.force_tare.start": 2.5, "sensing.force_tare.enabled": True}, "sensing.force_tare.start: must be before the damping law starts"),
     ({"sensing.observer.adaptation_hold": 5}, "sensing.observer.adaptation_hold: holds learned parameters"),
     ({"supervisor.max_force": 15.0}, "supervisor.max_force: must be above the force the controller holds"),
     ({"supervisor.safe_mode": "halt"}, "supervisor.safe_mode: must be one of force_hold, retreat"),

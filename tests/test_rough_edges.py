@@ -487,3 +487,9 @@ def test_a_run_ends_with_where_its_outputs_are(tmp_path):
     assert lines[-1] == f"outputs in {tmp_path / 'run'}/"
     assert any(line.startswith("warning: criterion") for line in lines)
     assert not any("run paper_improved" in line for line in lines)
+
+
+def test_a_tare_after_the_law_starts_is_blamed_on_its_start(capsys):
+    assert main(["run", "paper_improved_synthetic", "--set", "sensing.force_tare.start=5"]) == 2
+    assert capsys.readouterr().err.startswith(
+        "active-damping: sensing.force_tare.start: must be before the damping law starts")

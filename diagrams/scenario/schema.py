@@ -288,7 +288,12 @@ def validate(s: Scenario) -> None:
     tare = s.sensing.force_tare
     if tare.enabled:
         start = getattr(s.controller, "start_time", math.inf)
-        if s.tool.start_in_contact or not math.isfinite(start) or not tare.start < start:
+        if (not s.tool.start_in_contact and math.isfinite(start) and not tare.start < start):
+            raise ScenarioError(
+                f"sensing.force_tare.start: must be before the damping law starts "
+                f"(controller.start_time {start:g} s): the tare needs free space, got "
+                f"{tare.start:g} s")
+        if s.tool.start_in_contact or not math.isfinite(start):
             raise ScenarioError(
                 f"sensing.force_tare.enabled: the tare needs free space before the damping law "
                 f"starts: a tool that starts outside the workpiece and a controller.start_time "
