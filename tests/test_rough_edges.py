@@ -493,3 +493,19 @@ def test_a_tare_after_the_law_starts_is_blamed_on_its_start(capsys):
     assert main(["run", "paper_improved_synthetic", "--set", "sensing.force_tare.start=5"]) == 2
     assert capsys.readouterr().err.startswith(
         "active-damping: sensing.force_tare.start: must be before the damping law starts")
+
+
+def test_a_file_the_user_edited_since_the_run_is_theirs(tmp_path, capsys):
+    # Issue 29, item 18: the manifest records each file's hash.
+    out = tmp_path / "run"
+    arguments = ["run", "paper_synthetic", "--out", str(out), "--quiet",
+                 "--set", "simulation.duration=0.5", "--set", "simulation.approach_only=true"]
+    assert main(arguments) == 0
+    (out / "metrics.json").write_text('{"my": "notes"}\n')
+    capsys.readouterr()
+    assert main(arguments) == 2
+    assert "holds metrics.json, changed since the run that wrote it" in capsys.readouterr().err
+    assert (out / "metrics.json").read_text() == '{"my": "notes"}\n'
+    # Unchanged, the run's own files are replaced as before.
+    (out / "metrics.json").unlink()
+    assert main(arguments) == 0

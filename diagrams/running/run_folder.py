@@ -11,6 +11,7 @@ only that command writes): another command is refused there before it does anyth
 outputs of two commands never mix.
 """
 
+import hashlib
 import json
 import os
 import shutil
@@ -56,6 +57,15 @@ COMMAND_FILES = {"run": ("metrics.json", "log.npz"),
                  "sweep": ("results.jsonl", "sweep.yaml", "summary.md")}
 
 
+def _sha256(path: Path):
+    """The file's SHA-256 (hex), or None where there is no file."""
+    try:
+        with open(path, "rb") as handle:
+            return hashlib.file_digest(handle, "sha256").hexdigest()
+    except FileNotFoundError:
+        return None
+
+
 class RunFolder:
     """The output folder ``path`` of the command ``command`` (``run``, ``compare`` or
     ``sweep``), which may write the files named ``names``."""
@@ -76,9 +86,16 @@ class RunFolder:
             return {}
 
     def previous_files(self) -> set:
-        """The files the last run into this folder wrote (from its manifest)."""
-        files = self._manifest().get("files", [])
-        return set(files) if isinstance(files, list) else set()
+        """The files the last run into this folder wrote (from its manifest) and that are still
+        as it wrote them: a file changed since (its hash not the recorded one) is the user's."""
+        manifest = self._manifest()
+        files = manifest.get("files", [])
+        if not isinstance(files, list):
+            return set()
+        hashes = manifest.get("sha256", {})
+        hashes = hashes if isinstance(hashes, dict) else {}
+        return {name for name in files
+                if name not in hashes or _sha256(self.path / name) in (hashes[name], None)}
 
     def owner(self):
         """The command whose outputs the folder holds, or None (a new or a user's folder)."""
@@ -112,9 +129,13 @@ class RunFolder:
         foreign = [name for name in self.names
                    if (self.path / name).exists() and name not in ours]
         if foreign:
+            recorded = self._manifest().get("files", [])
+            edited = [name for name in foreign if isinstance(recorded, list) and name in recorded]
+            what = (f"{', '.join(edited)}, changed since the run that wrote it" if edited else
+                    f"{', '.join(foreign)}, which no earlier run wrote")
             raise OutputFolderError(
-                f"--out {self.path}: holds {', '.join(foreign)}, which no earlier run wrote; "
-                f"choose another folder (a run never replaces a file it did not write)")
+                f"--out {self.path}: holds {what}; choose another folder (a run never replaces "
+                f"a file it did not write)")
         for stale in self.path.glob(_STAGING_PREFIX + "*"):
             shutil.rmtree(stale, ignore_errors=True)   # left by a run that was killed
         try:
@@ -133,6 +154,7 @@ class RunFolder:
             raise OutputFolderError(f"internal: a run wrote undeclared outputs {unexpected}")
         previous = self.previous_files()
         manifest = json.dumps({"command": self.command, "files": written,
+                               "sha256": {name: _sha256(self.staging / name) for name in written},
                                "written": time.strftime("%Y-%m-%dT%H:%M:%S")})
         staged_manifest = self.staging / MANIFEST
         staged_manifest.write_text(manifest + "\n")
