@@ -509,3 +509,35 @@ def test_a_file_the_user_edited_since_the_run_is_theirs(tmp_path, capsys):
     # Unchanged, the run's own files are replaced as before.
     (out / "metrics.json").unlink()
     assert main(arguments) == 0
+
+
+@pytest.mark.parametrize("delay", [0.05, 0.3, 0.8])
+def test_ctrl_c_while_importing_exits_130_with_one_line(delay):
+    # Issue 29, item 8.
+    process = subprocess.Popen([sys.executable, "-m", "active_damping", "list"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    process.send_signal(signal.SIGINT)
+    out, err = process.communicate(timeout=60)
+    if process.returncode == 0:
+        return          # it had finished already: nothing to interrupt
+    assert process.returncode == 130, err
+    assert err.strip().splitlines() == ["active-damping: interrupted"], err
+
+
+def test_ctrl_c_after_a_sweep_printed_its_summary_is_one_line_or_nothing(tmp_path):
+    # Issue 29, item 9: never "Exception ignored", never a traceback or a silent death.
+    sweep = tmp_path / "small.yaml"
+    sweep.write_text("scenario: paper_synthetic\nseeds: 2\noverrides:\n"
+                     "  simulation.duration: 0.3\n  simulation.approach_only: true\n")
+    process = subprocess.Popen(
+        [sys.executable, "-u", "-m", "active_damping", "sweep", str(sweep), "--out",
+         str(tmp_path / "s"), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True)
+    for line in process.stdout:
+        if " runs: " in line:
+            process.send_signal(signal.SIGINT)
+            break
+    _, err = process.communicate(timeout=60)
+    assert process.returncode in (0, 130), err
+    assert err.strip() in ("", "active-damping: interrupted"), err
