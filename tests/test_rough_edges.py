@@ -541,3 +541,88 @@ def test_ctrl_c_after_a_sweep_printed_its_summary_is_one_line_or_nothing(tmp_pat
     _, err = process.communicate(timeout=60)
     assert process.returncode in (0, 130), err
     assert err.strip() in ("", "active-damping: interrupted"), err
+
+
+def _dies_on(value):
+    # A task that kills the process running it, as the kernel's out-of-memory killer or kill -9
+    # would, when given "die".
+    if value == "die":
+        os.kill(os.getpid(), signal.SIGKILL)
+    return value
+
+
+def test_a_dead_worker_costs_only_the_task_that_killed_it():
+    # Issue 29, item 10: the tasks queued beside it are tried again, alone; the killer is given
+    # up with WorkerDied.
+    from active_damping.diagrams.commands.pool import RecyclingProcessPool, WorkerDied
+
+    with RecyclingProcessPool(2) as pool:
+        futures = [pool.submit(_dies_on, value) for value in ["a", "die", "b", "c", "d"]]
+        outcomes = []
+        for future in futures:
+            try:
+                outcomes.append(future.result(timeout=300))
+            except WorkerDied:
+                outcomes.append("died")
+    assert outcomes == ["a", "died", "b", "c", "d"]
+
+
+def _run_or_die(document):
+    from active_damping.diagrams.commands.sweep import run_document
+
+    if document["controller"]["k3"] == 18.0:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return run_document(document)
+
+
+def test_a_sweep_whose_worker_is_killed_leaves_that_run_to_resume(tmp_path, capsys, monkeypatch):
+    # Issue 29, item 10: no 'failed' row for a run that never finished, an exit status of 1 and
+    # the advice to resume; --resume then runs it.
+    import json
+
+    from active_damping.diagrams.commands import sweep as sweep_module
+
+    sweep = write_sweep(tmp_path, "scenario: ideal\noverrides:\n  simulation.duration: 0.5\n"
+                                  "grid:\n  controller.k3: [16.0, 18.0, 20.0, 22.0]\n")
+    out = tmp_path / "out"
+    monkeypatch.setattr(sweep_module, "run_document", _run_or_die)
+    assert main(["sweep", str(sweep), "--out", str(out), "--workers", "2", "--quiet"]) == 1
+    assert "1 run never finished" in capsys.readouterr().err
+    rows = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
+    assert sorted(row["overrides"]["controller.k3"] for row in rows) == [16.0, 20.0, 22.0]
+    assert all(row["status"] == "ok" for row in rows)
+    monkeypatch.undo()
+    assert main(["sweep", str(sweep), "--out", str(out), "--workers", "2", "--quiet",
+                 "--resume"]) == 0
+    assert "1 to run" in capsys.readouterr().out
+    rows = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
+    assert sorted(row["overrides"]["controller.k3"] for row in rows) == [16.0, 18.0, 20.0, 22.0]
+
+
+def test_a_worker_killed_from_outside_costs_no_run(tmp_path):
+    # Issue 29, item 10, as found: kill -9 of one worker of a running sweep.
+    import json
+
+    sweep = write_sweep(tmp_path, "scenario: ideal\noverrides:\n  simulation.duration: 10.0\n"
+                                  "grid:\n  controller.k3: [16.0, 18.0, 20.0, 22.0]\n")
+    out = tmp_path / "out"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "active_damping", "sweep", str(sweep), "--out", str(out),
+         "--workers", "2", "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True)
+    try:
+        deadline = time.time() + 120
+        workers = []
+        while time.time() < deadline and not workers and process.poll() is None:
+            time.sleep(0.2)
+            workers = [pid for pid in _children(process.pid)
+                       if b"spawn_main" in (Path("/proc") / str(pid) / "cmdline").read_bytes()]
+        assert workers, "the sweep did not start its workers"
+        os.kill(workers[0], signal.SIGKILL)
+        _, err = process.communicate(timeout=300)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 0, err
+    rows = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
+    assert len(rows) == 4 and all(row["status"] == "ok" for row in rows)

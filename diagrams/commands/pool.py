@@ -4,6 +4,7 @@ freed in Drake 1.51, and ended with the process that started them even when it i
 """
 
 import concurrent.futures
+import concurrent.futures.process
 import multiprocessing
 import os
 import threading
@@ -14,6 +15,11 @@ from active_damping.process import configure_process
 # Runs a worker does before the pool is replaced by a fresh one (a worker grows by about 2 MB a
 # run: Drake 1.51 never frees a Python system).
 RUNS_PER_WORKER = 25
+
+class WorkerDied(RuntimeError):
+    """The worker process running a task ended without an answer (killed, out of memory, a crash
+    in native code), and again when the task was tried alone: it never finished, which is not a
+    failure of the task's own run."""
 
 
 def end_with_parent(parent, period=0.5):
@@ -42,7 +48,8 @@ class RecyclingProcessPool(concurrent.futures.Executor):
         self._queue = []
         self._lock = threading.Condition()
         self._closing = False
-        self._pool = None
+        self._cancelled = False   # shut down with cancel_futures: nothing is tried again
+        self._pools = []
         self._dispatcher = threading.Thread(target=self._dispatch, daemon=True,
                                             name="sweep_dispatcher")
         self._dispatcher.start()
@@ -65,35 +72,66 @@ class RecyclingProcessPool(concurrent.futures.Executor):
                     return
                 batch = self._queue[:self.workers * RUNS_PER_WORKER]
                 del self._queue[:len(batch)]
-                self._pool = concurrent.futures.ProcessPoolExecutor(
+                self._pools = [concurrent.futures.ProcessPoolExecutor(
                     max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
-                    initializer=end_with_parent, initargs=(os.getpid(),))
-            inner = []
-            for future, fn, args, kwargs in batch:
-                if not future.set_running_or_notify_cancel():
-                    continue
-                task = self._pool.submit(fn, *args, **kwargs)
-                task.add_done_callback(lambda done, outer=future: _copy_outcome(done, outer))
-                inner.append(task)
-            concurrent.futures.wait(inner)
-            self._pool.shutdown(wait=True)
+                    initializer=end_with_parent, initargs=(os.getpid(),))]
+            batch = [entry for entry in batch if entry[0].set_running_or_notify_cancel()]
+            broken = self._run(self._pools[0], batch, last=False)
+            # A dead worker breaks its whole pool: the tasks queued beside it, which never
+            # started, fail with it. Each is tried again alone, in a process of its own, so that
+            # only a task that kills its worker by itself is given up.
+            for start in range(0, len(broken), self.workers):
+                if self._cancelled:
+                    break
+                self._pools = []
+                for entry in broken[start:start + self.workers]:
+                    self._pools.append(concurrent.futures.ProcessPoolExecutor(
+                        max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                        initializer=end_with_parent, initargs=(os.getpid(),)))
+                    self._run(self._pools[-1], [entry], last=True, wait=False)
+                for pool in self._pools:
+                    pool.shutdown(wait=True)
+
+    @staticmethod
+    def _run(pool, batch, last, wait=True):
+        """Runs ``batch`` on ``pool``, passing each outcome on as it comes (results stream); on
+        the first attempt, returns the entries a dead worker broke instead."""
+        inner = []
+        for entry in batch:
+            task = pool.submit(entry[1], *entry[2], **entry[3])
+            task.add_done_callback(
+                lambda done, outer=entry[0]:
+                None if _broken(done) and not last else _copy_outcome(done, outer))
+            inner.append((entry, task))
+        if not wait:
+            return []
+        concurrent.futures.wait([task for _, task in inner])
+        pool.shutdown(wait=True)
+        return [entry for entry, task in inner if _broken(task) and not entry[0].done()]
 
     def processes(self):
-        pool = self._pool
-        return list((getattr(pool, "_processes", None) or {}).values()) if pool else []
+        return [process for pool in list(self._pools)
+                for process in list((getattr(pool, "_processes", None) or {}).values())]
 
     def shutdown(self, wait=True, *, cancel_futures=False):
         with self._lock:
             self._closing = True
+            self._cancelled = self._cancelled or cancel_futures
             if cancel_futures:
                 for future, *_ in self._queue:
                     future.cancel()
                 self._queue.clear()
             self._lock.notify()
-        if cancel_futures and self._pool is not None:
-            self._pool.shutdown(wait=False, cancel_futures=True)
+        if cancel_futures:
+            for pool in list(self._pools):
+                pool.shutdown(wait=False, cancel_futures=True)
         if wait:
             self._dispatcher.join()
+
+
+def _broken(task):
+    return not task.cancelled() and isinstance(task.exception(),
+                                               concurrent.futures.process.BrokenProcessPool)
 
 
 def _copy_outcome(done, outer):
@@ -101,6 +139,10 @@ def _copy_outcome(done, outer):
         return
     if done.cancelled():
         outer.cancel()
+    elif _broken(done):
+        outer.set_exception(WorkerDied(
+            "its worker process died, and again when it ran alone (killed, out of memory, "
+            "or a crash in native code)"))
     elif done.exception() is not None:
         outer.set_exception(done.exception())
     else:

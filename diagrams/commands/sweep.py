@@ -23,7 +23,9 @@ Drake 1.51) or a Dask ``Client``'s executor, so both go through the same code.
 
 Results stream to ``results.jsonl`` as runs finish, one JSON object a line: ``run``, ``overrides``,
 ``seed``, ``status`` ("ok" or "failed"), ``error``, ``metrics``, ``passed``, ``wall_time``. A killed
-sweep loses nothing finished; ``resume`` skips the runs the file already holds.
+sweep loses nothing finished; ``resume`` skips the runs the file already holds. A run whose
+worker died under it, and again when it ran alone, gets no row: it never finished, and the
+sweep exits 1 so that ``--resume`` runs it.
 """
 
 import concurrent.futures
@@ -34,6 +36,7 @@ import itertools
 import json
 import math
 import os
+import sys
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -41,7 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
-from active_damping.diagrams.commands.pool import local_executor
+from active_damping.diagrams.commands.pool import WorkerDied, local_executor
 from active_damping.diagrams.running.results import write_atomically
 from active_damping.process import configure_process
 from active_damping.diagrams.scenario.schema import Scenario, ScenarioError, scenario_from_data
@@ -241,8 +244,15 @@ def repair(results_path: Path, rows: dict):
     write_atomically(results_path, lambda p: Path(p).write_text(kept))
 
 
+def _worker_died(error) -> bool:
+    """The process running a run ended without an answer: the local pool's WorkerDied (tried
+    again in a fresh pool first), or Dask's KilledWorker (its scheduler retries likewise)."""
+    return isinstance(error, WorkerDied) or type(error).__name__ == "KilledWorker"
+
+
 def execute(runs, executor, results_path: Path, progress=True):
-    """Submits every run, appends each row to ``results_path`` as it finishes; returns the rows."""
+    """Submits every run, appends each row to ``results_path`` as it finishes; returns the rows.
+    A run whose worker died on every attempt gets no row: it never finished."""
     from tqdm import tqdm
 
     rows = []
@@ -254,7 +264,11 @@ def execute(runs, executor, results_path: Path, progress=True):
             spec = futures[future]
             try:
                 outcome = future.result()
-            except Exception as error:  # the worker itself died
+            except Exception as error:
+                if _worker_died(error):
+                    # The run never finished: no row, so that --resume runs it.
+                    bar.update(1)
+                    continue
                 outcome = {"status": "failed", "error": f"{type(error).__name__}: {error}",
                            "metrics": None, "passed": False, "wall_time": None}
             outcome.pop("traceback", None)
@@ -330,8 +344,15 @@ def sweep_command(args) -> int:
             folder.abandon()
     passed = sum(row["passed"] for row in rows)
     failed = sum(row["status"] == "failed" for row in rows)
+    unfinished = len(plan.runs) - len(rows)
     print(f"{len(rows)} runs: {passed} passed, {len(rows) - passed - failed} failed a criterion, "
           f"{failed} raised; {wall_time:.1f} s; report in {out}/report.html (and summary.md)")
+    if unfinished:
+        print(f"error: {unfinished} run{'s' if unfinished > 1 else ''} never finished: the worker "
+              f"process died under it on every attempt (killed, out of memory, or a crash in "
+              f"native code); add --resume to run {'them' if unfinished > 1 else 'it'} again",
+              file=sys.stderr)
+        return 1
     return 0
 
 
