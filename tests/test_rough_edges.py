@@ -626,3 +626,26 @@ def test_a_worker_killed_from_outside_costs_no_run(tmp_path):
     assert process.returncode == 0, err
     rows = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
     assert len(rows) == 4 and all(row["status"] == "ok" for row in rows)
+
+
+def test_an_interrupted_comparison_ends_its_bar_before_it_says_so(tmp_path, capsys, monkeypatch):
+    # Issue 29, item 19: "active-damping: interrupted" on a line of its own, not glued to a bar.
+    from active_damping.diagrams.running import run as run_module
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True, raising=False)
+    calls = []
+    real = run_module.run_simulation
+
+    def interrupted_on_the_second(scenario, built):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(scenario, built)
+
+    monkeypatch.setattr(run_module, "run_simulation", interrupted_on_the_second)
+    assert main(["compare", "paper_synthetic", "--out", str(tmp_path / "c"), "--controllers",
+                 "switched,force_regulation", "--set", "simulation.duration=0.3",
+                 "--set", "simulation.approach_only=true"]) == 130
+    err = capsys.readouterr().err
+    assert "1/2 runs" in err
+    assert "\nactive-damping: interrupted\n" in err

@@ -131,19 +131,22 @@ def compare_command(args) -> int:
             from tqdm import tqdm
             bar = tqdm(total=len(scenarios), unit="run", leave=True, disable=None,
                        bar_format="{l_bar}{bar}| {n}/{total} runs [{elapsed}<{remaining}]")
-        for name, seed, scenario in scenarios:
+        try:
+            for name, seed, scenario in scenarios:
+                if bar is not None:
+                    bar.set_description(f"{name} seed {seed}")
+                result = run_simulation(scenario, build(scenario))
+                if bar is not None:
+                    bar.update(1)
+                metrics = result.metrics()
+                if seed == seeds[0]:
+                    results.append((name, result))
+                entries[name]["seeds"].append({"seed": seed, "metrics": plain(metrics),
+                                               "passed": bool(metrics.get("passed", False))})
+        finally:
+            # Also when interrupted: the bar's line ends, and what follows starts a line of its own.
             if bar is not None:
-                bar.set_description(f"{name} seed {seed}")
-            result = run_simulation(scenario, build(scenario))
-            if bar is not None:
-                bar.update(1)
-            metrics = result.metrics()
-            if seed == seeds[0]:
-                results.append((name, result))
-            entries[name]["seeds"].append({"seed": seed, "metrics": plain(metrics),
-                                           "passed": bool(metrics.get("passed", False))})
-        if bar is not None:
-            bar.close()
+                bar.close()
         entries = list(entries.values())
         for entry in entries:
             # The public shape {"controller", "metrics", "passed"} holds (the first seed's

@@ -252,14 +252,15 @@ def _worker_died(error) -> bool:
 
 def execute(runs, executor, results_path: Path, progress=True):
     """Submits every run, appends each row to ``results_path`` as it finishes; returns the rows.
-    A run whose worker died on every attempt gets no row: it never finished."""
+    A run whose worker died under it, and again when it ran alone, gets no row: it never finished."""
     from tqdm import tqdm
 
     rows = []
     futures = {executor.submit(run_document, spec.document): spec for spec in runs}
-    # Outside a terminal (a log file) no bar: disable=None.
-    bar = tqdm(total=len(futures), unit="run", disable=None if progress else True, smoothing=0.1)
-    with open(results_path, "a") as stream:
+    # Outside a terminal (a log file) no bar: disable=None. Closed also when interrupted, so that
+    # what follows starts a line of its own.
+    with tqdm(total=len(futures), unit="run", disable=None if progress else True,
+              smoothing=0.1) as bar, open(results_path, "a") as stream:
         for future in concurrent.futures.as_completed(futures):
             spec = futures[future]
             try:
@@ -278,7 +279,6 @@ def execute(runs, executor, results_path: Path, progress=True):
             os.fsync(stream.fileno())
             rows.append(row)
             bar.update(1)
-    bar.close()
     return rows
 
 
