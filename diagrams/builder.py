@@ -64,6 +64,31 @@ class ContactTransitionDiagram:
     visualizer: object = None
     measurement: MeasurementParts = field(default_factory=MeasurementParts)
     supervisor: object = None
+    # The recorders of a run's bag (build_diagram's ``bag``): attach_recording gives them a sink.
+    recorders: list = field(default_factory=list)
+
+    def tool_joint_names(self):
+        """The names of the arm's joint positions, in the order of its ``joint_state`` output
+        ([] for a tool without joints, or where they cannot be told)."""
+        handles, port = self.tool.handles, self.tool.joint_state
+        plant = getattr(handles, "plant", None)
+        instance = getattr(handles, "model_instance", getattr(handles, "instance", None))
+        if port is None or plant is None:
+            return []
+        for names in ((plant.GetPositionNames(instance, add_model_instance_prefix=False,
+                                              always_add_suffix=False)
+                       if instance is not None else []),
+                      plant.GetPositionNames(add_model_instance_prefix=False,
+                                             always_add_suffix=False)):
+            if 2 * len(names) == port.size():
+                return list(names)
+        return []
+
+    def attach_recording(self, sink):
+        """Sends what the diagram's recorders sample to ``sink`` (a
+        :class:`active_damping.diagrams.running.bag.BagWriter`; None: nowhere)."""
+        for recorder in self.recorders:
+            recorder.attach(sink)
 
     @property
     def environment(self) -> Ports:
@@ -97,7 +122,7 @@ class ContactTransitionDiagram:
         self.tool.set_initial_state(context, s.tool.initial_z3, s.tool.initial_z4)
 
 
-def _add_observer(builder, s: Scenario, measured_force):
+def add_observer(builder, s: Scenario, measured_force):
     o = s.sensing.observer
     m = s.model
     # The history the observer keeps (and copies at every step): what its reads need, the oldest
@@ -190,9 +215,11 @@ class _Estimation:
     measured: dict = field(default_factory=dict)
 
 
-def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
-    """Wires the scenario's systems into a Diagram; with ``meshcat``, also the visualisation.
-    Each part is one function below, given its own config blocks and the ports it connects to."""
+def build_diagram(scenario: Scenario, meshcat=None, bag=None) -> ContactTransitionDiagram:
+    """Wires the scenario's systems into a Diagram; with ``meshcat``, also the visualisation;
+    with ``bag`` ("full", or "no-images" without the camera frames), the recorders of a run's bag
+    (:meth:`ContactTransitionDiagram.attach_recording`). Each part is one function below, given
+    its own config blocks and the ports it connects to."""
     s = scenario
     builder = DiagramBuilder()
     with _named("environment"):
@@ -219,12 +246,58 @@ def build_diagram(scenario: Scenario, meshcat=None) -> ContactTransitionDiagram:
     _connect_tool_inputs(builder, tool, signals, s.environment.nominal_position)
     outputs = _outputs(s, plant, tool, signals, force_parts, estimation, controller, supervisor,
                        occluder)
-    logger, rows = _add_log(builder, outputs, s.simulation.log_period)
+    logger, rows = add_log(builder, outputs, s.simulation.log_period)
+    recorders = [] if bag is None else _add_recorders(
+        builder, s, outputs, force_parts, signals, controller, supervisor,
+        estimation.measurement.camera if bag == "full" else None)
     diagram = builder.Build()
     diagram.set_name(f"contact_transition_{s.name}")
     return ContactTransitionDiagram(s, diagram, plant, tool, controller, logger, rows,
                                     observer=estimation.observer, visualizer=visualizer,
-                                    measurement=estimation.measurement, supervisor=supervisor)
+                                    measurement=estimation.measurement, supervisor=supervisor,
+                                    recorders=recorders)
+
+
+def _add_recorders(builder, s: Scenario, outputs, force_parts, signals: Signals,
+                   controller: ControllerParts, supervisor, camera):
+    """The recorders of a run's bag: the signals on the force sensor's clock (what the sampled
+    parts read at each instant), and the camera's frames (``camera``, where given) at their
+    captures."""
+    from active_damping.systems.recording import FrameRecorder, SignalRecorder
+
+    ports = {"force_sample": force_parts["raw_sample"], "tool_state": outputs["tool_state"]}
+    # The true box centre: the plant's where it gives one, else from z1 (the writer's).
+    if signals.box_position is not None:
+        ports["box_position"] = signals.box_position
+    else:
+        ports["environment_state"] = outputs["environment_state"]
+    for name, port in (("sensor_wrench", outputs.get("sensor_wrench")),
+                       ("joint_state", outputs.get("joint_state")),
+                       ("workpiece_position", signals.workpiece_position),
+                       ("desired_force", controller.desired_force),
+                       ("controller_phase", controller.phase),
+                       ("tool_acceleration", controller.tool_acceleration),
+                       ("command", supervisor.tool_acceleration),
+                       ("supervisor_mode", supervisor.mode),
+                       ("innovation_nis", outputs.get("innovation_nis")),
+                       # The measurement as the observer reads it; its time last (the writer
+                       # reads the three together).
+                       ("position_measurement", outputs.get("position_measurement")),
+                       ("measurement_valid", outputs.get("measurement_valid")),
+                       ("measurement_time", outputs.get("measurement_time"))):
+        if port is not None:
+            ports[name] = port
+    recorder = builder.AddNamedSystem("bag_signals", SignalRecorder(
+        {name: port.size() for name, port in ports.items()}, s.sensing.force_period))
+    for name, port in ports.items():
+        builder.Connect(port, recorder.GetInputPort(name))
+    recorders = [recorder]
+    if camera is not None:
+        frames = builder.AddNamedSystem("bag_frames", FrameRecorder(
+            camera.config.period, camera.config.offset))
+        builder.Connect(camera.get_color_image_output_port(), frames.GetInputPort("color_image"))
+        recorders.append(frames)
+    return recorders
 
 
 def _connect_plant(builder, plant: PlantParts, tool: ToolParts, faults: FaultsConfig):
@@ -264,18 +337,25 @@ def _add_force_sensing(builder, sensing: SensingConfig, faults: FaultsConfig, se
         builder, contact_force, sensing.force_period, sensing.force_noise,
         seed=stream_seed(seed, "force_sensor"), bias=faults.force_bias,
         drift=faults.force_drift, scale_error=faults.force_scale_error)
-    parts = {"raw": measured_force, "tare": None}
-    if sensing.force_tare.enabled:
-        # The offset (and drift) estimated while the tool hovers in free space, subtracted
-        # from every reading the controller, the observer and the arm see.
-        tare = parts["tare"] = builder.AddNamedSystem("force_tare", ForceTare(
-            sensing.force_period, sensing.force_tare.start, controller.start_time,
-            drift=sensing.force_tare.drift))
-        builder.Connect(force_sample, tare.GetInputPort("force_sample"))
-        builder.Connect(measured_force, tare.GetInputPort("measured_force"))
-        measured_force = tare.GetOutputPort("measured_force")
-        force_sample = tare.GetOutputPort("force_sample")
+    parts = {"raw": measured_force, "raw_sample": force_sample}
+    measured_force, force_sample, parts["tare"] = add_force_tare(
+        builder, sensing, controller, measured_force, force_sample)
     return measured_force, force_sample, parts
+
+
+def add_force_tare(builder, sensing: SensingConfig, controller, measured_force, force_sample):
+    """The tare of ``sensing.force_tare``, where it is enabled, on the sensor's readings:
+    (measured_force, force_sample, the ForceTare or None)."""
+    if not sensing.force_tare.enabled:
+        return measured_force, force_sample, None
+    # The offset (and drift) estimated while the tool hovers in free space, subtracted from
+    # every reading the controller, the observer and the arm see.
+    tare = builder.AddNamedSystem("force_tare", ForceTare(
+        sensing.force_period, sensing.force_tare.start, controller.start_time,
+        drift=sensing.force_tare.drift))
+    builder.Connect(force_sample, tare.GetInputPort("force_sample"))
+    builder.Connect(measured_force, tare.GetInputPort("measured_force"))
+    return tare.GetOutputPort("measured_force"), tare.GetOutputPort("force_sample"), tare
 
 
 def _add_scene_parts(builder, s: Scenario, tool: ToolParts, plant: PlantParts, meshcat):
@@ -297,7 +377,7 @@ def _add_scene_parts(builder, s: Scenario, tool: ToolParts, plant: PlantParts, m
 def _add_estimation(builder, s: Scenario, signals: Signals, scene_graph) -> _Estimation:
     """The observer, the position measurement and the link between them (the true latency
     beyond the measurement's own, and the frame faults); the signals then carry the estimate."""
-    observer = _add_observer(builder, s, signals.force_sample)
+    observer = add_observer(builder, s, signals.force_sample)
     with _named("sensing.measurement"):
         measurement = s.sensing.measurement.add_to(builder, s, signals, observer, scene_graph)
     measured = measurement.ports
@@ -328,17 +408,25 @@ def _add_supervisor(builder, parameters: SupervisorParameters, sensing: SensingC
                     controller: ControllerParts, signals: Signals, tool: ToolParts, observer):
     """Between the controller and the tool, in every scenario: the safety supervisor, on the
     force sensor's clock, watching the observer's health where there is one."""
+    supervisor = add_supervision(builder, parameters, sensing, controller, signals, observer)
+    builder.Connect(supervisor.tool_acceleration, tool.tool_acceleration)
+    return supervisor
+
+
+def add_supervision(builder, parameters: SupervisorParameters, sensing: SensingConfig,
+                    controller: ControllerParts, signals: Signals, observer):
+    """The safety supervisor on the controller's command, reading the force sample, the tool
+    state and the observer's health; its ``tool_acceleration`` is left for the tool."""
     supervisor = add_safety_supervisor(
         builder, parameters, sensing.force_period, start_time=controller.start_time,
         hold_force=controller.stationary_force, health=observer is not None,
         health_period=sensing.measurement_period)
     builder.Connect(controller.tool_acceleration, supervisor.command)
     builder.Connect(signals.force_sample, supervisor.measured_force)
-    builder.Connect(tool.tool_state, supervisor.tool_state)
+    builder.Connect(signals.tool_state, supervisor.tool_state)
     if observer is not None:
         builder.Connect(observer.GetOutputPort("recent_nis"), supervisor.recent_nis)
         builder.Connect(observer.GetOutputPort("last_fusion_time"), supervisor.last_fusion_time)
-    builder.Connect(supervisor.tool_acceleration, tool.tool_acceleration)
     return supervisor
 
 
@@ -393,7 +481,7 @@ def _outputs(s: Scenario, plant: PlantParts, tool: ToolParts, signals: Signals, 
     return outputs
 
 
-def _add_log(builder, outputs: dict, log_period):
+def add_log(builder, outputs: dict, log_period):
     """Exports ``outputs`` and logs them all in one VectorLogSink (one publish event per sample
     instead of one per signal): (the sink, each signal's rows in its log)."""
     sizes = []

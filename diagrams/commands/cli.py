@@ -29,6 +29,10 @@ EXIT_STATUS_HELP = ("exit status: 0 done; 1 a run that failed at run time (diver
                     "(SIGTERM). An interrupted run leaves the earlier outputs as they were.")
 
 
+# What run.mcap holds (run --bag).
+BAG_CHOICES = ("full", "no-images", "none")
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
         self.exit(2, f"active-damping: {message}\n")
@@ -50,6 +54,9 @@ def build_parser():
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--check", action="store_true",
                      help="exit 1 when a criterion of the scenario fails (one line each)")
+    run.add_argument("--bag", choices=BAG_CHOICES, default="full",
+                     help="run.mcap, the run as a ROS 2 bag: full (default), no-images (without "
+                          "the camera frames: a small file), none")
     compare = commands.add_parser("compare", help="the method and the baselines on one scenario")
     compare.add_argument("scenario", nargs="?", default="paper",
                          help="a scenario name or a YAML file (default: paper)")
@@ -82,7 +89,19 @@ def build_parser():
     sweep.add_argument("--resume", action="store_true",
                        help="go on with the sweep in --out: skip the runs it holds")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    from active_damping.diagrams.commands.replay import add_parser as add_replay_parser
+    add_replay_parser(commands)
     return parser
+
+
+def _bag_writer(bag, path, scenario, built):
+    """The run's BagWriter (a context: the bag is whole at its end), or none."""
+    import contextlib
+    if bag is None:
+        return contextlib.nullcontext()
+    from active_damping.diagrams.running.bag import BagWriter
+    return BagWriter(path, scenario, joint_names=built.tool_joint_names(),
+                     images=bag == "full")
 
 
 def run(args) -> int:
@@ -97,11 +116,14 @@ def run(args) -> int:
         meshcat = _start_meshcat()
         if args.meshcat and meshcat is not None:
             print(f"meshcat: {meshcat.web_url()}")
-        built = build(scenario, meshcat=meshcat)
+        bag = None if args.bag == "none" else args.bag
+        built = build(scenario, meshcat=meshcat, bag=bag)
         frames = {}
-        result = run_simulation(
-            scenario, built, progress=not args.quiet,
-            at_end=lambda b, context: frames.update(vision=vision_frame(b, context)))
+        with _bag_writer(bag, out / "run.mcap", scenario, built) as writer:
+            built.attach_recording(writer)
+            result = run_simulation(
+                scenario, built, progress=not args.quiet,
+                at_end=lambda b, context: frames.update(vision=vision_frame(b, context)))
         result.save(out)
         write_scenario(scenario, out / "scenario.yaml")
         if frames.get("vision") is not None:
@@ -220,6 +242,9 @@ def _main(argv) -> int:
         if args.command == "compare":
             from active_damping.diagrams.commands.compare import compare_command
             return compare_command(args)
+        if args.command == "replay":
+            from active_damping.diagrams.commands.replay import replay_command
+            return replay_command(args)
         if args.command == "sweep":
             from active_damping.diagrams.commands.sweep import sweep_command
             if args.workers is not None and args.workers < 1:

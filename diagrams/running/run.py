@@ -50,13 +50,13 @@ def write_graph(diagram, directory: Path):
 # What a run may write into its folder.
 OUTPUT_NAMES = ("positions.png", "force.png", "energy.png", "lyapunov.png", "vision.png",
                 "metrics.json", "log.csv", "log.npz", "recording.html", "diagram.dot",
-                "diagram.png", "scenario.yaml", "report.html")
+                "diagram.png", "scenario.yaml", "report.html", "run.mcap")
 
 
-def build(scenario, meshcat=None):
+def build(scenario, meshcat=None, bag=None):
     """The scenario's diagram; a parameter a system rejects is reported as a scenario error."""
     try:
-        return build_diagram(scenario, meshcat=meshcat)
+        return build_diagram(scenario, meshcat=meshcat, bag=bag)
     except ParameterError as error:
         raise ScenarioError(str(error)) from None
     except ValueError as error:  # a system rejected a parameter the scenario passed to it

@@ -54,7 +54,8 @@ def signals_held():
 # The files only one command writes: a folder that holds one is that command's.
 COMMAND_FILES = {"run": ("metrics.json", "log.npz"),
                  "compare": ("comparison.json", "comparison.md"),
-                 "sweep": ("results.jsonl", "sweep.yaml", "summary.md")}
+                 "sweep": ("results.jsonl", "sweep.yaml", "summary.md"),
+                 "replay": ("replay.csv", "replay.npz")}
 
 
 def _sha256(path: Path):

@@ -57,6 +57,10 @@ class EdgeTrackerSystem(LeafSystem):
     camera's stamp: the update time less ``offset - capture_offset``), NaN
     before the first update.
 
+    ``stamped=True`` adds the input ``image_time``, the capture time of the frame shown (a
+    recorded frame's own stamp, :class:`active_damping.systems.recording.StampedPlayer`):
+    ``measurement_time`` is then that stamp, not the update time less ``offset``.
+
     ``deferred=True`` keeps the contract's values but moves the work: the
     update at ``offset + k * period`` stores only the prediction, and the frame
     then shown is tracked when an output is first evaluated, at the latest by a
@@ -72,6 +76,7 @@ class EdgeTrackerSystem(LeafSystem):
         input_ports:
         - color_image
         - predicted_position
+        - image_time (with stamped=True)
         output_ports:
         - position_measurement
         - measurement_covariance
@@ -80,7 +85,8 @@ class EdgeTrackerSystem(LeafSystem):
         - num_edges
     """
 
-    def __init__(self, tracker, period=0.04, offset=0.002, deferred=False, capture_offset=0.0):
+    def __init__(self, tracker, period=0.04, offset=0.002, deferred=False, capture_offset=0.0,
+                 stamped=False):
         super().__init__()
         if not isinstance(tracker, BoxEdgeTracker):
             raise ValueError("tracker must be a BoxEdgeTracker")
@@ -98,6 +104,9 @@ class EdgeTrackerSystem(LeafSystem):
         self._image_port = self.DeclareAbstractInputPort(
             "color_image", AbstractValue.Make(ImageRgba8U()))
         self._prediction_port = self.DeclareVectorInputPort("predicted_position", 3)
+        # Recorded frames carry their own stamps (a cell's camera is not on our clock).
+        self._image_time_port = (self.DeclareVectorInputPort("image_time", 1) if stamped
+                                 else None)
         if self._deferred:
             # State: the prediction (3), the update time, 1 once an update has run.
             self._state_index = self.DeclareDiscreteState(np.zeros(5))
@@ -148,8 +157,9 @@ class EdgeTrackerSystem(LeafSystem):
             [1.0 if result.valid else 0.0, float(result.num_edges)]])
 
     def _stamp(self, context, discrete_state):
-        discrete_state.get_mutable_vector(self._time_index).SetAtIndex(
-            0, context.get_time() - self._capture_lag)
+        stamp = (context.get_time() - self._capture_lag if self._image_time_port is None
+                 else self._image_time_port.Eval(context)[0])
+        discrete_state.get_mutable_vector(self._time_index).SetAtIndex(0, stamp)
 
     def _update(self, context, discrete_state):
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(self._track(

@@ -1,0 +1,498 @@
+"""A run as a ROS 2 bag (MCAP storage), and a bag read back for ``replay``.
+
+Every ``run`` writes ``run.mcap``: standard ROS 2 message types, stamped with the simulated time
+(the MCAP log time of each message is its stamp, except ``/box/tracked``, logged when the
+measurement reached the observer), written with the ``rosbags`` library, so that Foxglove,
+PlotJuggler, ``ros2 bag`` and ``rosbags`` read it without this project's code:
+
+======================================  =====================================  =====================
+topic                                   type                                   what
+======================================  =====================================  =====================
+``/camera/image``                       sensor_msgs/msg/Image (rgb8)           each frame the tracker
+                                                                               tracked, at its capture
+``/camera/camera_info``                 sensor_msgs/msg/CameraInfo             the intrinsics, with
+                                                                               each frame
+``/force_torque``                       geometry_msgs/msg/WrenchStamped        the force sensor's
+                                                                               reading (frame world)
+``/force_torque/plant``                 geometry_msgs/msg/WrenchStamped        the multibody plant's
+                                                                               whole wrench
+``/tool/normal_state``                  sensor_msgs/msg/JointState             z3, z4 as joint
+                                                                               ``tool_normal``
+``/joint_states``                       sensor_msgs/msg/JointState             an arm's joints
+``/box/tracked``                        geometry_msgs/msg/PointStamped         the measured box centre
+``/box/estimate``                       geometry_msgs/msg/PointStamped         the observer's estimate
+``/box/true``                           geometry_msgs/msg/PointStamped         the true box centre
+``/tf``, ``/tf_static``                 tf2_msgs/msg/TFMessage                 world -> box, tool;
+                                                                               world -> camera
+``/law/desired_force``                  std_msgs/msg/Float64                   N
+``/law/tool_acceleration``              std_msgs/msg/Float64                   the law's u, m/s^2
+``/law/phase``                          std_msgs/msg/Int32                     the law's phase
+``/supervisor/tool_acceleration``       std_msgs/msg/Float64                   what the tool got
+``/supervisor/mode``                    std_msgs/msg/Int32                     0 normal, 1 safe, ...
+``/observer/nis``                       std_msgs/msg/Float64                   the last innovation's
+                                                                               NIS
+======================================  =====================================  =====================
+
+The force sensor samples every 4 ms, so the scalar topics come at its instants; frames at the
+camera's. Images are raw (rgb8), stored losslessly in zstd-compressed chunks; ``run --bag
+no-images`` leaves them out.
+
+:func:`read_recording` reads a bag (ours or a cell's, its topics named by a :class:`TopicMap`)
+into the arrays :class:`active_damping.systems.recording.StampedPlayer` plays.
+"""
+
+
+import bisect
+import os
+import shutil
+import tempfile
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from active_damping.diagrams.scenario.documents import ScenarioError
+from active_damping.systems.recording import stamp_ns
+
+# The topics `run` writes, by what they carry.
+TOPICS = {"image": "/camera/image", "camera_info": "/camera/camera_info",
+          "wrench": "/force_torque", "plant_wrench": "/force_torque/plant",
+          "tool_state": "/tool/normal_state", "joint_states": "/joint_states",
+          "tracked": "/box/tracked", "estimate": "/box/estimate", "truth": "/box/true",
+          "tf": "/tf", "tf_static": "/tf_static", "desired_force": "/law/desired_force",
+          "tool_acceleration": "/law/tool_acceleration", "phase": "/law/phase",
+          "command": "/supervisor/tool_acceleration", "mode": "/supervisor/mode",
+          "nis": "/observer/nis"}
+
+WORLD, CAMERA_FRAME, BOX_FRAME, TOOL_FRAME = "world", "camera_optical", "box", "tool_tip"
+
+
+def _typestore():
+    from rosbags.typesys import Stores, get_typestore
+    return get_typestore(Stores.ROS2_HUMBLE)
+
+
+def _stamp(types, ns):
+    return types["builtin_interfaces/msg/Time"](sec=int(ns // 1_000_000_000),
+                                                nanosec=int(ns % 1_000_000_000))
+
+
+def _quaternion(rotation):
+    q = rotation.ToQuaternion()
+    return q.x(), q.y(), q.z(), q.w()
+
+
+class BagWriter:
+    """Writes a run's ROS 2 bag to ``path`` (a single .mcap file) as the run records it: the
+    sink of the diagram's :class:`SignalRecorder` and :class:`FrameRecorder`
+    (:meth:`record`, :meth:`record_frame`). Messages are buffered and written in time order;
+    the file appears at ``path`` only once the bag is closed whole (an interrupted run leaves
+    none)."""
+
+    def __init__(self, path, scenario, joint_names=(), images=True):
+        from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+
+        self.path = Path(path)
+        self.scenario = scenario
+        self.images = images
+        self.joint_names = list(joint_names)
+        self._store = _typestore()
+        self._types = self._store.types
+        self._folder = Path(tempfile.mkdtemp(prefix=".bag-", dir=self.path.parent))
+        self._writer = Writer(self._folder / "run", version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        self._writer.open()
+        self._connections = {}
+        self._pending = []      # (log time ns, order, topic, type, message), written in time order
+        self._order = 0
+        self._last_measurement = None
+        self._measured, self._valid = np.zeros(3), False
+        self._flushed = 0
+        normal = np.asarray(scenario.contact_normal, dtype=float)
+        self._normal = normal / np.linalg.norm(normal)
+        self._nominal = np.asarray(scenario.environment.nominal_position, dtype=float)
+        self._surface = self._nominal - self._normal * scenario.environment.box_size / 2
+        measurement = scenario.sensing.measurement
+        self._camera = getattr(measurement, "camera", None)
+        self._margin = 0 if self._camera is None else stamp_ns(2 * self._camera.period)
+
+    # The sink's interface.
+    def record(self, name, time, values):
+        ns = stamp_ns(time)
+        handler = getattr(self, f"_on_{name}", None)
+        if handler is not None:
+            handler(ns, np.asarray(values, dtype=float))
+        if ns - self._flushed > 500_000_000:
+            # The signals come in time order, a frame up to two periods after its capture:
+            # what is older than that is written, so that the buffer stays short.
+            self._flushed = ns
+            self._flush(until=ns - self._margin)
+
+    def record_frame(self, capture_time, image):
+        if not self.images:
+            return
+        ns = stamp_ns(capture_time)
+        self._flush(until=ns)
+        T = self._types
+        header = T["std_msgs/msg/Header"](stamp=_stamp(T, ns), frame_id=CAMERA_FRAME)
+        height, width = image.shape[:2]
+        rgb = np.ascontiguousarray(image[:, :, :3]).reshape(-1)
+        self._write(TOPICS["image"], "sensor_msgs/msg/Image", ns, T["sensor_msgs/msg/Image"](
+            header=header, height=height, width=width, encoding="rgb8", is_bigendian=0,
+            step=3 * width, data=rgb))
+        self._write(TOPICS["camera_info"], "sensor_msgs/msg/CameraInfo", ns,
+                    self._camera_info(header, width, height))
+
+    # Each recorded signal, as its messages.
+    def _header(self, ns, frame=WORLD):
+        T = self._types
+        return T["std_msgs/msg/Header"](stamp=_stamp(T, ns), frame_id=frame)
+
+    def _point(self, ns, topic, position, frame=WORLD):
+        T = self._types
+        x, y, z = (float(v) for v in position)
+        self._queue(ns, topic, "geometry_msgs/msg/PointStamped", T["geometry_msgs/msg/PointStamped"](
+            header=self._header(ns, frame), point=T["geometry_msgs/msg/Point"](x=x, y=y, z=z)))
+
+    def _scalar(self, ns, topic, value, integer=False):
+        T = self._types
+        if integer:
+            self._queue(ns, topic, "std_msgs/msg/Int32",
+                        T["std_msgs/msg/Int32"](data=int(round(float(value)))))
+        else:
+            self._queue(ns, topic, "std_msgs/msg/Float64", T["std_msgs/msg/Float64"](
+                data=float(value)))
+
+    def _wrench(self, ns, topic, force, torque, frame):
+        T = self._types
+        vector = T["geometry_msgs/msg/Vector3"]
+        self._queue(ns, topic, "geometry_msgs/msg/WrenchStamped",
+                    T["geometry_msgs/msg/WrenchStamped"](
+                        header=self._header(ns, frame), wrench=T["geometry_msgs/msg/Wrench"](
+                            force=vector(*(float(v) for v in force)),
+                            torque=vector(*(float(v) for v in torque)))))
+
+    def _joint_state(self, ns, topic, names, positions, velocities):
+        T = self._types
+        self._queue(ns, topic, "sensor_msgs/msg/JointState", T["sensor_msgs/msg/JointState"](
+            header=self._header(ns, ""), name=list(names),
+            position=np.asarray(positions, dtype=np.float64),
+            velocity=np.asarray(velocities, dtype=np.float64),
+            effort=np.zeros(0, dtype=np.float64)))
+
+    def _transform(self, ns, child, translation, rotation=None):
+        T = self._types
+        x, y, z = (float(v) for v in translation)
+        qx, qy, qz, qw = (0.0, 0.0, 0.0, 1.0) if rotation is None else _quaternion(rotation)
+        return T["geometry_msgs/msg/TransformStamped"](
+            header=self._header(ns), child_frame_id=child,
+            transform=T["geometry_msgs/msg/Transform"](
+                translation=T["geometry_msgs/msg/Vector3"](x=x, y=y, z=z),
+                rotation=T["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw)))
+
+    def _on_force_sample(self, ns, value):
+        # The workpiece pushes the tool back along -n: the reading is the force on the sensor.
+        self._wrench(ns, TOPICS["wrench"], -self._normal * value[0], np.zeros(3), WORLD)
+
+    def _on_sensor_wrench(self, ns, value):
+        self._wrench(ns, TOPICS["plant_wrench"], value[3:6], value[0:3], "force_sensor")
+
+    def _on_tool_state(self, ns, value):
+        self._joint_state(ns, TOPICS["tool_state"], ["tool_normal"], value[:1], value[1:2])
+        tool = self._surface + self._normal * value[0]
+        T = self._types
+        self._queue(ns, TOPICS["tf"], "tf2_msgs/msg/TFMessage", T["tf2_msgs/msg/TFMessage"](
+            transforms=[self._transform(ns, TOOL_FRAME, tool)]))
+
+    def _on_joint_state(self, ns, value):
+        count = value.size // 2
+        names = self.joint_names or [f"joint_{index + 1}" for index in range(count)]
+        self._joint_state(ns, TOPICS["joint_states"], names, value[:count], value[count:])
+
+    def _on_box_position(self, ns, value):
+        self._point(ns, TOPICS["truth"], value)
+        T = self._types
+        self._queue(ns, TOPICS["tf"], "tf2_msgs/msg/TFMessage", T["tf2_msgs/msg/TFMessage"](
+            transforms=[self._transform(ns, BOX_FRAME, value)]))
+
+    def _on_environment_state(self, ns, value):
+        self._on_box_position(ns, self._nominal + self._normal * value[0])
+
+    def _on_workpiece_position(self, ns, value):
+        self._point(ns, TOPICS["estimate"], value)
+
+    def _on_desired_force(self, ns, value):
+        self._scalar(ns, TOPICS["desired_force"], value[0])
+
+    def _on_tool_acceleration(self, ns, value):
+        self._scalar(ns, TOPICS["tool_acceleration"], value[0])
+
+    def _on_controller_phase(self, ns, value):
+        self._scalar(ns, TOPICS["phase"], value[0], integer=True)
+
+    def _on_command(self, ns, value):
+        self._scalar(ns, TOPICS["command"], value[0])
+
+    def _on_supervisor_mode(self, ns, value):
+        self._scalar(ns, TOPICS["mode"], value[0], integer=True)
+
+    def _on_innovation_nis(self, ns, value):
+        if np.isfinite(value[0]):
+            self._scalar(ns, TOPICS["nis"], value[0])
+
+    def _on_position_measurement(self, ns, value):
+        self._measured = value
+
+    def _on_measurement_valid(self, ns, value):
+        self._valid = value[0] >= 0.5
+
+    def _on_measurement_time(self, ns, value):
+        # A new capture, as the observer reads it (after the position and its validity): a
+        # valid one is stamped with its capture and logged when it arrived.
+        stamp = value[0]
+        key = (stamp, self._valid)
+        if not np.isfinite(stamp) or key == self._last_measurement:
+            return
+        self._last_measurement = key
+        if self._valid:
+            T = self._types
+            x, y, z = (float(v) for v in self._measured)
+            self._queue(ns, TOPICS["tracked"], "geometry_msgs/msg/PointStamped",
+                        T["geometry_msgs/msg/PointStamped"](
+                            header=self._header(stamp_ns(stamp)),
+                            point=T["geometry_msgs/msg/Point"](x=x, y=y, z=z)))
+
+    def _camera_info(self, header, width, height):
+        from active_damping.diagrams.scenario.camera import tracker_intrinsics
+        fx, fy, cx, cy = tracker_intrinsics(self._camera)
+        T = self._types
+        return T["sensor_msgs/msg/CameraInfo"](
+            header=header, height=height, width=width, distortion_model="plumb_bob",
+            d=np.zeros(5), k=np.array([fx, 0, cx, 0, fy, cy, 0, 0, 1], dtype=float),
+            r=np.eye(3).reshape(-1), p=np.array([fx, 0, cx, 0, 0, fy, cy, 0, 0, 0, 1, 0],
+                                                dtype=float),
+            binning_x=0, binning_y=0, roi=T["sensor_msgs/msg/RegionOfInterest"](
+                x_offset=0, y_offset=0, height=0, width=0, do_rectify=False))
+
+    # Writing.
+    def _queue(self, ns, topic, msgtype, message):
+        self._order += 1
+        bisect.insort(self._pending, (ns, self._order, topic, msgtype, message),
+                      key=lambda entry: (entry[0], entry[1]))
+
+    def _flush(self, until=None):
+        count = len(self._pending) if until is None else bisect.bisect_right(
+            self._pending, until, key=lambda entry: entry[0])
+        for ns, _, topic, msgtype, message in self._pending[:count]:
+            self._write(topic, msgtype, ns, message)
+        del self._pending[:count]
+
+    def _write(self, topic, msgtype, ns, message):
+        connection = self._connections.get(topic)
+        if connection is None:
+            connection = self._connections[topic] = self._writer.add_connection(
+                topic, msgtype, typestore=self._store)
+        self._writer.write(connection, ns, self._store.serialize_cdr(message, msgtype))
+
+    def _static(self):
+        if self._camera is None:
+            return
+        T = self._types
+        X_WC = self._camera.X_WC()
+        self._write(TOPICS["tf_static"], "tf2_msgs/msg/TFMessage", 0, T["tf2_msgs/msg/TFMessage"](
+            transforms=[self._transform(0, CAMERA_FRAME, X_WC.translation(), X_WC.rotation())]))
+
+    def __enter__(self):
+        self._static()
+        return self
+
+    def __exit__(self, kind, error, trace):
+        try:
+            if kind is None:
+                self._flush()
+            self._writer.close()
+            if kind is None:
+                os.replace(self._folder / "run" / "run.mcap", self.path)
+        finally:
+            shutil.rmtree(self._folder, ignore_errors=True)
+        return False
+
+
+# Reading a bag back.
+
+@dataclass
+class TopicMap:
+    """Where a bag holds what ``replay`` reads (a small YAML file, ``--topics``); the defaults
+    are the topics ``run`` writes. ``force_axis`` is the direction, in the wrench's frame, along
+    which its force is the force pressing the tool (None: -contact_normal, the world frame's, as
+    ``run`` writes it). ``image`` is read for a scenario whose measurement renders (the tracker
+    runs on it), ``tracked`` for a synthetic one; ``truth`` (the true box centre) is optional, for
+    the report."""
+
+    wrench: str = TOPICS["wrench"]
+    force_axis: typing.Optional[typing.List[float]] = None
+    tool_state: str = TOPICS["tool_state"]
+    image: str = TOPICS["image"]
+    tracked: str = TOPICS["tracked"]
+    truth: typing.Optional[str] = TOPICS["truth"]
+
+
+def load_topic_map(path) -> TopicMap:
+    """A TopicMap from a YAML file; an unknown key or a wrong value is one ScenarioError line."""
+    from pydrake.common.yaml import yaml_load_typed
+    if path is None:
+        return TopicMap()
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"--topics {path}: not found")
+    try:
+        topics = yaml_load_typed(schema=TopicMap, filename=str(path), defaults=TopicMap())
+    except (RuntimeError, ValueError, TypeError) as error:
+        first = next((line for line in str(error).splitlines() if line.strip()), "")
+        raise ScenarioError(f"--topics {path}: {first.strip()}") from None
+    if topics.force_axis is not None:
+        axis = np.asarray(topics.force_axis, dtype=float)
+        if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < 1e-9:
+            raise ScenarioError(f"--topics {path}: force_axis: must be a nonzero 3-vector, got "
+                                f"{topics.force_axis}")
+    return topics
+
+
+@dataclass
+class Recording:
+    """What ``replay`` plays, as arrays (stamps in integer ns, in increasing order)."""
+
+    force: tuple                          # (stamps, readings N)
+    tool_state: tuple                     # (stamps, [z3, z4])
+    frames: tuple | None = None           # (stamps, [HxWx4 uint8, ...])
+    tracked: tuple | None = None          # (arrival stamps, capture stamps, positions)
+    truth: tuple | None = None            # (stamps, positions)
+    topics: dict = field(default_factory=dict)   # topic: (type, count)
+
+    @property
+    def end_ns(self):
+        return int(self.force[0][-1])
+
+
+_ENCODINGS = {"rgb8": (3, [0, 1, 2]), "bgr8": (3, [2, 1, 0]), "rgba8": (4, [0, 1, 2]),
+              "bgra8": (4, [2, 1, 0]), "mono8": (1, [0, 0, 0])}
+
+
+def _rgba(message, topic):
+    encoding = message.encoding.lower()
+    if encoding not in _ENCODINGS:
+        raise ScenarioError(f"{topic}: images of encoding {message.encoding!r}; replay reads "
+                            f"{', '.join(_ENCODINGS)}")
+    channels, order = _ENCODINGS[encoding]
+    data = np.asarray(message.data, dtype=np.uint8)
+    rows = data.reshape(message.height, message.step)[:, :message.width * channels]
+    pixels = rows.reshape(message.height, message.width, channels)
+    image = np.empty((message.height, message.width, 4), dtype=np.uint8)
+    image[:, :, :3] = pixels[:, :, order]
+    image[:, :, 3] = 255
+    return image
+
+
+def read_recording(path, topics: TopicMap, scenario) -> Recording:
+    """The bag at ``path`` (a .mcap file or a rosbag2 folder) as a Recording for ``scenario``;
+    a file that is not a bag, a topic the map names and the bag lacks, a topic of the wrong
+    type, or images of a size the scenario's camera does not take, is one ScenarioError line."""
+    from rosbags.highlevel import AnyReader
+
+    path = Path(path)
+    if not path.exists():
+        raise ScenarioError(f"bag {path}: not found")
+    renders = scenario.sensing.measurement.renders
+    wanted = {"wrench": (topics.wrench, "geometry_msgs/msg/WrenchStamped"),
+              "tool_state": (topics.tool_state, "sensor_msgs/msg/JointState")}
+    if renders:
+        wanted["image"] = (topics.image, "sensor_msgs/msg/Image")
+    else:
+        wanted["tracked"] = (topics.tracked, "geometry_msgs/msg/PointStamped")
+    try:
+        reader = AnyReader([path], default_typestore=_typestore())
+        reader.open()
+    except Exception as error:    # rosbags' and the storage's own errors, of many kinds
+        reason = " ".join(str(error).split()) or type(error).__name__
+        raise ScenarioError(f"bag {path}: not a ROS 2 bag rosbags can read ({reason})") from None
+    try:
+        held = {c.topic: c for c in reader.connections}
+        listing = {topic: (c.msgtype, c.msgcount) for topic, c in held.items()}
+        connections = {}
+        for name, (topic, msgtype) in wanted.items():
+            if topic not in held:
+                what = ("the force sensor's wrench" if name == "wrench" else
+                        "the camera's images (the scenario's measurement renders)"
+                        if name == "image" else name.replace("_", " "))
+                raise ScenarioError(
+                    f"bag {path}: no topic {topic} ({what}, topics.{name}); it holds "
+                    f"{', '.join(sorted(held)) or 'no topics'}")
+            if held[topic].msgtype != msgtype:
+                raise ScenarioError(f"bag {path}: topic {topic} (topics.{name}) is "
+                                    f"{held[topic].msgtype}, not {msgtype}")
+            connections[name] = held[topic]
+        if topics.truth and topics.truth in held and \
+                held[topics.truth].msgtype == "geometry_msgs/msg/PointStamped":
+            connections["truth"] = held[topics.truth]
+        streams = {name: [] for name in connections}
+        by_topic = {c.topic: name for name, c in connections.items()}
+        camera = getattr(scenario.sensing.measurement, "camera", None)
+        for connection, log_time, raw in reader.messages(connections=list(connections.values())):
+            name = by_topic[connection.topic]
+            message = reader.deserialize(raw, connection.msgtype)
+            stamp = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+            if name == "image":
+                if (message.width, message.height) != (camera.width, camera.height):
+                    raise ScenarioError(
+                        f"bag {path}: the images on {connection.topic} are "
+                        f"{message.width}x{message.height}; the scenario's camera takes "
+                        f"{camera.width}x{camera.height} (sensing.measurement.camera)")
+                streams[name].append((stamp, _rgba(message, connection.topic)))
+            elif name == "wrench":
+                force = message.wrench.force
+                streams[name].append((stamp, (force.x, force.y, force.z)))
+            elif name == "tool_state":
+                if not len(message.position) or not len(message.velocity):
+                    raise ScenarioError(f"bag {path}: {connection.topic} needs a position and a "
+                                        f"velocity (z3, z4) in each message")
+                streams[name].append((stamp, (message.position[0], message.velocity[0])))
+            elif name == "tracked":
+                point = message.point
+                streams[name].append((log_time, stamp, (point.x, point.y, point.z)))
+            else:
+                point = message.point
+                streams[name].append((stamp, (point.x, point.y, point.z)))
+    except ScenarioError:
+        raise
+    except Exception as error:
+        reason = " ".join(str(error).split()) or type(error).__name__
+        raise ScenarioError(f"bag {path}: cannot read its messages ({reason})") from None
+    finally:
+        reader.close()
+    for name, entries in streams.items():
+        if not entries:
+            raise ScenarioError(f"bag {path}: topic {connections[name].topic} holds no messages")
+        entries.sort(key=lambda entry: entry[0])
+    axis = (-np.asarray(scenario.contact_normal, dtype=float) if topics.force_axis is None
+            else np.asarray(topics.force_axis, dtype=float))
+    axis = axis / np.linalg.norm(axis)
+    wrench = streams["wrench"]
+    recording = Recording(
+        force=(np.array([e[0] for e in wrench], dtype=np.int64),
+               np.array([e[1] for e in wrench], dtype=float) @ axis),
+        tool_state=(np.array([e[0] for e in streams["tool_state"]], dtype=np.int64),
+                    np.array([e[1] for e in streams["tool_state"]], dtype=float)),
+        topics=listing)
+    if "image" in streams:
+        recording.frames = (np.array([e[0] for e in streams["image"]], dtype=np.int64),
+                            [e[1] for e in streams["image"]])
+    if "tracked" in streams:
+        entries = streams["tracked"]
+        recording.tracked = (np.array([e[0] for e in entries], dtype=np.int64),
+                             np.array([e[1] for e in entries], dtype=np.int64),
+                             np.array([e[2] for e in entries], dtype=float))
+    if "truth" in streams:
+        recording.truth = (np.array([e[0] for e in streams["truth"]], dtype=np.int64),
+                           np.array([e[1] for e in streams["truth"]], dtype=float))
+    return recording
