@@ -260,38 +260,43 @@ def build_diagram(scenario: Scenario, meshcat=None, bag=None) -> ContactTransiti
 
 def _add_recorders(builder, s: Scenario, outputs, force_parts, signals: Signals,
                    controller: ControllerParts, supervisor, camera):
-    """The recorders of a run's bag: the signals on the force sensor's clock (what the sampled
-    parts read at each instant), and the camera's frames (``camera``, where given) at their
-    captures."""
+    """The recorders of a run's bag: what a cell records (the force sensor's sample, the tool's
+    and the arm's states) and the states of the law, the supervisor and the measurement on the
+    force sensor's clock (what the sampled parts read at each instant); what a viewer shows (the
+    estimate, the truth, the law's outputs, the frames' poses) at the bag's view rate; and the
+    camera's frames (``camera``, where given) at their captures."""
+    from active_damping.diagrams.running.bag import VIEW_PERIOD_NS
     from active_damping.systems.recording import FrameRecorder, SignalRecorder
 
-    ports = {"force_sample": force_parts["raw_sample"], "tool_state": outputs["tool_state"]}
-    # The true box centre: the plant's where it gives one, else from z1 (the writer's).
-    if signals.box_position is not None:
-        ports["box_position"] = signals.box_position
-    else:
-        ports["environment_state"] = outputs["environment_state"]
-    for name, port in (("sensor_wrench", outputs.get("sensor_wrench")),
-                       ("joint_state", outputs.get("joint_state")),
-                       ("workpiece_position", signals.workpiece_position),
-                       ("desired_force", controller.desired_force),
-                       ("controller_phase", controller.phase),
-                       ("tool_acceleration", controller.tool_acceleration),
-                       ("command", supervisor.tool_acceleration),
-                       ("supervisor_mode", supervisor.mode),
-                       ("innovation_nis", outputs.get("innovation_nis")),
-                       # The measurement as the observer reads it; its time last (the writer
-                       # reads the three together).
-                       ("position_measurement", outputs.get("position_measurement")),
-                       ("measurement_valid", outputs.get("measurement_valid")),
-                       ("measurement_time", outputs.get("measurement_time"))):
-        if port is not None:
-            ports[name] = port
-    recorder = builder.AddNamedSystem("bag_signals", SignalRecorder(
-        {name: port.size() for name, port in ports.items()}, s.sensing.force_period))
-    for name, port in ports.items():
-        builder.Connect(port, recorder.GetInputPort(name))
-    recorders = [recorder]
+    def recorder(name, named_ports, period):
+        ports = {key: port for key, port in named_ports if port is not None}
+        system = builder.AddNamedSystem(name, SignalRecorder(
+            {key: port.size() for key, port in ports.items()}, period))
+        for key, port in ports.items():
+            builder.Connect(port, system.GetInputPort(key))
+        return system
+
+    sampled = recorder("bag_signals", (
+        ("force_sample", force_parts["raw_sample"]), ("tool_state", outputs["tool_state"]),
+        ("sensor_wrench", outputs.get("sensor_wrench")),
+        ("joint_state", outputs.get("joint_state")),
+        ("controller_phase", controller.phase), ("supervisor_mode", supervisor.mode),
+        ("innovation_nis", outputs.get("innovation_nis")),
+        # The measurement as the observer reads it; its time last (the writer reads the
+        # three together).
+        ("position_measurement", outputs.get("position_measurement")),
+        ("measurement_valid", outputs.get("measurement_valid")),
+        ("measurement_time", outputs.get("measurement_time"))), s.sensing.force_period)
+    viewed = recorder("bag_view", (
+        # The true box centre: the plant's where it gives one, else from z1 (the writer's).
+        ("box_position", signals.box_position),
+        ("environment_state", None if signals.box_position is not None
+         else outputs["environment_state"]),
+        ("tool_pose", outputs["tool_state"]),
+        ("workpiece_position", signals.workpiece_position),
+        ("desired_force", controller.desired_force),
+        ("tool_acceleration", controller.tool_acceleration)), VIEW_PERIOD_NS * 1e-9)
+    recorders = [sampled, viewed]
     if camera is not None:
         frames = builder.AddNamedSystem("bag_frames", FrameRecorder(
             camera.config.period, camera.config.offset))

@@ -1,7 +1,7 @@
 """Recording a diagram's signals at their instants, and playing recorded signals back into one.
 
-``SignalRecorder`` samples named vector inputs on a clock of its own and hands each sample to a
-sink (a plain-Python object with ``record(name, time, values)``); ``FrameRecorder`` does the
+``SignalRecorder`` samples named vector inputs on a clock of its own and hands each instant's
+samples to a sink (a plain-Python object with ``record(time, {name: values})``); ``FrameRecorder`` does the
 same for camera frames. ``StampedPlayer`` is the other way round: recorded samples, each at its
 stamp, as output ports in simulated time, so that the systems downstream of a sensor (the
 tracker, the observer, the law) run on recorded data exactly as they run on simulated data.
@@ -24,7 +24,7 @@ def stamp_ns(time):
 
 class SignalRecorder(LeafSystem):
     """Samples its vector inputs every ``period`` (s, from ``offset``) and calls
-    ``sink.record(name, time, values)`` for each; ``sink`` is attached after the diagram is built
+    ``sink.record(time, {name: values})``; ``sink`` is attached after the diagram is built
     (:meth:`attach`), and without one the samples are dropped.
 
     A publish event: at an instant t_k it runs before that instant's discrete updates, so what it
@@ -51,9 +51,8 @@ class SignalRecorder(LeafSystem):
 
     def _publish(self, context):
         if self._sink is not None:
-            t = context.get_time()
-            for name, port in self._ports.items():
-                self._sink.record(name, t, port.Eval(context))
+            self._sink.record(context.get_time(), {name: port.Eval(context)
+                                                   for name, port in self._ports.items()})
         return EventStatus.Succeeded()
 
 

@@ -26,15 +26,17 @@ topic                                   type                                   w
                                                                                world -> camera
 ``/law/desired_force``                  std_msgs/msg/Float64                   N
 ``/law/tool_acceleration``              std_msgs/msg/Float64                   the law's u, m/s^2
-``/law/phase``                          std_msgs/msg/Int32                     the law's phase
-``/supervisor/tool_acceleration``       std_msgs/msg/Float64                   what the tool got
-``/supervisor/mode``                    std_msgs/msg/Int32                     0 normal, 1 safe, ...
-``/observer/nis``                       std_msgs/msg/Float64                   the last innovation's
-                                                                               NIS
+``/law/phase``                          std_msgs/msg/Int32                     the law's phase, when
+                                                                               it changes
+``/supervisor/mode``                    std_msgs/msg/Int32                     the supervisor's mode,
+                                                                               when it changes
+``/observer/nis``                       std_msgs/msg/Float64                   each innovation's NIS
 ======================================  =====================================  =====================
 
-The force sensor samples every 4 ms, so the scalar topics come at its instants; frames at the
-camera's. Images are raw (rgb8), stored losslessly in zstd-compressed chunks; ``run --bag
+The wrench and the joint states come at the force sensor's instants (every 4 ms, as a cell records
+them); the estimate, the truth, the law's outputs and ``/tf`` every 16 ms (``log.csv`` keeps
+every sample); the phase, the mode and the NIS when they change; the frames at the camera's
+captures. Images are raw (rgb8), stored losslessly in zstd-compressed chunks; ``run --bag
 no-images`` leaves them out.
 
 :func:`read_recording` reads a bag (ours or a cell's, its topics named by a :class:`TopicMap`)
@@ -62,10 +64,16 @@ TOPICS = {"image": "/camera/image", "camera_info": "/camera/camera_info",
           "tracked": "/box/tracked", "estimate": "/box/estimate", "truth": "/box/true",
           "tf": "/tf", "tf_static": "/tf_static", "desired_force": "/law/desired_force",
           "tool_acceleration": "/law/tool_acceleration", "phase": "/law/phase",
-          "command": "/supervisor/tool_acceleration", "mode": "/supervisor/mode",
+          "mode": "/supervisor/mode",
           "nis": "/observer/nis"}
 
 WORLD, CAMERA_FRAME, BOX_FRAME, TOOL_FRAME = "world", "camera_optical", "box", "tool_tip"
+# What a cell records (the force sensor's wrench, the tool's and the arm's joint states) comes at
+# every sample, every 4 ms; what the toolkit derives (the estimate, the truth, the law's outputs,
+# /tf) every 16 ms (62.5 Hz, meshcat's rate here), where a viewer needs no more: log.csv keeps
+# every sample. (Each message costs about 20 us to write: at 4 ms they all made a synthetic run
+# about 15 % slower.)
+VIEW_PERIOD_NS = 16_000_000
 
 
 def _typestore():
@@ -104,8 +112,10 @@ class BagWriter:
         self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self._writer.open()
         self._connections = {}
-        self._pending = []      # (log time ns, order, topic, type, message), written in time order
-        self._order = 0
+        self._pending = []      # (log time ns, topic, type, message), in time order
+        self._pending_times = []
+        self._last = {}         # the last value of each state topic
+        self._header_now = self._transforms = None
         self._last_measurement = None
         self._measured, self._valid = np.zeros(3), False
         self._flushed = 0
@@ -118,11 +128,18 @@ class BagWriter:
         self._margin = 0 if self._camera is None else stamp_ns(2 * self._camera.period)
 
     # The sink's interface.
-    def record(self, name, time, values):
+    def record(self, time, samples):
+        """One instant's samples of the diagram's signals, by name."""
         ns = stamp_ns(time)
-        handler = getattr(self, f"_on_{name}", None)
-        if handler is not None:
-            handler(ns, np.asarray(values, dtype=float))
+        self._header_now = self._header(ns)
+        self._transforms = []
+        for name, values in samples.items():
+            handler = getattr(self, f"_on_{name}", None)
+            if handler is not None:
+                handler(ns, values)
+        if self._transforms:
+            self._queue(ns, TOPICS["tf"], "tf2_msgs/msg/TFMessage",
+                        self._types["tf2_msgs/msg/TFMessage"](transforms=self._transforms))
         if ns - self._flushed > 500_000_000:
             # The signals come in time order, a frame up to two periods after its capture:
             # what is older than that is written, so that the buffer stays short.
@@ -135,7 +152,7 @@ class BagWriter:
         ns = stamp_ns(capture_time)
         self._flush(until=ns)
         T = self._types
-        header = T["std_msgs/msg/Header"](stamp=_stamp(T, ns), frame_id=CAMERA_FRAME)
+        header = self._header(ns, CAMERA_FRAME)
         height, width = image.shape[:2]
         rgb = np.ascontiguousarray(image[:, :, :3]).reshape(-1)
         self._write(TOPICS["image"], "sensor_msgs/msg/Image", ns, T["sensor_msgs/msg/Image"](
@@ -149,13 +166,19 @@ class BagWriter:
         T = self._types
         return T["std_msgs/msg/Header"](stamp=_stamp(T, ns), frame_id=frame)
 
-    def _point(self, ns, topic, position, frame=WORLD):
+    def _point(self, ns, topic, position, header=None):
         T = self._types
         x, y, z = (float(v) for v in position)
         self._queue(ns, topic, "geometry_msgs/msg/PointStamped", T["geometry_msgs/msg/PointStamped"](
-            header=self._header(ns, frame), point=T["geometry_msgs/msg/Point"](x=x, y=y, z=z)))
+            header=header or self._header_now, point=T["geometry_msgs/msg/Point"](x=x, y=y, z=z)))
 
-    def _scalar(self, ns, topic, value, integer=False):
+    def _scalar(self, ns, topic, value, integer=False, on_change=False):
+        # A state (the law's phase, the supervisor's mode, the last innovation's NIS) is
+        # published when it changes.
+        if on_change:
+            if self._last.get(topic) == value:
+                return
+            self._last[topic] = value
         T = self._types
         if integer:
             self._queue(ns, topic, "std_msgs/msg/Int32",
@@ -164,46 +187,47 @@ class BagWriter:
             self._queue(ns, topic, "std_msgs/msg/Float64", T["std_msgs/msg/Float64"](
                 data=float(value)))
 
-    def _wrench(self, ns, topic, force, torque, frame):
+    def _wrench(self, ns, topic, force, torque, frame=None):
         T = self._types
         vector = T["geometry_msgs/msg/Vector3"]
         self._queue(ns, topic, "geometry_msgs/msg/WrenchStamped",
                     T["geometry_msgs/msg/WrenchStamped"](
-                        header=self._header(ns, frame), wrench=T["geometry_msgs/msg/Wrench"](
+                        header=self._header_now if frame is None else self._header(ns, frame),
+                        wrench=T["geometry_msgs/msg/Wrench"](
                             force=vector(*(float(v) for v in force)),
                             torque=vector(*(float(v) for v in torque)))))
 
     def _joint_state(self, ns, topic, names, positions, velocities):
         T = self._types
         self._queue(ns, topic, "sensor_msgs/msg/JointState", T["sensor_msgs/msg/JointState"](
-            header=self._header(ns, ""), name=list(names),
+            header=self._header_now, name=list(names),
             position=np.asarray(positions, dtype=np.float64),
             velocity=np.asarray(velocities, dtype=np.float64),
             effort=np.zeros(0, dtype=np.float64)))
 
-    def _transform(self, ns, child, translation, rotation=None):
+    def _transform(self, ns, child, translation, rotation=None, header=None):
         T = self._types
         x, y, z = (float(v) for v in translation)
         qx, qy, qz, qw = (0.0, 0.0, 0.0, 1.0) if rotation is None else _quaternion(rotation)
         return T["geometry_msgs/msg/TransformStamped"](
-            header=self._header(ns), child_frame_id=child,
+            header=header or self._header_now, child_frame_id=child,
             transform=T["geometry_msgs/msg/Transform"](
                 translation=T["geometry_msgs/msg/Vector3"](x=x, y=y, z=z),
                 rotation=T["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw)))
 
     def _on_force_sample(self, ns, value):
         # The workpiece pushes the tool back along -n: the reading is the force on the sensor.
-        self._wrench(ns, TOPICS["wrench"], -self._normal * value[0], np.zeros(3), WORLD)
+        self._wrench(ns, TOPICS["wrench"], -self._normal * value[0], (0.0, 0.0, 0.0))
 
     def _on_sensor_wrench(self, ns, value):
         self._wrench(ns, TOPICS["plant_wrench"], value[3:6], value[0:3], "force_sensor")
 
     def _on_tool_state(self, ns, value):
         self._joint_state(ns, TOPICS["tool_state"], ["tool_normal"], value[:1], value[1:2])
-        tool = self._surface + self._normal * value[0]
-        T = self._types
-        self._queue(ns, TOPICS["tf"], "tf2_msgs/msg/TFMessage", T["tf2_msgs/msg/TFMessage"](
-            transforms=[self._transform(ns, TOOL_FRAME, tool)]))
+
+    def _on_tool_pose(self, ns, value):
+        self._transforms.append(self._transform(ns, TOOL_FRAME,
+                                                self._surface + self._normal * value[0]))
 
     def _on_joint_state(self, ns, value):
         count = value.size // 2
@@ -212,9 +236,7 @@ class BagWriter:
 
     def _on_box_position(self, ns, value):
         self._point(ns, TOPICS["truth"], value)
-        T = self._types
-        self._queue(ns, TOPICS["tf"], "tf2_msgs/msg/TFMessage", T["tf2_msgs/msg/TFMessage"](
-            transforms=[self._transform(ns, BOX_FRAME, value)]))
+        self._transforms.append(self._transform(ns, BOX_FRAME, value))
 
     def _on_environment_state(self, ns, value):
         self._on_box_position(ns, self._nominal + self._normal * value[0])
@@ -229,17 +251,14 @@ class BagWriter:
         self._scalar(ns, TOPICS["tool_acceleration"], value[0])
 
     def _on_controller_phase(self, ns, value):
-        self._scalar(ns, TOPICS["phase"], value[0], integer=True)
-
-    def _on_command(self, ns, value):
-        self._scalar(ns, TOPICS["command"], value[0])
+        self._scalar(ns, TOPICS["phase"], value[0], integer=True, on_change=True)
 
     def _on_supervisor_mode(self, ns, value):
-        self._scalar(ns, TOPICS["mode"], value[0], integer=True)
+        self._scalar(ns, TOPICS["mode"], value[0], integer=True, on_change=True)
 
     def _on_innovation_nis(self, ns, value):
         if np.isfinite(value[0]):
-            self._scalar(ns, TOPICS["nis"], value[0])
+            self._scalar(ns, TOPICS["nis"], value[0], on_change=True)
 
     def _on_position_measurement(self, ns, value):
         self._measured = value
@@ -256,12 +275,8 @@ class BagWriter:
             return
         self._last_measurement = key
         if self._valid:
-            T = self._types
-            x, y, z = (float(v) for v in self._measured)
-            self._queue(ns, TOPICS["tracked"], "geometry_msgs/msg/PointStamped",
-                        T["geometry_msgs/msg/PointStamped"](
-                            header=self._header(stamp_ns(stamp)),
-                            point=T["geometry_msgs/msg/Point"](x=x, y=y, z=z)))
+            self._point(ns, TOPICS["tracked"], self._measured,
+                        header=self._header(stamp_ns(stamp)))
 
     def _camera_info(self, header, width, height):
         from active_damping.diagrams.scenario.camera import tracker_intrinsics
@@ -277,16 +292,17 @@ class BagWriter:
 
     # Writing.
     def _queue(self, ns, topic, msgtype, message):
-        self._order += 1
-        bisect.insort(self._pending, (ns, self._order, topic, msgtype, message),
-                      key=lambda entry: (entry[0], entry[1]))
+        # The signals come in time order: the queue stays sorted by appending.
+        self._pending.append((ns, topic, msgtype, message))
+        self._pending_times.append(ns)
 
     def _flush(self, until=None):
         count = len(self._pending) if until is None else bisect.bisect_right(
-            self._pending, until, key=lambda entry: entry[0])
-        for ns, _, topic, msgtype, message in self._pending[:count]:
+            self._pending_times, until)
+        for ns, topic, msgtype, message in self._pending[:count]:
             self._write(topic, msgtype, ns, message)
         del self._pending[:count]
+        del self._pending_times[:count]
 
     def _write(self, topic, msgtype, ns, message):
         connection = self._connections.get(topic)
@@ -301,7 +317,8 @@ class BagWriter:
         T = self._types
         X_WC = self._camera.X_WC()
         self._write(TOPICS["tf_static"], "tf2_msgs/msg/TFMessage", 0, T["tf2_msgs/msg/TFMessage"](
-            transforms=[self._transform(0, CAMERA_FRAME, X_WC.translation(), X_WC.rotation())]))
+            transforms=[self._transform(0, CAMERA_FRAME, X_WC.translation(), X_WC.rotation(),
+                                        header=self._header(0))]))
 
     def __enter__(self):
         self._static()
