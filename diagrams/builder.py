@@ -260,11 +260,11 @@ def build_diagram(scenario: Scenario, meshcat=None, bag=None) -> ContactTransiti
 
 def _add_recorders(builder, s: Scenario, outputs, force_parts, signals: Signals,
                    controller: ControllerParts, supervisor, camera):
-    """The recorders of a run's bag: what a cell records (the force sensor's sample, the tool's
-    and the arm's states) and the states of the law, the supervisor and the measurement on the
-    force sensor's clock (what the sampled parts read at each instant); what a viewer shows (the
-    estimate, the truth, the law's outputs, the frames' poses) at the bag's view rate; and the
-    camera's frames (``camera``, where given) at their captures."""
+    """The recorders of a run's bag: what the sampled parts read at each instant of the force
+    sensor's clock (the sensor's sample, the tool's state, the law's phase, the supervisor's
+    mode, the measurement); what a viewer shows (the estimate, the truth, the law's outputs, the
+    arm's joints, the frames' poses) at the bag's view rate; and the camera's frames
+    (``camera``, where given) at their captures."""
     from active_damping.diagrams.running.bag import VIEW_PERIOD_NS
     from active_damping.systems.recording import FrameRecorder, SignalRecorder
 
@@ -279,7 +279,6 @@ def _add_recorders(builder, s: Scenario, outputs, force_parts, signals: Signals,
     sampled = recorder("bag_signals", (
         ("force_sample", force_parts["raw_sample"]), ("tool_state", outputs["tool_state"]),
         ("sensor_wrench", outputs.get("sensor_wrench")),
-        ("joint_state", outputs.get("joint_state")),
         ("controller_phase", controller.phase), ("supervisor_mode", supervisor.mode),
         ("innovation_nis", outputs.get("innovation_nis")),
         # The measurement as the observer reads it; its time last (the writer reads the
@@ -292,7 +291,7 @@ def _add_recorders(builder, s: Scenario, outputs, force_parts, signals: Signals,
         ("box_position", signals.box_position),
         ("environment_state", None if signals.box_position is not None
          else outputs["environment_state"]),
-        ("tool_pose", outputs["tool_state"]),
+        ("tool_pose", outputs["tool_state"]), ("joint_state", outputs.get("joint_state")),
         ("workpiece_position", signals.workpiece_position),
         ("desired_force", controller.desired_force),
         ("tool_acceleration", controller.tool_acceleration)), VIEW_PERIOD_NS * 1e-9)

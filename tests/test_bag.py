@@ -118,10 +118,9 @@ def test_a_runs_bag_opens_with_rosbags_alone(rendered_run):
     # may fall just after the end).
     samples = topics["/force_torque"][1]
     assert samples in (round(2.3 / 0.004), round(2.3 / 0.004) + 1)
-    # What a cell records, at every sample; what a viewer shows, every 16 ms; states on change.
+    # What replay reads, at every sample; what a viewer shows, every 16 ms; states on change.
     for topic, kind in (("/force_torque", "geometry_msgs/msg/WrenchStamped"),
-                        ("/tool/normal_state", "sensor_msgs/msg/JointState"),
-                        ("/joint_states", "sensor_msgs/msg/JointState")):
+                        ("/tool/normal_state", "sensor_msgs/msg/JointState")):
         assert topics[topic] == (kind, samples), topic
     viewed = topics["/box/estimate"][1]
     assert viewed in (round(2.3 / 0.016), round(2.3 / 0.016) + 1)
@@ -129,6 +128,7 @@ def test_a_runs_bag_opens_with_rosbags_alone(rendered_run):
                         ("/box/true", "geometry_msgs/msg/PointStamped"),
                         ("/law/desired_force", "std_msgs/msg/Float64"),
                         ("/law/tool_acceleration", "std_msgs/msg/Float64"),
+                        ("/joint_states", "sensor_msgs/msg/JointState"),
                         ("/tf", "tf2_msgs/msg/TFMessage")):
         assert topics[topic] == (kind, viewed), topic
     # The law's phases: hover, approach, contact, damping at 2 s.

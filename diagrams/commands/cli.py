@@ -99,9 +99,8 @@ def _bag_writer(bag, path, scenario, built):
     import contextlib
     if bag is None:
         return contextlib.nullcontext()
-    from active_damping.diagrams.running.bag import BagWriter
-    return BagWriter(path, scenario, joint_names=built.tool_joint_names(),
-                     images=bag == "full")
+    from active_damping.diagrams.running.bag import BagWriter, bag_layout
+    return BagWriter(path, bag_layout(scenario, built.tool_joint_names()), images=bag == "full")
 
 
 def run(args) -> int:

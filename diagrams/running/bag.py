@@ -33,9 +33,9 @@ topic                                   type                                   w
 ``/observer/nis``                       std_msgs/msg/Float64                   each innovation's NIS
 ======================================  =====================================  =====================
 
-The wrench and the joint states come at the force sensor's instants (every 4 ms, as a cell records
-them); the estimate, the truth, the law's outputs and ``/tf`` every 16 ms (``log.csv`` keeps
-every sample); the phase, the mode and the NIS when they change; the frames at the camera's
+The wrench and the tool's state come at the force sensor's instants (every 4 ms, as a cell records
+them); the estimate, the truth, the law's outputs, the arm's joints and ``/tf`` every 16 ms
+(``log.csv`` keeps every sample); the phase, the mode and the NIS when they change; the frames at the camera's
 captures. Images are raw (rgb8), stored losslessly in zstd-compressed chunks; ``run --bag
 no-images`` leaves them out.
 
@@ -54,8 +54,6 @@ from pathlib import Path
 
 import numpy as np
 
-from active_damping.diagrams.scenario.documents import ScenarioError
-from active_damping.systems.recording import stamp_ns
 
 # The topics `run` writes, by what they carry.
 TOPICS = {"image": "/camera/image", "camera_info": "/camera/camera_info",
@@ -68,12 +66,56 @@ TOPICS = {"image": "/camera/image", "camera_info": "/camera/camera_info",
           "nis": "/observer/nis"}
 
 WORLD, CAMERA_FRAME, BOX_FRAME, TOOL_FRAME = "world", "camera_optical", "box", "tool_tip"
-# What a cell records (the force sensor's wrench, the tool's and the arm's joint states) comes at
-# every sample, every 4 ms; what the toolkit derives (the estimate, the truth, the law's outputs,
-# /tf) every 16 ms (62.5 Hz, meshcat's rate here), where a viewer needs no more: log.csv keeps
-# every sample. (Each message costs about 20 us to write: at 4 ms they all made a synthetic run
-# about 15 % slower.)
+# What replay reads (the force sensor's wrench, the tool's state) comes at every sample, every 4
+# ms; what a viewer shows (the estimate, the truth, the law's outputs, the arm's joints, /tf)
+# every 16 ms (62.5 Hz, meshcat's rate here), log.csv keeping every sample. (Each message costs
+# about 20 us to make and write with rosbags: at 4 ms they all made a synthetic run about 20 %
+# slower.)
 VIEW_PERIOD_NS = 16_000_000
+
+
+def stamp_ns(time):
+    """A time in s as integer nanoseconds (a bag's stamps)."""
+    return int(round(float(time) * 1e9))
+
+
+def _scenario_error(message):
+    from active_damping.diagrams.scenario.documents import ScenarioError
+    return ScenarioError(message)
+
+
+@dataclass
+class BagLayout:
+    """What the writer needs of a scenario, as plain numbers (the writer may run in a process
+    of its own, which imports no Drake): the contact normal, the box's nominal centre and the
+    pressed surface's point (world, m); the camera's image size, intrinsics (fx, fy, cx, cy),
+    period and pose (translation, quaternion x y z w) where it renders; the arm's joint names."""
+
+    normal: tuple
+    nominal: tuple
+    surface: tuple
+    camera: typing.Optional[dict] = None
+    joint_names: tuple = ()
+
+
+def bag_layout(scenario, joint_names=()) -> BagLayout:
+    """The BagLayout of ``scenario`` (and of the arm's ``joint_names``)."""
+    normal = np.asarray(scenario.contact_normal, dtype=float)
+    normal = normal / np.linalg.norm(normal)
+    nominal = np.asarray(scenario.environment.nominal_position, dtype=float)
+    surface = nominal - normal * scenario.environment.box_size / 2
+    camera = None
+    config = getattr(scenario.sensing.measurement, "camera", None)
+    if config is not None and scenario.sensing.measurement.renders:
+        from active_damping.diagrams.scenario.camera import tracker_intrinsics
+        X_WC = config.X_WC()
+        q = X_WC.rotation().ToQuaternion()
+        camera = {"width": int(config.width), "height": int(config.height),
+                  "intrinsics": tuple(float(v) for v in tracker_intrinsics(config)),
+                  "period": float(config.period),
+                  "translation": tuple(float(v) for v in X_WC.translation()),
+                  "quaternion": (q.x(), q.y(), q.z(), q.w())}
+    return BagLayout(tuple(normal), tuple(nominal), tuple(surface), camera, tuple(joint_names))
 
 
 def _typestore():
@@ -86,11 +128,6 @@ def _stamp(types, ns):
                                                 nanosec=int(ns % 1_000_000_000))
 
 
-def _quaternion(rotation):
-    q = rotation.ToQuaternion()
-    return q.x(), q.y(), q.z(), q.w()
-
-
 class BagWriter:
     """Writes a run's ROS 2 bag to ``path`` (a single .mcap file) as the run records it: the
     sink of the diagram's :class:`SignalRecorder` and :class:`FrameRecorder`
@@ -98,17 +135,17 @@ class BagWriter:
     the file appears at ``path`` only once the bag is closed whole (an interrupted run leaves
     none)."""
 
-    def __init__(self, path, scenario, joint_names=(), images=True):
+    def __init__(self, path, layout: BagLayout, images=True):
         from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 
         self.path = Path(path)
-        self.scenario = scenario
         self.images = images
-        self.joint_names = list(joint_names)
+        self.joint_names = list(layout.joint_names)
         self._store = _typestore()
         self._types = self._store.types
         self._folder = Path(tempfile.mkdtemp(prefix=".bag-", dir=self.path.parent))
-        self._writer = Writer(self._folder / "run", version=9, storage_plugin=StoragePlugin.MCAP)
+        # Version 8 of rosbag2's metadata: the same MCAP file, without a YAML dump a topic.
+        self._writer = Writer(self._folder / "run", version=8, storage_plugin=StoragePlugin.MCAP)
         self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self._writer.open()
         self._connections = {}
@@ -119,13 +156,11 @@ class BagWriter:
         self._last_measurement = None
         self._measured, self._valid = np.zeros(3), False
         self._flushed = 0
-        normal = np.asarray(scenario.contact_normal, dtype=float)
-        self._normal = normal / np.linalg.norm(normal)
-        self._nominal = np.asarray(scenario.environment.nominal_position, dtype=float)
-        self._surface = self._nominal - self._normal * scenario.environment.box_size / 2
-        measurement = scenario.sensing.measurement
-        self._camera = getattr(measurement, "camera", None)
-        self._margin = 0 if self._camera is None else stamp_ns(2 * self._camera.period)
+        self._normal = np.asarray(layout.normal, dtype=float)
+        self._nominal = np.asarray(layout.nominal, dtype=float)
+        self._surface = np.asarray(layout.surface, dtype=float)
+        self._camera = layout.camera
+        self._margin = 0 if self._camera is None else stamp_ns(2 * self._camera["period"])
 
     # The sink's interface.
     def record(self, time, samples):
@@ -205,10 +240,10 @@ class BagWriter:
             velocity=np.asarray(velocities, dtype=np.float64),
             effort=np.zeros(0, dtype=np.float64)))
 
-    def _transform(self, ns, child, translation, rotation=None, header=None):
+    def _transform(self, ns, child, translation, quaternion=(0.0, 0.0, 0.0, 1.0), header=None):
         T = self._types
         x, y, z = (float(v) for v in translation)
-        qx, qy, qz, qw = (0.0, 0.0, 0.0, 1.0) if rotation is None else _quaternion(rotation)
+        qx, qy, qz, qw = quaternion
         return T["geometry_msgs/msg/TransformStamped"](
             header=header or self._header_now, child_frame_id=child,
             transform=T["geometry_msgs/msg/Transform"](
@@ -279,8 +314,7 @@ class BagWriter:
                         header=self._header(stamp_ns(stamp)))
 
     def _camera_info(self, header, width, height):
-        from active_damping.diagrams.scenario.camera import tracker_intrinsics
-        fx, fy, cx, cy = tracker_intrinsics(self._camera)
+        fx, fy, cx, cy = self._camera["intrinsics"]
         T = self._types
         return T["sensor_msgs/msg/CameraInfo"](
             header=header, height=height, width=width, distortion_model="plumb_bob",
@@ -315,10 +349,9 @@ class BagWriter:
         if self._camera is None:
             return
         T = self._types
-        X_WC = self._camera.X_WC()
         self._write(TOPICS["tf_static"], "tf2_msgs/msg/TFMessage", 0, T["tf2_msgs/msg/TFMessage"](
-            transforms=[self._transform(0, CAMERA_FRAME, X_WC.translation(), X_WC.rotation(),
-                                        header=self._header(0))]))
+            transforms=[self._transform(0, CAMERA_FRAME, self._camera["translation"],
+                                        self._camera["quaternion"], header=self._header(0))]))
 
     def __enter__(self):
         self._static()
@@ -362,16 +395,16 @@ def load_topic_map(path) -> TopicMap:
         return TopicMap()
     path = Path(path)
     if not path.is_file():
-        raise ScenarioError(f"--topics {path}: not found")
+        raise _scenario_error(f"--topics {path}: not found")
     try:
         topics = yaml_load_typed(schema=TopicMap, filename=str(path), defaults=TopicMap())
     except (RuntimeError, ValueError, TypeError) as error:
         first = next((line for line in str(error).splitlines() if line.strip()), "")
-        raise ScenarioError(f"--topics {path}: {first.strip()}") from None
+        raise _scenario_error(f"--topics {path}: {first.strip()}") from None
     if topics.force_axis is not None:
         axis = np.asarray(topics.force_axis, dtype=float)
         if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < 1e-9:
-            raise ScenarioError(f"--topics {path}: force_axis: must be a nonzero 3-vector, got "
+            raise _scenario_error(f"--topics {path}: force_axis: must be a nonzero 3-vector, got "
                                 f"{topics.force_axis}")
     return topics
 
@@ -399,7 +432,7 @@ _ENCODINGS = {"rgb8": (3, [0, 1, 2]), "bgr8": (3, [2, 1, 0]), "rgba8": (4, [0, 1
 def _rgba(message, topic):
     encoding = message.encoding.lower()
     if encoding not in _ENCODINGS:
-        raise ScenarioError(f"{topic}: images of encoding {message.encoding!r}; replay reads "
+        raise _scenario_error(f"{topic}: images of encoding {message.encoding!r}; replay reads "
                             f"{', '.join(_ENCODINGS)}")
     channels, order = _ENCODINGS[encoding]
     data = np.asarray(message.data, dtype=np.uint8)
@@ -417,9 +450,11 @@ def read_recording(path, topics: TopicMap, scenario) -> Recording:
     type, or images of a size the scenario's camera does not take, is one ScenarioError line."""
     from rosbags.highlevel import AnyReader
 
+    from active_damping.diagrams.scenario.documents import ScenarioError as ScenarioErrorType
+
     path = Path(path)
     if not path.exists():
-        raise ScenarioError(f"bag {path}: not found")
+        raise _scenario_error(f"bag {path}: not found")
     renders = scenario.sensing.measurement.renders
     wanted = {"wrench": (topics.wrench, "geometry_msgs/msg/WrenchStamped"),
               "tool_state": (topics.tool_state, "sensor_msgs/msg/JointState")}
@@ -432,7 +467,7 @@ def read_recording(path, topics: TopicMap, scenario) -> Recording:
         reader.open()
     except Exception as error:    # rosbags' and the storage's own errors, of many kinds
         reason = " ".join(str(error).split()) or type(error).__name__
-        raise ScenarioError(f"bag {path}: not a ROS 2 bag rosbags can read ({reason})") from None
+        raise _scenario_error(f"bag {path}: not a ROS 2 bag rosbags can read ({reason})") from None
     try:
         held = {c.topic: c for c in reader.connections}
         listing = {topic: (c.msgtype, c.msgcount) for topic, c in held.items()}
@@ -442,11 +477,11 @@ def read_recording(path, topics: TopicMap, scenario) -> Recording:
                 what = ("the force sensor's wrench" if name == "wrench" else
                         "the camera's images (the scenario's measurement renders)"
                         if name == "image" else name.replace("_", " "))
-                raise ScenarioError(
+                raise _scenario_error(
                     f"bag {path}: no topic {topic} ({what}, topics.{name}); it holds "
                     f"{', '.join(sorted(held)) or 'no topics'}")
             if held[topic].msgtype != msgtype:
-                raise ScenarioError(f"bag {path}: topic {topic} (topics.{name}) is "
+                raise _scenario_error(f"bag {path}: topic {topic} (topics.{name}) is "
                                     f"{held[topic].msgtype}, not {msgtype}")
             connections[name] = held[topic]
         if topics.truth and topics.truth in held and \
@@ -461,7 +496,7 @@ def read_recording(path, topics: TopicMap, scenario) -> Recording:
             stamp = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
             if name == "image":
                 if (message.width, message.height) != (camera.width, camera.height):
-                    raise ScenarioError(
+                    raise _scenario_error(
                         f"bag {path}: the images on {connection.topic} are "
                         f"{message.width}x{message.height}; the scenario's camera takes "
                         f"{camera.width}x{camera.height} (sensing.measurement.camera)")
@@ -471,7 +506,7 @@ def read_recording(path, topics: TopicMap, scenario) -> Recording:
                 streams[name].append((stamp, (force.x, force.y, force.z)))
             elif name == "tool_state":
                 if not len(message.position) or not len(message.velocity):
-                    raise ScenarioError(f"bag {path}: {connection.topic} needs a position and a "
+                    raise _scenario_error(f"bag {path}: {connection.topic} needs a position and a "
                                         f"velocity (z3, z4) in each message")
                 streams[name].append((stamp, (message.position[0], message.velocity[0])))
             elif name == "tracked":
@@ -480,16 +515,16 @@ def read_recording(path, topics: TopicMap, scenario) -> Recording:
             else:
                 point = message.point
                 streams[name].append((stamp, (point.x, point.y, point.z)))
-    except ScenarioError:
+    except ScenarioErrorType:
         raise
     except Exception as error:
         reason = " ".join(str(error).split()) or type(error).__name__
-        raise ScenarioError(f"bag {path}: cannot read its messages ({reason})") from None
+        raise _scenario_error(f"bag {path}: cannot read its messages ({reason})") from None
     finally:
         reader.close()
     for name, entries in streams.items():
         if not entries:
-            raise ScenarioError(f"bag {path}: topic {connections[name].topic} holds no messages")
+            raise _scenario_error(f"bag {path}: topic {connections[name].topic} holds no messages")
         entries.sort(key=lambda entry: entry[0])
     axis = (-np.asarray(scenario.contact_normal, dtype=float) if topics.force_axis is None
             else np.asarray(topics.force_axis, dtype=float))
