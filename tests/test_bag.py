@@ -266,3 +266,52 @@ def test_a_law_that_reads_the_true_state_cannot_be_replayed(synthetic_run, tmp_p
     _one_line_exit_2(_cli("replay", str(synthetic_run / "run.mcap"), "--scenario",
                           "paper_improved_synthetic", "--set", "controller.type=full_state",
                           "--out", str(tmp_path / "o")), "full_state", "true")
+
+
+def test_the_foxglove_layout_shows_topics_a_run_writes():
+    import json
+
+    from active_damping.diagrams.running.bag import TOPICS
+
+    layout = json.loads((ROOT / "docs" / "data" / "foxglove_layout.json").read_text())
+    named = []
+    for panel in layout["configById"].values():
+        if "imageMode" in panel:
+            named.append(panel["imageMode"]["imageTopic"])
+        named += [path["value"].split(".")[0] for path in panel.get("paths", [])]
+        named += list(panel.get("topics", {}))
+    assert named and set(named) <= set(TOPICS.values())
+
+
+def test_an_interrupted_run_leaves_no_bag(tmp_path, monkeypatch):
+    from active_damping.diagrams.commands import cli
+
+    def interrupted(*arguments, **keywords):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "run_simulation", interrupted)
+    out = tmp_path / "run"
+    assert main(["run", "paper_improved_synthetic", "--out", str(out), "--quiet"]) == 130
+    assert not out.exists() or not any(out.rglob("*.mcap"))
+
+
+@pytest.mark.slow
+def test_the_tools_state_from_its_pose_in_tf(synthetic_run, tmp_path):
+    # A cell's bag has the tool's pose (here /tf's tool_tip, every 16 ms), not its normal state:
+    # z3 along the normal, z4 by differences; the estimate does not read the tool.
+    topics = tmp_path / "topics.yaml"
+    topics.write_text("tool_pose: /tf\ntool_frame: tool_tip\n")
+    out = tmp_path / "replayed"
+    assert main(["replay", str(synthetic_run / "run.mcap"), "--scenario",
+                 str(synthetic_run / "scenario.yaml"), "--topics", str(topics),
+                 "--out", str(out)]) == 0
+    run, replayed = np.load(synthetic_run / "log.npz"), np.load(out / "replay.npz")
+    assert np.max(np.abs(run["z1_estimate"] - replayed["z1_estimate"])) <= 1e-6
+    # Held over the 16 ms between poses, the tool moving at up to about 0.2 m/s.
+    assert np.max(np.abs(run["z3"] - replayed["z3"])) <= 0.005
+    assert not np.array_equal(run["z3"], replayed["z3"])
+    topics.write_text("tool_pose: /tf\ntool_frame: gripper\n")
+    result = _cli("replay", str(synthetic_run / "run.mcap"), "--scenario",
+                  str(synthetic_run / "scenario.yaml"), "--topics", str(topics),
+                  "--out", str(tmp_path / "o"))
+    _one_line_exit_2(result, "/tf", "gripper", "topics.tool_frame")

@@ -376,13 +376,19 @@ class TopicMap:
     """Where a bag holds what ``replay`` reads (a small YAML file, ``--topics``); the defaults
     are the topics ``run`` writes. ``force_axis`` is the direction, in the wrench's frame, along
     which its force is the force pressing the tool (None: -contact_normal, the world frame's, as
-    ``run`` writes it). ``image`` is read for a scenario whose measurement renders (the tracker
-    runs on it), ``tracked`` for a synthetic one; ``truth`` (the true box centre) is optional, for
-    the report."""
+    ``run`` writes it). The tool's state along the normal is ``tool_state`` (a JointState whose
+    first joint is z3, z4), or, where ``tool_pose`` names a topic, the tool tip's pose in the
+    world (a PoseStamped, a TransformStamped, or the frame ``tool_frame`` of a tf2
+    TFMessage): z3 its position along the normal from the pressed face at rest, z4 its rate by
+    differences. ``image`` is read for a scenario whose measurement renders (the tracker runs on
+    it), ``tracked`` for a synthetic one; ``truth`` (the true box centre) is optional, for the
+    report."""
 
     wrench: str = TOPICS["wrench"]
     force_axis: typing.Optional[typing.List[float]] = None
     tool_state: str = TOPICS["tool_state"]
+    tool_pose: typing.Optional[str] = None
+    tool_frame: str = TOOL_FRAME
     image: str = TOPICS["image"]
     tracked: str = TOPICS["tracked"]
     truth: typing.Optional[str] = TOPICS["truth"]
@@ -444,6 +450,42 @@ def _rgba(message, topic):
     return image
 
 
+_POSE_TYPES = ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/TransformStamped",
+               "tf2_msgs/msg/TFMessage")
+
+
+def _ns_of(header):
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
+def _tool_position(message, frame):
+    """(stamp ns, world position) of the tool tip in a pose message; None for a TFMessage
+    without ``frame``."""
+    if hasattr(message, "pose"):
+        position = message.pose.position
+        return _ns_of(message.header), (position.x, position.y, position.z)
+    transforms = [message] if hasattr(message, "transform") else [
+        t for t in message.transforms if t.child_frame_id == frame]
+    if not transforms:
+        return None
+    t = transforms[0]
+    return _ns_of(t.header), (t.transform.translation.x, t.transform.translation.y,
+                              t.transform.translation.z)
+
+
+def _normal_state(entries, scenario):
+    """[(stamp, (z3, z4))] of the tool tip's world positions: z3 along the normal from the
+    pressed face at rest, z4 its rate by (second-order) differences."""
+    stamps = np.array([e[0] for e in entries], dtype=np.int64)
+    keep = np.concatenate(([True], np.diff(stamps) > 0))      # one pose an instant
+    stamps = stamps[keep]
+    positions = np.array([e[1] for e in entries], dtype=float)[keep]
+    layout = bag_layout(scenario)
+    z3 = (positions - np.asarray(layout.surface)) @ np.asarray(layout.normal)
+    z4 = np.gradient(z3, stamps * 1e-9) if len(z3) > 1 else np.zeros_like(z3)
+    return list(zip(stamps.tolist(), zip(z3, z4)))
+
+
 def read_recording(path, topics: TopicMap, scenario) -> Recording:
     """The bag at ``path`` (a .mcap file or a rosbag2 folder) as a Recording for ``scenario``;
     a file that is not a bag, a topic the map names and the bag lacks, a topic of the wrong
@@ -456,12 +498,15 @@ def read_recording(path, topics: TopicMap, scenario) -> Recording:
     if not path.exists():
         raise _scenario_error(f"bag {path}: not found")
     renders = scenario.sensing.measurement.renders
-    wanted = {"wrench": (topics.wrench, "geometry_msgs/msg/WrenchStamped"),
-              "tool_state": (topics.tool_state, "sensor_msgs/msg/JointState")}
-    if renders:
-        wanted["image"] = (topics.image, "sensor_msgs/msg/Image")
+    wanted = {"wrench": (topics.wrench, ("geometry_msgs/msg/WrenchStamped",))}
+    if topics.tool_pose:
+        wanted["tool_pose"] = (topics.tool_pose, _POSE_TYPES)
     else:
-        wanted["tracked"] = (topics.tracked, "geometry_msgs/msg/PointStamped")
+        wanted["tool_state"] = (topics.tool_state, ("sensor_msgs/msg/JointState",))
+    if renders:
+        wanted["image"] = (topics.image, ("sensor_msgs/msg/Image",))
+    else:
+        wanted["tracked"] = (topics.tracked, ("geometry_msgs/msg/PointStamped",))
     try:
         reader = AnyReader([path], default_typestore=_typestore())
         reader.open()
@@ -480,9 +525,9 @@ def read_recording(path, topics: TopicMap, scenario) -> Recording:
                 raise _scenario_error(
                     f"bag {path}: no topic {topic} ({what}, topics.{name}); it holds "
                     f"{', '.join(sorted(held)) or 'no topics'}")
-            if held[topic].msgtype != msgtype:
+            if held[topic].msgtype not in msgtype:
                 raise _scenario_error(f"bag {path}: topic {topic} (topics.{name}) is "
-                                    f"{held[topic].msgtype}, not {msgtype}")
+                                      f"{held[topic].msgtype}, not {' or '.join(msgtype)}")
             connections[name] = held[topic]
         if topics.truth and topics.truth in held and \
                 held[topics.truth].msgtype == "geometry_msgs/msg/PointStamped":
@@ -493,7 +538,12 @@ def read_recording(path, topics: TopicMap, scenario) -> Recording:
         for connection, log_time, raw in reader.messages(connections=list(connections.values())):
             name = by_topic[connection.topic]
             message = reader.deserialize(raw, connection.msgtype)
-            stamp = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+            if name == "tool_pose":
+                pose = _tool_position(message, topics.tool_frame)
+                if pose is not None:
+                    streams[name].append(pose)
+                continue
+            stamp = _ns_of(message.header)
             if name == "image":
                 if (message.width, message.height) != (camera.width, camera.height):
                     raise _scenario_error(
@@ -524,8 +574,13 @@ def read_recording(path, topics: TopicMap, scenario) -> Recording:
         reader.close()
     for name, entries in streams.items():
         if not entries:
-            raise _scenario_error(f"bag {path}: topic {connections[name].topic} holds no messages")
+            what = (f" with the frame {topics.tool_frame} (topics.tool_frame)"
+                    if name == "tool_pose" else "")
+            raise _scenario_error(f"bag {path}: topic {connections[name].topic} holds no "
+                                  f"messages{what}")
         entries.sort(key=lambda entry: entry[0])
+    if "tool_pose" in streams:
+        streams["tool_state"] = _normal_state(streams.pop("tool_pose"), scenario)
     axis = (-np.asarray(scenario.contact_normal, dtype=float) if topics.force_axis is None
             else np.asarray(topics.force_axis, dtype=float))
     axis = axis / np.linalg.norm(axis)
