@@ -315,3 +315,22 @@ def test_the_tools_state_from_its_pose_in_tf(synthetic_run, tmp_path):
                   str(synthetic_run / "scenario.yaml"), "--topics", str(topics),
                   "--out", str(tmp_path / "o"))
     _one_line_exit_2(result, "/tf", "gripper", "topics.tool_frame")
+
+
+def test_a_bag_whose_writer_fails_says_why(tmp_path):
+    from active_damping.diagrams.running.bag import BagLayout, DeferredBag
+
+    bag = DeferredBag(tmp_path / "missing" / "run.mcap", BagLayout((0, 0, -1), (1, 0, 0.2),
+                                                                    (1, 0, 0.4)))
+    bag.record(0.0, {"force_sample": np.array([1.0])})
+    job = bag.write_in_background()
+    with pytest.raises(OSError, match="run.mcap: FileNotFoundError"):
+        job.wait()
+    job.cancel()          # a finished writer: nothing to stop
+    good = DeferredBag(tmp_path / "run.mcap", BagLayout((0, 0, -1), (1, 0, 0.2), (1, 0, 0.4)))
+    for k in range(3):
+        good.record(0.004 * k, {"force_sample": np.array([float(k)]),
+                                "tool_state": np.array([0.01, 0.0])})
+    good.write_in_background().wait()
+    topics, _, _ = _topics(tmp_path / "run.mcap")
+    assert topics["/force_torque"] == ("geometry_msgs/msg/WrenchStamped", 3)

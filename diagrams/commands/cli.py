@@ -94,13 +94,13 @@ def build_parser():
     return parser
 
 
-def _bag_writer(bag, path, scenario, built):
-    """The run's BagWriter (a context: the bag is whole at its end), or none."""
-    import contextlib
+def _bag(bag, path, scenario, built):
+    """The run's bag (a DeferredBag), or None."""
     if bag is None:
-        return contextlib.nullcontext()
-    from active_damping.diagrams.running.bag import BagWriter, bag_layout
-    return BagWriter(path, bag_layout(scenario, built.tool_joint_names()), images=bag == "full")
+        return None
+    from active_damping.diagrams.running.bag import DeferredBag, bag_layout
+    return DeferredBag(path, bag_layout(scenario, built.tool_joint_names()),
+                       images=bag == "full")
 
 
 def run(args) -> int:
@@ -111,6 +111,7 @@ def run(args) -> int:
     folder = RunFolder(Path(args.out) if args.out else Path("out") / scenario.name, OUTPUT_NAMES,
                        command="run")
     out = folder.prepare()
+    job = None
     try:
         meshcat = _start_meshcat()
         if args.meshcat and meshcat is not None:
@@ -118,11 +119,13 @@ def run(args) -> int:
         bag = None if args.bag == "none" else args.bag
         built = build(scenario, meshcat=meshcat, bag=bag)
         frames = {}
-        with _bag_writer(bag, out / "run.mcap", scenario, built) as writer:
-            built.attach_recording(writer)
-            result = run_simulation(
-                scenario, built, progress=not args.quiet,
-                at_end=lambda b, context: frames.update(vision=vision_frame(b, context)))
+        recorded = _bag(bag, out / "run.mcap", scenario, built)
+        built.attach_recording(recorded)
+        result = run_simulation(
+            scenario, built, progress=not args.quiet,
+            at_end=lambda b, context: frames.update(vision=vision_frame(b, context)))
+        # The bag is written beside the figures and the report, in a process of its own.
+        job = recorded.write_in_background() if recorded is not None else None
         result.save(out)
         write_scenario(scenario, out / "scenario.yaml")
         if frames.get("vision") is not None:
@@ -135,8 +138,12 @@ def run(args) -> int:
         write_plots(result, scenario, out)
         write_graph(built.diagram, out)
         write_run_report(out, scenario, result.metrics())
+        if job is not None:
+            job.wait()
         folder.commit()
     finally:
+        if job is not None:
+            job.cancel()
         folder.abandon()
     metrics = result.metrics()
     print(f"scenario {scenario.name}: {scenario.description}")

@@ -369,6 +369,144 @@ class BagWriter:
         return False
 
 
+class DeferredBag:
+    """The sink a run attaches to its recorders, writing ``run.mcap`` once the simulation is
+    over: it keeps each instant's samples (as the run's log keeps its own) and spools the frames
+    to a file beside the bag, and :meth:`write_in_background` then writes the bag in a child
+    process forked at that moment, on the other core while the run makes its figures. (With
+    rosbags a message costs about 20 us to make and write, and the first of each type 5 ms:
+    written inline, the bag made a synthetic run about 15 % slower.)
+
+    Lifetime: the child is forked after the simulation, when the process has nothing running
+    but itself; it ignores SIGINT (the run handles Ctrl-C), writes the bag at ``path`` and ends
+    with ``os._exit``. The run waits for it (:meth:`BagJob.wait`) before its outputs move into
+    place, and kills it (:meth:`BagJob.cancel`) if it stops before. Where there is no fork, the
+    bag is written in the run's own process."""
+
+    def __init__(self, path, layout: BagLayout, images=True):
+        self.path = Path(path)
+        self.layout = layout
+        self.images = images
+        self._samples = []
+        self._kinds = {}
+        self._frames_path = self.path.with_name(f".{self.path.name}.frames")
+        self._frames = None
+        self._frame_stamps = []
+        self._frame_shape = None
+
+    def record(self, time, samples):
+        # One row an instant (the names and sizes of each recorder's signals kept once).
+        key = tuple((name, len(values)) for name, values in samples.items())
+        index = self._kinds.setdefault(key, len(self._kinds))
+        self._samples.append((time, index, np.concatenate(list(samples.values()))))
+
+    def _unpacked(self):
+        kinds = {index: key for key, index in self._kinds.items()}
+        for time, index, row in self._samples:
+            samples, start = {}, 0
+            for name, size in kinds[index]:
+                samples[name] = row[start:start + size]
+                start += size
+            yield time, samples
+
+    def record_frame(self, capture_time, image):
+        if not self.images:
+            return
+        if self._frames is None:
+            self._frames = open(self._frames_path, "wb")
+            self._frame_shape = image.shape
+        self._frames.write(np.ascontiguousarray(image).tobytes())
+        self._frame_stamps.append(capture_time)
+
+    def write(self):
+        """Writes the bag, in this process."""
+        frames = None
+        if self._frame_stamps:
+            frames = np.memmap(self._frames_path, dtype=np.uint8, mode="r",
+                               shape=(len(self._frame_stamps), *self._frame_shape))
+        # Each frame where the run recorded it: at the next capture, a period after its own.
+        period = self.layout.camera["period"] if self.layout.camera else 0.0
+        with BagWriter(self.path, self.layout, self.images) as writer:
+            index = 0
+            for time, samples in self._unpacked():
+                while (index < len(self._frame_stamps)
+                       and self._frame_stamps[index] + period <= time + 1e-9):
+                    writer.record_frame(self._frame_stamps[index], frames[index])
+                    index += 1
+                writer.record(time, samples)
+            for index in range(index, len(self._frame_stamps)):
+                writer.record_frame(self._frame_stamps[index], frames[index])
+        del frames
+
+    def write_in_background(self) -> "BagJob":
+        if self._frames is not None:
+            self._frames.close()
+        if not hasattr(os, "fork"):
+            self.write()
+            return BagJob(self, None, None)
+        read, write = os.pipe()
+        pid = os.fork()
+        if pid == 0:    # the child: write the bag, say how it went, end at once
+            import signal
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+            os.close(read)
+            code = 0
+            try:
+                self.write()
+            except BaseException as error:     # told to the run, which reports it
+                code = 1
+                os.write(write, f"{type(error).__name__}: {error}".encode()[:4000])
+            finally:
+                os._exit(code)
+        os.close(write)
+        return BagJob(self, pid, read)
+
+    def discard(self):
+        Path(self._frames_path).unlink(missing_ok=True)
+
+
+class BagJob:
+    """The bag being written by :meth:`DeferredBag.write_in_background`'s child."""
+
+    def __init__(self, bag, pid, pipe):
+        self._bag, self._pid, self._pipe = bag, pid, pipe
+
+    def wait(self):
+        """Waits for the bag; raises OSError with the writer's error where it failed."""
+        if self._pid is None:
+            self._bag.discard()
+            return
+        chunks = []
+        while True:
+            chunk = os.read(self._pipe, 4096)
+            if not chunk:
+                break
+            chunks.append(chunk)
+        _, status = os.waitpid(self._pid, 0)
+        self._finish()
+        if status != 0:
+            message = b"".join(chunks).decode(errors="replace") or f"exit status {status}"
+            raise OSError(f"run.mcap: {message}")
+
+    def cancel(self):
+        """Stops the writer if it still runs (the run stopped before its outputs were whole)."""
+        if self._pid is not None:
+            import signal
+            try:
+                os.kill(self._pid, signal.SIGKILL)
+                os.waitpid(self._pid, 0)
+            except (ProcessLookupError, ChildProcessError):
+                pass
+            self._finish()
+
+    def _finish(self):
+        if self._pipe is not None:
+            os.close(self._pipe)
+        self._pid = self._pipe = None
+        self._bag.discard()
+
+
 # Reading a bag back.
 
 @dataclass
