@@ -35,9 +35,9 @@ topic                                   type                                   w
 
 The wrench and the tool's state come at the force sensor's instants (every 4 ms, as a cell records
 them); the estimate, the truth, the law's outputs, the arm's joints and ``/tf`` every 16 ms
-(``log.csv`` keeps every sample); the phase, the mode and the NIS when they change; the frames at the camera's
-captures. Images are raw (rgb8), stored losslessly in zstd-compressed chunks; ``run --bag
-no-images`` leaves them out.
+(``log.csv`` keeps every sample); the phase, the mode and the NIS when they change; the frames
+at the camera's captures. Images are raw (rgb8), stored losslessly and uncompressed (a bag
+without them in zstd-compressed chunks); ``run --bag no-images`` leaves them out.
 
 :func:`read_recording` reads a bag (ours or a cell's, its topics named by a :class:`TopicMap`)
 into the arrays :class:`active_damping.systems.recording.StampedPlayer` plays.
@@ -146,7 +146,11 @@ class BagWriter:
         self._folder = Path(tempfile.mkdtemp(prefix=".bag-", dir=self.path.parent))
         # Version 8 of rosbag2's metadata: the same MCAP file, without a YAML dump a topic.
         self._writer = Writer(self._folder / "run", version=8, storage_plugin=StoragePlugin.MCAP)
-        self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        self._camera = layout.camera
+        if not (images and self._camera is not None):
+            # zstd chunks for the signals (about 5x smaller); not for the frames, whose pixel
+            # noise zstd shrinks by 16 % at 1.5 s of CPU a 6 s run.
+            self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self._writer.open()
         self._connections = {}
         self._pending = []      # (log time ns, topic, type, message), in time order
@@ -159,7 +163,6 @@ class BagWriter:
         self._normal = np.asarray(layout.normal, dtype=float)
         self._nominal = np.asarray(layout.nominal, dtype=float)
         self._surface = np.asarray(layout.surface, dtype=float)
-        self._camera = layout.camera
         self._margin = 0 if self._camera is None else stamp_ns(2 * self._camera["period"])
 
     # The sink's interface.
