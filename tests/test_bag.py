@@ -334,3 +334,71 @@ def test_a_bag_whose_writer_fails_says_why(tmp_path):
     good.write_in_background().wait()
     topics, _, _ = _topics(tmp_path / "run.mcap")
     assert topics["/force_torque"] == ("geometry_msgs/msg/WrenchStamped", 3)
+
+
+def _cell_bag(path, start_ns, seconds=0.3):
+    """A cell's bag: a wrench and the tool's state every 4 ms and a tracked box centre every
+    40 ms, stamped from ``start_ns`` (a wall clock's)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    T = store.types
+
+    def header(ns):
+        return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](
+            sec=ns // 10**9, nanosec=ns % 10**9), frame_id="world")
+
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        kinds = {"/force_torque": "geometry_msgs/msg/WrenchStamped",
+                 "/tool/normal_state": "sensor_msgs/msg/JointState",
+                 "/box/tracked": "geometry_msgs/msg/PointStamped"}
+        connections = {topic: writer.add_connection(topic, kind, typestore=store)
+                       for topic, kind in kinds.items()}
+        vector = T["geometry_msgs/msg/Vector3"]
+        for k in range(round(seconds / 0.004) + 1):
+            ns = start_ns + k * 4_000_000
+            messages = {
+                "/force_torque": T["geometry_msgs/msg/WrenchStamped"](
+                    header=header(ns), wrench=T["geometry_msgs/msg/Wrench"](
+                        force=vector(0.0, 0.0, 0.0), torque=vector(0.0, 0.0, 0.0))),
+                "/tool/normal_state": T["sensor_msgs/msg/JointState"](
+                    header=header(ns), name=["tool_normal"], position=np.array([-0.05]),
+                    velocity=np.zeros(1), effort=np.zeros(0))}
+            if k % 10 == 0:
+                messages["/box/tracked"] = T["geometry_msgs/msg/PointStamped"](
+                    header=header(ns), point=T["geometry_msgs/msg/Point"](x=1.0, y=0.0, z=0.2))
+            for topic, message in messages.items():
+                writer.write(connections[topic], ns + (20_000_000 if topic == "/box/tracked"
+                                                       else 0),
+                             store.serialize_cdr(message, kinds[topic]))
+    return path
+
+
+def test_a_cells_bag_stamped_with_its_wall_clock_replays_from_its_first_wrench(tmp_path):
+    import json
+
+    start = 1_766_400_000_123_456_789          # 2025-12-22, in ns since 1970
+    bag = _cell_bag(tmp_path / "cell", start)
+    out = tmp_path / "replayed"
+    assert main(["replay", str(bag), "--scenario", "paper_improved_synthetic",
+                 "--out", str(out)]) == 0
+    replayed = np.load(out / "replay.npz")
+    assert replayed["time"][0] == 0.0 and replayed["time"][-1] == pytest.approx(0.3)
+    # The frames are fused at their own stamps, from the bag's time 0.
+    fused = replayed["measurement_time"][np.isfinite(replayed["measurement_time"])]
+    assert set(np.round(fused, 9)) == {round(0.04 * k, 9) for k in range(8)}
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["bag_start"] == pytest.approx(start * 1e-9)
+    assert metrics["frames_accepted"] >= 5
+
+
+def test_a_topic_map_that_is_not_yaml_or_not_readable(tmp_path):
+    bag = _cell_bag(tmp_path / "cell", 0, seconds=0.02)
+    topics = tmp_path / "topics.yaml"
+    for text, says in (("wrench: [unclosed\n", "--topics"),
+                       ("force_axis: x\n", "force_axis"),
+                       ("force_axis: [0, 0]\n", "force_axis")):
+        topics.write_text(text)
+        _one_line_exit_2(_cli("replay", str(bag), "--scenario", "paper_improved_synthetic",
+                              "--topics", str(topics), "--out", str(tmp_path / "o")), says)

@@ -649,3 +649,21 @@ def test_an_interrupted_comparison_ends_its_bar_before_it_says_so(tmp_path, caps
     err = capsys.readouterr().err
     assert "1/2 runs" in err
     assert "\nactive-damping: interrupted\n" in err
+
+
+def test_a_pool_that_fails_fails_its_tasks_instead_of_leaving_them_waiting(monkeypatch):
+    # A failure of the pool itself (a submit to a pool shut down meanwhile): every task not
+    # finished gets the error, so that no one waits for them forever.
+    import concurrent.futures
+
+    from active_damping.diagrams.commands import pool as pool_module
+
+    def refused(self, *arguments, **keywords):
+        raise RuntimeError("cannot schedule new futures after shutdown")
+
+    monkeypatch.setattr(concurrent.futures.ProcessPoolExecutor, "submit", refused)
+    with pool_module.RecyclingProcessPool(2) as pool:
+        futures = [pool.submit(_dies_on, value) for value in "abc"]
+        for future in futures:
+            with pytest.raises(RuntimeError, match="after shutdown"):
+                future.result(timeout=60)

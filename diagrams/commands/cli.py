@@ -111,7 +111,7 @@ def run(args) -> int:
     folder = RunFolder(Path(args.out) if args.out else Path("out") / scenario.name, OUTPUT_NAMES,
                        command="run")
     out = folder.prepare()
-    job = None
+    job = recorded = None
     try:
         meshcat = _start_meshcat()
         if args.meshcat and meshcat is not None:
@@ -142,8 +142,8 @@ def run(args) -> int:
             job.wait()
         folder.commit()
     finally:
-        if job is not None:
-            job.cancel()
+        if recorded is not None:
+            recorded.cancel()
         folder.abandon()
     metrics = result.metrics()
     print(f"scenario {scenario.name}: {scenario.description}")

@@ -64,33 +64,51 @@ class RecyclingProcessPool(concurrent.futures.Executor):
         return future
 
     def _dispatch(self):
-        while True:
+        batch = []
+        try:
+            while True:
+                with self._lock:
+                    while not self._queue and not self._closing:
+                        self._lock.wait()
+                    if not self._queue:
+                        return
+                    batch = self._queue[:self.workers * RUNS_PER_WORKER]
+                    del self._queue[:len(batch)]
+                    self._pools = [concurrent.futures.ProcessPoolExecutor(
+                        max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
+                        initializer=end_with_parent, initargs=(os.getpid(),))]
+                batch = [entry for entry in batch if entry[0].set_running_or_notify_cancel()]
+                broken = self._run(self._pools[0], batch, last=False)
+                # A dead worker breaks its whole pool: the tasks queued beside it, which never
+                # started, fail with it. Each is tried again alone, in a process of its own, so
+                # that only a task that kills its worker by itself is given up.
+                for start in range(0, len(broken), self.workers):
+                    if self._cancelled:
+                        break
+                    self._pools = []
+                    for entry in broken[start:start + self.workers]:
+                        self._pools.append(concurrent.futures.ProcessPoolExecutor(
+                            max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                            initializer=end_with_parent, initargs=(os.getpid(),)))
+                        self._run(self._pools[-1], [entry], last=True, wait=False)
+                    for pool in self._pools:
+                        pool.shutdown(wait=True)
+                # Shut down meanwhile: what was not tried again is cancelled, not left running.
+                for entry in broken:
+                    if not entry[0].done():
+                        entry[0].set_exception(concurrent.futures.CancelledError())
+        except BaseException as error:
+            # A failure of the pool itself (a submit to a pool shut down or broken meanwhile):
+            # every task not finished gets it, so that no one waits for them forever.
             with self._lock:
-                while not self._queue and not self._closing:
-                    self._lock.wait()
-                if not self._queue:
-                    return
-                batch = self._queue[:self.workers * RUNS_PER_WORKER]
-                del self._queue[:len(batch)]
-                self._pools = [concurrent.futures.ProcessPoolExecutor(
-                    max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
-                    initializer=end_with_parent, initargs=(os.getpid(),))]
-            batch = [entry for entry in batch if entry[0].set_running_or_notify_cancel()]
-            broken = self._run(self._pools[0], batch, last=False)
-            # A dead worker breaks its whole pool: the tasks queued beside it, which never
-            # started, fail with it. Each is tried again alone, in a process of its own, so that
-            # only a task that kills its worker by itself is given up.
-            for start in range(0, len(broken), self.workers):
-                if self._cancelled:
-                    break
-                self._pools = []
-                for entry in broken[start:start + self.workers]:
-                    self._pools.append(concurrent.futures.ProcessPoolExecutor(
-                        max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-                        initializer=end_with_parent, initargs=(os.getpid(),)))
-                    self._run(self._pools[-1], [entry], last=True, wait=False)
-                for pool in self._pools:
-                    pool.shutdown(wait=True)
+                self._closing = True          # no later submit waits for a dispatcher gone
+                pending = [entry[0] for entry in batch + self._queue]
+                self._queue.clear()
+            for future in pending:
+                if future.done():
+                    continue
+                if future.running() or future.set_running_or_notify_cancel():
+                    future.set_exception(error)
 
     @staticmethod
     def _run(pool, batch, last, wait=True):
@@ -138,7 +156,9 @@ def _copy_outcome(done, outer):
     if outer.done():   # cancelled by a shutdown meanwhile
         return
     if done.cancelled():
-        outer.cancel()
+        # A future already running cannot be cancelled: it ends with CancelledError instead.
+        if not outer.cancel():
+            outer.set_exception(concurrent.futures.CancelledError())
     elif _broken(done):
         outer.set_exception(WorkerDied(
             "its worker process died, and again when it ran alone (killed, out of memory, "

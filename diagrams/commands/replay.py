@@ -22,9 +22,11 @@ OUTPUT_NAMES = ("replay.csv", "replay.npz", "metrics.json", "estimate.png", "law
                 "scenario.yaml", "topics.yaml", "report.html")
 
 
-def _metrics(data, counts):
+def _metrics(data, counts, recording):
     time = data["time"]
-    metrics = {"duration": float(time[-1]) if time.size else 0.0, **counts}
+    # Replay's time 0 is the bag's first wrench (its stamp here, s).
+    metrics = {"bag_start": recording.origin_ns * 1e-9,
+               "duration": float(time[-1]) if time.size else 0.0, **counts}
     if "z1_true" in data:
         from active_damping.diagrams.running.metrics import estimation_rms
         # From 0.5 s on, as a run's estimation_rms.
@@ -116,7 +118,7 @@ def replay_command(args) -> int:
                 np.savez_compressed(stream, **data)
 
         write_atomically(out / "replay.npz", write_npz)
-        metrics = _metrics(data, counts)
+        metrics = _metrics(data, counts, recording)
         text = json.dumps({"scenario": scenario.name, "bag": str(args.bag),
                            **plain(metrics, non_finite_as_none=True)}, indent=2)
         write_atomically(out / "metrics.json", lambda p: Path(p).write_text(text + "\n"))
@@ -132,7 +134,7 @@ def replay_command(args) -> int:
     for key, value in metrics.items():
         shown = f"{value * 1e3:.3f} mm" if key.startswith("estimation") and value is not None \
             else (f"{value:.2f} N" if key.endswith("force") else
-                  f"{value:.3f} s" if key == "duration" else str(value))
+                  f"{value:.3f} s" if key in ("duration", "bag_start") else str(value))
         print(f"  {key.ljust(width)}  {shown}")
     sys.stderr.flush()
     print(f"outputs in {folder.path}/", flush=True)

@@ -380,11 +380,13 @@ class DeferredBag:
     rosbags a message costs about 20 us to make and write, and the first of each type 5 ms:
     written inline, the bag made a synthetic run about 15 % slower.)
 
-    Lifetime: the child is forked after the simulation, when the process has nothing running
-    but itself; it ignores SIGINT (the run handles Ctrl-C), writes the bag at ``path`` and ends
-    with ``os._exit``. The run waits for it (:meth:`BagJob.wait`) before its outputs move into
-    place, and kills it (:meth:`BagJob.cancel`) if it stops before. Where there is no fork, the
-    bag is written in the run's own process."""
+    Lifetime: the child is forked after the simulation. Of the run's threads (meshcat's
+    server, the renderer's) it has none, and it takes none of their locks: it runs Python,
+    numpy, rosbags and file writes only. It ignores SIGINT (the run handles Ctrl-C), ends when
+    the run's process is gone (killed outright), writes the bag at ``path`` and ends with
+    ``os._exit``. The run waits for it (:meth:`BagJob.wait`) before its outputs move into place,
+    and kills it (:meth:`BagJob.cancel`) if it stops before. Where there is no fork, the bag is
+    written in the run's own process."""
 
     def __init__(self, path, layout: BagLayout, images=True):
         self.path = Path(path)
@@ -396,6 +398,7 @@ class DeferredBag:
         self._frames = None
         self._frame_stamps = []
         self._frame_shape = None
+        self._job = None
 
     def record(self, time, samples):
         # One row an instant (the names and sizes of each recorder's signals kept once).
@@ -442,28 +445,51 @@ class DeferredBag:
         del frames
 
     def write_in_background(self) -> "BagJob":
+        import signal
+
         if self._frames is not None:
             self._frames.close()
         if not hasattr(os, "fork"):
             self.write()
-            return BagJob(self, None, None)
+            self._job = BagJob(self, None, None)
+            return self._job
         read, write = os.pipe()
+        # SIGINT and SIGTERM wait until each side knows its part: the child that it ignores
+        # Ctrl-C (and ends by os._exit, never through the run's own code), the run that it has
+        # a writer to stop.
+        held = signal.pthread_sigmask(signal.SIG_BLOCK, (signal.SIGINT, signal.SIGTERM))
         pid = os.fork()
-        if pid == 0:    # the child: write the bag, say how it went, end at once
-            import signal
-            signal.signal(signal.SIGINT, signal.SIG_IGN)
-            signal.signal(signal.SIGTERM, signal.SIG_DFL)
-            os.close(read)
-            code = 0
+        if pid == 0:
+            code = 1
             try:
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+                signal.signal(signal.SIGTERM, signal.SIG_DFL)
+                signal.pthread_sigmask(signal.SIG_SETMASK, held)
+                os.close(read)
+                from active_damping.diagrams.commands.pool import end_with_parent
+                end_with_parent(os.getppid())
                 self.write()
+                code = 0
             except BaseException as error:     # told to the run, which reports it
-                code = 1
-                os.write(write, f"{type(error).__name__}: {error}".encode()[:4000])
+                try:
+                    os.write(write, f"{type(error).__name__}: {error}".encode()[:4000])
+                except OSError:
+                    pass
             finally:
                 os._exit(code)
-        os.close(write)
-        return BagJob(self, pid, read)
+        try:
+            os.close(write)
+            # Known before a held Ctrl-C arrives: cancel() then stops it.
+            self._job = BagJob(self, pid, read)
+            return self._job
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
+
+    def cancel(self):
+        """Stops the writer if one runs, and removes the spooled frames."""
+        if self._job is not None:
+            self._job.cancel()
+        self.discard()
 
     def discard(self):
         Path(self._frames_path).unlink(missing_ok=True)
@@ -488,8 +514,10 @@ class BagJob:
             chunks.append(chunk)
         _, status = os.waitpid(self._pid, 0)
         self._finish()
-        if status != 0:
-            message = b"".join(chunks).decode(errors="replace") or f"exit status {status}"
+        code = os.waitstatus_to_exitcode(status)
+        if code != 0:
+            message = b"".join(chunks).decode(errors="replace") or (
+                f"the writer ended by signal {-code}" if code < 0 else f"exit status {code}")
             raise OSError(f"run.mcap: {message}")
 
     def cancel(self):
@@ -544,9 +572,15 @@ def load_topic_map(path) -> TopicMap:
     if not path.is_file():
         raise _scenario_error(f"--topics {path}: not found")
     try:
-        topics = yaml_load_typed(schema=TopicMap, filename=str(path), defaults=TopicMap())
-    except (RuntimeError, ValueError, TypeError) as error:
+        topics = yaml_load_typed(schema=TopicMap, data=path.read_text(), defaults=TopicMap())
+    except OSError as error:
+        raise _scenario_error(f"--topics {path}: cannot read it ({error.strerror})") from None
+    except UnicodeDecodeError:
+        raise _scenario_error(f"--topics {path}: not a text file (UTF-8)") from None
+    except Exception as error:     # the YAML parser's and the typed loader's own errors
         first = next((line for line in str(error).splitlines() if line.strip()), "")
+        if "cannot be instantiated" in first:
+            first = "a value of the wrong kind (force_axis is a list of 3 numbers, a topic a name)"
         raise _scenario_error(f"--topics {path}: {first.strip()}") from None
     if topics.force_axis is not None:
         axis = np.asarray(topics.force_axis, dtype=float)
@@ -566,6 +600,8 @@ class Recording:
     tracked: tuple | None = None          # (arrival stamps, capture stamps, positions)
     truth: tuple | None = None            # (stamps, positions)
     topics: dict = field(default_factory=dict)   # topic: (type, count)
+    # The bag's stamp (ns) of replay's time 0: its first wrench's.
+    origin_ns: int = 0
 
     @property
     def end_ns(self):
@@ -713,6 +749,8 @@ def read_recording(path, topics: TopicMap, scenario) -> Recording:
         raise _scenario_error(f"bag {path}: cannot read its messages ({reason})") from None
     finally:
         reader.close()
+    if "truth" in streams and not streams["truth"]:
+        del streams["truth"]          # optional: an empty one is none
     for name, entries in streams.items():
         if not entries:
             what = (f" with the frame {topics.tool_frame} (topics.tool_frame)"
@@ -743,4 +781,32 @@ def read_recording(path, topics: TopicMap, scenario) -> Recording:
     if "truth" in streams:
         recording.truth = (np.array([e[0] for e in streams["truth"]], dtype=np.int64),
                            np.array([e[1] for e in streams["truth"]], dtype=float))
+    return _from_first_wrench(recording, path)
+
+
+# The longest recording replay plays (s): the longest run (the scenario's bound on a duration).
+MAX_SPAN = 86400.0
+
+
+def _from_first_wrench(recording, path):
+    """The recording with every stamp from its first wrench's on: replay's time 0 (a run's own
+    bag starts at 0; a cell's is stamped with the wall clock or its own sim time). A span beyond
+    MAX_SPAN is refused."""
+    origin = int(recording.force[0][0])
+    span = (recording.force[0][-1] - origin) * 1e-9
+    if span > MAX_SPAN:
+        raise _scenario_error(f"bag {path}: its wrenches span {span:.0f} s; replay plays at most "
+                              f"{MAX_SPAN:.0f} s")
+    recording.origin_ns = origin
+    if origin == 0:
+        return recording
+    recording.force = (recording.force[0] - origin, recording.force[1])
+    recording.tool_state = (recording.tool_state[0] - origin, recording.tool_state[1])
+    if recording.frames is not None:
+        recording.frames = (recording.frames[0] - origin, recording.frames[1])
+    if recording.tracked is not None:
+        arrival, capture, positions = recording.tracked
+        recording.tracked = (arrival - origin, capture - origin, positions)
+    if recording.truth is not None:
+        recording.truth = (recording.truth[0] - origin, recording.truth[1])
     return recording
