@@ -392,28 +392,46 @@ class DeferredBag:
         self.path = Path(path)
         self.layout = layout
         self.images = images
-        self._samples = []
-        self._kinds = {}
+        self._kinds = {}        # the signals' names and sizes: the blocks of their rows
+        self._filled = {}       # ... and the rows filled in the last block
         self._frames_path = self.path.with_name(f".{self.path.name}.frames")
         self._frames = None
         self._frame_stamps = []
         self._frame_shape = None
         self._job = None
 
+    # Rows a block of a recorder's samples.
+    _BLOCK = 4096
+
     def record(self, time, samples):
-        # One row an instant (the names and sizes of each recorder's signals kept once).
+        # One row an instant, [time, the values...], in blocks by recorder (the names and sizes
+        # of its signals kept once): about 8 bytes a value, as the run's log keeps its own.
         key = tuple((name, len(values)) for name, values in samples.items())
-        index = self._kinds.setdefault(key, len(self._kinds))
-        self._samples.append((time, index, np.concatenate(list(samples.values()))))
+        blocks = self._kinds.setdefault(key, [])
+        if not blocks or self._filled[key] == self._BLOCK:
+            blocks.append(np.empty((self._BLOCK, 1 + sum(size for _, size in key))))
+            self._filled[key] = 0
+        row = blocks[-1][self._filled[key]]
+        row[0] = time
+        row[1:] = np.concatenate(list(samples.values()))
+        self._filled[key] += 1
 
     def _unpacked(self):
-        kinds = {index: key for key, index in self._kinds.items()}
-        for time, index, row in self._samples:
-            samples, start = {}, 0
-            for name, size in kinds[index]:
-                samples[name] = row[start:start + size]
-                start += size
-            yield time, samples
+        """(time, {name: values}) of every recorded instant, in time order."""
+        import heapq
+
+        def rows(key, blocks):
+            for number, block in enumerate(blocks):
+                count = self._filled[key] if number == len(blocks) - 1 else self._BLOCK
+                for row in block[:count]:
+                    samples, start = {}, 1
+                    for name, size in key:
+                        samples[name] = row[start:start + size]
+                        start += size
+                    yield row[0], samples
+
+        streams = [rows(key, blocks) for key, blocks in self._kinds.items()]
+        yield from heapq.merge(*streams, key=lambda entry: entry[0])
 
     def record_frame(self, capture_time, image):
         if not self.images:
