@@ -614,7 +614,7 @@ class Recording:
 
     force: tuple                          # (stamps, readings N)
     tool_state: tuple                     # (stamps, [z3, z4])
-    frames: tuple | None = None           # (stamps, [HxWx4 uint8, ...])
+    frames: tuple | None = None           # (stamps, a sequence of HxWx4 uint8 frames)
     tracked: tuple | None = None          # (arrival stamps, capture stamps, positions)
     truth: tuple | None = None            # (stamps, positions)
     topics: dict = field(default_factory=dict)   # topic: (type, count)
@@ -624,6 +624,41 @@ class Recording:
     @property
     def end_ns(self):
         return int(self.force[0][-1])
+
+
+class _FrameSpool:
+    """A bag's frames decoded to RGBA in an anonymous temporary file, read back through a memory
+    map: a long recording's frames (1.2 MB each at 640x480) stay on disk, not in memory."""
+
+    def __init__(self, height, width):
+        self._file = tempfile.TemporaryFile()
+        self._shape = (int(height), int(width), 4)
+        self._count = 0
+
+    def append(self, image) -> int:
+        """Spools ``image``; returns its index."""
+        self._file.write(np.ascontiguousarray(image, dtype=np.uint8).tobytes())
+        self._count += 1
+        return self._count - 1
+
+    def frames(self, order):
+        """The frames, in the order of the indices ``order``."""
+        self._file.flush()
+        return _Frames(np.memmap(self._file, dtype=np.uint8, mode="r",
+                                 shape=(self._count, *self._shape)), np.asarray(order))
+
+
+class _Frames:
+    """A sequence of the spooled frames (an HxWx4 array each), in a given order."""
+
+    def __init__(self, frames, order):
+        self._frames, self._order = frames, order
+
+    def __len__(self):
+        return len(self._order)
+
+    def __getitem__(self, index):
+        return self._frames[self._order[index]]
 
 
 _ENCODINGS = {"rgb8": (3, [0, 1, 2]), "bgr8": (3, [2, 1, 0]), "rgba8": (4, [0, 1, 2]),
@@ -728,6 +763,7 @@ def read_recording(path, topics: TopicMap, scenario) -> Recording:
                 held[topics.truth].msgtype == "geometry_msgs/msg/PointStamped":
             connections["truth"] = held[topics.truth]
         streams = {name: [] for name in connections}
+        spool = None
         by_topic = {c.topic: name for name, c in connections.items()}
         camera = getattr(scenario.sensing.measurement, "camera", None)
         for connection, log_time, raw in reader.messages(connections=list(connections.values())):
@@ -745,7 +781,9 @@ def read_recording(path, topics: TopicMap, scenario) -> Recording:
                         f"bag {path}: the images on {connection.topic} are "
                         f"{message.width}x{message.height}; the scenario's camera takes "
                         f"{camera.width}x{camera.height} (sensing.measurement.camera)")
-                streams[name].append((stamp, _rgba(message, connection.topic)))
+                if spool is None:
+                    spool = _FrameSpool(message.height, message.width)
+                streams[name].append((stamp, spool.append(_rgba(message, connection.topic))))
             elif name == "wrench":
                 force = message.wrench.force
                 streams[name].append((stamp, (force.x, force.y, force.z)))
@@ -790,7 +828,7 @@ def read_recording(path, topics: TopicMap, scenario) -> Recording:
         topics=listing)
     if "image" in streams:
         recording.frames = (np.array([e[0] for e in streams["image"]], dtype=np.int64),
-                            [e[1] for e in streams["image"]])
+                            spool.frames([e[1] for e in streams["image"]]))
     if "tracked" in streams:
         entries = streams["tracked"]
         recording.tracked = (np.array([e[0] for e in entries], dtype=np.int64),
