@@ -128,7 +128,6 @@ class StampedPlayer(LeafSystem):
                 prerequisites_of_calc={self.time_ticket()})
         self._held = {}
         for name in held:
-            size = self._streams[name][1].shape[1]
             index = self.DeclareDiscreteState(self._streams[name][2])
             self._held[name] = index
             self.DeclareStateOutputPort(f"{name}_held", index)

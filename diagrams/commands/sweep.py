@@ -46,7 +46,6 @@ import numpy as np
 
 from active_damping.diagrams.commands.pool import WorkerDied, local_executor
 from active_damping.diagrams.running.results import write_atomically
-from active_damping.process import configure_process
 from active_damping.diagrams.scenario.schema import Scenario, ScenarioError, scenario_from_data
 from active_damping.systems.parameters import ParameterError
 from active_damping.diagrams.scenario.documents import scenario_layers
