@@ -11,8 +11,6 @@ import typing
 from dataclasses import dataclass, field
 from functools import partial
 
-import numpy as np
-
 from active_damping.diagrams.scenario.parts import ToolParts
 from active_damping.systems.parameters import (ParameterError, require_finite, require_length,
                                                require_non_negative, require_positive)

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.math import RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from active_damping.systems.parameters import (require_non_negative, require_optional_positive,
                                                require_positive)

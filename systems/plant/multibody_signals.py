@@ -252,7 +252,7 @@ class WorkpieceEnergy(LeafSystem):
         self._rest = self._potential()
 
     def _potential(self):
-        plant, context = self._plant, self._context
+        context = self._context
         energy = 0.0
         for body, mass, com in zip(self._bodies, self._masses, self._coms):
             energy -= mass * float(self._gravity @ body.EvalPoseInWorld(context).multiply(com))
