@@ -402,3 +402,36 @@ def test_a_topic_map_that_is_not_yaml_or_not_readable(tmp_path):
         topics.write_text(text)
         _one_line_exit_2(_cli("replay", str(bag), "--scenario", "paper_improved_synthetic",
                               "--topics", str(topics), "--out", str(tmp_path / "o")), says)
+
+
+def _tool_states_agree(run, scenario_name=None):
+    from active_damping.diagrams.running.bag import TopicMap, read_recording
+    from active_damping.diagrams.scenario.schema import load_scenario
+
+    scenario = load_scenario(str(run / "scenario.yaml"))
+    normal = read_recording(run / "run.mcap", TopicMap(), scenario)
+    joints = read_recording(run / "run.mcap", TopicMap(joint_states="/joint_states"), scenario)
+    by_stamp = dict(zip(normal.tool_state[0].tolist(), normal.tool_state[1]))
+    common = [(by_stamp[t], z) for t, z in zip(joints.tool_state[0].tolist(),
+                                               joints.tool_state[1]) if t in by_stamp]
+    assert len(common) >= 15
+    return max(float(np.max(np.abs(np.asarray(a) - b))) for a, b in common)
+
+
+@pytest.mark.slow
+def test_the_tools_state_from_the_arms_joint_states(synthetic_run, tmp_path):
+    # The planar arm's joints (every 16 ms in a run's bag) through the scenario's own arm model
+    # give the tool's normal state the run recorded at the same instants.
+    assert _tool_states_agree(synthetic_run) <= 1e-9
+    out = tmp_path / "panda"
+    assert main(["run", "paper_panda_synthetic", "--out", str(out), "--quiet", "--set",
+                 "simulation.approach_only=true", "--set", "simulation.duration=0.3"]) == 0
+    assert _tool_states_agree(out) <= 1e-9
+    topics = tmp_path / "topics.yaml"
+    topics.write_text("joint_states: /joint_states\n")
+    _one_line_exit_2(_cli("replay", str(synthetic_run / "run.mcap"), "--scenario",
+                          "paper_drake_synthetic", "--topics", str(topics),
+                          "--out", str(tmp_path / "o")), "joint_states", "arm")
+    _one_line_exit_2(_cli("replay", str(out / "run.mcap"), "--scenario",
+                          str(synthetic_run / "scenario.yaml"), "--topics", str(topics),
+                          "--out", str(tmp_path / "o")), "lacks the arm's joints")

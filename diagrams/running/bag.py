@@ -567,8 +567,10 @@ class TopicMap:
     first joint is z3, z4), or, where ``tool_pose`` names a topic, the tool tip's pose in the
     world (a PoseStamped, a TransformStamped, or the frame ``tool_frame`` of a tf2
     TFMessage): z3 its position along the normal from the pressed face at rest, z4 its rate by
-    differences. ``image`` is read for a scenario whose measurement renders (the tracker runs on
-    it), ``tracked`` for a synthetic one; ``truth`` (the true box centre) is optional, for the
+    differences; or, where ``joint_states`` names a topic and the scenario's tool is an arm, the
+    arm's JointState (joints by name), through the scenario's own arm model and kinematics.
+    ``image`` is read for a scenario whose measurement renders (the tracker runs on it),
+    ``tracked`` for a synthetic one; ``truth`` (the true box centre) is optional, for the
     report."""
 
     wrench: str = TOPICS["wrench"]
@@ -576,6 +578,7 @@ class TopicMap:
     tool_state: str = TOPICS["tool_state"]
     tool_pose: typing.Optional[str] = None
     tool_frame: str = TOOL_FRAME
+    joint_states: typing.Optional[str] = None
     image: str = TOPICS["image"]
     tracked: str = TOPICS["tracked"]
     truth: typing.Optional[str] = TOPICS["truth"]
@@ -716,6 +719,52 @@ def _normal_state(entries, scenario):
     return list(zip(stamps.tolist(), zip(z3, z4)))
 
 
+def _arm_normal_state(entries, scenario, path, topic):
+    """[(stamp, (z3, z4))] of an arm's joint states, through the scenario's own diagram: its arm's
+    state set from each message (joints by name) and its ``tool_state`` evaluated."""
+    from active_damping.diagrams.builder import build_diagram
+
+    built = build_diagram(scenario)
+    port = built.tool.joint_state
+    if port is None:
+        raise _scenario_error(f"bag {path}: topics.joint_states needs a scenario whose tool is "
+                              f"an arm (tool.type: arm); its tool has no joints")
+    plant = port.get_system()
+    instance = next((i for i in range(plant.num_model_instances())
+                     if plant.num_positions(_instance(i)) and
+                     plant.get_state_output_port(_instance(i)) == port), None)
+    instance = None if instance is None else _instance(instance)
+    names = (plant.GetPositionNames(instance, add_model_instance_prefix=False,
+                                    always_add_suffix=False) if instance is not None else
+             plant.GetPositionNames(add_model_instance_prefix=False, always_add_suffix=False))
+    context = built.diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    tool_state = built.diagram.GetOutputPort("tool_state")
+    out = []
+    for stamp, joint_names, positions, velocities in entries:
+        index = {name: k for k, name in enumerate(joint_names)}
+        missing = [name for name in names if name not in index]
+        if missing:
+            raise _scenario_error(f"bag {path}: {topic} lacks the arm's joints "
+                                  f"{', '.join(missing)} (it names {', '.join(joint_names)})")
+        order = [index[name] for name in names]
+        if len(velocities) != len(positions):
+            raise _scenario_error(f"bag {path}: {topic} needs a velocity for each position")
+        state = np.concatenate((positions[order], velocities[order]))
+        if instance is None:
+            plant.SetPositionsAndVelocities(plant_context, state)
+        else:
+            plant.SetPositionsAndVelocities(plant_context, instance, state)
+        out.append((stamp, tuple(tool_state.Eval(context)[:2])))
+    built.close()
+    return out
+
+
+def _instance(index):
+    from pydrake.multibody.tree import ModelInstanceIndex
+    return ModelInstanceIndex(index)
+
+
 def read_recording(path, topics: TopicMap, scenario) -> Recording:
     """The bag at ``path`` (a .mcap file or a rosbag2 folder) as a Recording for ``scenario``;
     a file that is not a bag, a topic the map names and the bag lacks, a topic of the wrong
@@ -729,7 +778,9 @@ def read_recording(path, topics: TopicMap, scenario) -> Recording:
         raise _scenario_error(f"bag {path}: not found")
     renders = scenario.sensing.measurement.renders
     wanted = {"wrench": (topics.wrench, ("geometry_msgs/msg/WrenchStamped",))}
-    if topics.tool_pose:
+    if topics.joint_states:
+        wanted["joint_states"] = (topics.joint_states, ("sensor_msgs/msg/JointState",))
+    elif topics.tool_pose:
         wanted["tool_pose"] = (topics.tool_pose, _POSE_TYPES)
     else:
         wanted["tool_state"] = (topics.tool_state, ("sensor_msgs/msg/JointState",))
@@ -774,6 +825,11 @@ def read_recording(path, topics: TopicMap, scenario) -> Recording:
                 if pose is not None:
                     streams[name].append(pose)
                 continue
+            if name == "joint_states":
+                streams[name].append((_ns_of(message.header), list(message.name),
+                                      np.asarray(message.position, dtype=float),
+                                      np.asarray(message.velocity, dtype=float)))
+                continue
             stamp = _ns_of(message.header)
             if name == "image":
                 if (message.width, message.height) != (camera.width, camera.height):
@@ -816,6 +872,9 @@ def read_recording(path, topics: TopicMap, scenario) -> Recording:
         entries.sort(key=lambda entry: entry[0])
     if "tool_pose" in streams:
         streams["tool_state"] = _normal_state(streams.pop("tool_pose"), scenario)
+    if "joint_states" in streams:
+        streams["tool_state"] = _arm_normal_state(streams.pop("joint_states"), scenario, path,
+                                                  connections["joint_states"].topic)
     axis = (-np.asarray(scenario.contact_normal, dtype=float) if topics.force_axis is None
             else np.asarray(topics.force_axis, dtype=float))
     axis = axis / np.linalg.norm(axis)
