@@ -511,9 +511,23 @@ def test_a_file_the_user_edited_since_the_run_is_theirs(tmp_path, capsys):
     assert main(arguments) == 0
 
 
-@pytest.mark.parametrize("delay", [0.05, 0.3, 0.8])
+def _interpreter_start():
+    """How long this interpreter takes to start and end doing nothing (s, the slowest of 3):
+    a Ctrl-C before it has started is the interpreter's, before any of the package runs."""
+    times = []
+    for _ in range(3):
+        started = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "pass"], check=True)
+        times.append(time.perf_counter() - started)
+    return max(times)
+
+
+@pytest.mark.parametrize("delay", ["first", 0.3, 0.8])
 def test_ctrl_c_while_importing_exits_130_with_one_line(delay):
-    # Issue 29, item 8.
+    # Issue 29, item 8. "first": as soon as the package's own code runs (the interpreter's start,
+    # about 50 ms here, twice over, and the command's first import).
+    if delay == "first":
+        delay = 2.0 * _interpreter_start() + 0.02
     process = subprocess.Popen([sys.executable, "-m", "active_damping", "list"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(delay)
