@@ -31,25 +31,23 @@ from pydrake.math import RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem
 
+from active_damping.systems.arm.feedback_linearization import TaskSpaceGains
 from active_damping.systems.parameters import (require_non_negative, require_optional_positive,
                                                require_positive)
 
 
 @dataclass
-class OperationalSpaceGains:
-    """The PD gains of the directions the loop holds: across the normal (1/s^2, 1/s), the
-    orientation (1/s^2, 1/s) and the posture in the null space (1/s^2, 1/s)."""
+class OperationalSpaceGains(TaskSpaceGains):
+    """The PD gains of the directions the loop holds: the planar loop's across the normal
+    (1/s^2, 1/s) and of the orientation (1/s^2, 1/s), and the posture's in the null space
+    (1/s^2, 1/s)."""
 
-    tangent_stiffness: float = 400.0
-    tangent_damping: float = 40.0
-    orientation_stiffness: float = 400.0
-    orientation_damping: float = 40.0
     posture_stiffness: float = 25.0
     posture_damping: float = 10.0
 
     def validate(self):
-        for name in ("tangent_stiffness", "tangent_damping", "orientation_stiffness",
-                     "orientation_damping", "posture_stiffness", "posture_damping"):
+        TaskSpaceGains.validate(self)
+        for name in ("posture_stiffness", "posture_damping"):
             require_non_negative(name, getattr(self, name))
         return self
 
