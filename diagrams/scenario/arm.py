@@ -288,43 +288,18 @@ def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_g
         plant.RegisterAsSourceForSceneGraph(scene_graph)
         _register_visual_geometry(plant, model_instance, config)
         plant.Finalize()
-        kinematics = builder.AddNamedSystem(
-            "tool_kinematics", ToolKinematics(plant, normal, origin, config.tool_frame))
     except (RuntimeError, ValueError) as error:
-        # Drake's parser reports over many lines; the first says what is wrong.
-        first_line = next((line for line in str(error).splitlines() if line.strip()), "")
-        raise ParameterError("model", f"{config.model_path()} is not a usable arm model: "
-                             f"{first_line.strip()}") from None
-    feedback = builder.AddNamedSystem(
-        "task_space_feedback_linearization",
-        TaskSpaceFeedbackLinearization(
-            plant, normal, config.tool_frame,
-            tangent_stiffness=config.tangent_stiffness, tangent_damping=config.tangent_damping,
-            orientation_stiffness=config.orientation_stiffness,
-            orientation_damping=config.orientation_damping,
-            orientation_target=config.tool_pitch, period=config.control_period))
+        raise _model_error(config, error) from None
+    kinematics, feedback, tool_state, actuation = _add_inner_loop(
+        builder, plant, config, normal, origin, plant.get_state_output_port(), torque_limits)
     # The continuous-time loop (tool state -> contact force -> force on the tip), evaluated at
     # every integrator stage, in C++; ToolKinematics gives the other kinematic outputs.
-    tool_state = ToolNormalState.add_to(
-        builder, plant, normal, origin, config.tool_frame, prefix="tool_normal_state",
-        expressions=_normal_kinematics(plant, config, normal, origin))
     adapter = ToolContactGeneralizedForce.add_to(builder, plant.num_velocities(),
                                                  prefix="tool_contact_force")
     builder.Connect(plant.get_geometry_pose_output_port(),
                     scene_graph.get_source_pose_port(plant.get_source_id()))
     builder.Connect(scene_graph.get_query_output_port(), plant.get_geometry_query_input_port())
-
-    builder.Connect(plant.get_state_output_port(), kinematics.GetInputPort("arm_state"))
-    tool_state.connect(builder, plant.get_state_output_port(), "arm_state")
     adapter.connect(builder, tool_state.outputs["normal_jacobian"], "normal_jacobian")
-    builder.Connect(plant.get_state_output_port(), feedback.GetInputPort("arm_state"))
-    actuation = feedback.GetOutputPort("actuation")
-    if torque_limits:
-        # Joint torques the motors cannot exceed (N m): the commanded torque, saturated.
-        limits = np.asarray(torque_limits, dtype=float)
-        saturation = builder.AddNamedSystem("torque_limits", Saturation(-limits, limits))
-        builder.Connect(actuation, saturation.get_input_port())
-        actuation = saturation.get_output_port()
     builder.Connect(actuation, plant.get_actuation_input_port())
     builder.Connect(adapter.outputs["generalized_force"],
                     plant.get_applied_generalized_force_input_port())
@@ -417,6 +392,39 @@ def _register_visual_geometry(plant, model_instance, config):
             plant.RegisterVisualGeometry(target, visual)
 
 
+def _add_inner_loop(builder, plant, config, normal, origin, arm_state, torque_limits):
+    """The arm's inner loop on ``plant`` (the arm's own, or the controller's model of it), each
+    part fed the simulated ``arm_state``: ToolKinematics, the task-space feedback linearisation
+    and the tool's normal state (C++). Returns them and the actuation port, saturated at
+    ``torque_limits`` (N m per joint: what the motors cannot exceed) where given."""
+    try:
+        kinematics = builder.AddNamedSystem(
+            "tool_kinematics", ToolKinematics(plant, normal, origin, config.tool_frame))
+    except (RuntimeError, ValueError) as error:
+        raise _model_error(config, error) from None
+    feedback = builder.AddNamedSystem(
+        "task_space_feedback_linearization",
+        TaskSpaceFeedbackLinearization(
+            plant, normal, config.tool_frame,
+            tangent_stiffness=config.tangent_stiffness, tangent_damping=config.tangent_damping,
+            orientation_stiffness=config.orientation_stiffness,
+            orientation_damping=config.orientation_damping,
+            orientation_target=config.tool_pitch, period=config.control_period))
+    tool_state = ToolNormalState.add_to(
+        builder, plant, normal, origin, config.tool_frame, prefix="tool_normal_state",
+        expressions=_normal_kinematics(plant, config, normal, origin))
+    builder.Connect(arm_state, kinematics.GetInputPort("arm_state"))
+    tool_state.connect(builder, arm_state, "arm_state")
+    builder.Connect(arm_state, feedback.GetInputPort("arm_state"))
+    actuation = feedback.GetOutputPort("actuation")
+    if torque_limits:
+        limits = np.asarray(torque_limits, dtype=float)
+        saturation = builder.AddNamedSystem("torque_limits", Saturation(-limits, limits))
+        builder.Connect(actuation, saturation.get_input_port())
+        actuation = saturation.get_output_port()
+    return kinematics, feedback, tool_state, actuation
+
+
 def _model_error(config, error):
     # Drake's parser reports over many lines; the first says what is wrong.
     first_line = next((line for line in str(error).splitlines() if line.strip()), "")
@@ -494,29 +502,9 @@ def connect_arm(builder, workpiece, instance, config, initial_z3, torque_limits=
     control, control_instance = _control_plant(
         config, workpiece.tip_mass,
         RigidTransform(-tool_direction(config, normal) * workpiece.probe_length))
-    kinematics = builder.AddNamedSystem(
-        "tool_kinematics", ToolKinematics(control, normal, origin, config.tool_frame))
-    feedback = builder.AddNamedSystem(
-        "task_space_feedback_linearization",
-        TaskSpaceFeedbackLinearization(
-            control, normal, config.tool_frame,
-            tangent_stiffness=config.tangent_stiffness, tangent_damping=config.tangent_damping,
-            orientation_stiffness=config.orientation_stiffness,
-            orientation_damping=config.orientation_damping,
-            orientation_target=config.tool_pitch, period=config.control_period))
-    tool_state = ToolNormalState.add_to(
-        builder, control, normal, origin, config.tool_frame, prefix="tool_normal_state",
-        expressions=_normal_kinematics(control, config, normal, origin))
     arm_state = plant.get_state_output_port(instance)
-    builder.Connect(arm_state, kinematics.GetInputPort("arm_state"))
-    tool_state.connect(builder, arm_state, "arm_state")
-    builder.Connect(arm_state, feedback.GetInputPort("arm_state"))
-    actuation = feedback.GetOutputPort("actuation")
-    if torque_limits:
-        limits = np.asarray(torque_limits, dtype=float)
-        saturation = builder.AddNamedSystem("torque_limits", Saturation(-limits, limits))
-        builder.Connect(actuation, saturation.get_input_port())
-        actuation = saturation.get_output_port()
+    kinematics, feedback, tool_state, actuation = _add_inner_loop(
+        builder, control, config, normal, origin, arm_state, torque_limits)
     builder.Connect(actuation, plant.get_actuation_input_port(instance))
     surface_target = feedback.GetInputPort("surface_target")
     offset = np.asarray(contact_offset, dtype=float)
