@@ -16,11 +16,10 @@ plus, on its own plant, the true ``contact_force`` applied to the tip.
 import dataclasses
 import typing
 from functools import partial
-from pathlib import Path
 
 import numpy as np
 
-from pydrake.geometry import GeometryInstance, PerceptionProperties, RoleAssign, Rgba, SceneGraph
+from pydrake.geometry import RoleAssign, SceneGraph
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
@@ -35,7 +34,8 @@ from active_damping.systems.arm.feedback_linearization import (
     ToolNormalState,
 )
 from active_damping.systems.arm.loop import normal_expressions
-from active_damping.systems.arm.model import ModelError, parse_model, resolve_model
+from active_damping.diagrams.scenario.arm_visuals import register_visual_geometry
+from active_damping.systems.arm.model import ModelError, resolve_model
 from active_damping.systems.arm.task import OutOfReach
 from active_damping.models import MODELS
 from active_damping.systems.parameters import ParameterError
@@ -286,7 +286,7 @@ def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_g
                          plant.GetFrameByName(config.base_frame, model_instance),
                          config.base_transform())
         plant.RegisterAsSourceForSceneGraph(scene_graph)
-        _register_visual_geometry(plant, model_instance, config)
+        register_visual_geometry(plant, model_instance, config)
         plant.Finalize()
     except (RuntimeError, ValueError) as error:
         raise _model_error(config, error) from None
@@ -318,78 +318,6 @@ def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_g
         arm_state=plant.get_state_output_port(), joint_torque=actuation)
     plant.SetDefaultPositions(handles.configuration_for(initial_z3))
     return handles
-
-
-# The mesh files Drake's renderer (RenderEngineVtk) loads.
-_RENDERED_MESHES = (".obj", ".gltf", ".glb", ".vtk")
-
-
-def _renderable(shape):
-    extension = getattr(shape, "extension", None)
-    return extension is None or extension().lower() in _RENDERED_MESHES
-
-
-# The visual geometry of each model file (by its path, modification time and packages): a
-# sweep's thousand diagrams of one arm parse it once.
-_VISUALS = {}
-
-
-def _visual_geometry(config):
-    """The model's visual geometry, read from a parse of the model into a plant of its own: for
-    each body's name, (pose in the body, shape, name, illustration, perception) of each visual; a
-    link whose visual meshes the camera's renderer cannot load (a URDF's COLLADA .dae) also
-    gets its collision shapes, seen by the camera alone."""
-    path, packages = config.resolved_model()
-    key = (str(path), Path(path).stat().st_mtime_ns, tuple(sorted(
-        (name, str(root)) for name, root in packages.items())))
-    if key in _VISUALS:
-        return _VISUALS[key]
-    model = MultibodyPlant(time_step=0.0)
-    scene_graph = SceneGraph()
-    model.RegisterAsSourceForSceneGraph(scene_graph)
-    parser = Parser(model)
-    for name, root in packages.items():
-        parser.package_map().Add(name, str(root))
-    instance = parse_model(parser, path)
-    inspector = scene_graph.model_inspector()
-    visuals = {}
-    for index in model.GetBodyIndices(instance):
-        body = model.get_body(index)
-        entries, unrendered = [], False
-        for geometry in model.GetVisualGeometriesForBody(body):
-            shape = inspector.GetShape(geometry)
-            perception = inspector.GetPerceptionProperties(geometry)
-            if perception is not None and not _renderable(shape):
-                unrendered, perception = True, None
-            entries.append((inspector.GetPoseInFrame(geometry), shape.Clone(),
-                            inspector.GetName(geometry),
-                            inspector.GetIllustrationProperties(geometry), perception))
-        if unrendered:
-            for geometry in model.GetCollisionGeometriesForBody(body):
-                perception = PerceptionProperties()
-                perception.AddProperty("phong", "diffuse", Rgba(0.85, 0.85, 0.85, 1.0))
-                entries.append((inspector.GetPoseInFrame(geometry),
-                                inspector.GetShape(geometry).Clone(),
-                                f"{inspector.GetName(geometry)}_seen", None, perception))
-        visuals[body.name()] = entries
-    _VISUALS[key] = visuals
-    return visuals
-
-
-def _register_visual_geometry(plant, model_instance, config):
-    """Registers the model's visual geometry (its shapes, poses and illustration and perception
-    properties, :func:`_visual_geometry`) on the bodies of ``model_instance``. A link whose
-    visual meshes the camera's renderer cannot load (a URDF's COLLADA .dae) is seen by the camera
-    as its collision shapes instead: meshcat shows its meshes."""
-    for body_name, entries in _visual_geometry(config).items():
-        target = plant.GetBodyByName(body_name, model_instance)
-        for pose, shape, name, illustration, perception in entries:
-            visual = GeometryInstance(pose, shape, name)
-            if illustration is not None:
-                visual.set_illustration_properties(illustration)
-            if perception is not None:
-                visual.set_perception_properties(perception)
-            plant.RegisterVisualGeometry(target, visual)
 
 
 def _add_inner_loop(builder, plant, config, normal, origin, arm_state, torque_limits):

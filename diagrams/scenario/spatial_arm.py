@@ -298,7 +298,7 @@ def add_spatial_arm(builder, config, contact_normal, surface_origin, initial_z3,
                     torque_limits=None):
     """The spatial arm on its own plant, the contact law's force at the probe's tip; returns
     its :class:`SpatialArmHandles` with the default positions at z3 = ``initial_z3``."""
-    from active_damping.diagrams.scenario.arm import _register_visual_geometry
+    from active_damping.diagrams.scenario.arm_visuals import register_visual_geometry
     normal = np.asarray(contact_normal, dtype=float)
     normal = normal / np.linalg.norm(normal)
     origin = np.asarray(surface_origin, dtype=float)
@@ -311,7 +311,7 @@ def add_spatial_arm(builder, config, contact_normal, surface_origin, initial_z3,
     model = _load(plant, config)
     _check_inertia_errors(plant, model.instance, config.inertia_errors)
     plant.RegisterAsSourceForSceneGraph(scene_graph)
-    _register_visual_geometry(plant, model.instance, config)
+    register_visual_geometry(plant, model.instance, config)
     _register_probe(plant, model, config)
     plant.Finalize()
     control, control_model = control_plant(config)
