@@ -86,7 +86,7 @@ class ContactTransitionDiagram:
 
     def attach_recording(self, sink):
         """Sends what the diagram's recorders sample to ``sink`` (a
-        :class:`active_damping.diagrams.running.bag.BagWriter`; None: nowhere)."""
+        :class:`active_damping.diagrams.running.bag_deferred.DeferredBag`; None: nowhere)."""
         for recorder in self.recorders:
             recorder.attach(sink)
 

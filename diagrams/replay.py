@@ -24,7 +24,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from active_damping.diagrams.builder import (
     add_force_tare, add_log, add_observer, add_supervision)
-from active_damping.diagrams.running.bag import Recording
+from active_damping.diagrams.running.bag_reader import Recording
 from active_damping.diagrams.scenario.camera import make_tracker
 from active_damping.diagrams.scenario.controllers import controller_errors
 from active_damping.diagrams.scenario.measurements import tracking_prior

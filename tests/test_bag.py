@@ -318,7 +318,8 @@ def test_the_tools_state_from_its_pose_in_tf(synthetic_run, tmp_path):
 
 
 def test_a_bag_whose_writer_fails_says_why(tmp_path):
-    from active_damping.diagrams.running.bag import BagLayout, DeferredBag
+    from active_damping.diagrams.running.bag import BagLayout
+    from active_damping.diagrams.running.bag_deferred import DeferredBag
 
     bag = DeferredBag(tmp_path / "missing" / "run.mcap", BagLayout((0, 0, -1), (1, 0, 0.2),
                                                                     (1, 0, 0.4)))
@@ -405,7 +406,7 @@ def test_a_topic_map_that_is_not_yaml_or_not_readable(tmp_path):
 
 
 def _tool_states_agree(run, scenario_name=None):
-    from active_damping.diagrams.running.bag import TopicMap, read_recording
+    from active_damping.diagrams.running.bag_reader import TopicMap, read_recording
     from active_damping.diagrams.scenario.schema import load_scenario
 
     scenario = load_scenario(str(run / "scenario.yaml"))

@@ -98,7 +98,8 @@ def _bag(bag, path, scenario, built):
     """The run's bag (a DeferredBag), or None."""
     if bag is None:
         return None
-    from active_damping.diagrams.running.bag import DeferredBag, bag_layout
+    from active_damping.diagrams.running.bag import bag_layout
+    from active_damping.diagrams.running.bag_deferred import DeferredBag
     return DeferredBag(path, bag_layout(scenario, built.tool_joint_names()),
                        images=bag == "full")
 

@@ -95,7 +95,7 @@ def replay_command(args) -> int:
     from pydrake.common.yaml import yaml_dump_typed
 
     from active_damping.diagrams.replay import replay
-    from active_damping.diagrams.running.bag import TopicMap, load_topic_map, read_recording
+    from active_damping.diagrams.running.bag_reader import TopicMap, load_topic_map, read_recording
     from active_damping.diagrams.running.run import write_scenario
     from active_damping.diagrams.running.run_folder import RunFolder
     from active_damping.diagrams.scenario.documents import parse_overrides
