@@ -21,6 +21,7 @@ from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, SceneGr
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOutput, Multiplexer
 
+from active_damping.diagrams.recorders import add_bag_recorders
 from active_damping.diagrams.scenario.controllers import controller_errors
 from active_damping.diagrams.scenario.measurements import link_latency, tracking_prior
 from active_damping.diagrams.scenario.faults import FaultsConfig
@@ -247,8 +248,9 @@ def build_diagram(scenario: Scenario, meshcat=None, bag=None) -> ContactTransiti
     outputs = _outputs(s, plant, tool, signals, force_parts, estimation, controller, supervisor,
                        occluder)
     logger, rows = add_log(builder, outputs, s.simulation.log_period)
-    recorders = [] if bag is None else _add_recorders(
-        builder, s, outputs, force_parts, signals, controller, supervisor,
+    recorders = [] if bag is None else add_bag_recorders(
+        builder, s.sensing.force_period, VISUALIZATION_PERIOD, outputs, force_parts["raw_sample"],
+        signals, controller, supervisor,
         estimation.measurement.camera if bag == "full" else None)
     diagram = builder.Build()
     diagram.set_name(f"contact_transition_{s.name}")
@@ -256,52 +258,6 @@ def build_diagram(scenario: Scenario, meshcat=None, bag=None) -> ContactTransiti
                                     observer=estimation.observer, visualizer=visualizer,
                                     measurement=estimation.measurement, supervisor=supervisor,
                                     recorders=recorders)
-
-
-def _add_recorders(builder, s: Scenario, outputs, force_parts, signals: Signals,
-                   controller: ControllerParts, supervisor, camera):
-    """The recorders of a run's bag: what the sampled parts read at each instant of the force
-    sensor's clock (the sensor's sample, the tool's state, the law's phase, the supervisor's
-    mode, the measurement); what a viewer shows (the estimate, the truth, the law's outputs, the
-    arm's joints, the frames' poses) at the bag's view rate; and the camera's frames
-    (``camera``, where given) at their captures."""
-    from active_damping.diagrams.running.bag import VIEW_PERIOD_NS
-    from active_damping.systems.recording import FrameRecorder, SignalRecorder
-
-    def recorder(name, named_ports, period):
-        ports = {key: port for key, port in named_ports if port is not None}
-        system = builder.AddNamedSystem(name, SignalRecorder(
-            {key: port.size() for key, port in ports.items()}, period))
-        for key, port in ports.items():
-            builder.Connect(port, system.GetInputPort(key))
-        return system
-
-    sampled = recorder("bag_signals", (
-        ("force_sample", force_parts["raw_sample"]), ("tool_state", outputs["tool_state"]),
-        ("sensor_wrench", outputs.get("sensor_wrench")),
-        ("controller_phase", controller.phase), ("supervisor_mode", supervisor.mode),
-        ("innovation_nis", outputs.get("innovation_nis")),
-        # The measurement as the observer reads it; its time last (the writer reads the
-        # three together).
-        ("position_measurement", outputs.get("position_measurement")),
-        ("measurement_valid", outputs.get("measurement_valid")),
-        ("measurement_time", outputs.get("measurement_time"))), s.sensing.force_period)
-    viewed = recorder("bag_view", (
-        # The true box centre: the plant's where it gives one, else from z1 (the writer's).
-        ("box_position", signals.box_position),
-        ("environment_state", None if signals.box_position is not None
-         else outputs["environment_state"]),
-        ("tool_pose", outputs["tool_state"]), ("joint_state", outputs.get("joint_state")),
-        ("workpiece_position", signals.workpiece_position),
-        ("desired_force", controller.desired_force),
-        ("tool_acceleration", controller.tool_acceleration)), VIEW_PERIOD_NS * 1e-9)
-    recorders = [sampled, viewed]
-    if camera is not None:
-        frames = builder.AddNamedSystem("bag_frames", FrameRecorder(
-            camera.config.period, camera.config.offset))
-        builder.Connect(camera.get_color_image_output_port(), frames.GetInputPort("color_image"))
-        recorders.append(frames)
-    return recorders
 
 
 def _connect_plant(builder, plant: PlantParts, tool: ToolParts, faults: FaultsConfig):

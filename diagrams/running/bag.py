@@ -66,12 +66,6 @@ TOPICS = {"image": "/camera/image", "camera_info": "/camera/camera_info",
           "nis": "/observer/nis"}
 
 WORLD, CAMERA_FRAME, BOX_FRAME, TOOL_FRAME = "world", "camera_optical", "box", "tool_tip"
-# What replay reads (the force sensor's wrench, the tool's state) comes at every sample, every 4
-# ms; what a viewer shows (the estimate, the truth, the law's outputs, the arm's joints, /tf)
-# every 16 ms (62.5 Hz, meshcat's rate here), log.csv keeping every sample. (Each message costs
-# about 20 us to make and write with rosbags: at 4 ms they all made a synthetic run about 20 %
-# slower.)
-VIEW_PERIOD_NS = 16_000_000
 
 
 def stamp_ns(time):
