@@ -36,10 +36,6 @@ from active_damping.systems.sensing.vision.tracker_system import EdgeTrackerSyst
 
 __all__ = ["ReplayDiagram", "build_replay", "replay"]
 
-# The laws that read the true environment state, which a bag does not hold.
-_NEEDS_TRUTH = ("full_state",)
-
-
 @dataclass
 class ReplayDiagram:
     scenario: Scenario
@@ -75,9 +71,6 @@ def build_replay(scenario: Scenario, recording: Recording) -> ReplayDiagram:
     if s.sensing.estimate != "observer":
         raise ScenarioError(f"scenario {s.name}: sensing.estimate is {s.sensing.estimate!r}; "
                             f"replay runs the observer, and a bag holds no true state")
-    if s.controller.type_name in _NEEDS_TRUTH:
-        raise ScenarioError(f"scenario {s.name}: controller.type {s.controller.type_name} reads "
-                            f"the true environment state, which a bag does not hold")
     builder = DiagramBuilder()
     streams = {"force_sample": (recording.force[0], recording.force[1][:, None]),
                "tool_state": recording.tool_state}
@@ -114,7 +107,8 @@ def build_replay(scenario: Scenario, recording: Recording) -> ReplayDiagram:
              "measurement_time")
     for name in names:
         builder.Connect(source.GetOutputPort(name), observer.GetInputPort(name))
-    # The laws read neither the true state nor the contact force: NaN shows it if one did.
+    # A bag holds neither the true state nor the contact force: a law that reads the state is
+    # refused below; NaN would show any other reader.
     unknown = builder.AddNamedSystem("no_true_state", ConstantVectorSource(np.full(2, np.nan)))
     no_force = builder.AddNamedSystem("no_contact_force", ConstantVectorSource([np.nan]))
     signals = Signals(unknown.get_output_port(), player.GetOutputPort("tool_state"),
@@ -124,6 +118,9 @@ def build_replay(scenario: Scenario, recording: Recording) -> ReplayDiagram:
                       environment_parameters=observer.GetOutputPort("environment_parameters"))
     with controller_errors():
         controller = s.controller.add_to(builder, s, signals)
+    if controller.input_ports("environment_state"):
+        raise ScenarioError(f"scenario {s.name}: controller.type {s.controller.type_name} reads "
+                            f"the true environment state, which a bag does not hold")
     supervisor = add_supervision(builder, s.supervisor, s.sensing, controller, signals, observer)
     outputs = {"estimated_environment_state": signals.estimated_environment_state,
                "workpiece_position": signals.workpiece_position,
