@@ -151,13 +151,18 @@ def test_a_runs_bag_opens_with_rosbags_alone(rendered_run):
                                                                for k in range(frames)]
 
 
+def _replayed(run, out, *arguments):
+    """Replays a run folder's own bag under its own scenario into ``out``: (the run's log, the
+    replay's)."""
+    assert main(["replay", str(run / "run.mcap"), "--scenario", str(run / "scenario.yaml"),
+                 *arguments, "--out", str(out)]) == 0
+    return np.load(run / "log.npz"), np.load(out / "replay.npz")
+
+
 @pytest.mark.slow
 def test_replay_of_a_rendered_run_gives_the_runs_own_estimate_and_law(rendered_run, tmp_path):
     out = tmp_path / "replayed"
-    assert main(["replay", str(rendered_run / "run.mcap"), "--scenario",
-                 str(rendered_run / "scenario.yaml"), "--out", str(out)]) == 0
-    run = np.load(rendered_run / "log.npz")
-    replayed = np.load(out / "replay.npz")
+    run, replayed = _replayed(rendered_run, out)
     assert np.array_equal(run["time"], replayed["time"])
     assert np.max(np.abs(run["z1_estimate"] - replayed["z1_estimate"])) <= 1e-6
     # The same tool state at every sample, so the same desired force.
@@ -171,11 +176,7 @@ def test_replay_of_a_rendered_run_gives_the_runs_own_estimate_and_law(rendered_r
 
 @pytest.mark.slow
 def test_replay_of_a_synthetic_run_from_its_tracked_positions(synthetic_run, tmp_path):
-    out = tmp_path / "replayed"
-    assert main(["replay", str(synthetic_run / "run.mcap"), "--scenario",
-                 str(synthetic_run / "scenario.yaml"), "--out", str(out)]) == 0
-    run = np.load(synthetic_run / "log.npz")
-    replayed = np.load(out / "replay.npz")
+    run, replayed = _replayed(synthetic_run, tmp_path / "replayed")
     assert np.max(np.abs(run["z1_estimate"] - replayed["z1_estimate"])) <= 1e-6
     assert np.array_equal(run["desired_force"], replayed["desired_force"])
 
@@ -301,11 +302,7 @@ def test_the_tools_state_from_its_pose_in_tf(synthetic_run, tmp_path):
     # z3 along the normal, z4 by differences; the estimate does not read the tool.
     topics = tmp_path / "topics.yaml"
     topics.write_text("tool_pose: /tf\ntool_frame: tool_tip\n")
-    out = tmp_path / "replayed"
-    assert main(["replay", str(synthetic_run / "run.mcap"), "--scenario",
-                 str(synthetic_run / "scenario.yaml"), "--topics", str(topics),
-                 "--out", str(out)]) == 0
-    run, replayed = np.load(synthetic_run / "log.npz"), np.load(out / "replay.npz")
+    run, replayed = _replayed(synthetic_run, tmp_path / "replayed", "--topics", str(topics))
     assert np.max(np.abs(run["z1_estimate"] - replayed["z1_estimate"])) <= 1e-6
     # Held over the 16 ms between poses, the tool moving at up to about 0.2 m/s.
     assert np.max(np.abs(run["z3"] - replayed["z3"])) <= 0.005
