@@ -123,22 +123,32 @@ class ContactTransitionDiagram:
         self.tool.set_initial_state(context, s.tool.initial_z3, s.tool.initial_z4)
 
 
-def add_observer(builder, s: Scenario, measured_force):
+def add_observer(builder, s: Scenario, measured_force, tool_state):
+    """The observer of ``s.sensing.observer`` on the model's environment, reading the force
+    sample (and, with the force as a measurement, the tool's state with it)."""
     o = s.sensing.observer
     m = s.model
     # The history the observer keeps (and copies at every step): what its reads need, the oldest
     # frame the pipeline can deliver (oldest_frame) and the capture a tracker's prior reads, plus
-    # a step; the frames' acceptance is the same with the configured history, since none older
+    # a step (and the clock offset the observer may estimate: a frame is fused at its stamp less
+    # it); the frames' acceptance is the same with the configured history, since none older
     # arrives.
     step = o.prediction_period
-    needed = step * (math.ceil(max(oldest_frame(s)[0], o.measurement_delay) / step - 1e-9) + 1)
+    oldest = max(oldest_frame(s)[0], o.measurement_delay)
+    if o.estimate_clock_offset:
+        oldest += o.clock_offset_limit
+    needed = step * (math.ceil(oldest / step - 1e-9) + 1)
     if needed < o.history_length() - 1e-12:
         o = dataclasses.replace(o, history=needed)
     prior = np.asarray(s.environment.nominal_position) + np.asarray(o.initial_position_error)
     observer = builder.AddNamedSystem("observer", MultiRateKalmanObserver(
         m.mass, m.stiffness, m.damping_of_observer(), prior, contact_normal=s.contact_normal,
-        measurement_period=s.sensing.measurement_period, parameters=o))
+        measurement_period=s.sensing.measurement_period, parameters=o,
+        contact_model=m.contact.build() if o.force_measurement else None,
+        force_sensor_noise=s.sensing.force_noise))
     builder.Connect(measured_force, observer.GetInputPort("measured_force"))
+    if o.force_measurement:
+        builder.Connect(tool_state, observer.GetInputPort("tool_state"))
     return observer
 
 
@@ -337,7 +347,7 @@ def _add_scene_parts(builder, s: Scenario, tool: ToolParts, plant: PlantParts, m
 def _add_estimation(builder, s: Scenario, signals: Signals, scene_graph) -> _Estimation:
     """The observer, the position measurement and the link between them (the true latency
     beyond the measurement's own, and the frame faults); the signals then carry the estimate."""
-    observer = add_observer(builder, s, signals.force_sample)
+    observer = add_observer(builder, s, signals.force_sample, signals.tool_state)
     with _named("sensing.measurement"):
         measurement = s.sensing.measurement.add_to(builder, s, signals, observer, scene_graph)
     measured = measurement.ports
@@ -427,6 +437,10 @@ def _outputs(s: Scenario, plant: PlantParts, tool: ToolParts, signals: Signals, 
         outputs["innovation_nis"] = estimation.observer.GetOutputPort("innovation_nis")
         if s.sensing.observer.estimate_parameters:
             outputs["environment_parameters"] = signals.environment_parameters
+        if s.sensing.observer.force_measurement:
+            outputs["contact_scale"] = estimation.observer.GetOutputPort("contact_scale")
+        if s.sensing.observer.estimate_clock_offset:
+            outputs["clock_offset"] = estimation.observer.GetOutputPort("clock_offset")
         for name in ("position_measurement", "measurement_valid", "measurement_time"):
             outputs[name] = measured[name]
         if "fault" in measured:

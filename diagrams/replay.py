@@ -88,7 +88,7 @@ def build_replay(scenario: Scenario, recording: Recording) -> ReplayDiagram:
     measured_force, force_sample, tare = add_force_tare(
         builder, s.sensing, s.controller, player.GetOutputPort("force_sample_held"),
         player.GetOutputPort("force_sample"))
-    observer = add_observer(builder, s, force_sample)
+    observer = add_observer(builder, s, force_sample, player.GetOutputPort("tool_state"))
     if renders:
         measurement = s.sensing.measurement
         camera = measurement.camera

@@ -190,6 +190,10 @@ class SimulationResult:
             result.update(tool_work_split(t, self.z1, self.z3 - self.z1, desired,
                                           self.stationary_force, first,
                                           result["energy_removed_by_tool"]))
+        for name in ("clock_offset", "contact_scale"):
+            # The observer's estimates of the real cell's extra states, at the end of the run.
+            if name in self.extra:
+                result[f"{name}_estimate"] = float(self.extra[name][-1])
         if self.supervisor_trips is not None:
             result["supervisor_trips"] = [dict(trip) for trip in self.supervisor_trips]
         if self.contact is not None:

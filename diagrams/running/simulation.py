@@ -73,7 +73,7 @@ def simulate(scenario: Scenario, meshcat=None, progress=False,
             extra[name] = data["environment_parameters"][index]
     for name in ("desired_force", "controller_phase", "measurement_fault", "push_force",
                  "occluded", "innovation_nis", "measurement_time", "supervisor_mode",
-                 "force_offset"):
+                 "force_offset", "clock_offset", "contact_scale"):
         if name in data:
             extra[name] = data[name][0]
     if "law_terms" in data:

@@ -113,6 +113,13 @@ class AdaptiveEnvironmentModel:
 
     def predict(self, mean, covariance, force, period):
         """One EKF prediction over ``period`` with the force ``force`` held."""
+        return self.predict_with_cross(mean, covariance, force, period)[:2]
+
+    def predict_with_cross(self, mean, covariance, force, period, cross=None):
+        """:meth:`predict`, and with a covariance ``cross`` (8 x m) between this state and states
+        appended to it (the
+        :class:`~active_damping.systems.estimation.augmented_model.AugmentedEnvironmentModel`'s)
+        also ``Phi @ cross`` and the force's input column of the transition."""
         z1, z2 = mean[Z1], mean[Z2]
         a_k, a_d, b = np.clip(mean[A_K:], self.lower, self.upper)
         f = float(force)
@@ -134,4 +141,11 @@ class AdaptiveEnvironmentModel:
         P[3:, :3] = Phi @ covariance[3:, :3]
         P[:3, 3:] = P[3:, :3].T
         P[:3, :3] = covariance[:3, :3] + self.position_random_walk_density * period * np.eye(3)
-        return new_mean, 0.5 * (P + P.T)
+        if cross is None:
+            return new_mean, 0.5 * (P + P.T), None
+        cross = np.array(cross, dtype=float)
+        cross[3:] = Phi @ cross[3:]
+        # The force's input column of the transition (the mean's sensitivity to the force).
+        gamma = np.zeros(self.num_states)
+        gamma[Z1:] = Gamma[:, 0]
+        return new_mean, 0.5 * (P + P.T), cross, gamma

@@ -15,7 +15,8 @@ from active_damping.systems.estimation.environment_model import ExtendedEnvironm
 from active_damping.systems.estimation.filter_state import (
     _FUSED_WIDTH, _NO_MEASUREMENT, NIS_HISTORY, FilterState, Measurement, StepInfo, _insert,
     _Tally)
-from active_damping.systems.estimation.kalman import discretize, kalman_predict, kalman_update
+from active_damping.systems.estimation.kalman import (
+    chi_square_quantile, discretize, kalman_predict, kalman_update, scalar_update)
 
 # Offsets inside a prediction step closer than this fraction of the step to its start are its start.
 _SNAP = 1e-9
@@ -26,7 +27,9 @@ FAR = 100.0
 # comes from a disturbance of a box that was tracked; sooner (a start, a calibration error being
 # absorbed) the model itself may be what is still wrong.
 STEADY = 25
-
+# How long a force reading's evidence that the estimate is wrong lets the camera's frames that
+# agree with it in at once (s): a push's swing, five of the paper's frames.
+ALARM_WINDOW = 0.2
 
 
 class DelayedKalmanFilter:
@@ -117,6 +120,13 @@ class DelayedKalmanFilter:
                                     else float(reacquire_alignment))
         self._held_states = model.parameter_states if adaptation_hold is not None else None
         self._partial = {}
+        # The force sensor as a measurement (a model that says what a reading measures) and the
+        # camera's clock offset (a model with that state).
+        self.measures_force = bool(getattr(model, "measures_force", False))
+        self.estimates_clock = getattr(model, "clock_index", None) is not None
+        # The gate of one force reading (a scalar): the same probability as the camera's.
+        self._force_gate = None if gate_threshold is None else chi_square_quantile(
+            _probability_of(gate_threshold, 3), 1)
         # A model that propagates itself (the adaptive one) needs no precomputed transition.
         self._model_predicts = hasattr(model, "predict")
         if self._model_predicts:
@@ -141,7 +151,8 @@ class DelayedKalmanFilter:
             raise ValueError(f"covariance must be {n}x{n}, got shape {covariance.shape}")
         return FilterState(np.tile(mean, (H + 1, 1)), np.tile(covariance, (H + 1, 1, 1)),
                            np.zeros(H), np.full((self.measurement_slots, _FUSED_WIDTH), np.nan),
-                           np.full(NIS_HISTORY, np.nan), np.full(3, np.nan))
+                           np.full(NIS_HISTORY, np.nan), np.full(3, np.nan), np.zeros(H),
+                           np.ones(H), np.zeros(H))
 
     def predict(self, mean, covariance, force):
         """One prediction step with the force held."""
@@ -182,10 +193,13 @@ class DelayedKalmanFilter:
         offset = time - j * h
         return j, (0.0 if offset < _SNAP * h else offset)
 
-    def step(self, state: FilterState, force, measurement: Measurement | None = None, step=None):
+    def step(self, state: FilterState, force, measurement: Measurement | None = None, step=None,
+             tool_position=None):
         """One prediction period at step ``step`` (default: ``state.num_steps``, a filter started
-        at step 0): the measurement update if one is offered, then the prediction with ``force``.
-        Returns the new FilterState (the input is not modified) and a StepInfo."""
+        at step 0): with the force as a measurement, the reading ``force`` fused with the tool's
+        position ``tool_position`` (m along the normal), then the camera's measurement if one is
+        offered, then the prediction with ``force``. Returns the new FilterState (the input is
+        not modified) and a StepInfo."""
         H, h = self.history_steps, self.prediction_period
         k = state.num_steps if step is None else int(step)
         force = float(force)
@@ -199,7 +213,14 @@ class DelayedKalmanFilter:
                     and int(measurement.valid) == state.last_valid):
                 measurement = None
         forces = np.concatenate((state.forces[1:], (force,))) if H > 0 else state.forces.copy()
-        if measurement is None:
+        new = contact = None
+        if self.measures_force:
+            if tool_position is None or not np.isfinite(tool_position):
+                raise ValueError(f"the force as a measurement needs the tool's position at step "
+                                 f"{k}, got {tool_position}")
+            new = _Tally(state)
+            contact = self._read_force(state, new, force, float(tool_position), k)
+        if measurement is None and new is None:
             # Only the newest prediction is new: the history is not copied.
             next_mean, next_covariance = self.predict(state.means[-1], state.covariances[-1],
                                                       force)
@@ -207,42 +228,115 @@ class DelayedKalmanFilter:
             covariances = np.concatenate((state.covariances[1:], next_covariance[None, :, :]))
             return FilterState(
                 means, covariances, forces, self._forget_before(state.fused, (k + 1 - H) * h),
-                state.recent_nis, state.last_rejection, state.num_steps + 1, state.accepted,
-                state.rejected,
+                state.recent_nis, state.last_rejection, state.tool_positions, state.force_scales,
+                state.force_holds, state.num_steps + 1, state.accepted, state.rejected,
                 state.missing, state.outside, state.consecutive_rejected, state.reacquired,
                 state.hold, state.nis, state.last_time, state.last_valid,
-                state.last_fusion_time, state.steady), _NO_MEASUREMENT
-        new = _Tally(state)
-        if stamped:
+                state.last_fusion_time, state.steady, state.alarm_time,
+                state.alarm_sign), _NO_MEASUREMENT
+        if new is None:
+            new = _Tally(state)
+        if measurement is not None and stamped:
             new.last_time, new.last_valid = stamp, int(measurement.valid)
-        info, history = self._offer(state, new, force, k, measurement, stamp)
+        info, history = (_NO_MEASUREMENT, None) if measurement is None else self._offer(
+            state, new, force, k, measurement, stamp, contact)
         if history is None:
-            next_mean, next_covariance = self.predict(state.means[-1], state.covariances[-1],
-                                                      force)
+            mean, covariance = state.means[-1], state.covariances[-1]
+            if contact is not None:
+                mean, covariance = self._fuse_force(mean, covariance, force, contact)
+            next_mean, next_covariance = self.predict(mean, covariance, force)
             means = np.concatenate((state.means[1:], next_mean[None, :]))
             covariances = np.concatenate((state.covariances[1:], next_covariance[None, :, :]))
         else:
             means, covariances = history
         fused = self._forget_before(new.fused, (k + 1 - H) * h)
-        return new.state(means, covariances, forces, fused), info
+        return new.state(means, covariances, forces, fused,
+                         self._contacts(state, contact)), info
 
-    def _offer(self, state, new, force, k, measurement, stamp):
-        """The measurement captured at ``stamp``: checked, located in the history, gated against
-        the estimate at its capture time and, when accepted, fused there. Returns the StepInfo and,
-        when it was fused, the re-propagated history (means, covariances), else None."""
+    def _contacts(self, state, contact):
+        """The history's tool positions, force inflations and holds, with this step's."""
+        if contact is None:
+            return state.tool_positions, state.force_scales, state.force_holds
+        if self.history_steps == 0:
+            return state.tool_positions, state.force_scales, state.force_holds
+        return tuple(np.concatenate((old[1:], (value,))) for old, value in zip(
+            (state.tool_positions, state.force_scales, state.force_holds), contact))
+
+    def _read_force(self, state, new, force, tool_position, k):
+        """This step's force reading as a measurement: (tool_position, inflation, held). A
+        reading outside the gate (the box is not where the estimate has it, as after a push: the
+        force sensor, unlike a tracker, has no outliers) widens the box's motion until it passes the scalar gate, holds the
+        learned parameters (with the adaptation hold) and raises the alarm that lets the
+        camera's frames that agree with it in at once."""
+        mean, covariance = state.means[-1], state.covariances[-1]
+        held = 1.0 if (self._held_states is not None and new.hold > 0) else 0.0
+        terms = self.model.force_measurement(mean, force, tool_position)
+        if terms is None or self._force_gate is None:
+            return tool_position, 1.0, held
+        H, predicted, measured, variance, _ = terms
+        innovation = measured - predicted
+        S = float(H @ covariance @ H) + variance
+        if innovation * innovation <= self._force_gate * S:
+            return tool_position, 1.0, held
+        new.alarm_time, new.alarm_sign = k * self.prediction_period, float(np.sign(innovation))
+        if self.adaptation_hold is not None:
+            new.hold, held = self.adaptation_hold, 1.0
+        scale = 1.0
+        while scale < 1e8:
+            scale *= 2.0
+            widened = self.model.widen_disturbance(
+                self._inflated(covariance, scale, True, held > 0))
+            if innovation * innovation <= self._force_gate * (float(H @ widened @ H) + variance):
+                break
+        return tool_position, scale, held
+
+    def _fuse_force(self, mean, covariance, force, contact):
+        """The force reading of a step fused into the estimate at its instant, with the
+        inflation and hold it was read with."""
+        tool_position, scale, held = contact
+        terms = self.model.force_measurement(mean, force, tool_position)
+        if terms is None:
+            return mean, covariance
+        frozen = self.model.parameter_states if held else None
+        if scale != 1.0:
+            covariance = self.model.widen_disturbance(
+                self._inflated(covariance, scale, True, frozen is not None))
+        H, predicted, measured, variance, _ = terms
+        mean, covariance, _, _ = scalar_update(mean, covariance, measured, predicted, H,
+                                               variance, frozen)
+        return self.model.constrain(mean), covariance
+
+    def _contact_at(self, state, index, current):
+        """The force reading's (tool position, inflation, held) of history index ``index`` of
+        ``state`` (``current``, this step's, at index H); None without force measurements."""
+        if current is None:
+            return None
+        if index < self.history_steps:
+            return (state.tool_positions[index], state.force_scales[index],
+                    state.force_holds[index])
+        return current
+
+    def _offer(self, state, new, force, k, measurement, stamp, contact=None):
+        """The measurement captured at ``stamp``: checked, located in the history (at its stamp
+        less the estimated clock offset), gated against the estimate there and, when accepted,
+        fused there. Returns the StepInfo and, when it was fused, the re-propagated history
+        (means, covariances), else None."""
         H = self.history_steps
         R = _checked_covariance(measurement.covariance)
         position = np.asarray(measurement.position, dtype=float).ravel()
         usable = (measurement.valid and R is not None and position.size == 3
                   and np.all(np.isfinite(position)) and np.isfinite(stamp))
-        j, offset = self.locate(stamp) if usable else (None, None)
+        offset_estimate = (self.model.clock_offset(state.means[-1]) if self.estimates_clock
+                           else 0.0)
+        fusion_time = stamp - offset_estimate
+        j, offset = self.locate(fusion_time) if usable else (None, None)
         if not usable or j < k - state.num_steps:
             new.missing += 1
             return StepInfo("missing"), None
         if j < k - H or j > k:
             new.outside += 1
             return StepInfo("outside"), None
-        if np.any(new.fused[:, 0] == stamp):
+        if np.any(new.fused[:, 17] == stamp):
             return _NO_MEASUREMENT, None      # the same capture, fused already
         # The fused measurements of the capture's step and later (usually none: frames in order).
         rows = self._rows_by_step(new.fused, j)
@@ -252,27 +346,33 @@ class DelayedKalmanFilter:
         before = [row for row in here if row[0] < offset]
         after = [row for row in here if row[0] > offset]
         mean, covariance = self._advance(state.means[i], state.covariances[i], step_force, before,
-                                         0.0, offset)
+                                         0.0, offset, self._contact_at(state, i, contact))
         held = self._held_states if new.hold > 0 else None
-        update = kalman_update(mean, covariance, position, R, self.model.H, self.gate_threshold,
-                               held)
+        H_camera, predicted = self.model_camera(mean, offset_estimate)
+        update = kalman_update(mean, covariance, position, R, H_camera, self.gate_threshold,
+                               held, predicted)
         new.nis = update.nis
         new.recent_nis = np.concatenate(([update.nis], new.recent_nis[:-1]))
         scale, motion = 1.0, False
+        alarmed = (not update.accepted and self.reacquire_after is not None
+                   and self.force_alarm(new, k, update.innovation))
         if (not update.accepted and self.reacquire_after is not None
-                and new.consecutive_rejected >= self.reacquire_after
-                and (update.nis <= FAR
-                     or self.aligned_with(update.innovation, new.last_rejection))):
+                and (alarmed or (new.consecutive_rejected >= self.reacquire_after
+                                 and (update.nis <= FAR
+                                      or self.aligned_with(update.innovation,
+                                                           new.last_rejection))))):
             # Far from the estimate: a disturbance the model does not know (or an outlier pair),
             # which must not move the learned parameters; after a steady track and along the
             # contact normal it moved the box (a push), not its rest position. A re-acquisition
             # nearer the estimate is the filter catching up with what it is still learning: the
-            # parameters learn from it as from any frame.
+            # parameters learn from it as from any frame. A frame the force sensor's alarm
+            # agrees with is taken at once: the box has moved.
             far = self.adaptation_hold is not None and update.nis > FAR
-            steady = new.steady >= STEADY or new.hold > 0
+            steady = new.steady >= STEADY or new.hold > 0 or alarmed
             held = self._held_states if far else None
             motion = far and steady and self.along_normal(update.innovation)
-            update, scale, motion = self._reacquire(mean, covariance, position, R, held, motion)
+            update, scale, motion = self._reacquire(mean, covariance, position, R, held, motion,
+                                                    offset_estimate)
             new.reacquired += 1
         if not update.accepted:
             new.rejected += 1
@@ -283,14 +383,15 @@ class DelayedKalmanFilter:
         new.steady = 0 if scale != 1.0 else new.steady + 1
         new.consecutive_rejected = 0
         if held is not None and scale == 1.0:
-            new.hold -= 1
+            new.hold = max(new.hold - 1, 0)
         elif scale != 1.0 and held is not None:
             new.hold = self.adaptation_hold
         new.last_fusion_time = max(stamp, state.last_fusion_time) if np.isfinite(
             state.last_fusion_time) else stamp
         new.fused = _insert(new.fused, np.concatenate(
-            ([stamp], position, R.ravel(),
-             [scale, 0.0 if held is None else 1.0, 1.0 if scale != 1.0 and motion else 0.0])))
+            ([fusion_time], position, R.ravel(),
+             [scale, 0.0 if held is None else 1.0, 1.0 if scale != 1.0 and motion else 0.0,
+              offset_estimate, stamp])))
         # Re-propagation: the rest of the capture's step, then every later step of the history.
         n = self.num_states
         means = np.empty((H + 2, n))
@@ -303,14 +404,36 @@ class DelayedKalmanFilter:
         for index in range(i + 1, H + 1):
             step_force = state.forces[index] if index < H else force
             later = rows.get(k - H + index)
+            reading = self._contact_at(state, index, contact)
             if later is None:
-                means[index + 1], covariances[index + 1] = self.predict(
-                    means[index], covariances[index], step_force)
+                mean, covariance = means[index], covariances[index]
+                if reading is not None:
+                    mean, covariance = self._fuse_force(mean, covariance, step_force, reading)
+                means[index + 1], covariances[index + 1] = self.predict(mean, covariance,
+                                                                        step_force)
             else:
                 means[index + 1], covariances[index + 1] = self._advance(
                     means[index], covariances[index], step_force, later, 0.0,
-                    self.prediction_period)
+                    self.prediction_period, reading)
         return StepInfo("accepted", update), (means[1:], covariances[1:])
+
+    def model_camera(self, mean, offset_estimate):
+        """(H, predicted) of a camera frame at ``mean``: the model's, with the clock offset it
+        was fused with where the model estimates one (predicted None: ``H @ mean``)."""
+        if self.estimates_clock:
+            return self.model.camera(mean, offset_estimate)
+        return self.model.H, None
+
+    def force_alarm(self, new, k, innovation):
+        """Whether a gated frame is taken at once on the force sensor's word: a force reading
+        said the estimate was wrong within ALARM_WINDOW, and the frame's innovation along the
+        normal points the way that reading did."""
+        if not (self.measures_force and new.alarm_time == new.alarm_time):
+            return False
+        if k * self.prediction_period - new.alarm_time > ALARM_WINDOW + 1e-9:
+            return False
+        along = float(np.asarray(innovation) @ self.model.contact_normal)
+        return along * new.alarm_sign > 0.0
 
     def _rows_by_step(self, fused, first):
         """The fused measurements captured in step ``first`` or later, by the step whose interval
@@ -344,10 +467,13 @@ class DelayedKalmanFilter:
             out[:len(keep)] = keep
         return out
 
-    def _advance(self, mean, covariance, force, rows, begin, end):
+    def _advance(self, mean, covariance, force, rows, begin, end, reading=None):
         """(mean, covariance) propagated from the offset ``begin`` to ``end`` inside one step (s)
         with ``force`` held, fusing on the way the stored ``rows`` (offsets in [begin, end),
-        in order)."""
+        in order); ``reading``, the step's force reading, fused first (at the step's instant:
+        ``begin`` 0)."""
+        if reading is not None:
+            mean, covariance = self._fuse_force(mean, covariance, force, reading)
         at = begin
         for row in rows:
             if row[0] > at:
@@ -387,8 +513,9 @@ class DelayedKalmanFilter:
         held = self.model.parameter_states if row[14] else None
         if scale != 1.0:
             covariance = self._inflated(covariance, scale, bool(row[15]), held is not None)
-        update = kalman_update(mean, covariance, row[1:4], row[4:13].reshape(3, 3),
-                               self.model.H, None, held)
+        H, predicted = self.model_camera(mean, row[16])
+        update = kalman_update(mean, covariance, row[1:4], row[4:13].reshape(3, 3), H, None,
+                               held, predicted)
         return self.model.constrain(update.mean), update.covariance
 
     def _inflated(self, covariance, scale, motion=False, held=True):
@@ -396,7 +523,8 @@ class DelayedKalmanFilter:
             return self.model.inflate_state(covariance, scale, motion)
         return covariance * scale
 
-    def _reacquire(self, mean, covariance, position, R, held=None, motion=False):
+    def _reacquire(self, mean, covariance, position, R, held=None, motion=False,
+                   offset_estimate=0.0):
         """After ``reacquire_after`` gated measurements in a row: the prior covariance doubled
         until the measurement passes the gate, then fused (covariance inflation), so the gate can
         reject outliers but cannot lock the camera out of an estimate that has drifted. With the
@@ -404,32 +532,43 @@ class DelayedKalmanFilter:
         with ``motion``, only the box's motion, or, when that cannot explain the frame within a
         2^16-fold variance, its rest position too. Returns the (accepted) update, the inflation
         and whether it was the motion's alone."""
+        H, predicted = self.model_camera(mean, offset_estimate)
         scale = 1.0
         while scale < 1e8:
             scale *= 2.0
             if motion and scale > 2.0 ** 16:
                 # The box's motion cannot explain the frame (it is off across the normal): its
                 # rest position may, as for any re-acquisition.
-                return self._reacquire(mean, covariance, position, R, held, False)
+                return self._reacquire(mean, covariance, position, R, held, False,
+                                       offset_estimate)
             update = kalman_update(mean, self._inflated(covariance, scale, motion,
                                                         held is not None), position, R,
-                                   self.model.H, self.gate_threshold, held)
+                                   H, self.gate_threshold, held, predicted)
             if update.accepted:
                 return update, scale, motion
         return kalman_update(mean, self._inflated(covariance, scale, motion, held is not None),
-                             position, R, self.model.H, None, held), scale, motion
+                             position, R, H, None, held, predicted), scale, motion
 
-    def run(self, state: FilterState, forces, measurements):
+    def run(self, state: FilterState, forces, measurements, tool_positions=None):
         """:meth:`step` over a sequence: ``forces[k]`` and ``measurements[k]`` (None: no frame)
-        at step k. Returns the predictions' means (K x n) and covariances (K x n x n), the
-        StepInfos and the final FilterState."""
+        at step k (and ``tool_positions[k]``, for the force as a measurement). Returns the
+        predictions' means (K x n) and covariances (K x n x n), the StepInfos and the final
+        FilterState."""
         means, covariances, infos = [], [], []
-        for force, measurement in zip(forces, measurements):
-            state, info = self.step(state, force, measurement)
+        if tool_positions is None:
+            tool_positions = [None] * len(forces)
+        for force, measurement, tool in zip(forces, measurements, tool_positions):
+            state, info = self.step(state, force, measurement, tool_position=tool)
             means.append(state.mean)
             covariances.append(state.covariance)
             infos.append(info)
         return np.array(means), np.array(covariances), infos, state
+
+
+def _probability_of(threshold, dof):
+    """The probability of the chi-square(dof) quantile ``threshold``."""
+    from scipy.special import gammainc
+    return float(gammainc(0.5 * dof, 0.5 * threshold))
 
 
 def _checked_covariance(covariance):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from active_damping.systems.estimation.kalman import discretize, kalman_predict
 from active_damping.systems.plant.environment import LumpedMassModel
 
 
@@ -107,3 +108,23 @@ class ExtendedEnvironmentModel:
         """The force noise density (N^2 s) at a state estimate: the constant part plus the
         velocity-dependent one."""
         return self.force_noise_density + self.velocity_noise_density * float(mean[4]) ** 2
+
+    def predict_with_cross(self, mean, covariance, force, period, cross=None):
+        """One prediction over ``period`` with the force held (exact, as the filter's own), and
+        with a covariance ``cross`` (n x m) between this state and states appended to it also
+        ``Phi @ cross`` and the force's input column of the transition."""
+        key = round(period, 15)
+        transitions = self.__dict__.setdefault("_transitions", {})
+        if key not in transitions:
+            if len(transitions) >= 256:        # stamps off the camera's grid: keep it bounded
+                transitions.clear()
+            transitions[key] = (discretize(self.F, self.G, self.Qc, period),
+                                discretize(self.F, self.G, self.Qc_force, period)[2],
+                                discretize(self.F, self.G, self.Qc_walk, period)[2])
+        (Phi, Gamma, Qd), Qd_force, Qd_walk = transitions[key]
+        if self.velocity_noise_density != 0.0:
+            Qd = self.force_noise_at(mean) * Qd_force + Qd_walk
+        mean, covariance = kalman_predict(mean, covariance, force, Phi, Gamma, Qd)
+        if cross is None:
+            return mean, covariance, None
+        return mean, covariance, Phi @ cross, Gamma[:, 0]

@@ -11,10 +11,12 @@ import numpy as np
 
 from active_damping.systems.estimation.kalman import KalmanUpdate
 
-# A fused measurement as the filter keeps it for re-fusion: its capture time, position (3), the
-# 3x3 covariance (9), the inflation of the prior it was fused with (1: none), whether the
-# parameters were held (0 or 1) and whether the inflation was of the motion alone (0 or 1).
-_FUSED_WIDTH = 16
+# A fused measurement as the filter keeps it for re-fusion: the time it was fused at (its stamp
+# less the clock offset estimated then), position (3), the 3x3 covariance (9), the inflation of
+# the prior it was fused with (1: none), whether the parameters were held (0 or 1), whether the
+# inflation was of the motion alone (0 or 1), the clock offset it was fused with (s) and its
+# stamp.
+_FUSED_WIDTH = 18
 # How many normalised innovations squared the state keeps (the last frames that reached the gate).
 NIS_HISTORY = 16
 
@@ -51,6 +53,12 @@ class FilterState:
     fused: np.ndarray
     recent_nis: np.ndarray
     last_rejection: np.ndarray
+    # Per step of the history, with the force as a measurement: the tool's position along the
+    # normal read with the force (m), the inflation of the motion's covariance before that
+    # reading was fused (1: none) and whether the parameters were held for it (0 or 1).
+    tool_positions: np.ndarray = None
+    force_scales: np.ndarray = None
+    force_holds: np.ndarray = None
     num_steps: int = 0
     accepted: int = 0
     rejected: int = 0
@@ -64,6 +72,10 @@ class FilterState:
     last_valid: int = 0
     last_fusion_time: float = float("nan")
     steady: int = 0
+    # The instant of the last force reading that said the estimate was wrong (NaN: none), and
+    # which way along the normal the box was from the estimate (+1: farther).
+    alarm_time: float = float("nan")
+    alarm_sign: float = 0.0
 
     @property
     def mean(self):
@@ -76,24 +88,25 @@ class FilterState:
 
     # Packed after the history, the fused measurements, the recent NIS and the last rejection, in
     # this order; the last four are the counts.
-    _SCALARS = ("steady", "last_valid", "hold", "last_fusion_time", "last_time", "nis",
+    _SCALARS = ("alarm_time", "alarm_sign", "steady", "last_valid", "hold", "last_fusion_time", "last_time", "nis",
                 "consecutive_rejected", "reacquired", "num_steps", "accepted", "rejected", "missing",
                 "outside")
 
     @staticmethod
     def vector_size(num_states, history_steps, measurement_slots):
-        return ((history_steps + 1) * (num_states + num_states**2) + history_steps
+        return ((history_steps + 1) * (num_states + num_states**2) + 4 * history_steps
                 + measurement_slots * _FUSED_WIDTH + NIS_HISTORY + 3 + len(FilterState._SCALARS))
 
     def scalars(self):
         """The values of ``_SCALARS``, in that order."""
-        return [self.steady, self.last_valid, self.hold, self.last_fusion_time, self.last_time,
+        return [self.alarm_time, self.alarm_sign, self.steady, self.last_valid, self.hold, self.last_fusion_time, self.last_time,
                 self.nis,
                 self.consecutive_rejected, self.reacquired, self.num_steps, self.accepted,
                 self.rejected, self.missing, self.outside]
 
     def to_vector(self):
         return np.concatenate((self.means.ravel(), self.covariances.ravel(), self.forces,
+                               self.tool_positions, self.force_scales, self.force_holds,
                                self.fused.ravel(), self.recent_nis, self.last_rejection,
                                self.scalars()))
 
@@ -143,6 +156,10 @@ class FilterState:
         means = vector[:i].reshape(H + 1, n).copy()
         covariances = vector[i:j].reshape(H + 1, n, n).copy()
         forces = vector[j:j + H].copy()
+        tool_positions = vector[j + H:j + 2 * H].copy()
+        force_scales = vector[j + 2 * H:j + 3 * H].copy()
+        force_holds = vector[j + 3 * H:j + 4 * H].copy()
+        j += 3 * H
         tail = len(FilterState._SCALARS)
         slots = (vector.size - (j + H) - NIS_HISTORY - 3 - tail) // _FUSED_WIDTH
         fused_end = j + H + slots * _FUSED_WIDTH
@@ -151,9 +168,10 @@ class FilterState:
         rejection = vector[fused_end + NIS_HISTORY:fused_end + NIS_HISTORY + 3].copy()
         values = dict(zip(FilterState._SCALARS, vector[-tail:].tolist()))
         for name in FilterState._SCALARS:
-            if name not in ("nis", "last_time", "last_fusion_time"):
+            if name not in ("nis", "last_time", "last_fusion_time", "alarm_time", "alarm_sign"):
                 values[name] = int(round(values[name]))
-        return cls(means, covariances, forces, fused, recent, rejection, **values)
+        return cls(means, covariances, forces, fused, recent, rejection, tool_positions,
+                   force_scales, force_holds, **values)
 
 
 @dataclass(frozen=True)
@@ -190,10 +208,11 @@ class _Tally:
     def __init__(self, state: FilterState):
         self.__dict__.update(state.__dict__)
 
-    def state(self, means, covariances, forces, fused):
+    def state(self, means, covariances, forces, fused, contacts):
         values = dict(self.__dict__)
         values.update(means=means, covariances=covariances, forces=forces, fused=fused,
-                      num_steps=self.num_steps + 1)
+                      tool_positions=contacts[0], force_scales=contacts[1],
+                      force_holds=contacts[2], num_steps=self.num_steps + 1)
         return FilterState(**values)
 
 

@@ -73,8 +73,11 @@ class KalmanUpdate:
 
 
 def kalman_update(mean, covariance, measurement, measurement_covariance, H, gate_threshold=None,
-                  frozen=None):
+                  frozen=None, predicted=None):
     """Correction with ``y = H x + v``, ``E[v v^T] = R``; rejected when ``nis > gate_threshold``.
+    ``predicted`` (default ``H @ mean``) is the measurement predicted at the mean, for a
+    measurement function linearised there (an extended Kalman filter's ``h(x)``, ``H`` its
+    Jacobian).
 
     The covariance uses the Joseph form ``(I - K H) P (I - K H)^T + K R K^T``, which stays symmetric
     positive semi-definite in floating point, and is right for any gain. ``frozen`` (an index or a
@@ -83,7 +86,8 @@ def kalman_update(mean, covariance, measurement, measurement_covariance, H, gate
     unchanged (so is one whose innovation covariance is not positive definite: NIS infinite).
     """
     R = np.asarray(measurement_covariance, dtype=float)
-    innovation = np.asarray(measurement, dtype=float) - H @ mean
+    innovation = np.asarray(measurement, dtype=float) - (H @ mean if predicted is None
+                                                         else predicted)
     PHt = covariance @ H.T
     S = H @ PHt + R
     S = 0.5 * (S + S.T)
@@ -104,3 +108,20 @@ def kalman_update(mean, covariance, measurement, measurement_covariance, H, gate
     I_KH = np.eye(mean.size) - gain @ H
     posterior = I_KH @ covariance @ I_KH.T + gain @ R @ gain.T
     return KalmanUpdate(posterior_mean, 0.5 * (posterior + posterior.T), innovation, S, nis, True)
+
+
+def scalar_update(mean, covariance, measurement, predicted, H, variance, frozen=None):
+    """Correction with one scalar measurement ``y = h(x) + v``, ``E[v^2] = variance``, ``h``
+    linearised at the mean (``predicted`` = h(mean), ``H`` its gradient), in the Joseph form
+    (``P - K (P H)^T - (P H) K^T + S K K^T``, right for any gain, so for ``frozen`` rows of the
+    gain zeroed too). Returns (mean, covariance, innovation, nis); no gate."""
+    PH = covariance @ H
+    S = float(H @ PH) + variance
+    innovation = float(measurement) - float(predicted)
+    gain = PH / S
+    if frozen is not None:
+        gain[frozen] = 0.0
+    mean = mean + gain * innovation
+    covariance = (covariance - np.outer(gain, PH) - np.outer(PH, gain)
+                  + S * np.outer(gain, gain))
+    return mean, 0.5 * (covariance + covariance.T), innovation, innovation * innovation / S

@@ -20,19 +20,20 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from active_damping.systems.estimation.adaptive_model import AdaptiveEnvironmentModel
+from active_damping.systems.estimation.augmented_model import AugmentedEnvironmentModel
 from active_damping.systems.estimation.observer_parameters import ObserverParameters, integer_ratio
 from active_damping.systems.estimation.delayed_filter import DelayedKalmanFilter
 from active_damping.systems.estimation.environment_model import ExtendedEnvironmentModel
 from active_damping.systems.estimation.filter_state import (
     NIS_HISTORY, FilterState, Measurement, StepInfo)
 from active_damping.systems.estimation.kalman import (
-    KalmanUpdate, chi_square_quantile, discretize, kalman_predict, kalman_update)
+    KalmanUpdate, chi_square_quantile, discretize, kalman_predict, kalman_update, scalar_update)
 from active_damping.systems.parameters import ParameterError
 
 __all__ = [
     "DelayedKalmanFilter", "ExtendedEnvironmentModel", "FilterState", "KalmanUpdate", "Measurement",
     "MultiRateKalmanObserver", "ObserverParameters", "StepInfo", "chi_square_quantile", "discretize", "kalman_predict",
-    "kalman_update"]
+    "kalman_update", "scalar_update"]
 
 
 def _per_entry(name, value, size):
@@ -66,6 +67,7 @@ class MultiRateKalmanObserver(LeafSystem):
         - measurement_covariance
         - measurement_valid
         - measurement_time
+        - tool_state
         output_ports:
         - environment_state
         - workpiece_position
@@ -76,6 +78,8 @@ class MultiRateKalmanObserver(LeafSystem):
         - innovation_nis
         - recent_nis
         - last_fusion_time
+        - clock_offset
+        - contact_scale
 
     With ``estimate_parameters`` the model is :class:`active_damping.systems.estimation.adaptive_model.AdaptiveEnvironmentModel`
     (the single mass with k/m, d/m and 1/m as states, an extended Kalman filter: an option beyond
@@ -89,6 +93,14 @@ class MultiRateKalmanObserver(LeafSystem):
     cannot lock the camera out. With ``adaptation_hold`` (and ``estimate_parameters``), the
     parameters are held while the innovations say a disturbance is at work (see
     :class:`~active_damping.systems.estimation.delayed_filter.DelayedKalmanFilter`).
+
+    With ``force_measurement`` (an option beyond the paper) every update also fuses the force
+    reading with the tool's position (``tool_state``, [z3, z4]) read at the same instant, as a
+    measurement of the penetration through ``contact_model`` and a learned compliance scale
+    (``contact_scale``); a reading far from the estimate lets the next frames that agree with it
+    past the gate at once. With ``estimate_clock_offset`` the camera's clock offset (stamp less
+    capture, s) is a state, output as ``clock_offset``, and each frame is fused at its stamp less
+    its estimate (see :mod:`active_damping.systems.estimation.augmented_model`).
 
     Timing (one periodic discrete update every ``prediction_period``, at t_k = k * prediction_period):
 
@@ -143,13 +155,18 @@ class MultiRateKalmanObserver(LeafSystem):
         initial_environment_state: prior mean of the environment state ([z1, z2] or the chain's full
             state; default at rest).
         initial_covariance: a full prior covariance that replaces the prior standard deviations.
+        contact_model: the model's contact law
+            (:class:`~active_damping.systems.plant.contact.ContactModel`), for
+            ``force_measurement``.
+        force_sensor_noise: the force sensor's noise (N, one sigma), for ``force_measurement``.
         **options: any field of ``parameters`` by name (``history=0.24``), replacing its value: the
             keyword constructor. The prior standard deviations may be given per entry for a chain.
     """
 
     def __init__(self, mass, stiffness, damping, initial_position, contact_normal=(0.0, 0.0, -1.0),
                  *, measurement_period=0.04, parameters: ObserverParameters | None = None,
-                 initial_environment_state=None, initial_covariance=None, **options):
+                 initial_environment_state=None, initial_covariance=None, contact_model=None,
+                 force_sensor_noise=0.0, **options):
         super().__init__()
         parameters = parameters if parameters is not None else ObserverParameters()
         if options:
@@ -190,6 +207,15 @@ class MultiRateKalmanObserver(LeafSystem):
                                              p.force_noise_density, p.position_random_walk_density,
                                              p.velocity_noise_density)
             n_environment = model.environment.num_states
+        if p.force_measurement:
+            if contact_model is None:
+                raise ParameterError("force_measurement", "needs the model's contact law "
+                                     "(contact_model)")
+            model = AugmentedEnvironmentModel(
+                model, contact_model, p.contact_scale_std, p.contact_scale_walk,
+                p.contact_noise, p.contact_error, force_sensor_noise, p.contact_threshold,
+                p.estimate_clock_offset, p.clock_offset_std, p.clock_offset_walk,
+                p.clock_offset_limit, p.disturbance_std, p.disturbance_time)
         # Frames come one a camera period: the window holds at most this many captures.
         slots = history_steps // measurement_steps + 2
         self._filter = DelayedKalmanFilter(model, prediction_period, delay_steps, gate_threshold,
@@ -234,6 +260,8 @@ class MultiRateKalmanObserver(LeafSystem):
         self._measurement_covariance = self.DeclareVectorInputPort("measurement_covariance", 9)
         self._measurement_valid = self.DeclareVectorInputPort("measurement_valid", 1)
         self._measurement_time = self.DeclareVectorInputPort("measurement_time", 1)
+        # [z3, z4]: read with the force when the force is a measurement.
+        self._tool_state = self.DeclareVectorInputPort("tool_state", 2)
         state_only = {self.xd_ticket()}
         self._environment_state = self.DeclareStateOutputPort("environment_state", self._held[0])
         self._workpiece_position = self.DeclareStateOutputPort("workpiece_position", self._held[1])
@@ -256,6 +284,22 @@ class MultiRateKalmanObserver(LeafSystem):
             "last_fusion_time", 1, lambda context, output: output.SetAtIndex(
                 0, FilterState.packed_last_fusion_time(self._packed(context))),
             prerequisites_of_calc=state_only)
+        self._clock_offset = self.DeclareVectorOutputPort(
+            "clock_offset", 1, lambda context, output: output.SetAtIndex(
+                0, self._model_clock_offset(self._packed_mean(context))),
+            prerequisites_of_calc=state_only)
+        self._contact_scale = self.DeclareVectorOutputPort(
+            "contact_scale", 1, lambda context, output: output.SetAtIndex(
+                0, self._model_contact_scale(self._packed_mean(context))),
+            prerequisites_of_calc=state_only)
+
+    def _model_clock_offset(self, mean):
+        model = self.model
+        return model.clock_offset(mean) if hasattr(model, "clock_offset") else 0.0
+
+    def _model_contact_scale(self, mean):
+        model = self.model
+        return model.contact_scale(mean) if hasattr(model, "contact_scale") else 1.0
 
     # Ports.
     def get_measured_force_input_port(self):
@@ -272,6 +316,15 @@ class MultiRateKalmanObserver(LeafSystem):
 
     def get_measurement_time_input_port(self):
         return self._measurement_time
+
+    def get_tool_state_input_port(self):
+        return self._tool_state
+
+    def get_clock_offset_output_port(self):
+        return self._clock_offset
+
+    def get_contact_scale_output_port(self):
+        return self._contact_scale
 
     def get_environment_state_output_port(self):
         return self._environment_state
@@ -363,7 +416,9 @@ class MultiRateKalmanObserver(LeafSystem):
                                           self._measurement_covariance.Eval(context), valid,
                                           stamp)
         force = float(self._measured_force.Eval(context)[0])
-        state, _ = self._filter.step(state, force, measurement, step)
+        tool_position = (float(self._tool_state.Eval(context)[0])
+                         if self._filter.measures_force else None)
+        state, _ = self._filter.step(state, force, measurement, step, tool_position)
         written = state.to_vector()
         discrete_state.set_value(self._state_index, written)
         # The last innovation's NIS changes only with a measurement (the update starts from the

@@ -50,6 +50,32 @@ class ObserverParameters:
     # contact normal widens the box's motion alone; so that an unmodelled push cannot drag
     # them (see DelayedKalmanFilter). None: off.
     adaptation_hold: Optional[int] = None
+    # The force sensor as a measurement in contact (an option beyond the paper,
+    # active_damping.systems.estimation.augmented_model): a reading above contact_threshold (N)
+    # measures the penetration through the model's contact law, scaled by a learned compliance
+    # scale (prior 1, contact_scale_std; random walk contact_scale_walk, 1/s), with the contact
+    # model's error as its noise (contact_noise, m, and contact_error, relative to the
+    # penetration); a reading of no contact while the estimate presses bounds the box. A reading
+    # far from the estimate re-acquires the camera at once.
+    force_measurement: bool = False
+    contact_threshold: float = 1.0
+    contact_scale_std: float = 1.0
+    contact_scale_walk: float = 0.0
+    contact_noise: float = 1.0e-4
+    contact_error: float = 0.3
+    # With the force as a measurement: a force on the box the model does not know (a push), a
+    # state that is zero and certain until a force reading falls outside the gate, then
+    # uncertain with this standard deviation (N) and decaying with disturbance_time (s). None:
+    # no such state.
+    disturbance_std: Optional[float] = None
+    disturbance_time: float = 0.1
+    # The camera's clock offset (stamp - capture, s) as a state: frames fused at their stamp
+    # less its estimate. Prior 0 with clock_offset_std (s), random walk clock_offset_walk
+    # (s^2/s), the estimate within +- clock_offset_limit (s).
+    estimate_clock_offset: bool = False
+    clock_offset_std: float = 0.02
+    clock_offset_walk: float = 0.0
+    clock_offset_limit: float = 0.05
 
     def history_length(self):
         """The history in s: ``history``, or the expected latency plus DEFAULT_LATENESS."""
@@ -121,6 +147,25 @@ class ObserverParameters:
         if self.estimate_parameters and self.velocity_noise_density:
             raise ParameterError("velocity_noise_density", "applies to the linear filter only "
                                  "(estimate_parameters: false)")
+        if self.force_measurement:
+            require_non_negative("contact_threshold", self.contact_threshold)
+            require_positive("contact_scale_std", self.contact_scale_std)
+            require_non_negative("contact_scale_walk", self.contact_scale_walk)
+            require_positive("contact_noise", self.contact_noise)
+            require_non_negative("contact_error", self.contact_error)
+            if self.disturbance_std is not None:
+                require_positive("disturbance_std", self.disturbance_std)
+            require_positive("disturbance_time", self.disturbance_time)
+        elif self.disturbance_std is not None:
+            raise ParameterError("disturbance_std", "is learned from the force readings: needs "
+                                 "force_measurement: true")
+        if self.estimate_clock_offset:
+            require_positive("clock_offset_std", self.clock_offset_std)
+            require_non_negative("clock_offset_walk", self.clock_offset_walk)
+            require_positive("clock_offset_limit", self.clock_offset_limit)
+            if not self.force_measurement:
+                raise ParameterError("estimate_clock_offset", "is observable only through the "
+                                     "force sensor in contact: needs force_measurement: true")
         if self.gate_probability is not None and not 0.0 < self.gate_probability < 1.0:
             raise ParameterError("gate_probability",
                                  f"must be in (0, 1) or None, got {self.gate_probability}")
