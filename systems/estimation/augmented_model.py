@@ -98,11 +98,11 @@ class AugmentedEnvironmentModel:
         self.contact_threshold = float(contact_threshold)
         self.clock_offset_limit = float(clock_offset_limit)
         self.scale_bounds = tuple(map(float, scale_bounds))
-        # The compliance scale and the clock offset are held with the base's parameters (after
-        # them in the state); the disturbance, a force, is not.
-        held = base.parameter_states
-        last = index if self.disturbance_index is None else self.disturbance_index
-        self.parameter_states = slice(nb if held is None else held.start, last)
+        # The parameters an adaptation hold holds: the base's (m, k, d). The compliance scale and
+        # the clock offset are learned in contact, where a force reading outside the gate is
+        # also what a first contact with them still unknown gives: holding them then would
+        # keep them unknown.
+        self.parameter_states = base.parameter_states
         self.H = np.zeros((3, index))
         self.H[:, :nb] = base.H
         self._threshold_penetration = (None if contact_model is None else

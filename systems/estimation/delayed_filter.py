@@ -233,7 +233,7 @@ class DelayedKalmanFilter:
                 state.missing, state.outside, state.consecutive_rejected, state.reacquired,
                 state.hold, state.nis, state.last_time, state.last_valid,
                 state.last_fusion_time, state.steady, state.alarm_time,
-                state.alarm_sign), _NO_MEASUREMENT
+                state.alarm_sign, state.contact_time), _NO_MEASUREMENT
         if new is None:
             new = _Tally(state)
         if measurement is not None and stamped:
@@ -271,6 +271,8 @@ class DelayedKalmanFilter:
         mean, covariance = state.means[-1], state.covariances[-1]
         held = 1.0 if (self._held_states is not None and new.hold > 0) else 0.0
         terms = self.model.force_measurement(mean, force, tool_position)
+        if terms is not None and terms[4] == "contact":
+            new.contact_time = k * self.prediction_period
         if terms is None or self._force_gate is None:
             return tool_position, 1.0, held
         H, predicted, measured, variance, _ = terms
@@ -297,10 +299,13 @@ class DelayedKalmanFilter:
         terms = self.model.force_measurement(mean, force, tool_position)
         if terms is None:
             return mean, covariance
-        frozen = self.model.parameter_states if held else None
+        # The readings correct the box's state, the compliance scale, the clock offset and the
+        # disturbance; the learned (m, k, d) learn from the camera alone, as without them (a
+        # reading is also the model's input: through it they would learn from their own force).
+        frozen = self.model.parameter_states
         if scale != 1.0:
             covariance = self.model.widen_disturbance(
-                self._inflated(covariance, scale, True, frozen is not None))
+                self._inflated(covariance, scale, True, bool(held)))
         H, predicted, measured, variance, _ = terms
         mean, covariance, _, _ = scalar_update(mean, covariance, measured, predicted, H,
                                                variance, frozen)
@@ -329,6 +334,18 @@ class DelayedKalmanFilter:
         offset_estimate = (self.model.clock_offset(state.means[-1]) if self.estimates_clock
                            else 0.0)
         fusion_time = stamp - offset_estimate
+        if offset_estimate and fusion_time > k * self.prediction_period:
+            # An estimate that puts the capture after the present: fused now, the rest of the
+            # offset left to its Jacobian.
+            fusion_time = k * self.prediction_period
+            offset_estimate = stamp - fusion_time
+        # The clock offset learns from a frame only while the force sensor pins the box (a
+        # contact reading within ALARM_WINDOW): elsewhere the offset and the oscillation's
+        # phase are one, and a frame would only make the filter sure of it by its
+        # linearisation (the offset is then a considered state: its uncertainty in the gate,
+        # its gain zero).
+        teaches = bool(self.estimates_clock and new.contact_time == new.contact_time
+                       and k * self.prediction_period - new.contact_time <= ALARM_WINDOW + 1e-9)
         j, offset = self.locate(fusion_time) if usable else (None, None)
         if not usable or j < k - state.num_steps:
             new.missing += 1
@@ -350,7 +367,7 @@ class DelayedKalmanFilter:
         held = self._held_states if new.hold > 0 else None
         H_camera, predicted = self.model_camera(mean, offset_estimate)
         update = kalman_update(mean, covariance, position, R, H_camera, self.gate_threshold,
-                               held, predicted)
+                               self._frozen(held, teaches), predicted)
         new.nis = update.nis
         new.recent_nis = np.concatenate(([update.nis], new.recent_nis[:-1]))
         scale, motion = 1.0, False
@@ -372,7 +389,7 @@ class DelayedKalmanFilter:
             held = self._held_states if far else None
             motion = far and steady and self.along_normal(update.innovation)
             update, scale, motion = self._reacquire(mean, covariance, position, R, held, motion,
-                                                    offset_estimate)
+                                                    offset_estimate, teaches)
             new.reacquired += 1
         if not update.accepted:
             new.rejected += 1
@@ -391,7 +408,7 @@ class DelayedKalmanFilter:
         new.fused = _insert(new.fused, np.concatenate(
             ([fusion_time], position, R.ravel(),
              [scale, 0.0 if held is None else 1.0, 1.0 if scale != 1.0 and motion else 0.0,
-              offset_estimate, stamp])))
+              offset_estimate, stamp, 1.0 if teaches else 0.0])))
         # Re-propagation: the rest of the capture's step, then every later step of the history.
         n = self.num_states
         means = np.empty((H + 2, n))
@@ -416,6 +433,16 @@ class DelayedKalmanFilter:
                     means[index], covariances[index], step_force, later, 0.0,
                     self.prediction_period, reading)
         return StepInfo("accepted", update), (means[1:], covariances[1:])
+
+    def _frozen(self, held, teaches):
+        """The states a camera frame leaves as they are: the held parameters, and the clock
+        offset when the frame does not teach it (an index array, or None)."""
+        if not self.estimates_clock or teaches:
+            return held
+        clock = self.model.clock_index
+        if held is None:
+            return [clock]
+        return list(range(self.num_states))[held] + [clock]
 
     def model_camera(self, mean, offset_estimate):
         """(H, predicted) of a camera frame at ``mean``: the model's, with the clock offset it
@@ -515,7 +542,7 @@ class DelayedKalmanFilter:
             covariance = self._inflated(covariance, scale, bool(row[15]), held is not None)
         H, predicted = self.model_camera(mean, row[16])
         update = kalman_update(mean, covariance, row[1:4], row[4:13].reshape(3, 3), H, None,
-                               held, predicted)
+                               self._frozen(held, bool(row[18])), predicted)
         return self.model.constrain(update.mean), update.covariance
 
     def _inflated(self, covariance, scale, motion=False, held=True):
@@ -524,7 +551,7 @@ class DelayedKalmanFilter:
         return covariance * scale
 
     def _reacquire(self, mean, covariance, position, R, held=None, motion=False,
-                   offset_estimate=0.0):
+                   offset_estimate=0.0, teaches=True):
         """After ``reacquire_after`` gated measurements in a row: the prior covariance doubled
         until the measurement passes the gate, then fused (covariance inflation), so the gate can
         reject outliers but cannot lock the camera out of an estimate that has drifted. With the
@@ -540,14 +567,14 @@ class DelayedKalmanFilter:
                 # The box's motion cannot explain the frame (it is off across the normal): its
                 # rest position may, as for any re-acquisition.
                 return self._reacquire(mean, covariance, position, R, held, False,
-                                       offset_estimate)
+                                       offset_estimate, teaches)
             update = kalman_update(mean, self._inflated(covariance, scale, motion,
                                                         held is not None), position, R,
-                                   H, self.gate_threshold, held, predicted)
+                                   H, self.gate_threshold, self._frozen(held, teaches), predicted)
             if update.accepted:
                 return update, scale, motion
         return kalman_update(mean, self._inflated(covariance, scale, motion, held is not None),
-                             position, R, H, None, held, predicted), scale, motion
+                             position, R, H, None, self._frozen(held, teaches), predicted), scale, motion
 
     def run(self, state: FilterState, forces, measurements, tool_positions=None):
         """:meth:`step` over a sequence: ``forces[k]`` and ``measurements[k]`` (None: no frame)

@@ -14,9 +14,9 @@ from active_damping.systems.estimation.kalman import KalmanUpdate
 # A fused measurement as the filter keeps it for re-fusion: the time it was fused at (its stamp
 # less the clock offset estimated then), position (3), the 3x3 covariance (9), the inflation of
 # the prior it was fused with (1: none), whether the parameters were held (0 or 1), whether the
-# inflation was of the motion alone (0 or 1), the clock offset it was fused with (s) and its
-# stamp.
-_FUSED_WIDTH = 18
+# inflation was of the motion alone (0 or 1), the clock offset it was fused with (s), its
+# stamp and whether it taught the clock offset (0 or 1).
+_FUSED_WIDTH = 19
 # How many normalised innovations squared the state keeps (the last frames that reached the gate).
 NIS_HISTORY = 16
 
@@ -76,6 +76,8 @@ class FilterState:
     # which way along the normal the box was from the estimate (+1: farther).
     alarm_time: float = float("nan")
     alarm_sign: float = 0.0
+    # The instant of the last force reading of contact (NaN: none yet).
+    contact_time: float = float("nan")
 
     @property
     def mean(self):
@@ -88,7 +90,7 @@ class FilterState:
 
     # Packed after the history, the fused measurements, the recent NIS and the last rejection, in
     # this order; the last four are the counts.
-    _SCALARS = ("alarm_time", "alarm_sign", "steady", "last_valid", "hold", "last_fusion_time", "last_time", "nis",
+    _SCALARS = ("contact_time", "alarm_time", "alarm_sign", "steady", "last_valid", "hold", "last_fusion_time", "last_time", "nis",
                 "consecutive_rejected", "reacquired", "num_steps", "accepted", "rejected", "missing",
                 "outside")
 
@@ -99,7 +101,7 @@ class FilterState:
 
     def scalars(self):
         """The values of ``_SCALARS``, in that order."""
-        return [self.alarm_time, self.alarm_sign, self.steady, self.last_valid, self.hold, self.last_fusion_time, self.last_time,
+        return [self.contact_time, self.alarm_time, self.alarm_sign, self.steady, self.last_valid, self.hold, self.last_fusion_time, self.last_time,
                 self.nis,
                 self.consecutive_rejected, self.reacquired, self.num_steps, self.accepted,
                 self.rejected, self.missing, self.outside]
@@ -168,7 +170,8 @@ class FilterState:
         rejection = vector[fused_end + NIS_HISTORY:fused_end + NIS_HISTORY + 3].copy()
         values = dict(zip(FilterState._SCALARS, vector[-tail:].tolist()))
         for name in FilterState._SCALARS:
-            if name not in ("nis", "last_time", "last_fusion_time", "alarm_time", "alarm_sign"):
+            if name not in ("nis", "last_time", "last_fusion_time", "alarm_time", "alarm_sign",
+                            "contact_time"):
                 values[name] = int(round(values[name]))
         return cls(means, covariances, forces, fused, recent, rejection, tool_positions,
                    force_scales, force_holds, **values)
