@@ -1,7 +1,7 @@
 # The paper scenario (paper.yaml) with our improvements over the paper switched on. Each is a named
 # option, off in paper.yaml; the README measures each alone and together, with the reason it exists.
 base: paper
-description: The paper scenario with our improvements (parameter estimation, adapted law, approach limit, gate, contact threshold, adaptation hold, force tare)
+description: The paper scenario with our improvements (parameter estimation, adapted law, approach limit, gate, contact threshold, adaptation hold, force tare, force as a measurement, clock offset)
 controller:
   # The law uses the observer's online estimate of the environment's (m, k, d): with the model's
   # stiffness 20 % off, even the true state leaves the stationary force 8-17 N off (the law's
@@ -47,6 +47,27 @@ sensing:
     # normal widens only the box's motion (z1, z2), not its rest position: without this, a 20 N
     # push of 0.1 s drags the learned damping 68-84 % off and nothing brings it back.
     adaptation_hold: 10
+    # The force sensor as a measurement in contact, at every 4 ms step with no delay: its
+    # reading measures the penetration z3 - z1 through the model's contact law, with a learned
+    # compliance scale; a reading of no contact while the estimate presses says the box is
+    # farther; a reading outside the gate (a push) widens the box's motion and lets the camera's
+    # frames that agree with it in at once. Readings above the law's own 2 N contact threshold.
+    # The model's law is smoothed over its first 1 mm: against any straight law its penetration
+    # is off by up to half of that, 0.5 mm, the readings' noise.
+    force_measurement: true
+    contact_threshold: 2.0
+    contact_noise: 0.0005
+    contact_error: 0.0
+    # A push on the box, unknown to the model, learned from the readings once one falls outside
+    # the gate: as large as the forces the law works with (one sigma 40 N), as brief as a tap
+    # (0.1 s).
+    disturbance_std: 40.0
+    disturbance_time: 0.1
+    # The camera's clock offset (stamp less capture) as a state, learned in contact: prior 0,
+    # one sigma 20 ms (a clock off by up to a frame period at two sigma), kept within 50 ms.
+    estimate_clock_offset: true
+    clock_offset_std: 0.02
+    clock_offset_limit: 0.05
   # The force sensor's offset and its drift, fitted to the readings of the 2 s the tool hovers
   # in free space and subtracted from then on: a +0.2 N offset otherwise reads as contact to the
   # paper's law, and a +1 N one leaves the stationary force 0.5 N high.

@@ -43,7 +43,6 @@ class AugmentedEnvironmentModel:
         contact_model: the model's contact law (``inverse``, ``force_derivative``); None: no
             force measurement.
         contact_scale_std: the prior standard deviation of ``s`` (prior mean 1).
-        contact_scale_walk: its random walk (1/s^2 density: variance per second).
         contact_noise: the absolute error of the contact model's penetration (m, one sigma).
         contact_error: its error relative to the penetration (one sigma).
         force_noise: the force sensor's noise (N, one sigma).
@@ -55,7 +54,7 @@ class AugmentedEnvironmentModel:
         scale_bounds: ``s`` is kept within these.
     """
 
-    def __init__(self, base, contact_model=None, contact_scale_std=1.0, contact_scale_walk=0.0,
+    def __init__(self, base, contact_model=None, contact_scale_std=1.0,
                  contact_noise=1e-4, contact_error=0.3, force_noise=0.0, contact_threshold=1.0,
                  clock_offset=False, clock_offset_std=0.02, clock_offset_walk=0.0,
                  clock_offset_limit=0.05, disturbance_std=None, disturbance_time=0.1,
@@ -70,7 +69,7 @@ class AugmentedEnvironmentModel:
             self.scale_index = index
             index += 1
             priors.append((1.0, contact_scale_std))
-            walks.append(contact_scale_walk)
+            walks.append(0.0)
         if clock_offset:
             self.clock_index = index
             index += 1
@@ -225,6 +224,13 @@ class AugmentedEnvironmentModel:
         H[:, self.clock_index] = -normal * mean[Z2]
         predicted = mean[:3] + normal * (mean[Z1] + mean[Z2] * lag)
         return H, predicted
+
+    def motion_part(self, H):
+        """A force reading's Jacobian without its compliance-scale entry: the reading's
+        variance as if the scale were known."""
+        H = H.copy()
+        H[self.scale_index] = 0.0
+        return H
 
     def force_measurement(self, mean, force, tool_position):
         """What a force reading says about the state: (H, predicted, measured, variance, kind),

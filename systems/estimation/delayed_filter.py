@@ -124,9 +124,13 @@ class DelayedKalmanFilter:
         # camera's clock offset (a model with that state).
         self.measures_force = bool(getattr(model, "measures_force", False))
         self.estimates_clock = getattr(model, "clock_index", None) is not None
-        # The gate of one force reading (a scalar): the same probability as the camera's.
-        self._force_gate = None if gate_threshold is None else chi_square_quantile(
-            _probability_of(gate_threshold, 3), 1)
+        # The gates of one force reading (a scalar) and of the last three together: the same
+        # probability as the camera's.
+        self._force_gate = self._force_gate_3 = None
+        if gate_threshold is not None:
+            probability = _probability_of(gate_threshold, 3)
+            self._force_gate = chi_square_quantile(probability, 1)
+            self._force_gate_3 = chi_square_quantile(probability, 3)
         # A model that propagates itself (the adaptive one) needs no precomputed transition.
         self._model_predicts = hasattr(model, "predict")
         if self._model_predicts:
@@ -151,7 +155,7 @@ class DelayedKalmanFilter:
             raise ValueError(f"covariance must be {n}x{n}, got shape {covariance.shape}")
         return FilterState(np.tile(mean, (H + 1, 1)), np.tile(covariance, (H + 1, 1, 1)),
                            np.zeros(H), np.full((self.measurement_slots, _FUSED_WIDTH), np.nan),
-                           np.full(NIS_HISTORY, np.nan), np.full(3, np.nan), np.zeros(H),
+                           np.full(NIS_HISTORY, np.nan), np.full(3, np.nan), np.zeros((H, 2)),
                            np.ones(H), np.zeros(H))
 
     def predict(self, mean, covariance, force):
@@ -194,10 +198,10 @@ class DelayedKalmanFilter:
         return j, (0.0 if offset < _SNAP * h else offset)
 
     def step(self, state: FilterState, force, measurement: Measurement | None = None, step=None,
-             tool_position=None):
+             tool_state=None):
         """One prediction period at step ``step`` (default: ``state.num_steps``, a filter started
         at step 0): with the force as a measurement, the reading ``force`` fused with the tool's
-        position ``tool_position`` (m along the normal), then the camera's measurement if one is
+        state ``tool_state`` ([z3, z4] along the normal, m and m/s), then the camera's measurement if one is
         offered, then the prediction with ``force``. Returns the new FilterState (the input is
         not modified) and a StepInfo."""
         H, h = self.history_steps, self.prediction_period
@@ -215,11 +219,13 @@ class DelayedKalmanFilter:
         forces = np.concatenate((state.forces[1:], (force,))) if H > 0 else state.forces.copy()
         new = contact = None
         if self.measures_force:
-            if tool_position is None or not np.isfinite(tool_position):
-                raise ValueError(f"the force as a measurement needs the tool's position at step "
-                                 f"{k}, got {tool_position}")
+            tool = (np.full(2, np.nan) if tool_state is None
+                    else np.asarray(tool_state, dtype=float).ravel())
+            if tool.size != 2 or not np.all(np.isfinite(tool)):
+                raise ValueError(f"the force as a measurement needs the tool's state [z3, z4] at "
+                                 f"step {k}, got {tool_state}")
             new = _Tally(state)
-            contact = self._read_force(state, new, force, float(tool_position), k)
+            contact = self._read_force(state, new, force, tool, k)
         if measurement is None and new is None:
             # Only the newest prediction is new: the history is not copied.
             next_mean, next_covariance = self.predict(state.means[-1], state.covariances[-1],
@@ -228,12 +234,13 @@ class DelayedKalmanFilter:
             covariances = np.concatenate((state.covariances[1:], next_covariance[None, :, :]))
             return FilterState(
                 means, covariances, forces, self._forget_before(state.fused, (k + 1 - H) * h),
-                state.recent_nis, state.last_rejection, state.tool_positions, state.force_scales,
+                state.recent_nis, state.last_rejection, state.tool_states, state.force_scales,
                 state.force_holds, state.num_steps + 1, state.accepted, state.rejected,
                 state.missing, state.outside, state.consecutive_rejected, state.reacquired,
                 state.hold, state.nis, state.last_time, state.last_valid,
                 state.last_fusion_time, state.steady, state.alarm_time,
-                state.alarm_sign, state.contact_time), _NO_MEASUREMENT
+                state.alarm_sign, state.contact_time, state.force_nis,
+                state.previous_force_nis), _NO_MEASUREMENT
         if new is None:
             new = _Tally(state)
         if measurement is not None and stamped:
@@ -254,49 +261,58 @@ class DelayedKalmanFilter:
                          self._contacts(state, contact)), info
 
     def _contacts(self, state, contact):
-        """The history's tool positions, force inflations and holds, with this step's."""
-        if contact is None:
-            return state.tool_positions, state.force_scales, state.force_holds
-        if self.history_steps == 0:
-            return state.tool_positions, state.force_scales, state.force_holds
-        return tuple(np.concatenate((old[1:], (value,))) for old, value in zip(
-            (state.tool_positions, state.force_scales, state.force_holds), contact))
+        """The history's tool states, force inflations and holds, with this step's."""
+        if contact is None or self.history_steps == 0:
+            return state.tool_states, state.force_scales, state.force_holds
+        return tuple(np.concatenate((old[1:], [value])) for old, value in zip(
+            (state.tool_states, state.force_scales, state.force_holds), contact))
 
-    def _read_force(self, state, new, force, tool_position, k):
-        """This step's force reading as a measurement: (tool_position, inflation, held). A
-        reading outside the gate (the box is not where the estimate has it, as after a push: the
-        force sensor, unlike a tracker, has no outliers) widens the box's motion until it passes the scalar gate, holds the
+    def _read_force(self, state, new, force, tool, k):
+        """This step's force reading as a measurement: (tool state, inflation, held). A
+        reading outside the gate, or the last three together outside theirs (the box is not where
+        the estimate has it, as after a push: the force sensor, unlike a tracker, has no
+        outliers), widens the box's motion and the disturbance, holds the
         learned parameters (with the adaptation hold) and raises the alarm that lets the
         camera's frames that agree with it in at once."""
         mean, covariance = state.means[-1], state.covariances[-1]
         held = 1.0 if (self._held_states is not None and new.hold > 0) else 0.0
-        terms = self.model.force_measurement(mean, force, tool_position)
+        terms = self.model.force_measurement(mean, force, tool[0])
         if terms is not None and terms[4] == "contact":
             new.contact_time = k * self.prediction_period
+        previous, before = new.force_nis, new.previous_force_nis
+        new.force_nis, new.previous_force_nis = 0.0, previous
         if terms is None or self._force_gate is None:
-            return tool_position, 1.0, held
+            return tool, 1.0, held
         H, predicted, measured, variance, _ = terms
         innovation = measured - predicted
+        # Judged as if the compliance scale were known: a scale free to follow the contact
+        # law's shape would otherwise take the force of a push for a softer contact.
+        H = self.model.motion_part(H)
         S = float(H @ covariance @ H) + variance
-        if innovation * innovation <= self._force_gate * S:
-            return tool_position, 1.0, held
+        nis = innovation * innovation / S
+        new.force_nis = nis
+        if nis <= self._force_gate and nis + previous + before <= self._force_gate_3:
+            return tool, 1.0, held
+        new.force_nis = new.previous_force_nis = 0.0
         new.alarm_time, new.alarm_sign = k * self.prediction_period, float(np.sign(innovation))
         if self.adaptation_hold is not None:
             new.hold, held = self.adaptation_hold, 1.0
+        # The box's motion widened until the reading is one standard deviation from the
+        # estimate: the force sensor, which has no outliers, is believed.
         scale = 1.0
         while scale < 1e8:
             scale *= 2.0
             widened = self.model.widen_disturbance(
                 self._inflated(covariance, scale, True, held > 0))
-            if innovation * innovation <= self._force_gate * (float(H @ widened @ H) + variance):
+            if innovation * innovation <= float(H @ widened @ H) + variance:
                 break
-        return tool_position, scale, held
+        return tool, scale, held
 
     def _fuse_force(self, mean, covariance, force, contact):
         """The force reading of a step fused into the estimate at its instant, with the
         inflation and hold it was read with."""
-        tool_position, scale, held = contact
-        terms = self.model.force_measurement(mean, force, tool_position)
+        tool, scale, held = contact
+        terms = self.model.force_measurement(mean, force, tool[0])
         if terms is None:
             return mean, covariance
         # The readings correct the box's state, the compliance scale, the clock offset and the
@@ -312,12 +328,12 @@ class DelayedKalmanFilter:
         return self.model.constrain(mean), covariance
 
     def _contact_at(self, state, index, current):
-        """The force reading's (tool position, inflation, held) of history index ``index`` of
+        """The force reading's (tool state, inflation, held) of history index ``index`` of
         ``state`` (``current``, this step's, at index H); None without force measurements."""
         if current is None:
             return None
         if index < self.history_steps:
-            return (state.tool_positions[index], state.force_scales[index],
+            return (state.tool_states[index], state.force_scales[index],
                     state.force_holds[index])
         return current
 
@@ -342,8 +358,7 @@ class DelayedKalmanFilter:
         # The clock offset learns from a frame only while the force sensor pins the box (a
         # contact reading within ALARM_WINDOW): elsewhere the offset and the oscillation's
         # phase are one, and a frame would only make the filter sure of it by its
-        # linearisation (the offset is then a considered state: its uncertainty in the gate,
-        # its gain zero).
+        # linearisation; such a frame takes the offset as its estimate.
         teaches = bool(self.estimates_clock and new.contact_time == new.contact_time
                        and k * self.prediction_period - new.contact_time <= ALARM_WINDOW + 1e-9)
         j, offset = self.locate(fusion_time) if usable else (None, None)
@@ -365,7 +380,7 @@ class DelayedKalmanFilter:
         mean, covariance = self._advance(state.means[i], state.covariances[i], step_force, before,
                                          0.0, offset, self._contact_at(state, i, contact))
         held = self._held_states if new.hold > 0 else None
-        H_camera, predicted = self.model_camera(mean, offset_estimate)
+        H_camera, predicted = self.model_camera(mean, offset_estimate, teaches)
         update = kalman_update(mean, covariance, position, R, H_camera, self.gate_threshold,
                                self._frozen(held, teaches), predicted)
         new.nis = update.nis
@@ -436,7 +451,7 @@ class DelayedKalmanFilter:
 
     def _frozen(self, held, teaches):
         """The states a camera frame leaves as they are: the held parameters, and the clock
-        offset when the frame does not teach it (an index array, or None)."""
+        offset when the frame does not teach it (an index list, or None)."""
         if not self.estimates_clock or teaches:
             return held
         clock = self.model.clock_index
@@ -444,11 +459,15 @@ class DelayedKalmanFilter:
             return [clock]
         return list(range(self.num_states))[held] + [clock]
 
-    def model_camera(self, mean, offset_estimate):
+    def model_camera(self, mean, offset_estimate, teaches=True):
         """(H, predicted) of a camera frame at ``mean``: the model's, with the clock offset it
-        was fused with where the model estimates one (predicted None: ``H @ mean``)."""
+        was fused with where the model estimates one (predicted None: ``H @ mean``). A frame
+        that does not teach the offset takes it as known: no column for it."""
         if self.estimates_clock:
-            return self.model.camera(mean, offset_estimate)
+            H, predicted = self.model.camera(mean, offset_estimate)
+            if not teaches:
+                H[:, self.model.clock_index] = 0.0
+            return H, predicted
         return self.model.H, None
 
     def force_alarm(self, new, k, innovation):
@@ -540,7 +559,7 @@ class DelayedKalmanFilter:
         held = self.model.parameter_states if row[14] else None
         if scale != 1.0:
             covariance = self._inflated(covariance, scale, bool(row[15]), held is not None)
-        H, predicted = self.model_camera(mean, row[16])
+        H, predicted = self.model_camera(mean, row[16], bool(row[18]))
         update = kalman_update(mean, covariance, row[1:4], row[4:13].reshape(3, 3), H, None,
                                self._frozen(held, bool(row[18])), predicted)
         return self.model.constrain(update.mean), update.covariance
@@ -559,7 +578,7 @@ class DelayedKalmanFilter:
         with ``motion``, only the box's motion, or, when that cannot explain the frame within a
         2^16-fold variance, its rest position too. Returns the (accepted) update, the inflation
         and whether it was the motion's alone."""
-        H, predicted = self.model_camera(mean, offset_estimate)
+        H, predicted = self.model_camera(mean, offset_estimate, teaches)
         scale = 1.0
         while scale < 1e8:
             scale *= 2.0
@@ -576,16 +595,16 @@ class DelayedKalmanFilter:
         return kalman_update(mean, self._inflated(covariance, scale, motion, held is not None),
                              position, R, H, None, self._frozen(held, teaches), predicted), scale, motion
 
-    def run(self, state: FilterState, forces, measurements, tool_positions=None):
+    def run(self, state: FilterState, forces, measurements, tool_states=None):
         """:meth:`step` over a sequence: ``forces[k]`` and ``measurements[k]`` (None: no frame)
-        at step k (and ``tool_positions[k]``, for the force as a measurement). Returns the
-        predictions' means (K x n) and covariances (K x n x n), the StepInfos and the final
+        at step k (and ``tool_states[k]``, [z3, z4], for the force as a measurement). Returns
+        the predictions' means (K x n) and covariances (K x n x n), the StepInfos and the final
         FilterState."""
         means, covariances, infos = [], [], []
-        if tool_positions is None:
-            tool_positions = [None] * len(forces)
-        for force, measurement, tool in zip(forces, measurements, tool_positions):
-            state, info = self.step(state, force, measurement, tool_position=tool)
+        if tool_states is None:
+            tool_states = [None] * len(forces)
+        for force, measurement, tool in zip(forces, measurements, tool_states):
+            state, info = self.step(state, force, measurement, tool_state=tool)
             means.append(state.mean)
             covariances.append(state.covariance)
             infos.append(info)

@@ -53,10 +53,10 @@ class FilterState:
     fused: np.ndarray
     recent_nis: np.ndarray
     last_rejection: np.ndarray
-    # Per step of the history, with the force as a measurement: the tool's position along the
-    # normal read with the force (m), the inflation of the motion's covariance before that
+    # Per step of the history, with the force as a measurement: the tool's state along the
+    # normal read with the force ([z3, z4], m and m/s; H x 2), the inflation of the motion's covariance before that
     # reading was fused (1: none) and whether the parameters were held for it (0 or 1).
-    tool_positions: np.ndarray = None
+    tool_states: np.ndarray = None
     force_scales: np.ndarray = None
     force_holds: np.ndarray = None
     num_steps: int = 0
@@ -76,8 +76,11 @@ class FilterState:
     # which way along the normal the box was from the estimate (+1: farther).
     alarm_time: float = float("nan")
     alarm_sign: float = 0.0
-    # The instant of the last force reading of contact (NaN: none yet).
+    # The instant of the last force reading of contact (NaN: none yet), and the normalised
+    # innovations squared of the last two readings (0: none).
     contact_time: float = float("nan")
+    force_nis: float = 0.0
+    previous_force_nis: float = 0.0
 
     @property
     def mean(self):
@@ -90,25 +93,25 @@ class FilterState:
 
     # Packed after the history, the fused measurements, the recent NIS and the last rejection, in
     # this order; the last four are the counts.
-    _SCALARS = ("contact_time", "alarm_time", "alarm_sign", "steady", "last_valid", "hold", "last_fusion_time", "last_time", "nis",
+    _SCALARS = ("force_nis", "previous_force_nis", "contact_time", "alarm_time", "alarm_sign", "steady", "last_valid", "hold", "last_fusion_time", "last_time", "nis",
                 "consecutive_rejected", "reacquired", "num_steps", "accepted", "rejected", "missing",
                 "outside")
 
     @staticmethod
     def vector_size(num_states, history_steps, measurement_slots):
-        return ((history_steps + 1) * (num_states + num_states**2) + 4 * history_steps
+        return ((history_steps + 1) * (num_states + num_states**2) + 5 * history_steps
                 + measurement_slots * _FUSED_WIDTH + NIS_HISTORY + 3 + len(FilterState._SCALARS))
 
     def scalars(self):
         """The values of ``_SCALARS``, in that order."""
-        return [self.contact_time, self.alarm_time, self.alarm_sign, self.steady, self.last_valid, self.hold, self.last_fusion_time, self.last_time,
+        return [self.force_nis, self.previous_force_nis, self.contact_time, self.alarm_time, self.alarm_sign, self.steady, self.last_valid, self.hold, self.last_fusion_time, self.last_time,
                 self.nis,
                 self.consecutive_rejected, self.reacquired, self.num_steps, self.accepted,
                 self.rejected, self.missing, self.outside]
 
     def to_vector(self):
         return np.concatenate((self.means.ravel(), self.covariances.ravel(), self.forces,
-                               self.tool_positions, self.force_scales, self.force_holds,
+                               self.tool_states.ravel(), self.force_scales, self.force_holds,
                                self.fused.ravel(), self.recent_nis, self.last_rejection,
                                self.scalars()))
 
@@ -158,10 +161,10 @@ class FilterState:
         means = vector[:i].reshape(H + 1, n).copy()
         covariances = vector[i:j].reshape(H + 1, n, n).copy()
         forces = vector[j:j + H].copy()
-        tool_positions = vector[j + H:j + 2 * H].copy()
-        force_scales = vector[j + 2 * H:j + 3 * H].copy()
-        force_holds = vector[j + 3 * H:j + 4 * H].copy()
-        j += 3 * H
+        tool_states = vector[j + H:j + 3 * H].reshape(H, 2).copy()
+        force_scales = vector[j + 3 * H:j + 4 * H].copy()
+        force_holds = vector[j + 4 * H:j + 5 * H].copy()
+        j += 4 * H
         tail = len(FilterState._SCALARS)
         slots = (vector.size - (j + H) - NIS_HISTORY - 3 - tail) // _FUSED_WIDTH
         fused_end = j + H + slots * _FUSED_WIDTH
@@ -171,9 +174,9 @@ class FilterState:
         values = dict(zip(FilterState._SCALARS, vector[-tail:].tolist()))
         for name in FilterState._SCALARS:
             if name not in ("nis", "last_time", "last_fusion_time", "alarm_time", "alarm_sign",
-                            "contact_time"):
+                            "contact_time", "force_nis", "previous_force_nis"):
                 values[name] = int(round(values[name]))
-        return cls(means, covariances, forces, fused, recent, rejection, tool_positions,
+        return cls(means, covariances, forces, fused, recent, rejection, tool_states,
                    force_scales, force_holds, **values)
 
 
@@ -214,7 +217,7 @@ class _Tally:
     def state(self, means, covariances, forces, fused, contacts):
         values = dict(self.__dict__)
         values.update(means=means, covariances=covariances, forces=forces, fused=fused,
-                      tool_positions=contacts[0], force_scales=contacts[1],
+                      tool_states=contacts[0], force_scales=contacts[1],
                       force_holds=contacts[2], num_steps=self.num_steps + 1)
         return FilterState(**values)
 

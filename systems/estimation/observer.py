@@ -212,10 +212,12 @@ class MultiRateKalmanObserver(LeafSystem):
                 raise ParameterError("force_measurement", "needs the model's contact law "
                                      "(contact_model)")
             model = AugmentedEnvironmentModel(
-                model, contact_model, p.contact_scale_std, p.contact_scale_walk,
-                p.contact_noise, p.contact_error, force_sensor_noise, p.contact_threshold,
-                p.estimate_clock_offset, p.clock_offset_std, p.clock_offset_walk,
-                p.clock_offset_limit, p.disturbance_std, p.disturbance_time)
+                model, contact_model, contact_scale_std=p.contact_scale_std,
+                contact_noise=p.contact_noise, contact_error=p.contact_error,
+                force_noise=force_sensor_noise, contact_threshold=p.contact_threshold,
+                clock_offset=p.estimate_clock_offset, clock_offset_std=p.clock_offset_std,
+                clock_offset_walk=p.clock_offset_walk, clock_offset_limit=p.clock_offset_limit,
+                disturbance_std=p.disturbance_std, disturbance_time=p.disturbance_time)
         # Frames come one a camera period: the window holds at most this many captures.
         slots = history_steps // measurement_steps + 2
         self._filter = DelayedKalmanFilter(model, prediction_period, delay_steps, gate_threshold,
@@ -416,9 +418,8 @@ class MultiRateKalmanObserver(LeafSystem):
                                           self._measurement_covariance.Eval(context), valid,
                                           stamp)
         force = float(self._measured_force.Eval(context)[0])
-        tool_position = (float(self._tool_state.Eval(context)[0])
-                         if self._filter.measures_force else None)
-        state, _ = self._filter.step(state, force, measurement, step, tool_position)
+        tool_state = self._tool_state.Eval(context) if self._filter.measures_force else None
+        state, _ = self._filter.step(state, force, measurement, step, tool_state)
         written = state.to_vector()
         discrete_state.set_value(self._state_index, written)
         # The last innovation's NIS changes only with a measurement (the update starts from the

@@ -53,14 +53,14 @@ class ObserverParameters:
     # The force sensor as a measurement in contact (an option beyond the paper,
     # active_damping.systems.estimation.augmented_model): a reading above contact_threshold (N)
     # measures the penetration through the model's contact law, scaled by a learned compliance
-    # scale (prior 1, contact_scale_std; random walk contact_scale_walk, 1/s), with the contact
-    # model's error as its noise (contact_noise, m, and contact_error, relative to the
-    # penetration); a reading of no contact while the estimate presses bounds the box. A reading
-    # far from the estimate re-acquires the camera at once.
+    # scale (prior 1, contact_scale_std), with the contact model's error as its noise
+    # (contact_noise, m, and contact_error, relative to the penetration); a reading of no contact
+    # while the estimate presses bounds the box. A reading outside the gate widens the box's
+    # motion (and the disturbance_std below) and lets the camera's frames that agree with it in
+    # at once.
     force_measurement: bool = False
     contact_threshold: float = 1.0
     contact_scale_std: float = 1.0
-    contact_scale_walk: float = 0.0
     contact_noise: float = 1.0e-4
     contact_error: float = 0.3
     # With the force as a measurement: a force on the box the model does not know (a push), a
@@ -150,7 +150,6 @@ class ObserverParameters:
         if self.force_measurement:
             require_non_negative("contact_threshold", self.contact_threshold)
             require_positive("contact_scale_std", self.contact_scale_std)
-            require_non_negative("contact_scale_walk", self.contact_scale_walk)
             require_positive("contact_noise", self.contact_noise)
             require_non_negative("contact_error", self.contact_error)
             if self.disturbance_std is not None:
