@@ -86,6 +86,10 @@ class AugmentedEnvironmentModel:
             walks.append(0.0)
         self.disturbance_std = None if disturbance_std is None else float(disturbance_std)
         self.disturbance_time = float(disturbance_time)
+        self._decay_period = self._decay_value = None
+        # The model law's penetration and slope at the readings seen lately (a reading is fused
+        # again at every re-propagation of the history).
+        self._penetrations = {}
         self.num_states = index
         self._prior_mean = np.array([mean for mean, _ in priors])
         self._prior_variance = np.array([std * std for _, std in priors])
@@ -166,27 +170,34 @@ class AugmentedEnvironmentModel:
             covariance[:nb, nb:])
         new_mean = mean.copy()
         new_mean[:nb] = base_mean
+        P = np.empty_like(covariance)
         extra = covariance[nb:, nb:] + self._walks * period
-        if w is not None:
+        if w is not None and (disturbance or covariance[w].any()):
             # The transition's column of the disturbance: the force's input column, and the
-            # decay on its own row.
+            # decay on its own row. (A disturbance known to be zero, as until a reading falls
+            # outside the gate, adds nothing: skipped.)
             j = w - nb
             column = cross[:, j].copy()
-            base_covariance = (base_covariance + np.outer(gamma, column)
-                               + np.outer(column, gamma)
-                               + covariance[w, w] * np.outer(gamma, gamma))
-            cross = cross + np.outer(gamma, covariance[w, nb:])
-            decay = np.exp(-period / self.disturbance_time)
+            gamma_column = gamma[:, None] * column[None, :]
+            base_covariance = (base_covariance + gamma_column + gamma_column.T
+                               + covariance[w, w] * (gamma[:, None] * gamma[None, :]))
+            cross = cross + gamma[:, None] * covariance[w, nb:][None, :]
+            decay = self._decay(period)
             new_mean[w] = disturbance * decay
             cross[:, j] *= decay
             extra[j, :] *= decay
             extra[:, j] *= decay
-        P = np.empty_like(covariance)
+            base_covariance = 0.5 * (base_covariance + base_covariance.T)
         P[:nb, :nb] = base_covariance
         P[:nb, nb:] = cross
         P[nb:, :nb] = cross.T
         P[nb:, nb:] = extra
-        return new_mean, 0.5 * (P + P.T)
+        return new_mean, P
+
+    def _decay(self, period):
+        if period != self._decay_period:
+            self._decay_period, self._decay_value = period, np.exp(-period / self.disturbance_time)
+        return self._decay_value
 
     def widen_disturbance(self, covariance):
         """The covariance with the disturbance uncertain again (disturbance_std, uncorrelated):
@@ -225,6 +236,19 @@ class AugmentedEnvironmentModel:
         predicted = mean[:3] + normal * (mean[Z1] + mean[Z2] * lag)
         return H, predicted
 
+    def _penetration(self, force):
+        """(Psi_m^-1(force), dPsi_m/ddelta there) of the model's law, remembered."""
+        cached = self._penetrations.get(force)
+        if cached is None:
+            if len(self._penetrations) >= 512:
+                self._penetrations.clear()
+            model = self.contact_model
+            penetration = float(model.inverse(force))
+            cached = (penetration, float(model.force_derivative(penetration)) if self.force_noise
+                      else None)
+            self._penetrations[force] = cached
+        return cached
+
     def motion_part(self, H):
         """A force reading's Jacobian without its compliance-scale entry: the reading's
         variance as if the scale were known."""
@@ -239,13 +263,11 @@ class AugmentedEnvironmentModel:
         s = float(mean[self.scale_index])
         z1 = float(mean[Z1])
         if force > self.contact_threshold:
-            model = self.contact_model
-            penetration = float(model.inverse(force))
+            penetration, slope = self._penetration(force)
             H = self._force_row.copy()
             H[self.scale_index] = penetration
             variance = (self.contact_noise ** 2 + (self.contact_error * s * penetration) ** 2)
             if self.force_noise:
-                slope = float(model.force_derivative(penetration))
                 variance += (s * self.force_noise / slope) ** 2
             return H, z1 + s * penetration, tool_position, variance, "contact"
         bound = tool_position - s * self._threshold_penetration
