@@ -550,3 +550,35 @@ def test_a_far_frame_is_a_push_only_along_the_normal_and_only_when_it_persists()
     assert kalman.aligned_with(np.array([0.0, 0.001, -0.008]), np.array([0.0, 0.0, -0.004]))
     assert not kalman.aligned_with(np.array([0.02, 0.0, 0.0]), np.array([0.0, 0.0, -0.02]))
     assert not kalman.aligned_with(np.array([0.0, 0.0, -0.02]), np.full(3, np.nan))
+
+
+def test_the_adaptive_step_is_the_exact_discretisation_of_its_jacobian():
+    """The adaptive model's one-exponential step equals discretize's two (zero-order hold and
+    Van Loan) on the same Jacobian, to rounding."""
+    model = AdaptiveEnvironmentModel(10.0, 2000.0, 6.0, (0.0, 0.0, -1.0), 4e-5, 1e-8)
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        root = rng.standard_normal((8, 8))
+        P = root @ root.T * 1e-6
+        mean = np.concatenate([NOMINAL_POSITION, rng.normal(0.0, [0.01, 0.1]),
+                               model.nominal_parameters * rng.uniform(0.8, 1.2, 3)])
+        force = float(rng.uniform(0.0, 30.0))
+        new_mean, new_P = model.predict(mean, P, force, PREDICTION_PERIOD)
+        z1, z2 = mean[3], mean[4]
+        a_k, a_d, b = mean[5:]
+        A = np.zeros((5, 5))
+        A[0, 1] = 1.0
+        A[1] = (-a_k, -a_d, -z1, -z2, force)
+        B = np.array([[0.0], [b], [0.0], [0.0], [0.0]])
+        Qc = np.zeros((5, 5))
+        Qc[1, 1] = 4e-5 * b * b
+        Phi, Gamma, Qd = discretize(A, B, Qc, PREDICTION_PERIOD)
+        expected = mean.copy()
+        expected[3:5] = Phi[:2, :2] @ mean[3:5] + Gamma[:2, 0] * force
+        expected_P = P.copy()
+        expected_P[3:, 3:] = Phi @ P[3:, 3:] @ Phi.T + Qd
+        expected_P[3:, :3] = Phi @ P[3:, :3]
+        expected_P[:3, 3:] = expected_P[3:, :3].T
+        expected_P[:3, :3] += 1e-8 * PREDICTION_PERIOD * np.eye(3)
+        np.testing.assert_allclose(new_mean, expected, rtol=1e-13, atol=1e-16)
+        np.testing.assert_allclose(new_P, expected_P, rtol=1e-10, atol=1e-18)

@@ -21,7 +21,7 @@ the noise). The parameters are kept inside ``parameter_bounds`` times the model'
 
 import numpy as np
 
-from active_damping.systems.estimation.kalman import discretize
+from scipy.linalg import expm
 
 # Indices of the parts of the state.
 POSITION, Z1, Z2, A_K, A_D, B = slice(0, 3), 3, 4, 5, 6, 7
@@ -75,6 +75,11 @@ class AdaptiveEnvironmentModel:
         self.H = np.zeros((3, self.num_states))
         self.H[:, POSITION] = np.eye(3)
         self.H[:, Z1] = self.contact_normal
+        # The joint matrix of each step's discretisation (predict_with_cross): -A, Qc, A^T, B^T
+        # with A's and B's constant entries.
+        self._joint = np.zeros((11, 11))
+        self._joint[0, 1] = -1.0
+        self._joint[6, 5] = 1.0
 
     def workpiece_position(self, mean):
         """``x_s + n z1`` for a state (mean) vector."""
@@ -120,18 +125,29 @@ class AdaptiveEnvironmentModel:
         appended to it (the
         :class:`~active_damping.systems.estimation.augmented_model.AugmentedEnvironmentModel`'s)
         also ``Phi @ cross`` and the force's input column of the transition."""
-        z1, z2 = mean[Z1], mean[Z2]
-        a_k, a_d, b = np.clip(mean[A_K:], self.lower, self.upper)
+        z1, z2 = float(mean[Z1]), float(mean[Z2])
+        a_k, a_d, b = (min(max(float(value), low), high) for value, low, high in
+                       zip(mean[A_K:], self.lower, self.upper))
         f = float(force)
-        # The Jacobian of (z1, z2, a_k, a_d, b); x_s is decoupled (identity plus its drift).
-        A = np.zeros((5, 5))
-        A[0, 1] = 1.0
-        A[1, 0], A[1, 1] = -a_k, -a_d
-        A[1, 2], A[1, 3], A[1, 4] = -z1, -z2, f
-        B = np.array([[0.0], [b], [0.0], [0.0], [0.0]])
-        Qc = np.zeros((5, 5))
-        Qc[1, 1] = self.force_noise_density * b * b
-        Phi, Gamma, Qd = discretize(A, B, Qc, period)
+        # The Jacobian A of (z1, z2, a_k, a_d, b), B and Qc discretised by one matrix
+        # exponential instead of discretize's two: that of [[-A, Qc, 0], [0, A^T, 0],
+        # [0, B^T, 0]] h holds Phi^T (the middle diagonal block), Van Loan's Phi^-1 Qd (above it)
+        # and Gamma^T (below it), the last two rows of blocks being driven by the middle one
+        # alone (the same values to rounding: tests/test_kalman.py). The 11 x 11 matrix is
+        # filled in place: only its state-dependent entries change. x_s is decoupled (identity
+        # plus its drift).
+        joint = self._joint
+        joint[1, 0], joint[1, 1] = a_k, a_d
+        joint[1, 2], joint[1, 3], joint[1, 4] = z1, z2, -f
+        joint[1, 6] = self.force_noise_density * b * b
+        joint[5, 6], joint[6, 6] = -a_k, -a_d
+        joint[7, 6], joint[8, 6], joint[9, 6] = -z1, -z2, f
+        joint[10, 6] = b
+        result = expm(joint * period)
+        Phi = result[5:10, 5:10].T
+        Gamma = result[10:, 5:10].T
+        Qd = Phi @ result[:5, 5:10]
+        Qd = 0.5 * (Qd + Qd.T)
         new_mean = mean.copy()
         # The parameters are constant, so the environment block of Phi is the exact transition.
         new_mean[Z1:Z2 + 1] = Phi[:2, :2] @ mean[Z1:Z2 + 1] + Gamma[:2, 0] * f

@@ -94,6 +94,7 @@ class AugmentedEnvironmentModel:
         self._prior_mean = np.array([mean for mean, _ in priors])
         self._prior_variance = np.array([std * std for _, std in priors])
         self._walks = np.diag(walks) if walks else np.zeros((0, 0))
+        self._walking = bool(np.any(self._walks))
         self.contact_normal = base.contact_normal
         self.contact_noise = float(contact_noise)
         self.contact_error = float(contact_error)
@@ -143,6 +144,14 @@ class AugmentedEnvironmentModel:
         nb = self.base_states
         means = np.array(means, dtype=float)
         means[..., :nb] = self.base.constrain(means[..., :nb])
+        if means.ndim == 1:
+            if self.scale_index is not None:
+                low, high = self.scale_bounds
+                means[self.scale_index] = min(max(means[self.scale_index], low), high)
+            if self.clock_index is not None:
+                limit = self.clock_offset_limit
+                means[self.clock_index] = min(max(means[self.clock_index], -limit), limit)
+            return means
         if self.scale_index is not None:
             means[..., self.scale_index] = np.clip(means[..., self.scale_index],
                                                    *self.scale_bounds)
@@ -171,7 +180,8 @@ class AugmentedEnvironmentModel:
         new_mean = mean.copy()
         new_mean[:nb] = base_mean
         P = np.empty_like(covariance)
-        extra = covariance[nb:, nb:] + self._walks * period
+        extra = (covariance[nb:, nb:] + self._walks * period if self._walking
+                 else covariance[nb:, nb:].copy())
         if w is not None and (disturbance or covariance[w].any()):
             # The transition's column of the disturbance: the force's input column, and the
             # decay on its own row. (A disturbance known to be zero, as until a reading falls

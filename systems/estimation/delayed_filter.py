@@ -347,8 +347,14 @@ class DelayedKalmanFilter:
         position = np.asarray(measurement.position, dtype=float).ravel()
         usable = (measurement.valid and R is not None and position.size == 3
                   and np.all(np.isfinite(position)) and np.isfinite(stamp))
-        offset_estimate = (self.model.clock_offset(state.means[-1]) if self.estimates_clock
-                           else 0.0)
+        # The frame is fused at its stamp less the estimated clock offset rounded to whole
+        # steps (the rest of it, under half a step, left to the frame's Jacobian: a first-order
+        # correction, within 1/2 a (h/2)^2, 8 um at the box's 4 m/s^2), so that an offset adds
+        # no fractional steps.
+        offset_estimate = 0.0
+        if self.estimates_clock:
+            h = self.prediction_period
+            offset_estimate = round(self.model.clock_offset(state.means[-1]) / h) * h
         fusion_time = stamp - offset_estimate
         if offset_estimate and fusion_time > k * self.prediction_period:
             # An estimate that puts the capture after the present: fused now, the rest of the

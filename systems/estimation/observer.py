@@ -32,8 +32,8 @@ from active_damping.systems.parameters import ParameterError
 
 __all__ = [
     "DelayedKalmanFilter", "ExtendedEnvironmentModel", "FilterState", "KalmanUpdate", "Measurement",
-    "MultiRateKalmanObserver", "ObserverParameters", "StepInfo", "chi_square_quantile", "discretize", "kalman_predict",
-    "kalman_update", "scalar_update"]
+    "MultiRateKalmanObserver", "ObserverParameters", "StepInfo", "chi_square_quantile", "discretize",
+    "kalman_predict", "kalman_update", "scalar_update"]
 
 
 def _per_entry(name, value, size):
