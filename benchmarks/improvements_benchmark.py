@@ -37,6 +37,10 @@ REAL_CELL = {
     "adaptation hold": {"sensing.observer.adaptation_hold": None},
     "re-acquisition alignment": {"sensing.observer.reacquire_alignment": None},
     "force tare": {"sensing.force_tare.enabled": False},
+    "force as a measurement": {"sensing.observer.force_measurement": False,
+                               "sensing.observer.estimate_clock_offset": False,
+                               "sensing.observer.disturbance_std": None},
+    "clock offset": {"sensing.observer.estimate_clock_offset": False},
 }
 FIGURES = (("peak_force", "peak N", 1.0), ("desired_force_near_peak", "desired N", 1.0),
            ("contact_losses", "losses", 1.0), ("residual_amplitude", "resid mm", 1e3),

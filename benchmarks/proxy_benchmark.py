@@ -2,7 +2,7 @@
 scenario (what the proxy's noise comes from), and both scenarios' figures over the same seeds.
 
     .venv/bin/python benchmarks/proxy_benchmark.py --noise [--seeds 10]
-    .venv/bin/python benchmarks/proxy_benchmark.py --table [--seeds 10]
+    .venv/bin/python benchmarks/proxy_benchmark.py --table [--seeds 10] [--two-phase]
     .venv/bin/python benchmarks/proxy_benchmark.py --replay [--seeds 3]
     .venv/bin/python benchmarks/proxy_benchmark.py --replay-others [--seeds 10]
 
@@ -13,7 +13,8 @@ one frame's error with the next's (lag 1) and its frame-to-frame part, over the 
 first contact (where the camera alone informs the estimate; what ``paper_synthetic``'s noise is)
 and from first contact on.
 ``--table`` gives the paper's figures of both scenarios as median [min, max] over the seeds, and
-whether the proxy's median falls inside the paper's range. ``--replay`` feeds each seed's recorded
+whether the proxy's median falls inside the paper's range; with ``--two-phase`` the proxy's frames
+in contact carry the tracker's error measured there (``IN_CONTACT``). ``--replay`` feeds each seed's recorded
 frame errors of ``paper`` back into ``paper_synthetic``'s sensor (``sensing.measurement.replay``)
 and sets the figures of both side by side: what is left of the difference once the noise is the
 tracker's own is the pipeline's. ``--replay-others`` is the same with the errors of other seeds
@@ -178,19 +179,31 @@ def noise_table(seeds):
         print(f"| {label} | " + " | ".join(cells) + " |")
 
 
+# The tracker's error from first contact on (the --noise tables: `paper`, seeds 0-9, medians),
+# as the synthetic sensor's noise in contact (``sensing.measurement.in_contact``): the standard
+# deviations across (x, y) and along the normal (z), the lag-1 correlation along the normal, the
+# correlations across the axes and the mean (world frame: the normal is -z).
+IN_CONTACT = {"sensing.measurement.in_contact": {
+    "noise_std": [0.000133, 0.000183, 0.000186], "noise_correlation": 0.73,
+    "axis_correlation": [-0.95, 0.90, -0.98], "mean": [-0.000093, 0.000061, -0.000041]}}
+
+
 def _figures_of(args):
-    name, seed = args
-    metrics = simulate(load_scenario(name, {"seed": seed})).metrics()
+    name, seed, overrides = args
+    metrics = simulate(load_scenario(name, {"seed": seed, **overrides})).metrics()
     return {key: metrics[key] for key, _ in FIGURES}
 
 
-def proxy_table(seeds):
+def proxy_table(seeds, two_phase=False):
     names = ("paper", "paper_synthetic")
+    proxy_overrides = IN_CONTACT if two_phase else {}
     with local_executor(WORKERS) as pool:
-        runs = list(pool.map(_figures_of, [(name, seed) for name in names
-                                           for seed in range(seeds)]))
+        runs = list(pool.map(_figures_of, [
+            (name, seed, proxy_overrides if name == "paper_synthetic" else {})
+            for name in names for seed in range(seeds)]))
     by_name = {name: runs[index * seeds:(index + 1) * seeds] for index, name in enumerate(names)}
-    print(f"| figure (seeds 0-{seeds - 1}: median [min, max]) | `paper` | `paper_synthetic` | "
+    proxy = "`paper_synthetic` with the noise in contact" if two_phase else "`paper_synthetic`"
+    print(f"| figure (seeds 0-{seeds - 1}: median [min, max]) | `paper` | {proxy} | "
           f"proxy's median inside paper's range |")
     print("|---|---|---|---|")
     for key, title in FIGURES:
@@ -211,6 +224,9 @@ def main():
                       help="paper's own frame errors replayed into paper_synthetic, per seed")
     what.add_argument("--replay-others", action="store_true",
                       help="paper's frame errors of other seeds replayed into paper_synthetic")
+    parser.add_argument("--two-phase", action="store_true",
+                        help="with --table: the proxy with the tracker's noise in contact "
+                             "(IN_CONTACT)")
     args = parser.parse_args()
     if args.noise:
         noise_table(args.seeds)
@@ -219,7 +235,7 @@ def main():
     elif args.replay_others:
         replay_others_table(args.seeds)
     else:
-        proxy_table(args.seeds)
+        proxy_table(args.seeds, args.two_phase)
 
 
 if __name__ == "__main__":

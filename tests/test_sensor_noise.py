@@ -9,19 +9,23 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from active_damping.diagrams.scenario.schema import ScenarioError, load_scenario
-from active_damping.systems.sensing.position_sensor import SampledPositionSensor
+from active_damping.systems.sensing.position_sensor import NoisePhase, SampledPositionSensor
 
 NOMINAL = np.array([1.0, 0.0, 0.2])
 STD = np.array([1e-4, 2e-4, 3e-4])
 
 
-def frame_noise(frames, **options):
-    """The noise of ``frames`` frames of a sensor on a box at rest, and its reported covariance."""
+def frame_noise(frames, contact_force=None, **options):
+    """The noise of ``frames`` frames of a sensor on a box at rest, and its reported covariance
+    (with ``contact_force``, that constant on the sensor's contact_force input)."""
     builder = DiagramBuilder()
     sensor = builder.AddSystem(SampledPositionSensor(NOMINAL, period=0.04, noise_std=STD, seed=3,
                                                      **options))
     rest = builder.AddSystem(ConstantVectorSource([0.0, 0.0]))
     builder.Connect(rest.get_output_port(), sensor.get_environment_state_input_port())
+    if contact_force is not None:
+        force = builder.AddSystem(ConstantVectorSource([contact_force]))
+        builder.Connect(force.get_output_port(), sensor.GetInputPort("contact_force"))
     simulator = Simulator(builder.Build())
     context = sensor.GetMyContextFromRoot(simulator.get_context())
     noise = []
@@ -97,3 +101,40 @@ def test_a_replay_file_is_read_and_a_bad_one_refused_naming_the_field(tmp_path):
             load_scenario("paper_synthetic", {"sensing.measurement.replay": str(path)})
         assert "sensing.measurement.replay" in str(error.value)
         assert "\n" not in str(error.value)
+
+
+def test_in_contact_the_frames_have_the_noise_of_that_phase():
+    phase = NoisePhase([2e-4, 3e-4, 4e-4], noise_correlation=0.73,
+                       axis_correlation=[-0.9, 0.9, -0.95], mean=[-1e-4, 5e-5, -4e-5])
+    noise, covariance = frame_noise(6000, contact_force=15.0, in_contact=phase)
+    np.testing.assert_allclose(noise.mean(axis=0), phase.mean, atol=2e-5)
+    np.testing.assert_allclose(noise.std(axis=0), phase.noise_std, rtol=0.1)
+    centred = noise - noise.mean(axis=0)
+    lag_one = np.sum(centred[:-1] * centred[1:], axis=0) / np.sum(centred**2, axis=0)
+    np.testing.assert_allclose(lag_one, 0.73, atol=0.05)
+    measured = np.corrcoef(noise.T)
+    np.testing.assert_allclose([measured[0, 1], measured[0, 2], measured[1, 2]],
+                               phase.axis_correlation, atol=0.03)
+    # The reported covariance stays the stated one, as the tracker's does in contact.
+    np.testing.assert_array_equal(covariance, np.diag(STD**2))
+    # Out of contact (no force, or no contact input) the frames keep the white noise.
+    for force in (0.0, None):
+        free, _ = frame_noise(5, contact_force=force, in_contact=phase)
+        for frame, value in enumerate(free):
+            np.testing.assert_allclose(
+                value, STD * np.random.default_rng([3, frame]).standard_normal(3), atol=1e-15)
+
+
+def test_a_contact_phase_is_checked_naming_the_field_and_runs_in_a_scenario():
+    with pytest.raises(ScenarioError) as error:
+        load_scenario("paper_synthetic", {"sensing.measurement.in_contact": {
+            "noise_std": [1e-4, 1e-4, 1e-4], "noise_correlation": 1.0}})
+    assert "sensing.measurement.in_contact.noise_correlation" in str(error.value)
+    scenario = load_scenario("paper_synthetic", {
+        "sensing.measurement.in_contact": {"noise_std": [1.33e-4, 1.83e-4, 1.86e-4],
+                                           "noise_correlation": 0.73},
+        "simulation.duration": 2.8})
+    from active_damping import simulate
+    result = simulate(scenario)
+    assert result.metrics()["first_contact_time"] is not None
+

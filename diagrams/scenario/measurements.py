@@ -22,7 +22,8 @@ from active_damping.diagrams.scenario.seeds import stream_seed
 from active_damping.diagrams.scenario.parts import MeasurementParts
 from active_damping.systems.parameters import (ParameterError, require_finite, require_length,
                                                require_positive)
-from active_damping.systems.sensing.position_sensor import add_position_sensor, noise_factor
+from active_damping.systems.sensing.position_sensor import (NoisePhase, add_position_sensor,
+                                                            noise_factor)
 from active_damping.systems.sensing.vision.tracker_system import EdgeTrackerSystem
 
 PORT_NAMES = ("position_measurement", "measurement_covariance", "measurement_valid",
@@ -145,24 +146,17 @@ class RenderedMeasurementConfig(PositionMeasurementConfig):
 
 
 @dataclass
-class SyntheticMeasurementConfig(PositionMeasurementConfig):
-    """The true workpiece centre sampled every period with Gaussian noise of per-axis standard
-    deviations ``noise_std`` (world frame, m): no rendering. ``noise_correlation`` (0 to below 1)
-    is the correlation of one frame's noise with the next's (a first-order autoregression of the
-    same standard deviation; 0: white), as a tracker's error has. ``axis_correlation``
-    [r_xy, r_xz, r_yz] correlates the three axes' noise (the sensor then reports the full
-    covariance), as a tracker's pose error along its line of sight does. ``replay`` names a .npz
-    file (``frames``: frame indices k, the captures at k periods; ``errors``: their world-frame
-    errors, m, one row each) whose errors the sensor adds instead of drawing noise: a tracker's
-    recorded errors, replayed (the reported covariance still from ``noise_std`` and
-    ``axis_correlation``)."""
+class NoisePhaseConfig:
+    """The noise of the frames captured in contact (``sensing.measurement.in_contact``): per-axis
+    standard deviations ``noise_std`` (world frame, m), the frame-to-frame
+    ``noise_correlation`` (0 to below 1), the ``axis_correlation`` [r_xy, r_xz, r_yz] and a
+    ``mean`` (world frame, m): a tracker's error with the tool in view, larger, slower and with
+    a bias, where before contact it is white."""
 
-    type_name = "synthetic"
-
-    noise_std: list[float] = field(default_factory=partial(list, (0.0005, 0.0005, 0.0002)))
+    noise_std: list[float] = field(default_factory=partial(list, (0.0001, 0.0001, 0.0001)))
     noise_correlation: float = 0.0
     axis_correlation: list[float] = field(default_factory=partial(list, (0.0, 0.0, 0.0)))
-    replay: typing.Optional[str] = None
+    mean: list[float] = field(default_factory=partial(list, (0.0, 0.0, 0.0)))
 
     def validate(self):
         for index, value in enumerate(require_length("noise_std", self.noise_std, 3)):
@@ -174,6 +168,55 @@ class SyntheticMeasurementConfig(PositionMeasurementConfig):
         for index, value in enumerate(require_length("axis_correlation", self.axis_correlation, 3)):
             require_finite(f"axis_correlation[{index}]", value)
         noise_factor(self.noise_std, self.axis_correlation)
+        for index, value in enumerate(require_length("mean", self.mean, 3)):
+            require_finite(f"mean[{index}]", value)
+        return self
+
+    def phase(self) -> NoisePhase:
+        return NoisePhase(self.noise_std, self.noise_correlation, self.axis_correlation,
+                          self.mean)
+
+
+@dataclass
+class SyntheticMeasurementConfig(PositionMeasurementConfig):
+    """The true workpiece centre sampled every period with Gaussian noise of per-axis standard
+    deviations ``noise_std`` (world frame, m): no rendering. ``noise_correlation`` (0 to below 1)
+    is the correlation of one frame's noise with the next's (a first-order autoregression of the
+    same standard deviation; 0: white), as a tracker's error has. ``axis_correlation``
+    [r_xy, r_xz, r_yz] correlates the three axes' noise (the sensor then reports the full
+    covariance), as a tracker's pose error along its line of sight does. ``replay`` names a .npz
+    file (``frames``: frame indices k, the captures at k periods; ``errors``: their world-frame
+    errors, m, one row each) whose errors the sensor adds instead of drawing noise: a tracker's
+    recorded errors, replayed (the reported covariance still from ``noise_std`` and
+    ``axis_correlation``). ``in_contact`` (a :class:`NoisePhaseConfig`) gives the frames
+    captured while the box is in contact a noise of their own; None: the same noise throughout."""
+
+    type_name = "synthetic"
+
+    noise_std: list[float] = field(default_factory=partial(list, (0.0005, 0.0005, 0.0002)))
+    noise_correlation: float = 0.0
+    axis_correlation: list[float] = field(default_factory=partial(list, (0.0, 0.0, 0.0)))
+    replay: typing.Optional[str] = None
+    in_contact: typing.Optional[NoisePhaseConfig] = None
+
+    def validate(self):
+        for index, value in enumerate(require_length("noise_std", self.noise_std, 3)):
+            require_positive(f"noise_std[{index}]", value)
+        require_finite("noise_correlation", self.noise_correlation)
+        if not 0.0 <= self.noise_correlation < 1.0:
+            raise ParameterError("noise_correlation",
+                                 f"must be in [0, 1), got {self.noise_correlation:g}")
+        for index, value in enumerate(require_length("axis_correlation", self.axis_correlation, 3)):
+            require_finite(f"axis_correlation[{index}]", value)
+        noise_factor(self.noise_std, self.axis_correlation)
+        if self.in_contact is not None:
+            try:
+                self.in_contact.validate()
+            except ParameterError as error:
+                raise error.within("in_contact") from None
+            if self.replay is not None:
+                raise ParameterError("in_contact", "a replayed error is the recorded one: give "
+                                     "in_contact or replay, not both")
         if self.replay is not None:
             self.frame_errors()
         return self
@@ -217,9 +260,12 @@ class SyntheticMeasurementConfig(PositionMeasurementConfig):
             period=scenario.sensing.measurement_period, noise_std=self.noise_std,
             noise_correlation=self.noise_correlation, axis_correlation=self.axis_correlation,
             frame_errors=self.frame_errors(),
+            in_contact=None if self.in_contact is None else self.in_contact.phase(),
             seed=stream_seed(scenario.seed, "position_sensor"),
             latency=self.own_latency(scenario), step=scenario.sensing.observer.prediction_period)
         sensor.connect(builder, signals.environment_state, "environment_state")
+        if self.in_contact is not None:
+            sensor.connect(builder, signals.contact_force, "contact_force")
         if signals.box_position is not None:
             sensor.connect(builder, signals.box_position, "box_position")
         return MeasurementParts(sensor.outputs)

@@ -36,7 +36,11 @@ class SampledPositionSensor(LeafSystem):
     ``frame_errors`` (a mapping from the frame index k to a world-frame error, m) the sensor replays
     a recorded error instead of drawing one: frame k is the true centre plus ``frame_errors[k]``
     (nothing for a frame the mapping lacks), the reported covariance still that of ``noise_std``
-    and ``axis_correlation``.
+    and ``axis_correlation``. With ``in_contact`` (a :class:`NoisePhase`) the frames captured
+    while the ``contact_force`` input is positive draw the noise of that phase instead (a
+    tracker's error with the tool in view: larger, slower, with a mean), the autoregression
+    going on from the last frame's error; the reported covariance stays that of ``noise_std``
+    and ``axis_correlation``, as a tracker's does.
 
     .. pydrake_system::
 
@@ -44,6 +48,7 @@ class SampledPositionSensor(LeafSystem):
         input_ports:
         - environment_state
         - box_position
+        - contact_force
         output_ports:
         - position_measurement
         - measurement_covariance
@@ -60,7 +65,7 @@ class SampledPositionSensor(LeafSystem):
 
     def __init__(self, nominal_position, contact_normal=(0.0, 0.0, -1.0), period=0.04,
                  noise_std=(0.0005, 0.0005, 0.0002), seed=0, offset=0.0, noise_correlation=0.0,
-                 axis_correlation=(0.0, 0.0, 0.0), frame_errors=None):
+                 axis_correlation=(0.0, 0.0, 0.0), frame_errors=None, in_contact=None):
         super().__init__()
         self.nominal_position = np.asarray(nominal_position, dtype=float).ravel()
         if self.nominal_position.size != 3 or not np.all(np.isfinite(self.nominal_position)):
@@ -94,6 +99,13 @@ class SampledPositionSensor(LeafSystem):
         # Optional: the box centre's world position itself, where the box does not move along
         # the normal alone (a multibody plant's box on a tilted or tilting mount).
         self._box_position = self.DeclareVectorInputPort("box_position", 3)
+        # Optional: the true contact force, for a noise of its own in contact (in_contact).
+        self._contact_force = self.DeclareVectorInputPort("contact_force", 1)
+        self.in_contact = in_contact
+        self._contact_factor = None
+        if in_contact is not None:
+            factor = noise_factor(in_contact.noise_std, in_contact.axis_correlation)
+            self._contact_factor = (np.diag(in_contact.noise_std) if factor is None else factor)
         # What the outputs show: [position (3), valid (1)], and the capture time.
         self._sample = self.DeclareDiscreteState(_NOTHING)
         self._time = self.DeclareDiscreteState(np.array([np.nan]))
@@ -152,14 +164,45 @@ class SampledPositionSensor(LeafSystem):
         if self.frame_errors is not None:
             return self.frame_errors.get(index, _NO_ERROR)
         draw = np.random.default_rng([self.seed, index]).standard_normal(3)
+        if self._contact_factor is not None and self._contact_force.HasValue(context) and \
+                self._contact_force.Eval(context)[0] > 0.0:
+            # In contact: the phase's own noise, about its mean (the AR state holds the part
+            # about the mean).
+            phase = self.in_contact
+            noise = self._contact_factor @ draw
+            rho = phase.noise_correlation
+            last = context.get_discrete_state(self._noise).value()
+            if rho > 0.0 and np.all(np.isfinite(last)):
+                noise = rho * last + np.sqrt(1.0 - rho * rho) * noise
+            discrete_state.get_mutable_vector(self._noise).SetFromVector(noise)
+            return noise + phase.mean
         noise = self.noise_std * draw if self.noise_factor is None else self.noise_factor @ draw
         rho = self.noise_correlation
-        if rho > 0.0:
+        if rho > 0.0 or self._contact_factor is not None:
             last = context.get_discrete_state(self._noise).value()
-            if np.all(np.isfinite(last)):
+            if rho > 0.0 and np.all(np.isfinite(last)):
                 noise = rho * last + np.sqrt(1.0 - rho * rho) * noise
             discrete_state.get_mutable_vector(self._noise).SetFromVector(noise)
         return noise
+
+
+class NoisePhase:
+    """The noise of one phase of a run (:class:`SampledPositionSensor`'s ``in_contact``):
+    per-axis standard deviations ``noise_std`` (m), the frame-to-frame ``noise_correlation``,
+    the ``axis_correlation`` [r_xy, r_xz, r_yz] and a ``mean`` (m, world frame)."""
+
+    def __init__(self, noise_std, noise_correlation=0.0, axis_correlation=(0.0, 0.0, 0.0),
+                 mean=(0.0, 0.0, 0.0)):
+        self.noise_std = np.broadcast_to(np.asarray(noise_std, dtype=float), (3,)).copy()
+        if not np.all(np.isfinite(self.noise_std)) or np.any(self.noise_std <= 0):
+            raise ValueError(f"noise_std must be positive, got {self.noise_std.tolist()}")
+        if not (np.isfinite(noise_correlation) and 0.0 <= noise_correlation < 1.0):
+            raise ValueError(f"noise_correlation must be in [0, 1), got {noise_correlation}")
+        self.noise_correlation = float(noise_correlation)
+        self.axis_correlation = tuple(float(value) for value in axis_correlation)
+        self.mean = np.asarray(mean, dtype=float).reshape(3)
+        if not np.all(np.isfinite(self.mean)):
+            raise ValueError(f"mean must be finite, got {self.mean.tolist()}")
 
 
 def noise_factor(noise_std, axis_correlation):
@@ -192,6 +235,7 @@ class DelayedPositionSensor(PartDiagram):
         input_ports:
         - environment_state
         - box_position
+        - contact_force
         output_ports:
         - position_measurement
         - measurement_covariance
@@ -202,9 +246,10 @@ class DelayedPositionSensor(PartDiagram):
     def __init__(self, nominal_position, contact_normal=(0.0, 0.0, -1.0), period=0.04,
                  noise_std=(0.0005, 0.0005, 0.0002), seed=0, offset=0.0, latency=0.04,
                  step=0.004, noise_correlation=0.0, axis_correlation=(0.0, 0.0, 0.0),
-                 frame_errors=None):
+                 frame_errors=None, in_contact=None):
         super().__init__(nominal_position, contact_normal, period, noise_std, seed, offset,
-                         latency, step, noise_correlation, axis_correlation, frame_errors)
+                         latency, step, noise_correlation, axis_correlation, frame_errors,
+                         in_contact)
         self.sensor = self.ports.systems["sampler"]
         self.latency = delay_steps(latency, step) * step
 
@@ -212,13 +257,13 @@ class DelayedPositionSensor(PartDiagram):
     def add_to(builder, nominal_position, contact_normal=(0.0, 0.0, -1.0), period=0.04,
                noise_std=(0.0005, 0.0005, 0.0002), seed=0, offset=0.0, latency=0.04, step=0.004,
                noise_correlation=0.0, axis_correlation=(0.0, 0.0, 0.0), frame_errors=None,
-               prefix=""):
+               in_contact=None, prefix=""):
         steps = delay_steps(latency, step)
         if steps < 2:
             raise ValueError(f"latency must be at least two steps ({2 * step:g} s), got {latency}")
         sensor = builder.AddNamedSystem(named(prefix, "sampler"), SampledPositionSensor(
             nominal_position, contact_normal, period, noise_std, seed, offset,
-            noise_correlation, axis_correlation, frame_errors))
+            noise_correlation, axis_correlation, frame_errors, in_contact))
         pack = builder.AddNamedSystem(named(prefix, "pack"), Multiplexer([3, 1, 1]))
         # A reader one step after an update of the delay sees the sample the delay took then;
         # the sampler's sample reaches the delay one step after the capture.
@@ -233,7 +278,8 @@ class DelayedPositionSensor(PartDiagram):
         for index, name in enumerate(names):
             outputs[name] = unpack.get_output_port(index)
         return Ports({"environment_state": [sensor.GetInputPort("environment_state")],
-                      "box_position": [sensor.GetInputPort("box_position")]},
+                      "box_position": [sensor.GetInputPort("box_position")],
+                      "contact_force": [sensor.GetInputPort("contact_force")]},
                      outputs, {"sampler": sensor})
 
     def get_environment_state_input_port(self):
@@ -263,36 +309,39 @@ def delay_steps(latency, step):
 def position_sensor_system(nominal_position, contact_normal=(0.0, 0.0, -1.0), period=0.04,
                            noise_std=(0.0005, 0.0005, 0.0002), seed=0, latency=0.04, step=0.004,
                            noise_correlation=0.0, axis_correlation=(0.0, 0.0, 0.0),
-                           frame_errors=None):
+                           frame_errors=None, in_contact=None):
     """The synthetic position measurement that a reader updating every ``step`` sees ``latency``
     after each capture: :class:`SampledPositionSensor` for one step, :class:`DelayedPositionSensor`
     for more."""
     if delay_steps(latency, step) <= 1:
         return SampledPositionSensor(nominal_position, contact_normal, period, noise_std, seed,
                                      noise_correlation=noise_correlation,
-                                     axis_correlation=axis_correlation, frame_errors=frame_errors)
+                                     axis_correlation=axis_correlation, frame_errors=frame_errors,
+                                     in_contact=in_contact)
     return DelayedPositionSensor(nominal_position, contact_normal, period, noise_std, seed,
                                  latency=latency, step=step, noise_correlation=noise_correlation,
-                                 axis_correlation=axis_correlation, frame_errors=frame_errors)
+                                 axis_correlation=axis_correlation, frame_errors=frame_errors,
+                                 in_contact=in_contact)
 
 
 def add_position_sensor(builder, nominal_position, contact_normal=(0.0, 0.0, -1.0), period=0.04,
                         noise_std=(0.0005, 0.0005, 0.0002), seed=0, latency=0.04, step=0.004,
                         noise_correlation=0.0, axis_correlation=(0.0, 0.0, 0.0),
-                        frame_errors=None, name="position_sensor") -> Ports:
+                        frame_errors=None, in_contact=None, name="position_sensor") -> Ports:
     """What :func:`position_sensor_system` would make, added to ``builder`` itself (the delayed
     sensor's systems with no Diagram of their own); returns its ports."""
     if delay_steps(latency, step) <= 1:
         sensor = builder.AddNamedSystem(name, SampledPositionSensor(
             nominal_position, contact_normal, period, noise_std, seed,
             noise_correlation=noise_correlation, axis_correlation=axis_correlation,
-            frame_errors=frame_errors))
+            frame_errors=frame_errors, in_contact=in_contact))
         return Ports({"environment_state": [sensor.GetInputPort("environment_state")],
-                      "box_position": [sensor.GetInputPort("box_position")]},
+                      "box_position": [sensor.GetInputPort("box_position")],
+                      "contact_force": [sensor.GetInputPort("contact_force")]},
                      {port: sensor.GetOutputPort(port) for port in (
                          "position_measurement", "measurement_covariance", "measurement_valid",
                          "measurement_time")}, {"sampler": sensor})
     return DelayedPositionSensor.add_to(
         builder, nominal_position, contact_normal, period, noise_std, seed, latency=latency,
         step=step, noise_correlation=noise_correlation, axis_correlation=axis_correlation,
-        frame_errors=frame_errors, prefix=name)
+        frame_errors=frame_errors, in_contact=in_contact, prefix=name)
