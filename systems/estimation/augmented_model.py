@@ -91,8 +91,8 @@ class AugmentedEnvironmentModel:
         # again at every re-propagation of the history).
         self._penetrations = {}
         self.num_states = index
-        self._prior_mean = np.array([mean for mean, _ in priors])
-        self._prior_variance = np.array([std * std for _, std in priors])
+        priors = np.array(priors, dtype=float).reshape(-1, 2)
+        self._prior_mean, self._prior_variance = priors[:, 0], priors[:, 1] ** 2
         self._walks = np.diag(walks) if walks else np.zeros((0, 0))
         self._walking = bool(np.any(self._walks))
         self.contact_normal = base.contact_normal
