@@ -35,8 +35,8 @@ Z1, Z2 = 3, 4
 class AugmentedEnvironmentModel:
     """A base model (:class:`~active_damping.systems.estimation.environment_model.ExtendedEnvironmentModel`
     or :class:`~active_damping.systems.estimation.adaptive_model.AdaptiveEnvironmentModel`) with
-    the compliance scale ``s`` (when given ``contact_model``) and the clock offset ``c`` (with
-    ``clock_offset``) appended to its state.
+    the compliance scale ``s`` (when given ``contact_model``), the clock offset ``c`` (with
+    ``clock_offset``) and the disturbance ``w`` (with ``disturbance_std``) appended to its state.
 
     Args:
         base: the model of the box.
@@ -51,6 +51,10 @@ class AugmentedEnvironmentModel:
         clock_offset_std: its prior standard deviation (s; prior mean 0).
         clock_offset_walk: its random walk (s^2 per s).
         clock_offset_limit: the estimate is kept within +- this (s).
+        disturbance_std: with a force reading, a force on the box the model does not know
+            (N; the standard deviation a reading outside the gate gives it); None: no such
+            state.
+        disturbance_time: the disturbance's decay time (s).
         scale_bounds: ``s`` is kept within these.
     """
 
