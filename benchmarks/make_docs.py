@@ -27,6 +27,8 @@ CLI = ".venv/bin/active-damping"
 
 # The sweeps the pages' commands read: (sweep file pattern, folder of their outputs).
 SWEEPS = (("benchmarks/sweeps/fault_*.yaml", "out/docs/faults"),
+          ("benchmarks/sweeps/without_force/fault_*.yaml", "out/docs/faults_without_force"),
+          ("benchmarks/sweeps/two_phase/fault_*.yaml", "out/docs/faults_two_phase"),
           ("benchmarks/sweeps/mass_stiffness*.yaml", "out/docs/maps"))
 
 # Figures: (the page that shows them, the command that makes them, [(made, copied to docs/)]).

@@ -145,7 +145,10 @@ def add_observer(builder, s: Scenario, measured_force, tool_state):
         m.mass, m.stiffness, m.damping_of_observer(), prior, contact_normal=s.contact_normal,
         measurement_period=s.sensing.measurement_period, parameters=o,
         contact_model=m.contact.build() if o.force_measurement else None,
-        force_sensor_noise=s.sensing.force_noise))
+        force_sensor_noise=s.sensing.force_noise,
+        # A tared sensor reads the contact force once its tare is done, at the law's start.
+        force_measurement_start=s.controller.start_time if s.sensing.force_tare.enabled
+        else 0.0))
     builder.Connect(measured_force, observer.GetInputPort("measured_force"))
     if o.force_measurement:
         builder.Connect(tool_state, observer.GetInputPort("tool_state"))

@@ -322,3 +322,30 @@ def test_the_observer_reads_the_tool_state_and_outputs_its_estimates():
     plain_context = plain.CreateDefaultContext()
     assert plain.get_clock_offset_output_port().Eval(plain_context)[0] == 0.0
     assert plain.get_contact_scale_output_port().Eval(plain_context)[0] == 1.0
+
+
+def test_readings_before_the_start_are_not_measurements():
+    """A sensor still being tared (here reading a 3 N offset with the tool 50 mm clear) says
+    nothing about the box before ``force_measurement_start``; after it the same reading is a
+    contact reading."""
+    options = dict(contact_model=LinearContact(TRUE_CONTACT), estimate_parameters=True,
+                   force_noise_density=4e-5, gate_probability=0.999, reacquire_after=3,
+                   force_measurement=True, contact_threshold=2.0)
+    observer = MultiRateKalmanObserver(MASS, STIFFNESS, DAMPING, NOMINAL, NORMAL,
+                                       force_measurement_start=2.0, **options)
+    late = observer.filter
+    plain = MultiRateKalmanObserver(MASS, STIFFNESS, DAMPING, NOMINAL, NORMAL,
+                                    estimate_parameters=True, force_noise_density=4e-5,
+                                    gate_probability=0.999, reacquire_after=3).filter
+    state = late.initial_state(*observer.estimate(observer.CreateDefaultContext()))
+    reference = plain.initial_state(state.mean[:8], state.covariance[:8, :8])
+    for k in range(5):
+        state, _ = late.step(state, 3.0, None, k, (-0.05, 0.0))
+        reference, _ = plain.step(reference, 3.0, None, k)
+    np.testing.assert_allclose(state.mean[:8], reference.mean, rtol=1e-12, atol=1e-15)
+    assert state.alarm_time != state.alarm_time
+    # At the start the reading is one of contact: the box is pulled to the tool.
+    for k in range(500, 503):
+        state, _ = late.step(state, 3.0, None, k, (-0.05, 0.0))
+    assert state.contact_time == 502 * STEP
+    assert state.mean[3] < -0.01

@@ -78,7 +78,8 @@ class DelayedKalmanFilter:
 
     def __init__(self, model: ExtendedEnvironmentModel, prediction_period, delay_steps=0,
                  gate_threshold=None, reacquire_after=None, history_steps=None,
-                 measurement_slots=None, adaptation_hold=None, reacquire_alignment=None):
+                 measurement_slots=None, adaptation_hold=None, reacquire_alignment=None,
+                 force_measurement_start=0.0):
         if not np.isfinite(prediction_period) or prediction_period <= 0:
             raise ValueError(f"prediction_period must be positive, got {prediction_period}")
         if int(delay_steps) != delay_steps or delay_steps < 0:
@@ -123,6 +124,9 @@ class DelayedKalmanFilter:
         # The force sensor as a measurement (a model that says what a reading measures) and the
         # camera's clock offset (a model with that state).
         self.measures_force = bool(getattr(model, "measures_force", False))
+        # The readings are measurements from this time on (s): before it the sensor may still be
+        # being tared, its readings not yet the contact force.
+        self.force_measurement_start = float(force_measurement_start)
         self.estimates_clock = getattr(model, "clock_index", None) is not None
         # The gates of one force reading (a scalar) and of the last three together: the same
         # probability as the camera's.
@@ -276,6 +280,8 @@ class DelayedKalmanFilter:
         camera's frames that agree with it in at once."""
         mean, covariance = state.means[-1], state.covariances[-1]
         held = 1.0 if (self._held_states is not None and new.hold > 0) else 0.0
+        if k * self.prediction_period < self.force_measurement_start - 1e-9:
+            return tool, 0.0, held            # no measurement yet (an inflation of 0)
         terms = self.model.force_measurement(mean, force, tool[0])
         if terms is not None and terms[4] == "contact":
             new.contact_time = k * self.prediction_period
@@ -312,6 +318,8 @@ class DelayedKalmanFilter:
         """The force reading of a step fused into the estimate at its instant, with the
         inflation and hold it was read with."""
         tool, scale, held = contact
+        if scale == 0.0:
+            return mean, covariance           # before the readings are measurements
         terms = self.model.force_measurement(mean, force, tool[0])
         if terms is None:
             return mean, covariance

@@ -159,6 +159,8 @@ class MultiRateKalmanObserver(LeafSystem):
             (:class:`~active_damping.systems.plant.contact.ContactModel`), for
             ``force_measurement``.
         force_sensor_noise: the force sensor's noise (N, one sigma), for ``force_measurement``.
+        force_measurement_start: the readings are measurements from this time on (s; the
+            sensor's tare may take the time before).
         **options: any field of ``parameters`` by name (``history=0.24``), replacing its value: the
             keyword constructor. The prior standard deviations may be given per entry for a chain.
     """
@@ -166,7 +168,7 @@ class MultiRateKalmanObserver(LeafSystem):
     def __init__(self, mass, stiffness, damping, initial_position, contact_normal=(0.0, 0.0, -1.0),
                  *, measurement_period=0.04, parameters: ObserverParameters | None = None,
                  initial_environment_state=None, initial_covariance=None, contact_model=None,
-                 force_sensor_noise=0.0, **options):
+                 force_sensor_noise=0.0, force_measurement_start=0.0, **options):
         super().__init__()
         parameters = parameters if parameters is not None else ObserverParameters()
         if options:
@@ -222,7 +224,8 @@ class MultiRateKalmanObserver(LeafSystem):
         slots = history_steps // measurement_steps + 2
         self._filter = DelayedKalmanFilter(model, prediction_period, delay_steps, gate_threshold,
                                            p.reacquire_after, history_steps, slots,
-                                           p.adaptation_hold, p.reacquire_alignment)
+                                           p.adaptation_hold, p.reacquire_alignment,
+                                           force_measurement_start)
         self._prediction_period = float(prediction_period)
         self._measurement_steps = measurement_steps
         n = model.num_states
