@@ -65,6 +65,10 @@ class AugmentedEnvironmentModel:
                  scale_bounds=(0.2, 5.0)):
         self.base = base
         self.contact_model = contact_model
+        # The environment's positions and velocities after x_s: a chain's, or the adaptive
+        # model's z1 and z2.
+        chain = getattr(base, "environment", None)
+        self._motion_states = 2 if chain is None else chain.num_states
         nb = self.base_states = base.num_states
         index = nb
         self.scale_index = self.clock_index = None
@@ -169,6 +173,14 @@ class AugmentedEnvironmentModel:
         nb = self.base_states
         root = np.ones(self.num_states)
         root[:nb] = np.sqrt(np.diag(self.base.inflate_state(np.eye(nb), scale, motion_only)))
+        return covariance * np.outer(root, root)
+
+    def widen_motion(self, covariance, scale):
+        """The covariance with the box's motion widened by ``scale`` (D P D with D = sqrt(scale)
+        on the environment's positions and velocities, 1 elsewhere): x_s, the parameters and the
+        extra states kept, as a force reading outside the gate asks."""
+        root = np.ones(self.num_states)
+        root[Z1:Z1 + self._motion_states] = np.sqrt(scale)
         return covariance * np.outer(root, root)
 
     def predict(self, mean, covariance, force, period):

@@ -48,6 +48,14 @@ class DelayedKalmanFilter:
     whatever the latency, the lateness or the order of arrival. A measurement captured before the
     window (or after the next instant) is counted and dropped.
 
+    With a model that reads the force (an
+    :class:`~active_damping.systems.estimation.augmented_model.AugmentedEnvironmentModel`), every
+    step's reading is a measurement too, fused at the step's instant before the camera's and
+    kept with the tool's state for the re-propagation, so the equality above holds with the
+    readings (tests/test_force_measurement.py). With its clock offset a frame is fused at its
+    stamp less the offset estimated when it arrives, so a frame that arrives later may be fused
+    elsewhere: the equality then holds only approximately.
+
     Args:
         model: :class:`ExtendedEnvironmentModel` or a model that propagates itself (``predict``).
         prediction_period: s.
@@ -243,7 +251,7 @@ class DelayedKalmanFilter:
                 state.missing, state.outside, state.consecutive_rejected, state.reacquired,
                 state.hold, state.nis, state.last_time, state.last_valid,
                 state.last_fusion_time, state.steady, state.alarm_time,
-                state.alarm_sign, state.contact_time, state.force_nis,
+                state.alarm_sign, state.contact_time, state.contact_start, state.force_nis,
                 state.previous_force_nis), _NO_MEASUREMENT
         if new is None:
             new = _Tally(state)
@@ -284,7 +292,10 @@ class DelayedKalmanFilter:
             return tool, 0.0, held            # no measurement yet (an inflation of 0)
         terms = self.model.force_measurement(mean, force, tool[0])
         if terms is not None and terms[4] == "contact":
-            new.contact_time = k * self.prediction_period
+            now = k * self.prediction_period
+            if not now - new.contact_time <= 1.5 * self.prediction_period:   # NaN too
+                new.contact_start = now       # a contact begins
+            new.contact_time = now
         previous, before = new.force_nis, new.previous_force_nis
         new.force_nis, new.previous_force_nis = 0.0, previous
         if terms is None or self._force_gate is None:
@@ -308,8 +319,7 @@ class DelayedKalmanFilter:
         scale = 1.0
         while scale < 1e8:
             scale *= 2.0
-            widened = self.model.widen_disturbance(
-                self._inflated(covariance, scale, True, held > 0))
+            widened = self.model.widen_disturbance(self.model.widen_motion(covariance, scale))
             if innovation * innovation <= float(H @ widened @ H) + variance:
                 break
         return tool, scale, held
@@ -320,6 +330,10 @@ class DelayedKalmanFilter:
         tool, scale, held = contact
         if scale == 0.0:
             return mean, covariance           # before the readings are measurements
+        if scale != 1.0:
+            # The alarm's widening, as it was decided when the reading came (also where a
+            # re-propagated estimate no longer needs the reading).
+            covariance = self.model.widen_disturbance(self.model.widen_motion(covariance, scale))
         terms = self.model.force_measurement(mean, force, tool[0])
         if terms is None:
             return mean, covariance
@@ -327,9 +341,6 @@ class DelayedKalmanFilter:
         # disturbance; the learned (m, k, d) learn from the camera alone, as without them (a
         # reading is also the model's input: through it they would learn from their own force).
         frozen = self.model.parameter_states
-        if scale != 1.0:
-            covariance = self.model.widen_disturbance(
-                self._inflated(covariance, scale, True, bool(held)))
         H, predicted, measured, variance, _ = terms
         mean, covariance, _, _ = scalar_update(mean, covariance, measured, predicted, H,
                                                variance, frozen)
@@ -370,11 +381,13 @@ class DelayedKalmanFilter:
             fusion_time = k * self.prediction_period
             offset_estimate = stamp - fusion_time
         # The clock offset learns from a frame only while the force sensor pins the box (a
-        # contact reading within ALARM_WINDOW): elsewhere the offset and the oscillation's
-        # phase are one, and a frame would only make the filter sure of it by its
-        # linearisation; such a frame takes the offset as its estimate.
+        # contact reading within ALARM_WINDOW, and the frame fused after the contact began):
+        # elsewhere the offset and the oscillation's phase are one, and a frame would only make
+        # the filter sure of it by its linearisation; such a frame takes the offset as its
+        # estimate.
         teaches = bool(self.estimates_clock and new.contact_time == new.contact_time
-                       and k * self.prediction_period - new.contact_time <= ALARM_WINDOW + 1e-9)
+                       and k * self.prediction_period - new.contact_time <= ALARM_WINDOW + 1e-9
+                       and fusion_time >= new.contact_start - 1e-9)
         j, offset = self.locate(fusion_time) if usable else (None, None)
         if not usable or j < k - state.num_steps:
             new.missing += 1
@@ -389,7 +402,7 @@ class DelayedKalmanFilter:
         i = j - (k - H)                       # the history index of the instant before the capture
         step_force = state.forces[i] if i < H else force
         here = rows.get(j, [])
-        before = [row for row in here if row[0] < offset]
+        before = [row for row in here if row[0] <= offset]
         after = [row for row in here if row[0] > offset]
         mean, covariance = self._advance(state.means[i], state.covariances[i], step_force, before,
                                          0.0, offset, self._contact_at(state, i, contact))
@@ -415,7 +428,9 @@ class DelayedKalmanFilter:
             # agrees with is taken at once: the box has moved.
             far = self.adaptation_hold is not None and update.nis > FAR
             steady = new.steady >= STEADY or new.hold > 0 or alarmed
-            held = self._held_states if far else None
+            # The parameters stay held for a far frame, and for one the force's alarm lets in
+            # while it holds them (the push it detected is at work).
+            held = self._held_states if far or (alarmed and new.hold > 0) else None
             motion = far and steady and self.along_normal(update.innovation)
             update, scale, motion = self._reacquire(mean, covariance, position, R, held, motion,
                                                     offset_estimate, teaches)

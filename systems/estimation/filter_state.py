@@ -79,6 +79,8 @@ class FilterState:
     # The instant of the last force reading of contact (NaN: none yet), and the normalised
     # innovations squared of the last two readings (0: none).
     contact_time: float = float("nan")
+    # The instant the current contact began (NaN: none yet).
+    contact_start: float = float("nan")
     force_nis: float = 0.0
     previous_force_nis: float = 0.0
 
@@ -93,7 +95,7 @@ class FilterState:
 
     # Packed after the history, the fused measurements, the recent NIS and the last rejection, in
     # this order; the last four are the counts.
-    _SCALARS = ("force_nis", "previous_force_nis", "contact_time", "alarm_time", "alarm_sign", "steady", "last_valid", "hold", "last_fusion_time", "last_time", "nis",
+    _SCALARS = ("force_nis", "previous_force_nis", "contact_start", "contact_time", "alarm_time", "alarm_sign", "steady", "last_valid", "hold", "last_fusion_time", "last_time", "nis",
                 "consecutive_rejected", "reacquired", "num_steps", "accepted", "rejected", "missing",
                 "outside")
 
@@ -104,7 +106,7 @@ class FilterState:
 
     def scalars(self):
         """The values of ``_SCALARS``, in that order."""
-        return [self.force_nis, self.previous_force_nis, self.contact_time, self.alarm_time, self.alarm_sign, self.steady, self.last_valid, self.hold, self.last_fusion_time, self.last_time,
+        return [self.force_nis, self.previous_force_nis, self.contact_start, self.contact_time, self.alarm_time, self.alarm_sign, self.steady, self.last_valid, self.hold, self.last_fusion_time, self.last_time,
                 self.nis,
                 self.consecutive_rejected, self.reacquired, self.num_steps, self.accepted,
                 self.rejected, self.missing, self.outside]
@@ -174,7 +176,8 @@ class FilterState:
         values = dict(zip(FilterState._SCALARS, vector[-tail:].tolist()))
         for name in FilterState._SCALARS:
             if name not in ("nis", "last_time", "last_fusion_time", "alarm_time", "alarm_sign",
-                            "contact_time", "force_nis", "previous_force_nis"):
+                            "contact_time", "contact_start", "force_nis",
+                            "previous_force_nis"):
                 values[name] = int(round(values[name]))
         return cls(means, covariances, forces, fused, recent, rejection, tool_states,
                    force_scales, force_holds, **values)
