@@ -314,8 +314,6 @@ class DelayedKalmanFilter:
         new.alarm_time, new.alarm_sign = k * self.prediction_period, float(np.sign(innovation))
         if self.adaptation_hold is not None:
             new.hold, held = self.adaptation_hold, 1.0
-        # The box's motion widened until the reading is one standard deviation from the
-        # estimate: the force sensor, which has no outliers, is believed.
         scale = 1.0
         while scale < 1e8:
             scale *= 2.0
@@ -330,18 +328,18 @@ class DelayedKalmanFilter:
         tool, scale, held = contact
         if scale == 0.0:
             return mean, covariance           # before the readings are measurements
-        if scale != 1.0:
-            # The alarm's widening, as it was decided when the reading came (also where a
-            # re-propagated estimate no longer needs the reading).
-            covariance = self.model.widen_disturbance(self.model.widen_motion(covariance, scale))
         terms = self.model.force_measurement(mean, force, tool[0])
         if terms is None:
             return mean, covariance
+        H, predicted, measured, variance, _ = terms
+        if scale != 1.0:
+            # The step of an alarm: the box's motion and the disturbance widened as decided when
+            # the reading came, wherever the reading is fused again.
+            covariance = self.model.widen_disturbance(self.model.widen_motion(covariance, scale))
         # The readings correct the box's state, the compliance scale, the clock offset and the
         # disturbance; the learned (m, k, d) learn from the camera alone, as without them (a
         # reading is also the model's input: through it they would learn from their own force).
         frozen = self.model.parameter_states
-        H, predicted, measured, variance, _ = terms
         mean, covariance, _, _ = scalar_update(mean, covariance, measured, predicted, H,
                                                variance, frozen)
         return self.model.constrain(mean), covariance
