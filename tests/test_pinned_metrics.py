@@ -42,13 +42,14 @@ BANDS = {
         "estimation_rms": (0.0, 2e-4, "seeds 0-4: 0.11-0.13 mm; picometre spread 3 um; +70 um"),
     },
     "paper_improved": {
-        "peak_force": (24.9, 27.5, "seeds 0-4: 25.93-26.45 N; +-1 N"),
+        # With the force sensor as a measurement (docs/improvements.md, seeds 0-9).
+        "peak_force": (25.8, 29.1, "seeds 0-9: 26.8-28.1 N; +-1 N"),
         "first_contact_time": (2.530, 2.548, "seeds 0-4: 2.5388-2.5400 s; +-8 ms"),
         "contact_losses": (0, 1, "seeds 0-4: 0; the criterion's limit"),
-        "residual_amplitude": (0.0, 4.5e-4, "seeds 0-4: 0.21-0.32 mm; picometre spread 0.10 mm"),
-        "mean_final_force": (14.6, 14.9, "seeds 0-4: 14.72-14.80 N; picometre spread 0.02 N; "
-                                         "+-0.1 N"),
-        "estimation_rms": (0.0, 2e-4, "seeds 0-4: 0.08-0.11 mm; +90 um"),
+        "residual_amplitude": (0.0, 4.5e-4, "seeds 0-9: 0.11-0.33 mm; picometre spread 0.10 mm"),
+        "mean_final_force": (14.6, 14.9, "seeds 0-9: 0.16-0.23 N below 15 N (seed 0 14.84 N); "
+                                         "picometre spread 0.02 N; +-0.1 N"),
+        "estimation_rms": (0.0, 2e-4, "seeds 0-9: 0.049-0.069 mm; +130 um"),
     },
 }
 # The criteria each rendered scenario fails on seed 0: the paper as written misses its peak
