@@ -42,7 +42,20 @@ def test_the_criteria_hold_under_the_camera_faults_of_a_real_cell(faults):
 def test_a_tared_sensor_holds_the_true_stationary_force(bias, drift):
     passed, failed, metrics = passes(run(force_bias=bias, force_drift=drift))
     assert passed, failed
-    assert abs(metrics["stationary_force_error"]) <= 0.3
+    # The stationary force of the run without the sensor's fault, to 0.02 N: the tare removes it.
+    reference = fault_free_metrics()
+    assert metrics["stationary_force_error"] == pytest.approx(
+        reference["stationary_force_error"], abs=0.02)
+
+
+_FAULT_FREE = {}
+
+
+def fault_free_metrics():
+    """The metrics of the run without a fault (made once)."""
+    if not _FAULT_FREE:
+        _FAULT_FREE.update(run().metrics())
+    return _FAULT_FREE
 
 
 @pytest.mark.slow
