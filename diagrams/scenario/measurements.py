@@ -145,6 +145,20 @@ class RenderedMeasurementConfig(PositionMeasurementConfig):
                                 camera, tracker)
 
 
+def _validate_noise(config):
+    """The checks of a noise's ``noise_std``, ``noise_correlation`` and ``axis_correlation``
+    (a synthetic measurement's, or its phase in contact)."""
+    for index, value in enumerate(require_length("noise_std", config.noise_std, 3)):
+        require_positive(f"noise_std[{index}]", value)
+    require_finite("noise_correlation", config.noise_correlation)
+    if not 0.0 <= config.noise_correlation < 1.0:
+        raise ParameterError("noise_correlation",
+                             f"must be in [0, 1), got {config.noise_correlation:g}")
+    for index, value in enumerate(require_length("axis_correlation", config.axis_correlation, 3)):
+        require_finite(f"axis_correlation[{index}]", value)
+    noise_factor(config.noise_std, config.axis_correlation)
+
+
 @dataclass
 class NoisePhaseConfig:
     """The noise of the frames captured in contact (``sensing.measurement.in_contact``): per-axis
@@ -159,15 +173,7 @@ class NoisePhaseConfig:
     mean: list[float] = field(default_factory=partial(list, (0.0, 0.0, 0.0)))
 
     def validate(self):
-        for index, value in enumerate(require_length("noise_std", self.noise_std, 3)):
-            require_positive(f"noise_std[{index}]", value)
-        require_finite("noise_correlation", self.noise_correlation)
-        if not 0.0 <= self.noise_correlation < 1.0:
-            raise ParameterError("noise_correlation",
-                                 f"must be in [0, 1), got {self.noise_correlation:g}")
-        for index, value in enumerate(require_length("axis_correlation", self.axis_correlation, 3)):
-            require_finite(f"axis_correlation[{index}]", value)
-        noise_factor(self.noise_std, self.axis_correlation)
+        _validate_noise(self)
         for index, value in enumerate(require_length("mean", self.mean, 3)):
             require_finite(f"mean[{index}]", value)
         return self
@@ -200,15 +206,7 @@ class SyntheticMeasurementConfig(PositionMeasurementConfig):
     in_contact: typing.Optional[NoisePhaseConfig] = None
 
     def validate(self):
-        for index, value in enumerate(require_length("noise_std", self.noise_std, 3)):
-            require_positive(f"noise_std[{index}]", value)
-        require_finite("noise_correlation", self.noise_correlation)
-        if not 0.0 <= self.noise_correlation < 1.0:
-            raise ParameterError("noise_correlation",
-                                 f"must be in [0, 1), got {self.noise_correlation:g}")
-        for index, value in enumerate(require_length("axis_correlation", self.axis_correlation, 3)):
-            require_finite(f"axis_correlation[{index}]", value)
-        noise_factor(self.noise_std, self.axis_correlation)
+        _validate_noise(self)
         if self.in_contact is not None:
             try:
                 self.in_contact.validate()
