@@ -12,11 +12,13 @@ from __future__ import annotations
 import numpy as np
 
 from active_damping.systems.estimation.environment_model import ExtendedEnvironmentModel
+from active_damping.systems.estimation.force_readings import ALARM_WINDOW, ForceReadings
 from active_damping.systems.estimation.filter_state import (
     _FUSED_WIDTH, _NO_MEASUREMENT, NIS_HISTORY, FilterState, Measurement, StepInfo, _insert,
     _Tally)
+from active_damping.systems.estimation.reacquisition import Reacquisition
 from active_damping.systems.estimation.kalman import (
-    chi_square_quantile, discretize, kalman_predict, kalman_update, scalar_update)
+    chi_square_quantile, discretize, kalman_predict, kalman_update)
 
 # Offsets inside a prediction step closer than this fraction of the step to its start are its start.
 _SNAP = 1e-9
@@ -27,12 +29,9 @@ FAR = 100.0
 # comes from a disturbance of a box that was tracked; sooner (a start, a calibration error being
 # absorbed) the model itself may be what is still wrong.
 STEADY = 25
-# How long a force reading's evidence that the estimate is wrong lets the camera's frames that
-# agree with it in at once (s): a push's swing, five of the paper's frames.
-ALARM_WINDOW = 0.2
 
 
-class DelayedKalmanFilter:
+class DelayedKalmanFilter(ForceReadings, Reacquisition):
     """Kalman filter predicted every ``prediction_period`` with the applied force, corrected by
     camera measurements at their capture times.
 
@@ -168,7 +167,7 @@ class DelayedKalmanFilter:
         return FilterState(np.tile(mean, (H + 1, 1)), np.tile(covariance, (H + 1, 1, 1)),
                            np.zeros(H), np.full((self.measurement_slots, _FUSED_WIDTH), np.nan),
                            np.full(NIS_HISTORY, np.nan), np.full(3, np.nan), np.zeros((H, 2)),
-                           np.ones(H), np.zeros(H))
+                           np.ones(H))
 
     def predict(self, mean, covariance, force):
         """One prediction step with the force held."""
@@ -213,8 +212,8 @@ class DelayedKalmanFilter:
              tool_state=None):
         """One prediction period at step ``step`` (default: ``state.num_steps``, a filter started
         at step 0): with the force as a measurement, the reading ``force`` fused with the tool's
-        state ``tool_state`` ([z3, z4] along the normal, m and m/s), then the camera's measurement if one is
-        offered, then the prediction with ``force``. Returns the new FilterState (the input is
+        state ``tool_state`` ([z3, z4] along the normal, m and m/s), then the camera's
+        measurement if one is offered, then the prediction with ``force``. Returns the new FilterState (the input is
         not modified) and a StepInfo."""
         H, h = self.history_steps, self.prediction_period
         k = state.num_steps if step is None else int(step)
@@ -247,7 +246,7 @@ class DelayedKalmanFilter:
             return FilterState(
                 means, covariances, forces, self._forget_before(state.fused, (k + 1 - H) * h),
                 state.recent_nis, state.last_rejection, state.tool_states, state.force_scales,
-                state.force_holds, state.num_steps + 1, state.accepted, state.rejected,
+                state.num_steps + 1, state.accepted, state.rejected,
                 state.missing, state.outside, state.consecutive_rejected, state.reacquired,
                 state.hold, state.nis, state.last_time, state.last_valid,
                 state.last_fusion_time, state.steady, state.alarm_time,
@@ -271,88 +270,6 @@ class DelayedKalmanFilter:
         fused = self._forget_before(new.fused, (k + 1 - H) * h)
         return new.state(means, covariances, forces, fused,
                          self._contacts(state, contact)), info
-
-    def _contacts(self, state, contact):
-        """The history's tool states, force inflations and holds, with this step's."""
-        if contact is None or self.history_steps == 0:
-            return state.tool_states, state.force_scales, state.force_holds
-        return tuple(np.concatenate((old[1:], [value])) for old, value in zip(
-            (state.tool_states, state.force_scales, state.force_holds), contact))
-
-    def _read_force(self, state, new, force, tool, k):
-        """This step's force reading as a measurement: (tool state, inflation, held). A
-        reading outside the gate, or the last three together outside theirs (the box is not where
-        the estimate has it, as after a push: the force sensor, unlike a tracker, has no
-        outliers), widens the box's motion and the disturbance, holds the
-        learned parameters (with the adaptation hold) and raises the alarm that lets the
-        camera's frames that agree with it in at once."""
-        mean, covariance = state.means[-1], state.covariances[-1]
-        held = 1.0 if (self._held_states is not None and new.hold > 0) else 0.0
-        if k * self.prediction_period < self.force_measurement_start - 1e-9:
-            return tool, 0.0, held            # no measurement yet (an inflation of 0)
-        terms = self.model.force_measurement(mean, force, tool[0])
-        if terms is not None and terms[4] == "contact":
-            now = k * self.prediction_period
-            if not now - new.contact_time <= 1.5 * self.prediction_period:   # NaN too
-                new.contact_start = now       # a contact begins
-            new.contact_time = now
-        previous, before = new.force_nis, new.previous_force_nis
-        new.force_nis, new.previous_force_nis = 0.0, previous
-        if terms is None or self._force_gate is None:
-            return tool, 1.0, held
-        H, predicted, measured, variance, _ = terms
-        innovation = measured - predicted
-        # Judged as if the compliance scale were known: a scale free to follow the contact
-        # law's shape would otherwise take the force of a push for a softer contact.
-        H = self.model.motion_part(H)
-        S = float(H @ covariance @ H) + variance
-        nis = innovation * innovation / S
-        new.force_nis = nis
-        if nis <= self._force_gate and nis + previous + before <= self._force_gate_3:
-            return tool, 1.0, held
-        new.force_nis = new.previous_force_nis = 0.0
-        new.alarm_time, new.alarm_sign = k * self.prediction_period, float(np.sign(innovation))
-        if self.adaptation_hold is not None:
-            new.hold, held = self.adaptation_hold, 1.0
-        scale = 1.0
-        while scale < 1e8:
-            scale *= 2.0
-            widened = self.model.widen_disturbance(self.model.widen_motion(covariance, scale))
-            if innovation * innovation <= float(H @ widened @ H) + variance:
-                break
-        return tool, scale, held
-
-    def _fuse_force(self, mean, covariance, force, contact):
-        """The force reading of a step fused into the estimate at its instant, with the
-        inflation and hold it was read with."""
-        tool, scale, held = contact
-        if scale == 0.0:
-            return mean, covariance           # before the readings are measurements
-        terms = self.model.force_measurement(mean, force, tool[0])
-        if terms is None:
-            return mean, covariance
-        H, predicted, measured, variance, _ = terms
-        if scale != 1.0:
-            # The step of an alarm: the box's motion and the disturbance widened as decided when
-            # the reading came, wherever the reading is fused again.
-            covariance = self.model.widen_disturbance(self.model.widen_motion(covariance, scale))
-        # The readings correct the box's state, the compliance scale, the clock offset and the
-        # disturbance; the learned (m, k, d) learn from the camera alone, as without them (a
-        # reading is also the model's input: through it they would learn from their own force).
-        frozen = self.model.parameter_states
-        mean, covariance, _, _ = scalar_update(mean, covariance, measured, predicted, H,
-                                               variance, frozen)
-        return self.model.constrain(mean), covariance
-
-    def _contact_at(self, state, index, current):
-        """The force reading's (tool state, inflation, held) of history index ``index`` of
-        ``state`` (``current``, this step's, at index H); None without force measurements."""
-        if current is None:
-            return None
-        if index < self.history_steps:
-            return (state.tool_states[index], state.force_scales[index],
-                    state.force_holds[index])
-        return current
 
     def _offer(self, state, new, force, k, measurement, stamp, contact=None):
         """The measurement captured at ``stamp``: checked, located in the history (at its stamp
@@ -476,38 +393,6 @@ class DelayedKalmanFilter:
                     self.prediction_period, reading)
         return StepInfo("accepted", update), (means[1:], covariances[1:])
 
-    def _frozen(self, held, teaches):
-        """The states a camera frame leaves as they are: the held parameters, and the clock
-        offset when the frame does not teach it (an index list, or None)."""
-        if not self.estimates_clock or teaches:
-            return held
-        clock = self.model.clock_index
-        if held is None:
-            return [clock]
-        return list(range(self.num_states))[held] + [clock]
-
-    def model_camera(self, mean, offset_estimate, teaches=True):
-        """(H, predicted) of a camera frame at ``mean``: the model's, with the clock offset it
-        was fused with where the model estimates one (predicted None: ``H @ mean``). A frame
-        that does not teach the offset takes it as known: no column for it."""
-        if self.estimates_clock:
-            H, predicted = self.model.camera(mean, offset_estimate)
-            if not teaches:
-                H[:, self.model.clock_index] = 0.0
-            return H, predicted
-        return self.model.H, None
-
-    def force_alarm(self, new, k, innovation):
-        """Whether a gated frame is taken at once on the force sensor's word: a force reading
-        said the estimate was wrong within ALARM_WINDOW, and the frame's innovation along the
-        normal points the way that reading did."""
-        if not (self.measures_force and new.alarm_time == new.alarm_time):
-            return False
-        if k * self.prediction_period - new.alarm_time > ALARM_WINDOW + 1e-9:
-            return False
-        along = float(np.asarray(innovation) @ self.model.contact_normal)
-        return along * new.alarm_sign > 0.0
-
     def _rows_by_step(self, fused, first):
         """The fused measurements captured in step ``first`` or later, by the step whose interval
         holds their capture time: {step: [row with its capture time replaced by the offset into
@@ -557,28 +442,6 @@ class DelayedKalmanFilter:
             mean, covariance = self.predict_over(mean, covariance, force, end - at)
         return mean, covariance
 
-    def along_normal(self, innovation):
-        """Whether an innovation lies within about 15 degrees of the contact normal (its part
-        across the normal at most a quarter of it): the box moved, as a push moves it; a tracker
-        outlier points anywhere (3 % of random directions pass)."""
-        normal = self.model.contact_normal
-        along = float(innovation @ normal)
-        across = np.linalg.norm(innovation - along * normal)
-        return bool(across <= 0.25 * abs(along))
-
-    def aligned_with(self, innovation, previous):
-        """Whether a re-acquisition may take a frame far from the estimate (NIS above FAR):
-        always, or with ``reacquire_alignment`` only when its innovation points the way the last
-        gated one did (the cosine of the angle between them at least that), as the frames after
-        a push do, and random outliers rarely (5 % of pairs at 0.9)."""
-        if self.reacquire_alignment is None:
-            return True
-        if not np.all(np.isfinite(previous)):
-            return False
-        norms = np.linalg.norm(innovation) * np.linalg.norm(previous)
-        return bool(norms > 0.0 and float(innovation @ previous) >= self.reacquire_alignment
-                    * norms)
-
     def _fuse_again(self, mean, covariance, row):
         """A stored measurement fused again (no gate: it passed when it arrived), with the prior
         inflation and the parameters' hold it was fused with."""
@@ -590,37 +453,6 @@ class DelayedKalmanFilter:
         update = kalman_update(mean, covariance, row[1:4], row[4:13].reshape(3, 3), H, None,
                                self._frozen(held, bool(row[18])), predicted)
         return self.model.constrain(update.mean), update.covariance
-
-    def _inflated(self, covariance, scale, motion=False, held=True):
-        if self.adaptation_hold is not None and held:
-            return self.model.inflate_state(covariance, scale, motion)
-        return covariance * scale
-
-    def _reacquire(self, mean, covariance, position, R, held=None, motion=False,
-                   offset_estimate=0.0, teaches=True):
-        """After ``reacquire_after`` gated measurements in a row: the prior covariance doubled
-        until the measurement passes the gate, then fused (covariance inflation), so the gate can
-        reject outliers but cannot lock the camera out of an estimate that has drifted. With the
-        adaptation hold only the state's uncertainty is inflated and the parameters are held;
-        with ``motion``, only the box's motion, or, when that cannot explain the frame within a
-        2^16-fold variance, its rest position too. Returns the (accepted) update, the inflation
-        and whether it was the motion's alone."""
-        H, predicted = self.model_camera(mean, offset_estimate, teaches)
-        scale = 1.0
-        while scale < 1e8:
-            scale *= 2.0
-            if motion and scale > 2.0 ** 16:
-                # The box's motion cannot explain the frame (it is off across the normal): its
-                # rest position may, as for any re-acquisition.
-                return self._reacquire(mean, covariance, position, R, held, False,
-                                       offset_estimate, teaches)
-            update = kalman_update(mean, self._inflated(covariance, scale, motion,
-                                                        held is not None), position, R,
-                                   H, self.gate_threshold, self._frozen(held, teaches), predicted)
-            if update.accepted:
-                return update, scale, motion
-        return kalman_update(mean, self._inflated(covariance, scale, motion, held is not None),
-                             position, R, H, None, self._frozen(held, teaches), predicted), scale, motion
 
     def run(self, state: FilterState, forces, measurements, tool_states=None):
         """:meth:`step` over a sequence: ``forces[k]`` and ``measurements[k]`` (None: no frame)

@@ -54,11 +54,10 @@ class FilterState:
     recent_nis: np.ndarray
     last_rejection: np.ndarray
     # Per step of the history, with the force as a measurement: the tool's state along the
-    # normal read with the force ([z3, z4], m and m/s; H x 2), the inflation of the motion's covariance before that
-    # reading was fused (1: none) and whether the parameters were held for it (0 or 1).
+    # normal read with the force ([z3, z4], m and m/s; H x 2) and the inflation of the motion's
+    # covariance before that reading was fused (1: none; 0: no measurement yet).
     tool_states: np.ndarray = None
     force_scales: np.ndarray = None
-    force_holds: np.ndarray = None
     num_steps: int = 0
     accepted: int = 0
     rejected: int = 0
@@ -101,7 +100,7 @@ class FilterState:
 
     @staticmethod
     def vector_size(num_states, history_steps, measurement_slots):
-        return ((history_steps + 1) * (num_states + num_states**2) + 5 * history_steps
+        return ((history_steps + 1) * (num_states + num_states**2) + 4 * history_steps
                 + measurement_slots * _FUSED_WIDTH + NIS_HISTORY + 3 + len(FilterState._SCALARS))
 
     def scalars(self):
@@ -113,7 +112,7 @@ class FilterState:
 
     def to_vector(self):
         return np.concatenate((self.means.ravel(), self.covariances.ravel(), self.forces,
-                               self.tool_states.ravel(), self.force_scales, self.force_holds,
+                               self.tool_states.ravel(), self.force_scales,
                                self.fused.ravel(), self.recent_nis, self.last_rejection,
                                self.scalars()))
 
@@ -165,8 +164,7 @@ class FilterState:
         forces = vector[j:j + H].copy()
         tool_states = vector[j + H:j + 3 * H].reshape(H, 2).copy()
         force_scales = vector[j + 3 * H:j + 4 * H].copy()
-        force_holds = vector[j + 4 * H:j + 5 * H].copy()
-        j += 4 * H
+        j += 3 * H
         tail = len(FilterState._SCALARS)
         slots = (vector.size - (j + H) - NIS_HISTORY - 3 - tail) // _FUSED_WIDTH
         fused_end = j + H + slots * _FUSED_WIDTH
@@ -180,7 +178,7 @@ class FilterState:
                             "previous_force_nis"):
                 values[name] = int(round(values[name]))
         return cls(means, covariances, forces, fused, recent, rejection, tool_states,
-                   force_scales, force_holds, **values)
+                   force_scales, **values)
 
 
 @dataclass(frozen=True)
@@ -221,7 +219,7 @@ class _Tally:
         values = dict(self.__dict__)
         values.update(means=means, covariances=covariances, forces=forces, fused=fused,
                       tool_states=contacts[0], force_scales=contacts[1],
-                      force_holds=contacts[2], num_steps=self.num_steps + 1)
+                      num_steps=self.num_steps + 1)
         return FilterState(**values)
 
 
