@@ -13,7 +13,6 @@ where the controller has them); logging and the run monitor read those.
 
 import dataclasses
 import math
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -23,17 +22,18 @@ from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOut
 
 from active_damping.diagrams.recorders import add_bag_recorders
 from active_damping.diagrams.scenario.controllers import controller_errors
-from active_damping.diagrams.scenario.measurements import link_latency, tracking_prior
+from active_damping.diagrams.scenario.measurements import tracking_prior
 from active_damping.diagrams.scenario.faults import FaultsConfig
 from active_damping.diagrams.scenario.environments import PlantParts
-from active_damping.diagrams.scenario.schema import Scenario, SensingConfig, oldest_frame
+from active_damping.diagrams.scenario.schema import Scenario, SensingConfig
+from active_damping.diagrams.scenario.timing import frame_timing
 from active_damping.diagrams.scenario.seeds import stream_seed
 from active_damping.diagrams.scenario.parts import ControllerParts, MeasurementParts, Signals, ToolParts
 from active_damping.systems.sensing.faults import MeasurementFaults, Occluder, PushForce
 from active_damping.systems.parts import Ports
 from active_damping.systems.sensing.force_sensor import ForceTare, add_force_sensor
 from active_damping.systems.estimation.observer import MultiRateKalmanObserver
-from active_damping.systems.parameters import ParameterError
+from active_damping.systems.parameters import errors_within
 from active_damping.systems.control.supervisor import SupervisorParameters, add_safety_supervisor
 from active_damping.systems.sensing.vision.tracker_system import draw_tracking
 from active_damping.systems.visualization import ContactForceArrow, ToolMarker
@@ -129,12 +129,12 @@ def add_observer(builder, s: Scenario, measured_force, tool_state):
     o = s.sensing.observer
     m = s.model
     # The history the observer keeps (and copies at every step): what its reads need, the oldest
-    # frame the pipeline can deliver (oldest_frame) and the capture a tracker's prior reads, plus
+    # frame the pipeline can deliver (frame_timing) and the capture a tracker's prior reads, plus
     # a step (and the clock offset the observer may estimate: a frame is fused at its stamp less
     # it); the frames' acceptance is the same with the configured history, since none older
     # arrives.
     step = o.prediction_period
-    oldest = max(oldest_frame(s)[0], o.measurement_delay)
+    oldest = max(frame_timing(s).oldest, o.measurement_delay)
     if o.estimate_clock_offset:
         oldest += o.clock_offset_limit
     needed = step * (math.ceil(oldest / step - 1e-9) + 1)
@@ -153,50 +153,6 @@ def add_observer(builder, s: Scenario, measured_force, tool_state):
     if o.force_measurement:
         builder.Connect(tool_state, observer.GetInputPort("tool_state"))
     return observer
-
-
-def _add_scene(builder, s: Scenario, scene_graph, tool: ToolParts, plant: PlantParts, meshcat):
-    """The workpiece geometry (unless the multibody plant has the box) and, for a tool without
-    geometry, a marker, in the SceneGraph; and the meshcat visualisation with the contact-force
-    arrow (and Drake's contact visualiser for a multibody plant) when ``meshcat`` is given."""
-    e = s.environment
-    normal = np.asarray(s.contact_normal, dtype=float)
-    if plant.workpiece is None:
-        workpiece = builder.AddNamedSystem("workpiece", WorkpieceGeometry(
-            scene_graph, e.nominal_position, normal, e.box_size))
-        builder.Connect(plant.environment_state, workpiece.GetInputPort("environment_state"))
-        builder.Connect(workpiece.GetOutputPort("geometry_pose"),
-                        scene_graph.get_source_pose_port(workpiece.source_id()))
-    tool_position = tool.tool_position
-    if tool_position is None:
-        marker = builder.AddNamedSystem("tool_marker", ToolMarker(
-            scene_graph, normal, np.asarray(e.nominal_position) - normal * e.box_size / 2))
-        builder.Connect(tool.tool_state, marker.GetInputPort("tool_state"))
-        builder.Connect(marker.GetOutputPort("geometry_pose"),
-                        scene_graph.get_source_pose_port(marker.source_id()))
-        tool_position = marker.GetOutputPort("tool_position")
-    if meshcat is None:
-        return None
-    visualizer = MeshcatVisualizer.AddToBuilder(
-        builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=VISUALIZATION_PERIOD))
-    arrow = builder.AddNamedSystem("contact_force_arrow", ContactForceArrow(
-        meshcat, normal, publish_period=VISUALIZATION_PERIOD))
-    builder.Connect(plant.contact_force, arrow.get_contact_force_input_port())
-    builder.Connect(tool_position, arrow.get_tool_position_input_port())
-    if plant.workpiece is not None:
-        from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
-        ContactVisualizer.AddToBuilder(builder, plant.workpiece.plant, meshcat,
-                                       ContactVisualizerParams(publish_period=VISUALIZATION_PERIOD))
-    return visualizer
-
-
-@contextmanager
-def _named(field_name):
-    """A part's ParameterError, named from the scenario's top (``tool.arm.model``)."""
-    try:
-        yield
-    except ParameterError as error:
-        raise error.within(field_name) from None
 
 
 def _add_occluder(builder, s: Scenario, scene_graph):
@@ -236,15 +192,22 @@ def build_diagram(scenario: Scenario, meshcat=None, bag=None) -> ContactTransiti
     its own config blocks and the ports it connects to."""
     s = scenario
     builder = DiagramBuilder()
-    with _named("environment"):
+    with errors_within("environment"):
         plant = s.environment.add_to(builder, s.contact, s.contact_normal,
                                      pushed=bool(s.faults.push_force), tool=s.tool,
                                      torque_limits=s.faults.torque_limits)
-    with _named("tool"):
+    with errors_within("tool"):
         tool = plant.tool or s.tool.add_to(builder, s, plant.scene_graph)
     _connect_plant(builder, plant, tool, s.faults)
-    measured_force, force_sample, force_parts = _add_force_sensing(
-        builder, s.sensing, s.faults, s.seed, s.controller, plant.sensed_force)
+    # The force sensor (what the 4 ms observer and controller read at their instants,
+    # force_sample, is the sample taken then) and its tare where enabled.
+    raw_force, raw_sample = add_force_sensor(
+        builder, plant.sensed_force, s.sensing.force_period, s.sensing.force_noise,
+        seed=stream_seed(s.seed, "force_sensor"), bias=s.faults.force_bias,
+        drift=s.faults.force_drift, scale_error=s.faults.force_scale_error)
+    measured_force, force_sample, tare = add_force_tare(builder, s.sensing, s.controller,
+                                                        raw_force, raw_sample)
+    force_parts = {"raw": raw_force, "raw_sample": raw_sample, "tare": tare}
     scene_graph, visualizer, occluder = _add_scene_parts(builder, s, tool, plant, meshcat)
     signals = Signals(plant.environment_state, tool.tool_state, plant.contact_force,
                       measured_force, force_sample,
@@ -255,8 +218,9 @@ def build_diagram(scenario: Scenario, meshcat=None, bag=None) -> ContactTransiti
         estimation = _add_estimation(builder, s, signals, scene_graph)
     with controller_errors():
         controller = s.controller.add_to(builder, s, signals)
-    supervisor = _add_supervisor(builder, s.supervisor, s.sensing, controller, signals,
-                                 tool, estimation.observer)
+    supervisor = add_supervision(builder, s.supervisor, s.sensing, controller, signals,
+                                 estimation.observer)
+    builder.Connect(supervisor.tool_acceleration, tool.tool_acceleration)
     _connect_tool_inputs(builder, tool, signals, s.environment.nominal_position)
     outputs = _outputs(s, plant, tool, signals, force_parts, estimation, controller, supervisor,
                        occluder)
@@ -300,22 +264,6 @@ def _connect_plant(builder, plant: PlantParts, tool: ToolParts, faults: FaultsCo
         builder.Connect(plant.contact_force, tool.contact_force)
 
 
-def _add_force_sensing(builder, sensing: SensingConfig, faults: FaultsConfig, seed, controller,
-                       contact_force):
-    """The force sensor and, when ``sensing.force_tare`` is enabled, its tare: (measured_force,
-    force_sample, {"raw": the sensor's own reading, "tare": the tare or None})."""
-    # What the 4 ms observer and controller read at their instants (force_sample): the sample
-    # taken then.
-    measured_force, force_sample = add_force_sensor(
-        builder, contact_force, sensing.force_period, sensing.force_noise,
-        seed=stream_seed(seed, "force_sensor"), bias=faults.force_bias,
-        drift=faults.force_drift, scale_error=faults.force_scale_error)
-    parts = {"raw": measured_force, "raw_sample": force_sample}
-    measured_force, force_sample, parts["tare"] = add_force_tare(
-        builder, sensing, controller, measured_force, force_sample)
-    return measured_force, force_sample, parts
-
-
 def add_force_tare(builder, sensing: SensingConfig, controller, measured_force, force_sample):
     """The tare of ``sensing.force_tare``, where it is enabled, on the sensor's readings:
     (measured_force, force_sample, the ForceTare or None)."""
@@ -333,17 +281,49 @@ def add_force_tare(builder, sensing: SensingConfig, controller, measured_force, 
 
 def _add_scene_parts(builder, s: Scenario, tool: ToolParts, plant: PlantParts, meshcat):
     """(scene_graph, visualizer, occluder): the SceneGraph a camera or meshcat needs (the tool's,
-    or a new one), the scene in it (a camera sees the geometry registered before it) and the
-    occluder of ``faults.occlusion_window``."""
+    or a new one), and the scene in it (a camera sees the geometry registered before it): the
+    workpiece geometry (unless the multibody plant has the box), a marker for a tool without
+    geometry, the occluder of ``faults.occlusion_window``, and with ``meshcat`` the
+    visualisation with the contact-force arrow (and Drake's contact visualiser for a multibody
+    plant)."""
     renders = s.sensing.estimate == "observer" and s.sensing.measurement.renders
     scene_graph = tool.scene_graph or plant.scene_graph
     if (meshcat is not None or renders) and scene_graph is None:
         scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
-    visualizer = occluder = None
-    if scene_graph is not None:
-        visualizer = _add_scene(builder, s, scene_graph, tool, plant, meshcat)
-        if s.faults.occlusion_window and renders:
-            occluder = _add_occluder(builder, s, scene_graph)
+    if scene_graph is None:
+        return None, None, None
+    e = s.environment
+    normal = np.asarray(s.contact_normal, dtype=float)
+    if plant.workpiece is None:
+        workpiece = builder.AddNamedSystem("workpiece", WorkpieceGeometry(
+            scene_graph, e.nominal_position, normal, e.box_size))
+        builder.Connect(plant.environment_state, workpiece.GetInputPort("environment_state"))
+        builder.Connect(workpiece.GetOutputPort("geometry_pose"),
+                        scene_graph.get_source_pose_port(workpiece.source_id()))
+    tool_position = tool.tool_position
+    if tool_position is None:
+        marker = builder.AddNamedSystem("tool_marker", ToolMarker(
+            scene_graph, normal, np.asarray(e.nominal_position) - normal * e.box_size / 2))
+        builder.Connect(tool.tool_state, marker.GetInputPort("tool_state"))
+        builder.Connect(marker.GetOutputPort("geometry_pose"),
+                        scene_graph.get_source_pose_port(marker.source_id()))
+        tool_position = marker.GetOutputPort("tool_position")
+    visualizer = None
+    if meshcat is not None:
+        visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
+                                                    MeshcatVisualizerParams(
+                                                        publish_period=VISUALIZATION_PERIOD))
+        arrow = builder.AddNamedSystem("contact_force_arrow", ContactForceArrow(
+            meshcat, normal, publish_period=VISUALIZATION_PERIOD))
+        builder.Connect(plant.contact_force, arrow.get_contact_force_input_port())
+        builder.Connect(tool_position, arrow.get_tool_position_input_port())
+        if plant.workpiece is not None:
+            from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
+            ContactVisualizer.AddToBuilder(
+                builder, plant.workpiece.plant, meshcat,
+                ContactVisualizerParams(publish_period=VISUALIZATION_PERIOD))
+    occluder = (_add_occluder(builder, s, scene_graph)
+                if s.faults.occlusion_window and renders else None)
     return scene_graph, visualizer, occluder
 
 
@@ -351,10 +331,10 @@ def _add_estimation(builder, s: Scenario, signals: Signals, scene_graph) -> _Est
     """The observer, the position measurement and the link between them (the true latency
     beyond the measurement's own, and the frame faults); the signals then carry the estimate."""
     observer = add_observer(builder, s, signals.force_sample, signals.tool_state)
-    with _named("sensing.measurement"):
+    with errors_within("sensing.measurement"):
         measurement = s.sensing.measurement.add_to(builder, s, signals, observer, scene_graph)
     measured = measurement.ports
-    faults, latency = s.faults, link_latency(s)
+    faults, latency = s.faults, frame_timing(s).link_latency
     if faults.measurement_faults or latency > 0.0:
         lossy = builder.AddNamedSystem("measurement_faults", MeasurementFaults(
             s.sensing.measurement_period, step=s.sensing.observer.prediction_period,
@@ -377,19 +357,12 @@ def _add_estimation(builder, s: Scenario, signals: Signals, scene_graph) -> _Est
     return _Estimation(observer, measurement, measured)
 
 
-def _add_supervisor(builder, parameters: SupervisorParameters, sensing: SensingConfig,
-                    controller: ControllerParts, signals: Signals, tool: ToolParts, observer):
-    """Between the controller and the tool, in every scenario: the safety supervisor, on the
-    force sensor's clock, watching the observer's health where there is one."""
-    supervisor = add_supervision(builder, parameters, sensing, controller, signals, observer)
-    builder.Connect(supervisor.tool_acceleration, tool.tool_acceleration)
-    return supervisor
-
-
 def add_supervision(builder, parameters: SupervisorParameters, sensing: SensingConfig,
                     controller: ControllerParts, signals: Signals, observer):
-    """The safety supervisor on the controller's command, reading the force sample, the tool
-    state and the observer's health; its ``tool_acceleration`` is left for the tool."""
+    """Between the controller and the tool, in every scenario: the safety supervisor on the
+    controller's command, on the force sensor's clock, reading the force sample, the tool state
+    and the observer's health where there is one; its ``tool_acceleration`` is left for the
+    tool."""
     supervisor = add_safety_supervisor(
         builder, parameters, sensing.force_period, start_time=controller.start_time,
         hold_force=controller.stationary_force, health=observer is not None,

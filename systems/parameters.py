@@ -9,6 +9,7 @@ positive, got -1`` from the same check.
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 
 
 class ParameterError(ValueError):
@@ -24,7 +25,21 @@ class ParameterError(ValueError):
         return ParameterError(f"{prefix}.{self.field}" if prefix else self.field, self.message)
 
 
-def _number(name, value):
+@contextmanager
+def errors_within(prefix: str, unless: str | None = None):
+    """Re-raises a ParameterError raised inside as named from an enclosing group,
+    ``error.within(prefix)`` (a part's error named from the scenario's top, ``tool.arm.model``);
+    one whose field starts with ``unless`` is named so already and passes as it is."""
+    try:
+        yield
+    except ParameterError as error:
+        if unless is not None and error.field.startswith(unless):
+            raise error from None
+        raise error.within(prefix) from None
+
+
+def require_finite(name, value) -> float:
+    """``value`` as a float; a ParameterError unless it is a finite number."""
     try:
         value = float(value)
     except (TypeError, ValueError):
@@ -34,19 +49,15 @@ def _number(name, value):
     return value
 
 
-def require_finite(name, value) -> float:
-    return _number(name, value)
-
-
 def require_positive(name, value) -> float:
-    value = _number(name, value)
+    value = require_finite(name, value)
     if value <= 0:
         raise ParameterError(name, f"must be positive, got {value:g}")
     return value
 
 
 def require_non_negative(name, value) -> float:
-    value = _number(name, value)
+    value = require_finite(name, value)
     if value < 0:
         raise ParameterError(name, f"must be non-negative, got {value:g}")
     return value
@@ -62,5 +73,5 @@ def require_length(name, values, length) -> list:
     if len(values) != length:
         raise ParameterError(name, f"must have {length} entries, got {len(values)}")
     for index, value in enumerate(values):
-        values[index] = _number(f"{name}[{index}]", value)
+        values[index] = require_finite(f"{name}[{index}]", value)
     return values

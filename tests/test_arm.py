@@ -315,7 +315,7 @@ def test_generalized_contact_force_moves_the_arm_as_the_spatial_force(force):
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlantSceneGraph(builder, 0.0)
     config = ArmConfig()
-    (instance,) = Parser(plant).AddModels(str(config.model_path()))
+    (instance,) = Parser(plant).AddModels(str(config.resolved_model()[0]))
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", instance),
                      config.base_transform())
     plant.Finalize()

@@ -47,7 +47,7 @@ assert Path(active_damping.__file__).is_relative_to(sys.argv[1]), active_damping
 scenario = active_damping.load_scenario("paper_synthetic")
 from active_damping.diagrams.scenario.arm import ArmConfig
 from active_damping.systems.plant.workpiece import DEFAULT_TEXTURE_PATH
-for path in (ArmConfig().model_path(), Path(DEFAULT_TEXTURE_PATH)):
+for path in (ArmConfig().resolved_model()[0], Path(DEFAULT_TEXTURE_PATH)):
     assert path.is_file() and path.is_relative_to(sys.argv[1]), path
 for name in ("systems", "diagrams", "models"):
     assert importlib.util.find_spec(name) is None, name

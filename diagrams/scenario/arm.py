@@ -112,9 +112,6 @@ class ArmConfig(TaskSpaceGains):
         except ModelError as error:
             raise ParameterError(error.field, error.message) from None
 
-    def model_path(self):
-        return self.resolved_model()[0]
-
     def posture_for(self, count):
         posture = self.posture if self.posture is not None else self.initial_joint_guess
         if len(posture) != count:
@@ -246,7 +243,7 @@ _KINEMATICS = {}
 
 
 def _normal_kinematics(plant, config, normal, origin):
-    path = config.model_path()
+    path = config.resolved_model()[0]
     key = (str(path), path.stat().st_mtime_ns, config.base_frame, config.tool_frame,
            tuple(config.base_position), config.base_pitch, tuple(normal), tuple(origin))
     if key not in _KINEMATICS:
@@ -281,7 +278,7 @@ def add_arm(builder, config, contact_normal, surface_origin, initial_z3, scene_g
         # Parsed before the plant is a geometry source: its bodies and joints alone. The contact
         # is the scalar law at the tip, so the model's collision shapes take no part (a plant
         # with collision shapes queries them at every step); its visual ones are registered.
-        (model_instance,) = Parser(plant).AddModels(str(config.model_path()))
+        (model_instance,) = Parser(plant).AddModels(str(config.resolved_model()[0]))
         plant.WeldFrames(plant.world_frame(),
                          plant.GetFrameByName(config.base_frame, model_instance),
                          config.base_transform())
@@ -356,7 +353,7 @@ def _add_inner_loop(builder, plant, config, normal, origin, arm_state, torque_li
 def _model_error(config, error):
     # Drake's parser reports over many lines; the first says what is wrong.
     first_line = next((line for line in str(error).splitlines() if line.strip()), "")
-    return ParameterError("model", f"{config.model_path()} is not a usable arm model: "
+    return ParameterError("model", f"{config.resolved_model()[0]} is not a usable arm model: "
                           f"{first_line.strip()}")
 
 
@@ -379,7 +376,7 @@ def add_arm_to_workpiece(workpiece, config, material, tip="sphere", tip_radius=0
     try:
         parser = Parser(plant)
         parser.SetAutoRenaming(True)
-        (instance,) = parser.AddModels(str(config.model_path()))
+        (instance,) = parser.AddModels(str(config.resolved_model()[0]))
         plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(config.base_frame, instance),
                          config.base_transform())
         tool_frame = plant.GetFrameByName(config.tool_frame, instance)
@@ -404,7 +401,7 @@ def _control_plant(config, tip_mass, tip_pose):
     controller is told its tool's load. Returns the plant and the arm's model instance."""
     plant = MultibodyPlant(time_step=0.0)
     try:
-        (instance,) = Parser(plant).AddModels(str(config.model_path()))
+        (instance,) = Parser(plant).AddModels(str(config.resolved_model()[0]))
         plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(config.base_frame, instance),
                          config.base_transform())
         load = plant.AddRigidBody("tool_load", instance,

@@ -12,7 +12,7 @@ named by a ``type_name`` and listed in the field's ``typing.Union`` in :mod:`act
 
 import dataclasses
 import math
-from contextlib import contextmanager
+from functools import partial
 from dataclasses import dataclass
 
 from active_damping.diagrams.scenario.parts import ControllerParts, Signals
@@ -23,7 +23,7 @@ from active_damping.systems.control.controllers import (FullStateBacksteppingCon
 from active_damping.systems.control.damping import NoDamping, damping_function_for
 from active_damping.systems.control.force_pi import ForcePIController, ForcePIParameters
 from active_damping.systems.control.impedance import ImpedanceController, ImpedanceParameters
-from active_damping.systems.parameters import ParameterError
+from active_damping.systems.parameters import ParameterError, errors_within
 from active_damping.systems.parts import Ports
 
 
@@ -50,9 +50,6 @@ class ControllerConfig(HoverParameters):
         """The checks the controller's law makes of its parameters, without building a system;
         raises ParameterError with the full dotted name of the field."""
 
-    def hover_law(self):
-        return HoverLaw.from_parameters(self)
-
     def parameters(self, cls=None):
         """This config's fields as the system's own parameter dataclass ``cls`` (one of its
         bases; by default its ``parameters_class``)."""
@@ -60,15 +57,9 @@ class ControllerConfig(HoverParameters):
         return cls(**{f.name: getattr(self, f.name) for f in dataclasses.fields(cls)})
 
 
-@contextmanager
-def controller_errors():
-    """A ParameterError of a controller's law, named from the scenario's top: the damping
-    function's as ``damping.*``, the others as ``controller.*``."""
-    try:
-        yield
-    except ParameterError as error:
-        raise (error if error.field.startswith("damping.") else error.within("controller")) \
-            from None
+# A ParameterError of a controller's law, named from the scenario's top: the damping
+# function's as ``damping.*``, the others as ``controller.*``.
+controller_errors = partial(errors_within, "controller", unless="damping.")
 
 
 def _damping_for(scenario, model_contact, stationary_force):
@@ -135,15 +126,12 @@ class SwitchedControllerConfig(SwitchedDampingParameters, ControllerConfig):
         arguments, keywords = self._law_arguments(scenario)
         return SwitchedDampingLaw(*arguments, **keywords)
 
-    def make_system(self, scenario):
-        arguments, keywords = self._law_arguments(scenario)
-        return SwitchedDampingController(
-            *arguments, **keywords, control_period=self.control_period,
-            start_time=self.start_time, hover=self.hover_law(),
-            estimated_parameters=self.use_estimated_parameters)
-
     def add_to(self, builder, scenario, signals):
-        controller = builder.AddNamedSystem("controller", self.make_system(scenario))
+        arguments, keywords = self._law_arguments(scenario)
+        controller = builder.AddNamedSystem("controller", SwitchedDampingController(
+            *arguments, **keywords, control_period=self.control_period,
+            start_time=self.start_time, hover=HoverLaw.from_parameters(self),
+            estimated_parameters=self.use_estimated_parameters))
         builder.Connect(signals.estimated_environment_state,
                         controller.GetInputPort("estimated_environment_state"))
         if self.use_estimated_parameters:
@@ -183,7 +171,7 @@ class FullStateControllerConfig(FullStateParameters, ControllerConfig):
         python = FullStateBacksteppingController(
             m.mass, m.stiffness, m.damping, model_contact, damping_function, k3=self.k3,
             k4=self.k4, p3=self.p3, p4=self.p4, start_time=self.start_time,
-            hover=self.hover_law())
+            hover=HoverLaw.from_parameters(self))
         # The continuous law runs at every integrator stage: in C++ where it has a symbolic form.
         law = SymbolicFullStateController.symbolic_law(python)
         if law is None:
@@ -209,7 +197,8 @@ class HoverControllerConfig(ControllerConfig):
     type_name = "hover"
 
     def add_to(self, builder, scenario, signals):
-        controller = builder.AddNamedSystem("controller", HoverController(self.hover_law()))
+        controller = builder.AddNamedSystem("controller",
+                                            HoverController(HoverLaw.from_parameters(self)))
         builder.Connect(signals.tool_state, controller.GetInputPort("tool_state"))
         return ControllerParts(controller, controller.GetOutputPort("tool_acceleration"),
                                math.inf, 0.0)
@@ -248,7 +237,7 @@ class ImpedanceControllerConfig(ImpedanceParameters, ControllerConfig):
         parameters = self.parameters()
         controller = builder.AddNamedSystem("controller", ImpedanceController(
             parameters, scenario.model.stiffness, scenario.model.contact.build(),
-            hover=self.hover_law()))
+            hover=HoverLaw.from_parameters(self)))
         return _sampled_parts(builder, controller, self, signals)
 
 
@@ -281,5 +270,5 @@ class ForcePIControllerConfig(ForcePIParameters, ControllerConfig):
     def add_to(self, builder, scenario, signals):
         parameters = self.parameters()
         controller = builder.AddNamedSystem(
-            "controller", ForcePIController(parameters, hover=self.hover_law()))
+            "controller", ForcePIController(parameters, hover=HoverLaw.from_parameters(self)))
         return _sampled_parts(builder, controller, self, signals)

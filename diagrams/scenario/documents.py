@@ -138,12 +138,6 @@ def scenario_path(name_or_path, relative_to=None) -> Path:
     return path
 
 
-def default_name(path: Path) -> str:
-    """The name of a scenario file that does not give one: its stem, with any character a
-    scenario's name cannot hold (a space, say) as ``_``."""
-    return re.sub(r"[^\w-]", "_", path.stem)
-
-
 def read_document(path: Path, empty_hint="state the scenario's fields, or start from a shipped "
                                           "one with e.g. 'base: paper'") -> dict:
     """One YAML file as a mapping; a clear error for invalid YAML, a duplicate key, or nothing
@@ -172,10 +166,31 @@ def scenario_layers(path: Path) -> list:
     """The documents of the scenario file ``path`` and of its ``base`` chain, the furthest base
     first: each layer states what differs from the one before. Only the file's own layer keeps a
     ``name`` and ``description``; without a name of its own the scenario is named after the
-    file."""
-    layers = _layers(path, ())
+    file (its stem, with any character a name cannot hold, a space say, as ``_``)."""
+    layers, chain, file = [], (), path
+    while True:
+        if file.resolve() in chain:
+            names = " -> ".join(p.name for p in chain + (file.resolve(),))
+            raise ScenarioError(f"{file.name}: base: the scenarios inherit in a circle ({names})")
+        chain += (file.resolve(),)
+        data = _files_from(read_document(file), file.parent)
+        if layers:
+            data.pop("name", None)
+            data.pop("description", None)
+        base_name = data.pop("base", None)
+        layers.insert(0, data)
+        if base_name is None:
+            break
+        if not isinstance(base_name, str):
+            raise ScenarioError(f"{file.name}: base: expected a scenario name or path, got "
+                                f"{base_name!r}")
+        try:
+            file = scenario_path(base_name, relative_to=file.parent)
+        except ScenarioError as error:
+            raise ScenarioError(f"{file.name}: base: "
+                                f"{str(error).removeprefix('scenario: ')}") from None
     if "name" not in layers[-1]:
-        layers[-1] = {**layers[-1], "name": default_name(path)}
+        layers[-1] = {**layers[-1], "name": re.sub(r"[^\w-]", "_", path.stem)}
     return layers
 
 
@@ -195,29 +210,6 @@ def _files_from(data, folder: Path):
             if not value.is_absolute():
                 node[name] = str((folder / value).resolve())
     return data
-
-
-def _layers(path: Path, seen) -> list:
-    if path.resolve() in seen:
-        chain = " -> ".join(p.name for p in seen + (path.resolve(),))
-        raise ScenarioError(f"{path.name}: base: the scenarios inherit in a circle ({chain})")
-    data = _files_from(read_document(path), path.parent)
-    base_name = data.pop("base", None)
-    if base_name is None:
-        return [data]
-    if not isinstance(base_name, str):
-        raise ScenarioError(f"{path.name}: base: expected a scenario name or path, got "
-                            f"{base_name!r}")
-    try:
-        base_path = scenario_path(base_name, relative_to=path.parent)
-    except ScenarioError as error:
-        raise ScenarioError(f"{path.name}: base: {str(error).removeprefix('scenario: ')}") from None
-    layers = _layers(base_path, seen + (path.resolve(),))
-    own = layers[-1]
-    own.pop("name", None)
-    own.pop("description", None)
-    layers.append(data)
-    return layers
 
 
 # Overrides.

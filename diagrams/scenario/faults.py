@@ -122,20 +122,6 @@ class FaultsConfig:
     def calibrated(self) -> bool:
         return not (any(self.calibration_translation) or any(self.calibration_rotation))
 
-    def true_latency(self, measurement_delay):
-        """The capture-to-observer latency of every frame (s): ``camera_delay``, or the modelled
-        one."""
-        return measurement_delay if self.camera_delay is None else self.camera_delay
-
-    def lateness(self, period, step):
-        """The most a frame can arrive after its true latency (s): late, out of order, jittered."""
-        late = 0.0
-        if self.late_frame_rate:
-            late = period if self.late_frame_delay is None else self.late_frame_delay
-        if self.out_of_order_rate:
-            late = max(late, period + step)
-        return late + self.latency_jitter
-
     def tracker_camera_pose(self, X_WC: RigidTransform) -> RigidTransform:
         """The camera pose the tracker believes: rotated about the camera's own axes by
         ``calibration_rotation``, moved by ``calibration_translation`` in the world."""

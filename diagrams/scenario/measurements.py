@@ -7,7 +7,7 @@ Both give the observer the same four ports (``position_measurement``, ``measurem
 ``measurement_valid`` and ``measurement_time``, the capture time). Each has a latency of its own
 (:meth:`PositionMeasurementConfig.own_latency`): what the true latency
 (``faults.camera_delay``, or the modelled ``sensing.observer.measurement_delay``) asks beyond it, the
-link to the observer adds (:func:`link_latency`). To add one: a config dataclass derived from
+link to the observer adds (:func:`active_damping.diagrams.scenario.timing.frame_timing`). To add one: a config dataclass derived from
 :class:`PositionMeasurementConfig`, named by a ``type_name`` and listed in the field's ``typing.Union`` in :mod:`active_damping.diagrams.scenario.schema`.
 """
 
@@ -20,6 +20,7 @@ import numpy as np
 from active_damping.diagrams.scenario.camera import CameraConfig, add_camera, make_tracker
 from active_damping.diagrams.scenario.seeds import stream_seed
 from active_damping.diagrams.scenario.parts import MeasurementParts
+from active_damping.diagrams.scenario.timing import frame_timing, tracking_step
 from active_damping.systems.parameters import (ParameterError, require_finite, require_length,
                                                require_positive)
 from active_damping.systems.sensing.position_sensor import (NoisePhase, add_position_sensor,
@@ -43,39 +44,11 @@ class PositionMeasurementConfig:
     def validate(self):
         return self
 
-    def own_latency(self, scenario) -> float:
-        """The capture-to-observer latency this measurement gives by itself (s): the shortest
-        true latency it can stand for."""
+    def own_latency(self, sensing, latency) -> float:
+        """The capture-to-observer latency this measurement gives by itself (s), for a true
+        ``latency`` (s) and the ``sensing`` block it is part of: the shortest true latency it
+        can stand for."""
         raise NotImplementedError
-
-    def add_to(self, builder, scenario, signals, observer, scene_graph) -> MeasurementParts:
-        raise NotImplementedError
-
-
-def true_latency(scenario):
-    """Every frame's capture-to-observer latency (s): ``faults.camera_delay``, or the modelled
-    ``sensing.observer.measurement_delay``."""
-    return scenario.faults.true_latency(scenario.sensing.observer.measurement_delay)
-
-
-def link_latency(scenario):
-    """What the link between the measurement and the observer adds to the measurement's own
-    latency to make the true one (s)."""
-    return max(0.0, true_latency(scenario) - scenario.sensing.measurement.own_latency(scenario))
-
-
-def tracking_step(scenario):
-    """Which observer step of the camera period the edge tracker runs in: "first" for
-    ``tracking_offset`` in (0, prediction_period), "last" for (measurement_period -
-    prediction_period, measurement_period), None otherwise (refused by validation)."""
-    step = scenario.sensing.observer.prediction_period
-    period = scenario.sensing.measurement_period
-    offset = scenario.sensing.measurement.tracking_offset
-    if 0.0 < offset < step - 1e-9:
-        return "first"
-    if period - step + 1e-9 < offset < period:
-        return "last"
-    return None
 
 
 def tracking_prior(scenario, observer):
@@ -85,7 +58,7 @@ def tracking_prior(scenario, observer):
     the last step it reads ``capture_position_prediction``, the observer's estimate of the box
     centre at exactly the capture instant; in the first, ``workpiece_position``, the prediction
     for the end of the step that starts at the capture (one step after it)."""
-    if tracking_step(scenario) == "last":
+    if tracking_step(scenario.sensing) == "last":
         return observer.GetOutputPort("capture_position_prediction")
     return observer.GetOutputPort("workpiece_position")
 
@@ -105,12 +78,12 @@ class RenderedMeasurementConfig(PositionMeasurementConfig):
     # the simulation runs on.
     tracking_offset: float = 0.038
 
-    def own_latency(self, scenario):
+    def own_latency(self, sensing, latency):
         # The observer reads the tracker's result at its first update after the tracking: the
         # next capture instant for a tracker in the last step, one step after it in the first.
-        if tracking_step(scenario) == "last":
-            return scenario.sensing.measurement_period
-        return scenario.sensing.observer.prediction_period
+        if tracking_step(sensing) == "last":
+            return sensing.measurement_period
+        return sensing.observer.prediction_period
 
     def validate(self):
         try:
@@ -248,9 +221,9 @@ class SyntheticMeasurementConfig(PositionMeasurementConfig):
                 f"got {errors.shape} for {frames.shape}"))
         return dict(zip(frames.astype(int).tolist(), errors))
 
-    def own_latency(self, scenario):
+    def own_latency(self, sensing, latency):
         # The sensor shows each sample after any latency up to a period; the link adds the rest.
-        return min(true_latency(scenario), scenario.sensing.measurement_period)
+        return min(latency, sensing.measurement_period)
 
     def add_to(self, builder, scenario, signals, observer, scene_graph):
         sensor = add_position_sensor(
@@ -260,7 +233,7 @@ class SyntheticMeasurementConfig(PositionMeasurementConfig):
             frame_errors=self.frame_errors(),
             in_contact=None if self.in_contact is None else self.in_contact.phase(),
             seed=stream_seed(scenario.seed, "position_sensor"),
-            latency=self.own_latency(scenario), step=scenario.sensing.observer.prediction_period)
+            latency=frame_timing(scenario).own_latency, step=scenario.sensing.observer.prediction_period)
         sensor.connect(builder, signals.environment_state, "environment_state")
         if self.in_contact is not None:
             sensor.connect(builder, signals.contact_force, "contact_force")

@@ -37,8 +37,9 @@ from active_damping.diagrams.scenario.controllers import (
     HoverControllerConfig, ImpedanceControllerConfig, SwitchedControllerConfig)
 from active_damping.diagrams.scenario.criteria import CriteriaConfig
 from active_damping.diagrams.scenario.faults import FaultsConfig
-from active_damping.diagrams.scenario.measurements import (
-    RenderedMeasurementConfig, SyntheticMeasurementConfig, tracking_step)
+from active_damping.diagrams.scenario.measurements import (RenderedMeasurementConfig,
+                                                          SyntheticMeasurementConfig)
+from active_damping.diagrams.scenario.timing import frame_timing, is_multiple, tracking_step
 from active_damping.diagrams.scenario.documents import (
     SCENARIO_DIRECTORY, ScenarioError, override_document, resolve, scenario_layers, scenario_path,
     to_document)
@@ -50,7 +51,7 @@ from active_damping.systems.control.supervisor import SupervisorParameters
 from active_damping.systems.parameters import ParameterError, require_length, require_non_negative, require_positive
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "scenario_from_data", "SCENARIO_DIRECTORY",
-           "scenario_path", "tracking_step", "oldest_frame"]
+           "scenario_path", "tracking_step", "frame_timing"]
 
 
 @dataclass
@@ -85,12 +86,9 @@ class ObserverConfig(ObserverParameters):
     """The multi-rate Kalman observer (Section IV-A); its environment model is ``model``."""
 
     # The observer's prior for the workpiece centre is the true nominal position plus this, m.
+    # (Checked with the sensing block's own fields: the observer's parameters check only what
+    # the observer reads.)
     initial_position_error: list[float] = field(default_factory=partial(list, (0.0, 0.0, 0.0)))
-
-    def validate(self):
-        ObserverParameters.validate(self)
-        require_length("initial_position_error", self.initial_position_error, 3)
-        return self
 
 
 ESTIMATES = ("truth", "observer")
@@ -119,6 +117,7 @@ class SensingConfig:
         require_positive("force_period", self.force_period)
         require_non_negative("force_noise", self.force_noise)
         require_positive("measurement_period", self.measurement_period)
+        require_length("observer.initial_position_error", self.observer.initial_position_error, 3)
         return self
 
 
@@ -212,7 +211,8 @@ def scenario_from_data(data, overrides=None, default_name="scenario", schema=Non
             break
     else:
         layers.append({"name": default_name})
-    layers.append(override_document(overrides))
+    if overrides:
+        layers.append(override_document(overrides))
     tagged = resolve(schema, layers)
     try:
         scenario = yaml_load_typed(schema=schema, data=yaml_dump(tagged), defaults=schema())
@@ -233,11 +233,6 @@ def _validate_parts(config, path):
             config.validate()
         except ParameterError as error:
             raise ScenarioError(str(error.within(path))) from None
-
-
-def _is_multiple(value, period):
-    ratio = value / period
-    return abs(ratio - round(ratio)) < 1e-9 * max(1.0, ratio)
 
 
 def validate(s: Scenario) -> None:
@@ -347,17 +342,18 @@ def _validate_timings(s: Scenario):
         raise ScenarioError(
             f"sensing.measurement.camera.period: must equal sensing.measurement_period "
             f"({sensing.measurement_period}), got {measurement.camera.period}")
-    if not _is_multiple(sensing.measurement_period, o.prediction_period):
+    if not is_multiple(sensing.measurement_period, o.prediction_period):
         raise ScenarioError(
             f"sensing.measurement_period: must be a multiple of sensing.observer.prediction_period "
             f"({o.prediction_period}), got {sensing.measurement_period}")
-    if measurement.renders and tracking_step(s) is None:
+    if measurement.renders and tracking_step(sensing) is None:
         step, period = o.prediction_period, sensing.measurement_period
         raise ScenarioError(
             f"sensing.measurement.tracking_offset: must lie inside the first or the last "
             f"observer step of the camera period, (0, {step:g}) or ({period - step:g}, "
             f"{period:g}), got {measurement.tracking_offset}")
-    if (sensing.estimate == "observer" and measurement.renders and tracking_step(s) == "last"
+    if (sensing.estimate == "observer" and measurement.renders
+            and tracking_step(sensing) == "last"
             and not math.isclose(o.measurement_delay, sensing.measurement_period)):
         raise ScenarioError(
             f"sensing.observer.measurement_delay: the edge tracker runs just before the next "
@@ -368,39 +364,18 @@ def _validate_timings(s: Scenario):
     period = getattr(s.controller, "control_period", None)
     if period is None:
         return
-    if sensing.estimate == "observer" and not _is_multiple(period, o.prediction_period):
+    if sensing.estimate == "observer" and not is_multiple(period, o.prediction_period):
         raise ScenarioError(
             f"controller.control_period: must be a multiple of sensing.observer.prediction_period "
             f"({o.prediction_period}), got {period}")
-    if not _is_multiple(sensing.measurement_period, period):
+    if not is_multiple(sensing.measurement_period, period):
         raise ScenarioError(
             f"controller.control_period: must divide sensing.measurement_period "
             f"({sensing.measurement_period}), got {period}")
-    if not _is_multiple(period, sensing.force_period):
+    if not is_multiple(period, sensing.force_period):
         raise ScenarioError(
             f"controller.control_period: must be a multiple of sensing.force_period "
             f"({sensing.force_period}), got {period}")
-
-
-def oldest_frame(s: Scenario):
-    """(age, parts): how old a frame can be, by its stamp, when the observer reads it (s), and
-    what makes that age up (by the field that sets each part): the true latency, the lateness and
-    an early stamp, plus a wait for the observer's next update when they leave its step grid. A
-    cross-part rule: the faults, the measurement and the observer's timing together."""
-    f, observer = s.faults, s.sensing.observer
-    step, period = observer.prediction_period, s.sensing.measurement_period
-    where = "faults.camera_delay" if f.camera_delay is not None else \
-        "sensing.observer.measurement_delay"
-    parts = {where: f.true_latency(observer.measurement_delay),
-             "faults.late_frame_delay": f.lateness(period, step),
-             "faults.timestamp_offset": max(0.0, -f.timestamp_offset)}
-    age = sum(parts.values())
-    on_grid = not f.latency_jitter
-    for value in parts.values():
-        on_grid = on_grid and (not value or _is_multiple(value, step))
-    if not on_grid:
-        age += step
-    return age, parts
 
 
 def _validate_faults(s: Scenario):
@@ -423,17 +398,15 @@ def _validate_faults(s: Scenario):
         return
     observer = sensing.observer
     step, period = observer.prediction_period, sensing.measurement_period
-    latency = f.true_latency(observer.measurement_delay)
-    where = "faults.camera_delay" if f.camera_delay is not None else \
-        "sensing.observer.measurement_delay"
-    own = sensing.measurement.own_latency(s)
+    timing = frame_timing(s)
+    latency, where, own = timing.latency, timing.latency_field, timing.own_latency
     if latency < max(own, step) - 1e-12:
-        reason = ("the edge tracker's result reaches the observer at the next capture" if renders
-                  and tracking_step(s) == "last" else "the observer reads a frame one step after "
-                  "it is shown at the earliest")
+        reason = ("the edge tracker's result reaches the observer at the next capture"
+                  if renders and tracking_step(sensing) == "last" else
+                  "the observer reads a frame one step after it is shown at the earliest")
         raise ScenarioError(f"{where}: the true capture-to-observer latency must be at least "
                             f"{max(own, step):g} s ({reason}), got {latency:g}")
-    age, parts = oldest_frame(s)
+    age, parts = timing.oldest, timing.parts
     if f.timestamp_offset > latency + 1e-9:
         raise ScenarioError(
             f"faults.timestamp_offset: frames would be stamped after the observer reads them "

@@ -26,6 +26,7 @@ from pydrake.systems.framework import (Diagram, DiagramBuilder, EventStatus,
 from pydrake.systems.primitives import Multiplexer
 
 from active_damping.systems.estimation.filter_state import NIS_HISTORY
+from active_damping.systems.parts import named
 from active_damping.systems.parameters import (ParameterError, require_non_negative, require_optional_positive,
                                 require_positive)
 from active_damping.systems.symbolic import symbolic_function
@@ -379,16 +380,14 @@ def add_safety_supervisor(builder, parameters: SupervisorParameters, period, sta
     what it watches (its own mode fed back among them), and the switch of the command, the
     C++ function u = command while the mode is normal, the safe command after (the other is not
     evaluated into the result: a command that is not a number after a trip is not passed on)."""
-    def named(part):
-        return f"{prefix}_{part}" if prefix else part
-    logic = builder.AddNamedSystem(named("logic"), SupervisorLogic(
+    logic = builder.AddNamedSystem(named(prefix, "logic"), SupervisorLogic(
         parameters, period, start_time, hold_force, health, health_period))
-    watched = builder.AddNamedSystem(named("watched"), Multiplexer([1, 2, 1]))
+    watched = builder.AddNamedSystem(named(prefix, "watched"), Multiplexer([1, 2, 1]))
     builder.Connect(logic.GetOutputPort("mode"), watched.get_input_port(2))
     builder.Connect(watched.get_output_port(), logic.GetInputPort("watched"))
     command, safe, mode = MakeVectorVariable(3, "u")
-    switched = builder.AddNamedSystem(named("switched"), Multiplexer(3))
-    switch = builder.AddNamedSystem(named("switch"), symbolic_function(
+    switched = builder.AddNamedSystem(named(prefix, "switched"), Multiplexer(3))
+    switch = builder.AddNamedSystem(named(prefix, "switch"), symbolic_function(
         [command, safe, mode], [if_then_else(mode == NORMAL, command, safe)]))
     builder.Connect(logic.GetOutputPort("safe_command"), switched.get_input_port(1))
     builder.Connect(logic.GetOutputPort("mode"), switched.get_input_port(2))
