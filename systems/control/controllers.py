@@ -224,10 +224,11 @@ class SampledController(LeafSystem):
 
     def _update(self, context, discrete_state):
         values = self.evaluate(context, context.get_time())
+        # Written through each group's array view: one call to Drake a group.
         for group, value in zip(self._command, values[:3]):
-            discrete_state.get_mutable_vector(group).SetAtIndex(0, value)
+            discrete_state.get_mutable_value(group)[0] = value
         if self._terms is not None:
-            discrete_state.get_mutable_vector(self._terms).SetFromVector(values[3])
+            discrete_state.get_mutable_value(self._terms)[:] = values[3]
 
 
 class SwitchedDampingController(SampledController):
