@@ -166,12 +166,94 @@ def test_the_health_test_trips_on_innovations_and_on_a_lost_camera_from_the_star
     assert logic.trips(context)[0]["time"] == pytest.approx(1.0)
 
 
+# --- Resuming after a trip ---------------------------------------------------------------------------
+
+def test_the_safe_mode_hands_the_command_back_after_a_calm_of_resume_after():
+    logic = SafetySupervisor(SupervisorParameters(max_force=60.0, resume_after=0.1), PERIOD,
+                             hold_force=15.0)
+    context = logic_context(logic, force=61.0)
+    logic.get_command_input_port().FixValue(context, [0.25])
+    simulator = Simulator(logic, context)
+    simulator.AdvanceTo(0.002)
+    assert logic.mode(context) == FORCE_HOLD
+    logic.get_measured_force_input_port().FixValue(context, [15.0])
+    simulator.AdvanceTo(0.098)                 # calm since the trip at 0: not long enough yet
+    assert logic.mode(context) == FORCE_HOLD
+    simulator.AdvanceTo(0.102)
+    assert logic.mode(context) == NORMAL
+    (trip,) = logic.trips(context)
+    assert trip["cause"] == "max_force" and trip["resumed"] == pytest.approx(0.1)
+    assert logic.get_tool_acceleration_output_port().Eval(context)[0] == 0.25   # the command
+    # Watching again: the next force above the limit trips again.
+    logic.get_measured_force_input_port().FixValue(context, [61.0])
+    simulator.AdvanceTo(0.11)
+    assert logic.mode(context) == FORCE_HOLD and len(logic.trips(context)) == 2
+
+
+def test_a_force_above_the_limit_in_the_safe_mode_starts_the_calm_again():
+    parameters = SupervisorParameters(max_force=60.0, safe_mode="retreat", resume_after=0.1)
+    logic = SafetySupervisor(parameters, PERIOD, hold_force=15.0)
+    context = logic_context(logic, force=70.0)
+    simulator = Simulator(logic, context)
+    simulator.AdvanceTo(0.002)
+    assert logic.mode(context) == RETREAT
+    logic.get_measured_force_input_port().FixValue(context, [0.0])
+    simulator.AdvanceTo(0.05)
+    logic.get_measured_force_input_port().FixValue(context, [70.0])    # touched at 0.052
+    simulator.AdvanceTo(0.054)
+    logic.get_measured_force_input_port().FixValue(context, [0.0])
+    simulator.AdvanceTo(0.15)
+    assert logic.mode(context) == RETREAT      # 0.1 s after the touch, not after the trip
+    simulator.AdvanceTo(0.158)
+    assert logic.mode(context) == NORMAL
+    assert logic.trips(context)[0]["resumed"] == pytest.approx(0.152)
+
+
+def test_a_failing_health_test_holds_the_resume_back():
+    parameters = SupervisorParameters(nis_window=16, resume_after=0.2)
+    logic = SafetySupervisor(parameters, PERIOD, hold_force=15.0, health=True)
+    context = logic_context(logic, force=10.0, nis=np.full(16, 500.0), fusion=0.0)
+    simulator = Simulator(logic, context)
+    simulator.AdvanceTo(0.002)
+    assert logic.mode(context) == FORCE_HOLD
+    assert logic.trips(context)[0]["cause"] == "innovation"
+    simulator.AdvanceTo(0.3)
+    assert logic.mode(context) == FORCE_HOLD    # the estimate still far from the frames
+    logic.get_recent_nis_input_port().FixValue(context, np.full(16, 3.0))
+    logic.get_last_fusion_time_input_port().FixValue(context, [0.3])
+    simulator.AdvanceTo(0.47)                   # the last failing check at 0.28
+    assert logic.mode(context) == FORCE_HOLD
+    simulator.AdvanceTo(0.49)
+    assert logic.mode(context) == NORMAL
+    assert logic.trips(context)[0]["resumed"] == pytest.approx(0.48)
+
+
+def test_after_max_resumes_the_next_trip_latches():
+    parameters = SupervisorParameters(max_force=60.0, resume_after=0.02, max_resumes=1)
+    logic = SafetySupervisor(parameters, PERIOD, hold_force=15.0)
+    context = logic_context(logic, force=61.0)
+    simulator = Simulator(logic, context)
+    simulator.AdvanceTo(0.002)
+    logic.get_measured_force_input_port().FixValue(context, [15.0])
+    simulator.AdvanceTo(0.03)
+    assert logic.mode(context) == NORMAL
+    logic.get_measured_force_input_port().FixValue(context, [61.0])
+    simulator.AdvanceTo(0.034)
+    logic.get_measured_force_input_port().FixValue(context, [15.0])
+    simulator.AdvanceTo(1.0)
+    assert logic.mode(context) == FORCE_HOLD
+    trips = logic.trips(context)
+    assert len(trips) == 2 and "resumed" in trips[0] and "resumed" not in trips[1]
+
+
 @pytest.mark.parametrize("changes,field", [
     (dict(max_force=0.0), "max_force"), (dict(safe_mode="stop"), "safe_mode"),
     (dict(nis_window=20), "nis_window"), (dict(nis_window=0), "nis_window"),
     (dict(nis_threshold=-1.0), "nis_threshold"), (dict(max_frame_age=0.0), "max_frame_age"),
     (dict(nis_fraction=0.0), "nis_fraction"), (dict(nis_fraction=1.5), "nis_fraction"),
-    (dict(hold_force=70.0), "hold_force"), (dict(yield_speed=0.0), "yield_speed")])
+    (dict(hold_force=70.0), "hold_force"), (dict(yield_speed=0.0), "yield_speed"),
+    (dict(resume_after=0.0), "resume_after"), (dict(max_resumes=-1), "max_resumes"),
+    (dict(max_resumes=4), "max_resumes"), (dict(max_resumes=1.5), "max_resumes")])
 def test_invalid_parameters_name_the_field(changes, field):
     with pytest.raises(ValueError, match=f"^{field}:"):
         SupervisorParameters(**changes).validate()

@@ -74,3 +74,9 @@ sensing:
   force_tare:
     enabled: true
     drift: true
+# The safety supervisor hands the tool back to the law once its safe mode has been calm (the
+# force at or below max_force, the estimator's health test passing) for one health window,
+# 16 frames (0.64 s): a push that tripped it is over and the estimate follows the box again.
+# At most twice a run; a third trip latches. Without it a trip ends the task.
+supervisor:
+  resume_after: 0.64

@@ -12,8 +12,11 @@ neither the camera nor the environment's model.
   mode's after, so that a run that never trips gets the controller's command exactly, and a
   continuous-time law is not slowed by a Python call at every integrator stage.
 
-A trip latches, as a protective stop does: the safe mode holds until the end of the run, and each
-trip is recorded with its time and cause (:meth:`SupervisorLogic.trips`).
+By default a trip latches, as a protective stop does: the safe mode holds until the end of the
+run. With ``resume_after`` it hands the tool back to the controller once it has been calm that
+long (a protective stop whose cause has cleared, restarted automatically), a limited number of
+times. Each trip is recorded with its time, its cause and when it resumed
+(:meth:`SupervisorLogic.trips`).
 """
 
 from dataclasses import dataclass
@@ -38,9 +41,15 @@ SAFE_MODES = {"force_hold": FORCE_HOLD, "retreat": RETREAT}
 CAUSES = {1: "max_force", 2: "innovation", 3: "no_frames", 4: "max_force_in_safe_mode",
           5: "max_speed"}
 _CODES = {name: code for code, name in CAUSES.items()}
-# The trips the logic remembers: the first one and an escalation; where they start in its memory.
-_TRIPS = 2
-_FIRST_TRIP = 3
+# The logic's memory: the retreat's target z3, the time above max_force in force hold, whether
+# the force has fallen below it in force hold, the instant since which the safe mode has been
+# calm (for a resume), the resumes so far, then the trips (time, cause, value, resumed at).
+_TARGET, _ABOVE, _FELL, _CALM, _RESUMES = range(5)
+_FIRST_TRIP = 5
+_TRIP_WIDTH = 4
+# The trips the logic remembers (the first one and an escalation, and with resumes the later
+# ones).
+_TRIPS = 8
 # What an update that changes nothing returns (one object for all of them).
 _NOTHING = EventStatus.DidNothing()
 
@@ -61,7 +70,11 @@ class SupervisorParameters:
     error, closing in at ``hold_speed`` (m/s) and yielding at ``yield_speed`` at most (at once
     above ``max_force``), through a velocity loop of ``velocity_gain`` (1/s); a force above
     ``max_force`` for longer than ``escalate_after`` s in force hold, or above it again once it
-    had fallen below, escalates to the retreat.
+    had fallen below, escalates to the retreat. With ``resume_after`` (s; None: a trip latches,
+    as a protective stop that a person clears) the safe mode hands the command back to the
+    controller once it has been calm for that long: the measured force at or below
+    ``max_force`` and, with an observer to watch, the health test passing at each of its checks;
+    at most ``max_resumes`` times a run, after which the next trip latches.
     """
 
     # 60 N: a third above the 45 N that a run off its nominal model may peak at and still meet
@@ -97,6 +110,10 @@ class SupervisorParameters:
     retreat_speed: float = 0.05
     retreat_distance: float = 0.05
     escalate_after: float = 0.05
+    # None: a trip latches. A time (s): the safe mode hands the command back to the controller
+    # once it has been calm that long, at most max_resumes times in a run.
+    resume_after: Optional[float] = None
+    max_resumes: int = 2
 
     def validate(self):
         require_positive("max_force", self.max_force)
@@ -120,6 +137,10 @@ class SupervisorParameters:
         for name in ("hold_gain", "hold_speed", "yield_speed", "velocity_gain", "retreat_speed",
                      "retreat_distance", "escalate_after"):
             require_positive(name, getattr(self, name))
+        require_optional_positive("resume_after", self.resume_after)
+        if not (isinstance(self.max_resumes, int) and 0 <= self.max_resumes <= _TRIPS // 2 - 1):
+            raise ParameterError("max_resumes", f"must be an integer from 0 to {_TRIPS // 2 - 1}, "
+                                 f"got {self.max_resumes}")
         return self
 
 
@@ -219,10 +240,9 @@ class SupervisorLogic(LeafSystem):
         self._watched = self.DeclareVectorInputPort("watched", 4)
         self._safe = self.DeclareDiscreteState([0.0])
         self._mode = self.DeclareDiscreteState([NORMAL])
-        # [retreat target z3, time above max_force in force hold, 1 once the force has fallen
-        # below max_force in force hold, trips (time, cause, value)...]
-        self._memory = self.DeclareDiscreteState(np.concatenate([[np.nan, 0.0, 0.0],
-                                                                 np.full(3 * _TRIPS, np.nan)]))
+        # See _TARGET ... _FIRST_TRIP.
+        self._memory = self.DeclareDiscreteState(np.concatenate(
+            [[np.nan, 0.0, 0.0, np.nan, 0.0], np.full(_TRIP_WIDTH * _TRIPS, np.nan)]))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._watch_force)
         self._health = bool(health) and (p.nis_window is not None or p.max_frame_age is not None)
         if health:
@@ -254,14 +274,19 @@ class SupervisorLogic(LeafSystem):
 
     def trips(self, context):
         """The trips so far: [{"time", "cause", "value"}] (value: the force in N, the fraction of
-        recent frames far from the estimate, or the age of the newest fused frame in s)."""
+        recent frames far from the estimate, or the age of the newest fused frame in s), and
+        ``"resumed"``, the time the command went back to the controller, for a trip whose safe
+        mode resumed."""
         memory = context.get_discrete_state(self._memory).get_value()
         out = []
         for index in range(_TRIPS):
-            time, code, value = memory[_FIRST_TRIP + 3 * index:_FIRST_TRIP + 3 + 3 * index]
+            start = _FIRST_TRIP + _TRIP_WIDTH * index
+            time, code, value, resumed = memory[start:start + _TRIP_WIDTH]
             if np.isfinite(time):
-                out.append({"time": float(time), "cause": CAUSES[int(code)],
-                            "value": float(value)})
+                trip = {"time": float(time), "cause": CAUSES[int(code)], "value": float(value)}
+                if np.isfinite(resumed):
+                    trip["resumed"] = float(resumed)
+                out.append(trip)
         return out
 
     def health_failure(self, time, recent_nis, last_fusion_time):
@@ -287,17 +312,18 @@ class SupervisorLogic(LeafSystem):
             # The target: retreat_distance back from where the tool was when it tripped, or from
             # where a swinging box pushed it since.
             target = z3 - self.parameters.retreat_distance
-            if not np.isfinite(memory[0]) or (force > 0.0 and target < memory[0]):
-                memory[0] = target
-            return self.retreat.control(z3, z4, memory[0], force)
+            if not np.isfinite(memory[_TARGET]) or (force > 0.0 and target < memory[_TARGET]):
+                memory[_TARGET] = target
+            return self.retreat.control(z3, z4, memory[_TARGET], force)
         return self.hold.control(z4, force)
 
     def _trip(self, context, state, memory, mode, cause, value):
         index = next((i for i in range(_TRIPS)
-                      if not np.isfinite(memory[_FIRST_TRIP + 3 * i])), None)
+                      if not np.isfinite(memory[_FIRST_TRIP + _TRIP_WIDTH * i])), None)
         if index is not None:
-            memory[_FIRST_TRIP + 3 * index:_FIRST_TRIP + 3 + 3 * index] = (
-                context.get_time(), _CODES[cause], value)
+            start = _FIRST_TRIP + _TRIP_WIDTH * index
+            memory[start:start + 3] = (context.get_time(), _CODES[cause], value)
+        memory[_CALM] = context.get_time()
         state.get_mutable_vector(self._mode).SetAtIndex(0, mode)
         force = float(self._watched.Eval(context)[0])
         state.get_mutable_vector(self._safe).SetAtIndex(
@@ -324,30 +350,56 @@ class SupervisorLogic(LeafSystem):
             # Nothing changed: the state stays as it is.
             return _NOTHING
         memory = state.get_vector(self._memory).get_value().copy()
+        above = not force <= p.max_force
         if mode == FORCE_HOLD:
-            above = not force <= p.max_force
-            memory[1] = memory[1] + self.period if above else 0.0
+            memory[_ABOVE] = memory[_ABOVE] + self.period if above else 0.0
             # The force hold cannot hold the force: above the limit for escalate_after, or above
             # it again once it had fallen below (a box swinging back at the tool).
-            if memory[1] > p.escalate_after + 1e-9 or (above and memory[2]):
+            if memory[_ABOVE] > p.escalate_after + 1e-9 or (above and memory[_FELL]):
                 self._trip(context, state, memory, RETREAT, "max_force_in_safe_mode", force)
                 return EventStatus.Succeeded()
-            memory[2] = memory[2] or float(not above)
+            memory[_FELL] = memory[_FELL] or float(not above)
+        if p.resume_after is not None and memory[_RESUMES] < p.max_resumes:
+            time = context.get_time()
+            if above:
+                memory[_CALM] = time
+            elif time - memory[_CALM] >= p.resume_after - 1e-9:
+                self._resume(state, memory, time)
+                return EventStatus.Succeeded()
         state.get_mutable_vector(self._safe).SetAtIndex(
             0, self._safe_command(context, mode, memory, force))
         state.get_mutable_vector(self._memory).SetFromVector(memory)
         return EventStatus.Succeeded()
 
+    def _resume(self, state, memory, time):
+        """The command back to the controller: the mode normal, the safe mode's memory cleared,
+        the resume counted and recorded on the last trip."""
+        last = max(i for i in range(_TRIPS)
+                   if np.isfinite(memory[_FIRST_TRIP + _TRIP_WIDTH * i]))
+        memory[_FIRST_TRIP + _TRIP_WIDTH * last + 3] = time
+        memory[_TARGET], memory[_ABOVE], memory[_FELL] = np.nan, 0.0, 0.0
+        memory[_RESUMES] += 1
+        state.get_mutable_vector(self._mode).SetAtIndex(0, NORMAL)
+        state.get_mutable_vector(self._safe).SetAtIndex(0, 0.0)
+        state.get_mutable_vector(self._memory).SetFromVector(memory)
+
     def _watch_health(self, context, state):
         time = context.get_time()
-        if (time < self.start_time - 1e-9
-                or state.get_vector(self._mode).GetAtIndex(0) != NORMAL):
+        if time < self.start_time - 1e-9:
+            return _NOTHING
+        normal = state.get_vector(self._mode).GetAtIndex(0) == NORMAL
+        if not normal and self.parameters.resume_after is None:
             return _NOTHING
         failure = self.health_failure(time, self._recent_nis.Eval(context),
                                       self._last_fusion_time.Eval(context)[0])
         if failure is None:
             return _NOTHING
         memory = state.get_vector(self._memory).get_value().copy()
+        if not normal:
+            # In the safe mode a failing test is not calm: a resume waits for it to pass.
+            memory[_CALM] = time
+            state.get_mutable_vector(self._memory).SetFromVector(memory)
+            return EventStatus.Succeeded()
         self._trip(context, state, memory, SAFE_MODES[self.parameters.safe_mode], *failure)
         return EventStatus.Succeeded()
 
