@@ -168,77 +168,114 @@ def test_the_health_test_trips_on_innovations_and_on_a_lost_camera_from_the_star
 
 # --- Resuming after a trip ---------------------------------------------------------------------------
 
+def under_way(logic, force, until, tool=(0.0, 0.0), **inputs):
+    """A context of ``logic`` and its simulator, the task under way (the measured force at the
+    hold force, 15 N) from the start to ``until``, then ``force``."""
+    context = logic_context(logic, force=15.0, tool=tool, **inputs)
+    simulator = Simulator(logic, context)
+    simulator.AdvanceTo(until)
+    logic.get_measured_force_input_port().FixValue(context, [force])
+    return context, simulator
+
+
 def test_the_safe_mode_hands_the_command_back_after_a_calm_of_resume_after():
     logic = SafetySupervisor(SupervisorParameters(max_force=60.0, resume_after=0.1), PERIOD,
                              hold_force=15.0)
-    context = logic_context(logic, force=61.0)
+    context, simulator = under_way(logic, 61.0, 0.2)
     logic.get_command_input_port().FixValue(context, [0.25])
-    simulator = Simulator(logic, context)
-    simulator.AdvanceTo(0.002)
+    simulator.AdvanceTo(0.202)                 # the trip at 0.2, 0.2 s into the task
     assert logic.mode(context) == FORCE_HOLD
     logic.get_measured_force_input_port().FixValue(context, [15.0])
-    simulator.AdvanceTo(0.098)                 # calm since the trip at 0: not long enough yet
+    simulator.AdvanceTo(0.298)                 # calm since the trip: not long enough yet
     assert logic.mode(context) == FORCE_HOLD
-    simulator.AdvanceTo(0.102)
+    simulator.AdvanceTo(0.302)
     assert logic.mode(context) == NORMAL
     (trip,) = logic.trips(context)
-    assert trip["cause"] == "max_force" and trip["resumed"] == pytest.approx(0.1)
+    assert trip["cause"] == "max_force" and trip["resumed"] == pytest.approx(0.3)
     assert logic.get_tool_acceleration_output_port().Eval(context)[0] == 0.25   # the command
-    # Watching again: the next force above the limit trips again.
+    # Watching again: a force above the limit trips again, and so soon after the task got under
+    # way again (0.304) this trip latches.
+    simulator.AdvanceTo(0.31)
     logic.get_measured_force_input_port().FixValue(context, [61.0])
-    simulator.AdvanceTo(0.11)
+    simulator.AdvanceTo(0.314)
+    logic.get_measured_force_input_port().FixValue(context, [15.0])
+    simulator.AdvanceTo(1.0)
     assert logic.mode(context) == FORCE_HOLD and len(logic.trips(context)) == 2
+    assert "resumed" not in logic.trips(context)[1]
+
+
+def test_a_trip_before_the_task_has_been_under_way_for_resume_after_latches():
+    # A controller that cannot hold the contact (a wrong model, a biased camera) trips as the
+    # task begins: handing it back would only press again.
+    logic = SafetySupervisor(SupervisorParameters(max_force=60.0, resume_after=0.1), PERIOD,
+                             hold_force=15.0)
+    context, simulator = under_way(logic, 61.0, 0.05)
+    simulator.AdvanceTo(0.06)
+    logic.get_measured_force_input_port().FixValue(context, [15.0])
+    simulator.AdvanceTo(1.0)
+    assert logic.mode(context) == FORCE_HOLD and "resumed" not in logic.trips(context)[0]
+    # Never under way at all (no force at the hold force): the same.
+    logic = SafetySupervisor(SupervisorParameters(max_force=60.0, resume_after=0.1), PERIOD,
+                             hold_force=15.0)
+    context = logic_context(logic, force=10.0)
+    simulator = Simulator(logic, context)
+    simulator.AdvanceTo(0.3)
+    logic.get_measured_force_input_port().FixValue(context, [61.0])
+    simulator.AdvanceTo(0.31)
+    logic.get_measured_force_input_port().FixValue(context, [10.0])
+    simulator.AdvanceTo(1.0)
+    assert logic.mode(context) == FORCE_HOLD
 
 
 def test_a_force_above_the_limit_in_the_safe_mode_starts_the_calm_again():
     parameters = SupervisorParameters(max_force=60.0, safe_mode="retreat", resume_after=0.1)
     logic = SafetySupervisor(parameters, PERIOD, hold_force=15.0)
-    context = logic_context(logic, force=70.0)
-    simulator = Simulator(logic, context)
-    simulator.AdvanceTo(0.002)
+    context, simulator = under_way(logic, 70.0, 0.2)
+    simulator.AdvanceTo(0.202)
     assert logic.mode(context) == RETREAT
     logic.get_measured_force_input_port().FixValue(context, [0.0])
-    simulator.AdvanceTo(0.05)
-    logic.get_measured_force_input_port().FixValue(context, [70.0])    # touched at 0.052
-    simulator.AdvanceTo(0.054)
+    simulator.AdvanceTo(0.25)
+    logic.get_measured_force_input_port().FixValue(context, [70.0])    # touched at 0.252
+    simulator.AdvanceTo(0.254)
     logic.get_measured_force_input_port().FixValue(context, [0.0])
-    simulator.AdvanceTo(0.15)
+    simulator.AdvanceTo(0.35)
     assert logic.mode(context) == RETREAT      # 0.1 s after the touch, not after the trip
-    simulator.AdvanceTo(0.158)
+    simulator.AdvanceTo(0.358)
     assert logic.mode(context) == NORMAL
-    assert logic.trips(context)[0]["resumed"] == pytest.approx(0.152)
+    assert logic.trips(context)[0]["resumed"] == pytest.approx(0.352)
 
 
 def test_a_failing_health_test_holds_the_resume_back():
     parameters = SupervisorParameters(nis_window=16, resume_after=0.2)
     logic = SafetySupervisor(parameters, PERIOD, hold_force=15.0, health=True)
-    context = logic_context(logic, force=10.0, nis=np.full(16, 500.0), fusion=0.0)
-    simulator = Simulator(logic, context)
-    simulator.AdvanceTo(0.002)
+    context, simulator = under_way(logic, 15.0, 0.3, nis=np.full(16, 3.0), fusion=0.0)
+    logic.get_recent_nis_input_port().FixValue(context, np.full(16, 500.0))
+    logic.get_last_fusion_time_input_port().FixValue(context, [0.3])
+    simulator.AdvanceTo(0.322)
     assert logic.mode(context) == FORCE_HOLD
     assert logic.trips(context)[0]["cause"] == "innovation"
-    simulator.AdvanceTo(0.3)
+    simulator.AdvanceTo(0.6)
     assert logic.mode(context) == FORCE_HOLD    # the estimate still far from the frames
     logic.get_recent_nis_input_port().FixValue(context, np.full(16, 3.0))
-    logic.get_last_fusion_time_input_port().FixValue(context, [0.3])
-    simulator.AdvanceTo(0.47)                   # the last failing check at 0.28
+    logic.get_last_fusion_time_input_port().FixValue(context, [0.6])
+    simulator.AdvanceTo(0.75)                   # the last failing check at 0.56
     assert logic.mode(context) == FORCE_HOLD
-    simulator.AdvanceTo(0.49)
+    simulator.AdvanceTo(0.77)
     assert logic.mode(context) == NORMAL
-    assert logic.trips(context)[0]["resumed"] == pytest.approx(0.48)
+    assert logic.trips(context)[0]["resumed"] == pytest.approx(0.76)
 
 
 def test_after_max_resumes_the_next_trip_latches():
     parameters = SupervisorParameters(max_force=60.0, resume_after=0.02, max_resumes=1)
     logic = SafetySupervisor(parameters, PERIOD, hold_force=15.0)
-    context = logic_context(logic, force=61.0)
-    simulator = Simulator(logic, context)
-    simulator.AdvanceTo(0.002)
+    context, simulator = under_way(logic, 61.0, 0.1)
+    simulator.AdvanceTo(0.102)
     logic.get_measured_force_input_port().FixValue(context, [15.0])
-    simulator.AdvanceTo(0.03)
+    simulator.AdvanceTo(0.13)
     assert logic.mode(context) == NORMAL
+    simulator.AdvanceTo(0.2)                    # under way again for 0.07 s
     logic.get_measured_force_input_port().FixValue(context, [61.0])
-    simulator.AdvanceTo(0.034)
+    simulator.AdvanceTo(0.202)
     logic.get_measured_force_input_port().FixValue(context, [15.0])
     simulator.AdvanceTo(1.0)
     assert logic.mode(context) == FORCE_HOLD
