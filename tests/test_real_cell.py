@@ -81,12 +81,14 @@ def test_beyond_the_breaking_points_the_force_stays_bounded():
 
 @pytest.mark.slow
 def test_after_a_push_that_trips_the_law_takes_the_box_back():
-    # 80 N for 0.1 s: the box swings back at the tool far harder than the law can take it. The
-    # supervisor trips; once its safe mode has been calm for resume_after it hands the tool back
-    # to the law, which ends the run in contact at the stationary force.
-    result = simulate(load_scenario("paper_improved", {
-        **OFF_NOMINAL, "faults.push_force": 80.0, "faults.push_time": 4.0,
-        "faults.push_duration": 0.1, "simulation.duration": 8.0}))
+    # 80 N for 0.1 s, the task settled: the box swings back at the tool far harder than the law
+    # can take it. The supervisor trips; once its safe mode has been calm for resume_after it
+    # hands the tool back to the law, which ends the run in contact at the stationary force.
+    # (On the proxy of the tracker's measured noise, as the real-cell benchmark.)
+    push = {"criteria.peak_force": 45.0, "criteria.estimation_rms": 0.0005,
+            "faults.push_force": 80.0, "faults.push_time": 4.0, "faults.push_duration": 0.1,
+            "simulation.duration": 8.0}
+    result = simulate(load_scenario("paper_improved_synthetic", push))
     metrics = result.metrics()
     trips = metrics["supervisor_trips"]
     assert trips and trips[-1]["resumed"] > trips[-1]["time"] >= 4.0
@@ -94,9 +96,7 @@ def test_after_a_push_that_trips_the_law_takes_the_box_back():
     assert abs(metrics["stationary_force_error"]) < 1.0
     assert result.contact_force[-1] > 10.0               # in contact at the end
     # The same push with a latching supervisor ends out of contact.
-    latched = simulate(load_scenario("paper_improved", {
-        **OFF_NOMINAL, "faults.push_force": 80.0, "faults.push_time": 4.0,
-        "faults.push_duration": 0.1, "simulation.duration": 8.0,
-        "supervisor.resume_after": None})).metrics()
+    latched = simulate(load_scenario("paper_improved_synthetic", {
+        **push, "supervisor.resume_after": None})).metrics()
     assert latched["supervisor_trips"] and "resumed" not in latched["supervisor_trips"][-1]
     assert abs(latched["stationary_force_error"]) > 10.0

@@ -169,7 +169,7 @@ def test_the_health_test_trips_on_innovations_and_on_a_lost_camera_from_the_star
 # --- Resuming after a trip ---------------------------------------------------------------------------
 
 def under_way(logic, force, until, tool=(0.0, 0.0), **inputs):
-    """A context of ``logic`` and its simulator, the task under way (the measured force at the
+    """A context of ``logic`` and its simulator, the task settled (the measured force at the
     hold force, 15 N) from the start to ``until``, then ``force``."""
     context = logic_context(logic, force=15.0, tool=tool, **inputs)
     simulator = Simulator(logic, context)
@@ -193,8 +193,8 @@ def test_the_safe_mode_hands_the_command_back_after_a_calm_of_resume_after():
     (trip,) = logic.trips(context)
     assert trip["cause"] == "max_force" and trip["resumed"] == pytest.approx(0.3)
     assert logic.get_tool_acceleration_output_port().Eval(context)[0] == 0.25   # the command
-    # Watching again: a force above the limit trips again, and so soon after the task got under
-    # way again (0.304) this trip latches.
+    # Watching again: a force above the limit trips again, and before the task has settled again
+    # (in the band since 0.304) this trip latches.
     simulator.AdvanceTo(0.31)
     logic.get_measured_force_input_port().FixValue(context, [61.0])
     simulator.AdvanceTo(0.314)
@@ -204,7 +204,7 @@ def test_the_safe_mode_hands_the_command_back_after_a_calm_of_resume_after():
     assert "resumed" not in logic.trips(context)[1]
 
 
-def test_a_trip_before_the_task_has_been_under_way_for_resume_after_latches():
+def test_a_trip_before_the_task_settled_latches():
     # A controller that cannot hold the contact (a wrong model, a biased camera) trips as the
     # task begins: handing it back would only press again.
     logic = SafetySupervisor(SupervisorParameters(max_force=60.0, resume_after=0.1), PERIOD,
@@ -214,7 +214,7 @@ def test_a_trip_before_the_task_has_been_under_way_for_resume_after_latches():
     logic.get_measured_force_input_port().FixValue(context, [15.0])
     simulator.AdvanceTo(1.0)
     assert logic.mode(context) == FORCE_HOLD and "resumed" not in logic.trips(context)[0]
-    # Never under way at all (no force at the hold force): the same.
+    # Never settled at all (the force never near the hold force): the same.
     logic = SafetySupervisor(SupervisorParameters(max_force=60.0, resume_after=0.1), PERIOD,
                              hold_force=15.0)
     context = logic_context(logic, force=10.0)
@@ -273,7 +273,7 @@ def test_after_max_resumes_the_next_trip_latches():
     logic.get_measured_force_input_port().FixValue(context, [15.0])
     simulator.AdvanceTo(0.13)
     assert logic.mode(context) == NORMAL
-    simulator.AdvanceTo(0.2)                    # under way again for 0.07 s
+    simulator.AdvanceTo(0.2)                    # settled again at 0.144
     logic.get_measured_force_input_port().FixValue(context, [61.0])
     simulator.AdvanceTo(0.202)
     logic.get_measured_force_input_port().FixValue(context, [15.0])

@@ -77,8 +77,8 @@ sensing:
 # The safety supervisor hands the tool back to the law once its safe mode has been calm (the
 # force at or below max_force, the estimator's health test passing) for one health window,
 # 16 frames (0.64 s): a push that tripped it is over and the estimate follows the box again.
-# Only after a trip that came once the task had been under way as long (the law had held the
-# contact: the trip came from outside), and at most twice a run. Without it a trip ends the
-# task.
+# Only after a trip that came once the task had settled (the measured force within a tenth of
+# the stationary force as long: the law had held the contact, so the trip came from outside),
+# and at most twice a run. Without it a trip ends the task.
 supervisor:
   resume_after: 0.64

@@ -19,6 +19,7 @@ times. Each trip is recorded with its time, its cause and when it resumed
 (:meth:`SupervisorLogic.trips`).
 """
 
+import math
 from dataclasses import dataclass
 from typing import Optional
 
@@ -43,10 +44,9 @@ CAUSES = {1: "max_force", 2: "innovation", 3: "no_frames", 4: "max_force_in_safe
 _CODES = {name: code for code, name in CAUSES.items()}
 # The logic's memory: the retreat's target z3, the time above max_force in force hold, whether
 # the force has fallen below it in force hold, the instant since which the safe mode has been
-# calm (for a resume), the resumes so far, the instant the controller last lost the command,
-# then the trips (time, cause, value, resumed at).
-_TARGET, _ABOVE, _FELL, _CALM, _RESUMES, _EPISODE = range(6)
-_FIRST_TRIP = 6
+# calm (for a resume), the resumes so far, then the trips (time, cause, value, resumed at).
+_TARGET, _ABOVE, _FELL, _CALM, _RESUMES = range(5)
+_FIRST_TRIP = 5
 _TRIP_WIDTH = 4
 # The trips the logic remembers (the first one and an escalation, and with resumes the later
 # ones).
@@ -72,14 +72,14 @@ class SupervisorParameters:
     above ``max_force``), through a velocity loop of ``velocity_gain`` (1/s); a force above
     ``max_force`` for longer than ``escalate_after`` s in force hold, or above it again once it
     had fallen below, escalates to the retreat. With ``resume_after`` (s; None: a trip latches,
-    as a protective stop that a person clears) a trip that came at least that long after the
-    task got under way (the measured force first at the hold force, since the start or the last
+    as a protective stop that a person clears) a trip that came once the task had settled (the
+    measured force within a tenth of the hold force for that long, since the start or the last
     resume: the controller had shown that it holds the contact, so the trip came from outside)
     hands the command back to the controller once the safe mode has been calm for that long:
     the measured force at or below ``max_force`` and, with an observer to watch, the health
-    test passing at each of its checks. At most ``max_resumes`` times a run. A trip sooner after
-    the task got under way (a controller that cannot hold the contact: a wrong model, a biased
-    camera) latches.
+    test passing at each of its checks. At most ``max_resumes`` times a run. A trip before the
+    task settled (a controller that cannot hold the contact: a wrong model, a biased camera, a
+    clock far off) latches.
     """
 
     # 60 N: a third above the 45 N that a run off its nominal model may peak at and still meet
@@ -115,9 +115,9 @@ class SupervisorParameters:
     retreat_speed: float = 0.05
     retreat_distance: float = 0.05
     escalate_after: float = 0.05
-    # None: a trip latches. A time (s): a trip that came once the task had been under way that
-    # long (the measured force at the hold force that long before it) hands the command back
-    # to the controller once the safe mode has been calm that long; at most max_resumes times.
+    # None: a trip latches. A time (s): a trip that came once the task had settled (the
+    # measured force within a tenth of the hold force for that long) hands the command back to
+    # the controller once the safe mode has been calm that long; at most max_resumes times.
     resume_after: Optional[float] = None
     max_resumes: int = 2
 
@@ -214,13 +214,14 @@ class SupervisorLogic(LeafSystem):
         output_ports:
         - safe_command
         - mode
-        - engaged
+        - settled
 
     A periodic update every ``period`` (the force sensor's) reads ``watched``: [measured force
-    (the sample of that instant), z3, z4, mode, engaged], the last two being its own ``mode``
-    and ``engaged`` outputs fed back (:func:`add_safety_supervisor` wires them; ``engaged`` is
-    the instant the measured force first reached the hold force, since the start or the last
-    resume, NaN before), so an update that finds nothing wrong reads one
+    (the sample of that instant), z3, z4, mode, settled], the last two being its own ``mode``
+    and ``settled`` outputs fed back (:func:`add_safety_supervisor` wires them; ``settled``,
+    followed with ``resume_after`` only: NaN while the force is outside a tenth of the hold
+    force either side, the instant it came inside, inf once it has stayed inside for
+    ``resume_after``), so an update that finds nothing wrong reads one
     port and leaves the state as it is; one every ``health_period`` (the
     camera's), from ``start_time`` on, reads the observer's ``recent_nis`` (newest first,
     NaN-padded) and ``last_fusion_time`` (the capture time of its newest fused frame, NaN before
@@ -243,17 +244,20 @@ class SupervisorLogic(LeafSystem):
                                  p.hold_gain, p.hold_speed, p.velocity_gain, p.yield_speed,
                                  limit=p.max_force)
         self.retreat = RetreatLaw(p.retreat_speed, p.velocity_gain, p.yield_speed)
-        # One input read once per update: [measured force, z3, z4, mode, engaged], the mode and
-        # the instant the task got under way (NaN: not yet) its own outputs fed back (see
-        # add_safety_supervisor), so that an update that finds nothing wrong costs one read.
+        # One input read once per update: [measured force, z3, z4, mode, settled], the mode and
+        # whether the task has settled its own outputs fed back (see add_safety_supervisor), so
+        # that an update that finds nothing wrong costs one read. ``settled``: NaN while the
+        # force is outside a tenth of the hold force either side, the instant it came inside,
+        # and inf once it has stayed there for resume_after (since the start or the last
+        # resume).
         self._watched = self.DeclareVectorInputPort("watched", 5)
         self._safe = self.DeclareDiscreteState([0.0])
         self._mode = self.DeclareDiscreteState([NORMAL])
-        self._engaged = self.DeclareDiscreteState([np.nan])
-        self._engaged_force = self.hold.force if self.hold.force > 0.0 else 0.0
+        self._settled = self.DeclareDiscreteState([np.nan])
+        self._band = 0.1 * self.hold.force
         # See _TARGET ... _FIRST_TRIP.
         self._memory = self.DeclareDiscreteState(np.concatenate(
-            [[np.nan, 0.0, 0.0, np.nan, 0.0, np.nan], np.full(_TRIP_WIDTH * _TRIPS, np.nan)]))
+            [[np.nan, 0.0, 0.0, np.nan, 0.0], np.full(_TRIP_WIDTH * _TRIPS, np.nan)]))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._watch_force)
         self._health = bool(health) and (p.nis_window is not None or p.max_frame_age is not None)
         if health:
@@ -262,8 +266,8 @@ class SupervisorLogic(LeafSystem):
         if self._health:
             self.DeclarePeriodicDiscreteUpdateEvent(
                 require_positive("health_period", health_period), 0.0, self._watch_health)
-        self._outputs = list(map(self.DeclareStateOutputPort, ("safe_command", "mode", "engaged"),
-                                 (self._safe, self._mode, self._engaged)))
+        self._outputs = list(map(self.DeclareStateOutputPort, ("safe_command", "mode", "settled"),
+                                 (self._safe, self._mode, self._settled)))
 
     def get_watched_input_port(self):
         return self._watched
@@ -335,8 +339,6 @@ class SupervisorLogic(LeafSystem):
             start = _FIRST_TRIP + _TRIP_WIDTH * index
             memory[start:start + 3] = (context.get_time(), _CODES[cause], value)
         memory[_CALM] = context.get_time()
-        if state.get_vector(self._mode).GetAtIndex(0) == NORMAL:
-            memory[_EPISODE] = context.get_time()
         state.get_mutable_vector(self._mode).SetAtIndex(0, mode)
         force = float(self._watched.Eval(context)[0])
         state.get_mutable_vector(self._safe).SetAtIndex(
@@ -347,20 +349,20 @@ class SupervisorLogic(LeafSystem):
     # before the update; the health watch reads the mode and the memory from the update in
     # progress, so it sees what the force watch decided.
     def _watch_force(self, context, state):
-        force, _, z4, mode, engaged = self._watched.Eval(context).tolist()
+        force, _, z4, mode, settled = self._watched.Eval(context).tolist()
         p = self.parameters
         if mode == NORMAL:
-            if engaged != engaged and force >= self._engaged_force and force > 0.0:
-                # The task under way: the force at the hold force for the first time (since the
-                # start or the last resume). Written once, read back through ``watched``.
-                state.get_mutable_vector(self._engaged).SetAtIndex(0, context.get_time())
-                if not (force <= p.max_force and (p.max_speed is None
-                                                  or abs(z4) <= p.max_speed)):
-                    memory = state.get_vector(self._memory).get_value().copy()
-                    cause, value = (("max_force", force) if not force <= p.max_force
-                                    else ("max_speed", abs(z4)))
-                    self._trip(context, state, memory, SAFE_MODES[p.safe_mode], cause, value)
-                return EventStatus.Succeeded()
+            if p.resume_after is not None and settled != math.inf and self._band > 0.0:
+                changed = self._settle(context, state, force, settled)
+                if changed:
+                    if not (force <= p.max_force and (p.max_speed is None
+                                                      or abs(z4) <= p.max_speed)):
+                        memory = state.get_vector(self._memory).get_value().copy()
+                        cause, value = (("max_force", force) if not force <= p.max_force
+                                        else ("max_speed", abs(z4)))
+                        self._trip(context, state, memory, SAFE_MODES[p.safe_mode], cause,
+                                   value)
+                    return EventStatus.Succeeded()
             # A reading that is not a number is no reading: the force is unknown, so stop.
             if not force <= p.max_force:
                 memory = state.get_vector(self._memory).get_value().copy()
@@ -384,7 +386,7 @@ class SupervisorLogic(LeafSystem):
                 return EventStatus.Succeeded()
             memory[_FELL] = memory[_FELL] or float(not above)
         if (p.resume_after is not None and memory[_RESUMES] < p.max_resumes
-                and memory[_EPISODE] - engaged >= p.resume_after - 1e-9):
+                and settled == math.inf):
             time = context.get_time()
             if above:
                 memory[_CALM] = time
@@ -396,6 +398,22 @@ class SupervisorLogic(LeafSystem):
         state.get_mutable_vector(self._memory).SetFromVector(memory)
         return EventStatus.Succeeded()
 
+    def _settle(self, context, state, force, settled):
+        """Follows whether the task has settled (see ``settled``); whether it wrote the state."""
+        inside = abs(force - self.hold.force) <= self._band
+        if settled != settled:
+            if not inside:
+                return False
+            value = context.get_time()
+        elif not inside:
+            value = math.nan
+        elif context.get_time() - settled >= self.parameters.resume_after - 1e-9:
+            value = math.inf
+        else:
+            return False
+        state.get_mutable_vector(self._settled).SetAtIndex(0, value)
+        return True
+
     def _resume(self, state, memory, time):
         """The command back to the controller: the mode normal, the safe mode's memory cleared,
         the resume counted and recorded on the last trip."""
@@ -406,8 +424,8 @@ class SupervisorLogic(LeafSystem):
         memory[_RESUMES] += 1
         state.get_mutable_vector(self._mode).SetAtIndex(0, NORMAL)
         state.get_mutable_vector(self._safe).SetAtIndex(0, 0.0)
-        # The controller must get the task under way again before another trip may resume.
-        state.get_mutable_vector(self._engaged).SetAtIndex(0, np.nan)
+        # The controller must settle the task again before another trip may resume.
+        state.get_mutable_vector(self._settled).SetAtIndex(0, np.nan)
         state.get_mutable_vector(self._memory).SetFromVector(memory)
 
     def _watch_health(self, context, state):
@@ -463,7 +481,7 @@ def add_safety_supervisor(builder, parameters: SupervisorParameters, period, sta
         parameters, period, start_time, hold_force, health, health_period))
     watched = builder.AddNamedSystem(named(prefix, "watched"), Multiplexer([1, 2, 1, 1]))
     builder.Connect(logic.GetOutputPort("mode"), watched.get_input_port(2))
-    builder.Connect(logic.GetOutputPort("engaged"), watched.get_input_port(3))
+    builder.Connect(logic.GetOutputPort("settled"), watched.get_input_port(3))
     builder.Connect(watched.get_output_port(), logic.GetInputPort("watched"))
     command, safe, mode = MakeVectorVariable(3, "u")
     switched = builder.AddNamedSystem(named(prefix, "switched"), Multiplexer(3))
