@@ -1,6 +1,7 @@
-"""The safety supervisor (systems/control/supervisor.py): its laws, the logic alone (trips, causes, latching,
-escalation, the health test), the diagram's switch (the controller's command exactly until a trip),
-and in a scenario: present everywhere, silent in the nominal runs, acting on a real fault."""
+"""The safety supervisor (systems/control/supervisor.py): its laws, the logic alone (trips, causes,
+latching, resuming, escalation, the health test), the diagram's switch (the controller's command
+exactly until a trip), and in a scenario: present everywhere, silent in the nominal runs, acting
+on a real fault."""
 
 import numpy as np
 import pytest
