@@ -352,17 +352,8 @@ class SupervisorLogic(LeafSystem):
         force, _, z4, mode, settled = self._watched.Eval(context).tolist()
         p = self.parameters
         if mode == NORMAL:
-            if p.resume_after is not None and settled != math.inf and self._band > 0.0:
-                changed = self._settle(context, state, force, settled)
-                if changed:
-                    if not (force <= p.max_force and (p.max_speed is None
-                                                      or abs(z4) <= p.max_speed)):
-                        memory = state.get_vector(self._memory).get_value().copy()
-                        cause, value = (("max_force", force) if not force <= p.max_force
-                                        else ("max_speed", abs(z4)))
-                        self._trip(context, state, memory, SAFE_MODES[p.safe_mode], cause,
-                                   value)
-                    return EventStatus.Succeeded()
+            changed = (p.resume_after is not None and settled != math.inf and self._band > 0.0
+                       and self._settle(context, state, force, settled))
             # A reading that is not a number is no reading: the force is unknown, so stop.
             if not force <= p.max_force:
                 memory = state.get_vector(self._memory).get_value().copy()
@@ -373,8 +364,8 @@ class SupervisorLogic(LeafSystem):
                 self._trip(context, state, memory, SAFE_MODES[p.safe_mode], "max_speed",
                            abs(z4))
                 return EventStatus.Succeeded()
-            # Nothing changed: the state stays as it is.
-            return _NOTHING
+            # Nothing else changed: the state stays as it is.
+            return EventStatus.Succeeded() if changed else _NOTHING
         memory = state.get_vector(self._memory).get_value().copy()
         above = not force <= p.max_force
         if mode == FORCE_HOLD:
