@@ -63,10 +63,8 @@ controller_errors = partial(errors_within, "controller", unless="damping.")
 
 
 def _damping_for(scenario, model_contact, stationary_force):
-    try:
+    with errors_within("damping"):
         return damping_function_for(scenario.damping, model_contact, stationary_force)
-    except ParameterError as error:
-        raise error.within("damping") from None
 
 
 @dataclass

@@ -47,7 +47,7 @@ from active_damping.diagrams.scenario.tools import ArmToolConfig, IdealToolConfi
 from active_damping.systems.control.damping import DampingParameters
 from active_damping.systems.sensing.force_sensor import ForceTareParameters
 from active_damping.systems.estimation.observer_parameters import ObserverParameters
-from active_damping.systems.control.supervisor import SupervisorParameters
+from active_damping.systems.control.supervisor_parameters import SupervisorParameters
 from active_damping.systems.parameters import ParameterError, require_length, require_non_negative, require_positive
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "scenario_from_data", "SCENARIO_DIRECTORY",
